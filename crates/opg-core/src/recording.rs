@@ -1,0 +1,131 @@
+//! Recordings (`.mcap`): one [`Frame`] per time step — the robot's poses, an RGB-D-like set of
+//! segments from the camera, structure points (walls, floor) and panoramic object detections.
+//! The channels and encodings are documented in `docs/recording-format.md`.
+//!
+//! Frames: the camera optical frame is x right, y down, z forward; the base frame follows REP-103
+//! (x forward, y left, z up); poses are `world_from_camera` / `world_from_base`.
+
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use serde::{Deserialize, Serialize};
+
+/// A rigid pose: translation (m) and unit quaternion `[x, y, z, w]`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Pose3 {
+    /// Translation `[x, y, z]` (m).
+    pub translation: [f64; 3],
+    /// Rotation as a unit quaternion `[x, y, z, w]`.
+    pub rotation_xyzw: [f64; 4],
+}
+
+impl Pose3 {
+    /// The identity pose.
+    pub const IDENTITY: Pose3 = Pose3 {
+        translation: [0.0; 3],
+        rotation_xyzw: [0.0, 0.0, 0.0, 1.0],
+    };
+
+    /// From an nalgebra isometry.
+    pub fn from_isometry(iso: &Isometry3<f64>) -> Self {
+        let t = iso.translation.vector;
+        let q = iso.rotation.quaternion();
+        Pose3 {
+            translation: [t.x, t.y, t.z],
+            rotation_xyzw: [q.i, q.j, q.k, q.w],
+        }
+    }
+
+    /// To an nalgebra isometry (the quaternion is re-normalised).
+    pub fn to_isometry(&self) -> Isometry3<f64> {
+        let [x, y, z, w] = self.rotation_xyzw;
+        Isometry3::from_parts(
+            Translation3::new(
+                self.translation[0],
+                self.translation[1],
+                self.translation[2],
+            ),
+            UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+        )
+    }
+}
+
+/// Pinhole camera intrinsics (pixels).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CameraIntrinsics {
+    /// Image width (px).
+    pub width: u32,
+    /// Image height (px).
+    pub height: u32,
+    /// Focal length x (px).
+    pub fx: f64,
+    /// Focal length y (px).
+    pub fy: f64,
+    /// Principal point x (px).
+    pub cx: f64,
+    /// Principal point y (px).
+    pub cy: f64,
+}
+
+/// One segment of one camera frame (an SAM-like mask lifted to 3D with depth).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Segment {
+    /// Points in the camera optical frame (m).
+    pub points_in_camera: Vec<[f32; 3]>,
+    /// The segment's feature (CLIP-like), L2-normalised.
+    pub feature: Vec<f32>,
+    /// The detector's label (may be empty when the segmenter is class-agnostic).
+    pub label: String,
+    /// A caption of the crop (may be empty).
+    pub caption: String,
+    /// Detection confidence in [0, 1].
+    pub confidence: f32,
+    /// Mask centroid `[u, v]` (px), paper §III-D.3's keypoint centre.
+    pub mask_centroid_px: [f32; 2],
+    /// Mask area (px).
+    pub mask_area_px: u32,
+    /// Simulator ground truth: the scene objects whose surface produced these points (several
+    /// for an under-segmented mask, none for a false segment). Empty in real recordings; the
+    /// mapper never reads it — only the evaluation does.
+    pub truth_object_ids: Vec<u32>,
+}
+
+/// One panoramic object detection (bearing-only or bearing + range) from the base.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Detection {
+    /// Bearing in the base frame (rad, CCW from base x, wrapped to (−π, π]).
+    pub bearing_rad: f32,
+    /// Range (m), when the sensor reports one.
+    pub range_m: Option<f32>,
+    /// The detector's label.
+    pub label: String,
+    /// The detection's feature, L2-normalised.
+    pub feature: Vec<f32>,
+    /// Detection confidence in [0, 1].
+    pub confidence: f32,
+    /// Simulator ground truth: the object detected, `None` for a false detection.
+    pub truth_object_id: Option<u32>,
+}
+
+/// Everything the robot recorded at one time step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Frame {
+    /// 0, 1, 2, … in recording order.
+    pub index: u32,
+    /// Time stamp (ns since the start of the recording).
+    pub stamp_ns: u64,
+    /// The robot's pose from odometry (drifts), `world_from_base`.
+    pub world_from_base_odom: Pose3,
+    /// The true pose (simulator ground truth; the mapper never reads it).
+    pub world_from_base_truth: Option<Pose3>,
+    /// The camera pose from odometry, `world_from_camera` (= odom · base_from_camera).
+    pub world_from_camera: Pose3,
+    /// The camera's intrinsics.
+    pub intrinsics: CameraIntrinsics,
+    /// Segments seen by the camera.
+    pub segments: Vec<Segment>,
+    /// Structure points (walls, floor) in the camera optical frame (m).
+    pub structure_points_in_camera: Vec<[f32; 3]>,
+    /// Panoramic detections from the base.
+    pub detections: Vec<Detection>,
+    /// The detections' field of view (rad; 2π for a full panorama).
+    pub detection_fov_rad: f32,
+}

@@ -1,0 +1,1 @@
+//! Writing a recording of a world: trajectory → sensors → frames → MCAP.

@@ -1,0 +1,1 @@
+//! Pictures of worlds: a top-down SVG, rasterised to PNG.

@@ -1,0 +1,1 @@
+//! Sensor models: panoramic detections, RGB-D-like segments, structure points.

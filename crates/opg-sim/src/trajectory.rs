@@ -1,0 +1,1 @@
+//! Exploration trajectories that visit every room, with odometry drift.

@@ -1,0 +1,1 @@
+//! Procedural apartments (evaluation.md, "Worlds").

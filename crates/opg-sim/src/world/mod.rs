@@ -1,0 +1,7 @@
+//! Worlds for the simulator: the scene format, procedural apartments and imported houses.
+
+pub mod generate;
+pub mod procthor;
+pub mod scene;
+
+pub use scene::{Door, Object, Relation, Room, Scene, SceneError, Support, Wall};

@@ -1,0 +1,1 @@
+//! Import of ProcTHOR houses into the scene format.
