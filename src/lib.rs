@@ -1,1 +1,16 @@
-//! opg
+//! # opg
+//!
+//! Object–path graphs for open-vocabulary topological navigation (the paper in
+//! `docs/design.md`'s reference). This package is a thin facade over the workspace crates and
+//! the `opg` command-line program; it has no logic of its own.
+//!
+//! - [`core`]: data model, file formats, mapping, scene graph, path graph, routing.
+//! - [`retrieve`]: node localisation with panoramic descriptors.
+//! - [`servo`]: the semantic visual-servoing law and route execution.
+//! - [`sim`]: worlds, sensor models, recordings, pictures and the evaluation harness.
+#![deny(missing_docs)]
+
+pub use opg_core as core;
+pub use opg_retrieve as retrieve;
+pub use opg_servo as servo;
+pub use opg_sim as sim;

@@ -1,1 +1,256 @@
-fn main() {}
+//! The `opg` command: parses arguments (`cli`), calls the library, prints the result as text or
+//! JSON (`--json`). Progress bars appear only on a terminal and never with `--json`.
+
+mod cli;
+
+use anyhow::{Context, Result, bail};
+use clap::Parser;
+use cli::{Cli, Command, CompressionArg, WorldCommand};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use opg_core::recording::{Compression, WriteOptions};
+use opg_sim::world::Scene;
+use serde::Serialize;
+use std::io::IsTerminal;
+use std::path::Path;
+use std::time::Instant;
+
+fn main() {
+    let cli = Cli::parse();
+    if let Err(e) = run(cli) {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Demo(a) => demo(a),
+        Command::World(WorldCommand::Generate(a)) => generate(a),
+        Command::World(WorldCommand::ImportProcthor(a)) => import(a),
+        Command::World(WorldCommand::Record(a)) => record(a),
+        Command::World(WorldCommand::Show(a)) => show(a),
+        Command::Eval(a) => eval(a),
+        Command::Bench(a) => bench(a),
+    }
+}
+
+/// A progress bar on stderr when it is a terminal and the output is not JSON; hidden otherwise.
+fn progress_bar(json: bool, what: &str) -> ProgressBar {
+    let pb = ProgressBar::new(0);
+    if json || !std::io::stderr().is_terminal() {
+        pb.set_draw_target(ProgressDrawTarget::hidden());
+    }
+    pb.set_style(
+        ProgressStyle::with_template("{msg:>10} [{bar:40}] {pos}/{len} frames ({eta})")
+            .expect("a valid template")
+            .progress_chars("=> "),
+    );
+    pb.set_message(what.to_string());
+    pb
+}
+
+fn print_json<T: Serialize>(v: &T) -> Result<()> {
+    println!("{}", serde_json::to_string_pretty(v)?);
+    Ok(())
+}
+
+fn load_scene(path: &Path) -> Result<Scene> {
+    Ok(Scene::load(path)?)
+}
+
+fn compression(c: CompressionArg) -> Compression {
+    match c {
+        CompressionArg::None => Compression::None,
+        CompressionArg::Lz4 => Compression::Lz4,
+        CompressionArg::Zstd => Compression::Zstd,
+    }
+}
+
+#[derive(Serialize)]
+struct SceneCounts {
+    name: String,
+    rooms: usize,
+    walls: usize,
+    doors: usize,
+    objects: usize,
+    supporters: usize,
+    regular_objects: usize,
+    categories: usize,
+}
+
+fn counts(scene: &Scene) -> SceneCounts {
+    let supporters = scene.objects.iter().filter(|o| o.support.is_none()).count();
+    let categories: std::collections::BTreeSet<&str> = scene.objects.iter().map(|o| o.category.as_str()).collect();
+    SceneCounts {
+        name: scene.name.clone(),
+        rooms: scene.rooms.len(),
+        walls: scene.walls.len(),
+        doors: scene.doors.len(),
+        objects: scene.objects.len(),
+        supporters,
+        regular_objects: scene.objects.len() - supporters,
+        categories: categories.len(),
+    }
+}
+
+fn print_counts(c: &SceneCounts, path: &Path) {
+    println!(
+        "{}: {} rooms, {} doors, {} walls, {} objects ({} supporters, {} regular, {} categories) → {}",
+        c.name,
+        c.rooms,
+        c.doors,
+        c.walls,
+        c.objects,
+        c.supporters,
+        c.regular_objects,
+        c.categories,
+        path.display()
+    );
+}
+
+fn generate(a: cli::GenerateArgs) -> Result<()> {
+    let cfg = opg_sim::world::generate::GenerateConfig { rooms: a.rooms, ..Default::default() };
+    let scene = opg_sim::world::generate::generate_apartment(a.seed, &cfg)?;
+    scene.save(&a.output)?;
+    let c = counts(&scene);
+    if a.out.json { print_json(&c) } else {
+        print_counts(&c, &a.output);
+        Ok(())
+    }
+}
+
+fn import(a: cli::ImportArgs) -> Result<()> {
+    use opg_sim::world::procthor;
+    let house = std::fs::read(&a.house).with_context(|| format!("reading {}", a.house.display()))?;
+    let owned;
+    let assets = match &a.assets {
+        Some(p) => {
+            let bytes = std::fs::read(p).with_context(|| format!("reading {}", p.display()))?;
+            owned = procthor::AssetDatabase::from_json(&bytes).with_context(|| format!("asset database {}", p.display()))?;
+            &owned
+        }
+        None => procthor::bundled_assets()?,
+    };
+    let name = a.house.file_stem().and_then(|s| s.to_str()).unwrap_or("procthor").to_string();
+    let (scene, report) = procthor::import_procthor(&house, assets, &name)
+        .with_context(|| format!("importing {}", a.house.display()))?;
+    scene.save(&a.output)?;
+    #[derive(Serialize)]
+    struct Out<'a> {
+        #[serde(flatten)]
+        counts: SceneCounts,
+        report: &'a procthor::ImportReport,
+    }
+    let out = Out { counts: counts(&scene), report: &report };
+    if a.out.json {
+        return print_json(&out);
+    }
+    print_counts(&out.counts, &a.output);
+    for w in &report.warnings {
+        eprintln!("warning: {w}");
+    }
+    Ok(())
+}
+
+fn record(a: cli::RecordArgs) -> Result<()> {
+    let scene = load_scene(&a.scene)?;
+    let mut cfg = opg_sim::record::RecordConfig { seed: a.seed, max_frames: a.frames, ..Default::default() };
+    if let Some(p) = &a.sensors {
+        let bytes = std::fs::read(p).with_context(|| format!("reading {}", p.display()))?;
+        cfg.sensors = serde_json::from_slice(&bytes).with_context(|| format!("sensor configuration {}", p.display()))?;
+    }
+    let write = WriteOptions { compression: compression(a.compression), ..Default::default() };
+    let pb = progress_bar(a.out.json, "record");
+    let t0 = Instant::now();
+    let outcome = opg_sim::record::record_scene(&scene, &cfg, &a.output, &write, &|done, total| {
+        pb.set_length(total);
+        pb.set_position(done);
+    })?;
+    pb.finish_and_clear();
+    let seconds = t0.elapsed().as_secs_f64();
+    let bytes = std::fs::metadata(&a.output).map(|m| m.len()).unwrap_or(0);
+    if a.out.json {
+        #[derive(Serialize)]
+        struct Out<'a> {
+            #[serde(flatten)]
+            outcome: &'a opg_sim::record::RecordOutcome,
+            bytes: u64,
+            seconds: f64,
+        }
+        return print_json(&Out { outcome: &outcome, bytes, seconds });
+    }
+    let s = &outcome.summary;
+    println!(
+        "{}: {} frames over {:.1} m ({} of {} rooms), {} segments, {} points, {} structure points, {} detections → {} ({:.1} MB) in {:.2} s",
+        scene.name,
+        s.frames,
+        outcome.path_length_m,
+        outcome.rooms_visited,
+        outcome.rooms,
+        s.segments,
+        s.points,
+        s.structure_points,
+        s.detections,
+        a.output.display(),
+        bytes as f64 / 1e6,
+        seconds
+    );
+    for (topic, n) in &s.messages_per_channel {
+        println!("  {topic:<20} {n} messages");
+    }
+    Ok(())
+}
+
+fn show(a: cli::ShowArgs) -> Result<()> {
+    let scene = load_scene(&a.scene)?;
+    let trajectory = if a.trajectory {
+        let cfg = opg_sim::record::RecordConfig { seed: a.seed, ..Default::default() };
+        let t = opg_sim::record::plan(&scene, &cfg)?;
+        Some(t.truth.iter().map(|p| [p.x_m, p.y_m]).collect())
+    } else {
+        None
+    };
+    let opts = opg_sim::render::RenderOptions { width_px: a.width, trajectory, ..Default::default() };
+    opg_sim::render::render_scene_to_file(&scene, &opts, &a.output)?;
+    if a.out.json {
+        return print_json(&serde_json::json!({"scene": scene.name, "output": a.output, "trajectory": a.trajectory}));
+    }
+    println!("{} → {}", scene.name, a.output.display());
+    Ok(())
+}
+
+fn demo(a: cli::DemoArgs) -> Result<()> {
+    let summary = opg_sim::demo::run(&a.out, a.scene.as_deref(), a.seed, &|_, _| {})?;
+    if a.output.json {
+        return print_json(&summary);
+    }
+    print!("{}", summary.to_text());
+    Ok(())
+}
+
+fn eval(a: cli::EvalArgs) -> Result<()> {
+    let opts = opg_sim::eval::EvalOptions { only: a.only, scenes: a.scenes, out: a.out, seed: a.seed };
+    let report = opg_sim::eval::run(&opts)?;
+    if a.output.json {
+        return print_json(&report);
+    }
+    print!("{}", report.to_text());
+    Ok(())
+}
+
+fn bench(a: cli::BenchArgs) -> Result<()> {
+    let pb = progress_bar(a.output.json, "bench");
+    let report = opg_sim::bench::run(a.quick, &|done, total| {
+        pb.set_length(total);
+        pb.set_position(done);
+    })?;
+    pb.finish_and_clear();
+    if a.output.json {
+        return print_json(&report);
+    }
+    print!("{}", report.to_text());
+    if report.is_empty() {
+        bail!("no benchmark ran");
+    }
+    Ok(())
+}

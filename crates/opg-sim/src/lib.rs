@@ -7,6 +7,10 @@
 //! harness that reproduces the paper's experiments.
 #![deny(missing_docs)]
 
+pub mod bench;
+pub mod demo;
+pub mod eval;
+pub mod fixtures;
 pub mod record;
 pub mod render;
 pub mod sensors;

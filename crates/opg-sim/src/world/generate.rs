@@ -84,11 +84,21 @@ pub fn generate_apartment(seed: u64, cfg: &GenerateConfig) -> Result<Scene, Gene
         return Err(GenerateError::Config("wall sizes must be > 0 and mean_room_area_m2 ≥ 4".into()));
     }
 
-    let leaves = partition(&mut rng, n_rooms, cfg);
+    // The partition can get stuck when every room is too small to split; then a larger outline
+    // is tried, so that the room count asked for is the room count made.
+    let mut area_scale = 1.0;
+    let leaves = loop {
+        let leaves = partition(&mut rng, n_rooms, cfg, area_scale);
+        if leaves.len() == n_rooms || area_scale > 3.0 {
+            break leaves;
+        }
+        area_scale *= 1.2;
+    };
     let types = assign_room_types(&leaves);
+    // The partition stops early when no room can be split further; say what was made.
     let mut scene = Scene::new(
         format!("apartment-{seed}"),
-        format!("generated seed={seed} rooms={n_rooms}"),
+        format!("generated seed={seed} rooms={}", leaves.len()),
     );
     scene.wall_height_m = cfg.wall_height_m;
     for (i, (r, t)) in leaves.iter().zip(&types).enumerate() {
@@ -134,8 +144,8 @@ impl Rect {
 
 /// Binary space partition of the outline into `n` rooms: always split the largest splittable
 /// leaf across its longer side at 35–65 %, on a 5 cm grid.
-fn partition(rng: &mut ChaCha8Rng, n: usize, cfg: &GenerateConfig) -> Vec<Rect> {
-    let area = n as f64 * cfg.mean_room_area_m2;
+fn partition(rng: &mut ChaCha8Rng, n: usize, cfg: &GenerateConfig, area_scale: f64) -> Vec<Rect> {
+    let area = n as f64 * cfg.mean_room_area_m2 * area_scale;
     let aspect = rng.random_range(1.1..1.6);
     let w = ((area * aspect).sqrt() / 0.05).round() * 0.05;
     let h = ((area / aspect).sqrt() / 0.05).round() * 0.05;
@@ -722,6 +732,7 @@ mod tests {
             let s = generate_apartment(seed, &GenerateConfig::default()).unwrap();
             s.validate().unwrap_or_else(|e| panic!("seed {seed}: {e}"));
             assert!((4..=10).contains(&s.rooms.len()), "seed {seed}: {} rooms", s.rooms.len());
+            assert_eq!(s.source, format!("generated seed={seed} rooms={}", s.rooms.len()));
             assert!(s.doors.len() >= s.rooms.len() - 1, "seed {seed}: rooms not all joined");
             for r in &s.rooms {
                 let sup = s.objects.iter().filter(|o| o.room == r.id && o.support.is_none()).count();
@@ -797,9 +808,11 @@ mod tests {
 
     #[test]
     fn office_floor_with_many_rooms() {
-        let s = generate_apartment(1, &GenerateConfig { rooms: Some(60), ..Default::default() }).unwrap();
-        s.validate().unwrap();
-        assert_eq!(s.rooms.len(), 60);
+        for n in [1, 2, 3, 12, 60] {
+            let s = generate_apartment(1, &GenerateConfig { rooms: Some(n), ..Default::default() }).unwrap();
+            s.validate().unwrap();
+            assert_eq!(s.rooms.len(), n as usize);
+        }
     }
 
     #[test]

@@ -290,11 +290,34 @@ impl Scene {
         Ok(scene)
     }
 
-    /// The document as pretty JSON with a final newline (deterministic).
+    /// The document as JSON with a final newline (deterministic): header fields one per line,
+    /// then one line per room, wall, door and object, so that files diff well.
     pub fn to_json(&self) -> Vec<u8> {
-        let mut v = serde_json::to_vec_pretty(self).expect("a scene always serialises");
-        v.push(b'\n');
-        v
+        fn line<T: Serialize>(v: &T) -> String {
+            serde_json::to_string(v).expect("scene values always serialise")
+        }
+        fn list<T: Serialize>(out: &mut String, key: &str, items: &[T], last: bool) {
+            out.push_str(&format!("  {}: [", line(&key)));
+            for (i, it) in items.iter().enumerate() {
+                out.push_str(if i == 0 { "\n    " } else { ",\n    " });
+                out.push_str(&line(it));
+            }
+            out.push_str(if items.is_empty() { "]" } else { "\n  ]" });
+            out.push_str(if last { "\n" } else { ",\n" });
+        }
+        let mut out = String::from("{\n");
+        out.push_str(&format!("  \"format\": {},\n", line(&self.format)));
+        out.push_str(&format!("  \"version\": {},\n", self.version));
+        out.push_str(&format!("  \"name\": {},\n", line(&self.name)));
+        out.push_str(&format!("  \"source\": {},\n", line(&self.source)));
+        out.push_str(&format!("  \"floor_height_m\": {},\n", line(&self.floor_height_m)));
+        out.push_str(&format!("  \"wall_height_m\": {},\n", line(&self.wall_height_m)));
+        list(&mut out, "rooms", &self.rooms, false);
+        list(&mut out, "walls", &self.walls, false);
+        list(&mut out, "doors", &self.doors, false);
+        list(&mut out, "objects", &self.objects, true);
+        out.push_str("}\n");
+        out.into_bytes()
     }
 
     /// Validates, then writes the file atomically.

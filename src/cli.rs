@@ -1,0 +1,182 @@
+//! Command-line arguments (clap). Every command is a call into a library crate; this module only
+//! parses, and `main.rs` only prints.
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+
+/// opg — object–path graphs for open-vocabulary topological navigation.
+#[derive(Debug, Parser)]
+#[command(name = "opg", version, about, long_about = None)]
+pub struct Cli {
+    /// The command to run.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The commands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run the main job on the bundled fixture: generate → record → picture, with a summary.
+    Demo(DemoArgs),
+    /// Make, import, record and draw simulated worlds.
+    #[command(subcommand)]
+    World(WorldCommand),
+    /// Run the evaluation (the paper's experiments; keys in docs/evaluation.md).
+    Eval(EvalArgs),
+    /// Run the benchmarks and print a table of figures.
+    Bench(BenchArgs),
+}
+
+/// `opg world …`.
+#[derive(Debug, Subcommand)]
+pub enum WorldCommand {
+    /// Generate a procedural apartment.
+    Generate(GenerateArgs),
+    /// Import a ProcTHOR house JSON into the scene format.
+    ImportProcthor(ImportArgs),
+    /// Simulate an exploration of a scene and write it as an MCAP recording.
+    Record(RecordArgs),
+    /// Draw a scene (PNG or SVG by the output's extension).
+    Show(ShowArgs),
+}
+
+/// Output options shared by every command that reports something.
+#[derive(Debug, Args, Clone, Copy)]
+pub struct Output {
+    /// Print the result as JSON on stdout (no progress, no prose).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `opg demo`.
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// Folder for the demo's files.
+    #[arg(long, default_value = "out/demo")]
+    pub out: PathBuf,
+    /// Scene to run on (default: the bundled fixture apartment).
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
+    /// Seed of the sensor noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[command(flatten)]
+    pub output: Output,
+}
+
+/// `opg world generate`.
+#[derive(Debug, Args)]
+pub struct GenerateArgs {
+    /// Seed: the same seed gives the same file, byte for byte.
+    #[arg(long)]
+    pub seed: u64,
+    /// Number of rooms (default: 4–10, drawn from the seed).
+    #[arg(long)]
+    pub rooms: Option<u32>,
+    /// Output scene file (`*.scene.json`).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    #[command(flatten)]
+    pub out: Output,
+}
+
+/// `opg world import-procthor`.
+#[derive(Debug, Args)]
+pub struct ImportArgs {
+    /// The ProcTHOR house JSON.
+    pub house: PathBuf,
+    /// Output scene file.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// ProcTHOR asset database with box sizes (default: the bundled copy).
+    #[arg(long)]
+    pub assets: Option<PathBuf>,
+    #[command(flatten)]
+    pub out: Output,
+}
+
+/// MCAP chunk compression.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum CompressionArg {
+    /// No compression (fastest).
+    None,
+    /// LZ4 (fast).
+    Lz4,
+    /// Zstandard (smaller).
+    Zstd,
+}
+
+/// `opg world record`.
+#[derive(Debug, Args)]
+pub struct RecordArgs {
+    /// The scene to explore.
+    pub scene: PathBuf,
+    /// Output recording (`*.mcap`).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Seed of the sensor and odometry noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Keep only the first N frames of the exploration.
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// Chunk compression.
+    #[arg(long, value_enum, default_value_t = CompressionArg::Lz4)]
+    pub compression: CompressionArg,
+    /// Sensor configuration as JSON (fields of `SensorConfig`; missing fields keep the standard
+    /// condition).
+    #[arg(long)]
+    pub sensors: Option<PathBuf>,
+    #[command(flatten)]
+    pub out: Output,
+}
+
+/// `opg world show`.
+#[derive(Debug, Args)]
+pub struct ShowArgs {
+    /// The scene to draw.
+    pub scene: PathBuf,
+    /// Output picture: `.png` or `.svg`.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Also draw the exploration trajectory (`opg world record`'s path for this seed).
+    #[arg(long)]
+    pub trajectory: bool,
+    /// Seed of the trajectory's odometry noise (the drawn path is the true one).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Picture width in pixels.
+    #[arg(long, default_value_t = 1400)]
+    pub width: u32,
+    #[command(flatten)]
+    pub out: Output,
+}
+
+/// `opg eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// Comma-separated subset: mapping, scene_graph, path_graph, E1 … E6.
+    #[arg(long, value_delimiter = ',')]
+    pub only: Vec<String>,
+    /// Scene files (default: the fixture, 5 generated apartments and the ProcTHOR house).
+    #[arg(long, num_args = 1..)]
+    pub scenes: Vec<PathBuf>,
+    /// Folder for report.md, report.json and plots.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[command(flatten)]
+    pub output: Output,
+}
+
+/// `opg bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Smaller workloads (for a smoke test; figures are not comparable to the targets).
+    #[arg(long)]
+    pub quick: bool,
+    #[command(flatten)]
+    pub output: Output,
+}
