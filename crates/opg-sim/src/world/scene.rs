@@ -396,7 +396,7 @@ impl Scene {
                 return Err(invalid(format!("{f}.thickness_m"), "must be > 0"));
             }
             if w.start == w.end {
-                return Err(invalid(format!("{f}"), "has zero length (start = end)"));
+                return Err(invalid(f, "has zero length (start = end)"));
             }
         }
 
