@@ -1,0 +1,207 @@
+//! Panoramic object detections from the base (the observations of paper §III-D: bearing, range,
+//! label and feature of each visible object), with the standard noise of `docs/evaluation.md`.
+
+use super::{
+    ConfidenceModel, FeatureModel, Occluders, SensorError, chance, check_positive,
+    check_probability, check_range, check_sigma, gaussian,
+};
+use crate::world::{Object, Scene};
+use nalgebra::Point2;
+use opg_core::geometry::{Pose2, wrap_angle};
+use opg_core::recording::Detection;
+use rand::RngExt;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Poisson};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::TAU;
+
+/// Settings of the panoramic detector; `Default` is the standard condition.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DetectionConfig {
+    /// Field of view (rad), centred on base x: 2π (panorama, default), π, π/2, ….
+    pub fov_rad: f64,
+    /// Objects farther than this are not detected (m).
+    pub max_range_m: f64,
+    /// Probability that a visible object is not detected.
+    pub miss_probability: f64,
+    /// Probability that a detection's label is the object's near category.
+    pub label_confusion_probability: f64,
+    /// Standard deviation of the bearing noise (rad; standard 1.5°).
+    pub bearing_sigma_rad: f64,
+    /// Whether detections report a range.
+    pub report_range: bool,
+    /// Standard deviation of the reported range as a fraction of the range (standard 5 %).
+    pub range_sigma_fraction: f64,
+    /// Mean number of false detections per frame (Poisson).
+    pub false_per_frame: f64,
+    /// Nearest range of a false detection (m); the farthest is `max_range_m`.
+    pub false_min_range_m: f64,
+    /// False detections' confidence is uniform in `[0, false_confidence_max)`.
+    pub false_confidence_max: f64,
+    /// Confidence of true detections against range.
+    pub confidence: ConfidenceModel,
+}
+
+impl Default for DetectionConfig {
+    fn default() -> Self {
+        Self {
+            fov_rad: TAU,
+            max_range_m: 6.0,
+            miss_probability: 0.10,
+            label_confusion_probability: 0.03,
+            bearing_sigma_rad: 1.5f64.to_radians(),
+            report_range: true,
+            range_sigma_fraction: 0.05,
+            false_per_frame: 0.3,
+            false_min_range_m: 0.5,
+            false_confidence_max: 0.4,
+            confidence: ConfidenceModel::default(),
+        }
+    }
+}
+
+impl DetectionConfig {
+    pub(super) fn validate(&self) -> Result<(), SensorError> {
+        check_range("detection.fov_rad", self.fov_rad, 1e-6, TAU)?;
+        check_positive("detection.max_range_m", self.max_range_m)?;
+        check_probability("detection.miss_probability", self.miss_probability)?;
+        check_probability(
+            "detection.label_confusion_probability",
+            self.label_confusion_probability,
+        )?;
+        check_sigma("detection.bearing_sigma_rad", self.bearing_sigma_rad)?;
+        check_sigma("detection.range_sigma_fraction", self.range_sigma_fraction)?;
+        check_range("detection.false_per_frame", self.false_per_frame, 0.0, 1e4)?;
+        check_range(
+            "detection.false_min_range_m",
+            self.false_min_range_m,
+            0.0,
+            self.max_range_m,
+        )?;
+        check_probability("detection.false_confidence_max", self.false_confidence_max)?;
+        self.confidence.validate("detection.confidence")
+    }
+
+    /// Whether a bearing (base frame, wrapped) lies inside the field of view.
+    pub fn in_fov(&self, bearing_rad: f64) -> bool {
+        self.fov_rad >= TAU || wrap_angle(bearing_rad).abs() <= self.fov_rad / 2.0
+    }
+}
+
+/// The detections of one frame from the base at `pose`.
+///
+/// An object is detected when its centre lies inside the field of view and range, the sight
+/// line from the base to the centre is clear ([`Occluders::line_of_sight_to_object`]), and the
+/// miss draw spares it. Then the label may be confused to the near category, the bearing gets
+/// Gaussian noise (wrapped to (−π, π]), the range (if reported) `range·(1 + σ·N)`, and the
+/// feature is a fresh view feature. False detections (Poisson count) are added with uniform
+/// bearing in the field of view, uniform range, a random candidate label with a matching
+/// hallucinated feature, low confidence and `truth_object_id = None`.
+///
+/// # Arguments
+/// `features` must be built from `scene` (objects it does not know are skipped); `rng` — the
+/// frame's generator; objects are visited in ascending id order.
+///
+/// # Returns
+/// Detections sorted by reported bearing (ties: truth id, false ones last).
+///
+/// # Complexity
+/// O(n·(w + d)) for n objects, w occluders, feature dimension d.
+pub fn detect(
+    scene: &Scene,
+    occluders: &Occluders,
+    features: &FeatureModel,
+    pose: Pose2,
+    cfg: &DetectionConfig,
+    rng: &mut ChaCha8Rng,
+) -> Vec<Detection> {
+    let mut objects: Vec<&Object> = scene.objects.iter().collect();
+    objects.sort_by_key(|o| o.id);
+    let mut out: Vec<Detection> = objects
+        .into_iter()
+        .filter_map(|o| detect_object(o, occluders, features, pose, cfg, rng))
+        .collect();
+    out.extend(false_detections(features, cfg, rng));
+    out.sort_by(|a, b| {
+        a.bearing_rad
+            .total_cmp(&b.bearing_rad)
+            .then(
+                a.truth_object_id
+                    .is_none()
+                    .cmp(&b.truth_object_id.is_none()),
+            )
+            .then(a.truth_object_id.cmp(&b.truth_object_id))
+    });
+    out
+}
+
+/// The detection of one object, if it is visible and not missed.
+fn detect_object(
+    o: &Object,
+    occluders: &Occluders,
+    features: &FeatureModel,
+    pose: Pose2,
+    cfg: &DetectionConfig,
+    rng: &mut ChaCha8Rng,
+) -> Option<Detection> {
+    let centre = [o.center[0], o.center[1]];
+    let (bearing, range) = pose.bearing_range_to(Point2::new(centre[0], centre[1]));
+    let category = features.object_category(o.id)?;
+    if range > cfg.max_range_m
+        || !cfg.in_fov(bearing)
+        || !occluders.line_of_sight_to_object([pose.x_m, pose.y_m], centre, o.id)
+        || chance(rng, cfg.miss_probability)
+    {
+        return None;
+    }
+    let label = features.observed_label(category, cfg.label_confusion_probability, rng);
+    let bearing_rad = wrap_angle(bearing + cfg.bearing_sigma_rad * gaussian(rng));
+    let range_m = cfg
+        .report_range
+        .then(|| (range * (1.0 + cfg.range_sigma_fraction * gaussian(rng))).max(0.0) as f32);
+    let feature = features.view_feature(o.id, rng)?;
+    let confidence = cfg.confidence.sample(range, cfg.max_range_m, rng);
+    Some(Detection {
+        bearing_rad: bearing_rad as f32,
+        range_m,
+        label,
+        feature,
+        confidence,
+        truth_object_id: Some(o.id),
+    })
+}
+
+/// A Poisson number of false detections.
+fn false_detections(
+    features: &FeatureModel,
+    cfg: &DetectionConfig,
+    rng: &mut ChaCha8Rng,
+) -> Vec<Detection> {
+    let cands = features.candidate_categories();
+    if cfg.false_per_frame <= 0.0 || cands.is_empty() {
+        return Vec::new();
+    }
+    let Ok(poisson) = Poisson::new(cfg.false_per_frame) else {
+        return Vec::new();
+    };
+    let n = poisson.sample(rng) as usize;
+    (0..n)
+        .filter_map(|_| {
+            let half = cfg.fov_rad.min(TAU) / 2.0;
+            let bearing = wrap_angle(rng.random_range(-half..=half));
+            let range = rng.random_range(cfg.false_min_range_m..=cfg.max_range_m);
+            let label = cands[rng.random_range(0..cands.len())].clone();
+            let feature = features.hallucinated_feature(&label, rng)?;
+            let confidence = (rng.random::<f64>() * cfg.false_confidence_max) as f32;
+            Some(Detection {
+                bearing_rad: bearing as f32,
+                range_m: cfg.report_range.then_some(range as f32),
+                label,
+                feature,
+                confidence,
+                truth_object_id: None,
+            })
+        })
+        .collect()
+}
