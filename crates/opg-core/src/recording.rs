@@ -4,9 +4,71 @@
 //!
 //! Frames: the camera optical frame is x right, y down, z forward; the base frame follows REP-103
 //! (x forward, y left, z up); poses are `world_from_camera` / `world_from_base`.
+//!
+//! Writing: [`RecordingWriter`] (any `Write + Seek`) or [`write_recording_file`] (atomic).
+//! Reading: [`read_recording`] / [`Recording::from_bytes`] (whole), or [`RecordingReader`]
+//! (streaming, one frame at a time). Every file is ROS 2 flavoured MCAP (profile `ros2`, schemas
+//! `ros2msg`, messages `cdr`) so that independent tools (Python `mcap` + `mcap-ros2-support`,
+//! Foxglove, rosbag2) decode it; the `.msg` files are in `crates/opg-core/msg/`.
+//!
+//! ```
+//! use opg_core::recording::*;
+//! let meta = RecordingMeta {
+//!     scene: "demo".into(), seed: 1, feature_dim: 2,
+//!     sensor_config_json: "{}".into(), generator: "doc".into(),
+//! };
+//! let frame = Frame {
+//!     index: 0, stamp_ns: 0,
+//!     world_from_base_odom: Pose3::IDENTITY, world_from_base_truth: None,
+//!     world_from_camera: Pose3::IDENTITY,
+//!     intrinsics: CameraIntrinsics { width: 4, height: 3, fx: 2.0, fy: 2.0, cx: 2.0, cy: 1.5 },
+//!     segments: vec![], structure_points_in_camera: vec![[0.0, 0.0, 1.0]],
+//!     detections: vec![], detection_fov_rad: std::f32::consts::TAU,
+//! };
+//! let mut w = RecordingWriter::new(std::io::Cursor::new(Vec::new()), &meta, &WriteOptions::default())?;
+//! w.write_frame(&frame)?;
+//! let (summary, bytes) = w.finish_into_inner()?;
+//! assert_eq!(summary.frames, 1);
+//! let rec = Recording::from_bytes(bytes.get_ref())?;
+//! assert_eq!(rec.frames, vec![frame]);
+//! # Ok::<(), RecordingError>(())
+//! ```
+
+mod cdr;
+mod codec;
+mod error;
+mod read;
+mod schema;
+mod write;
+
+pub use error::RecordingError;
+pub use read::{MAX_RECORD_BYTES, Recording, RecordingReader, read_recording};
+pub use schema::{
+    FORMAT_VERSION, METADATA_NAME, TOPIC_DETECTIONS, TOPIC_POSE_ODOM, TOPIC_POSE_TRUTH,
+    TOPIC_SEGMENTS, TOPIC_STRUCTURE,
+};
+pub use write::{
+    Compression, DEFAULT_CHUNK_SIZE, RecordingSummary, RecordingWriter, WriteOptions,
+    write_recording_file,
+};
 
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 use serde::{Deserialize, Serialize};
+
+/// What a recording is: the `opg.recording` MCAP metadata record (docs/recording-format.md).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RecordingMeta {
+    /// The scene recorded (a name or the scene file's path, as the producer chooses).
+    pub scene: String,
+    /// The simulator seed (0 for a real recording).
+    pub seed: u64,
+    /// The dimension of every segment and detection feature.
+    pub feature_dim: u32,
+    /// The sensor configuration as a JSON document.
+    pub sensor_config_json: String,
+    /// What wrote the file, e.g. `opg 0.1.0`.
+    pub generator: String,
+}
 
 /// A rigid pose: translation (m) and unit quaternion `[x, y, z, w]`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]

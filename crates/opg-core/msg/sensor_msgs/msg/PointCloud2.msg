@@ -1,0 +1,10 @@
+# sensor_msgs/msg/PointCloud2 (ROS 2 common_interfaces).
+std_msgs/Header header
+uint32 height
+uint32 width
+PointField[] fields
+bool    is_bigendian
+uint32  point_step
+uint32  row_step
+uint8[] data
+bool is_dense
