@@ -117,7 +117,10 @@ pub struct RecordArgs {
     /// Seed of the sensor and odometry noise.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Keep only the first N frames of the exploration.
+    /// Keep every N-th pose of the exploration (a short recording that still visits every room).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..))]
+    pub stride: u64,
+    /// Keep only the first N frames (after --stride).
     #[arg(long)]
     pub frames: Option<usize>,
     /// Chunk compression.

@@ -80,7 +80,8 @@ struct SceneCounts {
 
 fn counts(scene: &Scene) -> SceneCounts {
     let supporters = scene.objects.iter().filter(|o| o.support.is_none()).count();
-    let categories: std::collections::BTreeSet<&str> = scene.objects.iter().map(|o| o.category.as_str()).collect();
+    let categories: std::collections::BTreeSet<&str> =
+        scene.objects.iter().map(|o| o.category.as_str()).collect();
     SceneCounts {
         name: scene.name.clone(),
         rooms: scene.rooms.len(),
@@ -109,11 +110,16 @@ fn print_counts(c: &SceneCounts, path: &Path) {
 }
 
 fn generate(a: cli::GenerateArgs) -> Result<()> {
-    let cfg = opg_sim::world::generate::GenerateConfig { rooms: a.rooms, ..Default::default() };
+    let cfg = opg_sim::world::generate::GenerateConfig {
+        rooms: a.rooms,
+        ..Default::default()
+    };
     let scene = opg_sim::world::generate::generate_apartment(a.seed, &cfg)?;
     scene.save(&a.output)?;
     let c = counts(&scene);
-    if a.out.json { print_json(&c) } else {
+    if a.out.json {
+        print_json(&c)
+    } else {
         print_counts(&c, &a.output);
         Ok(())
     }
@@ -121,17 +127,24 @@ fn generate(a: cli::GenerateArgs) -> Result<()> {
 
 fn import(a: cli::ImportArgs) -> Result<()> {
     use opg_sim::world::procthor;
-    let house = std::fs::read(&a.house).with_context(|| format!("reading {}", a.house.display()))?;
+    let house =
+        std::fs::read(&a.house).with_context(|| format!("reading {}", a.house.display()))?;
     let owned;
     let assets = match &a.assets {
         Some(p) => {
             let bytes = std::fs::read(p).with_context(|| format!("reading {}", p.display()))?;
-            owned = procthor::AssetDatabase::from_json(&bytes).with_context(|| format!("asset database {}", p.display()))?;
+            owned = procthor::AssetDatabase::from_json(&bytes)
+                .with_context(|| format!("asset database {}", p.display()))?;
             &owned
         }
         None => procthor::bundled_assets()?,
     };
-    let name = a.house.file_stem().and_then(|s| s.to_str()).unwrap_or("procthor").to_string();
+    let name = a
+        .house
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .unwrap_or("procthor")
+        .to_string();
     let (scene, report) = procthor::import_procthor(&house, assets, &name)
         .with_context(|| format!("importing {}", a.house.display()))?;
     scene.save(&a.output)?;
@@ -141,7 +154,10 @@ fn import(a: cli::ImportArgs) -> Result<()> {
         counts: SceneCounts,
         report: &'a procthor::ImportReport,
     }
-    let out = Out { counts: counts(&scene), report: &report };
+    let out = Out {
+        counts: counts(&scene),
+        report: &report,
+    };
     if a.out.json {
         return print_json(&out);
     }
@@ -154,18 +170,28 @@ fn import(a: cli::ImportArgs) -> Result<()> {
 
 fn record(a: cli::RecordArgs) -> Result<()> {
     let scene = load_scene(&a.scene)?;
-    let mut cfg = opg_sim::record::RecordConfig { seed: a.seed, max_frames: a.frames, ..Default::default() };
+    let mut cfg = opg_sim::record::RecordConfig {
+        seed: a.seed,
+        max_frames: a.frames,
+        frame_stride: a.stride as usize,
+        ..Default::default()
+    };
     if let Some(p) = &a.sensors {
         let bytes = std::fs::read(p).with_context(|| format!("reading {}", p.display()))?;
-        cfg.sensors = serde_json::from_slice(&bytes).with_context(|| format!("sensor configuration {}", p.display()))?;
+        cfg.sensors = serde_json::from_slice(&bytes)
+            .with_context(|| format!("sensor configuration {}", p.display()))?;
     }
-    let write = WriteOptions { compression: compression(a.compression), ..Default::default() };
+    let write = WriteOptions {
+        compression: compression(a.compression),
+        ..Default::default()
+    };
     let pb = progress_bar(a.out.json, "record");
     let t0 = Instant::now();
-    let outcome = opg_sim::record::record_scene(&scene, &cfg, &a.output, &write, &|done, total| {
-        pb.set_length(total);
-        pb.set_position(done);
-    })?;
+    let outcome =
+        opg_sim::record::record_scene(&scene, &cfg, &a.output, &write, &|done, total| {
+            pb.set_length(total);
+            pb.set_position(done);
+        })?;
     pb.finish_and_clear();
     let seconds = t0.elapsed().as_secs_f64();
     let bytes = std::fs::metadata(&a.output).map(|m| m.len()).unwrap_or(0);
@@ -177,7 +203,11 @@ fn record(a: cli::RecordArgs) -> Result<()> {
             bytes: u64,
             seconds: f64,
         }
-        return print_json(&Out { outcome: &outcome, bytes, seconds });
+        return print_json(&Out {
+            outcome: &outcome,
+            bytes,
+            seconds,
+        });
     }
     let s = &outcome.summary;
     println!(
@@ -204,16 +234,25 @@ fn record(a: cli::RecordArgs) -> Result<()> {
 fn show(a: cli::ShowArgs) -> Result<()> {
     let scene = load_scene(&a.scene)?;
     let trajectory = if a.trajectory {
-        let cfg = opg_sim::record::RecordConfig { seed: a.seed, ..Default::default() };
+        let cfg = opg_sim::record::RecordConfig {
+            seed: a.seed,
+            ..Default::default()
+        };
         let t = opg_sim::record::plan(&scene, &cfg)?;
         Some(t.truth.iter().map(|p| [p.x_m, p.y_m]).collect())
     } else {
         None
     };
-    let opts = opg_sim::render::RenderOptions { width_px: a.width, trajectory, ..Default::default() };
+    let opts = opg_sim::render::RenderOptions {
+        width_px: a.width,
+        trajectory,
+        ..Default::default()
+    };
     opg_sim::render::render_scene_to_file(&scene, &opts, &a.output)?;
     if a.out.json {
-        return print_json(&serde_json::json!({"scene": scene.name, "output": a.output, "trajectory": a.trajectory}));
+        return print_json(
+            &serde_json::json!({"scene": scene.name, "output": a.output, "trajectory": a.trajectory}),
+        );
     }
     println!("{} → {}", scene.name, a.output.display());
     Ok(())
@@ -229,7 +268,12 @@ fn demo(a: cli::DemoArgs) -> Result<()> {
 }
 
 fn eval(a: cli::EvalArgs) -> Result<()> {
-    let opts = opg_sim::eval::EvalOptions { only: a.only, scenes: a.scenes, out: a.out, seed: a.seed };
+    let opts = opg_sim::eval::EvalOptions {
+        only: a.only,
+        scenes: a.scenes,
+        out: a.out,
+        seed: a.seed,
+    };
     let report = opg_sim::eval::run(&opts)?;
     if a.output.json {
         return print_json(&report);

@@ -14,12 +14,18 @@ fn repo(p: &str) -> PathBuf {
 
 fn run_ok(cmd: &mut Command) -> Output {
     let out = cmd.output().expect("opg runs");
-    assert!(out.status.success(), "opg failed: {}\n{}", String::from_utf8_lossy(&out.stderr), String::from_utf8_lossy(&out.stdout));
+    assert!(
+        out.status.success(),
+        "opg failed: {}\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        String::from_utf8_lossy(&out.stdout)
+    );
     out
 }
 
 fn json(out: &Output) -> serde_json::Value {
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("not JSON ({e}): {}", String::from_utf8_lossy(&out.stdout)))
+    serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("not JSON ({e}): {}", String::from_utf8_lossy(&out.stdout)))
 }
 
 #[test]
@@ -29,12 +35,31 @@ fn generate_and_record_are_identical_at_one_and_two_threads() {
     for threads in ["1", "2"] {
         let scene = dir.path().join(format!("s{threads}.scene.json"));
         let rec = dir.path().join(format!("r{threads}.mcap"));
-        run_ok(opg().env("RAYON_NUM_THREADS", threads).args(["world", "generate", "--seed", "21", "-o"]).arg(&scene));
-        run_ok(opg().env("RAYON_NUM_THREADS", threads).args(["world", "record"]).arg(&scene).arg("-o").arg(&rec).args(["--frames", "150", "--seed", "5"]));
+        run_ok(
+            opg()
+                .env("RAYON_NUM_THREADS", threads)
+                .args(["world", "generate", "--seed", "21", "-o"])
+                .arg(&scene),
+        );
+        run_ok(
+            opg()
+                .env("RAYON_NUM_THREADS", threads)
+                .args(["world", "record"])
+                .arg(&scene)
+                .arg("-o")
+                .arg(&rec)
+                .args(["--frames", "150", "--seed", "5"]),
+        );
         files.push((std::fs::read(&scene).unwrap(), std::fs::read(&rec).unwrap()));
     }
-    assert!(files[0].0 == files[1].0, "generate differs between 1 and 2 threads");
-    assert!(files[0].1 == files[1].1, "record differs between 1 and 2 threads");
+    assert!(
+        files[0].0 == files[1].0,
+        "generate differs between 1 and 2 threads"
+    );
+    assert!(
+        files[0].1 == files[1].1,
+        "record differs between 1 and 2 threads"
+    );
     assert!(files[0].1.len() > 10_000, "the recording has content");
 }
 
@@ -45,13 +70,37 @@ fn committed_fixtures_are_what_regeneration_makes() {
     let scene = dir.path().join("apartment.scene.json");
     let rec = dir.path().join("apartment.mcap");
     let house = dir.path().join("procthor_746.scene.json");
-    run_ok(opg().args(["world", "generate", "--seed", "1", "-o"]).arg(&scene));
-    run_ok(opg().args(["world", "record"]).arg(&scene).arg("-o").arg(&rec).args(["--seed", "0", "--frames", "60"]));
-    run_ok(opg().args(["world", "import-procthor"]).arg(repo("fixtures/procthor/houses/procthor_746.json")).arg("-o").arg(&house));
-    for (made, committed) in [(scene, "fixtures/apartment.scene.json"), (rec, "fixtures/apartment.mcap"), (house, "fixtures/procthor_746.scene.json")] {
+    run_ok(
+        opg()
+            .args(["world", "generate", "--seed", "1", "-o"])
+            .arg(&scene),
+    );
+    run_ok(
+        opg()
+            .args(["world", "record"])
+            .arg(&scene)
+            .arg("-o")
+            .arg(&rec)
+            .args(["--seed", "0", "--stride", "30"]),
+    );
+    run_ok(
+        opg()
+            .args(["world", "import-procthor"])
+            .arg(repo("fixtures/procthor/houses/procthor_746.json"))
+            .arg("-o")
+            .arg(&house),
+    );
+    for (made, committed) in [
+        (scene, "fixtures/apartment.scene.json"),
+        (rec, "fixtures/apartment.mcap"),
+        (house, "fixtures/procthor_746.scene.json"),
+    ] {
         let a = std::fs::read(&made).unwrap();
         let b = std::fs::read(repo(committed)).unwrap_or_default();
-        assert!(a == b, "{committed} is stale: run scripts/regen-fixtures and commit the result");
+        assert!(
+            a == b,
+            "{committed} is stale: run scripts/regen-fixtures and commit the result"
+        );
     }
 }
 
@@ -59,29 +108,55 @@ fn committed_fixtures_are_what_regeneration_makes() {
 fn record_json_reports_channels() {
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("r.mcap");
-    let out = run_ok(opg().args(["world", "record"]).arg(repo("fixtures/apartment.scene.json")).arg("-o").arg(&rec).args(["--frames", "20", "--json"]));
+    let out = run_ok(
+        opg()
+            .args(["world", "record"])
+            .arg(repo("fixtures/apartment.scene.json"))
+            .arg("-o")
+            .arg(&rec)
+            .args(["--frames", "20", "--json"]),
+    );
     let v = json(&out);
     assert_eq!(v["frames"], 20);
     let channels = v["messages_per_channel"].as_object().unwrap();
     assert!(channels.len() >= 4, "{channels:?}");
     assert!(v["segments"].as_u64().unwrap() > 0);
-    assert!(out.stderr.is_empty(), "no progress output when not a terminal: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.stderr.is_empty(),
+        "no progress output when not a terminal: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 #[test]
 fn generate_json_and_errors() {
     let dir = tempfile::tempdir().unwrap();
     let scene = dir.path().join("s.scene.json");
-    let v = json(&run_ok(opg().args(["world", "generate", "--seed", "3", "--rooms", "6", "--json", "-o"]).arg(&scene)));
+    let v = json(&run_ok(
+        opg()
+            .args([
+                "world", "generate", "--seed", "3", "--rooms", "6", "--json", "-o",
+            ])
+            .arg(&scene),
+    ));
     assert_eq!(v["rooms"], 6);
     assert!(v["objects"].as_u64().unwrap() > v["supporters"].as_u64().unwrap());
 
     let bad = dir.path().join("bad.scene.json");
     std::fs::write(&bad, b"{\"format\": \"opg.scene\", \"version\": 9}").unwrap();
-    let out = opg().args(["world", "show"]).arg(&bad).arg("-o").arg(dir.path().join("x.png")).output().unwrap();
+    let out = opg()
+        .args(["world", "show"])
+        .arg(&bad)
+        .arg("-o")
+        .arg(dir.path().join("x.png"))
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("unknown version 9") && err.contains("bad.scene.json"), "{err}");
+    assert!(
+        err.contains("unknown version 9") && err.contains("bad.scene.json"),
+        "{err}"
+    );
     assert!(!dir.path().join("x.png").exists());
 }
 
@@ -90,7 +165,14 @@ fn show_writes_png_and_svg() {
     let dir = tempfile::tempdir().unwrap();
     for ext in ["png", "svg"] {
         let p = dir.path().join(format!("map.{ext}"));
-        run_ok(opg().args(["world", "show"]).arg(repo("fixtures/apartment.scene.json")).arg("-o").arg(&p).arg("--trajectory"));
+        run_ok(
+            opg()
+                .args(["world", "show"])
+                .arg(repo("fixtures/apartment.scene.json"))
+                .arg("-o")
+                .arg(&p)
+                .arg("--trajectory"),
+        );
         let bytes = std::fs::read(&p).unwrap();
         match ext {
             "png" => assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n"),
@@ -102,11 +184,23 @@ fn show_writes_png_and_svg() {
 #[test]
 fn eval_says_what_is_pending_and_rejects_unknown_keys() {
     let dir = tempfile::tempdir().unwrap();
-    let v = json(&run_ok(opg().args(["eval", "--only", "mapping,E3", "--json", "--out"]).arg(dir.path())));
+    let v = json(&run_ok(
+        opg()
+            .args(["eval", "--only", "mapping,E3", "--json", "--out"])
+            .arg(dir.path()),
+    ));
     assert_eq!(v["ran"].as_array().unwrap().len(), 0);
-    let pending: Vec<&str> = v["pending"].as_array().unwrap().iter().map(|p| p["key"].as_str().unwrap()).collect();
+    let pending: Vec<&str> = v["pending"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["key"].as_str().unwrap())
+        .collect();
     assert_eq!(pending, ["mapping", "E3"]);
-    assert!(v.get("mapping").is_none(), "no figure may be reported for an experiment that did not run");
+    assert!(
+        v.get("mapping").is_none(),
+        "no figure may be reported for an experiment that did not run"
+    );
     assert!(dir.path().join("report.json").exists() && dir.path().join("report.md").exists());
     let out = opg().args(["eval", "--only", "E9"]).output().unwrap();
     assert!(!out.status.success());
@@ -124,7 +218,9 @@ fn bench_quick_reports_the_record_figure() {
 #[test]
 fn demo_runs_and_summarises() {
     let dir = tempfile::tempdir().unwrap();
-    let v = json(&run_ok(opg().args(["demo", "--json", "--out"]).arg(dir.path())));
+    let v = json(&run_ok(
+        opg().args(["demo", "--json", "--out"]).arg(dir.path()),
+    ));
     assert!(v["frames"].as_u64().unwrap() > 100);
     for f in ["scene_file", "recording", "picture"] {
         assert!(Path::new(v[f].as_str().unwrap()).exists(), "{f} missing");

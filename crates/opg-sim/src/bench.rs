@@ -45,11 +45,25 @@ impl BenchReport {
 
     /// A table.
     pub fn to_text(&self) -> String {
-        let mut s = format!("opg bench — {} cores, {} threads{}\n", self.cores, self.threads, if self.quick { " (quick)" } else { "" });
-        s.push_str(&format!("{:<28} {:>12}  {}\n", "figure", "value", "workload"));
+        let mut s = format!(
+            "opg bench — {} cores, {} threads{}\n",
+            self.cores,
+            self.threads,
+            if self.quick { " (quick)" } else { "" }
+        );
+        s.push_str(&format!(
+            "{:<28} {:>12}  {}\n",
+            "figure", "value", "workload"
+        ));
         if let Some(r) = &self.record {
-            s.push_str(&format!("{:<28} {:>12.3}  {} frames, {} segments, {} points, {:.0} MB\n", "record.apartment_s", r.apartment_s, r.frames, r.segments, r.points, r.file_mb));
-            s.push_str(&format!("{:<28} {:>12.0}\n", "record.frames_per_s", r.frames_per_s));
+            s.push_str(&format!(
+                "{:<28} {:>12.3}  {} frames, {} segments, {} points, {:.0} MB\n",
+                "record.apartment_s", r.apartment_s, r.frames, r.segments, r.points, r.file_mb
+            ));
+            s.push_str(&format!(
+                "{:<28} {:>12.0}\n",
+                "record.frames_per_s", r.frames_per_s
+            ));
         }
         s
     }
@@ -68,17 +82,30 @@ pub const BENCH_SEED: u64 = 4;
 
 /// Runs every benchmark.
 pub fn run(quick: bool, progress: &(dyn Fn(u64, u64) + Sync)) -> Result<BenchReport, BenchError> {
-    let scene = generate_apartment(BENCH_SEED, &GenerateConfig { rooms: Some(10), ..Default::default() })
-        .map_err(|e| BenchError::Workload(e.to_string()))?;
-    let dir = tempfile::tempdir().map_err(|e| BenchError::Workload(format!("temporary folder: {e}")))?;
+    let scene = generate_apartment(
+        BENCH_SEED,
+        &GenerateConfig {
+            rooms: Some(10),
+            ..Default::default()
+        },
+    )
+    .map_err(|e| BenchError::Workload(e.to_string()))?;
+    let dir =
+        tempfile::tempdir().map_err(|e| BenchError::Workload(format!("temporary folder: {e}")))?;
     let path = dir.path().join("bench.mcap");
-    let cfg = RecordConfig { max_frames: quick.then_some(200), ..Default::default() };
+    let cfg = RecordConfig {
+        max_frames: quick.then_some(200),
+        ..Default::default()
+    };
     let t0 = Instant::now();
-    let out = record_scene(&scene, &cfg, &path, &WriteOptions::default(), progress).map_err(|e| BenchError::Workload(e.to_string()))?;
+    let out = record_scene(&scene, &cfg, &path, &WriteOptions::default(), progress)
+        .map_err(|e| BenchError::Workload(e.to_string()))?;
     let s = t0.elapsed().as_secs_f64();
     let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
     Ok(BenchReport {
-        cores: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        cores: std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1),
         threads: rayon::current_num_threads(),
         quick,
         record: Some(RecordBench {

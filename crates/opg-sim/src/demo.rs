@@ -77,11 +77,19 @@ pub struct DemoError {
 }
 
 fn stage<T, E: std::fmt::Display>(stage: &'static str, r: Result<T, E>) -> Result<T, DemoError> {
-    r.map_err(|e| DemoError { stage, message: e.to_string() })
+    r.map_err(|e| DemoError {
+        stage,
+        message: e.to_string(),
+    })
 }
 
 /// Runs the demo into `out` (created if missing) on `scene` (default: the fixture apartment).
-pub fn run(out: &Path, scene: Option<&Path>, seed: u64, progress: &(dyn Fn(u64, u64) + Sync)) -> Result<DemoSummary, DemoError> {
+pub fn run(
+    out: &Path,
+    scene: Option<&Path>,
+    seed: u64,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<DemoSummary, DemoError> {
     stage("prepare", std::fs::create_dir_all(out))?;
     let scene = match scene {
         Some(p) => stage("load scene", Scene::load(p))?,
@@ -90,19 +98,39 @@ pub fn run(out: &Path, scene: Option<&Path>, seed: u64, progress: &(dyn Fn(u64, 
     let scene_file = out.join("scene.scene.json");
     stage("save scene", scene.save(&scene_file))?;
     let recording = out.join("run.mcap");
-    let cfg = RecordConfig { seed, ..Default::default() };
-    let outcome = stage("record", record_scene(&scene, &cfg, &recording, &WriteOptions::default(), progress))?;
+    let cfg = RecordConfig {
+        seed,
+        ..Default::default()
+    };
+    let outcome = stage(
+        "record",
+        record_scene(&scene, &cfg, &recording, &WriteOptions::default(), progress),
+    )?;
     let back = stage("read back", read_recording(&recording))?;
     if back.frames.len() as u64 != outcome.summary.frames {
-        return Err(DemoError { stage: "read back", message: format!("wrote {} frames, read {}", outcome.summary.frames, back.frames.len()) });
+        return Err(DemoError {
+            stage: "read back",
+            message: format!(
+                "wrote {} frames, read {}",
+                outcome.summary.frames,
+                back.frames.len()
+            ),
+        });
     }
     let trajectory = back
         .frames
         .iter()
-        .filter_map(|f| f.world_from_base_truth.map(|p| [p.translation[0], p.translation[1]]))
+        .filter_map(|f| {
+            f.world_from_base_truth
+                .map(|p| [p.translation[0], p.translation[1]])
+        })
         .collect();
     let picture = out.join("map.png");
-    let opts = RenderOptions { trajectory: Some(trajectory), title: Some(format!("{} — exploration", scene.name)), ..Default::default() };
+    let opts = RenderOptions {
+        trajectory: Some(trajectory),
+        title: Some(format!("{} — exploration", scene.name)),
+        ..Default::default()
+    };
     stage("picture", render_scene_to_file(&scene, &opts, &picture))?;
     Ok(DemoSummary {
         scene: scene.name.clone(),
@@ -117,6 +145,8 @@ pub fn run(out: &Path, scene: Option<&Path>, seed: u64, progress: &(dyn Fn(u64, 
         detections: outcome.summary.detections,
         path_length_m: outcome.path_length_m,
         picture,
-        stages: ["scene", "record", "read back", "picture"].map(String::from).to_vec(),
+        stages: ["scene", "record", "read back", "picture"]
+            .map(String::from)
+            .to_vec(),
     })
 }

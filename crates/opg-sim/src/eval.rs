@@ -10,7 +10,10 @@ use std::path::PathBuf;
 pub const EXPERIMENTS: &[(&str, &str)] = &[
     ("mapping", "open-vocabulary 3D object mapping (design §4.1)"),
     ("scene_graph", "object scene graph (design §4.2)"),
-    ("path_graph", "traversability navigation graph (design §4.3)"),
+    (
+        "path_graph",
+        "traversability navigation graph (design §4.3)",
+    ),
     ("E1", "object query (design §4.6)"),
     ("E2", "object navigation (design §4.5–4.6)"),
     ("E3", "node retrieval (design §4.4)"),
@@ -59,7 +62,12 @@ pub struct EvalReport {
 impl EvalReport {
     /// Plain text for the terminal.
     pub fn to_text(&self) -> String {
-        let mut s = format!("opg eval — seed {}, condition {}, scenes: {}\n", self.seed, self.condition, self.scenes.join(", "));
+        let mut s = format!(
+            "opg eval — seed {}, condition {}, scenes: {}\n",
+            self.seed,
+            self.condition,
+            self.scenes.join(", ")
+        );
         if self.ran.is_empty() {
             s.push_str("Nothing to evaluate yet: no experiment is implemented in this build.\n");
         }
@@ -116,11 +124,23 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
     let pending = EXPERIMENTS
         .iter()
         .filter(|e| opts.only.is_empty() || opts.only.iter().any(|k| k.eq_ignore_ascii_case(e.0)))
-        .map(|e| Pending { key: e.0.into(), needs: e.1.into() })
+        .map(|e| Pending {
+            key: e.0.into(),
+            needs: e.1.into(),
+        })
         .collect();
-    let report = EvalReport { seed: opts.seed, condition: "standard".into(), scenes, ran: Vec::new(), pending };
+    let report = EvalReport {
+        seed: opts.seed,
+        condition: "standard".into(),
+        scenes,
+        ran: Vec::new(),
+        pending,
+    };
     if let Some(dir) = &opts.out {
-        let io = |p: &std::path::Path, source| EvalError::Io { path: p.display().to_string(), source };
+        let io = |p: &std::path::Path, source| EvalError::Io {
+            path: p.display().to_string(),
+            source,
+        };
         std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
         let json = dir.join("report.json");
         let mut bytes = serde_json::to_vec_pretty(&report).expect("report serialises");

@@ -7,13 +7,15 @@
 //! on the thread count.
 
 use crate::sensors::{
-    self, FeatureModel, Occluders, SensorConfig, SensorError, camera_segments, detect, structure_points,
+    self, FeatureModel, Occluders, SensorConfig, SensorError, camera_segments, detect,
+    structure_points,
 };
 use crate::trajectory::{ExplorationConfig, Trajectory, TrajectoryError, explore};
 use crate::world::Scene;
 use opg_core::geometry::Pose2;
 use opg_core::recording::{
-    Frame, Pose3, RecordingError, RecordingMeta, RecordingSummary, WriteOptions, write_recording_file,
+    Frame, Pose3, RecordingError, RecordingMeta, RecordingSummary, WriteOptions,
+    write_recording_file,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -31,7 +33,10 @@ pub struct RecordConfig {
     pub sensors: SensorConfig,
     /// The exploration.
     pub exploration: ExplorationConfig,
-    /// Keep only the first N frames.
+    /// Keep every N-th pose of the exploration (1 = all); a short recording that still covers
+    /// every room.
+    pub frame_stride: usize,
+    /// Keep only the first N frames (after the stride).
     pub max_frames: Option<usize>,
     /// Frames simulated together in one parallel batch (memory ∝ batch).
     pub batch_frames: usize,
@@ -43,6 +48,7 @@ impl Default for RecordConfig {
             seed: 0,
             sensors: SensorConfig::default(),
             exploration: ExplorationConfig::default(),
+            frame_stride: 1,
             max_frames: None,
             batch_frames: 64,
         }
@@ -93,7 +99,13 @@ impl<'a> SensedWorld<'a> {
         let mut rng = ChaCha8Rng::seed_from_u64(mix(seed, u64::MAX));
         let features = FeatureModel::build(scene, crate::vocab::minilm(), &cfg.features, &mut rng)?;
         let occluders = Occluders::from_scene(scene, &cfg.occlusion);
-        Ok(SensedWorld { scene, occluders, features, cfg, seed })
+        Ok(SensedWorld {
+            scene,
+            occluders,
+            features,
+            cfg,
+            seed,
+        })
     }
 
     /// The feature model (instance features, near categories).
@@ -116,8 +128,21 @@ impl<'a> SensedWorld<'a> {
             &cfg.camera,
             &mut rng,
         );
-        let structure = structure_points(self.scene, &true_world_from_camera, &cfg.intrinsics, &cfg.structure, &mut rng);
-        let detections = detect(self.scene, &self.occluders, &self.features, truth, &cfg.detection, &mut rng);
+        let structure = structure_points(
+            self.scene,
+            &true_world_from_camera,
+            &cfg.intrinsics,
+            &cfg.structure,
+            &mut rng,
+        );
+        let detections = detect(
+            self.scene,
+            &self.occluders,
+            &self.features,
+            truth,
+            &cfg.detection,
+            &mut rng,
+        );
         Frame {
             index,
             stamp_ns,
@@ -141,20 +166,34 @@ fn mix(seed: u64, stream: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-/// Plans the exploration of a scene (the trajectory a recording follows), truncated to
-/// `cfg.max_frames`.
+/// Plans the exploration of a scene (the trajectory a recording follows): every
+/// `frame_stride`-th pose, then the first `max_frames`. `rooms_visited` lists the rooms the kept
+/// poses stand in, in order of first entry.
 pub fn plan(scene: &Scene, cfg: &RecordConfig) -> Result<Trajectory, TrajectoryError> {
     let mut t = explore(scene, &cfg.exploration, cfg.seed)?;
-    if let Some(n) = cfg.max_frames {
-        t.truth.truncate(n);
-        t.odom.truncate(n);
+    let stride = cfg.frame_stride.max(1);
+    let keep = cfg.max_frames.unwrap_or(usize::MAX);
+    t.truth = t.truth.into_iter().step_by(stride).take(keep).collect();
+    t.odom = t.odom.into_iter().step_by(stride).take(keep).collect();
+    t.rooms_visited.clear();
+    for p in &t.truth {
+        if let Some(r) = scene.room_at([p.x_m, p.y_m])
+            && !t.rooms_visited.contains(&r.id)
+        {
+            t.rooms_visited.push(r.id);
+        }
     }
     Ok(t)
 }
 
 /// Simulates the frames `range` of a trajectory (in parallel; order and bytes independent of the
 /// thread count).
-pub fn simulate_frames(world: &SensedWorld<'_>, traj: &Trajectory, range: std::ops::Range<usize>, period_ns: u64) -> Vec<Frame> {
+pub fn simulate_frames(
+    world: &SensedWorld<'_>,
+    traj: &Trajectory,
+    range: std::ops::Range<usize>,
+    period_ns: u64,
+) -> Vec<Frame> {
     range
         .into_par_iter()
         .map(|i| world.frame(i as u32, i as u64 * period_ns, traj.truth[i], traj.odom[i]))
@@ -183,7 +222,8 @@ pub fn record_scene(
     };
     let n = traj.truth.len();
     let batch = cfg.batch_frames.max(1);
-    let period = cfg.exploration.frame_period_ns;
+    // Stamps keep the exploration's time line: a strided recording has gaps, not a faster robot.
+    let period = cfg.exploration.frame_period_ns * cfg.frame_stride.max(1) as u64;
     let frames = (0..n).step_by(batch).flat_map(|start| {
         let end = (start + batch).min(n);
         let out = simulate_frames(&world, &traj, start..end, period);

@@ -52,29 +52,30 @@ impl Default for ExplorationConfig {
     }
 }
 
-/// Odometry error model: a per-run scale error of the distance travelled (σ = `drift_fraction`,
-/// giving a position error of about that fraction of the distance), plus per-step random noise
-/// on translation and heading.
+/// Odometry error model, tuned so that the position error grows to about `drift_fraction` of
+/// the distance travelled: a per-run scale error of travelled distance (σ = `drift_fraction`)
+/// plus random walks on translation and heading (σ ∝ √distance, the usual wheel-odometry
+/// model), and heading noise while turning in place.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct OdometryConfig {
     /// σ of the per-run scale error of travelled distance (0.01 = 1 %).
     pub drift_fraction: f64,
-    /// σ of the per-step translation noise, as a fraction of the step.
-    pub step_noise_fraction: f64,
-    /// σ of the heading noise per metre driven (rad/m).
-    pub yaw_noise_rad_per_m: f64,
-    /// σ of the heading noise per radian turned (rad/rad).
-    pub yaw_noise_rad_per_rad: f64,
+    /// Translation random walk (m per √m driven).
+    pub translation_walk_m_per_sqrt_m: f64,
+    /// Heading random walk while driving (rad per √m driven).
+    pub yaw_walk_rad_per_sqrt_m: f64,
+    /// Heading random walk while turning (rad per √rad turned).
+    pub yaw_walk_rad_per_sqrt_rad: f64,
 }
 
 impl Default for OdometryConfig {
     fn default() -> Self {
         OdometryConfig {
             drift_fraction: 0.01,
-            step_noise_fraction: 0.01,
-            yaw_noise_rad_per_m: 0.002,
-            yaw_noise_rad_per_rad: 0.002,
+            translation_walk_m_per_sqrt_m: 0.01,
+            yaw_walk_rad_per_sqrt_m: 0.006,
+            yaw_walk_rad_per_sqrt_rad: 0.002,
         }
     }
 }
@@ -82,7 +83,12 @@ impl Default for OdometryConfig {
 impl OdometryConfig {
     /// Perfect odometry (for tests and ground-truth runs).
     pub fn perfect() -> Self {
-        OdometryConfig { drift_fraction: 0.0, step_noise_fraction: 0.0, yaw_noise_rad_per_m: 0.0, yaw_noise_rad_per_rad: 0.0 }
+        OdometryConfig {
+            drift_fraction: 0.0,
+            translation_walk_m_per_sqrt_m: 0.0,
+            yaw_walk_rad_per_sqrt_m: 0.0,
+            yaw_walk_rad_per_sqrt_rad: 0.0,
+        }
     }
 }
 
@@ -102,7 +108,10 @@ pub struct Trajectory {
 impl Trajectory {
     /// Length of the true path (m).
     pub fn length_m(&self) -> f64 {
-        self.truth.windows(2).map(|w| ((w[1].x_m - w[0].x_m).powi(2) + (w[1].y_m - w[0].y_m).powi(2)).sqrt()).sum()
+        self.truth
+            .windows(2)
+            .map(|w| ((w[1].x_m - w[0].x_m).powi(2) + (w[1].y_m - w[0].y_m).powi(2)).sqrt())
+            .sum()
     }
 }
 
@@ -146,7 +155,14 @@ impl FreeGrid {
         let pad = 2.0 * resolution_m;
         let width = (((b[2] - b[0]) + 2.0 * pad) / resolution_m).ceil() as usize + 1;
         let height = (((b[3] - b[1]) + 2.0 * pad) / resolution_m).ceil() as usize + 1;
-        let mut g = FreeGrid { origin_x_m: b[0] - pad, origin_y_m: b[1] - pad, resolution_m, width, height, free: vec![false; width * height] };
+        let mut g = FreeGrid {
+            origin_x_m: b[0] - pad,
+            origin_y_m: b[1] - pad,
+            resolution_m,
+            width,
+            height,
+            free: vec![false; width * height],
+        };
         for room in &scene.rooms {
             let (x0, y0, x1, y1) = bbox(&room.polygon);
             for (c, r) in g.cells_in(x0, y0, x1, y1) {
@@ -166,13 +182,18 @@ impl FreeGrid {
                 }
             }
         }
-        for o in scene.objects.iter().filter(|o| o.center[2] - o.size[2] / 2.0 < 0.3) {
+        for o in scene
+            .objects
+            .iter()
+            .filter(|o| o.center[2] - o.size[2] / 2.0 < 0.3)
+        {
             let fp = o.footprint();
             let (x0, y0, x1, y1) = bbox(&fp);
             for (c, r) in g.cells_in(x0 - radius_m, y0 - radius_m, x1 + radius_m, y1 + radius_m) {
                 let p = g.center(c, r);
                 let inside = point_in_polygon(p, &fp);
-                let near = (0..4).any(|k| point_segment_distance(p, fp[k], fp[(k + 1) % 4]) < radius_m);
+                let near =
+                    (0..4).any(|k| point_segment_distance(p, fp[k], fp[(k + 1) % 4]) < radius_m);
                 if inside || near {
                     g.free[r * width + c] = false;
                 }
@@ -183,14 +204,18 @@ impl FreeGrid {
 
     /// World centre `[x, y]` of a cell.
     pub fn center(&self, col: usize, row: usize) -> [f64; 2] {
-        [self.origin_x_m + col as f64 * self.resolution_m, self.origin_y_m + row as f64 * self.resolution_m]
+        [
+            self.origin_x_m + col as f64 * self.resolution_m,
+            self.origin_y_m + row as f64 * self.resolution_m,
+        ]
     }
 
     /// The cell containing a world point, if on the grid.
     pub fn cell_of(&self, p: [f64; 2]) -> Option<(usize, usize)> {
         let c = ((p[0] - self.origin_x_m) / self.resolution_m).round();
         let r = ((p[1] - self.origin_y_m) / self.resolution_m).round();
-        (c >= 0.0 && r >= 0.0 && (c as usize) < self.width && (r as usize) < self.height).then(|| (c as usize, r as usize))
+        (c >= 0.0 && r >= 0.0 && (c as usize) < self.width && (r as usize) < self.height)
+            .then_some((c as usize, r as usize))
     }
 
     /// Whether the cell is free.
@@ -198,9 +223,21 @@ impl FreeGrid {
         self.free[row * self.width + col]
     }
 
-    fn cells_in(&self, x0: f64, y0: f64, x1: f64, y1: f64) -> impl Iterator<Item = (usize, usize)> + use<> {
-        let clamp_c = |x: f64| (((x - self.origin_x_m) / self.resolution_m).floor().max(0.0) as usize).min(self.width - 1);
-        let clamp_r = |y: f64| (((y - self.origin_y_m) / self.resolution_m).floor().max(0.0) as usize).min(self.height - 1);
+    fn cells_in(
+        &self,
+        x0: f64,
+        y0: f64,
+        x1: f64,
+        y1: f64,
+    ) -> impl Iterator<Item = (usize, usize)> + use<> {
+        let clamp_c = |x: f64| {
+            (((x - self.origin_x_m) / self.resolution_m).floor().max(0.0) as usize)
+                .min(self.width - 1)
+        };
+        let clamp_r = |y: f64| {
+            (((y - self.origin_y_m) / self.resolution_m).floor().max(0.0) as usize)
+                .min(self.height - 1)
+        };
         let (c0, c1, r0, r1) = (clamp_c(x0), clamp_c(x1) + 1, clamp_r(y0), clamp_r(y1) + 1);
         let (c1, r1) = (c1.min(self.width), r1.min(self.height));
         (r0..r1).flat_map(move |r| (c0..c1).map(move |c| (c, r)))
@@ -237,7 +274,11 @@ impl FreeGrid {
 
     /// Shortest 8-connected path of free cells (A*, octile heuristic; ties broken by insertion
     /// order, so the result is deterministic). `None` when unreachable.
-    pub fn shortest_path(&self, from: (usize, usize), to: (usize, usize)) -> Option<Vec<(usize, usize)>> {
+    pub fn shortest_path(
+        &self,
+        from: (usize, usize),
+        to: (usize, usize),
+    ) -> Option<Vec<(usize, usize)>> {
         if !self.is_free(from.0, from.1) || !self.is_free(to.0, to.1) {
             return None;
         }
@@ -264,17 +305,32 @@ impl FreeGrid {
                 return Some(path);
             }
             let gc = g[idx(c, r)];
-            for (dc, dr) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1), (-1, -1), (1, -1), (-1, 1), (1, 1)] {
+            for (dc, dr) in [
+                (-1i64, 0i64),
+                (1, 0),
+                (0, -1),
+                (0, 1),
+                (-1, -1),
+                (1, -1),
+                (-1, 1),
+                (1, 1),
+            ] {
                 let (nc, nr) = (c as i64 + dc, r as i64 + dr);
                 if nc < 0 || nr < 0 || nc >= self.width as i64 || nr >= self.height as i64 {
                     continue;
                 }
                 let (nc, nr) = (nc as usize, nr as usize);
                 // No corner cutting: a diagonal step needs both orthogonal neighbours free.
-                if !self.is_free(nc, nr) || (dc != 0 && dr != 0 && (!self.is_free(nc, r) || !self.is_free(c, nr))) {
+                if !self.is_free(nc, nr)
+                    || (dc != 0 && dr != 0 && (!self.is_free(nc, r) || !self.is_free(c, nr)))
+                {
                     continue;
                 }
-                let step = if dc != 0 && dr != 0 { std::f64::consts::SQRT_2 } else { 1.0 };
+                let step = if dc != 0 && dr != 0 {
+                    std::f64::consts::SQRT_2
+                } else {
+                    1.0
+                };
                 let ng = gc + step;
                 if ng < g[idx(nc, nr)] {
                     g[idx(nc, nr)] = ng;
@@ -300,9 +356,20 @@ impl FreeGrid {
     }
 }
 
-#[derive(Clone, Copy, PartialEq, PartialOrd)]
+/// An `f64` ordered by `total_cmp`, for the A* heap.
+#[derive(Clone, Copy)]
 struct OrdF(f64);
+impl PartialEq for OrdF {
+    fn eq(&self, other: &Self) -> bool {
+        self.cmp(other) == std::cmp::Ordering::Equal
+    }
+}
 impl Eq for OrdF {}
+impl PartialOrd for OrdF {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
 impl Ord for OrdF {
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
         self.0.total_cmp(&other.0)
@@ -310,14 +377,25 @@ impl Ord for OrdF {
 }
 
 fn bbox(poly: &[[f64; 2]]) -> (f64, f64, f64, f64) {
-    poly.iter().fold((f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY), |b, p| {
-        (b.0.min(p[0]), b.1.min(p[1]), b.2.max(p[0]), b.3.max(p[1]))
-    })
+    poly.iter().fold(
+        (
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ),
+        |b, p| (b.0.min(p[0]), b.1.min(p[1]), b.2.max(p[0]), b.3.max(p[1])),
+    )
 }
 
 /// Viewpoints of a room: free points spread along the room's longer axis (one per
 /// `area_per_viewpoint_m2`, at least one), each moved to the nearest free cell inside the room.
-fn room_viewpoints(scene: &Scene, grid: &FreeGrid, room: usize, cfg: &ExplorationConfig) -> Vec<[f64; 2]> {
+fn room_viewpoints(
+    scene: &Scene,
+    grid: &FreeGrid,
+    room: usize,
+    cfg: &ExplorationConfig,
+) -> Vec<[f64; 2]> {
     let poly = &scene.rooms[room].polygon;
     let (x0, y0, x1, y1) = bbox(poly);
     let area = opg_core::geometry::polygon_signed_area(poly).abs();
@@ -325,7 +403,11 @@ fn room_viewpoints(scene: &Scene, grid: &FreeGrid, room: usize, cfg: &Exploratio
     let mut out = Vec::new();
     for k in 0..n {
         let t = (k as f64 + 0.5) / n as f64;
-        let p = if x1 - x0 >= y1 - y0 { [x0 + t * (x1 - x0), (y0 + y1) / 2.0] } else { [(x0 + x1) / 2.0, y0 + t * (y1 - y0)] };
+        let p = if x1 - x0 >= y1 - y0 {
+            [x0 + t * (x1 - x0), (y0 + y1) / 2.0]
+        } else {
+            [(x0 + x1) / 2.0, y0 + t * (y1 - y0)]
+        };
         // Nearest free cell that is inside this room (search the room's cells).
         let mut best: Option<(f64, [f64; 2])> = None;
         if let (Some(a), Some(b)) = (grid.cell_of([x0, y0]), grid.cell_of([x1, y1])) {
@@ -360,9 +442,19 @@ fn room_viewpoints(scene: &Scene, grid: &FreeGrid, room: usize, cfg: &Exploratio
 ///
 /// # Complexity
 /// One A* per leg on the free grid: O(L · C log C) for L legs and C cells.
-pub fn explore(scene: &Scene, cfg: &ExplorationConfig, seed: u64) -> Result<Trajectory, TrajectoryError> {
-    if !(cfg.step_m > 0.0 && cfg.turn_step_rad > 0.0 && cfg.grid_resolution_m > 0.0 && cfg.robot_radius_m >= 0.0) {
-        return Err(TrajectoryError::Config("step_m, turn_step_rad and grid_resolution_m must be > 0".into()));
+pub fn explore(
+    scene: &Scene,
+    cfg: &ExplorationConfig,
+    seed: u64,
+) -> Result<Trajectory, TrajectoryError> {
+    if !(cfg.step_m > 0.0
+        && cfg.turn_step_rad > 0.0
+        && cfg.grid_resolution_m > 0.0
+        && cfg.robot_radius_m >= 0.0)
+    {
+        return Err(TrajectoryError::Config(
+            "step_m, turn_step_rad and grid_resolution_m must be > 0".into(),
+        ));
     }
     let grid = FreeGrid::from_scene(scene, cfg.robot_radius_m, cfg.grid_resolution_m);
 
@@ -375,10 +467,10 @@ pub fn explore(scene: &Scene, cfg: &ExplorationConfig, seed: u64) -> Result<Traj
     fn door_sides(scene: &Scene, d: &crate::world::Door, from_room: usize) -> ([f64; 2], [f64; 2]) {
         // Two points 0.5 m either side of the door, across the wall; the first in `from_room`.
         let p = d.position;
-        let near_wall = scene
-            .walls
-            .iter()
-            .min_by(|a, b| point_segment_distance(p, a.start, a.end).total_cmp(&point_segment_distance(p, b.start, b.end)));
+        let near_wall = scene.walls.iter().min_by(|a, b| {
+            point_segment_distance(p, a.start, a.end)
+                .total_cmp(&point_segment_distance(p, b.start, b.end))
+        });
         let (dx, dy) = match near_wall {
             Some(w) => {
                 let (ux, uy) = (w.end[0] - w.start[0], w.end[1] - w.start[1]);
@@ -389,7 +481,11 @@ pub fn explore(scene: &Scene, cfg: &ExplorationConfig, seed: u64) -> Result<Traj
         };
         let a = [p[0] + 0.5 * dx, p[1] + 0.5 * dy];
         let b = [p[0] - 0.5 * dx, p[1] - 0.5 * dy];
-        if point_in_polygon(a, &scene.rooms[from_room].polygon) { (a, b) } else { (b, a) }
+        if point_in_polygon(a, &scene.rooms[from_room].polygon) {
+            (a, b)
+        } else {
+            (b, a)
+        }
     }
     fn visit(
         scene: &Scene,
@@ -402,13 +498,28 @@ pub fn explore(scene: &Scene, cfg: &ExplorationConfig, seed: u64) -> Result<Traj
     ) {
         visited[room] = true;
         rooms_visited.push(scene.rooms[room].id);
-        for (k, vp) in room_viewpoints(scene, grid, room, cfg).into_iter().enumerate() {
-            targets.push((vp, cfg.spin_at_viewpoints, (k == 0).then_some(scene.rooms[room].id)));
+        for (k, vp) in room_viewpoints(scene, grid, room, cfg)
+            .into_iter()
+            .enumerate()
+        {
+            targets.push((
+                vp,
+                cfg.spin_at_viewpoints,
+                (k == 0).then_some(scene.rooms[room].id),
+            ));
         }
         let rid = scene.rooms[room].id;
         for d in &scene.doors {
-            let other = if d.rooms[0] == rid { d.rooms[1] } else if d.rooms[1] == rid { d.rooms[0] } else { continue };
-            let Some(o) = scene.rooms.iter().position(|r| r.id == other) else { continue };
+            let other = if d.rooms[0] == rid {
+                d.rooms[1]
+            } else if d.rooms[1] == rid {
+                d.rooms[0]
+            } else {
+                continue;
+            };
+            let Some(o) = scene.rooms.iter().position(|r| r.id == other) else {
+                continue;
+            };
             if visited[o] {
                 continue;
             }
@@ -421,12 +532,25 @@ pub fn explore(scene: &Scene, cfg: &ExplorationConfig, seed: u64) -> Result<Traj
         }
     }
     let start_room = room_idx(scene.rooms[0].id).unwrap_or(0);
-    visit(scene, &grid, cfg, start_room, &mut visited, &mut rooms_visited, &mut targets);
+    visit(
+        scene,
+        &grid,
+        cfg,
+        start_room,
+        &mut visited,
+        &mut rooms_visited,
+        &mut targets,
+    );
 
     // Drive the tour: A* between consecutive targets, string-pulled, sampled at step_m, with
     // turns in place where the heading changes.
-    let first = targets.first().map(|t| t.0).ok_or(TrajectoryError::NoFreeSpace(cfg.robot_radius_m))?;
-    let start = grid.nearest_free(first).ok_or(TrajectoryError::NoFreeSpace(cfg.robot_radius_m))?;
+    let first = targets
+        .first()
+        .map(|t| t.0)
+        .ok_or(TrajectoryError::NoFreeSpace(cfg.robot_radius_m))?;
+    let start = grid
+        .nearest_free(first)
+        .ok_or(TrajectoryError::NoFreeSpace(cfg.robot_radius_m))?;
     let mut pose = {
         let p = grid.center(start.0, start.1);
         Pose2::new(p[0], p[1], 0.0)
@@ -438,7 +562,9 @@ pub fn explore(scene: &Scene, cfg: &ExplorationConfig, seed: u64) -> Result<Traj
             unreachable.push(*target);
             continue;
         };
-        let Some(from) = grid.cell_of([pose.x_m, pose.y_m]) else { continue };
+        let Some(from) = grid.cell_of([pose.x_m, pose.y_m]) else {
+            continue;
+        };
         let Some(cells) = grid.shortest_path(from, goal) else {
             unreachable.push(*target);
             continue;
@@ -450,13 +576,22 @@ pub fn explore(scene: &Scene, cfg: &ExplorationConfig, seed: u64) -> Result<Traj
         if *spin {
             let steps = (std::f64::consts::TAU / cfg.turn_step_rad).ceil() as usize;
             for _ in 0..steps {
-                pose = Pose2::new(pose.x_m, pose.y_m, pose.yaw_rad + std::f64::consts::TAU / steps as f64);
+                pose = Pose2::new(
+                    pose.x_m,
+                    pose.y_m,
+                    pose.yaw_rad + std::f64::consts::TAU / steps as f64,
+                );
                 truth.push(pose);
             }
         }
     }
     let odom = integrate_odometry(&truth, &cfg.odometry, seed);
-    Ok(Trajectory { truth, odom, rooms_visited, unreachable })
+    Ok(Trajectory {
+        truth,
+        odom,
+        rooms_visited,
+        unreachable,
+    })
 }
 
 /// Keeps only the corners of a grid path that a straight free segment cannot skip.
@@ -510,7 +645,9 @@ pub fn integrate_odometry(truth: &[Pose2], cfg: &OdometryConfig, seed: u64) -> V
     let std_normal = Normal::new(0.0, 1.0).expect("unit normal");
     let scale = 1.0 + cfg.drift_fraction * std_normal.sample(&mut rng);
     let mut out = Vec::with_capacity(truth.len());
-    let Some(&first) = truth.first() else { return out };
+    let Some(&first) = truth.first() else {
+        return out;
+    };
     let mut est = first;
     out.push(est);
     for w in truth.windows(2) {
@@ -521,13 +658,20 @@ pub fn integrate_odometry(truth: &[Pose2], cfg: &OdometryConfig, seed: u64) -> V
         let (dx, dy) = (c * dxw + s * dyw, -s * dxw + c * dyw);
         let dyaw = wrap_angle(b.yaw_rad - a.yaw_rad);
         let ds = (dx * dx + dy * dy).sqrt();
-        let n = cfg.step_noise_fraction * ds;
+        // Random walks: variances add with distance (and angle) travelled.
+        let n = cfg.translation_walk_m_per_sqrt_m * ds.sqrt();
         let dx_o = dx * scale + n * std_normal.sample(&mut rng);
         let dy_o = dy * scale + n * std_normal.sample(&mut rng);
-        let yaw_sigma = cfg.yaw_noise_rad_per_m * ds + cfg.yaw_noise_rad_per_rad * dyaw.abs();
+        let yaw_sigma = (cfg.yaw_walk_rad_per_sqrt_m.powi(2) * ds
+            + cfg.yaw_walk_rad_per_sqrt_rad.powi(2) * dyaw.abs())
+        .sqrt();
         let dyaw_o = dyaw + yaw_sigma * std_normal.sample(&mut rng);
         let (s, c) = est.yaw_rad.sin_cos();
-        est = Pose2::new(est.x_m + c * dx_o - s * dy_o, est.y_m + s * dx_o + c * dy_o, est.yaw_rad + dyaw_o);
+        est = Pose2::new(
+            est.x_m + c * dx_o - s * dy_o,
+            est.y_m + s * dx_o + c * dy_o,
+            est.yaw_rad + dyaw_o,
+        );
         out.push(est);
     }
     out
@@ -547,13 +691,23 @@ mod tests {
             assert_eq!(t.rooms_visited.len(), scene.rooms.len(), "seed {seed}");
             // Every pose lies in some room, and every room holds at least one pose.
             for r in &scene.rooms {
-                assert!(t.truth.iter().any(|p| point_in_polygon([p.x_m, p.y_m], &r.polygon)), "seed {seed}: room {} never entered", r.id);
+                assert!(
+                    t.truth
+                        .iter()
+                        .any(|p| point_in_polygon([p.x_m, p.y_m], &r.polygon)),
+                    "seed {seed}: room {} never entered",
+                    r.id
+                );
             }
             // Keep clear of walls (the robot radius minus a grid cell of slack).
             for p in &t.truth {
                 for w in &scene.walls {
                     let d = point_segment_distance([p.x_m, p.y_m], w.start, w.end);
-                    assert!(d > cfg.robot_radius_m - cfg.grid_resolution_m, "seed {seed}: pose {p:?} is {d:.3} m from wall {}", w.id);
+                    assert!(
+                        d > cfg.robot_radius_m - cfg.grid_resolution_m,
+                        "seed {seed}: pose {p:?} is {d:.3} m from wall {}",
+                        w.id
+                    );
                 }
             }
             // Consecutive poses never jump.
@@ -561,31 +715,56 @@ mod tests {
                 let d = ((w[1].x_m - w[0].x_m).powi(2) + (w[1].y_m - w[0].y_m).powi(2)).sqrt();
                 assert!(d <= cfg.step_m + 1e-9, "jump of {d} m");
             }
-            assert!(t.unreachable.is_empty(), "seed {seed}: unreachable {:?}", t.unreachable);
+            assert!(
+                t.unreachable.is_empty(),
+                "seed {seed}: unreachable {:?}",
+                t.unreachable
+            );
         }
     }
 
     #[test]
     fn odometry_drifts_about_one_percent() {
+        // The position error relative to the distance travelled so far, averaged over the poses
+        // past 10 m and over seeds, is about the configured 1 % (the paths loop back, so the
+        // scale error alone would cancel at the end).
         let scene = generate_apartment(5, &GenerateConfig::default()).unwrap();
-        let mut errors = Vec::new();
+        let mut ratios = Vec::new();
         for seed in 0..10 {
             let t = explore(&scene, &ExplorationConfig::default(), seed).unwrap();
-            let (a, b) = (t.truth.last().unwrap(), t.odom.last().unwrap());
-            let e = ((a.x_m - b.x_m).powi(2) + (a.y_m - b.y_m).powi(2)).sqrt();
-            errors.push(e / t.length_m());
+            let mut travelled = 0.0;
+            for i in 1..t.truth.len() {
+                let (a, b) = (t.truth[i - 1], t.truth[i]);
+                travelled += ((b.x_m - a.x_m).powi(2) + (b.y_m - a.y_m).powi(2)).sqrt();
+                if travelled > 10.0 {
+                    let o = t.odom[i];
+                    let e = ((b.x_m - o.x_m).powi(2) + (b.y_m - o.y_m).powi(2)).sqrt();
+                    ratios.push(e / travelled);
+                }
+            }
         }
-        let mean = errors.iter().sum::<f64>() / errors.len() as f64;
-        assert!(mean > 0.001 && mean < 0.03, "mean end drift {mean:.4} of distance; {errors:?}");
+        let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
+        eprintln!("mean odometry drift {mean:.4} of distance travelled");
+        assert!(
+            (0.005..0.02).contains(&mean),
+            "mean drift {mean:.4} of distance travelled"
+        );
     }
 
     #[test]
     fn perfect_odometry_is_the_truth() {
         let scene = generate_apartment(5, &GenerateConfig::default()).unwrap();
-        let cfg = ExplorationConfig { odometry: OdometryConfig::perfect(), ..Default::default() };
+        let cfg = ExplorationConfig {
+            odometry: OdometryConfig::perfect(),
+            ..Default::default()
+        };
         let t = explore(&scene, &cfg, 1).unwrap();
         for (a, b) in t.truth.iter().zip(&t.odom) {
-            assert!((a.x_m - b.x_m).abs() < 1e-6 && (a.y_m - b.y_m).abs() < 1e-6 && wrap_angle(a.yaw_rad - b.yaw_rad).abs() < 1e-6);
+            assert!(
+                (a.x_m - b.x_m).abs() < 1e-6
+                    && (a.y_m - b.y_m).abs() < 1e-6
+                    && wrap_angle(a.yaw_rad - b.yaw_rad).abs() < 1e-6
+            );
         }
     }
 

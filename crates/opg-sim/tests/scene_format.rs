@@ -23,7 +23,11 @@ fn round_trip_through_file_is_exact() {
     s.save(&p).unwrap();
     let back = Scene::load(&p).unwrap();
     assert_eq!(back, s);
-    assert_eq!(back.to_json(), std::fs::read(&p).unwrap(), "saving again gives the same bytes");
+    assert_eq!(
+        back.to_json(),
+        std::fs::read(&p).unwrap(),
+        "saving again gives the same bytes"
+    );
 }
 
 #[test]
@@ -31,7 +35,10 @@ fn missing_field_is_named() {
     let e = reject(|v| {
         v["objects"][3].as_object_mut().unwrap().remove("center");
     });
-    assert!(e.to_string().contains("objects[3]") && e.to_string().contains("center"), "{e}");
+    assert!(
+        e.to_string().contains("objects[3]") && e.to_string().contains("center"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -79,7 +86,7 @@ fn door_joining_no_rooms_is_rejected() {
     let e = reject(|v| v["doors"][0]["rooms"] = serde_json::json!([]));
     assert_eq!(e.field(), Some("doors[0].rooms"), "{e}");
     assert!(e.to_string().contains("joins no rooms"), "{e}");
-    let e = reject(|v| v["doors"][0]["rooms"] = serde_json::json!([0, 999]));
+    let e = reject(|v| v["doors"][0]["rooms"][1] = 999.into());
     assert_eq!(e.field(), Some("doors[0].rooms[1]"), "{e}");
     let e = reject(|v| v["doors"][0]["position"] = serde_json::json!([500.0, 500.0]));
     assert_eq!(e.field(), Some("doors[0].position"), "{e}");
@@ -94,14 +101,18 @@ fn object_outside_every_room_is_rejected() {
 
 #[test]
 fn support_cycles_and_dangling_parents_are_rejected() {
-    let e = reject(|v| v["objects"][0]["support"] = serde_json::json!({"parent": 9999, "relation": "on"}));
+    let e = reject(|v| {
+        v["objects"][0]["support"] = serde_json::json!({"parent": 9999, "relation": "on"})
+    });
     assert_eq!(e.field(), Some("objects[0].support.parent"), "{e}");
     let e = reject(|v| {
         let id = v["objects"][0]["id"].clone();
         v["objects"][0]["support"] = serde_json::json!({"parent": id, "relation": "on"});
     });
     assert!(e.to_string().contains("supports itself"), "{e}");
-    let e = reject(|v| v["objects"][0]["support"] = serde_json::json!({"parent": 1, "relation": "beside"}));
+    let e = reject(|v| {
+        v["objects"][0]["support"] = serde_json::json!({"parent": 1, "relation": "beside"})
+    });
     assert_eq!(e.field(), Some("objects[0].support.relation"), "{e}");
 }
 

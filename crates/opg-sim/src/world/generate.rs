@@ -72,16 +72,25 @@ pub fn generate_apartment(seed: u64, cfg: &GenerateConfig) -> Result<Scene, Gene
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let n_rooms = match cfg.rooms {
         Some(n) if (1..=MAX_ROOMS).contains(&n) => n as usize,
-        Some(n) => return Err(GenerateError::Config(format!("--rooms {n} is outside 1..={MAX_ROOMS}"))),
+        Some(n) => {
+            return Err(GenerateError::Config(format!(
+                "--rooms {n} is outside 1..={MAX_ROOMS}"
+            )));
+        }
         None => rng.random_range(4..=10),
     };
-    if !(cfg.min_room_side_m > 1.5 && cfg.door_width_m > 0.5 && cfg.door_width_m < cfg.min_room_side_m - 0.8) {
+    if !(cfg.min_room_side_m > 1.5
+        && cfg.door_width_m > 0.5
+        && cfg.door_width_m < cfg.min_room_side_m - 0.8)
+    {
         return Err(GenerateError::Config(
             "min_room_side_m must exceed 1.5 m and door_width_m must fit a room side with 0.4 m to spare each side".into(),
         ));
     }
     if !(cfg.wall_thickness_m > 0.0 && cfg.wall_height_m > 0.0 && cfg.mean_room_area_m2 >= 4.0) {
-        return Err(GenerateError::Config("wall sizes must be > 0 and mean_room_area_m2 ≥ 4".into()));
+        return Err(GenerateError::Config(
+            "wall sizes must be > 0 and mean_room_area_m2 ≥ 4".into(),
+        ));
     }
 
     // The partition can get stuck when every room is too small to split; then a larger outline
@@ -149,10 +158,20 @@ fn partition(rng: &mut ChaCha8Rng, n: usize, cfg: &GenerateConfig, area_scale: f
     let aspect = rng.random_range(1.1..1.6);
     let w = ((area * aspect).sqrt() / 0.05).round() * 0.05;
     let h = ((area / aspect).sqrt() / 0.05).round() * 0.05;
-    let mut leaves = vec![Rect { x0: 0.0, y0: 0.0, x1: round3(w.max(cfg.min_room_side_m)), y1: round3(h.max(cfg.min_room_side_m)) }];
+    let mut leaves = vec![Rect {
+        x0: 0.0,
+        y0: 0.0,
+        x1: round3(w.max(cfg.min_room_side_m)),
+        y1: round3(h.max(cfg.min_room_side_m)),
+    }];
     while leaves.len() < n {
         let mut order: Vec<usize> = (0..leaves.len()).collect();
-        order.sort_by(|&a, &b| leaves[b].area().total_cmp(&leaves[a].area()).then(a.cmp(&b)));
+        order.sort_by(|&a, &b| {
+            leaves[b]
+                .area()
+                .total_cmp(&leaves[a].area())
+                .then(a.cmp(&b))
+        });
         let mut split = None;
         for &i in &order {
             let r = leaves[i];
@@ -163,7 +182,11 @@ fn partition(rng: &mut ChaCha8Rng, n: usize, cfg: &GenerateConfig, area_scale: f
             }
             let lo = (0.35 * len).max(cfg.min_room_side_m);
             let hi = (0.65 * len).min(len - cfg.min_room_side_m);
-            let t = if hi > lo { rng.random_range(lo..hi) } else { len / 2.0 };
+            let t = if hi > lo {
+                rng.random_range(lo..hi)
+            } else {
+                len / 2.0
+            };
             let t = (t / 0.05).round() * 0.05;
             split = Some((i, along_x, t));
             break;
@@ -186,10 +209,23 @@ fn partition(rng: &mut ChaCha8Rng, n: usize, cfg: &GenerateConfig, area_scale: f
 /// Room types by size: the largest rooms get the types that need space.
 fn assign_room_types(leaves: &[Rect]) -> Vec<&'static str> {
     const BASE: [&str; 4] = ["living room", "kitchen", "bedroom", "bathroom"];
-    const EXTRA: [&str; 8] =
-        ["bedroom", "office", "dining room", "bathroom", "bedroom", "laundry room", "office", "bedroom"];
+    const EXTRA: [&str; 8] = [
+        "bedroom",
+        "office",
+        "dining room",
+        "bathroom",
+        "bedroom",
+        "laundry room",
+        "office",
+        "bedroom",
+    ];
     let n = leaves.len();
-    let mut types: Vec<&str> = BASE.iter().chain(EXTRA.iter().cycle()).take(n).copied().collect();
+    let mut types: Vec<&str> = BASE
+        .iter()
+        .chain(EXTRA.iter().cycle())
+        .take(n)
+        .copied()
+        .collect();
     let rank = |t: &str| match t {
         "living room" => 0,
         "dining room" => 1,
@@ -201,7 +237,12 @@ fn assign_room_types(leaves: &[Rect]) -> Vec<&'static str> {
     };
     types.sort_by_key(|t| rank(t));
     let mut by_area: Vec<usize> = (0..n).collect();
-    by_area.sort_by(|&a, &b| leaves[b].area().total_cmp(&leaves[a].area()).then(a.cmp(&b)));
+    by_area.sort_by(|&a, &b| {
+        leaves[b]
+            .area()
+            .total_cmp(&leaves[a].area())
+            .then(a.cmp(&b))
+    });
     let mut out = vec![""; n];
     for (t, &i) in types.into_iter().zip(&by_area) {
         out[i] = t;
@@ -239,7 +280,14 @@ fn shared_boundaries(leaves: &[Rect], min_len: f64) -> Vec<Shared> {
             if let Some((vertical, c, lo, hi)) = v
                 && hi - lo >= min_len
             {
-                out.push(Shared { a, b, vertical, c, lo, hi });
+                out.push(Shared {
+                    a,
+                    b,
+                    vertical,
+                    c,
+                    lo,
+                    hi,
+                });
             }
         }
     }
@@ -249,7 +297,12 @@ fn shared_boundaries(leaves: &[Rect], min_len: f64) -> Vec<Shared> {
 /// Doors: a spanning tree of the adjacency (Kruskal over a seeded order that prefers the living
 /// room as the hub, as in real flats) plus extra doors with `extra_door_probability`. Bathrooms
 /// get a single door.
-fn place_doors(rng: &mut ChaCha8Rng, leaves: &[Rect], types: &[&str], cfg: &GenerateConfig) -> Vec<Door> {
+fn place_doors(
+    rng: &mut ChaCha8Rng,
+    leaves: &[Rect],
+    types: &[&str],
+    cfg: &GenerateConfig,
+) -> Vec<Door> {
     let margin = 0.4;
     let mut shared = shared_boundaries(leaves, cfg.door_width_m + 2.0 * margin);
     let hub = |i: usize| types[i] == "living room";
@@ -303,10 +356,19 @@ fn place_doors(rng: &mut ChaCha8Rng, leaves: &[Rect], types: &[&str], cfg: &Gene
     for s in chosen {
         let lo = s.lo + margin + cfg.door_width_m / 2.0;
         let hi = s.hi - margin - cfg.door_width_m / 2.0;
-        let t = if hi > lo { rng.random_range(lo..hi) } else { (s.lo + s.hi) / 2.0 };
+        let t = if hi > lo {
+            rng.random_range(lo..hi)
+        } else {
+            (s.lo + s.hi) / 2.0
+        };
         let t = round3((t / 0.05).round() * 0.05);
         let position = if s.vertical { [s.c, t] } else { [t, s.c] };
-        doors.push(Door { id: doors.len() as u32, position, width_m: cfg.door_width_m, rooms: vec![s.a as u32, s.b as u32] });
+        doors.push(Door {
+            id: doors.len() as u32,
+            position,
+            width_m: cfg.door_width_m,
+            rooms: vec![s.a as u32, s.b as u32],
+        });
     }
     doors
 }
@@ -322,7 +384,11 @@ fn build_walls(leaves: &[Rect], doors: &[Door], cfg: &GenerateConfig) -> Vec<Wal
         edges.push((true, r.x0, r.y0, r.y1));
         edges.push((true, r.x1, r.y0, r.y1));
     }
-    edges.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)).then(a.2.total_cmp(&b.2)));
+    edges.sort_by(|a, b| {
+        a.0.cmp(&b.0)
+            .then(a.1.total_cmp(&b.1))
+            .then(a.2.total_cmp(&b.2))
+    });
     let mut merged: Vec<(bool, f64, f64, f64)> = Vec::new();
     for e in edges {
         if let Some(last) = merged.last_mut()
@@ -341,7 +407,11 @@ fn build_walls(leaves: &[Rect], doors: &[Door], cfg: &GenerateConfig) -> Vec<Wal
         let mut gaps: Vec<(f64, f64)> = doors
             .iter()
             .filter_map(|d| {
-                let (dc, dt) = if vertical { (d.position[0], d.position[1]) } else { (d.position[1], d.position[0]) };
+                let (dc, dt) = if vertical {
+                    (d.position[0], d.position[1])
+                } else {
+                    (d.position[1], d.position[0])
+                };
                 ((dc - c).abs() < 1e-6 && dt > lo && dt < hi)
                     .then(|| (dt - d.width_m / 2.0, dt + d.width_m / 2.0))
             })
@@ -350,8 +420,17 @@ fn build_walls(leaves: &[Rect], doors: &[Door], cfg: &GenerateConfig) -> Vec<Wal
         let mut start = lo;
         let mut push = |a: f64, b: f64| {
             if b - a > 1e-3 {
-                let (s, e) = if vertical { ([c, a], [c, b]) } else { ([a, c], [b, c]) };
-                walls.push(Wall { id: walls.len() as u32, start: s.map(round3), end: e.map(round3), thickness_m: cfg.wall_thickness_m });
+                let (s, e) = if vertical {
+                    ([c, a], [c, b])
+                } else {
+                    ([a, c], [b, c])
+                };
+                walls.push(Wall {
+                    id: walls.len() as u32,
+                    start: s.map(round3),
+                    end: e.map(round3),
+                    thickness_m: cfg.wall_thickness_m,
+                });
             }
         };
         for (g0, g1) in gaps {
@@ -393,7 +472,15 @@ const WHITE: &[&str] = &["metal", "plastic"];
 
 macro_rules! sk {
     ($category:expr, $size:expr, $place:expr, $on:expr, $inside:expr, $next_to:expr, $materials:expr $(,)?) => {
-        SupporterKind { category: $category, size: $size, place: $place, on: $on, inside: $inside, next_to: $next_to, materials: $materials }
+        SupporterKind {
+            category: $category,
+            size: $size,
+            place: $place,
+            on: $on,
+            inside: $inside,
+            next_to: $next_to,
+            materials: $materials,
+        }
     };
 }
 
@@ -459,12 +546,18 @@ fn regular_kind(category: &str) -> ([f64; 3], &'static [&'static str]) {
     match category {
         "remote control" => ([0.05, 0.18, 0.03], &["plastic"]),
         "book" => ([0.16, 0.24, 0.04], &[]),
-        "mug" | "cup" => ([0.09, 0.09, 0.1], &["ceramic", "glass material", "plastic", "metal"]),
+        "mug" | "cup" => (
+            [0.09, 0.09, 0.1],
+            &["ceramic", "glass material", "plastic", "metal"],
+        ),
         "vase" => ([0.15, 0.15, 0.3], &["ceramic", "glass material"]),
         "laptop" => ([0.33, 0.23, 0.03], &["metal", "plastic"]),
         "newspaper" => ([0.3, 0.4, 0.01], &[]),
         "candle" => ([0.07, 0.07, 0.12], &[]),
-        "bowl" => ([0.16, 0.16, 0.08], &["ceramic", "glass material", "wooden", "plastic"]),
+        "bowl" => (
+            [0.16, 0.16, 0.08],
+            &["ceramic", "glass material", "wooden", "plastic"],
+        ),
         "pillow" => ([0.5, 0.35, 0.15], &["fabric", "leather"]),
         "house plant" => ([0.35, 0.35, 0.6], &["ceramic", "plastic"]),
         "garbage can" => ([0.3, 0.3, 0.45], &["metal", "plastic"]),
@@ -504,7 +597,9 @@ fn regular_kind(category: &str) -> ([f64; 3], &'static [&'static str]) {
     }
 }
 
-const COLOURS: &[&str] = &["red", "blue", "green", "yellow", "white", "black", "brown", "gray", "pink", "purple"];
+const COLOURS: &[&str] = &[
+    "red", "blue", "green", "yellow", "white", "black", "brown", "gray", "pink", "purple",
+];
 
 /// "a red ceramic mug": a colour, sometimes a material, then the category.
 fn caption(rng: &mut ChaCha8Rng, category: &str, materials: &[&str]) -> String {
@@ -523,33 +618,48 @@ fn footprint_aabb(o: &Object) -> [f64; 4] {
     let f = o.footprint();
     let xs = f.iter().map(|p| p[0]);
     let ys = f.iter().map(|p| p[1]);
-    [xs.clone().fold(f64::INFINITY, f64::min), ys.clone().fold(f64::INFINITY, f64::min), xs.fold(f64::NEG_INFINITY, f64::max), ys.fold(f64::NEG_INFINITY, f64::max)]
+    [
+        xs.clone().fold(f64::INFINITY, f64::min),
+        ys.clone().fold(f64::INFINITY, f64::min),
+        xs.fold(f64::NEG_INFINITY, f64::max),
+        ys.fold(f64::NEG_INFINITY, f64::max),
+    ]
 }
 
 fn overlaps(a: [f64; 4], b: [f64; 4], gap: f64) -> bool {
     a[0] < b[2] + gap && b[0] < a[2] + gap && a[1] < b[3] + gap && b[1] < a[3] + gap
 }
 
-fn push_object(scene: &mut Scene, category: &str, caption: String, center: [f64; 3], size: [f64; 3], yaw_rad: f64, room: u32, support: Option<Support>) -> u32 {
+/// Appends an object with the next dense id, every coordinate rounded to the millimetre.
+fn push_object(scene: &mut Scene, o: Object) -> u32 {
     let id = scene.objects.len() as u32;
     scene.objects.push(Object {
         id,
-        category: category.to_string(),
-        caption,
-        center: center.map(round3),
-        size: size.map(round3),
-        yaw_rad: round3(yaw_rad),
-        room,
-        support,
+        center: o.center.map(round3),
+        size: o.size.map(round3),
+        yaw_rad: round3(o.yaw_rad),
+        ..o
     });
     id
 }
 
 /// Places 2–6 supporters in a room and 0–4 regular objects around each.
-fn furnish_room(rng: &mut ChaCha8Rng, scene: &mut Scene, room: u32, r: &Rect, room_type: &str, cfg: &GenerateConfig) {
+fn furnish_room(
+    rng: &mut ChaCha8Rng,
+    scene: &mut Scene,
+    room: u32,
+    r: &Rect,
+    room_type: &str,
+    cfg: &GenerateConfig,
+) {
     let kinds = supporter_kinds(room_type);
     let inset = cfg.wall_thickness_m / 2.0 + 0.02;
-    let inner = Rect { x0: r.x0 + inset, y0: r.y0 + inset, x1: r.x1 - inset, y1: r.y1 - inset };
+    let inner = Rect {
+        x0: r.x0 + inset,
+        y0: r.y0 + inset,
+        x1: r.x1 - inset,
+        y1: r.y1 - inset,
+    };
     let max_count = kinds.len().min(6).min(2 + (r.area() / 6.0) as usize);
     let count = rng.random_range(2..=max_count.max(2));
     // The defining furniture first, then a seeded choice of the rest (with repeats allowed for
@@ -575,7 +685,11 @@ fn furnish_room(rng: &mut ChaCha8Rng, scene: &mut Scene, room: u32, r: &Rect, ro
         }
         let kind = &kinds[k];
         let jitter = |rng: &mut ChaCha8Rng, v: f64| v * rng.random_range(0.9..1.1);
-        let size = [jitter(rng, kind.size[0]), jitter(rng, kind.size[1]), jitter(rng, kind.size[2])];
+        let size = [
+            jitter(rng, kind.size[0]),
+            jitter(rng, kind.size[1]),
+            jitter(rng, kind.size[2]),
+        ];
         let mut spot = None;
         for _ in 0..60 {
             let (cx, cy, yaw) = match kind.place {
@@ -584,16 +698,52 @@ fn furnish_room(rng: &mut ChaCha8Rng, scene: &mut Scene, room: u32, r: &Rect, ro
                     let side = rng.random_range(0..4);
                     let (along, depth) = (size[0], size[1]);
                     match side {
-                        0 => (rng.random_range(inner.x0 + along / 2.0..(inner.x1 - along / 2.0).max(inner.x0 + along / 2.0 + 1e-6)), inner.y0 + depth / 2.0, 0.0),
-                        1 => (inner.x1 - depth / 2.0, rng.random_range(inner.y0 + along / 2.0..(inner.y1 - along / 2.0).max(inner.y0 + along / 2.0 + 1e-6)), std::f64::consts::FRAC_PI_2),
-                        2 => (rng.random_range(inner.x0 + along / 2.0..(inner.x1 - along / 2.0).max(inner.x0 + along / 2.0 + 1e-6)), inner.y1 - depth / 2.0, std::f64::consts::PI),
-                        _ => (inner.x0 + depth / 2.0, rng.random_range(inner.y0 + along / 2.0..(inner.y1 - along / 2.0).max(inner.y0 + along / 2.0 + 1e-6)), -std::f64::consts::FRAC_PI_2),
+                        0 => (
+                            rng.random_range(
+                                inner.x0 + along / 2.0
+                                    ..(inner.x1 - along / 2.0).max(inner.x0 + along / 2.0 + 1e-6),
+                            ),
+                            inner.y0 + depth / 2.0,
+                            0.0,
+                        ),
+                        1 => (
+                            inner.x1 - depth / 2.0,
+                            rng.random_range(
+                                inner.y0 + along / 2.0
+                                    ..(inner.y1 - along / 2.0).max(inner.y0 + along / 2.0 + 1e-6),
+                            ),
+                            std::f64::consts::FRAC_PI_2,
+                        ),
+                        2 => (
+                            rng.random_range(
+                                inner.x0 + along / 2.0
+                                    ..(inner.x1 - along / 2.0).max(inner.x0 + along / 2.0 + 1e-6),
+                            ),
+                            inner.y1 - depth / 2.0,
+                            std::f64::consts::PI,
+                        ),
+                        _ => (
+                            inner.x0 + depth / 2.0,
+                            rng.random_range(
+                                inner.y0 + along / 2.0
+                                    ..(inner.y1 - along / 2.0).max(inner.y0 + along / 2.0 + 1e-6),
+                            ),
+                            -std::f64::consts::FRAC_PI_2,
+                        ),
                     }
                 }
                 Place::Center => {
                     let (mx, my) = ((inner.x0 + inner.x1) / 2.0, (inner.y0 + inner.y1) / 2.0);
-                    let yaw = if rng.random_bool(0.5) { 0.0 } else { std::f64::consts::FRAC_PI_2 };
-                    (mx + rng.random_range(-0.6..0.6), my + rng.random_range(-0.6..0.6), yaw)
+                    let yaw = if rng.random_bool(0.5) {
+                        0.0
+                    } else {
+                        std::f64::consts::FRAC_PI_2
+                    };
+                    (
+                        mx + rng.random_range(-0.6..0.6),
+                        my + rng.random_range(-0.6..0.6),
+                        yaw,
+                    )
                 }
                 Place::Any => {
                     let m = size[0].max(size[1]) / 2.0 + 0.05;
@@ -601,7 +751,11 @@ fn furnish_room(rng: &mut ChaCha8Rng, scene: &mut Scene, room: u32, r: &Rect, ro
                     if inner.w() <= 2.0 * m || inner.h() <= 2.0 * m {
                         continue;
                     }
-                    (rng.random_range(inner.x0 + m..inner.x1 - m), rng.random_range(inner.y0 + m..inner.y1 - m), yaw)
+                    (
+                        rng.random_range(inner.x0 + m..inner.x1 - m),
+                        rng.random_range(inner.y0 + m..inner.y1 - m),
+                        yaw,
+                    )
                 }
             };
             let candidate = Object {
@@ -615,7 +769,10 @@ fn furnish_room(rng: &mut ChaCha8Rng, scene: &mut Scene, room: u32, r: &Rect, ro
                 support: None,
             };
             let fp = footprint_aabb(&candidate);
-            let inside = fp[0] >= inner.x0 - 1e-6 && fp[1] >= inner.y0 - 1e-6 && fp[2] <= inner.x1 + 1e-6 && fp[3] <= inner.y1 + 1e-6;
+            let inside = fp[0] >= inner.x0 - 1e-6
+                && fp[1] >= inner.y0 - 1e-6
+                && fp[2] <= inner.x1 + 1e-6
+                && fp[3] <= inner.y1 + 1e-6;
             // Keep 0.6 m free around furniture so a robot (radius ≈ 0.2 m) can pass, and 1.1 m
             // around doors.
             let clear = !placed.iter().any(|p| overlaps(*p, fp, 0.6));
@@ -632,14 +789,28 @@ fn furnish_room(rng: &mut ChaCha8Rng, scene: &mut Scene, room: u32, r: &Rect, ro
         let Some(sup) = spot else { continue };
         n_supporters += 1;
         placed.push(footprint_aabb(&sup));
-        let cap = caption(rng, kind.category, kind.materials);
-        let sid = push_object(scene, kind.category, cap, sup.center, sup.size, sup.yaw_rad, room, None);
+        let caption = caption(rng, kind.category, kind.materials);
+        let sid = push_object(
+            scene,
+            Object {
+                category: kind.category.to_string(),
+                caption,
+                ..sup
+            },
+        );
         place_regulars(rng, scene, sid, kind, &inner, &mut placed);
     }
 }
 
 /// Regular objects on, inside and next to one supporter (0–4 of them, most often 1–3).
-fn place_regulars(rng: &mut ChaCha8Rng, scene: &mut Scene, sid: u32, kind: &SupporterKind, inner: &Rect, placed: &mut Vec<[f64; 4]>) {
+fn place_regulars(
+    rng: &mut ChaCha8Rng,
+    scene: &mut Scene,
+    sid: u32,
+    kind: &SupporterKind,
+    inner: &Rect,
+    placed: &mut Vec<[f64; 4]>,
+) {
     let sup = scene.objects[sid as usize].clone();
     let n = [0usize, 1, 1, 2, 2, 2, 3, 3, 4][rng.random_range(0..9)];
     let mut on_top: Vec<[f64; 4]> = Vec::new();
@@ -656,7 +827,8 @@ fn place_regulars(rng: &mut ChaCha8Rng, scene: &mut Scene, sid: u32, kind: &Supp
         let (base, materials) = regular_kind(category);
         let size = base.map(|v| v * rng.random_range(0.85..1.15));
         let (s, c) = sup.yaw_rad.sin_cos();
-        let local_to_world = |u: f64, v: f64| [sup.center[0] + c * u - s * v, sup.center[1] + s * u + c * v];
+        let local_to_world =
+            |u: f64, v: f64| [sup.center[0] + c * u - s * v, sup.center[1] + s * u + c * v];
         let half_sup = [sup.size[0] / 2.0, sup.size[1] / 2.0];
         let r_obj = size[0].max(size[1]) / 2.0;
         let mut spot = None;
@@ -683,7 +855,11 @@ fn place_regulars(rng: &mut ChaCha8Rng, scene: &mut Scene, sid: u32, kind: &Supp
                         bottom + 0.4 * rng.random_range(0..levels) as f64 + size[2] / 2.0
                     };
                     let fp = [xy[0] - r_obj, xy[1] - r_obj, xy[0] + r_obj, xy[1] + r_obj];
-                    let list = if relation == Relation::On { &on_top } else { &inside_level };
+                    let list = if relation == Relation::On {
+                        &on_top
+                    } else {
+                        &inside_level
+                    };
                     if !list.iter().any(|p| overlaps(*p, fp, 0.01)) {
                         spot = Some(([xy[0], xy[1], z], fp));
                         break;
@@ -693,16 +869,34 @@ fn place_regulars(rng: &mut ChaCha8Rng, scene: &mut Scene, sid: u32, kind: &Supp
                     let side = rng.random_range(0..4);
                     let gap = rng.random_range(0.1..0.3);
                     let (u, v) = match side {
-                        0 => (half_sup[0] + gap + r_obj, rng.random_range(-half_sup[1]..half_sup[1])),
-                        1 => (-(half_sup[0] + gap + r_obj), rng.random_range(-half_sup[1]..half_sup[1])),
-                        2 => (rng.random_range(-half_sup[0]..half_sup[0]), half_sup[1] + gap + r_obj),
-                        _ => (rng.random_range(-half_sup[0]..half_sup[0]), -(half_sup[1] + gap + r_obj)),
+                        0 => (
+                            half_sup[0] + gap + r_obj,
+                            rng.random_range(-half_sup[1]..half_sup[1]),
+                        ),
+                        1 => (
+                            -(half_sup[0] + gap + r_obj),
+                            rng.random_range(-half_sup[1]..half_sup[1]),
+                        ),
+                        2 => (
+                            rng.random_range(-half_sup[0]..half_sup[0]),
+                            half_sup[1] + gap + r_obj,
+                        ),
+                        _ => (
+                            rng.random_range(-half_sup[0]..half_sup[0]),
+                            -(half_sup[1] + gap + r_obj),
+                        ),
                     };
                     let xy = local_to_world(u, v);
                     let fp = [xy[0] - r_obj, xy[1] - r_obj, xy[0] + r_obj, xy[1] + r_obj];
-                    let inside_room = fp[0] >= inner.x0 && fp[1] >= inner.y0 && fp[2] <= inner.x1 && fp[3] <= inner.y1;
+                    let inside_room = fp[0] >= inner.x0
+                        && fp[1] >= inner.y0
+                        && fp[2] <= inner.x1
+                        && fp[3] <= inner.y1;
                     let own = footprint_aabb(&sup);
-                    let free = placed.iter().filter(|p| **p != own).all(|p| !overlaps(*p, fp, 0.05));
+                    let free = placed
+                        .iter()
+                        .filter(|p| **p != own)
+                        .all(|p| !overlaps(*p, fp, 0.05));
                     if inside_room && free {
                         spot = Some(([xy[0], xy[1], size[2] / 2.0], fp));
                         break;
@@ -717,8 +911,22 @@ fn place_regulars(rng: &mut ChaCha8Rng, scene: &mut Scene, sid: u32, kind: &Supp
             Relation::NextTo => placed.push(fp),
         }
         let yaw = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
-        let cap = caption(rng, category, materials);
-        push_object(scene, category, cap, center, size, yaw, sup.room, Some(Support { parent: sid, relation }));
+        let caption = caption(rng, category, materials);
+        let support = Some(Support {
+            parent: sid,
+            relation,
+        });
+        let object = Object {
+            id: 0,
+            category: category.to_string(),
+            caption,
+            center,
+            size,
+            yaw_rad: yaw,
+            room: sup.room,
+            support,
+        };
+        push_object(scene, object);
     }
 }
 
@@ -731,12 +939,31 @@ mod tests {
         for seed in 0..20 {
             let s = generate_apartment(seed, &GenerateConfig::default()).unwrap();
             s.validate().unwrap_or_else(|e| panic!("seed {seed}: {e}"));
-            assert!((4..=10).contains(&s.rooms.len()), "seed {seed}: {} rooms", s.rooms.len());
-            assert_eq!(s.source, format!("generated seed={seed} rooms={}", s.rooms.len()));
-            assert!(s.doors.len() >= s.rooms.len() - 1, "seed {seed}: rooms not all joined");
+            assert!(
+                (4..=10).contains(&s.rooms.len()),
+                "seed {seed}: {} rooms",
+                s.rooms.len()
+            );
+            assert_eq!(
+                s.source,
+                format!("generated seed={seed} rooms={}", s.rooms.len())
+            );
+            assert!(
+                s.doors.len() >= s.rooms.len() - 1,
+                "seed {seed}: rooms not all joined"
+            );
             for r in &s.rooms {
-                let sup = s.objects.iter().filter(|o| o.room == r.id && o.support.is_none()).count();
-                assert!((2..=6).contains(&sup), "seed {seed} room {} ({}) has {sup} supporters", r.id, r.room_type);
+                let sup = s
+                    .objects
+                    .iter()
+                    .filter(|o| o.room == r.id && o.support.is_none())
+                    .count();
+                assert!(
+                    (2..=6).contains(&sup),
+                    "seed {seed} room {} ({}) has {sup} supporters",
+                    r.id,
+                    r.room_type
+                );
             }
         }
     }
@@ -759,7 +986,10 @@ mod tests {
                     }
                 }
             }
-            assert!(seen.iter().all(|v| *v), "seed {seed}: a room is unreachable");
+            assert!(
+                seen.iter().all(|v| *v),
+                "seed {seed}: a room is unreachable"
+            );
         }
     }
 
@@ -771,15 +1001,26 @@ mod tests {
             let s = generate_apartment(seed, &GenerateConfig::default()).unwrap();
             let mut counts = std::collections::BTreeMap::new();
             for o in &s.objects {
-                assert!(table.get(&o.category).is_some(), "{} not in the table", o.category);
+                assert!(
+                    table.get(&o.category).is_some(),
+                    "{} not in the table",
+                    o.category
+                );
                 *counts.entry(o.category.as_str()).or_insert(0) += 1;
             }
             for r in &s.rooms {
-                assert!(table.get(&r.room_type).is_some(), "{} not in the table", r.room_type);
+                assert!(
+                    table.get(&r.room_type).is_some(),
+                    "{} not in the table",
+                    r.room_type
+                );
             }
             repeated += counts.values().filter(|c| **c >= 2).count();
         }
-        assert!(repeated >= 10, "categories should repeat across rooms/supporters; {repeated} repeats");
+        assert!(
+            repeated >= 10,
+            "categories should repeat across rooms/supporters; {repeated} repeats"
+        );
     }
 
     #[test]
@@ -790,8 +1031,15 @@ mod tests {
             let p = s.object(sp.parent).unwrap();
             let bottom = o.center[2] - o.size[2] / 2.0;
             match sp.relation {
-                Relation::On => assert!((bottom - p.top_z()).abs() < 0.01, "{} not on {}", o.category, p.category),
-                Relation::Inside => assert!(bottom >= p.center[2] - p.size[2] / 2.0 && o.top_z() <= p.top_z() + 1e-6),
+                Relation::On => assert!(
+                    (bottom - p.top_z()).abs() < 0.01,
+                    "{} not on {}",
+                    o.category,
+                    p.category
+                ),
+                Relation::Inside => assert!(
+                    bottom >= p.center[2] - p.size[2] / 2.0 && o.top_z() <= p.top_z() + 1e-6
+                ),
                 Relation::NextTo => assert!(bottom.abs() < 0.01),
             }
         }
@@ -799,9 +1047,15 @@ mod tests {
 
     #[test]
     fn same_seed_same_bytes_other_seed_other_world() {
-        let a = generate_apartment(3, &GenerateConfig::default()).unwrap().to_json();
-        let b = generate_apartment(3, &GenerateConfig::default()).unwrap().to_json();
-        let c = generate_apartment(4, &GenerateConfig::default()).unwrap().to_json();
+        let a = generate_apartment(3, &GenerateConfig::default())
+            .unwrap()
+            .to_json();
+        let b = generate_apartment(3, &GenerateConfig::default())
+            .unwrap()
+            .to_json();
+        let c = generate_apartment(4, &GenerateConfig::default())
+            .unwrap()
+            .to_json();
         assert_eq!(a, b);
         assert_ne!(a, c);
     }
@@ -809,7 +1063,14 @@ mod tests {
     #[test]
     fn office_floor_with_many_rooms() {
         for n in [1, 2, 3, 12, 60] {
-            let s = generate_apartment(1, &GenerateConfig { rooms: Some(n), ..Default::default() }).unwrap();
+            let s = generate_apartment(
+                1,
+                &GenerateConfig {
+                    rooms: Some(n),
+                    ..Default::default()
+                },
+            )
+            .unwrap();
             s.validate().unwrap();
             assert_eq!(s.rooms.len(), n as usize);
         }
@@ -817,6 +1078,15 @@ mod tests {
 
     #[test]
     fn rejects_bad_room_count() {
-        assert!(generate_apartment(1, &GenerateConfig { rooms: Some(0), ..Default::default() }).is_err());
+        assert!(
+            generate_apartment(
+                1,
+                &GenerateConfig {
+                    rooms: Some(0),
+                    ..Default::default()
+                }
+            )
+            .is_err()
+        );
     }
 }

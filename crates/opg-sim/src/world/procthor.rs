@@ -269,7 +269,7 @@ pub fn bundled_assets() -> Result<&'static AssetDatabase, ImportError> {
 }
 
 /// What an import did, beside the scene: counts, objects left out, front doors, warnings.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct ImportReport {
     /// Rooms imported (= rooms of the house).
     pub rooms: usize,

@@ -310,8 +310,14 @@ impl Scene {
         out.push_str(&format!("  \"version\": {},\n", self.version));
         out.push_str(&format!("  \"name\": {},\n", line(&self.name)));
         out.push_str(&format!("  \"source\": {},\n", line(&self.source)));
-        out.push_str(&format!("  \"floor_height_m\": {},\n", line(&self.floor_height_m)));
-        out.push_str(&format!("  \"wall_height_m\": {},\n", line(&self.wall_height_m)));
+        out.push_str(&format!(
+            "  \"floor_height_m\": {},\n",
+            line(&self.floor_height_m)
+        ));
+        out.push_str(&format!(
+            "  \"wall_height_m\": {},\n",
+            line(&self.wall_height_m)
+        ));
         list(&mut out, "rooms", &self.rooms, false);
         list(&mut out, "walls", &self.walls, false);
         list(&mut out, "doors", &self.doors, false);
