@@ -259,7 +259,12 @@ fn show(a: cli::ShowArgs) -> Result<()> {
 }
 
 fn demo(a: cli::DemoArgs) -> Result<()> {
-    let summary = opg_sim::demo::run(&a.out, a.scene.as_deref(), a.seed, &|_, _| {})?;
+    let pb = progress_bar(a.output.json, "record");
+    let summary = opg_sim::demo::run(&a.out, a.scene.as_deref(), a.seed, &|done, total| {
+        pb.set_length(total);
+        pb.set_position(done);
+    })?;
+    pb.finish_and_clear();
     if a.output.json {
         return print_json(&summary);
     }
