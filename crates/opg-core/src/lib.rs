@@ -16,6 +16,7 @@ pub mod feature;
 pub mod fsutil;
 pub mod geometry;
 pub mod ids;
+pub mod mapping;
 pub mod recording;
 
 pub use ids::{NavNodeId, ObjectId, RoomId};

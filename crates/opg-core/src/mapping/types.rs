@@ -1,0 +1,81 @@
+//! What the mapper produces.
+
+use crate::ObjectId;
+use crate::recording::Pose3;
+use serde::{Deserialize, Serialize};
+
+/// One fused object: the union of the segments associated with it (world frame, metres).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FusedObject {
+    /// Dense id, 0.. in output order (stable across save and load).
+    pub id: ObjectId,
+    /// Centroid of the downsampled points `[x, y, z]` (m, world frame).
+    pub centroid: [f64; 3],
+    /// Axis-aligned box minimum corner (m, world frame).
+    pub bbox_min: [f64; 3],
+    /// Axis-aligned box maximum corner (m, world frame).
+    pub bbox_max: [f64; 3],
+    /// Volume of the axis-aligned box (m³) — the paper's `d_i` (§III-D.1).
+    pub volume_m3: f64,
+    /// The fused feature `f = Σ w_i f_i / ‖·‖`, `w_i = n(S_i) / Σ n(S_j)` (paper eq. 1),
+    /// L2-normalised.
+    pub feature: Vec<f32>,
+    /// Label by confidence-weighted vote over detections (or the caption hook's).
+    pub label: String,
+    /// Caption by confidence-weighted vote (or the caption hook's).
+    pub caption: String,
+    /// Σ n(S_i): points of all associated segments after their downsampling (the fusion
+    /// weights' denominator).
+    pub point_count: u64,
+    /// Number of segments associated (detections).
+    pub detection_count: u32,
+    /// The object's downsampled points (world frame, capped per object).
+    pub points: Vec<[f32; 3]>,
+}
+
+/// Which objects the mapper observed in one frame (used by the path graph, design.md §4.3).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FrameVisibility {
+    /// The recording's frame index.
+    pub frame_index: u32,
+    /// The frame's stamp (ns).
+    pub stamp_ns: u64,
+    /// The pose the mapper used, `world_from_base` (odometry).
+    pub world_from_base: Pose3,
+    /// Ids of the final objects seen in this frame, ascending.
+    pub object_ids: Vec<ObjectId>,
+}
+
+/// Counts of what the mapper did.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct MapStats {
+    /// Frames fed.
+    pub frames: u64,
+    /// Segments fed.
+    pub segments_in: u64,
+    /// Segments rejected (too few points after cleaning).
+    pub segments_rejected: u64,
+    /// Non-finite points dropped.
+    pub nonfinite_points_dropped: u64,
+    /// Segments merged into an existing object.
+    pub merges: u64,
+    /// Objects joined by the post-merge passes.
+    pub post_merges: u64,
+    /// Objects dropped for too few detections.
+    pub dropped_few_detections: u64,
+    /// Objects in the result.
+    pub objects: u64,
+}
+
+/// The mapper's result.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MapResult {
+    /// The fused objects, ids dense from 0.
+    pub objects: Vec<FusedObject>,
+    /// Per frame, the objects observed (final ids).
+    pub frames: Vec<FrameVisibility>,
+    /// Feature dimension.
+    pub feature_dim: u32,
+    /// Counts.
+    pub stats: MapStats,
+}
