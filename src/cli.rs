@@ -18,6 +18,8 @@ pub struct Cli {
 pub enum Command {
     /// Run the main job on the bundled fixture: generate → record → picture, with a summary.
     Demo(DemoArgs),
+    /// Fuse a recording's segments into objects (paper §III-A) and write a fused segment file.
+    Map(MapArgs),
     /// Make, import, record and draw simulated worlds.
     #[command(subcommand)]
     World(WorldCommand),
@@ -62,6 +64,21 @@ pub struct DemoArgs {
     pub seed: u64,
     #[command(flatten)]
     pub output: Output,
+}
+
+/// `opg map`.
+#[derive(Debug, Args)]
+pub struct MapArgs {
+    /// The recording (`*.mcap`, docs/recording-format.md).
+    pub recording: PathBuf,
+    /// Output fused segment file (`*.fused`, docs/fused-format.md).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Mapper configuration as JSON (fields of `MapperConfig`; missing fields keep the defaults).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    #[command(flatten)]
+    pub out: Output,
 }
 
 /// `opg world generate`.

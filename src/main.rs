@@ -25,6 +25,7 @@ fn main() {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Demo(a) => demo(a),
+        Command::Map(a) => map(a),
         Command::World(WorldCommand::Generate(a)) => generate(a),
         Command::World(WorldCommand::ImportProcthor(a)) => import(a),
         Command::World(WorldCommand::Record(a)) => record(a),
@@ -228,6 +229,86 @@ fn record(a: cli::RecordArgs) -> Result<()> {
     for (topic, n) in &s.messages_per_channel {
         println!("  {topic:<20} {n} messages");
     }
+    Ok(())
+}
+
+fn map(a: cli::MapArgs) -> Result<()> {
+    use opg_core::mapping::{Mapper, MapperConfig};
+    use opg_core::recording::RecordingReader;
+    let cfg: MapperConfig = match &a.config {
+        Some(p) => {
+            let bytes = std::fs::read(p).with_context(|| format!("reading {}", p.display()))?;
+            serde_json::from_slice(&bytes).with_context(|| format!("mapper configuration {}", p.display()))?
+        }
+        None => MapperConfig::default(),
+    };
+    let t0 = Instant::now();
+    let reader = RecordingReader::open(&a.recording)?;
+    let source = reader.meta().scene.clone();
+    let mut mapper = Mapper::new(cfg.clone())?;
+    let pb = progress_bar(a.out.json, "map");
+    let mut read_s = 0.0;
+    let mut t_read = Instant::now();
+    for frame in reader {
+        let frame = frame?;
+        read_s += t_read.elapsed().as_secs_f64();
+        mapper.feed(&frame)?;
+        pb.inc(1);
+        t_read = Instant::now();
+    }
+    let result = mapper.finish(None);
+    pb.finish_and_clear();
+    let total_s = t0.elapsed().as_secs_f64();
+    let map_s = total_s - read_s;
+    let t_write = Instant::now();
+    let file = opg_core::fused::FusedFile {
+        source,
+        mapper_config_json: serde_json::to_string(&cfg)?,
+        result,
+    };
+    file.save(&a.output)?;
+    let write_s = t_write.elapsed().as_secs_f64();
+    let stats = &file.result.stats;
+    #[derive(Serialize)]
+    struct Out<'a> {
+        #[serde(flatten)]
+        stats: &'a opg_core::mapping::MapStats,
+        feature_dim: u32,
+        read_s: f64,
+        map_s: f64,
+        write_s: f64,
+        segments_per_s: f64,
+        output: &'a Path,
+    }
+    let out = Out {
+        stats,
+        feature_dim: file.result.feature_dim,
+        read_s,
+        map_s,
+        write_s,
+        segments_per_s: stats.segments_in as f64 / map_s.max(1e-9),
+        output: &a.output,
+    };
+    if a.out.json {
+        return print_json(&out);
+    }
+    println!(
+        "{}: {} frames, {} segments ({} rejected, {} non-finite points dropped) → {} objects ({} merges, {} post-merges, {} dropped for few detections) → {}",
+        file.source,
+        stats.frames,
+        stats.segments_in,
+        stats.segments_rejected,
+        stats.nonfinite_points_dropped,
+        stats.objects,
+        stats.merges,
+        stats.post_merges,
+        stats.dropped_few_detections,
+        a.output.display()
+    );
+    println!(
+        "  read {read_s:.2} s, map {map_s:.2} s ({:.0} segments/s), write {write_s:.2} s",
+        out.segments_per_s
+    );
     Ok(())
 }
 

@@ -1,8 +1,19 @@
-//! `opg eval`: the frame of the evaluation harness (docs/evaluation.md). The experiments fill it
-//! as their issues land; until then it says which are pending and reports no figure.
+//! `opg eval`: the evaluation harness (docs/evaluation.md). Each experiment fills its key of the
+//! report as its issue lands; the others are listed as pending and report no figure.
+//!
+//! Scenes: by default the fixture apartment, 5 generated apartments (seeds 101–105) and the
+//! imported ProcTHOR house; each is explored and sensed in the standard condition with the
+//! report's seed.
 
+pub mod mapping_score;
+
+use crate::record::{RecordConfig, SensedWorld, plan, simulate_frames};
 use crate::world::Scene;
+use crate::world::generate::{GenerateConfig, generate_apartment};
+use mapping_score::{MappingScore, score_mapping};
+use opg_core::recording::Frame;
 use serde::Serialize;
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 /// Every experiment key of `report.json`, in report order, with the part of the design that
@@ -10,10 +21,7 @@ use std::path::PathBuf;
 pub const EXPERIMENTS: &[(&str, &str)] = &[
     ("mapping", "open-vocabulary 3D object mapping (design §4.1)"),
     ("scene_graph", "object scene graph (design §4.2)"),
-    (
-        "path_graph",
-        "traversability navigation graph (design §4.3)",
-    ),
+    ("path_graph", "traversability navigation graph (design §4.3)"),
     ("E1", "object query (design §4.6)"),
     ("E2", "object navigation (design §4.5–4.6)"),
     ("E3", "node retrieval (design §4.4)"),
@@ -21,6 +29,9 @@ pub const EXPERIMENTS: &[(&str, &str)] = &[
     ("E5", "route navigation (design §4.5)"),
     ("E6", "ablations"),
 ];
+
+/// The experiments this build implements.
+pub const IMPLEMENTED: &[&str] = &["mapping"];
 
 /// What to evaluate.
 #[derive(Clone, Debug, Default)]
@@ -44,7 +55,24 @@ pub struct Pending {
     pub needs: String,
 }
 
-/// The report: figures of the experiments that ran (none yet) and the ones pending.
+/// Fused-object quality (evaluation.md keys `mapping.*`): means over scenes, and per scene.
+#[derive(Clone, Debug, Serialize)]
+pub struct MappingReport {
+    /// Mean precision over scenes.
+    pub precision: f64,
+    /// Mean recall over scenes.
+    pub recall: f64,
+    /// Mean fraction of matched truth objects with a fragment.
+    pub over_segmented: f64,
+    /// Mean fraction of fused objects covering two or more truth objects.
+    pub under_segmented: f64,
+    /// Segments mapped, all scenes.
+    pub segments: u64,
+    /// Per scene.
+    pub per_scene: BTreeMap<String, MappingScore>,
+}
+
+/// The report (`report.json`).
 #[derive(Clone, Debug, Serialize)]
 pub struct EvalReport {
     /// Seed.
@@ -57,24 +85,41 @@ pub struct EvalReport {
     pub ran: Vec<String>,
     /// Experiments asked for that are not implemented yet.
     pub pending: Vec<Pending>,
+    /// Mapping quality, when it ran.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mapping: Option<MappingReport>,
 }
 
 impl EvalReport {
-    /// Plain text for the terminal.
+    /// Plain text (also the body of `report.md`).
     pub fn to_text(&self) -> String {
-        let mut s = format!(
-            "opg eval — seed {}, condition {}, scenes: {}\n",
-            self.seed,
-            self.condition,
-            self.scenes.join(", ")
-        );
+        let mut s = format!("opg eval — seed {}, condition {}, scenes: {}\n", self.seed, self.condition, self.scenes.join(", "));
         if self.ran.is_empty() {
-            s.push_str("Nothing to evaluate yet: no experiment is implemented in this build.\n");
+            s.push_str("Nothing evaluated: none of the experiments asked for is implemented in this build.\n");
+        }
+        if let Some(m) = &self.mapping {
+            s.push_str("\nMapping (fused objects vs ground truth: category + centroid within 0.5 m, one-to-one)\n");
+            s.push_str(&format!("{:<24} {:>9} {:>7} {:>7} {:>6} {:>6} {:>6}\n", "scene", "precision", "recall", "over", "under", "fused", "truth"));
+            for (name, r) in &m.per_scene {
+                s.push_str(&format!(
+                    "{:<24} {:>9.3} {:>7.3} {:>7.3} {:>6.3} {:>6} {:>6}\n",
+                    name, r.precision, r.recall, r.over_segmented, r.under_segmented, r.predicted, r.truth
+                ));
+            }
+            s.push_str(&format!(
+                "{:<24} {:>9.3} {:>7.3} {:>7.3} {:>6.3}\n",
+                "mean", m.precision, m.recall, m.over_segmented, m.under_segmented
+            ));
         }
         for p in &self.pending {
             s.push_str(&format!("  {:<12} pending — needs {}\n", p.key, p.needs));
         }
         s
+    }
+
+    /// `report.md`: the text as a document.
+    pub fn to_markdown(&self) -> String {
+        format!("# opg evaluation\n\n```\n{}```\n", self.to_text())
     }
 }
 
@@ -87,6 +132,14 @@ pub enum EvalError {
     /// A scene file is bad.
     #[error(transparent)]
     Scene(#[from] crate::world::SceneError),
+    /// A scene could not be made, explored or sensed.
+    #[error("eval: scene {scene}: {message}")]
+    Simulation {
+        /// The scene.
+        scene: String,
+        /// What failed.
+        message: String,
+    },
     /// The report could not be written.
     #[error("eval: writing {path}: {source}")]
     Io {
@@ -98,11 +151,49 @@ pub enum EvalError {
 }
 
 /// The default scenes: the fixture, 5 generated apartments and the imported ProcTHOR house.
-pub fn default_scene_names() -> Vec<String> {
-    let mut v = vec!["fixture:apartment".to_string()];
-    v.extend((1..=5).map(|s| format!("generated:seed={}", 100 + s)));
-    v.push("procthor:procthor_746".into());
-    v
+pub fn default_scenes() -> Result<Vec<(String, Scene)>, EvalError> {
+    let sim = |scene: &str, e: &dyn std::fmt::Display| EvalError::Simulation { scene: scene.into(), message: e.to_string() };
+    let mut v = vec![("fixture:apartment".to_string(), crate::fixtures::apartment()?)];
+    for seed in 101..=105 {
+        let name = format!("generated:seed={seed}");
+        let s = generate_apartment(seed, &GenerateConfig::default()).map_err(|e| sim(&name, &e))?;
+        v.push((name, s));
+    }
+    v.push(("procthor:procthor_746".into(), crate::fixtures::procthor_746()?));
+    Ok(v)
+}
+
+/// Explores and senses a scene in the standard condition: the frames a recording would hold.
+pub fn simulate_scene(name: &str, scene: &Scene, seed: u64) -> Result<Vec<Frame>, EvalError> {
+    let cfg = RecordConfig { seed, ..Default::default() };
+    let sim = |e: &dyn std::fmt::Display| EvalError::Simulation { scene: name.into(), message: e.to_string() };
+    let world = SensedWorld::new(scene, &cfg.sensors, seed).map_err(|e| sim(&e))?;
+    let traj = plan(scene, &cfg).map_err(|e| sim(&e))?;
+    Ok(simulate_frames(&world, &traj, 0..traj.truth.len(), cfg.exploration.frame_period_ns))
+}
+
+/// Maps every scene's frames and scores the fused objects.
+pub fn evaluate_mapping(runs: &[(String, Scene, Vec<Frame>)]) -> Result<MappingReport, EvalError> {
+    let cfg = opg_core::mapping::MapperConfig::default();
+    let mut per_scene = BTreeMap::new();
+    let mut segments = 0;
+    for (name, scene, frames) in runs {
+        let result = opg_core::mapping::map_frames(frames.iter(), &cfg)
+            .map_err(|e| EvalError::Simulation { scene: name.clone(), message: e.to_string() })?;
+        segments += result.stats.segments_in;
+        let score = score_mapping(scene, frames, &result.objects, cfg.min_detections as usize, 0.5);
+        per_scene.insert(name.clone(), score);
+    }
+    let n = per_scene.len().max(1) as f64;
+    let mean = |f: fn(&MappingScore) -> f64| per_scene.values().map(f).sum::<f64>() / n;
+    Ok(MappingReport {
+        precision: mean(|s| s.precision),
+        recall: mean(|s| s.recall),
+        over_segmented: mean(|s| s.over_segmented),
+        under_segmented: mean(|s| s.under_segmented),
+        segments,
+        per_scene,
+    })
 }
 
 /// Runs the selected experiments.
@@ -112,43 +203,47 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
             return Err(EvalError::UnknownExperiment(k.clone()));
         }
     }
-    let scenes = if opts.scenes.is_empty() {
-        default_scene_names()
+    let wanted = |key: &str| opts.only.is_empty() || opts.only.iter().any(|k| k.eq_ignore_ascii_case(key));
+    let scenes: Vec<(String, Scene)> = if opts.scenes.is_empty() {
+        default_scenes()?
     } else {
-        let mut names = Vec::new();
+        let mut v = Vec::new();
         for p in &opts.scenes {
-            names.push(Scene::load(p)?.name);
+            let s = Scene::load(p)?;
+            v.push((p.display().to_string(), s));
         }
-        names
+        v
     };
-    let pending = EXPERIMENTS
-        .iter()
-        .filter(|e| opts.only.is_empty() || opts.only.iter().any(|k| k.eq_ignore_ascii_case(e.0)))
-        .map(|e| Pending {
-            key: e.0.into(),
-            needs: e.1.into(),
-        })
-        .collect();
-    let report = EvalReport {
+    let mut report = EvalReport {
         seed: opts.seed,
         condition: "standard".into(),
-        scenes,
+        scenes: scenes.iter().map(|s| s.0.clone()).collect(),
         ran: Vec::new(),
-        pending,
+        pending: EXPERIMENTS
+            .iter()
+            .filter(|e| wanted(e.0) && !IMPLEMENTED.contains(&e.0))
+            .map(|e| Pending { key: e.0.into(), needs: e.1.into() })
+            .collect(),
+        mapping: None,
     };
+    if wanted("mapping") {
+        let mut runs = Vec::new();
+        for (name, scene) in scenes {
+            let frames = simulate_scene(&name, &scene, opts.seed)?;
+            runs.push((name, scene, frames));
+        }
+        report.mapping = Some(evaluate_mapping(&runs)?);
+        report.ran.push("mapping".into());
+    }
     if let Some(dir) = &opts.out {
-        let io = |p: &std::path::Path, source| EvalError::Io {
-            path: p.display().to_string(),
-            source,
-        };
+        let io = |p: &std::path::Path, source| EvalError::Io { path: p.display().to_string(), source };
         std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
         let json = dir.join("report.json");
         let mut bytes = serde_json::to_vec_pretty(&report).expect("report serialises");
         bytes.push(b'\n');
         opg_core::fsutil::write_atomic(&json, &bytes).map_err(|e| io(&json, e))?;
         let md = dir.join("report.md");
-        let text = format!("# opg evaluation\n\n```\n{}```\n", report.to_text());
-        opg_core::fsutil::write_atomic(&md, text.as_bytes()).map_err(|e| io(&md, e))?;
+        opg_core::fsutil::write_atomic(&md, report.to_markdown().as_bytes()).map_err(|e| io(&md, e))?;
     }
     Ok(report)
 }

@@ -12,3 +12,11 @@ pub const APARTMENT_SEED: u64 = 1;
 pub fn apartment() -> Result<Scene, SceneError> {
     Scene::from_json(APARTMENT_JSON)
 }
+
+/// The imported ProcTHOR house (`fixtures/procthor_746.scene.json`).
+pub const PROCTHOR_746_JSON: &[u8] = include_bytes!("../../../fixtures/procthor_746.scene.json");
+
+/// The imported ProcTHOR house, parsed and validated.
+pub fn procthor_746() -> Result<Scene, SceneError> {
+    Scene::from_json(PROCTHOR_746_JSON)
+}
