@@ -6,7 +6,39 @@
 //! - [`Mapper`] — the online API (feed one frame at a time) and [`map_frames`] — the batch API.
 //! - [`FusedObject`], [`FrameVisibility`], [`MapResult`] — what comes out.
 //! - [`MapperConfig`] — every threshold, with its default and the reason for it.
+//! - [`CaptionHook`] — labels and captions from outside (VLM + LLM in Python).
+//!
+//! Per segment (in parallel): transform to world with the odometry pose, drop non-finite points
+//! (counted), voxel-downsample, keep the largest DBSCAN cluster, reject if < 16 points left.
+//! Association (in parallel against the objects mapped before the frame, then applied in segment
+//! order): candidates are the objects whose box overlaps the segment's (a uniform grid of boxes),
+//! `O(m, n) = a(S_m, S_n) / max(n(S_m), n(S_n))` with `a` = points of the segment that have an
+//! object point within δ (a voxel hash, 27 voxels per point at most), `C(m, n) = cos(f_m, f_n)`;
+//! merge into the candidate with the largest `O + C` (ties: lower id) among those with **both**
+//! over their thresholds. The output is identical at any thread count: parallel stages only
+//! compute per-segment values, every accumulation is sequential in segment order.
+//!
+//! ```
+//! use opg_core::mapping::{map_frames, synthetic::{synthetic_stream, SyntheticConfig}, MapperConfig};
+//! let (frames, boxes) = synthetic_stream(&SyntheticConfig { frames: 40, objects: 20,
+//!     segments_per_frame: 5, points_per_segment: 300, feature_dim: 16, ..Default::default() });
+//! let map = map_frames(&frames, &MapperConfig::default(), None)?;
+//! assert!(map.objects.len() <= boxes.len());
+//! # Ok::<(), opg_core::mapping::MapError>(())
+//! ```
 
+mod cluster;
+mod config;
+mod index;
+mod mapper;
+pub mod synthetic;
 mod types;
+mod voxel;
 
+pub use cluster::largest_cluster;
+pub use config::{MapError, MapperConfig};
+pub use mapper::{
+    CaptionHook, FrameInput, HookCaption, Mapper, ObjectVotes, StageTimes, map_frames,
+};
 pub use types::{FrameVisibility, FusedObject, MapResult, MapStats};
+pub use voxel::voxel_downsample;

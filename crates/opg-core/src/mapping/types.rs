@@ -57,6 +57,8 @@ pub struct MapStats {
     pub segments_rejected: u64,
     /// Non-finite points dropped.
     pub nonfinite_points_dropped: u64,
+    /// Points dropped because they lie beyond the voxel grid's range (±26 km at 2.5 cm).
+    pub points_out_of_range_dropped: u64,
     /// Segments merged into an existing object.
     pub merges: u64,
     /// Objects joined by the post-merge passes.

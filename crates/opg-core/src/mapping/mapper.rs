@@ -1,0 +1,697 @@
+//! The mapper: segment cleaning, association, fusion, post-merge and the final vote.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use nalgebra::{Matrix3, Vector3};
+use rayon::prelude::*;
+
+use super::cluster::largest_cluster;
+use super::config::{MapError, MapperConfig};
+use super::index::AabbGrid;
+use super::types::{FrameVisibility, FusedObject, MapResult, MapStats};
+use super::voxel::{Aabb, VoxelCloud, neighbour_offsets, voxel_downsample};
+use crate::ObjectId;
+use crate::recording::{Frame, Pose3, Segment};
+
+/// One frame as the mapper takes it (borrowed): the odometry poses, the segments and the
+/// structure points (which mapping does not use; the API takes the whole frame so that callers
+/// need not split it).
+#[derive(Clone, Copy, Debug)]
+pub struct FrameInput<'a> {
+    /// The recording's frame index (named in errors and in the visibility log).
+    pub index: u32,
+    /// Time stamp (ns).
+    pub stamp_ns: u64,
+    /// Camera pose from odometry, `world_from_camera`.
+    pub world_from_camera: &'a Pose3,
+    /// Base pose from odometry, `world_from_base` (copied to the visibility log).
+    pub world_from_base: &'a Pose3,
+    /// The segments, points in the camera optical frame.
+    pub segments: &'a [Segment],
+    /// Structure points in the camera optical frame (not used by mapping).
+    pub structure_points_in_camera: &'a [[f32; 3]],
+}
+
+impl<'a> From<&'a Frame> for FrameInput<'a> {
+    fn from(f: &'a Frame) -> Self {
+        FrameInput {
+            index: f.index,
+            stamp_ns: f.stamp_ns,
+            world_from_camera: &f.world_from_camera,
+            world_from_base: &f.world_from_base_odom,
+            segments: &f.segments,
+            structure_points_in_camera: &f.structure_points_in_camera,
+        }
+    }
+}
+
+/// What a [`CaptionHook`] sees of one final object: its votes, strongest first.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ObjectVotes {
+    /// The object's final id.
+    pub id: ObjectId,
+    /// `(label, Σ confidence)` over the object's detections, strongest first (ties by label).
+    pub label_votes: Vec<(String, f64)>,
+    /// `(caption, Σ confidence)`, strongest first (ties by caption).
+    pub caption_votes: Vec<(String, f64)>,
+    /// Detections fused.
+    pub detection_count: u32,
+    /// Centroid (m, world).
+    pub centroid: [f64; 3],
+}
+
+/// A label and caption supplied by a hook.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct HookCaption {
+    /// The label.
+    pub label: String,
+    /// The caption.
+    pub caption: String,
+}
+
+/// Supplies an object's label and caption (paper §III-A: a VLM over multi-view crops refined by
+/// an LLM, supplied from Python). Called once per final object, in id order.
+pub trait CaptionHook: Send + Sync {
+    /// The label and caption of the object, or `None` to keep the confidence-weighted vote.
+    fn caption(&self, votes: &ObjectVotes) -> Option<HookCaption>;
+}
+
+/// Wall time spent per stage (s), for profiling; not part of the (deterministic) result.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StageTimes {
+    /// Transform, non-finite drop, downsampling and outlier removal (parallel).
+    pub clean_s: f64,
+    /// Candidate search, overlap and cosine against existing objects (parallel).
+    pub associate_s: f64,
+    /// Applying merges and creating objects (sequential).
+    pub apply_s: f64,
+    /// Post-merge passes.
+    pub post_merge_s: f64,
+}
+
+/// A segment after cleaning (world frame).
+struct Cleaned {
+    points: Vec<[f32; 3]>,
+    aabb: Aabb,
+    nonfinite: u64,
+    out_of_range: u64,
+}
+
+/// An object being built.
+#[derive(Clone, Debug)]
+struct Obj {
+    cloud: VoxelCloud,
+    /// Σ n_i f_i (paper eq. 1, unnormalised).
+    feature_sum: Vec<f64>,
+    /// Σ n_i.
+    point_count: u64,
+    /// `feature_sum / ‖feature_sum‖`, for cosine by dot product.
+    feature_unit: Vec<f32>,
+    detections: u32,
+    label_votes: BTreeMap<String, f64>,
+    caption_votes: BTreeMap<String, f64>,
+    alive: bool,
+    /// Changed since the last post-merge pass.
+    dirty: bool,
+}
+
+impl Obj {
+    fn refresh_feature(&mut self) {
+        let n = self.feature_sum.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let inv = if n > 0.0 { 1.0 / n } else { 0.0 };
+        self.feature_unit.clear();
+        self.feature_unit
+            .extend(self.feature_sum.iter().map(|x| (x * inv) as f32));
+    }
+}
+
+fn dot(a: &[f32], b: &[f32]) -> f64 {
+    // Chunked f32 accumulation (vectorises), summed in a fixed order: deterministic.
+    let mut acc = [0.0f32; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut s: f64 = acc.iter().map(|v| f64::from(*v)).sum();
+    for (x, y) in ra.iter().zip(rb) {
+        s += f64::from(*x) * f64::from(*y);
+    }
+    s
+}
+
+/// The online mapper (paper §III-A, design.md §4.1). Feed frames with [`Mapper::add_frame`] (or
+/// [`Mapper::add`]), then [`Mapper::finish`].
+pub struct Mapper {
+    config: MapperConfig,
+    inv_voxel: f64,
+    delta_m: f32,
+    offsets: Vec<i64>,
+    feature_dim: Option<usize>,
+    objects: Vec<Obj>,
+    /// Union-find parent over object ids (a merged object points at its survivor).
+    parent: Vec<u32>,
+    grid: AabbGrid,
+    /// Per frame fed: (index, stamp, world_from_base, internal ids observed).
+    visibility: Vec<(u32, u64, Pose3, Vec<u32>)>,
+    stats: MapStats,
+    times: StageTimes,
+}
+
+impl Mapper {
+    /// A mapper with `config` (checked).
+    pub fn new(config: MapperConfig) -> Result<Mapper, MapError> {
+        config.validate()?;
+        let delta = config.overlap_radius();
+        let reach = (delta / config.voxel_size_m).ceil().max(1.0) as i64;
+        Ok(Mapper {
+            inv_voxel: 1.0 / config.voxel_size_m,
+            delta_m: delta as f32,
+            offsets: neighbour_offsets(reach),
+            feature_dim: config.feature_dim.map(|d| d as usize),
+            objects: Vec::new(),
+            parent: Vec::new(),
+            grid: AabbGrid::new(config.index_cell_m, delta as f32),
+            visibility: Vec::new(),
+            stats: MapStats::default(),
+            times: StageTimes::default(),
+            config,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &MapperConfig {
+        &self.config
+    }
+
+    /// Counts so far.
+    pub fn stats(&self) -> &MapStats {
+        &self.stats
+    }
+
+    /// Wall time per stage so far.
+    pub fn stage_times(&self) -> StageTimes {
+        self.times
+    }
+
+    /// Objects currently alive (before the final post-merge and min-detections drop).
+    pub fn live_objects(&self) -> usize {
+        self.objects.iter().filter(|o| o.alive).count()
+    }
+
+    /// Feeds one recorded frame (see [`Mapper::add`]).
+    pub fn add_frame(&mut self, frame: &Frame) -> Result<(), MapError> {
+        self.add(FrameInput::from(frame))
+    }
+
+    /// Feeds one frame: validates it (on error the mapper is unchanged), cleans its segments in
+    /// parallel, associates each with the objects mapped before this frame (in parallel), applies
+    /// merges sequentially in segment order, and every `post_merge_every_frames` frames runs the
+    /// post-merge pass.
+    pub fn add(&mut self, frame: FrameInput<'_>) -> Result<(), MapError> {
+        let (rotation, translation) = self.validate(&frame)?;
+        let t0 = Instant::now();
+        let cfg = &self.config;
+        let inv_voxel = self.inv_voxel;
+        let cleaned: Vec<Cleaned> = frame
+            .segments
+            .par_iter()
+            .map(|s| clean_segment(s, &rotation, &translation, cfg))
+            .collect();
+        let t1 = Instant::now();
+        let features: Vec<Vec<f32>> = frame
+            .segments
+            .iter()
+            .map(|s| {
+                let mut f = s.feature.clone();
+                crate::feature::normalize(&mut f);
+                f
+            })
+            .collect();
+        let matches: Vec<Option<u32>> = cleaned
+            .par_iter()
+            .zip(features.par_iter())
+            .map(|(c, f)| self.best_match(c, f))
+            .collect();
+        let t2 = Instant::now();
+        let mut seen = Vec::new();
+        for (si, (c, m)) in cleaned.into_iter().zip(matches).enumerate() {
+            self.stats.segments_in += 1;
+            self.stats.nonfinite_points_dropped += c.nonfinite;
+            self.stats.points_out_of_range_dropped += c.out_of_range;
+            if c.points.len() < self.config.min_segment_points {
+                self.stats.segments_rejected += 1;
+                continue;
+            }
+            let seg = &frame.segments[si];
+            let n = c.points.len() as u64;
+            let id = match m {
+                Some(id) => {
+                    self.stats.merges += 1;
+                    id
+                }
+                None => {
+                    let id = self.objects.len() as u32;
+                    let dim = features[si].len();
+                    self.objects.push(Obj {
+                        cloud: VoxelCloud::new(),
+                        feature_sum: vec![0.0; dim],
+                        point_count: 0,
+                        feature_unit: Vec::with_capacity(dim),
+                        detections: 0,
+                        label_votes: BTreeMap::new(),
+                        caption_votes: BTreeMap::new(),
+                        alive: true,
+                        dirty: true,
+                    });
+                    self.parent.push(id);
+                    id
+                }
+            };
+            let o = &mut self.objects[id as usize];
+            o.cloud
+                .insert_all(&c.points, inv_voxel, self.config.max_object_points);
+            // Paper eq. 1: f = Σ w_i f_i, w_i = n(S_i) / Σ n(S_j).
+            for (acc, x) in o.feature_sum.iter_mut().zip(&features[si]) {
+                *acc += n as f64 * f64::from(*x);
+            }
+            o.point_count += n;
+            o.refresh_feature();
+            o.detections += 1;
+            let w = f64::from(seg.confidence.clamp(0.0, 1.0));
+            if !seg.label.is_empty() {
+                *o.label_votes.entry(seg.label.clone()).or_insert(0.0) += w;
+            }
+            if !seg.caption.is_empty() {
+                *o.caption_votes.entry(seg.caption.clone()).or_insert(0.0) += w;
+            }
+            o.dirty = true;
+            let aabb = o.cloud.aabb;
+            self.grid.set(id, &aabb);
+            seen.push(id);
+        }
+        self.visibility.push((
+            frame.index,
+            frame.stamp_ns,
+            *frame.world_from_base,
+            seen,
+        ));
+        self.stats.frames += 1;
+        let t3 = Instant::now();
+        self.times.clean_s += (t1 - t0).as_secs_f64();
+        self.times.associate_s += (t2 - t1).as_secs_f64();
+        self.times.apply_s += (t3 - t2).as_secs_f64();
+        let k = u64::from(self.config.post_merge_every_frames);
+        if k > 0 && self.stats.frames.is_multiple_of(k) {
+            self.post_merge();
+        }
+        Ok(())
+    }
+
+    /// Checks poses and features; returns the camera rotation and translation.
+    fn validate(&mut self, f: &FrameInput<'_>) -> Result<(Matrix3<f64>, Vector3<f64>), MapError> {
+        let tol = self.config.rotation_tolerance;
+        for (name, p) in [
+            ("world_from_camera", f.world_from_camera),
+            ("world_from_base", f.world_from_base),
+        ] {
+            if !p.translation.iter().chain(&p.rotation_xyzw).all(|v| v.is_finite()) {
+                return Err(MapError::NonFinitePose {
+                    frame: f.index,
+                    pose: name,
+                    translation: p.translation,
+                    rotation_xyzw: p.rotation_xyzw,
+                });
+            }
+            let norm_sq: f64 = p.rotation_xyzw.iter().map(|v| v * v).sum();
+            if (norm_sq - 1.0).abs() > tol {
+                return Err(MapError::NotOrthonormal {
+                    frame: f.index,
+                    pose: name,
+                    norm_sq,
+                    tolerance: tol,
+                });
+            }
+        }
+        let mut dim = self.feature_dim;
+        let fixed_by = if self.config.feature_dim.is_some() {
+            "MapperConfig::feature_dim"
+        } else if self.feature_dim.is_some() {
+            "the first segment of an earlier frame"
+        } else {
+            "this frame's first segment"
+        };
+        for (si, s) in f.segments.iter().enumerate() {
+            let expected = *dim.get_or_insert(s.feature.len());
+            if s.feature.len() != expected {
+                return Err(MapError::FeatureDim {
+                    frame: f.index,
+                    segment: si,
+                    got: s.feature.len(),
+                    expected,
+                    fixed_by,
+                });
+            }
+            let norm_sq: f64 = s.feature.iter().map(|x| f64::from(*x) * f64::from(*x)).sum();
+            if !norm_sq.is_finite() || norm_sq == 0.0 {
+                return Err(MapError::BadFeature {
+                    frame: f.index,
+                    segment: si,
+                });
+            }
+            if !s.confidence.is_finite() {
+                return Err(MapError::BadConfidence {
+                    frame: f.index,
+                    segment: si,
+                    confidence: s.confidence,
+                });
+            }
+        }
+        if dim == Some(0) {
+            return Err(MapError::FeatureDim {
+                frame: f.index,
+                segment: 0,
+                got: 0,
+                expected: 1,
+                fixed_by: "the requirement of a non-empty feature",
+            });
+        }
+        self.feature_dim = dim;
+        let iso = f.world_from_camera.to_isometry();
+        Ok((
+            *iso.rotation.to_rotation_matrix().matrix(),
+            iso.translation.vector,
+        ))
+    }
+
+    /// The existing object a cleaned segment merges into: candidates from the grid whose box
+    /// overlaps the segment's; both `O ≥ overlap_threshold` and `C ≥ cosine_threshold`
+    /// (paper §III-A); the best by `O + C`, ties by lower id.
+    fn best_match(&self, c: &Cleaned, feature: &[f32]) -> Option<u32> {
+        if c.points.len() < self.config.min_segment_points {
+            return None;
+        }
+        let mut cands = Vec::new();
+        self.grid.query(&c.aabb, &mut cands);
+        let mut best: Option<(f64, u32)> = None;
+        for id in cands {
+            let o = &self.objects[id as usize];
+            if !o.alive || !o.cloud.aabb.intersects(&c.aabb, self.delta_m) {
+                continue;
+            }
+            let Some((ov, cs)) = self.similarity(&c.points, feature, o) else {
+                continue;
+            };
+            let score = ov + cs;
+            if best.is_none_or(|(s, _)| score > s) {
+                best = Some((score, id));
+            }
+        }
+        best.map(|(_, id)| id)
+    }
+
+    /// `(O, C)` of points+feature against object `o` when both pass their thresholds.
+    /// `a` counts the query's points with a neighbour of `o` within δ.
+    fn similarity(&self, points: &[[f32; 3]], feature: &[f32], o: &Obj) -> Option<(f64, f64)> {
+        let cs = dot(feature, &o.feature_unit);
+        if cs < self.config.cosine_threshold {
+            return None;
+        }
+        let n_max = points.len().max(o.cloud.len());
+        let needed = ((self.config.overlap_threshold * n_max as f64).ceil() as usize).max(1);
+        if points.len() < needed {
+            return None;
+        }
+        let a = o.cloud.count_with_neighbour(
+            points,
+            self.inv_voxel,
+            self.delta_m,
+            &self.offsets,
+            needed,
+        );
+        if a < needed {
+            return None;
+        }
+        Some((a as f64 / n_max as f64, cs))
+    }
+
+    fn find(&mut self, mut x: u32) -> u32 {
+        while self.parent[x as usize] != x {
+            let p = self.parent[self.parent[x as usize] as usize];
+            self.parent[x as usize] = p;
+            x = p;
+        }
+        x
+    }
+
+    /// Post-merge pass: joins objects that became mergeable (same O and C tests; `a` counts the
+    /// smaller object's points). Objects in id order each absorb their best candidate until none
+    /// is left; only pairs with a member changed since the last pass are tested.
+    pub fn post_merge(&mut self) {
+        let t0 = Instant::now();
+        let mut cands = Vec::new();
+        for i in 0..self.objects.len() {
+            if !self.objects[i].alive {
+                continue;
+            }
+            loop {
+                let oi = &self.objects[i];
+                self.grid.query(&oi.cloud.aabb, &mut cands);
+                let mut best: Option<(f64, u32)> = None;
+                for &j in &cands {
+                    let oj = &self.objects[j as usize];
+                    if j as usize == i
+                        || !oj.alive
+                        || !(oi.dirty || oj.dirty)
+                        || !oi.cloud.aabb.intersects(&oj.cloud.aabb, self.delta_m)
+                    {
+                        continue;
+                    }
+                    let (small, large) = if oi.cloud.len() <= oj.cloud.len() {
+                        (oi, oj)
+                    } else {
+                        (oj, oi)
+                    };
+                    let Some((ov, cs)) =
+                        self.similarity(&small.cloud.points, &small.feature_unit, large)
+                    else {
+                        continue;
+                    };
+                    let score = ov + cs;
+                    if best.is_none_or(|(s, _)| score > s) {
+                        best = Some((score, j));
+                    }
+                }
+                let Some((_, j)) = best else { break };
+                self.absorb(i as u32, j);
+                self.stats.post_merges += 1;
+            }
+        }
+        for o in &mut self.objects {
+            o.dirty = false;
+        }
+        self.times.post_merge_s += t0.elapsed().as_secs_f64();
+    }
+
+    /// Merges object `j` into object `i`.
+    fn absorb(&mut self, i: u32, j: u32) {
+        let oj = std::mem::replace(
+            &mut self.objects[j as usize],
+            Obj {
+                cloud: VoxelCloud::new(),
+                feature_sum: Vec::new(),
+                point_count: 0,
+                feature_unit: Vec::new(),
+                detections: 0,
+                label_votes: BTreeMap::new(),
+                caption_votes: BTreeMap::new(),
+                alive: false,
+                dirty: false,
+            },
+        );
+        self.grid.remove(j);
+        self.parent[j as usize] = i;
+        let cap = self.config.max_object_points;
+        let inv = self.inv_voxel;
+        let oi = &mut self.objects[i as usize];
+        oi.cloud.insert_all(&oj.cloud.points, inv, cap);
+        for (a, b) in oi.feature_sum.iter_mut().zip(&oj.feature_sum) {
+            *a += b;
+        }
+        oi.point_count += oj.point_count;
+        oi.refresh_feature();
+        oi.detections += oj.detections;
+        for (k, v) in oj.label_votes {
+            *oi.label_votes.entry(k).or_insert(0.0) += v;
+        }
+        for (k, v) in oj.caption_votes {
+            *oi.caption_votes.entry(k).or_insert(0.0) += v;
+        }
+        oi.dirty = true;
+        let aabb = oi.cloud.aabb;
+        self.grid.set(i, &aabb);
+    }
+
+    /// Runs the final post-merge pass, drops objects with fewer than `min_detections`
+    /// detections, votes labels and captions (or asks the hook), and renumbers the objects
+    /// densely in creation order.
+    pub fn finish(self, hook: Option<&dyn CaptionHook>) -> MapResult {
+        let mut me = self;
+        me.post_merge();
+        let mut out_id = vec![u32::MAX; me.objects.len()];
+        let mut objects = Vec::new();
+        for (i, o) in me.objects.iter().enumerate() {
+            if !o.alive {
+                continue;
+            }
+            if o.detections < me.config.min_detections {
+                me.stats.dropped_few_detections += 1;
+                continue;
+            }
+            let id = ObjectId(objects.len() as u32);
+            out_id[i] = id.0;
+            objects.push(to_fused(id, o, hook));
+        }
+        me.stats.objects = objects.len() as u64;
+        let mut frames = Vec::with_capacity(me.visibility.len());
+        let visibility = std::mem::take(&mut me.visibility);
+        for (index, stamp_ns, pose, seen) in visibility {
+            let mut ids: Vec<ObjectId> = seen
+                .into_iter()
+                .map(|s| me.find(s))
+                .filter_map(|r| {
+                    let o = out_id[r as usize];
+                    (o != u32::MAX).then_some(ObjectId(o))
+                })
+                .collect();
+            ids.sort_unstable();
+            ids.dedup();
+            frames.push(FrameVisibility {
+                frame_index: index,
+                stamp_ns,
+                world_from_base: pose,
+                object_ids: ids,
+            });
+        }
+        MapResult {
+            objects,
+            frames,
+            feature_dim: me.feature_dim.unwrap_or(0) as u32,
+            stats: me.stats,
+        }
+    }
+}
+
+/// Votes strongest first, ties by the string.
+fn ranked(votes: &BTreeMap<String, f64>) -> Vec<(String, f64)> {
+    let mut v: Vec<(String, f64)> = votes.iter().map(|(k, w)| (k.clone(), *w)).collect();
+    v.sort_by(|a, b| b.1.total_cmp(&a.1).then_with(|| a.0.cmp(&b.0)));
+    v
+}
+
+fn to_fused(id: ObjectId, o: &Obj, hook: Option<&dyn CaptionHook>) -> FusedObject {
+    let pts = &o.cloud.points;
+    let mut sum = [0.0f64; 3];
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in pts {
+        for a in 0..3 {
+            let v = f64::from(p[a]);
+            sum[a] += v;
+            lo[a] = lo[a].min(v);
+            hi[a] = hi[a].max(v);
+        }
+    }
+    let n = pts.len().max(1) as f64;
+    let centroid = [sum[0] / n, sum[1] / n, sum[2] / n];
+    let label_votes = ranked(&o.label_votes);
+    let caption_votes = ranked(&o.caption_votes);
+    let mut label = label_votes.first().map(|v| v.0.clone()).unwrap_or_default();
+    let mut caption = caption_votes
+        .first()
+        .map(|v| v.0.clone())
+        .unwrap_or_default();
+    if let Some(h) = hook {
+        let votes = ObjectVotes {
+            id,
+            label_votes,
+            caption_votes,
+            detection_count: o.detections,
+            centroid,
+        };
+        if let Some(c) = h.caption(&votes) {
+            label = c.label;
+            caption = c.caption;
+        }
+    }
+    FusedObject {
+        id,
+        centroid,
+        bbox_min: lo,
+        bbox_max: hi,
+        volume_m3: (0..3).map(|a| (hi[a] - lo[a]).max(0.0)).product(),
+        feature: o.feature_unit.clone(),
+        label,
+        caption,
+        point_count: o.point_count,
+        detection_count: o.detections,
+        points: pts.clone(),
+    }
+}
+
+/// Per segment (design.md §4.1): to world, drop non-finite points, voxel-downsample, keep the
+/// largest DBSCAN cluster.
+fn clean_segment(
+    s: &Segment,
+    rotation: &Matrix3<f64>,
+    translation: &Vector3<f64>,
+    cfg: &MapperConfig,
+) -> Cleaned {
+    let mut nonfinite = 0u64;
+    let r = rotation;
+    let t = translation;
+    let mut world = Vec::with_capacity(s.points_in_camera.len());
+    for p in &s.points_in_camera {
+        let (x, y, z) = (f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
+        let w = [
+            (r[(0, 0)] * x + r[(0, 1)] * y + r[(0, 2)] * z + t[0]) as f32,
+            (r[(1, 0)] * x + r[(1, 1)] * y + r[(1, 2)] * z + t[1]) as f32,
+            (r[(2, 0)] * x + r[(2, 1)] * y + r[(2, 2)] * z + t[2]) as f32,
+        ];
+        if w.iter().all(|v| v.is_finite()) {
+            world.push(w);
+        } else {
+            nonfinite += 1;
+        }
+    }
+    let (down, out_of_range) = voxel_downsample(&world, cfg.voxel_size_m);
+    let keep = largest_cluster(&down, cfg.outlier_eps_m as f32, cfg.outlier_min_points);
+    let points: Vec<[f32; 3]> = if keep.len() == down.len() {
+        down
+    } else {
+        keep.into_iter().map(|i| down[i]).collect()
+    };
+    Cleaned {
+        aabb: Aabb::of(&points),
+        points,
+        nonfinite,
+        out_of_range,
+    }
+}
+
+/// Maps a whole recording (the batch API): [`Mapper::new`], [`Mapper::add_frame`] for each
+/// frame in order, [`Mapper::finish`].
+pub fn map_frames<'a>(
+    frames: impl IntoIterator<Item = &'a Frame>,
+    config: &MapperConfig,
+    hook: Option<&dyn CaptionHook>,
+) -> Result<MapResult, MapError> {
+    let mut m = Mapper::new(config.clone())?;
+    for f in frames {
+        m.add_frame(f)?;
+    }
+    Ok(m.finish(hook))
+}
