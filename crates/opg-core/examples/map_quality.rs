@@ -15,7 +15,7 @@ use std::collections::BTreeMap;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use opg_core::mapping::{MapperConfig, map_frames};
+use opg_core::mapping::MapperConfig;
 use opg_core::recording::read_recording;
 
 struct Truth {
@@ -44,6 +44,8 @@ fn main() -> Result<()> {
             "--min-points" => cfg.min_segment_points = val()? as usize,
             "--post-every" => cfg.post_merge_every_frames = val()? as u32,
             "--verbose" => verbose = true,
+            "--delta" => cfg.overlap_radius_m = Some(val()?),
+            "--norm-max" => cfg.overlap_norm = opg_core::mapping::OverlapNorm::Max,
             _ => files.push(a),
         }
     }
@@ -82,7 +84,12 @@ fn main() -> Result<()> {
             }
         }
         let t0 = Instant::now();
-        let map = map_frames(&rec.frames, &cfg, None)?;
+        let mut mapper = opg_core::mapping::Mapper::new(cfg.clone())?;
+        for f in &rec.frames {
+            mapper.add_frame(f)?;
+        }
+        let times = mapper.stage_times();
+        let map = mapper.finish(None);
         let dt = t0.elapsed().as_secs_f64();
         let gt: Vec<u32> = seen
             .iter()
@@ -139,6 +146,7 @@ fn main() -> Result<()> {
             map.stats.segments_rejected,
             map.stats.dropped_few_detections
         );
+        println!("  stage times: {times:?}");
         if verbose {
             for &t in &gt {
                 if !used_t.contains_key(&t) {

@@ -36,9 +36,9 @@ mod types;
 mod voxel;
 
 pub use cluster::largest_cluster;
-pub use config::{MapError, MapperConfig};
+pub use config::{MapError, MapperConfig, OverlapNorm};
 pub use mapper::{
-    CaptionHook, FrameInput, HookCaption, Mapper, ObjectVotes, StageTimes, map_frames,
+    CaptionHook, FrameInput, HookCaption, Mapper, ObjectVotes, StageTimes, map_frames, overlap_ratio,
 };
 pub use types::{FrameVisibility, FusedObject, MapResult, MapStats};
 pub use voxel::voxel_downsample;

@@ -1,35 +1,61 @@
 //! Outlier removal: the largest DBSCAN cluster, grid-accelerated (design.md §4.1).
 
-use super::voxel::{KeyMap, add_delta, key_of, offset_delta};
+use super::voxel::KeyMap;
 
 /// Indices (ascending) of the points of the largest DBSCAN cluster of `points`
 /// (`eps_m`, `min_points` counting the point itself). Empty when no point is a core point.
 ///
-/// Exact DBSCAN on a grid of cells of side `eps/√3`, so that any two points of one cell are
-/// within `eps` (Gunawan's grid DBSCAN): a cell holding ≥ `min_points` points is all core
-/// without counting; core cells are joined when some pair of their core points is within `eps`;
-/// a border point joins the cluster of the first core point within `eps` (deterministic order).
-/// Ties between equally large clusters go to the one whose first cell has the smaller key.
+/// Exact DBSCAN on a grid of cells of side `eps` (neighbours of a point are in its 27 cells,
+/// whose occupied members are found once per cell through a dense table): core points are
+/// joined by union-find when within `eps`; a border point joins the cluster of the lowest-index
+/// core point within `eps`. Ties between equally large clusters go to the one with the smaller
+/// lowest point index.
 ///
-/// Complexity: O(n log n + n · k) with k the points within the 5×5×5 cells around a point
-/// (core counting stops at `min_points`).
+/// Complexity: O(n log n + n · k) with k the points in the 27 cells around a point.
 pub fn largest_cluster(points: &[[f32; 3]], eps_m: f32, min_points: usize) -> Vec<usize> {
     let n = points.len();
     if n == 0 || min_points > n {
         return Vec::new();
     }
-    let side = f64::from(eps_m) / 3f64.sqrt();
-    let inv = 1.0 / side;
+    let inv = 1.0 / f64::from(eps_m);
     let eps2 = eps_m * eps_m;
-    // Sort point indices by cell key; a point whose cell is out of range is noise.
-    let mut keyed: Vec<(u64, u32)> = points
+    // Cells of side eps: every neighbour within eps is in the 27 cells around a point.
+    let idx: Vec<Option<[i64; 3]>> = points
+        .iter()
+        .map(|p| {
+            let c = p.map(|v| (f64::from(v) * inv).floor());
+            c.iter()
+                .all(|v| v.abs() < 1e9)
+                .then(|| c.map(|v| v as i64))
+        })
+        .collect();
+    let mut lo = [i64::MAX; 3];
+    let mut hi = [i64::MIN; 3];
+    for c in idx.iter().flatten() {
+        for a in 0..3 {
+            lo[a] = lo[a].min(c[a]);
+            hi[a] = hi[a].max(c[a]);
+        }
+    }
+    if lo[0] > hi[0] {
+        return Vec::new();
+    }
+    // Dense cell numbering over the cloud's cell range, padded by one so that neighbours of any
+    // occupied cell are in range. Clouds of one segment span a few metres at most; a cloud too
+    // large for a dense table is handled by a hash of the same numbering.
+    let dims = [0, 1, 2].map(|a| (hi[a] - lo[a] + 3) as u64);
+    let total = dims[0].saturating_mul(dims[1]).saturating_mul(dims[2]);
+    let lin = |c: [i64; 3]| -> u64 {
+        (((c[0] - lo[0] + 1) as u64) * dims[1] + (c[1] - lo[1] + 1) as u64) * dims[2]
+            + (c[2] - lo[2] + 1) as u64
+    };
+    let mut keyed: Vec<(u64, u32)> = idx
         .iter()
         .enumerate()
-        .filter_map(|(i, p)| key_of(*p, inv).map(|k| (k, i as u32)))
+        .filter_map(|(i, c)| c.map(|c| (lin(c), i as u32)))
         .collect();
     keyed.sort_unstable();
     let order: Vec<u32> = keyed.iter().map(|(_, i)| *i).collect();
-    // Cells: (key, start, end) into `order`.
     let mut cells: Vec<(u64, usize, usize)> = Vec::new();
     let mut cell_of_point = vec![u32::MAX; n];
     let mut i = 0;
@@ -42,32 +68,55 @@ pub fn largest_cluster(points: &[[f32; 3]], eps_m: f32, min_points: usize) -> Ve
         }
         cells.push((k, s, i));
     }
-    let mut cell_index: KeyMap<u32> = KeyMap::default();
-    cell_index.reserve(cells.len());
-    for (c, (k, _, _)) in cells.iter().enumerate() {
-        cell_index.insert(*k, c as u32);
-    }
-    // Cells whose nearest points can be within eps: |d| ≤ 2 per axis, and the gap
-    // side · ‖max(|d| − 1, 0)‖ below eps.
-    let mut offsets: Vec<(i64, i64)> = Vec::new(); // (squared gap in cells, delta)
-    for dx in -2i64..=2 {
-        for dy in -2i64..=2 {
-            for dz in -2i64..=2 {
-                let g = |d: i64| (d.abs() - 1).max(0);
-                let gap2 = g(dx) * g(dx) + g(dy) * g(dy) + g(dz) * g(dz);
-                if (gap2 as f64) * side * side < f64::from(eps2) {
-                    offsets.push((gap2 * 100 + dx * dx + dy * dy + dz * dz, offset_delta(dx, dy, dz)));
+    let deltas: Vec<i64> = {
+        let mut v = Vec::with_capacity(27);
+        for dx in -1i64..=1 {
+            for dy in -1i64..=1 {
+                for dz in -1i64..=1 {
+                    v.push((dx * dims[1] as i64 + dy) * dims[2] as i64 + dz);
                 }
             }
         }
+        v
+    };
+    let mut nbr_start = Vec::with_capacity(cells.len() + 1);
+    let mut nbr: Vec<u32> = Vec::new();
+    if total <= 1 << 18 {
+        let mut table = vec![u32::MAX; total as usize];
+        for (c, (k, _, _)) in cells.iter().enumerate() {
+            table[*k as usize] = c as u32;
+        }
+        for &(key, _, _) in &cells {
+            nbr_start.push(nbr.len());
+            for d in &deltas {
+                let j = table[key.wrapping_add_signed(*d) as usize];
+                if j != u32::MAX {
+                    nbr.push(j);
+                }
+            }
+        }
+    } else {
+        let mut table: KeyMap<u32> = KeyMap::default();
+        for (c, (k, _, _)) in cells.iter().enumerate() {
+            table.insert(*k, c as u32);
+        }
+        for &(key, _, _) in &cells {
+            nbr_start.push(nbr.len());
+            nbr.extend(
+                deltas
+                    .iter()
+                    .filter_map(|d| table.get(&key.wrapping_add_signed(*d)).copied()),
+            );
+        }
     }
-    offsets.sort_unstable();
-    let offsets: Vec<i64> = offsets.into_iter().map(|(_, d)| d).collect();
-    let (ci, offs, cl) = (&cell_index, &offsets, &cells);
-    let neighbours_of_cell = move |c: usize| {
-        let key = cl[c].0;
-        offs.iter()
-            .filter_map(move |d| ci.get(&add_delta(key, *d)).map(|&j| j as usize))
+    nbr_start.push(nbr.len());
+    let neighbours = |c: u32| {
+        nbr[nbr_start[c as usize]..nbr_start[c as usize + 1]]
+            .iter()
+            .flat_map(|&j| {
+                let (_, s, e) = cells[j as usize];
+                order[s..e].iter().copied()
+            })
     };
     let within = |a: u32, b: u32| {
         let (p, q) = (points[a as usize], points[b as usize]);
@@ -75,34 +124,28 @@ pub fn largest_cluster(points: &[[f32; 3]], eps_m: f32, min_points: usize) -> Ve
         dx * dx + dy * dy + dz * dz <= eps2
     };
 
-    // Core points.
+    // Core points (the point itself counts), counting stops at min_points.
     let mut core = vec![false; n];
-    for (c, &(_, s, e)) in cells.iter().enumerate() {
-        if e - s >= min_points {
-            for &p in &order[s..e] {
-                core[p as usize] = true;
-            }
+    for p in 0..n as u32 {
+        let c = cell_of_point[p as usize];
+        if c == u32::MAX {
             continue;
         }
-        for &p in &order[s..e] {
-            let mut count = 0usize;
-            'cells: for nc in neighbours_of_cell(c) {
-                let (_, s2, e2) = cells[nc];
-                for &q in &order[s2..e2] {
-                    if within(p, q) {
-                        count += 1;
-                        if count >= min_points {
-                            break 'cells;
-                        }
-                    }
+        let mut count = 0usize;
+        for q in neighbours(c) {
+            if within(p, q) {
+                count += 1;
+                if count >= min_points {
+                    break;
                 }
             }
-            core[p as usize] = count >= min_points;
         }
+        core[p as usize] = count >= min_points;
     }
 
-    // Union-find over cells holding core points.
-    let mut parent: Vec<u32> = (0..cells.len() as u32).collect();
+    // Union-find over core points; the smaller index is the root, so labels do not depend on
+    // the visiting order.
+    let mut parent: Vec<u32> = (0..n as u32).collect();
     fn find(parent: &mut [u32], mut x: u32) -> u32 {
         while parent[x as usize] != x {
             parent[x as usize] = parent[parent[x as usize] as usize];
@@ -110,65 +153,48 @@ pub fn largest_cluster(points: &[[f32; 3]], eps_m: f32, min_points: usize) -> Ve
         }
         x
     }
-    let has_core: Vec<bool> = cells
-        .iter()
-        .map(|&(_, s, e)| order[s..e].iter().any(|&p| core[p as usize]))
-        .collect();
-    for c in 0..cells.len() {
-        if !has_core[c] {
+    for p in 0..n as u32 {
+        if !core[p as usize] {
             continue;
         }
-        for nc in neighbours_of_cell(c) {
-            if nc <= c || !has_core[nc] {
+        for q in neighbours(cell_of_point[p as usize]) {
+            if q <= p || !core[q as usize] {
                 continue;
             }
-            let (ra, rb) = (find(&mut parent, c as u32), find(&mut parent, nc as u32));
-            if ra == rb {
-                continue;
-            }
-            let (_, s, e) = cells[c];
-            let (_, s2, e2) = cells[nc];
-            let linked = order[s..e].iter().filter(|&&p| core[p as usize]).any(|&p| {
-                order[s2..e2]
-                    .iter()
-                    .any(|&q| core[q as usize] && within(p, q))
-            });
-            if linked {
-                // The smaller root survives, so the label is independent of visiting order.
-                let (lo, hi) = (ra.min(rb), ra.max(rb));
-                parent[hi as usize] = lo;
+            let (ra, rb) = (find(&mut parent, p), find(&mut parent, q));
+            if ra != rb && within(p, q) {
+                parent[ra.max(rb) as usize] = ra.min(rb);
             }
         }
     }
-
-    // Labels: core points by their cell's root; border points by the first core point in reach.
+    // Border points join the cluster of the first core point within eps (ascending index).
     let mut label = vec![u32::MAX; n];
-    for p in 0..n {
-        let c = cell_of_point[p];
+    for p in 0..n as u32 {
+        if core[p as usize] {
+            label[p as usize] = find(&mut parent, p);
+            continue;
+        }
+        let c = cell_of_point[p as usize];
         if c == u32::MAX {
             continue;
         }
-        if core[p] {
-            label[p] = find(&mut parent, c);
-            continue;
-        }
-        'find: for nc in neighbours_of_cell(c as usize) {
-            let (_, s2, e2) = cells[nc];
-            for &q in &order[s2..e2] {
-                if core[q as usize] && within(p as u32, q) {
-                    label[p] = find(&mut parent, nc as u32);
-                    break 'find;
-                }
+        let mut best = u32::MAX;
+        for q in neighbours(c) {
+            if core[q as usize] && q < best && within(p, q) {
+                best = q;
             }
         }
+        if best != u32::MAX {
+            label[p as usize] = find(&mut parent, best);
+        }
     }
-    let mut size = vec![0usize; cells.len()];
+    let mut size = vec![0usize; n];
     for &l in &label {
         if l != u32::MAX {
             size[l as usize] += 1;
         }
     }
-    // Largest; ties → smaller root (roots are cell indices in key order).
+    // Largest; ties → the smaller root index.
     let Some((best, &best_size)) = size
         .iter()
         .enumerate()

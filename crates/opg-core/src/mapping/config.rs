@@ -2,6 +2,19 @@
 
 use serde::{Deserialize, Serialize};
 
+/// The denominator of the overlap ratio `O(m, n) = a(S_m, S_n) / …`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OverlapNorm {
+    /// `max(n(S_m), n(S_n))`, the paper's formula (§III-A) read literally: a partial view of
+    /// an object that has accumulated many views scores at most `n(view) / n(object)`.
+    Max,
+    /// `n` of the set whose points are counted (the new segment, or the smaller object in the
+    /// post-merge pass): ConceptGraphs' implementation of the same ratio (the fraction of the new
+    /// detection's points that have a neighbour in the object).
+    Counted,
+}
+
 /// Every threshold of the mapper (design.md §4.1), with its default and the reason for it.
 ///
 /// Thresholds were chosen by measuring on simulated recordings (generated apartments, seeds
@@ -14,9 +27,11 @@ pub struct MapperConfig {
     /// value; fine enough that a 10 cm object keeps ≥ 16 points from one view, coarse enough that
     /// a 5000-point cap holds ~3 m² of surface.
     pub voxel_size_m: f64,
-    /// δ, the neighbour radius of the overlap `a(S_m, S_n)` (m); `None` = the voxel size, so
-    /// that two downsampled views of one surface find each other (their points are at most one
-    /// voxel apart) while surfaces a few centimetres apart do not.
+    /// δ, the neighbour radius of the overlap `a(S_m, S_n)` (m); `None` = the voxel size.
+    /// Default 0.05 (two voxels): the simulated camera samples one point per 4×4 px (≈ 4–8 cm
+    /// apart at 2–4 m), so at δ = 2.5 cm two views of one surface rarely find each other and
+    /// large objects fragment (measured on apartment 101: precision 0.63 at 0.025, 0.68 at 0.05,
+    /// recall 0.91 → 0.93); larger δ starts joining neighbours of the same category.
     pub overlap_radius_m: Option<f64>,
     /// DBSCAN eps for outlier removal (m). Default 0.1: depth-edge bleed and flying pixels are
     /// separated from the object's surface by more than 10 cm, while the surface itself is
@@ -31,6 +46,8 @@ pub struct MapperConfig {
     /// Cap on an object's stored points (deterministic bottom-k subsampling by voxel hash).
     /// Default 5000: bounds memory and per-merge cost; ~3 m² of surface at 2.5 cm.
     pub max_object_points: usize,
+    /// The overlap's denominator (see [`OverlapNorm`] and the module docs for the measurement).
+    pub overlap_norm: OverlapNorm,
     /// Merge when `O(m, n) ≥` this (paper §III-A). See the crate docs for the measurement.
     pub overlap_threshold: f64,
     /// Merge when `C(m, n) ≥` this (paper §III-A).
@@ -56,11 +73,12 @@ impl Default for MapperConfig {
     fn default() -> Self {
         MapperConfig {
             voxel_size_m: 0.025,
-            overlap_radius_m: None,
+            overlap_radius_m: Some(0.05),
             outlier_eps_m: 0.1,
             outlier_min_points: 10,
             min_segment_points: 16,
             max_object_points: 5000,
+            overlap_norm: OverlapNorm::Counted,
             overlap_threshold: 0.25,
             cosine_threshold: 0.75,
             post_merge_every_frames: 25,

@@ -7,7 +7,7 @@ use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 
 use super::cluster::largest_cluster;
-use super::config::{MapError, MapperConfig};
+use super::config::{MapError, MapperConfig, OverlapNorm};
 use super::index::AabbGrid;
 use super::types::{FrameVisibility, FusedObject, MapResult, MapStats};
 use super::voxel::{Aabb, VoxelCloud, neighbour_offsets, voxel_downsample};
@@ -420,7 +420,10 @@ impl Mapper {
         if cs < self.config.cosine_threshold {
             return None;
         }
-        let n_max = points.len().max(o.cloud.len());
+        let n_max = match self.config.overlap_norm {
+            OverlapNorm::Max => points.len().max(o.cloud.len()),
+            OverlapNorm::Counted => points.len(),
+        };
         let needed = ((self.config.overlap_threshold * n_max as f64).ceil() as usize).max(1);
         if points.len() < needed {
             return None;
@@ -680,6 +683,28 @@ fn clean_segment(
         nonfinite,
         out_of_range,
     }
+}
+
+/// `O(m, n)` of two point sets already in one frame (m), as the mapper computes it: `b` is
+/// re-downsampled into a voxel hash at `voxel_size_m`, `a(S_a, S_b)` counts the points of `a`
+/// with a point of `b` within `delta_m`, divided per `norm` (for `Counted`: by `n(a)`).
+pub fn overlap_ratio(
+    a: &[[f32; 3]],
+    b: &[[f32; 3]],
+    voxel_size_m: f64,
+    delta_m: f64,
+    norm: OverlapNorm,
+) -> f64 {
+    let inv = 1.0 / voxel_size_m;
+    let mut cloud = VoxelCloud::new();
+    cloud.insert_all(b, inv, usize::MAX);
+    let reach = (delta_m / voxel_size_m).ceil().max(1.0) as i64;
+    let hits = cloud.count_with_neighbour(a, inv, delta_m as f32, &neighbour_offsets(reach), 0);
+    let d = match norm {
+        OverlapNorm::Max => a.len().max(cloud.len()),
+        OverlapNorm::Counted => a.len(),
+    };
+    if d == 0 { 0.0 } else { hits as f64 / d as f64 }
 }
 
 /// Maps a whole recording (the batch API): [`Mapper::new`], [`Mapper::add_frame`] for each
