@@ -1,1 +1,49 @@
-fn main() {}
+//! Mapper throughput on the synthetic stream (design.md §4.1): 100 boxes in a 10 × 8 m flat,
+//! 30 segments per frame of 500 points, 384-d features at cosine 0.95 to their object's.
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use opg_core::mapping::synthetic::{SyntheticConfig, synthetic_stream};
+use opg_core::mapping::{Mapper, MapperConfig};
+
+fn bench(c: &mut Criterion) {
+    let frames_n: usize = std::env::var("OPG_BENCH_FRAMES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(2000);
+    let (frames, _) = synthetic_stream(&SyntheticConfig {
+        frames: frames_n,
+        ..SyntheticConfig::default()
+    });
+    let segments: usize = frames.iter().map(|f| f.segments.len()).sum();
+    // One run with stage timings, printed for the profile.
+    let mut m = Mapper::new(MapperConfig::default()).expect("config");
+    let t0 = std::time::Instant::now();
+    for f in &frames {
+        m.add_frame(f).expect("frame");
+    }
+    let times = m.stage_times();
+    let r = m.finish(None);
+    let dt = t0.elapsed().as_secs_f64();
+    eprintln!(
+        "{segments} segments in {dt:.3} s = {:.0} segments/s on {} threads; {} objects; {times:?}",
+        segments as f64 / dt,
+        rayon::current_num_threads(),
+        r.objects.len()
+    );
+    let mut g = c.benchmark_group("mapping");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(segments as u64));
+    g.bench_function("synthetic_stream", |b| {
+        b.iter(|| {
+            let mut m = Mapper::new(MapperConfig::default()).expect("config");
+            for f in &frames {
+                m.add_frame(f).expect("frame");
+            }
+            m.finish(None)
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -58,7 +58,10 @@ fn main() -> Result<()> {
             &std::fs::read(&pair[0]).with_context(|| format!("reading {}", pair[0]))?,
         )?;
         let mut truth: BTreeMap<u32, Truth> = BTreeMap::new();
-        for o in scene["objects"].as_array().context("scene has no objects")? {
+        for o in scene["objects"]
+            .as_array()
+            .context("scene has no objects")?
+        {
             let c = &o["center"];
             truth.insert(
                 o["id"].as_u64().context("object id")? as u32,
@@ -72,7 +75,8 @@ fn main() -> Result<()> {
                 },
             );
         }
-        let rec = read_recording(std::path::Path::new(&pair[1])).with_context(|| format!("reading {}", pair[1]))?;
+        let rec = read_recording(std::path::Path::new(&pair[1]))
+            .with_context(|| format!("reading {}", pair[1]))?;
         let mut seen: BTreeMap<u32, u32> = BTreeMap::new();
         let mut segments = 0usize;
         for f in &rec.frames {

@@ -27,6 +27,9 @@
 //! # Ok::<(), opg_core::mapping::MapError>(())
 //! ```
 
+// Loops over the x, y, z axes index several arrays at once; `for a in 0..3` reads clearest.
+#![allow(clippy::needless_range_loop)]
+
 mod cluster;
 mod config;
 mod index;
@@ -38,7 +41,8 @@ mod voxel;
 pub use cluster::largest_cluster;
 pub use config::{MapError, MapperConfig, OverlapNorm};
 pub use mapper::{
-    CaptionHook, FrameInput, HookCaption, Mapper, ObjectVotes, StageTimes, map_frames, overlap_ratio,
+    CaptionHook, FrameInput, HookCaption, Mapper, ObjectVotes, StageTimes, map_frames,
+    overlap_ratio,
 };
 pub use types::{FrameVisibility, FusedObject, MapResult, MapStats};
 pub use voxel::voxel_downsample;

@@ -3,8 +3,8 @@
 use opg_core::ObjectId;
 use opg_core::mapping::synthetic::{SyntheticConfig, synthetic_stream};
 use opg_core::mapping::{
-    CaptionHook, HookCaption, MapError, Mapper, MapperConfig, ObjectVotes, OverlapNorm,
-    map_frames, overlap_ratio,
+    CaptionHook, HookCaption, MapError, Mapper, MapperConfig, ObjectVotes, OverlapNorm, map_frames,
+    overlap_ratio,
 };
 use opg_core::recording::{CameraIntrinsics, Frame, Pose3, Segment};
 
@@ -15,7 +15,11 @@ fn plate(x0: f32, y0: f32, z: f32, w: f32, h: f32, step: f32) -> Vec<[f32; 3]> {
     for i in 0..nx {
         for j in 0..ny {
             // Voxel centres, so that no point sits on a voxel boundary.
-            v.push([x0 + (i as f32 + 0.5) * step, y0 + (j as f32 + 0.5) * step, z]);
+            v.push([
+                x0 + (i as f32 + 0.5) * step,
+                y0 + (j as f32 + 0.5) * step,
+                z,
+            ]);
         }
     }
     v
@@ -188,7 +192,12 @@ fn min_detections_drops_a_one_off_and_visibility_remaps() {
             0,
             vec![
                 seg(left, f.clone(), "table", 0.9),
-                seg(plate(0.5, 0.0, 1.0, 0.3, 0.5, 0.025), f.clone(), "table", 0.9),
+                seg(
+                    plate(0.5, 0.0, 1.0, 0.3, 0.5, 0.025),
+                    f.clone(),
+                    "table",
+                    0.9,
+                ),
             ],
         ),
         // Frame 1: a view spanning both pieces merges into one of them; the post-merge pass at
@@ -263,7 +272,10 @@ fn bad_input_names_frame_and_segment() {
     let mut bad = frame(9, vec![seg(p.clone(), feat(8, 0), "a", 0.5)]);
     bad.world_from_camera.rotation_xyzw = [0.0, 0.0, 0.0, 2.0];
     let e = m.add_frame(&bad).unwrap_err();
-    assert!(matches!(e, MapError::NotOrthonormal { frame: 9, .. }), "{e}");
+    assert!(
+        matches!(e, MapError::NotOrthonormal { frame: 9, .. }),
+        "{e}"
+    );
     bad.world_from_camera.rotation_xyzw = [0.0, 0.0, 0.0, 1.0];
     bad.world_from_camera.translation[1] = f64::NAN;
     let e = m.add_frame(&bad).unwrap_err();

@@ -24,9 +24,7 @@ pub fn largest_cluster(points: &[[f32; 3]], eps_m: f32, min_points: usize) -> Ve
         .iter()
         .map(|p| {
             let c = p.map(|v| (f64::from(v) * inv).floor());
-            c.iter()
-                .all(|v| v.abs() < 1e9)
-                .then(|| c.map(|v| v as i64))
+            c.iter().all(|v| v.abs() < 1e9).then(|| c.map(|v| v as i64))
         })
         .collect();
     let mut lo = [i64::MAX; 3];

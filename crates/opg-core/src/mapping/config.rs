@@ -43,7 +43,8 @@ pub struct MapperConfig {
     /// Segments with fewer points after cleaning are rejected. Default 16: below that the
     /// overlap ratio is too coarse (steps of > 6 %) to decide a merge.
     pub min_segment_points: usize,
-    /// Cap on an object's stored points (deterministic bottom-k subsampling by voxel hash).
+    /// Cap on an object's stored points (deterministic bottom-k subsampling by voxel hash; on
+    /// overflow it is cut to 90 % of the cap).
     /// Default 5000: bounds memory and per-merge cost; ~3 m² of surface at 2.5 cm.
     pub max_object_points: usize,
     /// The overlap's denominator (see [`OverlapNorm`] and the module docs for the measurement).
@@ -165,7 +166,9 @@ pub enum MapError {
         reason: &'static str,
     },
     /// A pose has a non-finite translation or rotation.
-    #[error("frame {frame}: {pose} is not finite (translation {translation:?}, rotation_xyzw {rotation_xyzw:?})")]
+    #[error(
+        "frame {frame}: {pose} is not finite (translation {translation:?}, rotation_xyzw {rotation_xyzw:?})"
+    )]
     NonFinitePose {
         /// The frame's index.
         frame: u32,

@@ -293,12 +293,8 @@ impl Mapper {
             self.grid.set(id, &aabb);
             seen.push(id);
         }
-        self.visibility.push((
-            frame.index,
-            frame.stamp_ns,
-            *frame.world_from_base,
-            seen,
-        ));
+        self.visibility
+            .push((frame.index, frame.stamp_ns, *frame.world_from_base, seen));
         self.stats.frames += 1;
         let t3 = Instant::now();
         self.times.clean_s += (t1 - t0).as_secs_f64();
@@ -318,7 +314,12 @@ impl Mapper {
             ("world_from_camera", f.world_from_camera),
             ("world_from_base", f.world_from_base),
         ] {
-            if !p.translation.iter().chain(&p.rotation_xyzw).all(|v| v.is_finite()) {
+            if !p
+                .translation
+                .iter()
+                .chain(&p.rotation_xyzw)
+                .all(|v| v.is_finite())
+            {
                 return Err(MapError::NonFinitePose {
                     frame: f.index,
                     pose: name,
@@ -355,7 +356,11 @@ impl Mapper {
                     fixed_by,
                 });
             }
-            let norm_sq: f64 = s.feature.iter().map(|x| f64::from(*x) * f64::from(*x)).sum();
+            let norm_sq: f64 = s
+                .feature
+                .iter()
+                .map(|x| f64::from(*x) * f64::from(*x))
+                .sum();
             if !norm_sq.is_finite() || norm_sq == 0.0 {
                 return Err(MapError::BadFeature {
                     frame: f.index,

@@ -219,10 +219,13 @@ impl VoxelCloud {
         }
     }
 
-    /// Keeps the `cap` voxels of smallest `mix(key)` (ties impossible: `mix` is a bijection).
+    /// Keeps the 90 % of `cap` voxels of smallest `mix(key)` (ties impossible: `mix` is a
+    /// bijection); the 10 % headroom keeps an object at the cap from re-running this on every
+    /// merge.
     fn apply_cap(&mut self, cap: usize) {
+        let keep = (cap - cap / 10).max(1);
         let mut hashes: Vec<u64> = self.keys.iter().map(|k| mix(*k)).collect();
-        let (_, nth, _) = hashes.select_nth_unstable(cap.saturating_sub(1));
+        let (_, nth, _) = hashes.select_nth_unstable(keep - 1);
         self.keep_max = *nth;
         let old_points = std::mem::take(&mut self.points);
         let old_counts = std::mem::take(&mut self.counts);
@@ -346,9 +349,9 @@ mod tests {
             .collect();
         let mut c = VoxelCloud::new();
         c.insert_all(&pts, 40.0, 50);
-        assert_eq!(c.len(), 50);
+        assert_eq!(c.len(), 45);
         // Re-inserting the same points does not grow it past the cap.
         c.insert_all(&pts, 40.0, 50);
-        assert_eq!(c.len(), 50);
+        assert_eq!(c.len(), 45);
     }
 }
