@@ -238,7 +238,8 @@ fn map(a: cli::MapArgs) -> Result<()> {
     let cfg: MapperConfig = match &a.config {
         Some(p) => {
             let bytes = std::fs::read(p).with_context(|| format!("reading {}", p.display()))?;
-            serde_json::from_slice(&bytes).with_context(|| format!("mapper configuration {}", p.display()))?
+            serde_json::from_slice(&bytes)
+                .with_context(|| format!("mapper configuration {}", p.display()))?
         }
         None => MapperConfig::default(),
     };
@@ -252,7 +253,7 @@ fn map(a: cli::MapArgs) -> Result<()> {
     for frame in reader {
         let frame = frame?;
         read_s += t_read.elapsed().as_secs_f64();
-        mapper.feed(&frame)?;
+        mapper.add_frame(&frame)?;
         pb.inc(1);
         t_read = Instant::now();
     }

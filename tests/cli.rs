@@ -186,7 +186,7 @@ fn eval_says_what_is_pending_and_rejects_unknown_keys() {
     let dir = tempfile::tempdir().unwrap();
     let v = json(&run_ok(
         opg()
-            .args(["eval", "--only", "mapping,E3", "--json", "--out"])
+            .args(["eval", "--only", "E3,e5", "--json", "--out"])
             .arg(dir.path()),
     ));
     assert_eq!(v["ran"].as_array().unwrap().len(), 0);
@@ -196,11 +196,10 @@ fn eval_says_what_is_pending_and_rejects_unknown_keys() {
         .iter()
         .map(|p| p["key"].as_str().unwrap())
         .collect();
-    assert_eq!(pending, ["mapping", "E3"]);
-    assert!(
-        v.get("mapping").is_none(),
-        "no figure may be reported for an experiment that did not run"
-    );
+    assert_eq!(pending, ["E3", "E5"]);
+    for key in ["E3", "E5", "mapping"] {
+        assert!(v.get(key).is_none(), "no figure may be reported for {key}: it did not run");
+    }
     assert!(dir.path().join("report.json").exists() && dir.path().join("report.md").exists());
     let out = opg().args(["eval", "--only", "E9"]).output().unwrap();
     assert!(!out.status.success());

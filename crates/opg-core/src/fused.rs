@@ -300,6 +300,7 @@ impl FusedFile {
             post_merges,
             dropped_few_detections,
             objects,
+            points_out_of_range_dropped,
         } = &r.stats;
         for v in [
             frames,
@@ -310,6 +311,7 @@ impl FusedFile {
             post_merges,
             dropped_few_detections,
             objects,
+            points_out_of_range_dropped,
         ] {
             w.extend_from_slice(&v.to_le_bytes());
         }
@@ -579,7 +581,7 @@ fn decode_payload(payload: &[u8]) -> Result<FusedFile, FusedError> {
     let feature_dim = r.u32("feature_dim")?;
     let n_objects = r.u32("object count")? as usize;
     let n_frames = r.u32("frame count")? as usize;
-    let mut s = [0u64; 8];
+    let mut s = [0u64; 9];
     for v in &mut s {
         *v = r.u64("stats")?;
     }
@@ -592,6 +594,7 @@ fn decode_payload(payload: &[u8]) -> Result<FusedFile, FusedError> {
         post_merges,
         dropped_few_detections,
         objects,
+        points_out_of_range_dropped,
     ] = s;
     let stats = MapStats {
         frames,
@@ -602,6 +605,7 @@ fn decode_payload(payload: &[u8]) -> Result<FusedFile, FusedError> {
         post_merges,
         dropped_few_detections,
         objects,
+        points_out_of_range_dropped,
     };
 
     let records = r.take_n(n_objects, OBJECT_RECORD_LEN, "object records")?;
@@ -761,7 +765,7 @@ mod tests {
     fn payload_layout_offsets() {
         let f = tiny();
         let p = f.to_payload().unwrap();
-        // source (4 + 6), config (4 + 2), dim/objects/frames (12), stats (64).
+        // source (4 + 6), config (4 + 2), dim/objects/frames (12), stats (72).
         let head = 10 + 6 + 12 + 64;
         assert_eq!(&p[16..20], &2u32.to_le_bytes(), "feature_dim");
         assert_eq!(&p[20..24], &1u32.to_le_bytes(), "object count");

@@ -179,6 +179,7 @@ fn arb_file() -> impl Strategy<Value = FusedFile> {
                             post_merges: f,
                             dropped_few_detections: g,
                             objects: objects.len() as u64,
+                            points_out_of_range_dropped: a ^ g,
                         },
                         objects,
                         frames,

@@ -21,7 +21,10 @@ use std::path::PathBuf;
 pub const EXPERIMENTS: &[(&str, &str)] = &[
     ("mapping", "open-vocabulary 3D object mapping (design §4.1)"),
     ("scene_graph", "object scene graph (design §4.2)"),
-    ("path_graph", "traversability navigation graph (design §4.3)"),
+    (
+        "path_graph",
+        "traversability navigation graph (design §4.3)",
+    ),
     ("E1", "object query (design §4.6)"),
     ("E2", "object navigation (design §4.5–4.6)"),
     ("E3", "node retrieval (design §4.4)"),
@@ -93,17 +96,31 @@ pub struct EvalReport {
 impl EvalReport {
     /// Plain text (also the body of `report.md`).
     pub fn to_text(&self) -> String {
-        let mut s = format!("opg eval — seed {}, condition {}, scenes: {}\n", self.seed, self.condition, self.scenes.join(", "));
+        let mut s = format!(
+            "opg eval — seed {}, condition {}, scenes: {}\n",
+            self.seed,
+            self.condition,
+            self.scenes.join(", ")
+        );
         if self.ran.is_empty() {
             s.push_str("Nothing evaluated: none of the experiments asked for is implemented in this build.\n");
         }
         if let Some(m) = &self.mapping {
             s.push_str("\nMapping (fused objects vs ground truth: category + centroid within 0.5 m, one-to-one)\n");
-            s.push_str(&format!("{:<24} {:>9} {:>7} {:>7} {:>6} {:>6} {:>6}\n", "scene", "precision", "recall", "over", "under", "fused", "truth"));
+            s.push_str(&format!(
+                "{:<24} {:>9} {:>7} {:>7} {:>6} {:>6} {:>6}\n",
+                "scene", "precision", "recall", "over", "under", "fused", "truth"
+            ));
             for (name, r) in &m.per_scene {
                 s.push_str(&format!(
                     "{:<24} {:>9.3} {:>7.3} {:>7.3} {:>6.3} {:>6} {:>6}\n",
-                    name, r.precision, r.recall, r.over_segmented, r.under_segmented, r.predicted, r.truth
+                    name,
+                    r.precision,
+                    r.recall,
+                    r.over_segmented,
+                    r.under_segmented,
+                    r.predicted,
+                    r.truth
                 ));
             }
             s.push_str(&format!(
@@ -152,24 +169,44 @@ pub enum EvalError {
 
 /// The default scenes: the fixture, 5 generated apartments and the imported ProcTHOR house.
 pub fn default_scenes() -> Result<Vec<(String, Scene)>, EvalError> {
-    let sim = |scene: &str, e: &dyn std::fmt::Display| EvalError::Simulation { scene: scene.into(), message: e.to_string() };
-    let mut v = vec![("fixture:apartment".to_string(), crate::fixtures::apartment()?)];
+    let sim = |scene: &str, e: &dyn std::fmt::Display| EvalError::Simulation {
+        scene: scene.into(),
+        message: e.to_string(),
+    };
+    let mut v = vec![(
+        "fixture:apartment".to_string(),
+        crate::fixtures::apartment()?,
+    )];
     for seed in 101..=105 {
         let name = format!("generated:seed={seed}");
         let s = generate_apartment(seed, &GenerateConfig::default()).map_err(|e| sim(&name, &e))?;
         v.push((name, s));
     }
-    v.push(("procthor:procthor_746".into(), crate::fixtures::procthor_746()?));
+    v.push((
+        "procthor:procthor_746".into(),
+        crate::fixtures::procthor_746()?,
+    ));
     Ok(v)
 }
 
 /// Explores and senses a scene in the standard condition: the frames a recording would hold.
 pub fn simulate_scene(name: &str, scene: &Scene, seed: u64) -> Result<Vec<Frame>, EvalError> {
-    let cfg = RecordConfig { seed, ..Default::default() };
-    let sim = |e: &dyn std::fmt::Display| EvalError::Simulation { scene: name.into(), message: e.to_string() };
+    let cfg = RecordConfig {
+        seed,
+        ..Default::default()
+    };
+    let sim = |e: &dyn std::fmt::Display| EvalError::Simulation {
+        scene: name.into(),
+        message: e.to_string(),
+    };
     let world = SensedWorld::new(scene, &cfg.sensors, seed).map_err(|e| sim(&e))?;
     let traj = plan(scene, &cfg).map_err(|e| sim(&e))?;
-    Ok(simulate_frames(&world, &traj, 0..traj.truth.len(), cfg.exploration.frame_period_ns))
+    Ok(simulate_frames(
+        &world,
+        &traj,
+        0..traj.truth.len(),
+        cfg.exploration.frame_period_ns,
+    ))
 }
 
 /// Maps every scene's frames and scores the fused objects.
@@ -178,10 +215,20 @@ pub fn evaluate_mapping(runs: &[(String, Scene, Vec<Frame>)]) -> Result<MappingR
     let mut per_scene = BTreeMap::new();
     let mut segments = 0;
     for (name, scene, frames) in runs {
-        let result = opg_core::mapping::map_frames(frames.iter(), &cfg)
-            .map_err(|e| EvalError::Simulation { scene: name.clone(), message: e.to_string() })?;
+        let result = opg_core::mapping::map_frames(frames.iter(), &cfg, None).map_err(|e| {
+            EvalError::Simulation {
+                scene: name.clone(),
+                message: e.to_string(),
+            }
+        })?;
         segments += result.stats.segments_in;
-        let score = score_mapping(scene, frames, &result.objects, cfg.min_detections as usize, 0.5);
+        let score = score_mapping(
+            scene,
+            frames,
+            &result.objects,
+            cfg.min_detections as usize,
+            0.5,
+        );
         per_scene.insert(name.clone(), score);
     }
     let n = per_scene.len().max(1) as f64;
@@ -203,7 +250,8 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
             return Err(EvalError::UnknownExperiment(k.clone()));
         }
     }
-    let wanted = |key: &str| opts.only.is_empty() || opts.only.iter().any(|k| k.eq_ignore_ascii_case(key));
+    let wanted =
+        |key: &str| opts.only.is_empty() || opts.only.iter().any(|k| k.eq_ignore_ascii_case(key));
     let scenes: Vec<(String, Scene)> = if opts.scenes.is_empty() {
         default_scenes()?
     } else {
@@ -222,7 +270,10 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
         pending: EXPERIMENTS
             .iter()
             .filter(|e| wanted(e.0) && !IMPLEMENTED.contains(&e.0))
-            .map(|e| Pending { key: e.0.into(), needs: e.1.into() })
+            .map(|e| Pending {
+                key: e.0.into(),
+                needs: e.1.into(),
+            })
             .collect(),
         mapping: None,
     };
@@ -236,14 +287,18 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
         report.ran.push("mapping".into());
     }
     if let Some(dir) = &opts.out {
-        let io = |p: &std::path::Path, source| EvalError::Io { path: p.display().to_string(), source };
+        let io = |p: &std::path::Path, source| EvalError::Io {
+            path: p.display().to_string(),
+            source,
+        };
         std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
         let json = dir.join("report.json");
         let mut bytes = serde_json::to_vec_pretty(&report).expect("report serialises");
         bytes.push(b'\n');
         opg_core::fsutil::write_atomic(&json, &bytes).map_err(|e| io(&json, e))?;
         let md = dir.join("report.md");
-        opg_core::fsutil::write_atomic(&md, report.to_markdown().as_bytes()).map_err(|e| io(&md, e))?;
+        opg_core::fsutil::write_atomic(&md, report.to_markdown().as_bytes())
+            .map_err(|e| io(&md, e))?;
     }
     Ok(report)
 }

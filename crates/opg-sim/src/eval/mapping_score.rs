@@ -65,9 +65,19 @@ fn ratio(n: usize, d: usize) -> f64 {
 ///
 /// # Complexity
 /// O(F · T log(F · T)) for F fused and T truth objects.
-pub fn score_mapping(scene: &Scene, frames: &[Frame], fused: &[FusedObject], min_segments: usize, radius_m: f64) -> MappingScore {
+pub fn score_mapping(
+    scene: &Scene,
+    frames: &[Frame],
+    fused: &[FusedObject],
+    min_segments: usize,
+    radius_m: f64,
+) -> MappingScore {
     let seen = segment_counts(frames);
-    let truth: Vec<_> = scene.objects.iter().filter(|o| seen.get(&o.id).copied().unwrap_or(0) >= min_segments).collect();
+    let truth: Vec<_> = scene
+        .objects
+        .iter()
+        .filter(|o| seen.get(&o.id).copied().unwrap_or(0) >= min_segments)
+        .collect();
     let mut pairs = Vec::new();
     for (fi, f) in fused.iter().enumerate() {
         for (ti, t) in truth.iter().enumerate() {
@@ -93,10 +103,17 @@ pub fn score_mapping(scene: &Scene, frames: &[Frame], fused: &[FusedObject], min
         .enumerate()
         .filter(|(ti, t)| {
             t_match[*ti].is_some()
-                && fused.iter().enumerate().any(|(fi, f)| f_match[fi].is_none() && f.label == t.category && dist(f.centroid, t.center) <= radius_m)
+                && fused.iter().enumerate().any(|(fi, f)| {
+                    f_match[fi].is_none()
+                        && f.label == t.category
+                        && dist(f.centroid, t.center) <= radius_m
+                })
         })
         .count();
-    let under = fused.iter().filter(|f| draws_from_several(f, &truth)).count();
+    let under = fused
+        .iter()
+        .filter(|f| draws_from_several(f, &truth))
+        .count();
     let mut missed = BTreeMap::new();
     for (ti, t) in truth.iter().enumerate() {
         if t_match[ti].is_none() {
@@ -134,11 +151,21 @@ fn draws_from_several(f: &FusedObject, truth: &[&crate::world::Object]) -> bool 
             .iter()
             .filter(|t| {
                 let (s, c) = t.yaw_rad.sin_cos();
-                let (dx, dy, dz) = (f64::from(p[0]) - t.center[0], f64::from(p[1]) - t.center[1], f64::from(p[2]) - t.center[2]);
+                let (dx, dy, dz) = (
+                    f64::from(p[0]) - t.center[0],
+                    f64::from(p[1]) - t.center[1],
+                    f64::from(p[2]) - t.center[2],
+                );
                 let (u, v) = (c * dx + s * dy, -s * dx + c * dy);
-                u.abs() <= t.size[0] / 2.0 + grow && v.abs() <= t.size[1] / 2.0 + grow && dz.abs() <= t.size[2] / 2.0 + grow
+                u.abs() <= t.size[0] / 2.0 + grow
+                    && v.abs() <= t.size[1] / 2.0 + grow
+                    && dz.abs() <= t.size[2] / 2.0 + grow
             })
-            .min_by(|a, b| a.volume_m3().total_cmp(&b.volume_m3()).then(a.id.cmp(&b.id)));
+            .min_by(|a, b| {
+                a.volume_m3()
+                    .total_cmp(&b.volume_m3())
+                    .then(a.id.cmp(&b.id))
+            });
         if let Some(t) = owner {
             *tally.entry(t.id).or_insert(0) += 1;
         }
