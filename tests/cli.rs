@@ -198,7 +198,10 @@ fn eval_says_what_is_pending_and_rejects_unknown_keys() {
         .collect();
     assert_eq!(pending, ["E3", "E5"]);
     for key in ["E3", "E5", "mapping"] {
-        assert!(v.get(key).is_none(), "no figure may be reported for {key}: it did not run");
+        assert!(
+            v.get(key).is_none(),
+            "no figure may be reported for {key}: it did not run"
+        );
     }
     assert!(dir.path().join("report.json").exists() && dir.path().join("report.md").exists());
     let out = opg().args(["eval", "--only", "E9"]).output().unwrap();

@@ -65,6 +65,10 @@ pub struct MappingReport {
     pub precision: f64,
     /// Mean recall over scenes.
     pub recall: f64,
+    /// Mean precision against the world-frame truth (no drift compensation).
+    pub precision_world: f64,
+    /// Mean recall against the world-frame truth (no drift compensation).
+    pub recall_world: f64,
     /// Mean fraction of matched truth objects with a fragment.
     pub over_segmented: f64,
     /// Mean fraction of fused objects covering two or more truth objects.
@@ -106,27 +110,45 @@ impl EvalReport {
             s.push_str("Nothing evaluated: none of the experiments asked for is implemented in this build.\n");
         }
         if let Some(m) = &self.mapping {
-            s.push_str("\nMapping (fused objects vs ground truth: category + centroid within 0.5 m, one-to-one)\n");
+            s.push_str("\nMapping (fused objects vs ground truth: category + centroid within 0.5 m, one-to-one;\n");
+            s.push_str(" truth carried into the odometry frame; prec_w/rec_w: world frame, no drift compensation)\n");
             s.push_str(&format!(
-                "{:<24} {:>9} {:>7} {:>7} {:>6} {:>6} {:>6}\n",
-                "scene", "precision", "recall", "over", "under", "fused", "truth"
+                "{:<24} {:>9} {:>7} {:>7} {:>7} {:>6} {:>6} {:>6} {:>6}\n",
+                "scene",
+                "precision",
+                "recall",
+                "prec_w",
+                "rec_w",
+                "over",
+                "under",
+                "fused",
+                "truth"
             ));
+            let row = |name: &str, p: f64, r: f64, pw: f64, rw: f64, o: f64, u: f64| {
+                format!("{name:<24} {p:>9.3} {r:>7.3} {pw:>7.3} {rw:>7.3} {o:>6.3} {u:>6.3}")
+            };
             for (name, r) in &m.per_scene {
-                s.push_str(&format!(
-                    "{:<24} {:>9.3} {:>7.3} {:>7.3} {:>6.3} {:>6} {:>6}\n",
+                s.push_str(&row(
                     name,
                     r.precision,
                     r.recall,
+                    r.precision_world,
+                    r.recall_world,
                     r.over_segmented,
                     r.under_segmented,
-                    r.predicted,
-                    r.truth
                 ));
+                s.push_str(&format!(" {:>6} {:>6}\n", r.predicted, r.truth));
             }
-            s.push_str(&format!(
-                "{:<24} {:>9.3} {:>7.3} {:>7.3} {:>6.3}\n",
-                "mean", m.precision, m.recall, m.over_segmented, m.under_segmented
+            s.push_str(&row(
+                "mean",
+                m.precision,
+                m.recall,
+                m.precision_world,
+                m.recall_world,
+                m.over_segmented,
+                m.under_segmented,
             ));
+            s.push('\n');
         }
         for p in &self.pending {
             s.push_str(&format!("  {:<12} pending — needs {}\n", p.key, p.needs));
@@ -236,6 +258,8 @@ pub fn evaluate_mapping(runs: &[(String, Scene, Vec<Frame>)]) -> Result<MappingR
     Ok(MappingReport {
         precision: mean(|s| s.precision),
         recall: mean(|s| s.recall),
+        precision_world: mean(|s| s.precision_world),
+        recall_world: mean(|s| s.recall_world),
         over_segmented: mean(|s| s.over_segmented),
         under_segmented: mean(|s| s.under_segmented),
         segments,
