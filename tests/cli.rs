@@ -215,6 +215,8 @@ fn bench_quick_reports_the_record_figure() {
     assert!(v["cores"].as_u64().unwrap() >= 1);
     assert_eq!(v["record"]["frames"], 200);
     assert!(v["record"]["apartment_s"].as_f64().unwrap() > 0.0);
+    assert_eq!(v["mapping"]["frames"], 200);
+    assert!(v["mapping"]["segments_per_s"].as_f64().unwrap() > 0.0);
 }
 
 #[test]
@@ -224,7 +226,56 @@ fn demo_runs_and_summarises() {
         opg().args(["demo", "--json", "--out"]).arg(dir.path()),
     ));
     assert!(v["frames"].as_u64().unwrap() > 100);
-    for f in ["scene_file", "recording", "picture"] {
+    assert!(v["fused_objects"].as_u64().unwrap() > 10);
+    for f in ["scene_file", "recording", "fused", "picture"] {
         assert!(Path::new(v[f].as_str().unwrap()).exists(), "{f} missing");
     }
+}
+
+#[test]
+fn map_is_identical_at_one_and_two_threads_and_reports_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut outs = Vec::new();
+    for threads in ["1", "2"] {
+        let fused = dir.path().join(format!("m{threads}.fused"));
+        let v = json(&run_ok(
+            opg()
+                .env("RAYON_NUM_THREADS", threads)
+                .args(["map"])
+                .arg(repo("fixtures/apartment.mcap"))
+                .arg("-o")
+                .arg(&fused)
+                .arg("--json"),
+        ));
+        assert_eq!(v["frames"], 62);
+        assert!(v["objects"].as_u64().unwrap() > 10, "{v}");
+        assert!(v["segments_per_s"].as_f64().unwrap() > 0.0);
+        outs.push(std::fs::read(&fused).unwrap());
+    }
+    assert!(
+        outs[0] == outs[1],
+        "opg map differs between 1 and 2 threads"
+    );
+    let back = opg::core::fused::FusedFile::load(&dir.path().join("m1.fused")).unwrap();
+    assert_eq!(back.result.frames.len(), 62);
+}
+
+#[test]
+fn map_rejects_a_truncated_recording_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let bytes = std::fs::read(repo("fixtures/apartment.mcap")).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let fused = dir.path().join("out.fused");
+    let out = opg()
+        .args(["map"])
+        .arg(&cut)
+        .arg("-o")
+        .arg(&fused)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("cut.mcap"), "the error names the file: {err}");
+    assert!(!fused.exists(), "nothing may be written on failure");
 }

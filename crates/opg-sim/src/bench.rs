@@ -1,5 +1,5 @@
 //! `opg bench`: figures on the workloads of docs/evaluation.md ("Performance"). Each issue adds
-//! its part; today: recording a full apartment exploration.
+//! its part; today: recording a full apartment exploration, and mapping it.
 
 use crate::record::{RecordConfig, record_scene};
 use crate::world::generate::{GenerateConfig, generate_apartment};
@@ -24,6 +24,25 @@ pub struct RecordBench {
     pub file_mb: f64,
 }
 
+/// Figures of the mapper (`opg map`) on a full-length simulated apartment recording.
+#[derive(Clone, Debug, Serialize)]
+pub struct MappingBench {
+    /// Segments fused per second (mapping only; the frames are in memory).
+    pub segments_per_s: f64,
+    /// Seconds to map the whole recording.
+    pub seconds: f64,
+    /// Frames in the recording.
+    pub frames: u64,
+    /// Segments in the recording.
+    pub segments: u64,
+    /// Mean points per segment.
+    pub points_per_segment: f64,
+    /// Mean segments per frame.
+    pub segments_per_frame: f64,
+    /// Objects fused.
+    pub objects: u64,
+}
+
 /// The benchmark report (`opg bench --json`).
 #[derive(Clone, Debug, Serialize)]
 pub struct BenchReport {
@@ -35,12 +54,14 @@ pub struct BenchReport {
     pub quick: bool,
     /// Recording.
     pub record: Option<RecordBench>,
+    /// Mapping.
+    pub mapping: Option<MappingBench>,
 }
 
 impl BenchReport {
     /// Whether no benchmark ran.
     pub fn is_empty(&self) -> bool {
-        self.record.is_none()
+        self.record.is_none() && self.mapping.is_none()
     }
 
     /// A table.
@@ -63,6 +84,19 @@ impl BenchReport {
             s.push_str(&format!(
                 "{:<28} {:>12.0}\n",
                 "record.frames_per_s", r.frames_per_s
+            ));
+        }
+        if let Some(m) = &self.mapping {
+            s.push_str(&format!(
+                "{:<28} {:>12.0}  {} frames, {} segments ({:.1}/frame, {:.0} points each) → {} objects in {:.2} s\n",
+                "mapping.segments_per_s",
+                m.segments_per_s,
+                m.frames,
+                m.segments,
+                m.segments_per_frame,
+                m.points_per_segment,
+                m.objects,
+                m.seconds
             ));
         }
         s
@@ -102,6 +136,7 @@ pub fn run(quick: bool, progress: &(dyn Fn(u64, u64) + Sync)) -> Result<BenchRep
         .map_err(|e| BenchError::Workload(e.to_string()))?;
     let s = t0.elapsed().as_secs_f64();
     let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+    let mapping = bench_mapping(&scene, quick)?;
     Ok(BenchReport {
         cores: std::thread::available_parallelism()
             .map(|n| n.get())
@@ -116,5 +151,36 @@ pub fn run(quick: bool, progress: &(dyn Fn(u64, u64) + Sync)) -> Result<BenchRep
             points: out.summary.points,
             file_mb: bytes as f64 / 1e6,
         }),
+        mapping: Some(mapping),
+    })
+}
+
+/// Maps the benchmark apartment's full exploration (simulated into memory first, so that only
+/// the mapper is timed).
+fn bench_mapping(scene: &crate::world::Scene, quick: bool) -> Result<MappingBench, BenchError> {
+    let mut frames = crate::eval::simulate_scene("bench", scene, 0)
+        .map_err(|e| BenchError::Workload(e.to_string()))?;
+    if quick {
+        frames.truncate(200);
+    }
+    let segments: u64 = frames.iter().map(|f| f.segments.len() as u64).sum();
+    let points: u64 = frames
+        .iter()
+        .flat_map(|f| &f.segments)
+        .map(|s| s.points_in_camera.len() as u64)
+        .sum();
+    let cfg = opg_core::mapping::MapperConfig::default();
+    let t0 = Instant::now();
+    let result = opg_core::mapping::map_frames(frames.iter(), &cfg, None)
+        .map_err(|e| BenchError::Workload(e.to_string()))?;
+    let seconds = t0.elapsed().as_secs_f64();
+    Ok(MappingBench {
+        segments_per_s: segments as f64 / seconds,
+        seconds,
+        frames: frames.len() as u64,
+        segments,
+        points_per_segment: points as f64 / segments.max(1) as f64,
+        segments_per_frame: segments as f64 / frames.len().max(1) as f64,
+        objects: result.objects.len() as u64,
     })
 }

@@ -1,6 +1,6 @@
-//! `opg demo`: the main job on the bundled fixture. Today: scene → recording → picture, then
-//! the recording is read back and checked; later issues extend it to the whole chain (map →
-//! build → query → localise → route → simulate → render).
+//! `opg demo`: the main job on the bundled fixture. Today: scene → recording → read back →
+//! map (fused objects) → picture; later issues extend it to the whole chain (build → query →
+//! localise → route → simulate → render).
 
 use crate::record::{RecordConfig, record_scene};
 use crate::render::{RenderOptions, render_scene_to_file};
@@ -34,6 +34,10 @@ pub struct DemoSummary {
     pub path_length_m: f64,
     /// Size of the recording (bytes).
     pub recording_bytes: u64,
+    /// The fused segment file written.
+    pub fused: PathBuf,
+    /// Objects fused from the recording.
+    pub fused_objects: usize,
     /// The picture written.
     pub picture: PathBuf,
     /// The stages that ran, in order.
@@ -47,6 +51,7 @@ impl DemoSummary {
             "opg demo — {scene}\n\
              \x20 scene      {rooms} rooms, {doors} doors, {objects} objects → {sf}\n\
              \x20 recording  {frames} frames over {len:.1} m: {seg} segments, {det} detections → {rec} ({mb:.1} MB, read back OK)\n\
+             \x20 map        {fo} fused objects → {fused}\n\
              \x20 picture    {pic}\n\
              \x20 stages     {stages}\n",
             scene = self.scene,
@@ -60,6 +65,8 @@ impl DemoSummary {
             det = self.detections,
             rec = self.recording.display(),
             mb = self.recording_bytes as f64 / 1e6,
+            fo = self.fused_objects,
+            fused = self.fused.display(),
             pic = self.picture.display(),
             stages = self.stages.join(" → "),
         )
@@ -117,6 +124,19 @@ pub fn run(
             ),
         });
     }
+    let mapper_cfg = opg_core::mapping::MapperConfig::default();
+    let result = stage(
+        "map",
+        opg_core::mapping::map_frames(back.frames.iter(), &mapper_cfg, None),
+    )?;
+    let fused = out.join("run.fused");
+    let fused_objects = result.objects.len();
+    let file = opg_core::fused::FusedFile {
+        source: back.meta.scene.clone(),
+        mapper_config_json: serde_json::to_string(&mapper_cfg).expect("config serialises"),
+        result,
+    };
+    stage("save map", file.save(&fused))?;
     let trajectory = back
         .frames
         .iter()
@@ -144,8 +164,10 @@ pub fn run(
         segments: outcome.summary.segments,
         detections: outcome.summary.detections,
         path_length_m: outcome.path_length_m,
+        fused,
+        fused_objects,
         picture,
-        stages: ["scene", "record", "read back", "picture"]
+        stages: ["scene", "record", "read back", "map", "picture"]
             .map(String::from)
             .to_vec(),
     })
