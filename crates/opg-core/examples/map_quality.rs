@@ -92,7 +92,6 @@ fn main() -> Result<()> {
         for f in &rec.frames {
             mapper.add_frame(f)?;
         }
-        let times = mapper.stage_times();
         let map = mapper.finish(None);
         let dt = t0.elapsed().as_secs_f64();
         let gt: Vec<u32> = seen
@@ -150,7 +149,6 @@ fn main() -> Result<()> {
             map.stats.segments_rejected,
             map.stats.dropped_few_detections
         );
-        println!("  stage times: {times:?}");
         if verbose {
             for &t in &gt {
                 if !used_t.contains_key(&t) {

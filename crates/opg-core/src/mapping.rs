@@ -15,7 +15,11 @@
 //! `O(m, n) = a(S_m, S_n) / max(n(S_m), n(S_n))` with `a` = points of the segment that have an
 //! object point within δ (a voxel hash, 27 voxels per point at most), `C(m, n) = cos(f_m, f_n)`;
 //! merge into the candidate with the largest `O + C` (ties: lower id) among those with **both**
-//! over their thresholds. The output is identical at any thread count: parallel stages only
+//! over their thresholds. Every `post_merge_every_frames` frames and at the end, a post-merge pass
+//! joins objects that became mergeable: by the same two tests, or as fragments of one object (a
+//! large object seen one face at a time) when their fused features agree closely **and** their
+//! boxes overlap or their points touch within δ_f; then objects with fewer than
+//! `min_detections` detections are dropped. The output is identical at any thread count: parallel stages only
 //! compute per-segment values, every accumulation is sequential in segment order.
 //!
 //! ```
@@ -41,8 +45,7 @@ mod voxel;
 pub use cluster::largest_cluster;
 pub use config::{MapError, MapperConfig, OverlapNorm};
 pub use mapper::{
-    CaptionHook, FrameInput, HookCaption, Mapper, ObjectVotes, StageTimes, map_frames,
-    overlap_ratio,
+    CaptionHook, FrameInput, HookCaption, Mapper, ObjectVotes, map_frames, overlap_ratio,
 };
 pub use types::{FrameVisibility, FusedObject, MapResult, MapStats};
 pub use voxel::voxel_downsample;

@@ -56,8 +56,49 @@ pub struct MapperConfig {
     /// Run the post-merge pass every this many frames (and at the end); 0 = only at the end.
     /// Default 25: objects rarely become mergeable faster than the camera sweeps a room.
     pub post_merge_every_frames: u32,
-    /// Objects with fewer detections are dropped at the end. Default 2: a false segment is
-    /// seldom repeated, while every real object the exploration passes is seen several times.
+    /// Join fragments of one object in the post-merge pass (design.md §4.1: "a periodic
+    /// post-merge pass joins objects that became mergeable"). Two objects are joined when they pass
+    /// the O and C tests of a segment, or when they pass the fragment tests: the semantic one
+    /// ([`MapperConfig::fragment_cosine_threshold`]) **and** a geometric one (the box overlap
+    /// [`MapperConfig::fragment_box_overlap`] or the contact [`MapperConfig::fragment_contact`]),
+    /// so the paper's rule (merge only when a geometric and a semantic test both pass) holds.
+    /// Default on: large objects (beds, sofas, countertops, dining tables) are seen one face at a
+    /// time, faces of one object share few points within δ, and each face became an object of
+    /// its own whose centroid lies > 0.5 m from the object's centre. Measured (`opg eval --only
+    /// mapping`, standard condition, 7 scenes, with the other defaults): mean precision 0.766 →
+    /// 0.939, minimum 0.65 → 0.896, recall 0.957 → 0.952.
+    pub fragment_join: bool,
+    /// Fragment join, semantic test: `C(m, n) ≥` this between the two objects' fused features.
+    /// Default 0.9: above the cosine of two instances of one category (≈ 0.75–0.81 between fused
+    /// objects in the simulator, evaluation.md: instance ≈ 0.85–0.90 from its category) and below
+    /// that of two fragments of one instance (0.94–0.996). 0.85 and 0.95 measure the same
+    /// (mean precision 0.950 / 0.946).
+    pub fragment_cosine_threshold: f64,
+    /// Fragment join, geometric test 1: the two boxes, each grown by
+    /// [`MapperConfig::fragment_margin_m`], intersect in at least this fraction of the smaller
+    /// grown box's volume. Default 0.3: two faces of one box-shaped object (an L of a sofa's back
+    /// and arm, two halves of a bed top) give 0.35–0.55, while objects beside each other give 0
+    /// (measured: 0.5 → mean precision 0.934, 0.3 → 0.939).
+    pub fragment_box_overlap: f64,
+    /// Margin by which boxes are grown for the box overlap (m). Default 0.1: the gap a missing
+    /// strip of surface (occlusion, a mask edge) leaves between two faces; 0.05 measures the same.
+    pub fragment_margin_m: f64,
+    /// Fragment join, geometric test 2: δ_f, the neighbour radius of the contact (m). Default
+    /// 0.1 (4 voxels): fragments touch along an edge with a gap of a few centimetres, while
+    /// distinct neighbours of one category stand apart (two chairs 0.4 m apart never pass);
+    /// 0.075 lowers the minimum precision from 0.918 to 0.905.
+    pub fragment_radius_m: f64,
+    /// Fragment join, geometric test 2: the fraction of the smaller object's points with a
+    /// neighbour of the larger within δ_f. Default 0.05: fragments share an edge, i.e. a few per
+    /// cent of their points (measured: 0.05 → mean precision 0.934, 0.1 → 0.926, 0.2 → 0.912;
+    /// box overlap off).
+    pub fragment_contact: f64,
+    /// Objects with fewer detections are dropped at the end. Default 3: a false segment is
+    /// seldom repeated, while every real object the exploration passes is seen several times;
+    /// the objects left with 2 detections were slivers of a larger object (a sofa's top edge, a
+    /// toilet's side, a piece of a countertop). Measured with the fragment join: 2 → mean
+    /// precision 0.939 (minimum 0.896, ProcTHOR house), 3 → 0.950 (minimum 0.918), recall
+    /// unchanged (0.952, minimum 0.929); 4 measures as 3.
     pub min_detections: u32,
     /// The feature dimension; `None` = fixed by the first segment fed.
     pub feature_dim: Option<u32>,
@@ -83,7 +124,13 @@ impl Default for MapperConfig {
             overlap_threshold: 0.25,
             cosine_threshold: 0.75,
             post_merge_every_frames: 25,
-            min_detections: 2,
+            fragment_join: true,
+            fragment_cosine_threshold: 0.9,
+            fragment_box_overlap: 0.3,
+            fragment_margin_m: 0.1,
+            fragment_radius_m: 0.1,
+            fragment_contact: 0.05,
+            min_detections: 3,
             feature_dim: None,
             index_cell_m: 1.0,
             rotation_tolerance: 1e-3,
@@ -115,6 +162,8 @@ impl MapperConfig {
         positive("outlier_eps_m", self.outlier_eps_m)?;
         positive("index_cell_m", self.index_cell_m)?;
         positive("rotation_tolerance", self.rotation_tolerance)?;
+        positive("fragment_margin_m", self.fragment_margin_m)?;
+        positive("fragment_radius_m", self.fragment_radius_m)?;
         if self.overlap_radius() > 8.0 * self.voxel_size_m {
             return Err(MapError::Config {
                 field: "overlap_radius_m",
@@ -122,9 +171,19 @@ impl MapperConfig {
                 reason: "must be at most 8 voxel sizes",
             });
         }
+        if self.fragment_radius_m > 16.0 * self.voxel_size_m {
+            return Err(MapError::Config {
+                field: "fragment_radius_m",
+                value: self.fragment_radius_m.to_string(),
+                reason: "must be at most 16 voxel sizes",
+            });
+        }
         for (field, v) in [
             ("overlap_threshold", self.overlap_threshold),
             ("cosine_threshold", self.cosine_threshold),
+            ("fragment_cosine_threshold", self.fragment_cosine_threshold),
+            ("fragment_box_overlap", self.fragment_box_overlap),
+            ("fragment_contact", self.fragment_contact),
         ] {
             if !(v.is_finite() && (-1.0..=1.0).contains(&v)) {
                 return Err(MapError::Config {

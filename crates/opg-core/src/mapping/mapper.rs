@@ -1,7 +1,6 @@
 //! The mapper: segment cleaning, association, fusion, post-merge and the final vote.
 
 use std::collections::BTreeMap;
-use std::time::Instant;
 
 use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
@@ -77,19 +76,6 @@ pub trait CaptionHook: Send + Sync {
     fn caption(&self, votes: &ObjectVotes) -> Option<HookCaption>;
 }
 
-/// Wall time spent per stage (s), for profiling; not part of the (deterministic) result.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct StageTimes {
-    /// Transform, non-finite drop, downsampling and outlier removal (parallel).
-    pub clean_s: f64,
-    /// Candidate search, overlap and cosine against existing objects (parallel).
-    pub associate_s: f64,
-    /// Applying merges and creating objects (sequential).
-    pub apply_s: f64,
-    /// Post-merge passes.
-    pub post_merge_s: f64,
-}
-
 /// A segment after cleaning (world frame).
 struct Cleaned {
     points: Vec<[f32; 3]>,
@@ -150,6 +136,8 @@ pub struct Mapper {
     inv_voxel: f64,
     delta_m: f32,
     offsets: Vec<i64>,
+    /// Voxel key offsets within δ_f (the fragment join's contact radius).
+    fragment_offsets: Vec<i64>,
     feature_dim: Option<usize>,
     objects: Vec<Obj>,
     /// Union-find parent over object ids (a merged object points at its survivor).
@@ -158,7 +146,6 @@ pub struct Mapper {
     /// Per frame fed: (index, stamp, world_from_base, internal ids observed).
     visibility: Vec<(u32, u64, Pose3, Vec<u32>)>,
     stats: MapStats,
-    times: StageTimes,
 }
 
 impl Mapper {
@@ -171,13 +158,17 @@ impl Mapper {
             inv_voxel: 1.0 / config.voxel_size_m,
             delta_m: delta as f32,
             offsets: neighbour_offsets(reach),
+            fragment_offsets: neighbour_offsets(
+                (config.fragment_radius_m / config.voxel_size_m)
+                    .ceil()
+                    .max(1.0) as i64,
+            ),
             feature_dim: config.feature_dim.map(|d| d as usize),
             objects: Vec::new(),
             parent: Vec::new(),
             grid: AabbGrid::new(config.index_cell_m, delta as f32),
             visibility: Vec::new(),
             stats: MapStats::default(),
-            times: StageTimes::default(),
             config,
         })
     }
@@ -190,11 +181,6 @@ impl Mapper {
     /// Counts so far.
     pub fn stats(&self) -> &MapStats {
         &self.stats
-    }
-
-    /// Wall time per stage so far.
-    pub fn stage_times(&self) -> StageTimes {
-        self.times
     }
 
     /// Objects currently alive (before the final post-merge and min-detections drop).
@@ -213,7 +199,6 @@ impl Mapper {
     /// post-merge pass.
     pub fn add(&mut self, frame: FrameInput<'_>) -> Result<(), MapError> {
         let (rotation, translation) = self.validate(&frame)?;
-        let t0 = Instant::now();
         let cfg = &self.config;
         let inv_voxel = self.inv_voxel;
         let cleaned: Vec<Cleaned> = frame
@@ -221,7 +206,6 @@ impl Mapper {
             .par_iter()
             .map(|s| clean_segment(s, &rotation, &translation, cfg))
             .collect();
-        let t1 = Instant::now();
         let features: Vec<Vec<f32>> = frame
             .segments
             .iter()
@@ -236,7 +220,6 @@ impl Mapper {
             .zip(features.par_iter())
             .map(|(c, f)| self.best_match(c, f))
             .collect();
-        let t2 = Instant::now();
         let mut seen = Vec::new();
         for (si, (c, m)) in cleaned.into_iter().zip(matches).enumerate() {
             self.stats.segments_in += 1;
@@ -296,10 +279,6 @@ impl Mapper {
         self.visibility
             .push((frame.index, frame.stamp_ns, *frame.world_from_base, seen));
         self.stats.frames += 1;
-        let t3 = Instant::now();
-        self.times.clean_s += (t1 - t0).as_secs_f64();
-        self.times.associate_s += (t2 - t1).as_secs_f64();
-        self.times.apply_s += (t3 - t2).as_secs_f64();
         let k = u64::from(self.config.post_merge_every_frames);
         if k > 0 && self.stats.frames.is_multiple_of(k) {
             self.post_merge();
@@ -446,6 +425,47 @@ impl Mapper {
         Some((a as f64 / n_max as f64, cs))
     }
 
+    /// The fragment join (post-merge only): `(B, C)` when `C = cos(f_small, f_large)` passes
+    /// `fragment_cosine_threshold` and `B`, the intersection of the two boxes grown by
+    /// `fragment_margin_m` over the smaller grown box's volume, passes `fragment_box_overlap`.
+    fn fragment_similarity(&self, small: &Obj, large: &Obj) -> Option<(f64, f64)> {
+        let cfg = &self.config;
+        if !cfg.fragment_join {
+            return None;
+        }
+        let cs = dot(&small.feature_unit, &large.feature_unit);
+        if cs < cfg.fragment_cosine_threshold {
+            return None;
+        }
+        let m = cfg.fragment_margin_m as f32;
+        let (a, b) = (grown(&small.cloud.aabb, m), grown(&large.cloud.aabb, m));
+        let (mut inter, mut va, mut vb) = (1.0f64, 1.0f64, 1.0f64);
+        for k in 0..3 {
+            let lo = a.min[k].max(b.min[k]);
+            let hi = a.max[k].min(b.max[k]);
+            inter *= f64::from((hi - lo).max(0.0));
+            va *= f64::from(a.max[k] - a.min[k]);
+            vb *= f64::from(b.max[k] - b.min[k]);
+        }
+        let ratio = inter / va.min(vb).max(f64::MIN_POSITIVE);
+        if ratio >= cfg.fragment_box_overlap {
+            return Some((ratio, cs));
+        }
+        let n = small.cloud.len();
+        let needed = ((cfg.fragment_contact * n as f64).ceil() as usize).max(1);
+        if n < needed {
+            return None;
+        }
+        let a = large.cloud.count_with_neighbour(
+            &small.cloud.points,
+            self.inv_voxel,
+            cfg.fragment_radius_m as f32,
+            &self.fragment_offsets,
+            needed,
+        );
+        (a >= needed).then_some((a as f64 / n as f64, cs))
+    }
+
     fn find(&mut self, mut x: u32) -> u32 {
         while self.parent[x as usize] != x {
             let p = self.parent[self.parent[x as usize] as usize];
@@ -455,26 +475,36 @@ impl Mapper {
         x
     }
 
-    /// Post-merge pass: joins objects that became mergeable (same O and C tests; `a` counts the
-    /// smaller object's points). Objects in id order each absorb their best candidate until none
-    /// is left; only pairs with a member changed since the last pass are tested.
+    /// Post-merge pass: joins objects that became mergeable — the same O and C tests as a
+    /// segment (`a` counts the smaller object's points), or the fragment join's semantic test
+    /// **and** one of its geometric tests (box overlap, contact; see [`MapperConfig`]). Objects
+    /// in id order each absorb their best candidate (largest geometric + semantic score, ties by
+    /// lower id) until none is left; only pairs with a member changed since the last pass are
+    /// tested.
     pub fn post_merge(&mut self) {
-        let t0 = Instant::now();
         let mut cands = Vec::new();
+        // Boxes within this of each other can pass one of the two tests.
+        let reach_m = if self.config.fragment_join {
+            self.delta_m
+                .max(2.0 * self.config.fragment_margin_m as f32)
+                .max(self.config.fragment_radius_m as f32)
+        } else {
+            self.delta_m
+        };
         for i in 0..self.objects.len() {
             if !self.objects[i].alive {
                 continue;
             }
             loop {
                 let oi = &self.objects[i];
-                self.grid.query(&oi.cloud.aabb, &mut cands);
+                self.grid.query(&grown(&oi.cloud.aabb, reach_m), &mut cands);
                 let mut best: Option<(f64, u32)> = None;
                 for &j in &cands {
                     let oj = &self.objects[j as usize];
                     if j as usize == i
                         || !oj.alive
                         || !(oi.dirty || oj.dirty)
-                        || !oi.cloud.aabb.intersects(&oj.cloud.aabb, self.delta_m)
+                        || !oi.cloud.aabb.intersects(&oj.cloud.aabb, reach_m)
                     {
                         continue;
                     }
@@ -483,8 +513,9 @@ impl Mapper {
                     } else {
                         (oj, oi)
                     };
-                    let Some((ov, cs)) =
-                        self.similarity(&small.cloud.points, &small.feature_unit, large)
+                    let Some((ov, cs)) = self
+                        .similarity(&small.cloud.points, &small.feature_unit, large)
+                        .or_else(|| self.fragment_similarity(small, large))
                     else {
                         continue;
                     };
@@ -501,7 +532,6 @@ impl Mapper {
         for o in &mut self.objects {
             o.dirty = false;
         }
-        self.times.post_merge_s += t0.elapsed().as_secs_f64();
     }
 
     /// Merges object `j` into object `i`.
@@ -590,6 +620,14 @@ impl Mapper {
             feature_dim: me.feature_dim.unwrap_or(0) as u32,
             stats: me.stats,
         }
+    }
+}
+
+/// `b` grown by `m` on every side.
+fn grown(b: &Aabb, m: f32) -> Aabb {
+    Aabb {
+        min: b.min.map(|v| v - m),
+        max: b.max.map(|v| v + m),
     }
 }
 
