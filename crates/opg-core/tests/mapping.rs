@@ -349,3 +349,145 @@ fn synthetic_boxes_are_recovered() {
     let once = found.iter().filter(|&&n| n == 1).count();
     assert!(once as f64 >= 0.8 * boxes.len() as f64, "{found:?}");
 }
+
+/// Points on a `h × d` rectangle in the plane x = `x` (y from `y0`, z from `z0`), spacing `step`.
+fn wall(x: f32, y0: f32, z0: f32, h: f32, d: f32, step: f32) -> Vec<[f32; 3]> {
+    plate(y0, z0, x, h, d, step)
+        .into_iter()
+        .map(|[y, z, x]| [x, y, z])
+        .collect()
+}
+
+/// A sofa seen one face at a time: the back (x ≈ 0, 2 m × 0.8 m) and the seat (z ≈ 0.41,
+/// 0.75 m deep, starting 5 cm in front of the back), three views each, features `back_f` and
+/// `seat_f`. The faces share only the seam, so no segment passes the O test against the other
+/// face.
+fn sofa_faces(back_f: &[f32], seat_f: &[f32]) -> Vec<Frame> {
+    let back = wall(0.0125, 0.0, 0.0, 2.0, 0.8, 0.025);
+    let seat = plate(0.05, 0.0, 0.4125, 0.75, 2.0, 0.025);
+    (0..6)
+        .map(|i| {
+            let s = if i % 2 == 0 {
+                seg(back.clone(), back_f.to_vec(), "sofa", 0.9)
+            } else {
+                seg(seat.clone(), seat_f.to_vec(), "sofa", 0.9)
+            };
+            frame(i, vec![s])
+        })
+        .collect()
+}
+
+fn unit(v: &[f32]) -> Vec<f32> {
+    let n = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+    v.iter().map(|x| x / n).collect()
+}
+
+#[test]
+fn fragments_of_one_large_object_are_joined_by_post_merge() {
+    // cos(back, seat) = 0.96 / 1.04 ≈ 0.92: passes C (0.75) and the fragment test (0.9).
+    let back_f = unit(&[1.0, 0.2, 0.0, 0.0]);
+    let seat_f = unit(&[1.0, -0.2, 0.0, 0.0]);
+    let frames = sofa_faces(&back_f, &seat_f);
+    let apart = map_frames(
+        &frames,
+        &MapperConfig {
+            fragment_join: false,
+            ..MapperConfig::default()
+        },
+        None,
+    )
+    .unwrap();
+    assert_eq!(
+        apart.objects.len(),
+        2,
+        "the O test alone keeps the faces apart"
+    );
+    let m = map_frames(&frames, &MapperConfig::default(), None).unwrap();
+    assert_eq!(m.objects.len(), 1, "{:?}", m.stats);
+    assert_eq!(m.stats.post_merges, 1);
+    let o = &m.objects[0];
+    assert_eq!(o.detection_count, 6);
+    // The joined box spans back and seat; the centroid lies between the faces.
+    assert!(o.bbox_min[0] < 0.02 && o.bbox_max[0] > 0.78, "{o:?}");
+    assert!(
+        o.centroid[0] > 0.1 && o.centroid[0] < 0.5,
+        "{:?}",
+        o.centroid
+    );
+    // Every frame now names the one object.
+    assert!(m.frames.iter().all(|f| f.object_ids == vec![ObjectId(0)]));
+}
+
+#[test]
+fn fragment_join_needs_the_semantic_test_too() {
+    // cos = 0.8: passes C (0.75), fails the fragment join's 0.9, so the faces stay apart.
+    let back_f = unit(&[1.0, 0.5, 0.0, 0.0]);
+    let seat_f = unit(&[1.0, -0.5, 0.0, 0.0]);
+    let m = map_frames(
+        &sofa_faces(&back_f, &seat_f),
+        &MapperConfig::default(),
+        None,
+    )
+    .unwrap();
+    assert_eq!(m.objects.len(), 2);
+    assert_eq!(m.stats.post_merges, 0);
+}
+
+#[test]
+fn same_category_objects_0_4_m_apart_stay_apart_under_fragment_join() {
+    // Two identical chairs (seat + back), same label and feature (cos 1), 0.4 m apart.
+    let f = feat(8, 3);
+    let chair = |x0: f32| {
+        let mut p = plate(x0, 0.0, 0.4625, 0.45, 0.45, 0.025);
+        p.extend(wall(x0 + 0.0125, 0.0, 0.4875, 0.45, 0.4, 0.025));
+        p
+    };
+    let (a, b) = (chair(0.0), chair(0.85));
+    let frames: Vec<Frame> = (0..4)
+        .map(|i| {
+            frame(
+                i,
+                vec![
+                    seg(a.clone(), f.clone(), "chair", 0.9),
+                    seg(b.clone(), f.clone(), "chair", 0.9),
+                ],
+            )
+        })
+        .collect();
+    let m = map_frames(&frames, &MapperConfig::default(), None).unwrap();
+    assert_eq!(m.objects.len(), 2, "{:?}", m.stats);
+    assert_eq!(m.stats.post_merges, 0);
+    assert!(m.objects.iter().all(|o| o.detection_count == 4));
+}
+
+#[test]
+fn fragment_config_is_checked() {
+    for (c, field) in [
+        (
+            MapperConfig {
+                fragment_radius_m: 1.0,
+                ..MapperConfig::default()
+            },
+            "fragment_radius_m",
+        ),
+        (
+            MapperConfig {
+                fragment_contact: 1.5,
+                ..MapperConfig::default()
+            },
+            "fragment_contact",
+        ),
+        (
+            MapperConfig {
+                fragment_margin_m: 0.0,
+                ..MapperConfig::default()
+            },
+            "fragment_margin_m",
+        ),
+    ] {
+        match Mapper::new(c) {
+            Err(MapError::Config { field: f, .. }) => assert_eq!(f, field),
+            other => panic!("{field}: {:?}", other.err()),
+        }
+    }
+}
