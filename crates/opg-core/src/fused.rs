@@ -277,7 +277,7 @@ impl FusedFile {
             + self.source.len()
             + self.mapper_config_json.len()
             + 12
-            + 64
+            + 72
             + r.objects.len() * (OBJECT_RECORD_LEN + 4 * r.feature_dim as usize)
             + n_points * 12
             + texts
@@ -766,7 +766,7 @@ mod tests {
         let f = tiny();
         let p = f.to_payload().unwrap();
         // source (4 + 6), config (4 + 2), dim/objects/frames (12), stats (72).
-        let head = 10 + 6 + 12 + 64;
+        let head = 10 + 6 + 12 + 72;
         assert_eq!(&p[16..20], &2u32.to_le_bytes(), "feature_dim");
         assert_eq!(&p[20..24], &1u32.to_le_bytes(), "object count");
         assert_eq!(&p[head..head + 4], &0u32.to_le_bytes(), "id");

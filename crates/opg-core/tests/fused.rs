@@ -545,7 +545,7 @@ fn load_validates_what_it_decodes() {
     // load names the file and the object.
     let file = small();
     let mut payload = file.to_payload().unwrap();
-    let head = 4 + file.source.len() + 4 + file.mapper_config_json.len() + 12 + 64;
+    let head = 4 + file.source.len() + 4 + file.mapper_config_json.len() + 12 + 72;
     let second = head + opg_core::fused::OBJECT_RECORD_LEN;
     payload[second..second + 4].copy_from_slice(&5u32.to_le_bytes());
     let dir = tempfile::tempdir().unwrap();
