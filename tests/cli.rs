@@ -279,3 +279,21 @@ fn map_rejects_a_truncated_recording_and_writes_nothing() {
     assert!(err.contains("cut.mcap"), "the error names the file: {err}");
     assert!(!fused.exists(), "nothing may be written on failure");
 }
+
+#[test]
+fn mapping_quality_holds_on_the_fixture_scenes() {
+    // The bar (precision and recall ≥ 0.90, standard condition) on the two committed
+    // scenes; `opg eval --only mapping` reports all seven.
+    let v = json(&run_ok(
+        opg()
+            .args(["eval", "--only", "mapping", "--json", "--scenes"])
+            .arg(repo("fixtures/apartment.scene.json"))
+            .arg(repo("fixtures/procthor_746.scene.json")),
+    ));
+    let per_scene = v["mapping"]["per_scene"].as_object().unwrap();
+    assert_eq!(per_scene.len(), 2);
+    for (name, s) in per_scene {
+        let (p, r) = (s["precision"].as_f64().unwrap(), s["recall"].as_f64().unwrap());
+        assert!(p >= 0.9 && r >= 0.9, "{name}: precision {p:.3}, recall {r:.3}");
+    }
+}
