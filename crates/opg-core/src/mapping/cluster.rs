@@ -2,14 +2,25 @@
 
 use super::voxel::KeyMap;
 
+/// Dense row tables up to this many `(x, y)` rows; larger clouds (far outliers) use a hash.
+const DENSE_ROWS: u64 = 1 << 16;
+
 /// Indices (ascending) of the points of the largest DBSCAN cluster of `points`
 /// (`eps_m`, `min_points` counting the point itself). Empty when no point is a core point.
 ///
-/// Exact DBSCAN on a grid of cells of side `eps` (neighbours of a point are in its 27 cells,
-/// whose occupied members are found once per cell through a dense table): core points are
-/// joined by union-find when within `eps`; a border point joins the cluster of the lowest-index
-/// core point within `eps`. Ties between equally large clusters go to the one with the smaller
-/// lowest point index.
+/// Exact DBSCAN: a point is core when at least `min_points` points (itself included) lie within
+/// `eps` (`dx² + dy² + dz² ≤ eps²` in f32); core points within `eps` of each other are in one
+/// cluster (connected components); a border point joins the cluster of the lowest-index core
+/// point within `eps`. Ties between equally large clusters (border points counted) go to the
+/// one whose lowest core point index is smaller. Points whose coordinates exceed ±1e9 `eps` are
+/// never in a cluster.
+///
+/// How: points are sorted by their cell of side `eps` (linear index x-major, z-minor), so the
+/// neighbours of a point lie in 9 contiguous runs of the sorted array (the cells `z − 1..=z + 1`
+/// of the 9 `(x, y)` rows around it), found once per cell; distances are then counted over those
+/// runs from coordinate arrays in sorted order (branch-free, vectorisable). A cell whose 27-cell
+/// neighbourhood holds fewer than `min_points` points has no core point (no distance tests).
+/// Union-find links core pairs, testing each unordered pair once.
 ///
 /// Complexity: O(n log n + n · k) with k the points in the 27 cells around a point.
 pub fn largest_cluster(points: &[[f32; 3]], eps_m: f32, min_points: usize) -> Vec<usize> {
@@ -20,130 +31,165 @@ pub fn largest_cluster(points: &[[f32; 3]], eps_m: f32, min_points: usize) -> Ve
     let inv = 1.0 / f64::from(eps_m);
     let eps2 = eps_m * eps_m;
     // Cells of side eps: every neighbour within eps is in the 27 cells around a point.
-    let idx: Vec<Option<[i64; 3]>> = points
-        .iter()
-        .map(|p| {
-            let c = p.map(|v| (f64::from(v) * inv).floor());
-            c.iter().all(|v| v.abs() < 1e9).then(|| c.map(|v| v as i64))
-        })
-        .collect();
+    let mut cell_xyz: Vec<([i64; 3], u32)> = Vec::with_capacity(n);
     let mut lo = [i64::MAX; 3];
     let mut hi = [i64::MIN; 3];
-    for c in idx.iter().flatten() {
-        for a in 0..3 {
-            lo[a] = lo[a].min(c[a]);
-            hi[a] = hi[a].max(c[a]);
+    for (i, p) in points.iter().enumerate() {
+        let c = p.map(|v| (f64::from(v) * inv).floor());
+        if c.iter().all(|v| v.abs() < 1e9) {
+            let c = c.map(|v| v as i64);
+            for a in 0..3 {
+                lo[a] = lo[a].min(c[a]);
+                hi[a] = hi[a].max(c[a]);
+            }
+            cell_xyz.push((c, i as u32));
         }
     }
-    if lo[0] > hi[0] {
+    if cell_xyz.is_empty() {
         return Vec::new();
     }
-    // Dense cell numbering over the cloud's cell range, padded by one so that neighbours of any
-    // occupied cell are in range. Clouds of one segment span a few metres at most; a cloud too
-    // large for a dense table is handled by a hash of the same numbering.
+    // Dense numbering over the cloud's cell range, padded by one so that neighbours of any
+    // occupied cell are in range; saturating: a huge range falls back to hashed rows below.
     let dims = [0, 1, 2].map(|a| (hi[a] - lo[a] + 3) as u64);
-    let total = dims[0].saturating_mul(dims[1]).saturating_mul(dims[2]);
-    let lin = |c: [i64; 3]| -> u64 {
-        (((c[0] - lo[0] + 1) as u64) * dims[1] + (c[1] - lo[1] + 1) as u64) * dims[2]
-            + (c[2] - lo[2] + 1) as u64
-    };
-    let mut keyed: Vec<(u64, u32)> = idx
+    let rows_total = dims[0].saturating_mul(dims[1]);
+    let dz = dims[2];
+    let row_of = |c: &[i64; 3]| ((c[0] - lo[0] + 1) as u64) * dims[1] + (c[1] - lo[1] + 1) as u64;
+    // Key = row · dz + z: keys of one row are contiguous, rows in x-major order.
+    let mut keyed: Vec<(u64, u32)> = cell_xyz
         .iter()
-        .enumerate()
-        .filter_map(|(i, c)| c.map(|c| (lin(c), i as u32)))
+        .map(|(c, i)| (row_of(c).wrapping_mul(dz) + (c[2] - lo[2] + 1) as u64, *i))
         .collect();
+    drop(cell_xyz);
     keyed.sort_unstable();
-    let order: Vec<u32> = keyed.iter().map(|(_, i)| *i).collect();
-    let mut cells: Vec<(u64, usize, usize)> = Vec::new();
-    let mut cell_of_point = vec![u32::MAX; n];
+    let m = keyed.len();
+    let keys: Vec<u64> = keyed.iter().map(|k| k.0).collect();
+    let orig: Vec<u32> = keyed.iter().map(|k| k.1).collect();
+    let xs: Vec<f32> = orig.iter().map(|&i| points[i as usize][0]).collect();
+    let ys: Vec<f32> = orig.iter().map(|&i| points[i as usize][1]).collect();
+    let zs: Vec<f32> = orig.iter().map(|&i| points[i as usize][2]).collect();
+    drop(keyed);
+
+    // Rows: (row id, first sorted position, end).
+    let mut rows: Vec<(u64, u32, u32)> = Vec::new();
+    let mut cells: Vec<(u32, u32)> = Vec::new(); // (start, end) per occupied cell
     let mut i = 0;
-    while i < keyed.len() {
-        let k = keyed[i].0;
+    while i < m {
+        let k = keys[i];
         let s = i;
-        while i < keyed.len() && keyed[i].0 == k {
-            cell_of_point[keyed[i].1 as usize] = cells.len() as u32;
+        while i < m && keys[i] == k {
             i += 1;
         }
-        cells.push((k, s, i));
+        cells.push((s as u32, i as u32));
+        let r = k / dz;
+        match rows.last_mut() {
+            Some(last) if last.0 == r => last.2 = i as u32,
+            _ => rows.push((r, s as u32, i as u32)),
+        }
     }
-    let deltas: Vec<i64> = {
-        let mut v = Vec::with_capacity(27);
+    enum RowTable {
+        Dense(Vec<u32>),
+        Hashed(KeyMap<u32>),
+    }
+    let table = if rows_total <= DENSE_ROWS {
+        let mut t = vec![u32::MAX; rows_total as usize];
+        for (j, r) in rows.iter().enumerate() {
+            t[r.0 as usize] = j as u32;
+        }
+        RowTable::Dense(t)
+    } else {
+        RowTable::Hashed(rows.iter().enumerate().map(|(j, r)| (r.0, j as u32)).collect())
+    };
+    let row_index = |r: u64| -> Option<usize> {
+        match &table {
+            RowTable::Dense(t) => t
+                .get(r as usize)
+                .copied()
+                .filter(|&j| j != u32::MAX)
+                .map(|j| j as usize),
+            RowTable::Hashed(h) => h.get(&r).map(|&j| j as usize),
+        }
+    };
+    let row_deltas: [i64; 9] = {
+        let mut v = [0i64; 9];
+        let mut t = 0;
         for dx in -1i64..=1 {
             for dy in -1i64..=1 {
-                for dz in -1i64..=1 {
-                    v.push((dx * dims[1] as i64 + dy) * dims[2] as i64 + dz);
-                }
+                v[t] = dx * dims[1] as i64 + dy;
+                t += 1;
             }
         }
         v
     };
-    let mut nbr_start = Vec::with_capacity(cells.len() + 1);
-    let mut nbr: Vec<u32> = Vec::new();
-    if total <= 1 << 18 {
-        let mut table = vec![u32::MAX; total as usize];
-        for (c, (k, _, _)) in cells.iter().enumerate() {
-            table[*k as usize] = c as u32;
-        }
-        for &(key, _, _) in &cells {
-            nbr_start.push(nbr.len());
-            for d in &deltas {
-                let j = table[key.wrapping_add_signed(*d) as usize];
-                if j != u32::MAX {
-                    nbr.push(j);
-                }
+    // Per cell: the runs of sorted positions holding its 27-cell neighbourhood (≤ 9, empty ones
+    // dropped), in ascending position order (rows ascend with the delta).
+    let mut runs: Vec<(u32, u32)> = Vec::with_capacity(cells.len() * 9);
+    let mut run_start: Vec<u32> = Vec::with_capacity(cells.len() + 1);
+    let mut hood: Vec<u32> = Vec::with_capacity(cells.len());
+    for &(s, _) in &cells {
+        run_start.push(runs.len() as u32);
+        let k = keys[s as usize];
+        let (r, z) = (k / dz, k % dz);
+        let mut total = 0u32;
+        for d in row_deltas {
+            let Some(j) = row_index(r.wrapping_add_signed(d)) else {
+                continue;
+            };
+            let (_, rs, re) = rows[j];
+            let row_keys = &keys[rs as usize..re as usize];
+            let base = r.wrapping_add_signed(d) * dz;
+            let a = row_keys.partition_point(|&q| q < base + z - 1);
+            let b = row_keys.partition_point(|&q| q <= base + z + 1);
+            if a < b {
+                runs.push((rs + a as u32, rs + b as u32));
+                total += (b - a) as u32;
             }
         }
-    } else {
-        let mut table: KeyMap<u32> = KeyMap::default();
-        for (c, (k, _, _)) in cells.iter().enumerate() {
-            table.insert(*k, c as u32);
-        }
-        for &(key, _, _) in &cells {
-            nbr_start.push(nbr.len());
-            nbr.extend(
-                deltas
-                    .iter()
-                    .filter_map(|d| table.get(&key.wrapping_add_signed(*d)).copied()),
-            );
-        }
+        hood.push(total);
     }
-    nbr_start.push(nbr.len());
-    let neighbours = |c: u32| {
-        nbr[nbr_start[c as usize]..nbr_start[c as usize + 1]]
-            .iter()
-            .flat_map(|&j| {
-                let (_, s, e) = cells[j as usize];
-                order[s..e].iter().copied()
-            })
+    run_start.push(runs.len() as u32);
+    let cell_runs = |c: usize| &runs[run_start[c] as usize..run_start[c + 1] as usize];
+    // Points within eps of (px, py, pz) among sorted positions s..e; the same f32 expression as
+    // `(p - q)²` summed x, y, z (no reassociation: results are bit-identical to a scalar test).
+    let count_within = |px: f32, py: f32, pz: f32, s: usize, e: usize| -> u32 {
+        let (xs, ys, zs) = (&xs[s..e], &ys[s..e], &zs[s..e]);
+        let mut c = 0u32;
+        for j in 0..xs.len() {
+            let (dx, dy, dz) = (px - xs[j], py - ys[j], pz - zs[j]);
+            c += u32::from(dx * dx + dy * dy + dz * dz <= eps2);
+        }
+        c
     };
-    let within = |a: u32, b: u32| {
-        let (p, q) = (points[a as usize], points[b as usize]);
-        let (dx, dy, dz) = (p[0] - q[0], p[1] - q[1], p[2] - q[2]);
+    let within = |a: usize, b: usize| {
+        let (dx, dy, dz) = (xs[a] - xs[b], ys[a] - ys[b], zs[a] - zs[b]);
         dx * dx + dy * dy + dz * dz <= eps2
     };
 
-    // Core points (the point itself counts), counting stops at min_points.
-    let mut core = vec![false; n];
-    for p in 0..n as u32 {
-        let c = cell_of_point[p as usize];
-        if c == u32::MAX {
+    // Core points (the point itself counts), counting stops once min_points is reached.
+    let min_pts = u32::try_from(min_points).unwrap_or(u32::MAX);
+    let mut core = vec![false; m];
+    let mut cell_of = vec![0u32; m];
+    for (c, &(s, e)) in cells.iter().enumerate() {
+        for p in s..e {
+            cell_of[p as usize] = c as u32;
+        }
+        if hood[c] < min_pts {
             continue;
         }
-        let mut count = 0usize;
-        for q in neighbours(c) {
-            if within(p, q) {
-                count += 1;
-                if count >= min_points {
+        for p in s as usize..e as usize {
+            let (px, py, pz) = (xs[p], ys[p], zs[p]);
+            let mut count = 0u32;
+            for &(rs, re) in cell_runs(c) {
+                count += count_within(px, py, pz, rs as usize, re as usize);
+                if count >= min_pts {
                     break;
                 }
             }
+            core[p] = count >= min_pts;
         }
-        core[p as usize] = count >= min_points;
     }
 
-    // Union-find over core points; the smaller index is the root, so labels do not depend on
-    // the visiting order.
-    let mut parent: Vec<u32> = (0..n as u32).collect();
+    // Union-find over core points (sorted positions); each unordered pair is tested once (q > p).
+    let mut parent: Vec<u32> = (0..m as u32).collect();
     fn find(parent: &mut [u32], mut x: u32) -> u32 {
         while parent[x as usize] != x {
             parent[x as usize] = parent[parent[x as usize] as usize];
@@ -151,64 +197,148 @@ pub fn largest_cluster(points: &[[f32; 3]], eps_m: f32, min_points: usize) -> Ve
         }
         x
     }
-    for p in 0..n as u32 {
-        if !core[p as usize] {
+    for p in 0..m {
+        if !core[p] {
             continue;
         }
-        for q in neighbours(cell_of_point[p as usize]) {
-            if q <= p || !core[q as usize] {
-                continue;
-            }
-            let (ra, rb) = (find(&mut parent, p), find(&mut parent, q));
-            if ra != rb && within(p, q) {
-                parent[ra.max(rb) as usize] = ra.min(rb);
+        let mut rp = find(&mut parent, p as u32);
+        for &(rs, re) in cell_runs(cell_of[p] as usize) {
+            for q in (rs as usize).max(p + 1)..re as usize {
+                if core[q] && within(p, q) {
+                    let rq = find(&mut parent, q as u32);
+                    if rq != rp {
+                        let (a, b) = (rp.min(rq), rp.max(rq));
+                        parent[b as usize] = a;
+                        rp = a;
+                    }
+                }
             }
         }
     }
-    // Border points join the cluster of the first core point within eps (ascending index).
-    let mut label = vec![u32::MAX; n];
-    for p in 0..n as u32 {
-        if core[p as usize] {
-            label[p as usize] = find(&mut parent, p);
+    // Labels (roots); a border point takes the root of the lowest-index core point within eps.
+    let mut label = vec![u32::MAX; m];
+    for p in 0..m {
+        if core[p] {
+            label[p] = find(&mut parent, p as u32);
             continue;
         }
-        let c = cell_of_point[p as usize];
-        if c == u32::MAX {
-            continue;
-        }
-        let mut best = u32::MAX;
-        for q in neighbours(c) {
-            if core[q as usize] && q < best && within(p, q) {
-                best = q;
+        let mut best: Option<(u32, usize)> = None;
+        for &(rs, re) in cell_runs(cell_of[p] as usize) {
+            for q in rs as usize..re as usize {
+                if core[q] && best.is_none_or(|(o, _)| orig[q] < o) && within(p, q) {
+                    best = Some((orig[q], q));
+                }
             }
         }
-        if best != u32::MAX {
-            label[p as usize] = find(&mut parent, best);
+        if let Some((_, q)) = best {
+            label[p] = find(&mut parent, q as u32);
         }
     }
-    let mut size = vec![0usize; n];
-    for &l in &label {
-        if l != u32::MAX {
-            size[l as usize] += 1;
+    // Per root: size (border included) and lowest original index of a core member.
+    let mut size = vec![0u32; m];
+    let mut min_core = vec![u32::MAX; m];
+    for p in 0..m {
+        let l = label[p];
+        if l == u32::MAX {
+            continue;
+        }
+        size[l as usize] += 1;
+        if core[p] {
+            min_core[l as usize] = min_core[l as usize].min(orig[p]);
         }
     }
-    // Largest; ties → the smaller root index.
-    let Some((best, &best_size)) = size
-        .iter()
-        .enumerate()
-        .max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(&a.0)))
+    // Largest; ties → the smaller lowest core index.
+    let Some(best) = (0..m)
+        .filter(|&r| size[r] > 0)
+        .max_by(|&a, &b| size[a].cmp(&size[b]).then(min_core[b].cmp(&min_core[a])))
     else {
         return Vec::new();
     };
-    if best_size == 0 {
-        return Vec::new();
-    }
-    (0..n).filter(|&p| label[p] == best as u32).collect()
+    let mut out: Vec<usize> = (0..m)
+        .filter(|&p| label[p] == best as u32)
+        .map(|p| orig[p] as usize)
+        .collect();
+    out.sort_unstable();
+    out
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    /// Textbook O(n²) DBSCAN with the documented rules, the reference for the grid version.
+    fn reference(points: &[[f32; 3]], eps: f32, min_points: usize) -> Vec<usize> {
+        let n = points.len();
+        let eps2 = eps * eps;
+        let ok = |p: &[f32; 3]| p.iter().all(|v| (f64::from(*v) / f64::from(eps)).abs() < 1e9);
+        let within = |a: usize, b: usize| {
+            let (p, q) = (points[a], points[b]);
+            let (dx, dy, dz) = (p[0] - q[0], p[1] - q[1], p[2] - q[2]);
+            ok(&p) && ok(&q) && dx * dx + dy * dy + dz * dz <= eps2
+        };
+        let core: Vec<bool> = (0..n)
+            .map(|p| (0..n).filter(|&q| within(p, q)).count() >= min_points)
+            .collect();
+        // Components of the core graph by flood fill; the label is the lowest member index.
+        let mut label = vec![usize::MAX; n];
+        for s in 0..n {
+            if !core[s] || label[s] != usize::MAX {
+                continue;
+            }
+            let mut stack = vec![s];
+            label[s] = s;
+            while let Some(p) = stack.pop() {
+                for q in 0..n {
+                    if core[q] && label[q] == usize::MAX && within(p, q) {
+                        label[q] = s;
+                        stack.push(q);
+                    }
+                }
+            }
+        }
+        for p in 0..n {
+            if !core[p] {
+                if let Some(q) = (0..n).find(|&q| core[q] && within(p, q)) {
+                    label[p] = label[q];
+                }
+            }
+        }
+        let mut best: Option<(usize, usize)> = None; // (size, label)
+        for l in (0..n).filter(|&l| core[l] && label[l] == l) {
+            let size = label.iter().filter(|&&x| x == l).count();
+            if best.is_none_or(|(s, _)| size > s) {
+                best = Some((size, l));
+            }
+        }
+        best.map_or_else(Vec::new, |(_, l)| (0..n).filter(|&p| label[p] == l).collect())
+    }
+
+    fn cloud() -> impl Strategy<Value = Vec<[f32; 3]>> {
+        // Clumps and a sprinkle of noise in a 1 m box, on a 2.5 cm-ish lattice at times (ties
+        // of distance exactly eps), occasionally far away.
+        let pt = prop_oneof![
+            8 => [0.0f32..1.0, 0.0f32..1.0, 0.0f32..0.3],
+            2 => (0i32..40, 0i32..40).prop_map(|(x, y)| [x as f32 * 0.025, y as f32 * 0.025, 0.5]),
+            1 => [-1.0e3f32..1.0e3, -1.0e3f32..1.0e3, -1.0f32..1.0],
+        ];
+        proptest::collection::vec(pt, 0..400)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 200, failure_persistence: None, ..ProptestConfig::default() })]
+        #[test]
+        fn grid_dbscan_equals_the_reference(pts in cloud(), min_points in 1usize..14, eps in prop_oneof![Just(0.1f32), 0.03f32..0.3]) {
+            prop_assert_eq!(largest_cluster(&pts, eps, min_points), reference(&pts, eps, min_points));
+        }
+    }
+
+    #[test]
+    fn huge_coordinates_are_never_clustered() {
+        let mut pts = vec![[1.0e12f32, 0.0, 0.0]; 20];
+        pts.extend(plane([0.0, 0.0, 0.0], 4, 0.02));
+        assert_eq!(largest_cluster(&pts, 0.1, 10), (20..36).collect::<Vec<_>>());
+    }
 
     fn plane(origin: [f32; 3], n: usize, step: f32) -> Vec<[f32; 3]> {
         let mut v = Vec::new();
