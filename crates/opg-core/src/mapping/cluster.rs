@@ -189,6 +189,16 @@ pub fn largest_cluster(points: &[[f32; 3]], eps_m: f32, min_points: usize) -> Ve
     }
 
     // Union-find over core points (sorted positions); each unordered pair is tested once (q > p).
+    // Non-core points get infinite coordinates in a copy, so the distance test rejects them
+    // without a branch; hits of a block of 16 are collected in a bit mask (vectorisable), and a
+    // hit already pointing at p's root needs no find.
+    let core_coord = |v: &[f32]| -> Vec<f32> {
+        v.iter()
+            .zip(&core)
+            .map(|(x, &c)| if c { *x } else { f32::INFINITY })
+            .collect()
+    };
+    let (cx, cy, cz) = (core_coord(&xs), core_coord(&ys), core_coord(&zs));
     let mut parent: Vec<u32> = (0..m as u32).collect();
     fn find(parent: &mut [u32], mut x: u32) -> u32 {
         while parent[x as usize] != x {
@@ -201,17 +211,33 @@ pub fn largest_cluster(points: &[[f32; 3]], eps_m: f32, min_points: usize) -> Ve
         if !core[p] {
             continue;
         }
+        let (px, py, pz) = (xs[p], ys[p], zs[p]);
         let mut rp = find(&mut parent, p as u32);
         for &(rs, re) in cell_runs(cell_of[p] as usize) {
-            for q in (rs as usize).max(p + 1)..re as usize {
-                if core[q] && within(p, q) {
+            let mut j = (rs as usize).max(p + 1);
+            let re = re as usize;
+            while j < re {
+                let end = (j + 16).min(re);
+                let mut hits = 0u32;
+                for (t, q) in (j..end).enumerate() {
+                    let (dx, dy, dz) = (px - cx[q], py - cy[q], pz - cz[q]);
+                    hits |= u32::from(dx * dx + dy * dy + dz * dz <= eps2) << t;
+                }
+                while hits != 0 {
+                    let q = j + hits.trailing_zeros() as usize;
+                    hits &= hits - 1;
+                    if parent[q] == rp {
+                        continue;
+                    }
                     let rq = find(&mut parent, q as u32);
                     if rq != rp {
                         let (a, b) = (rp.min(rq), rp.max(rq));
                         parent[b as usize] = a;
                         rp = a;
                     }
+                    parent[q] = rp;
                 }
+                j = end;
             }
         }
     }
