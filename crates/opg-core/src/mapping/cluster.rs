@@ -1,6 +1,6 @@
 //! Outlier removal: the largest DBSCAN cluster, grid-accelerated (design.md §4.1).
 
-use super::voxel::KeyMap;
+use super::voxel::{KeyMap, floor_i64};
 
 /// Dense row tables up to this many `(x, y)` rows; larger clouds (far outliers) use a hash.
 const DENSE_ROWS: u64 = 1 << 16;
@@ -35,9 +35,10 @@ pub fn largest_cluster(points: &[[f32; 3]], eps_m: f32, min_points: usize) -> Ve
     let mut lo = [i64::MAX; 3];
     let mut hi = [i64::MIN; 3];
     for (i, p) in points.iter().enumerate() {
-        let c = p.map(|v| (f64::from(v) * inv).floor());
-        if c.iter().all(|v| v.abs() < 1e9) {
-            let c = c.map(|v| v as i64);
+        let scaled = p.map(|v| f64::from(v) * inv);
+        let c = scaled.map(floor_i64);
+        // NaN floors to 0 in `floor_i64`: excluded explicitly, like an out-of-range point.
+        if scaled.iter().all(|v| !v.is_nan()) && c.iter().all(|v| v.abs() < 1_000_000_000) {
             for a in 0..3 {
                 lo[a] = lo[a].min(c[a]);
                 hi[a] = hi[a].max(c[a]);
@@ -97,7 +98,12 @@ pub fn largest_cluster(points: &[[f32; 3]], eps_m: f32, min_points: usize) -> Ve
         }
         RowTable::Dense(t)
     } else {
-        RowTable::Hashed(rows.iter().enumerate().map(|(j, r)| (r.0, j as u32)).collect())
+        RowTable::Hashed(
+            rows.iter()
+                .enumerate()
+                .map(|(j, r)| (r.0, j as u32))
+                .collect(),
+        )
     };
     let row_index = |r: u64| -> Option<usize> {
         match &table {
@@ -297,7 +303,10 @@ mod tests {
     fn reference(points: &[[f32; 3]], eps: f32, min_points: usize) -> Vec<usize> {
         let n = points.len();
         let eps2 = eps * eps;
-        let ok = |p: &[f32; 3]| p.iter().all(|v| (f64::from(*v) / f64::from(eps)).abs() < 1e9);
+        let ok = |p: &[f32; 3]| {
+            p.iter()
+                .all(|v| (f64::from(*v) / f64::from(eps)).abs() < 1e9)
+        };
         let within = |a: usize, b: usize| {
             let (p, q) = (points[a], points[b]);
             let (dx, dy, dz) = (p[0] - q[0], p[1] - q[1], p[2] - q[2]);
@@ -324,10 +333,10 @@ mod tests {
             }
         }
         for p in 0..n {
-            if !core[p] {
-                if let Some(q) = (0..n).find(|&q| core[q] && within(p, q)) {
-                    label[p] = label[q];
-                }
+            if !core[p]
+                && let Some(q) = (0..n).find(|&q| core[q] && within(p, q))
+            {
+                label[p] = label[q];
             }
         }
         let mut best: Option<(usize, usize)> = None; // (size, label)
@@ -337,7 +346,9 @@ mod tests {
                 best = Some((size, l));
             }
         }
-        best.map_or_else(Vec::new, |(_, l)| (0..n).filter(|&p| label[p] == l).collect())
+        best.map_or_else(Vec::new, |(_, l)| {
+            (0..n).filter(|&p| label[p] == l).collect()
+        })
     }
 
     fn cloud() -> impl Strategy<Value = Vec<[f32; 3]>> {
@@ -361,7 +372,8 @@ mod tests {
 
     #[test]
     fn huge_coordinates_are_never_clustered() {
-        let mut pts = vec![[1.0e12f32, 0.0, 0.0]; 20];
+        let mut pts = vec![[1.0e12f32, 0.0, 0.0]; 10];
+        pts.extend(vec![[f32::NAN, 0.0, 0.0]; 10]);
         pts.extend(plane([0.0, 0.0, 0.0], 4, 0.02));
         assert_eq!(largest_cluster(&pts, 0.1, 10), (20..36).collect::<Vec<_>>());
     }

@@ -19,7 +19,12 @@ impl Hasher for KeyHasher {
         }
     }
     fn write_u64(&mut self, k: u64) {
-        self.0 = mix(self.0 ^ k);
+        // One multiply (rustc-hash 2's finisher): the rotation brings the product's
+        // well-mixed high bits down to the low bits hashbrown picks buckets with. Changing
+        // the hasher changes no result: no map keyed with it is iterated into output.
+        self.0 = (self.0 ^ k)
+            .wrapping_mul(0xf135_7aea_2e62_a9c5)
+            .rotate_left(26);
     }
     fn write_u32(&mut self, k: u32) {
         self.0 = mix(self.0 ^ u64::from(k));
@@ -56,12 +61,25 @@ pub(crate) fn pack(ix: i64, iy: i64, iz: i64) -> Option<u64> {
     )
 }
 
+/// `x.floor() as i64` without the libm call (`floor` is not inlined without SSE4.1): the same
+/// value for every `x`, saturating casts and NaN → 0 included.
+#[inline]
+pub(crate) fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    if (t as f64) > x {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
+}
+
 /// The key of the voxel of side `inv_size⁻¹` holding `p`.
+#[inline]
 pub(crate) fn key_of(p: [f32; 3], inv_size: f64) -> Option<u64> {
     pack(
-        (f64::from(p[0]) * inv_size).floor() as i64,
-        (f64::from(p[1]) * inv_size).floor() as i64,
-        (f64::from(p[2]) * inv_size).floor() as i64,
+        floor_i64(f64::from(p[0]) * inv_size),
+        floor_i64(f64::from(p[1]) * inv_size),
+        floor_i64(f64::from(p[2]) * inv_size),
     )
 }
 
@@ -325,6 +343,30 @@ mod tests {
         // Voxel 0 holds i = 0, 8, 16, …: mean x = 0.01 + 0.08 · mean(t).
         let mean_t: f32 = (0..125).map(|j| (j * 8) as f32 / 1000.0).sum::<f32>() / 125.0;
         assert!((out[0][0] - (0.01 + 0.08 * mean_t)).abs() < 1e-5);
+    }
+
+    #[test]
+    fn floor_i64_matches_floor() {
+        for x in [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            2.999_999,
+            -2.000_001,
+            1e18,
+            -1e18,
+            1e30,
+            -1e30,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            4_503_599_627_370_495.5,
+        ] {
+            assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+        }
     }
 
     #[test]
