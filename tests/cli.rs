@@ -293,7 +293,13 @@ fn mapping_quality_holds_on_the_fixture_scenes() {
     let per_scene = v["mapping"]["per_scene"].as_object().unwrap();
     assert_eq!(per_scene.len(), 2);
     for (name, s) in per_scene {
-        let (p, r) = (s["precision"].as_f64().unwrap(), s["recall"].as_f64().unwrap());
-        assert!(p >= 0.9 && r >= 0.9, "{name}: precision {p:.3}, recall {r:.3}");
+        let (p, r) = (
+            s["precision"].as_f64().unwrap(),
+            s["recall"].as_f64().unwrap(),
+        );
+        assert!(
+            p >= 0.9 && r >= 0.9,
+            "{name}: precision {p:.3}, recall {r:.3}"
+        );
     }
 }

@@ -15,17 +15,16 @@ fn bench(c: &mut Criterion) {
         ..SyntheticConfig::default()
     });
     let segments: usize = frames.iter().map(|f| f.segments.len()).sum();
-    // One run with stage timings, printed for the profile.
+    // One timed run, printed with the workload (criterion's figure follows).
     let mut m = Mapper::new(MapperConfig::default()).expect("config");
     let t0 = std::time::Instant::now();
     for f in &frames {
         m.add_frame(f).expect("frame");
     }
-    let times = m.stage_times();
     let r = m.finish(None);
     let dt = t0.elapsed().as_secs_f64();
     eprintln!(
-        "{segments} segments in {dt:.3} s = {:.0} segments/s on {} threads; {} objects; {times:?}",
+        "{segments} segments in {dt:.3} s = {:.0} segments/s on {} threads; {} objects",
         segments as f64 / dt,
         rayon::current_num_threads(),
         r.objects.len()
