@@ -460,8 +460,7 @@ pub fn explore(
 
     // Depth-first tour over the door graph: a list of (target point, spin here?, room entered).
     let n = scene.rooms.len();
-    let room_idx = |id: u32| scene.rooms.iter().position(|r| r.id == id);
-    let mut targets: Vec<([f64; 2], bool, Option<u32>)> = Vec::new();
+    let mut targets: Vec<([f64; 2], bool)> = Vec::new();
     let mut visited = vec![false; n];
     let mut rooms_visited = Vec::new();
     fn door_sides(scene: &Scene, d: &crate::world::Door, from_room: usize) -> ([f64; 2], [f64; 2]) {
@@ -494,19 +493,12 @@ pub fn explore(
         room: usize,
         visited: &mut [bool],
         rooms_visited: &mut Vec<u32>,
-        targets: &mut Vec<([f64; 2], bool, Option<u32>)>,
+        targets: &mut Vec<([f64; 2], bool)>,
     ) {
         visited[room] = true;
         rooms_visited.push(scene.rooms[room].id);
-        for (k, vp) in room_viewpoints(scene, grid, room, cfg)
-            .into_iter()
-            .enumerate()
-        {
-            targets.push((
-                vp,
-                cfg.spin_at_viewpoints,
-                (k == 0).then_some(scene.rooms[room].id),
-            ));
+        for vp in room_viewpoints(scene, grid, room, cfg) {
+            targets.push((vp, cfg.spin_at_viewpoints));
         }
         let rid = scene.rooms[room].id;
         for d in &scene.doors {
@@ -524,14 +516,14 @@ pub fn explore(
                 continue;
             }
             let (here, there) = door_sides(scene, d, room);
-            targets.push((here, false, None));
-            targets.push((there, false, None));
+            targets.push((here, false));
+            targets.push((there, false));
             visit(scene, grid, cfg, o, visited, rooms_visited, targets);
-            targets.push((there, false, None));
-            targets.push((here, false, None));
+            targets.push((there, false));
+            targets.push((here, false));
         }
     }
-    let start_room = room_idx(scene.rooms[0].id).unwrap_or(0);
+    let start_room = 0;
     visit(
         scene,
         &grid,
@@ -557,7 +549,7 @@ pub fn explore(
     };
     let mut truth = vec![pose];
     let mut unreachable = Vec::new();
-    for (target, spin, _) in &targets {
+    for (target, spin) in &targets {
         let Some(goal) = grid.nearest_free(*target) else {
             unreachable.push(*target);
             continue;
@@ -769,11 +761,22 @@ mod tests {
     }
 
     #[test]
-    fn a_star_finds_the_straight_path() {
+    fn a_star_finds_the_straight_path_and_stops_at_walls() {
         let scene = generate_apartment(0, &GenerateConfig::default()).unwrap();
         let g = FreeGrid::from_scene(&scene, 0.2, 0.05);
+        // Two free cells on one straight free line: the 8-connected path is that line.
         let a = g.nearest_free([1.0, 1.0]).unwrap();
-        let p = g.shortest_path(a, a).unwrap();
-        assert_eq!(p, vec![a]);
+        let b = (a.0 + 20, a.1);
+        assert!(
+            (0..=20).all(|k| g.is_free(a.0 + k, a.1)),
+            "fixture: a free 1 m run"
+        );
+        let p = g.shortest_path(a, b).unwrap();
+        assert_eq!(p.len(), 21, "{p:?}");
+        assert_eq!((p[0], p[20]), (a, b));
+        // A wall cell is not a start; a cell outside every room cannot be reached.
+        let outside = g.cell_of([-0.05, -0.05]).unwrap();
+        assert!(!g.is_free(outside.0, outside.1));
+        assert!(g.shortest_path(a, outside).is_none());
     }
 }
