@@ -19,6 +19,7 @@ pub mod fused;
 pub mod geometry;
 pub mod ids;
 pub mod mapping;
+pub mod observation;
 pub mod recording;
 
 pub use ids::{NavNodeId, ObjectId, RoomId};
