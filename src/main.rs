@@ -275,6 +275,7 @@ fn map(a: cli::MapArgs) -> Result<()> {
         #[serde(flatten)]
         stats: &'a opg_core::mapping::MapStats,
         feature_dim: u32,
+        structure_points: usize,
         read_s: f64,
         map_s: f64,
         write_s: f64,
@@ -284,6 +285,7 @@ fn map(a: cli::MapArgs) -> Result<()> {
     let out = Out {
         stats,
         feature_dim: file.result.feature_dim,
+        structure_points: file.result.structure_points.len(),
         read_s,
         map_s,
         write_s,
@@ -294,7 +296,7 @@ fn map(a: cli::MapArgs) -> Result<()> {
         return print_json(&out);
     }
     println!(
-        "{}: {} frames, {} segments ({} rejected, {} non-finite points dropped) → {} objects ({} merges, {} post-merges, {} dropped for few detections) → {}",
+        "{}: {} frames, {} segments ({} rejected, {} non-finite points dropped) → {} objects ({} merges, {} post-merges, {} dropped for few detections), {} structure voxels → {}",
         file.source,
         stats.frames,
         stats.segments_in,
@@ -304,6 +306,7 @@ fn map(a: cli::MapArgs) -> Result<()> {
         stats.merges,
         stats.post_merges,
         stats.dropped_few_detections,
+        out.structure_points,
         a.output.display()
     );
     println!(

@@ -189,7 +189,7 @@ fn version_message(kind: Kind, found: u32, supported: &RangeInclusive<u32>) -> S
     let reads = if supported.start() == supported.end() {
         format!("{}", supported.start())
     } else {
-        format!("{}..={}", supported.start(), supported.end())
+        format!("versions {} to {}", supported.start(), supported.end())
     };
     if found > *supported.end() {
         format!(
@@ -479,7 +479,7 @@ mod tests {
         let e = read_container(&bytes, Kind::Fused, 2..=3).unwrap_err();
         assert!(
             e.to_string()
-                .contains("version 1 is older than this build reads (2..=3)")
+                .contains("version 1 is older than this build reads (versions 2 to 3)")
         );
     }
 

@@ -17,9 +17,9 @@ use std::ops::RangeInclusive;
 use std::path::{Path, PathBuf};
 
 /// The payload version this build writes.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 /// The payload versions this build reads.
-pub const SUPPORTED_VERSIONS: RangeInclusive<u32> = 1..=1;
+pub const SUPPORTED_VERSIONS: RangeInclusive<u32> = 1..=2;
 /// Bytes of one object record (see `docs/fused-format.md`).
 pub const OBJECT_RECORD_LEN: usize = 100;
 /// Bytes of one frame record before its object ids (the id count included).
@@ -133,6 +133,12 @@ pub enum InvalidFused {
         /// Objects present.
         actual: usize,
     },
+    /// A structure point with a NaN or infinity.
+    #[error("structure point {index} is not finite")]
+    NonFiniteStructure {
+        /// Position in the structure point list.
+        index: usize,
+    },
     /// The mapper configuration is not JSON.
     #[error("mapper_config_json is not valid JSON: {reason}")]
     ConfigNotJson {
@@ -194,8 +200,8 @@ impl FusedFile {
     /// Checks the rules of the format: ids dense `0..n` in order; every feature has
     /// `feature_dim` finite values; centroids, boxes, volumes and points finite;
     /// `bbox_min ≤ bbox_max`; volume ≥ 0; frame indices strictly increasing; each frame's
-    /// object ids strictly ascending and existing; poses finite; `stats.objects` equal to the
-    /// object count; the mapper configuration valid JSON.
+    /// object ids strictly ascending and existing; poses finite; structure points finite;
+    /// `stats.objects` equal to the object count; the mapper configuration valid JSON.
     ///
     /// Features are meant to be L2-normalised (paper eq. 1) but that is not checked: a zero
     /// feature is representable.
@@ -214,6 +220,13 @@ impl FusedFile {
         }
         for (position, o) in r.objects.iter().enumerate() {
             validate_object(position, o, r.feature_dim)?;
+        }
+        if let Some(index) = r
+            .structure_points
+            .iter()
+            .position(|p| !p.iter().all(|v| v.is_finite()))
+        {
+            return Err(InvalidFused::NonFiniteStructure { index });
         }
         let mut previous: Option<u32> = None;
         for (position, f) in r.frames.iter().enumerate() {
@@ -282,7 +295,9 @@ impl FusedFile {
             + n_points * 12
             + texts
             + r.frames.len() * (FRAME_RECORD_LEN)
-            + n_ids * 4;
+            + n_ids * 4
+            + 4
+            + r.structure_points.len() * 12;
         let mut w = Vec::with_capacity(capacity);
         put_str(&mut w, "source", &self.source)?;
         put_str(&mut w, "mapper_config_json", &self.mapper_config_json)?;
@@ -382,12 +397,25 @@ impl FusedFile {
                 w.extend_from_slice(&id.0.to_le_bytes());
             }
         }
+        let n = count_u32(|| "structure_points".into(), r.structure_points.len())?;
+        w.extend_from_slice(&n.to_le_bytes());
+        for p in &r.structure_points {
+            for v in p {
+                w.extend_from_slice(&v.to_le_bytes());
+            }
+        }
         Ok(w)
     }
 
     /// Decodes and validates a payload (without the container).
     pub fn from_payload(payload: &[u8]) -> Result<FusedFile, FusedError> {
-        let file = decode_payload(payload)?;
+        FusedFile::from_payload_version(payload, FORMAT_VERSION)
+    }
+
+    /// Decodes and validates a payload of payload version `version` (one of
+    /// [`SUPPORTED_VERSIONS`]; version 1 has no structure points).
+    pub fn from_payload_version(payload: &[u8], version: u32) -> Result<FusedFile, FusedError> {
+        let file = decode_payload(payload, version)?;
         file.validate()?;
         Ok(file)
     }
@@ -404,9 +432,8 @@ impl FusedFile {
 
     /// Reads a whole file's bytes (container and payload), checked and validated.
     pub fn from_bytes(bytes: &[u8]) -> Result<FusedFile, FusedError> {
-        let (_version, payload) =
-            container::read_container(bytes, Kind::Fused, SUPPORTED_VERSIONS)?;
-        FusedFile::from_payload(payload)
+        let (version, payload) = container::read_container(bytes, Kind::Fused, SUPPORTED_VERSIONS)?;
+        FusedFile::from_payload_version(payload, version)
     }
 
     /// Writes the file atomically (an existing file is untouched on failure). Refuses a
@@ -426,9 +453,11 @@ impl FusedFile {
     pub fn load_with_limit(path: &Path, max_bytes: u64) -> Result<FusedFile, FusedError> {
         let file =
             container::read_container_file(path, Kind::Fused, SUPPORTED_VERSIONS, max_bytes)?;
-        FusedFile::from_payload(file.payload()).map_err(|e| FusedError::InFile {
-            path: path.to_path_buf(),
-            source: Box::new(e),
+        FusedFile::from_payload_version(file.payload(), file.version).map_err(|e| {
+            FusedError::InFile {
+                path: path.to_path_buf(),
+                source: Box::new(e),
+            }
         })
     }
 }
@@ -571,7 +600,7 @@ fn f64x3(c: &[[u8; 8]]) -> [f64; 3] {
     [le_f64(&c[0]), le_f64(&c[1]), le_f64(&c[2])]
 }
 
-fn decode_payload(payload: &[u8]) -> Result<FusedFile, FusedError> {
+fn decode_payload(payload: &[u8], version: u32) -> Result<FusedFile, FusedError> {
     let mut r = Reader {
         buf: payload,
         pos: 0,
@@ -706,10 +735,25 @@ fn decode_payload(payload: &[u8]) -> Result<FusedFile, FusedError> {
                 .collect(),
         });
     }
+    let mut structure_points = Vec::new();
+    if version >= 2 {
+        let n = r.u32("structure point count")? as usize;
+        let raw = r.take_n(n, 12, "structure points")?;
+        let (xyz, _) = raw.as_chunks::<4>();
+        structure_points = xyz
+            .chunks_exact(3)
+            .map(|c| [0, 1, 2].map(|a| f32::from_le_bytes(c[a])))
+            .collect();
+    }
     if r.left() != 0 {
         return Err(r.err(format!(
-            "{} bytes after the last frame; the payload should end here",
-            r.left()
+            "{} bytes after the last {}; the payload should end here",
+            r.left(),
+            if version >= 2 {
+                "structure point"
+            } else {
+                "frame"
+            }
         )));
     }
     Ok(FusedFile {
@@ -719,6 +763,7 @@ fn decode_payload(payload: &[u8]) -> Result<FusedFile, FusedError> {
             objects: out,
             frames,
             feature_dim,
+            structure_points,
             stats,
         },
     })
@@ -753,6 +798,7 @@ mod tests {
                     object_ids: vec![ObjectId(0)],
                 }],
                 feature_dim: 2,
+                structure_points: Vec::new(),
                 stats: MapStats {
                     objects: 1,
                     ..MapStats::default()
@@ -777,7 +823,12 @@ mod tests {
         assert_eq!(&p[texts..texts + 4], &5u32.to_le_bytes());
         assert_eq!(&p[texts + 4..texts + 9], b"chair");
         let frames = texts + 9 + 4 + 14;
-        assert_eq!(p.len(), frames + FRAME_RECORD_LEN + 4);
+        let structure = frames + FRAME_RECORD_LEN + 4;
+        assert_eq!(
+            &p[structure..],
+            &0u32.to_le_bytes(),
+            "structure point count"
+        );
         assert_eq!(FusedFile::from_payload(&p).unwrap(), f);
     }
 

@@ -21,5 +21,6 @@ pub mod ids;
 pub mod mapping;
 pub mod observation;
 pub mod recording;
+pub mod scene_graph;
 
 pub use ids::{NavNodeId, ObjectId, RoomId};

@@ -38,6 +38,7 @@ mod cluster;
 mod config;
 mod index;
 mod mapper;
+mod structure;
 pub mod synthetic;
 mod types;
 mod voxel;

@@ -84,6 +84,9 @@ fn synthetic(n_objects: usize, points_per_object: usize, dim: usize, n_frames: u
             objects,
             frames,
             feature_dim: dim as u32,
+            structure_points: (0..n_frames)
+                .map(|i| [i as f32 * 0.05 + 0.025, -1.975, 0.025])
+                .collect(),
             stats: MapStats {
                 frames: n_frames as u64,
                 segments_in: 3 * n_objects as u64,
@@ -184,6 +187,9 @@ fn arb_file() -> impl Strategy<Value = FusedFile> {
                         objects,
                         frames,
                         feature_dim: dim,
+                        structure_points: (0..(a % 7))
+                            .map(|i| [i as f32 * 0.5, e as f32, -0.25])
+                            .collect(),
                     },
                 }
             })
@@ -368,7 +374,7 @@ fn a_future_version_is_named() {
     assert!(msg.contains("future.fused"), "{msg}");
     assert!(
         msg.contains(&format!(
-            "written by a newer opg: version {}, this build reads {FORMAT_VERSION}",
+            "written by a newer opg: version {}, this build reads versions 1 to {FORMAT_VERSION}",
             FORMAT_VERSION + 2
         )),
         "{msg}"
@@ -376,6 +382,28 @@ fn a_future_version_is_named() {
     let e =
         FusedFile::from_bytes(&container::encode_container(Kind::Fused, 0, &payload)).unwrap_err();
     assert!(e.to_string().contains("older than this build reads"), "{e}");
+}
+
+/// A version-1 file (no structure points) still loads, with none.
+#[test]
+fn a_version_1_file_loads_without_structure_points() {
+    let file = small();
+    assert!(!file.result.structure_points.is_empty());
+    let payload = file.to_payload().unwrap();
+    let v1_len = payload.len() - 4 - 12 * file.result.structure_points.len();
+    let v1 = container::encode_container(Kind::Fused, 1, &payload[..v1_len]);
+    let back = FusedFile::from_bytes(&v1).unwrap();
+    assert!(back.result.structure_points.is_empty());
+    assert_eq!(back.result.objects, file.result.objects);
+    assert_eq!(back.result.frames, file.result.frames);
+    // The same bytes as version 2 lack the structure section: an error naming it.
+    let e = FusedFile::from_bytes(&container::encode_container(
+        Kind::Fused,
+        2,
+        &payload[..v1_len],
+    ))
+    .unwrap_err();
+    assert!(e.to_string().contains("structure point count"), "{e}");
 }
 
 // ---------------------------------------------------------------- limits and atomicity
@@ -683,6 +711,13 @@ fn the_documented_python_reader_reads_a_saved_file() {
             .collect();
         assert_eq!(points, o.points);
     }
+    let structure: Vec<[f32; 3]> = v["structure_points"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| [0, 1, 2].map(|k| p[k].as_f64().unwrap() as f32))
+        .collect();
+    assert_eq!(structure, r.structure_points);
     let frames = v["frames"].as_array().unwrap();
     assert_eq!(frames.len(), r.frames.len());
     for (py, f) in frames.iter().zip(&r.frames) {

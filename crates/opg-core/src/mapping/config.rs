@@ -109,6 +109,11 @@ pub struct MapperConfig {
     /// matrix scaled by s², i.e. not orthonormal). Default 1e-3 (float round-off is ~1e-15;
     /// anything larger is a malformed pose).
     pub rotation_tolerance: f64,
+    /// Voxel of the accumulated structure points (m), see
+    /// [`crate::mapping::MapResult::structure_points`]. Default 0.05: the occupancy grid's
+    /// default cell (design.md §4.2), so no wall detail the grid can show is lost, while a 100 m²
+    /// apartment keeps ~10⁵ voxels whatever the recording's length.
+    pub structure_voxel_m: f64,
 }
 
 impl Default for MapperConfig {
@@ -134,6 +139,7 @@ impl Default for MapperConfig {
             feature_dim: None,
             index_cell_m: 1.0,
             rotation_tolerance: 1e-3,
+            structure_voxel_m: 0.05,
         }
     }
 }
@@ -164,6 +170,7 @@ impl MapperConfig {
         positive("rotation_tolerance", self.rotation_tolerance)?;
         positive("fragment_margin_m", self.fragment_margin_m)?;
         positive("fragment_radius_m", self.fragment_radius_m)?;
+        positive("structure_voxel_m", self.structure_voxel_m)?;
         if self.overlap_radius() > 8.0 * self.voxel_size_m {
             return Err(MapError::Config {
                 field: "overlap_radius_m",

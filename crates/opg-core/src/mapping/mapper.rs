@@ -8,14 +8,15 @@ use rayon::prelude::*;
 use super::cluster::largest_cluster;
 use super::config::{MapError, MapperConfig, OverlapNorm};
 use super::index::AabbGrid;
+use super::structure::StructureMap;
 use super::types::{FrameVisibility, FusedObject, MapResult, MapStats};
 use super::voxel::{Aabb, VoxelCloud, neighbour_offsets, voxel_downsample};
 use crate::ObjectId;
 use crate::recording::{Frame, Pose3, Segment};
 
 /// One frame as the mapper takes it (borrowed): the odometry poses, the segments and the
-/// structure points (which mapping does not use; the API takes the whole frame so that callers
-/// need not split it).
+/// structure points (not associated; accumulated into [`MapResult::structure_points`] for the
+/// scene graph's occupancy grid).
 #[derive(Clone, Copy, Debug)]
 pub struct FrameInput<'a> {
     /// The recording's frame index (named in errors and in the visibility log).
@@ -28,7 +29,7 @@ pub struct FrameInput<'a> {
     pub world_from_base: &'a Pose3,
     /// The segments, points in the camera optical frame.
     pub segments: &'a [Segment],
-    /// Structure points in the camera optical frame (not used by mapping).
+    /// Structure points (walls, floor) in the camera optical frame.
     pub structure_points_in_camera: &'a [[f32; 3]],
 }
 
@@ -145,6 +146,7 @@ pub struct Mapper {
     grid: AabbGrid,
     /// Per frame fed: (index, stamp, world_from_base, internal ids observed).
     visibility: Vec<(u32, u64, Pose3, Vec<u32>)>,
+    structure: StructureMap,
     stats: MapStats,
 }
 
@@ -168,6 +170,7 @@ impl Mapper {
             parent: Vec::new(),
             grid: AabbGrid::new(config.index_cell_m, delta as f32),
             visibility: Vec::new(),
+            structure: StructureMap::new(config.structure_voxel_m),
             stats: MapStats::default(),
             config,
         })
@@ -278,6 +281,11 @@ impl Mapper {
         }
         self.visibility
             .push((frame.index, frame.stamp_ns, *frame.world_from_base, seen));
+        let dropped = self
+            .structure
+            .add(&rotation, &translation, frame.structure_points_in_camera);
+        self.stats.nonfinite_points_dropped += dropped.nonfinite;
+        self.stats.points_out_of_range_dropped += dropped.out_of_range;
         self.stats.frames += 1;
         let k = u64::from(self.config.post_merge_every_frames);
         if k > 0 && self.stats.frames.is_multiple_of(k) {
@@ -618,6 +626,7 @@ impl Mapper {
             objects,
             frames,
             feature_dim: me.feature_dim.unwrap_or(0) as u32,
+            structure_points: me.structure.points(),
             stats: me.stats,
         }
     }

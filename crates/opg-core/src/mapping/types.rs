@@ -78,6 +78,10 @@ pub struct MapResult {
     pub frames: Vec<FrameVisibility>,
     /// Feature dimension.
     pub feature_dim: u32,
+    /// The structure points (walls, floor) of all frames, one per occupied voxel of
+    /// [`crate::mapping::MapperConfig::structure_voxel_m`]: voxel centres (m, world frame from
+    /// odometry), sorted by voxel key. Input of the scene graph's occupancy grid (§III-B).
+    pub structure_points: Vec<[f32; 3]>,
     /// Counts.
     pub stats: MapStats,
 }
