@@ -20,6 +20,7 @@ pub mod geometry;
 pub mod ids;
 pub mod mapping;
 pub mod observation;
+pub mod path_graph;
 pub mod recording;
 pub mod scene_graph;
 

@@ -1,0 +1,68 @@
+//! The traversability navigation graph `G_P` (paper §III-C, design.md §4.3): sparse navigation
+//! nodes with panoramic snapshots, joined by collision-free straight edges.
+//!
+//! This module holds the data (what the graph file stores); the construction and its
+//! configuration are added beside it.
+
+use crate::observation::Keypoint;
+use crate::{NavNodeId, ObjectId, RoomId};
+use serde::{Deserialize, Serialize};
+
+/// Why a navigation node exists (paper §III-C, design.md §4.3 steps 1–3 and 5).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NavNodeKind {
+    /// On the trajectory, where the view similarity to the last node dropped.
+    Trajectory,
+    /// At a doorway.
+    Doorway,
+    /// The mean of a group of free-space samples the trajectory missed.
+    FreeSpace,
+    /// Inserted along a free-space path to join disconnected components.
+    Bridge,
+}
+
+/// A navigation node.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NavNode {
+    /// Dense id, 0.. (its position in [`PathGraph::nodes`]).
+    pub id: NavNodeId,
+    /// Why it exists.
+    pub kind: NavNodeKind,
+    /// Position (m, world xy).
+    pub position_xy_m: [f64; 2],
+    /// The room it lies in.
+    pub room: Option<RoomId>,
+    /// Its panoramic snapshot: the distinctive objects visible from it, bearings in the
+    /// **world** frame (rad), ranges (m), labels and features (design.md §4.3 step 6).
+    pub snapshot: Vec<Keypoint>,
+}
+
+/// An undirected edge whose straight segment is collision-free with the robot's clearance.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NavEdge {
+    /// One end (the lower id).
+    pub a: NavNodeId,
+    /// The other end.
+    pub b: NavNodeId,
+    /// Euclidean length (m).
+    pub length_m: f64,
+}
+
+/// The navigation graph's data.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PathGraph {
+    /// Nodes, ids dense from 0.
+    pub nodes: Vec<NavNode>,
+    /// Edges, sorted by `(a, b)`, `a < b`, no duplicates.
+    pub edges: Vec<NavEdge>,
+    /// Per object (indexed by `ObjectId`), its goal node: the closest node that sees it.
+    pub object_goals: Vec<Option<NavNodeId>>,
+}
+
+impl PathGraph {
+    /// The goal node of `object`, if it has one.
+    pub fn goal_of(&self, object: ObjectId) -> Option<NavNodeId> {
+        self.object_goals.get(object.index()).copied().flatten()
+    }
+}
