@@ -231,24 +231,53 @@ pub fn simulate_scene(name: &str, scene: &Scene, seed: u64) -> Result<Vec<Frame>
     ))
 }
 
-/// Maps every scene's frames and scores the fused objects.
-pub fn evaluate_mapping(runs: &[(String, Scene, Vec<Frame>)]) -> Result<MappingReport, EvalError> {
-    let cfg = opg_core::mapping::MapperConfig::default();
+/// One scene explored, sensed and mapped in the standard condition: what every experiment
+/// starts from (so each scene is simulated and mapped once per `opg eval`).
+#[derive(Clone, Debug)]
+pub struct SceneRun {
+    /// The scene's name in the report.
+    pub name: String,
+    /// The ground truth.
+    pub scene: Scene,
+    /// The recorded frames (odometry poses, with truth poses).
+    pub frames: Vec<Frame>,
+    /// The mapper configuration used.
+    pub mapper_config: opg_core::mapping::MapperConfig,
+    /// The mapper's output on `frames`.
+    pub map: opg_core::mapping::MapResult,
+}
+
+/// Simulates and maps one scene with the default mapper configuration.
+pub fn run_scene(name: &str, scene: &Scene, seed: u64) -> Result<SceneRun, EvalError> {
+    let frames = simulate_scene(name, scene, seed)?;
+    let mapper_config = opg_core::mapping::MapperConfig::default();
+    let map = opg_core::mapping::map_frames(frames.iter(), &mapper_config, None).map_err(|e| {
+        EvalError::Simulation {
+            scene: name.into(),
+            message: e.to_string(),
+        }
+    })?;
+    Ok(SceneRun {
+        name: name.into(),
+        scene: scene.clone(),
+        frames,
+        mapper_config,
+        map,
+    })
+}
+
+/// Scores every scene's fused objects.
+pub fn evaluate_mapping(runs: &[SceneRun]) -> Result<MappingReport, EvalError> {
     let mut per_scene = BTreeMap::new();
     let mut segments = 0;
-    for (name, scene, frames) in runs {
-        let result = opg_core::mapping::map_frames(frames.iter(), &cfg, None).map_err(|e| {
-            EvalError::Simulation {
-                scene: name.clone(),
-                message: e.to_string(),
-            }
-        })?;
+    for run in runs {
+        let (name, scene, frames, result) = (&run.name, &run.scene, &run.frames, &run.map);
         segments += result.stats.segments_in;
         let score = score_mapping(
             scene,
             frames,
             &result.objects,
-            cfg.min_detections as usize,
+            run.mapper_config.min_detections as usize,
             0.5,
         );
         per_scene.insert(name.clone(), score);
@@ -301,12 +330,14 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
             .collect(),
         mapping: None,
     };
-    if wanted("mapping") {
-        let mut runs = Vec::new();
-        for (name, scene) in scenes {
-            let frames = simulate_scene(&name, &scene, opts.seed)?;
-            runs.push((name, scene, frames));
+    let needs_runs = IMPLEMENTED.iter().any(|k| wanted(k));
+    let mut runs = Vec::new();
+    if needs_runs {
+        for (name, scene) in &scenes {
+            runs.push(run_scene(name, scene, opts.seed)?);
         }
+    }
+    if wanted("mapping") {
         report.mapping = Some(evaluate_mapping(&runs)?);
         report.ran.push("mapping".into());
     }
