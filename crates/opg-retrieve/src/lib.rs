@@ -5,6 +5,38 @@
 //! shifts with a shift-invariant prefilter, and top-K node retrieval with the heading offset of
 //! the best shift.
 //!
-//! The descriptors and the matcher arrive with the localisation issue; this crate is the place
-//! the workspace reserves for them, and it depends only on `opg-core`.
+//! - [`DescriptorConfig`] and [`Projection`]: how features (dimension `D`) are projected to `d`
+//!   and binned; a graph stores the configuration, and the projection follows from it.
+//! - [`Descriptor::build`]: one function for node snapshots (world bearings) and live
+//!   observations (base bearings).
+//! - [`DescriptorIndex`]: many nodes; [`DescriptorIndex::query`] (prefilter, then exact shift
+//!   search) and [`DescriptorIndex::query_exact`] (brute force) return [`Match`]es.
+//! - [`Localizer`]: the three together, from keypoints and observations to matches.
+//! - [`kernels`]: the shift score, the heading convention and the prefilter bound.
+//! - [`bench`]: synthetic workloads and timed figures for `opg bench`.
+//!
+//! **Heading convention.** Bin `b` is centred on bearing `b · 2π/N` in the descriptor's frame.
+//! The score of shift `k` is `⟨q, shift_k(s)⟩` with `shift_k(s)[b] = s[(b + k) mod N]`. When the
+//! node's descriptor is in world bearings and the query's in base bearings, the best shift gives
+//! the robot's yaw `world_yaw = k · 2π/N` (so `world_bearing = base_bearing + world_yaw`),
+//! refined between bins by a parabola through the neighbouring shift scores
+//! ([`Match::heading_rad`]).
+//!
+//! The crate reads no clock and does no I/O (except [`bench`], which times queries).
 #![deny(missing_docs)]
+
+pub mod bench;
+mod config;
+mod descriptor;
+mod error;
+mod index;
+pub mod kernels;
+mod localizer;
+mod projection;
+
+pub use config::{DescriptorConfig, IndexConfig, MAX_BINS, MAX_DIM};
+pub use descriptor::Descriptor;
+pub use error::RetrieveError;
+pub use index::{DescriptorIndex, Match};
+pub use localizer::Localizer;
+pub use projection::Projection;
