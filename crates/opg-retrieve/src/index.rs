@@ -2,7 +2,9 @@
 //! (DFT magnitudes, an upper bound on the best-shift cosine) keeps `M` candidates, then the exact
 //! search over all circular shifts ranks them.
 
-use crate::kernels::{best_shift, prefilter_len, prefilter_vector, shift_scores};
+use crate::kernels::{
+    LANES, best_shift, prefilter_block, prefilter_len, prefilter_vector, shift_scores,
+};
 use crate::{Descriptor, IndexConfig, RetrieveError};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -67,8 +69,11 @@ pub struct DescriptorIndex {
     config: IndexConfig,
     /// `len · bins · dim`.
     descriptors: Vec<f32>,
-    /// `len · prefilter_len`.
+    /// Prefilter vectors in blocks of [`LANES`] nodes, interleaved: value `j` of node
+    /// `LANES · b + l` at `[b · LANES · prefilter_len + j · LANES + l]` (so that the scan
+    /// computes eight bounds at once without horizontal sums); the last block is zero-padded.
     prefilter: Vec<f32>,
+    len: usize,
 }
 
 impl DescriptorIndex {
@@ -89,6 +94,7 @@ impl DescriptorIndex {
             config,
             descriptors: Vec::new(),
             prefilter: Vec::new(),
+            len: 0,
         })
     }
 
@@ -115,12 +121,21 @@ impl DescriptorIndex {
             .iter()
             .flat_map(|d| d.as_raw().iter().copied())
             .collect();
-        index.prefilter = vec![0.0; descriptors.len() * p_len];
+        index.len = descriptors.len();
+        index.prefilter = vec![0.0; descriptors.len().div_ceil(LANES) * LANES * p_len];
         index
             .prefilter
-            .par_chunks_mut(p_len)
-            .zip(descriptors.par_iter())
-            .for_each(|(out, d)| prefilter_vector(d.as_raw(), bins, dim, freqs, out));
+            .par_chunks_mut(LANES * p_len)
+            .zip(descriptors.par_chunks(LANES))
+            .for_each(|(block, ds)| {
+                let mut v = vec![0.0; p_len];
+                for (l, d) in ds.iter().enumerate() {
+                    prefilter_vector(d.as_raw(), bins, dim, freqs, &mut v);
+                    for (j, x) in v.iter().enumerate() {
+                        block[j * LANES + l] = *x;
+                    }
+                }
+            });
         Ok(index)
     }
 
@@ -142,27 +157,35 @@ impl DescriptorIndex {
     pub fn push(&mut self, d: &Descriptor) -> Result<usize, RetrieveError> {
         self.check_shape(d)?;
         let p_len = self.prefilter_len();
-        let start = self.prefilter.len();
-        self.prefilter.resize(start + p_len, 0.0);
+        let (block, lane) = (self.len / LANES, self.len % LANES);
+        if lane == 0 {
+            self.prefilter.resize((block + 1) * LANES * p_len, 0.0);
+        }
+        let mut v = vec![0.0; p_len];
         prefilter_vector(
             d.as_raw(),
             self.bins,
             self.dim,
             self.config.prefilter_frequencies,
-            &mut self.prefilter[start..],
+            &mut v,
         );
+        let start = block * LANES * p_len;
+        for (j, x) in v.iter().enumerate() {
+            self.prefilter[start + j * LANES + lane] = *x;
+        }
         self.descriptors.extend_from_slice(d.as_raw());
-        Ok(self.len() - 1)
+        self.len += 1;
+        Ok(self.len - 1)
     }
 
     /// Nodes held.
     pub fn len(&self) -> usize {
-        self.descriptors.len() / (self.bins * self.dim)
+        self.len
     }
 
     /// Whether no node is held.
     pub fn is_empty(&self) -> bool {
-        self.descriptors.is_empty()
+        self.len == 0
     }
 
     /// Angular bins of the descriptors.
@@ -213,12 +236,18 @@ impl DescriptorIndex {
     pub fn prefilter_scores(&self, query: &Descriptor) -> Result<Vec<f32>, RetrieveError> {
         self.check_shape(query)?;
         let q = self.query_prefilter(query);
-        Ok(self
+        let mut out: Vec<f32> = self
             .prefilter
-            .par_chunks(self.prefilter_len())
-            .with_min_len(CHUNK)
-            .map(|p| crate::kernels::prefilter_bound(&q, p))
-            .collect())
+            .par_chunks(LANES * self.prefilter_len())
+            .with_min_len(CHUNK / LANES)
+            .flat_map_iter(|block| {
+                let mut lanes = [0.0f32; LANES];
+                prefilter_block(&q, block, &mut lanes);
+                lanes
+            })
+            .collect();
+        out.truncate(self.len);
+        Ok(out)
     }
 
     fn query_prefilter(&self, query: &Descriptor) -> Vec<f32> {
@@ -283,16 +312,23 @@ impl DescriptorIndex {
         }
         let q = self.query_prefilter(query);
         let p_len = self.prefilter_len();
+        let len = self.len;
         let chunk_tops: Vec<Vec<(f32, usize)>> = self
             .prefilter
             .par_chunks(CHUNK * p_len)
             .enumerate()
-            .map(|(c, block)| {
-                let scored = block
-                    .chunks_exact(p_len)
-                    .enumerate()
-                    .map(|(i, p)| (crate::kernels::prefilter_bound(&q, p), c * CHUNK + i))
-                    .collect();
+            .map(|(c, chunk)| {
+                let mut scored = Vec::with_capacity(CHUNK);
+                let mut lanes = [0.0f32; LANES];
+                for (b, block) in chunk.chunks_exact(LANES * p_len).enumerate() {
+                    prefilter_block(&q, block, &mut lanes);
+                    let first = c * CHUNK + b * LANES;
+                    for (l, s) in lanes.iter().enumerate() {
+                        if first + l < len {
+                            scored.push((*s, first + l));
+                        }
+                    }
+                }
                 top(scored, keep)
             })
             .collect();

@@ -157,6 +157,24 @@ pub fn prefilter_bound(query: &[f32], node: &[f32]) -> f32 {
     dot(query, node)
 }
 
+/// Nodes per interleaved prefilter block.
+pub const LANES: usize = 8;
+
+/// [`prefilter_bound`] of `query` against the [`LANES`] nodes of an interleaved block (value
+/// `j` of lane `l` at `block[j · LANES + l]`), summed over `j` in order.
+///
+/// Complexity: O(F · d · LANES).
+pub fn prefilter_block(query: &[f32], block: &[f32], out: &mut [f32; LANES]) {
+    debug_assert_eq!(block.len(), query.len() * LANES);
+    let mut acc = [0f32; LANES];
+    for (q, lanes) in query.iter().zip(block.chunks_exact(LANES)) {
+        for l in 0..LANES {
+            acc[l] += q * lanes[l];
+        }
+    }
+    *out = acc;
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,0 +1,10 @@
+//! Prints `opg_retrieve::bench::localize_figures` as JSON (run with `--release`).
+
+fn main() {
+    let seed = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(7u64);
+    let f = opg_retrieve::bench::localize_figures(seed);
+    println!("{f:?}");
+}
