@@ -147,9 +147,9 @@ pub fn synthetic_queries(
 /// The `localize` figures of `opg bench`.
 #[derive(Clone, Debug, Serialize)]
 pub struct LocalizeFigures {
-    /// Mean milliseconds per query (prefilter + exact search) over 10 000 nodes.
+    /// Median milliseconds per query (prefilter + exact search, top 5) over 10 000 nodes.
     pub nodes_10k_ms: f64,
-    /// Mean milliseconds per query over 100 000 nodes.
+    /// Median milliseconds per query over 100 000 nodes.
     pub nodes_100k_ms: f64,
     /// Bytes held per node (descriptor + prefilter vector).
     pub bytes_per_node: usize,
@@ -171,14 +171,19 @@ pub fn localize_figures(seed: u64) -> LocalizeFigures {
             .expect("the default configuration is valid for the synthetic scene");
         let qs = synthetic_queries(&scene, nodes, queries, &cfg, &projection, seed ^ 1)
             .expect("synthetic queries are valid");
-        // One warm-up query (page faults, caches).
+        // One warm-up query (page faults, caches), then each query timed alone; the median is
+        // reported because the 2-core machines are shared and a mean takes every stall.
         let _ = index.query(&qs[0].2, 5);
-        let t0 = std::time::Instant::now();
-        let results: Vec<_> = qs
-            .iter()
-            .map(|(_, _, q)| index.query(q, 5).expect("same shape"))
-            .collect();
-        let ms = t0.elapsed().as_secs_f64() * 1e3 / queries as f64;
+        let mut times_ms = Vec::with_capacity(queries);
+        let mut results = Vec::with_capacity(queries);
+        for (_, _, q) in &qs {
+            let t0 = std::time::Instant::now();
+            let r = index.query(q, 5).expect("same shape");
+            times_ms.push(t0.elapsed().as_secs_f64() * 1e3);
+            results.push(r);
+        }
+        times_ms.sort_by(f64::total_cmp);
+        let ms = times_ms[times_ms.len() / 2];
         let mut hits = 0usize;
         let mut errs = Vec::new();
         for ((node, yaw, _), r) in qs.iter().zip(&results) {
