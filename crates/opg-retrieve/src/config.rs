@@ -99,13 +99,17 @@ impl DescriptorConfig {
 /// How the index answers queries (not stored with a graph).
 ///
 /// Defaults, and why:
-/// - `candidates = 64` (M): the prefilter's upper bound ranks the true node among the first few
-///   in practice (see `tests/prefilter.rs`), and 64 exact shift searches of a 36 × 16 descriptor
-///   cost ~1.3 M multiply-adds (well under a millisecond), so a larger M buys little.
+/// - `candidates = 64` (M): the prefilter's upper bound ranks the exact top-1 first in ~94 % of
+///   queries and within the first 16 in ≥ 99.7 % (50-node scenes, `tests/accuracy.rs`; on the
+///   10k-node synthetic bench within the first 16 in all queries), and 64 exact shift searches
+///   of a 36 × 16 descriptor cost ~1.3 M multiply-adds (a fraction of a millisecond), so M = 64
+///   leaves a wide margin for large graphs with many look-alike nodes.
 /// - `prefilter_frequencies = 8`: the DFT magnitudes of the lowest 8 frequencies per projected
 ///   dimension (8 × 16 + 1 = 129 f32 per node) carry most of a descriptor's energy (soft binning
 ///   smooths it); the rest enters the bound through one residual norm, so the prefilter score is
-///   still an upper bound on the best-shift cosine. Scanning 100k nodes reads ~52 MB.
+///   still an upper bound on the best-shift cosine. Scanning 100k nodes reads ~52 MB. Fewer
+///   frequencies loosen the bound: with 3 the exact top-1 is ranked first in only ~80–88 % of
+///   queries (vs ~92–96 % with 8).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct IndexConfig {

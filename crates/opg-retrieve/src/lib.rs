@@ -13,7 +13,7 @@
 //!   search) and [`DescriptorIndex::query_exact`] (brute force) return [`Match`]es.
 //! - [`Localizer`]: the three together, from keypoints and observations to matches.
 //! - [`kernels`]: the shift score, the heading convention and the prefilter bound.
-//! - [`bench`]: synthetic workloads and timed figures for `opg bench`.
+//! - [`bench`](mod@bench): synthetic workloads and timed figures for `opg bench`.
 //!
 //! **Heading convention.** Bin `b` is centred on bearing `b · 2π/N` in the descriptor's frame.
 //! The score of shift `k` is `⟨q, shift_k(s)⟩` with `shift_k(s)[b] = s[(b + k) mod N]`. When the
@@ -22,7 +22,7 @@
 //! refined between bins by a parabola through the neighbouring shift scores
 //! ([`Match::heading_rad`]).
 //!
-//! The crate reads no clock and does no I/O (except [`bench`], which times queries).
+//! The crate reads no clock and does no I/O (except [`bench`](mod@bench), which times queries).
 #![deny(missing_docs)]
 
 pub mod bench;

@@ -31,6 +31,32 @@ impl Localizer {
         })
     }
 
+    /// A localiser over stored node descriptors (e.g. from a graph file, which stores `config`
+    /// and each node's [`Descriptor::as_raw`]); node `i` = `descriptors[i]`. The prefilter
+    /// vectors are computed in parallel.
+    ///
+    /// Errors: as [`Localizer::new`], or a descriptor whose shape is not `config`'s.
+    pub fn from_descriptors(
+        feature_dim: usize,
+        config: DescriptorConfig,
+        index_config: IndexConfig,
+        descriptors: &[Descriptor],
+    ) -> Result<Self, RetrieveError> {
+        let mut loc = Self::new(feature_dim, config, index_config.clone())?;
+        if let Some(d) = descriptors.first() {
+            if (d.bins(), d.dim()) != (loc.config.bins, loc.config.dim) {
+                return Err(RetrieveError::Shape {
+                    bins: d.bins(),
+                    dim: d.dim(),
+                    index_bins: loc.config.bins,
+                    index_dim: loc.config.dim,
+                });
+            }
+            loc.index = DescriptorIndex::from_descriptors(descriptors, index_config)?;
+        }
+        Ok(loc)
+    }
+
     /// The descriptor of `keypoints` under this localiser's configuration.
     pub fn describe(&self, keypoints: &[Keypoint]) -> Result<Descriptor, RetrieveError> {
         Descriptor::build(keypoints, &self.config, &self.projection)

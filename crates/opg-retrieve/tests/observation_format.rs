@@ -1,7 +1,7 @@
 //! The example of `docs/observation-format.md` parses, validates, and localises.
 
 use opg_core::observation::{Observation, ObservationError};
-use opg_retrieve::{DescriptorConfig, IndexConfig, Localizer, RetrieveError};
+use opg_retrieve::{Descriptor, DescriptorConfig, IndexConfig, Localizer, RetrieveError};
 
 fn doc_example() -> String {
     let path = concat!(
@@ -36,6 +36,17 @@ fn doc_example_parses_and_localises() {
     loc.add_node(&here).unwrap();
     let top = loc.localize(&obs, 2).unwrap();
     assert_eq!(top[0].node, 1);
+    // The same from stored descriptors (what a graph file gives).
+    let stored: Vec<Descriptor> = (0..2)
+        .map(|i| {
+            let raw = loc.index().descriptor(i).unwrap().to_vec();
+            Descriptor::from_raw(loc.config().bins, loc.config().dim, raw).unwrap()
+        })
+        .collect();
+    let again =
+        Localizer::from_descriptors(4, loc.config().clone(), IndexConfig::default(), &stored)
+            .unwrap();
+    assert_eq!(again.localize(&obs, 2).unwrap(), top);
     assert!(
         (top[0].heading_rad - 0.5).abs() < 5f64.to_radians(),
         "{top:?}"
