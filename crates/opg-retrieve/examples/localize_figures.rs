@@ -1,4 +1,5 @@
-//! Prints `opg_retrieve::bench::localize_figures` as JSON (run with `--release`).
+//! Prints `opg_retrieve::bench::localize_figures` as JSON (run with `--release`; optional
+//! argument: the seed).
 
 fn main() {
     let seed = std::env::args()
@@ -6,5 +7,8 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(7u64);
     let f = opg_retrieve::bench::localize_figures(seed);
-    println!("{f:?}");
+    match serde_json::to_string_pretty(&f) {
+        Ok(s) => println!("{s}"),
+        Err(e) => eprintln!("cannot print the figures: {e}"),
+    }
 }
