@@ -1,0 +1,694 @@
+//! Route execution (paper §III-D.3, "Topological Navigation"; design.md §4.5): the route's nodes
+//! are servoed to one after the other.
+//!
+//! The paper stops at every node ("occasional stopping behavior at relay nodes", the cause it
+//! gives for its PLR of 1.23). Going beyond it, a [`RelayMode::PassThrough`] executor switches
+//! to the next target as soon as the error to a relay node falls below a looser
+//! [`ExecutorConfig::relay_epsilon_rad`], in the same step and without a zero command; only the
+//! final node is servoed down to the law's `ε`. [`RelayMode::StopAtEveryNode`] is the paper's
+//! behaviour, kept for comparison (E5).
+//!
+//! When a step has too few matches the executor rotates in place to re-acquire the snapshot's
+//! keypoints (a limited field of view, or an occluded moment); after
+//! [`ExecutorConfig::reacquire_timeout_s`] without them it emits
+//! [`ExecutorEvent::NeedRelocalise`] and waits, commanding zero, until the caller re-localises
+//! (node initialisation, §III-D.2), plans again and hands over a new route
+//! ([`RouteExecutor::replan`]). Per-edge and whole-route timeouts end execution with a
+//! [`StopReason`].
+//!
+//! The executor is a pure state machine: time only advances through the `dt_s` passed to
+//! [`RouteExecutor::step`].
+
+use crate::law::{ServoConfig, ServoOutcome, Twist, servo_step};
+use crate::matching::Snapshot;
+use crate::{ServoError, check_range};
+use opg_core::observation::Observation;
+use serde::{Deserialize, Serialize};
+
+/// Whether a node is passed through or is the goal.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum TargetKind {
+    /// An intermediate node of the route.
+    Relay,
+    /// The route's last node.
+    Final,
+}
+
+/// One node of the route: its snapshot and its role.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RouteTarget {
+    /// The node's snapshot.
+    pub snapshot: Snapshot,
+    /// Relay or final.
+    pub kind: TargetKind,
+}
+
+/// Which command the executor emits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Drive {
+    /// `(v_x, v_y)`, no turning while servoing.
+    Holonomic,
+    /// `(v, ω)`.
+    Unicycle,
+}
+
+/// What happens at relay nodes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum RelayMode {
+    /// Switch to the next target without stopping once the error is below
+    /// [`ExecutorConfig::relay_epsilon_rad`].
+    PassThrough,
+    /// The paper's behaviour: converge to `ε` and stop at every node.
+    StopAtEveryNode,
+}
+
+/// Settings of the route executor.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ExecutorConfig {
+    /// The servo law.
+    pub servo: ServoConfig,
+    /// Which command to emit.
+    pub drive: Drive,
+    /// Relay behaviour.
+    pub relay_mode: RelayMode,
+    /// RMS sector error (rad) below which a relay counts as reached in
+    /// [`RelayMode::PassThrough`]; looser than the law's `ε`.
+    pub relay_epsilon_rad: f64,
+    /// Turn rate while re-acquiring (rad/s, counter-clockwise).
+    pub reacquire_turn_rate_rad_s: f64,
+    /// How long to rotate without enough matches before asking to re-localise (s).
+    pub reacquire_timeout_s: f64,
+    /// Longest time on one edge (s).
+    pub edge_timeout_s: f64,
+    /// Longest time for the whole route, re-plans included (s).
+    pub route_timeout_s: f64,
+}
+
+impl Default for ExecutorConfig {
+    fn default() -> Self {
+        Self {
+            servo: ServoConfig::default(),
+            drive: Drive::Unicycle,
+            relay_mode: RelayMode::PassThrough,
+            relay_epsilon_rad: 0.15,
+            reacquire_turn_rate_rad_s: 0.6,
+            reacquire_timeout_s: 2.0 * std::f64::consts::PI / 0.6,
+            edge_timeout_s: 60.0,
+            route_timeout_s: 600.0,
+        }
+    }
+}
+
+impl ExecutorConfig {
+    /// Checks every value against its range; the error names the field.
+    pub fn validate(&self) -> Result<(), ServoError> {
+        self.servo.validate()?;
+        let pos = "must be finite and > 0";
+        check_range(
+            "relay_epsilon_rad",
+            self.relay_epsilon_rad,
+            0.0,
+            std::f64::consts::PI,
+            "must be in [0, π]",
+        )?;
+        check_range(
+            "reacquire_turn_rate_rad_s",
+            self.reacquire_turn_rate_rad_s,
+            -1e3,
+            1e3,
+            "must be finite",
+        )?;
+        check_range(
+            "reacquire_timeout_s",
+            self.reacquire_timeout_s,
+            0.0,
+            1e9,
+            "must be finite and ≥ 0",
+        )?;
+        check_range("edge_timeout_s", self.edge_timeout_s, 1e-9, 1e9, pos)?;
+        check_range("route_timeout_s", self.route_timeout_s, 1e-9, 1e9, pos)
+    }
+}
+
+/// Why execution stopped short of the goal.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum StopReason {
+    /// One edge took longer than [`ExecutorConfig::edge_timeout_s`].
+    EdgeTimeout {
+        /// The target being servoed to.
+        target_index: usize,
+        /// Time spent on it (s).
+        elapsed_s: f64,
+    },
+    /// The route took longer than [`ExecutorConfig::route_timeout_s`].
+    RouteTimeout {
+        /// Time since the executor started (s).
+        elapsed_s: f64,
+    },
+}
+
+/// Where the executor stands.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum ExecutorState {
+    /// Servoing to the current target.
+    Servoing,
+    /// Too few matches: rotating in place.
+    Reacquiring {
+        /// Time without enough matches so far (s).
+        lost_s: f64,
+    },
+    /// Re-acquisition failed: waiting for [`RouteExecutor::replan`].
+    AwaitingReplan,
+    /// At the final node (terminal).
+    Arrived,
+    /// Stopped by a timeout (terminal).
+    Stopped(StopReason),
+}
+
+/// Something that happened in a step.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum ExecutorEvent {
+    /// A relay node was reached; the executor now servoes to `target_index + 1`.
+    ReachedRelay {
+        /// The relay reached.
+        target_index: usize,
+    },
+    /// Too few matches to `target_index`: re-acquisition starts.
+    LostMatches {
+        /// The current target.
+        target_index: usize,
+    },
+    /// Enough matches again.
+    Reacquired {
+        /// The current target.
+        target_index: usize,
+    },
+    /// Re-acquisition timed out: re-localise and call [`RouteExecutor::replan`].
+    NeedRelocalise {
+        /// The target that was lost.
+        target_index: usize,
+    },
+    /// The final node was reached.
+    Arrived,
+    /// A timeout ended execution.
+    Stopped(StopReason),
+}
+
+/// The result of one executor step.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExecutorStep {
+    /// The command to send.
+    pub twist: Twist,
+    /// What happened, in order.
+    pub events: Vec<ExecutorEvent>,
+    /// The state after the step.
+    pub state: ExecutorState,
+    /// The target being servoed to after the step.
+    pub target_index: usize,
+    /// The law's RMS sector error to the target that produced the command, when it had enough
+    /// matches.
+    pub error_rms_rad: Option<f64>,
+}
+
+/// The route-execution state machine (module docs).
+#[derive(Clone, Debug)]
+pub struct RouteExecutor {
+    cfg: ExecutorConfig,
+    route: Vec<RouteTarget>,
+    index: usize,
+    state: ExecutorState,
+    route_elapsed_s: f64,
+    edge_elapsed_s: f64,
+}
+
+fn check_route(route: &[RouteTarget]) -> Result<(), ServoError> {
+    if route.is_empty() {
+        return Err(ServoError::EmptyRoute);
+    }
+    let last = route.len() - 1;
+    for (index, t) in route.iter().enumerate() {
+        match (t.kind, index == last) {
+            (TargetKind::Relay, true) => {
+                return Err(ServoError::RouteKinds {
+                    index,
+                    kind: "a relay",
+                });
+            }
+            (TargetKind::Final, false) => {
+                return Err(ServoError::RouteKinds {
+                    index,
+                    kind: "final",
+                });
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
+impl RouteExecutor {
+    /// An executor at the start of `route`.
+    ///
+    /// # Returns
+    /// An error for an invalid `cfg`, an empty route, or one whose kinds are not
+    /// relay, …, relay, final.
+    pub fn new(route: Vec<RouteTarget>, cfg: ExecutorConfig) -> Result<Self, ServoError> {
+        cfg.validate()?;
+        check_route(&route)?;
+        Ok(Self {
+            cfg,
+            route,
+            index: 0,
+            state: ExecutorState::Servoing,
+            route_elapsed_s: 0.0,
+            edge_elapsed_s: 0.0,
+        })
+    }
+
+    /// Replaces the route (after re-localising), from its first target; the route's clock keeps
+    /// running, the edge clock restarts. Allowed in any state but [`ExecutorState::Arrived`] and
+    /// [`ExecutorState::Stopped`], which stay terminal (the route is then still replaced).
+    pub fn replan(&mut self, route: Vec<RouteTarget>) -> Result<(), ServoError> {
+        check_route(&route)?;
+        self.route = route;
+        self.index = 0;
+        self.edge_elapsed_s = 0.0;
+        if !self.is_done() {
+            self.state = ExecutorState::Servoing;
+        }
+        Ok(())
+    }
+
+    /// The state.
+    pub fn state(&self) -> ExecutorState {
+        self.state
+    }
+
+    /// The index of the current target in the route.
+    pub fn target_index(&self) -> usize {
+        self.index
+    }
+
+    /// Time since the executor started (s).
+    pub fn elapsed_s(&self) -> f64 {
+        self.route_elapsed_s
+    }
+
+    /// Whether execution has ended (arrived or stopped).
+    pub fn is_done(&self) -> bool {
+        matches!(
+            self.state,
+            ExecutorState::Arrived | ExecutorState::Stopped(_)
+        )
+    }
+
+    /// One control step.
+    ///
+    /// # Arguments
+    /// `obs` — the current view; `dt_s` — the time since the previous step (a negative or
+    /// non-finite value counts as 0).
+    ///
+    /// # Returns
+    /// The command, the events and the new state. Terminal states command zero.
+    ///
+    /// # Complexity
+    /// One or two [`servo_step`]s.
+    pub fn step(&mut self, obs: &Observation, dt_s: f64) -> ExecutorStep {
+        let dt = if dt_s.is_finite() { dt_s.max(0.0) } else { 0.0 };
+        let mut events = Vec::new();
+        if self.is_done() {
+            return self.result(Twist::ZERO, events, None);
+        }
+        self.route_elapsed_s += dt;
+        self.edge_elapsed_s += dt;
+        let timeout = if self.route_elapsed_s > self.cfg.route_timeout_s {
+            Some(StopReason::RouteTimeout {
+                elapsed_s: self.route_elapsed_s,
+            })
+        } else if self.edge_elapsed_s > self.cfg.edge_timeout_s
+            && self.state != ExecutorState::AwaitingReplan
+        {
+            Some(StopReason::EdgeTimeout {
+                target_index: self.index,
+                elapsed_s: self.edge_elapsed_s,
+            })
+        } else {
+            None
+        };
+        if let Some(reason) = timeout {
+            self.state = ExecutorState::Stopped(reason);
+            events.push(ExecutorEvent::Stopped(reason));
+            return self.result(Twist::ZERO, events, None);
+        }
+        if self.state == ExecutorState::AwaitingReplan {
+            return self.result(Twist::ZERO, events, None);
+        }
+        let outcome = servo_step(obs, &self.route[self.index].snapshot, &self.cfg.servo);
+        let (twist, err) = self.act(outcome, obs, dt, &mut events, true);
+        self.result(twist, events, err)
+    }
+
+    fn result(
+        &self,
+        twist: Twist,
+        events: Vec<ExecutorEvent>,
+        error_rms_rad: Option<f64>,
+    ) -> ExecutorStep {
+        ExecutorStep {
+            twist,
+            events,
+            state: self.state,
+            target_index: self.index,
+            error_rms_rad,
+        }
+    }
+
+    /// Reacts to the law's outcome toward the current target.
+    fn act(
+        &mut self,
+        outcome: ServoOutcome,
+        obs: &Observation,
+        dt: f64,
+        events: &mut Vec<ExecutorEvent>,
+        may_switch: bool,
+    ) -> (Twist, Option<f64>) {
+        let Some(step) = outcome.step().copied() else {
+            return (self.lost(dt, events), None);
+        };
+        if matches!(self.state, ExecutorState::Reacquiring { .. }) {
+            events.push(ExecutorEvent::Reacquired {
+                target_index: self.index,
+            });
+        }
+        self.state = ExecutorState::Servoing;
+        let converged = matches!(outcome, ServoOutcome::Converged(_));
+        let kind = self.route[self.index].kind;
+        let err = Some(step.error_rms_rad);
+        let drive = |s: &crate::law::ServoStep| match self.cfg.drive {
+            Drive::Holonomic => s.holonomic,
+            Drive::Unicycle => s.unicycle,
+        };
+        match (kind, self.cfg.relay_mode) {
+            (TargetKind::Final, _) if converged => {
+                self.state = ExecutorState::Arrived;
+                events.push(ExecutorEvent::Arrived);
+                (Twist::ZERO, err)
+            }
+            (TargetKind::Final, _) => (drive(&step), err),
+            (TargetKind::Relay, RelayMode::StopAtEveryNode) if converged => {
+                // The paper's behaviour: stop here, go on from the next step.
+                self.advance(events);
+                (Twist::ZERO, err)
+            }
+            (TargetKind::Relay, RelayMode::StopAtEveryNode) => (drive(&step), err),
+            (TargetKind::Relay, RelayMode::PassThrough)
+                if may_switch && (converged || step.error_rms_rad < self.cfg.relay_epsilon_rad) =>
+            {
+                // Switch and steer toward the next node with the same view: no stop.
+                self.advance(events);
+                let next = servo_step(obs, &self.route[self.index].snapshot, &self.cfg.servo);
+                self.act(next, obs, 0.0, events, false)
+            }
+            (TargetKind::Relay, RelayMode::PassThrough) => (drive(&step), err),
+        }
+    }
+
+    fn advance(&mut self, events: &mut Vec<ExecutorEvent>) {
+        events.push(ExecutorEvent::ReachedRelay {
+            target_index: self.index,
+        });
+        self.index += 1;
+        self.edge_elapsed_s = 0.0;
+    }
+
+    /// Too few matches: rotate, or give up and ask for re-localisation.
+    fn lost(&mut self, dt: f64, events: &mut Vec<ExecutorEvent>) -> Twist {
+        let lost_s = match self.state {
+            ExecutorState::Reacquiring { lost_s } => lost_s + dt,
+            _ => {
+                events.push(ExecutorEvent::LostMatches {
+                    target_index: self.index,
+                });
+                dt
+            }
+        };
+        if lost_s >= self.cfg.reacquire_timeout_s {
+            self.state = ExecutorState::AwaitingReplan;
+            events.push(ExecutorEvent::NeedRelocalise {
+                target_index: self.index,
+            });
+            Twist::ZERO
+        } else {
+            self.state = ExecutorState::Reacquiring { lost_s };
+            Twist {
+                angular_z_rad_s: self.cfg.reacquire_turn_rate_rad_s,
+                ..Twist::ZERO
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::MatchConfig;
+    use opg_core::geometry::wrap_angle;
+    use opg_core::observation::Keypoint;
+    use std::f64::consts::TAU;
+
+    const LABELS: [&str; 4] = ["sofa", "lamp", "bed", "desk"];
+    const KEYS: [[f64; 2]; 4] = [[2.5, 0.6], [-1.2, 2.2], [-0.8, -2.4], [1.5, -2.0]];
+
+    fn feature(i: usize) -> Vec<f32> {
+        let mut f = vec![0.0; 4];
+        f[i] = 1.0;
+        f
+    }
+
+    fn view(pos: [f64; 2], n: usize) -> Vec<Keypoint> {
+        (0..n)
+            .map(|i| Keypoint {
+                bearing_rad: wrap_angle((KEYS[i][1] - pos[1]).atan2(KEYS[i][0] - pos[0])),
+                range_m: None,
+                label: LABELS[i].into(),
+                feature: feature(i),
+                confidence: 1.0,
+                object: None,
+            })
+            .collect()
+    }
+
+    fn target(node: [f64; 2], kind: TargetKind) -> RouteTarget {
+        RouteTarget {
+            snapshot: Snapshot::new(view(node, 4), &MatchConfig::default()).unwrap(),
+            kind,
+        }
+    }
+
+    fn obs(pos: [f64; 2], n: usize) -> Observation {
+        Observation {
+            fov_rad: TAU,
+            keypoints: view(pos, n),
+        }
+    }
+
+    const A: [f64; 2] = [0.0, 0.0];
+    const B: [f64; 2] = [0.6, 0.0];
+
+    fn two_leg(mode: RelayMode) -> RouteExecutor {
+        let cfg = ExecutorConfig {
+            relay_mode: mode,
+            drive: Drive::Holonomic,
+            ..ExecutorConfig::default()
+        };
+        RouteExecutor::new(
+            vec![target(A, TargetKind::Relay), target(B, TargetKind::Final)],
+            cfg,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn servoing_then_pass_through_relay_then_arrival() {
+        let mut ex = two_leg(RelayMode::PassThrough);
+        // Far from the relay: servo toward it.
+        let s = ex.step(&obs([-0.8, 0.5], 4), 0.1);
+        assert_eq!((s.state, s.target_index), (ExecutorState::Servoing, 0));
+        assert!(s.events.is_empty());
+        assert_ne!(s.twist, Twist::ZERO);
+        // Near the relay (error below the relay ε but above the law's ε): switch, and the
+        // command of the same step already heads for B (+x) — no stop.
+        let near = [-0.2, 0.12];
+        let cfg = ExecutorConfig::default();
+        let e = crate::servo_step(
+            &obs(near, 4),
+            &target(A, TargetKind::Final).snapshot,
+            &cfg.servo,
+        )
+        .error_rms_rad()
+        .unwrap();
+        assert!(
+            cfg.servo.epsilon_rad < e && e < cfg.relay_epsilon_rad,
+            "{e}"
+        );
+        let s = ex.step(&obs(near, 4), 0.1);
+        assert_eq!(
+            s.events,
+            vec![ExecutorEvent::ReachedRelay { target_index: 0 }]
+        );
+        assert_eq!(s.target_index, 1);
+        assert!(s.twist.linear_x_m_s > 0.1, "{:?}", s.twist);
+        // At B: arrived, zero command, terminal.
+        let s = ex.step(&obs(B, 4), 0.1);
+        assert_eq!(s.events, vec![ExecutorEvent::Arrived]);
+        assert_eq!((s.state, s.twist), (ExecutorState::Arrived, Twist::ZERO));
+        let s = ex.step(&obs([-3.0, 0.0], 4), 0.1);
+        assert_eq!((s.state, s.twist), (ExecutorState::Arrived, Twist::ZERO));
+        assert!(s.events.is_empty());
+    }
+
+    #[test]
+    fn stop_at_every_node_needs_convergence_and_stops() {
+        let mut ex = two_leg(RelayMode::StopAtEveryNode);
+        // Within the relay ε but not the law's: keep servoing to the relay.
+        let near = [-0.2, 0.12];
+        let s = ex.step(&obs(near, 4), 0.1);
+        assert!(s.error_rms_rad.unwrap() > ExecutorConfig::default().servo.epsilon_rad);
+        assert_eq!((s.target_index, s.events.len()), (0, 0));
+        // Converged at the relay: stop for a step, then go on to B.
+        let s = ex.step(&obs(A, 4), 0.1);
+        assert_eq!(
+            s.events,
+            vec![ExecutorEvent::ReachedRelay { target_index: 0 }]
+        );
+        assert_eq!((s.twist, s.target_index), (Twist::ZERO, 1));
+        let s = ex.step(&obs(A, 4), 0.1);
+        assert!(s.twist.linear_x_m_s > 0.1);
+    }
+
+    #[test]
+    fn lost_matches_rotate_then_reacquire_or_ask_to_relocalise() {
+        let mut ex = two_leg(RelayMode::PassThrough);
+        let cfg = ExecutorConfig::default();
+        // Two keypoints only: rotate in place.
+        let s = ex.step(&obs([-0.5, 0.0], 2), 0.1);
+        assert_eq!(
+            s.events,
+            vec![ExecutorEvent::LostMatches { target_index: 0 }]
+        );
+        assert!(matches!(s.state, ExecutorState::Reacquiring { lost_s } if lost_s == 0.1));
+        assert_eq!(
+            s.twist,
+            Twist {
+                angular_z_rad_s: cfg.reacquire_turn_rate_rad_s,
+                ..Twist::ZERO
+            }
+        );
+        // Seen again: back to servoing.
+        let s = ex.step(&obs([-0.5, 0.0], 4), 0.1);
+        assert_eq!(
+            s.events,
+            vec![ExecutorEvent::Reacquired { target_index: 0 }]
+        );
+        assert_eq!(s.state, ExecutorState::Servoing);
+        // Lost for longer than the re-acquisition time: ask to re-localise, then wait.
+        let mut t = 0.0;
+        let mut asked = false;
+        while t < cfg.reacquire_timeout_s + 0.5 {
+            let s = ex.step(&obs([-0.5, 0.0], 1), 0.1);
+            t += 0.1;
+            if s.events
+                .contains(&ExecutorEvent::NeedRelocalise { target_index: 0 })
+            {
+                asked = true;
+                assert_eq!(
+                    (s.state, s.twist),
+                    (ExecutorState::AwaitingReplan, Twist::ZERO)
+                );
+                assert!(t >= cfg.reacquire_timeout_s - 1e-9, "asked after {t} s");
+                break;
+            }
+        }
+        assert!(asked);
+        // Waiting: zero commands even with a perfect view.
+        let s = ex.step(&obs(A, 4), 0.1);
+        assert_eq!(
+            (s.state, s.twist),
+            (ExecutorState::AwaitingReplan, Twist::ZERO)
+        );
+        // A new route resumes servoing.
+        ex.replan(vec![target(B, TargetKind::Final)]).unwrap();
+        assert_eq!(
+            (ex.state(), ex.target_index()),
+            (ExecutorState::Servoing, 0)
+        );
+        let s = ex.step(&obs(A, 4), 0.1);
+        assert!(s.twist.linear_x_m_s > 0.0);
+    }
+
+    #[test]
+    fn timeouts_end_with_a_reason() {
+        let cfg = ExecutorConfig {
+            edge_timeout_s: 1.0,
+            ..ExecutorConfig::default()
+        };
+        let mut ex = RouteExecutor::new(vec![target(B, TargetKind::Final)], cfg).unwrap();
+        let far = obs([-1.0, 0.5], 4);
+        for _ in 0..10 {
+            assert!(ex.step(&far, 0.1).events.is_empty());
+        }
+        let s = ex.step(&far, 0.1);
+        let ExecutorState::Stopped(StopReason::EdgeTimeout {
+            target_index: 0,
+            elapsed_s,
+        }) = s.state
+        else {
+            panic!("{s:?}")
+        };
+        assert!((elapsed_s - 1.1).abs() < 1e-9);
+        assert_eq!(s.twist, Twist::ZERO);
+        assert!(ex.is_done());
+
+        let cfg = ExecutorConfig {
+            route_timeout_s: 0.25,
+            ..ExecutorConfig::default()
+        };
+        let mut ex = RouteExecutor::new(vec![target(B, TargetKind::Final)], cfg).unwrap();
+        ex.step(&far, 0.2);
+        let s = ex.step(&far, 0.2);
+        assert!(matches!(
+            s.events[..],
+            [ExecutorEvent::Stopped(StopReason::RouteTimeout { .. })]
+        ));
+    }
+
+    #[test]
+    fn routes_are_checked() {
+        let cfg = ExecutorConfig::default();
+        assert_eq!(
+            RouteExecutor::new(vec![], cfg).unwrap_err(),
+            ServoError::EmptyRoute
+        );
+        let e = RouteExecutor::new(vec![target(A, TargetKind::Relay)], cfg).unwrap_err();
+        assert_eq!(
+            e,
+            ServoError::RouteKinds {
+                index: 0,
+                kind: "a relay"
+            }
+        );
+        let e = RouteExecutor::new(
+            vec![target(A, TargetKind::Final), target(B, TargetKind::Final)],
+            cfg,
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("route target 0 is final"), "{e}");
+        let bad = ExecutorConfig {
+            edge_timeout_s: f64::NAN,
+            ..cfg
+        };
+        let e = RouteExecutor::new(vec![target(A, TargetKind::Final)], bad).unwrap_err();
+        assert!(e.to_string().contains("edge_timeout_s"), "{e}");
+    }
+}
