@@ -72,6 +72,11 @@ pub struct ExecutorConfig {
     pub drive: Drive,
     /// Relay behaviour.
     pub relay_mode: RelayMode,
+    /// Consecutive converged steps (`‖e‖ < ε`) before a node counts as reached where the law's
+    /// `ε` applies (the final node; every node when stopping at each). One frame can dip below
+    /// `ε` by chance — a missed near keypoint merges two sectors — so arrival waits for a
+    /// confirmation; the robot holds still (zero command) meanwhile. At least 1.
+    pub settle_steps: u32,
     /// RMS sector error (rad) below which a relay counts as reached in
     /// [`RelayMode::PassThrough`]; looser than the law's `ε`.
     pub relay_epsilon_rad: f64,
@@ -91,6 +96,7 @@ impl Default for ExecutorConfig {
             servo: ServoConfig::default(),
             drive: Drive::Unicycle,
             relay_mode: RelayMode::PassThrough,
+            settle_steps: 3,
             relay_epsilon_rad: 0.15,
             reacquire_turn_rate_rad_s: 0.6,
             reacquire_timeout_s: 2.0 * std::f64::consts::PI / 0.6,
@@ -105,6 +111,13 @@ impl ExecutorConfig {
     pub fn validate(&self) -> Result<(), ServoError> {
         self.servo.validate()?;
         let pos = "must be finite and > 0";
+        check_range(
+            "settle_steps",
+            f64::from(self.settle_steps),
+            1.0,
+            1e9,
+            "must be at least 1",
+        )?;
         check_range(
             "relay_epsilon_rad",
             self.relay_epsilon_rad,
@@ -220,6 +233,8 @@ pub struct RouteExecutor {
     state: ExecutorState,
     route_elapsed_s: f64,
     edge_elapsed_s: f64,
+    /// Consecutive converged steps toward the current target.
+    settled: u32,
 }
 
 fn check_route(route: &[RouteTarget]) -> Result<(), ServoError> {
@@ -263,6 +278,7 @@ impl RouteExecutor {
             state: ExecutorState::Servoing,
             route_elapsed_s: 0.0,
             edge_elapsed_s: 0.0,
+            settled: 0,
         })
     }
 
@@ -274,6 +290,7 @@ impl RouteExecutor {
         self.route = route;
         self.index = 0;
         self.edge_elapsed_s = 0.0;
+        self.settled = 0;
         if !self.is_done() {
             self.state = ExecutorState::Servoing;
         }
@@ -383,6 +400,8 @@ impl RouteExecutor {
         }
         self.state = ExecutorState::Servoing;
         let converged = matches!(outcome, ServoOutcome::Converged(_));
+        self.settled = if converged { self.settled + 1 } else { 0 };
+        let settled = self.settled >= self.cfg.settle_steps;
         let kind = self.route[self.index].kind;
         let err = Some(step.error_rms_rad);
         let drive = |s: &crate::law::ServoStep| match self.cfg.drive {
@@ -390,18 +409,20 @@ impl RouteExecutor {
             Drive::Unicycle => s.unicycle,
         };
         match (kind, self.cfg.relay_mode) {
-            (TargetKind::Final, _) if converged => {
+            (TargetKind::Final, _) if settled => {
                 self.state = ExecutorState::Arrived;
                 events.push(ExecutorEvent::Arrived);
                 (Twist::ZERO, err)
             }
-            (TargetKind::Final, _) => (drive(&step), err),
-            (TargetKind::Relay, RelayMode::StopAtEveryNode) if converged => {
+            (TargetKind::Relay, RelayMode::StopAtEveryNode) if settled => {
                 // The paper's behaviour: stop here, go on from the next step.
                 self.advance(events);
                 (Twist::ZERO, err)
             }
-            (TargetKind::Relay, RelayMode::StopAtEveryNode) => (drive(&step), err),
+            // Converged but not yet confirmed: hold still (the law's command is zero).
+            (TargetKind::Final, _) | (TargetKind::Relay, RelayMode::StopAtEveryNode) => {
+                (drive(&step), err)
+            }
             (TargetKind::Relay, RelayMode::PassThrough)
                 if may_switch && (converged || step.error_rms_rad < self.cfg.relay_epsilon_rad) =>
             {
@@ -420,6 +441,7 @@ impl RouteExecutor {
         });
         self.index += 1;
         self.edge_elapsed_s = 0.0;
+        self.settled = 0;
     }
 
     /// Too few matches: rotate, or give up and ask for re-localisation.
@@ -539,7 +561,12 @@ mod tests {
         );
         assert_eq!(s.target_index, 1);
         assert!(s.twist.linear_x_m_s > 0.1, "{:?}", s.twist);
-        // At B: arrived, zero command, terminal.
+        // At B: converged; held still until confirmed, then arrived (terminal).
+        for _ in 1..ExecutorConfig::default().settle_steps {
+            let s = ex.step(&obs(B, 4), 0.1);
+            assert_eq!((s.state, s.twist), (ExecutorState::Servoing, Twist::ZERO));
+            assert!(s.events.is_empty());
+        }
         let s = ex.step(&obs(B, 4), 0.1);
         assert_eq!(s.events, vec![ExecutorEvent::Arrived]);
         assert_eq!((s.state, s.twist), (ExecutorState::Arrived, Twist::ZERO));
@@ -556,7 +583,10 @@ mod tests {
         let s = ex.step(&obs(near, 4), 0.1);
         assert!(s.error_rms_rad.unwrap() > ExecutorConfig::default().servo.epsilon_rad);
         assert_eq!((s.target_index, s.events.len()), (0, 0));
-        // Converged at the relay: stop for a step, then go on to B.
+        // Converged at the relay (confirmed): stop, then go on to B.
+        for _ in 1..ExecutorConfig::default().settle_steps {
+            assert_eq!(ex.step(&obs(A, 4), 0.1).target_index, 0);
+        }
         let s = ex.step(&obs(A, 4), 0.1);
         assert_eq!(
             s.events,

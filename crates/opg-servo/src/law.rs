@@ -4,7 +4,8 @@
 //! *sector*. For each sector:
 //!
 //! - `α_i = θ_{i+1} − θ_i`, wrapped to [0, 2π), in the current (`c`) and goal (`g`) view;
-//! - `e_i = α_i^c − α_i^g` (the paper's residual `e_i = (θ_{i+1}^c − θ_i^c) − (θ_{i+1}^g − θ_i^g)`);
+//! - `e_i = α_i^c − α_i^g` (the paper's residual `e_i = (θ_{i+1}^c − θ_i^c) − (θ_{i+1}^g − θ_i^g)`),
+//!   wrapped to (−π, π] (an angle difference is defined modulo 2π; see the code);
 //! - `v_i = −(u_i + u_{i+1}) · e_i · cos(α_i^c / 2)` with `u_i` the unit vector toward keypoint
 //!   `i` in the base frame (the paper's local velocity equation).
 //!
@@ -29,6 +30,7 @@
 
 use crate::matching::{Snapshot, match_keypoints};
 use crate::{MatchConfig, ServoError, check_range};
+use opg_core::geometry::wrap_angle;
 use opg_core::observation::Observation;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{PI, TAU};
@@ -52,6 +54,13 @@ pub struct ServoConfig {
     pub weighting: bool,
     /// Lowest weight of a match: a match exactly at the threshold still counts this much.
     pub min_weight: f64,
+    /// Snapshot keypoints nearer the node than this (when their range is known) are not used
+    /// (m; 0 uses all). Their bearings swing by tens of degrees over a few decimetres of
+    /// displacement, so from a start a metre away they mostly scramble the sector order and
+    /// shrink the basin of convergence; the farther keypoints fix the position well enough
+    /// (σ = 1.5° at 2.5 m is 7 cm). Not in the paper, whose snapshots come from node positions
+    /// in open space; ours may sit next to furniture.
+    pub min_goal_range_m: f64,
     /// Saturation of `|u|` (m/s).
     pub max_speed_m_s: f64,
     /// Termination threshold `ε` on the RMS sector error (rad). The standard bearing noise
@@ -74,6 +83,7 @@ impl Default for ServoConfig {
             gain_m_s_per_rad: 2.0,
             weighting: true,
             min_weight: 0.05,
+            min_goal_range_m: 0.8,
             max_speed_m_s: 0.5,
             epsilon_rad: 0.05,
             turn_gain_per_s: 1.5,
@@ -217,8 +227,14 @@ pub struct BearingPair {
 pub fn servo_step(obs: &Observation, goal: &Snapshot, cfg: &ServoConfig) -> ServoOutcome {
     let matches = match_keypoints(&obs.keypoints, goal, &cfg.matching);
     let tau = f64::from(cfg.matching.match_cosine);
+    let near = |m: &crate::Match| {
+        goal.keypoints()[m.snapshot_index]
+            .range_m
+            .is_some_and(|r| r < cfg.min_goal_range_m)
+    };
     let pairs: Vec<BearingPair> = matches
         .iter()
+        .filter(|m| !near(m))
         .map(|m| BearingPair {
             current_rad: obs.keypoints[m.observation_index].bearing_rad,
             goal_rad: goal.keypoints()[m.snapshot_index].bearing_rad,
@@ -281,8 +297,11 @@ pub fn servo_from_bearings(
         if !panoramic && (PI - a.current_rad).rem_euclid(TAU) < alpha_c {
             continue;
         }
-        // e_i = α_i^c − α_i^g.
-        let e = alpha_c - alpha_g;
+        // e_i = α_i^c − α_i^g, wrapped to (−π, π]: the difference of two angles is only
+        // defined modulo 2π, and two keypoints at nearly one goal bearing swap order under
+        // the slightest displacement or bearing noise (α^c jumps from ≈0 to ≈2π); unwrapped,
+        // that jump would read as a 2π error although the arrangement barely changed.
+        let e = wrap_angle(alpha_c - alpha_g);
         // v_i = −(u_i + u_{i+1}) e_i cos(α_i^c / 2), u the unit vectors toward the keypoints
         // in the base frame.
         let (sa, ca) = a.current_rad.sin_cos();
@@ -350,7 +369,6 @@ pub fn servo_from_bearings(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use opg_core::geometry::wrap_angle;
     use opg_core::observation::Keypoint;
     use proptest::prelude::*;
 

@@ -13,6 +13,7 @@ pub mod eval;
 pub mod fixtures;
 pub mod record;
 pub mod render;
+pub mod robot;
 pub mod sensors;
 pub mod trajectory;
 pub mod vocab;
