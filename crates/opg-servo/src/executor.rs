@@ -658,6 +658,26 @@ mod tests {
     }
 
     #[test]
+    fn one_converged_frame_does_not_arrive() {
+        let mut ex = RouteExecutor::new(
+            vec![target(B, TargetKind::Final)],
+            ExecutorConfig::default(),
+        )
+        .unwrap();
+        let settle = ExecutorConfig::default().settle_steps;
+        assert!(settle >= 2);
+        // Converged, then off again: the confirmation count restarts.
+        for _ in 1..settle {
+            ex.step(&obs(B, 4), 0.1);
+        }
+        ex.step(&obs([-0.5, 0.4], 4), 0.1);
+        for _ in 1..settle {
+            assert_eq!(ex.step(&obs(B, 4), 0.1).state, ExecutorState::Servoing);
+        }
+        assert_eq!(ex.step(&obs(B, 4), 0.1).state, ExecutorState::Arrived);
+    }
+
+    #[test]
     fn timeouts_end_with_a_reason() {
         let cfg = ExecutorConfig {
             edge_timeout_s: 1.0,

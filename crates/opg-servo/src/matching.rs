@@ -324,12 +324,14 @@ fn inv_norm(f: &[f32]) -> f32 {
     }
 }
 
-/// Dot product in eight independent lanes, so that the compiler vectorises it.
+/// Dot product in eight independent lanes over fixed-size chunks (no bounds checks), so that
+/// the compiler vectorises it.
 fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let n = a.len().min(b.len());
+    let (ca, ra) = a[..n].as_chunks::<8>();
+    let (cb, rb) = b[..n].as_chunks::<8>();
     let mut acc = [0.0f32; 8];
-    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
+    for (x, y) in ca.iter().zip(cb) {
         for l in 0..8 {
             acc[l] += x[l] * y[l];
         }
