@@ -217,6 +217,12 @@ fn bench_quick_reports_the_record_figure() {
     assert!(v["record"]["apartment_s"].as_f64().unwrap() > 0.0);
     assert_eq!(v["mapping"]["frames"], 200);
     assert!(v["mapping"]["segments_per_s"].as_f64().unwrap() > 0.0);
+    assert!(v["servo"]["step_us"].as_f64().unwrap() > 0.0);
+    assert_eq!(v["servo"]["keypoints"], 32);
+    assert!(
+        v["localize"].is_null(),
+        "the quick run leaves localisation out"
+    );
 }
 
 #[test]

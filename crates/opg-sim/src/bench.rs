@@ -56,12 +56,28 @@ pub struct BenchReport {
     pub record: Option<RecordBench>,
     /// Mapping.
     pub mapping: Option<MappingBench>,
+    /// Node localisation on synthetic descriptor indexes (design.md §4.4).
+    pub localize: Option<opg_retrieve::bench::LocalizeFigures>,
+    /// One servo-law step (design.md §4.5).
+    pub servo: Option<ServoBench>,
+}
+
+/// Figures of the servo law.
+#[derive(Clone, Debug, Serialize)]
+pub struct ServoBench {
+    /// Microseconds per `servo_step` with 32 keypoints of 384-d features (median of batches).
+    pub step_us: f64,
+    /// Keypoints in the workload.
+    pub keypoints: usize,
 }
 
 impl BenchReport {
     /// Whether no benchmark ran.
     pub fn is_empty(&self) -> bool {
-        self.record.is_none() && self.mapping.is_none()
+        self.record.is_none()
+            && self.mapping.is_none()
+            && self.localize.is_none()
+            && self.servo.is_none()
     }
 
     /// A table.
@@ -97,6 +113,26 @@ impl BenchReport {
                 m.points_per_segment,
                 m.objects,
                 m.seconds
+            ));
+        }
+        if let Some(l) = &self.localize {
+            s.push_str(&format!(
+                "{:<28} {:>12.3}  synthetic descriptors, top 5 (median query)\n",
+                "localize.nodes_10k_ms", l.nodes_10k_ms
+            ));
+            s.push_str(&format!(
+                "{:<28} {:>12.3}  synthetic descriptors, top 5 (median query); R@1 {:.3}\n",
+                "localize.nodes_100k_ms", l.nodes_100k_ms, l.synthetic_r1_100k
+            ));
+            s.push_str(&format!(
+                "{:<28} {:>12}  descriptor + prefilter vector\n",
+                "localize.bytes_per_node", l.bytes_per_node
+            ));
+        }
+        if let Some(v) = &self.servo {
+            s.push_str(&format!(
+                "{:<28} {:>12.2}  {} keypoints\n",
+                "servo.step_us", v.step_us, v.keypoints
             ));
         }
         s
@@ -152,6 +188,12 @@ pub fn run(quick: bool, progress: &(dyn Fn(u64, u64) + Sync)) -> Result<BenchRep
             file_mb: bytes as f64 / 1e6,
         }),
         mapping: Some(mapping),
+        // Building 100 000 synthetic descriptors takes seconds: left out of the quick run.
+        localize: (!quick).then(|| opg_retrieve::bench::localize_figures(BENCH_SEED)),
+        servo: Some(ServoBench {
+            step_us: opg_servo::bench::step_us(),
+            keypoints: opg_servo::bench::KEYPOINTS,
+        }),
     })
 }
 
