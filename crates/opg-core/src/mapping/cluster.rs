@@ -159,7 +159,7 @@ pub fn largest_cluster(points: &[[f32; 3]], eps_m: f32, min_points: usize) -> Ve
     let count_within = |px: f32, py: f32, pz: f32, s: usize, e: usize| -> u32 {
         let (xs, ys, zs) = (&xs[s..e], &ys[s..e], &zs[s..e]);
         let mut c = 0u32;
-        for j in 0..xs.len() {
+        for j in 0..xs.len().min(ys.len()).min(zs.len()) {
             let (dx, dy, dz) = (px - xs[j], py - ys[j], pz - zs[j]);
             c += u32::from(dx * dx + dy * dy + dz * dz <= eps2);
         }
@@ -225,8 +225,10 @@ pub fn largest_cluster(points: &[[f32; 3]], eps_m: f32, min_points: usize) -> Ve
             while j < re {
                 let end = (j + 16).min(re);
                 let mut hits = 0u32;
-                for (t, q) in (j..end).enumerate() {
-                    let (dx, dy, dz) = (px - cx[q], py - cy[q], pz - cz[q]);
+                // Sliced first: no bounds check in the loop, which then vectorises.
+                let (bx, by, bz) = (&cx[j..end], &cy[j..end], &cz[j..end]);
+                for t in 0..bx.len().min(by.len()).min(bz.len()) {
+                    let (dx, dy, dz) = (px - bx[t], py - by[t], pz - bz[t]);
                     hits |= u32::from(dx * dx + dy * dy + dz * dz <= eps2) << t;
                 }
                 while hits != 0 {
@@ -362,11 +364,27 @@ mod tests {
         proptest::collection::vec(pt, 0..400)
     }
 
+    fn dense_cloud() -> impl Strategy<Value = Vec<[f32; 3]>> {
+        // Dense clumps (cells of eps / 2 holding ≥ min_points points: the all-core shortcut),
+        // thin strips that link only through cells two apart, and scattered noise.
+        let pt = prop_oneof![
+            6 => [0.0f32..0.12, 0.0f32..0.12, 0.0f32..0.12],
+            3 => (0i32..60, 0i32..2).prop_map(|(x, y)| [0.3 + x as f32 * 0.045, y as f32 * 0.07, 0.0]),
+            1 => [-0.5f32..3.0, -0.5f32..0.5, -0.5f32..0.5],
+        ];
+        proptest::collection::vec(pt, 0..300)
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig { cases: 200, failure_persistence: None, ..ProptestConfig::default() })]
         #[test]
         fn grid_dbscan_equals_the_reference(pts in cloud(), min_points in 1usize..14, eps in prop_oneof![Just(0.1f32), 0.03f32..0.3]) {
             prop_assert_eq!(largest_cluster(&pts, eps, min_points), reference(&pts, eps, min_points));
+        }
+
+        #[test]
+        fn grid_dbscan_equals_the_reference_on_dense_clouds(pts in dense_cloud(), min_points in 1usize..30) {
+            prop_assert_eq!(largest_cluster(&pts, 0.1, min_points), reference(&pts, 0.1, min_points));
         }
     }
 

@@ -8,7 +8,7 @@ use rayon::prelude::*;
 use super::cluster::largest_cluster;
 use super::config::{MapError, MapperConfig, OverlapNorm};
 use super::index::AabbGrid;
-use super::structure::StructureMap;
+use super::structure::{StructureKeys, StructureMap};
 use super::types::{FrameVisibility, FusedObject, MapResult, MapStats};
 use super::voxel::{Aabb, VoxelCloud, neighbour_offsets, voxel_downsample};
 use crate::ObjectId;
@@ -201,23 +201,71 @@ impl Mapper {
     /// merges sequentially in segment order, and every `post_merge_every_frames` frames runs the
     /// post-merge pass.
     pub fn add(&mut self, frame: FrameInput<'_>) -> Result<(), MapError> {
-        let (rotation, translation) = self.validate(&frame)?;
-        let cfg = &self.config;
-        let inv_voxel = self.inv_voxel;
-        let cleaned: Vec<Cleaned> = frame
-            .segments
-            .par_iter()
-            .map(|s| clean_segment(s, &rotation, &translation, cfg))
-            .collect();
-        let features: Vec<Vec<f32>> = frame
-            .segments
+        self.add_frames(std::slice::from_ref(&frame))
+    }
+
+    /// Feeds several frames, in order: the same result as [`Mapper::add`] on each in turn (on an
+    /// error, the frames before the failing one have been fed and it and the rest have not),
+    /// faster — the per-segment cleaning, which does not depend on the map, runs for all of them
+    /// in one parallel pass, so that a frame with few segments does not leave cores idle.
+    pub fn add_frames(&mut self, frames: &[FrameInput<'_>]) -> Result<(), MapError> {
+        let mut poses = Vec::with_capacity(frames.len());
+        let mut error = None;
+        for f in frames {
+            match self.validate(f) {
+                Ok(p) => poses.push(p),
+                Err(e) => {
+                    error = Some(e);
+                    break;
+                }
+            }
+        }
+        let valid = &frames[..poses.len()];
+        let jobs: Vec<(usize, usize)> = valid
             .iter()
-            .map(|s| {
-                let mut f = s.feature.clone();
-                crate::feature::normalize(&mut f);
-                f
-            })
+            .enumerate()
+            .flat_map(|(fi, f)| (0..f.segments.len()).map(move |si| (fi, si)))
             .collect();
+        let (cfg, structure) = (&self.config, &self.structure);
+        let (prepared, keys): (Vec<(Cleaned, Vec<f32>)>, Vec<StructureKeys>) = rayon::join(
+            || {
+                jobs.par_iter()
+                    .map(|&(fi, si)| {
+                        let s = &valid[fi].segments[si];
+                        let (r, t) = &poses[fi];
+                        let mut f = s.feature.clone();
+                        crate::feature::normalize(&mut f);
+                        (clean_segment(s, r, t, cfg), f)
+                    })
+                    .collect()
+            },
+            || {
+                valid
+                    .par_iter()
+                    .zip(&poses)
+                    .map(|(f, (r, t))| structure.keys(r, t, f.structure_points_in_camera))
+                    .collect()
+            },
+        );
+        let mut prepared = prepared.into_iter();
+        for (f, k) in valid.iter().zip(keys) {
+            let (cleaned, features): (Vec<Cleaned>, Vec<Vec<f32>>) =
+                prepared.by_ref().take(f.segments.len()).unzip();
+            self.apply_frame(f, cleaned, features, &k);
+        }
+        error.map_or(Ok(()), Err)
+    }
+
+    /// Associates and fuses one validated, cleaned frame (segment `i` of `frame` is
+    /// `cleaned[i]`, with unit feature `features[i]`).
+    fn apply_frame(
+        &mut self,
+        frame: &FrameInput<'_>,
+        cleaned: Vec<Cleaned>,
+        features: Vec<Vec<f32>>,
+        structure_keys: &StructureKeys,
+    ) {
+        let inv_voxel = self.inv_voxel;
         let matches: Vec<Option<u32>> = cleaned
             .par_iter()
             .zip(features.par_iter())
@@ -281,9 +329,8 @@ impl Mapper {
         }
         self.visibility
             .push((frame.index, frame.stamp_ns, *frame.world_from_base, seen));
-        let dropped = self
-            .structure
-            .add(&rotation, &translation, frame.structure_points_in_camera);
+        self.structure.insert(structure_keys);
+        let dropped = structure_keys.dropped;
         self.stats.nonfinite_points_dropped += dropped.nonfinite;
         self.stats.points_out_of_range_dropped += dropped.out_of_range;
         self.stats.frames += 1;
@@ -291,7 +338,6 @@ impl Mapper {
         if k > 0 && self.stats.frames.is_multiple_of(k) {
             self.post_merge();
         }
-        Ok(())
     }
 
     /// Checks poses and features; returns the camera rotation and translation.
@@ -759,16 +805,83 @@ pub fn overlap_ratio(
     if d == 0 { 0.0 } else { hits as f64 / d as f64 }
 }
 
-/// Maps a whole recording (the batch API): [`Mapper::new`], [`Mapper::add_frame`] for each
-/// frame in order, [`Mapper::finish`].
+/// Frames [`map_frames`] cleans in one parallel pass: enough segments to keep two cores busy
+/// on a recording of ~4 segments per frame, little memory (cleaned points of 16 frames).
+const BATCH_FRAMES: usize = 16;
+
+/// Maps a whole recording (the batch API): [`Mapper::new`], [`Mapper::add_frames`] on batches
+/// of frames in order (the same result as [`Mapper::add_frame`] on each), [`Mapper::finish`].
 pub fn map_frames<'a>(
     frames: impl IntoIterator<Item = &'a Frame>,
     config: &MapperConfig,
     hook: Option<&dyn CaptionHook>,
 ) -> Result<MapResult, MapError> {
     let mut m = Mapper::new(config.clone())?;
+    let mut batch: Vec<FrameInput<'a>> = Vec::with_capacity(BATCH_FRAMES);
     for f in frames {
-        m.add_frame(f)?;
+        batch.push(FrameInput::from(f));
+        if batch.len() == BATCH_FRAMES {
+            m.add_frames(&batch)?;
+            batch.clear();
+        }
     }
+    m.add_frames(&batch)?;
     Ok(m.finish(hook))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mapping::synthetic::{SyntheticConfig, synthetic_stream};
+
+    fn stream() -> Vec<Frame> {
+        synthetic_stream(&SyntheticConfig {
+            frames: 60,
+            objects: 15,
+            segments_per_frame: 6,
+            points_per_segment: 200,
+            feature_dim: 16,
+            ..SyntheticConfig::default()
+        })
+        .0
+    }
+
+    #[test]
+    fn add_frames_equals_add_frame_in_turn() {
+        let frames = stream();
+        let cfg = MapperConfig::default();
+        let mut one = Mapper::new(cfg.clone()).unwrap();
+        for f in &frames {
+            one.add_frame(f).unwrap();
+        }
+        let mut batched = Mapper::new(cfg.clone()).unwrap();
+        for chunk in frames.chunks(7) {
+            let inputs: Vec<FrameInput<'_>> = chunk.iter().map(FrameInput::from).collect();
+            batched.add_frames(&inputs).unwrap();
+        }
+        let (a, b) = (one.finish(None), batched.finish(None));
+        assert!(a.objects.len() > 3, "{}", a.objects.len());
+        assert_eq!(a, b);
+        assert_eq!(a, map_frames(&frames, &cfg, None).unwrap());
+    }
+
+    #[test]
+    fn add_frames_stops_at_the_first_bad_frame() {
+        let mut frames = stream();
+        frames[4].world_from_camera.rotation_xyzw = [0.0, 0.0, 0.0, 2.0];
+        let cfg = MapperConfig::default();
+        let mut batched = Mapper::new(cfg.clone()).unwrap();
+        let inputs: Vec<FrameInput<'_>> = frames[..8].iter().map(FrameInput::from).collect();
+        let err = batched.add_frames(&inputs).unwrap_err();
+        assert!(
+            matches!(err, MapError::NotOrthonormal { frame: 4, .. }),
+            "{err}"
+        );
+        assert_eq!(batched.stats().frames, 4);
+        let mut one = Mapper::new(cfg).unwrap();
+        for f in &frames[..4] {
+            one.add_frame(f).unwrap();
+        }
+        assert_eq!(batched.finish(None), one.finish(None));
+    }
 }

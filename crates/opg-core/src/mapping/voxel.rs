@@ -42,8 +42,8 @@ pub(crate) fn mix(mut z: u64) -> u64 {
 }
 
 /// Bits per axis in a packed key; indices must lie in `(-LIMIT, LIMIT)`.
-const BITS: u32 = 21;
-const OFFSET: i64 = 1 << (BITS - 1);
+pub(crate) const BITS: u32 = 21;
+pub(crate) const OFFSET: i64 = 1 << (BITS - 1);
 /// Largest |index| accepted; a margin below the field's range keeps `key ± neighbour offset`
 /// inside its field (no carry into the next axis).
 const LIMIT: i64 = OFFSET - 8;
