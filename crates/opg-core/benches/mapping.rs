@@ -1,9 +1,10 @@
 //! Mapper throughput on the synthetic stream (design.md §4.1): 100 boxes in a 10 × 8 m flat,
 //! 30 segments per frame of 500 points, 384-d features at cosine 0.95 to their object's.
+//! `OPG_BENCH_FRAMES` sets the stream's length (default 2000, evaluation.md's workload).
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use opg_core::mapping::synthetic::{SyntheticConfig, synthetic_stream};
-use opg_core::mapping::{Mapper, MapperConfig};
+use opg_core::mapping::{Mapper, MapperConfig, map_frames};
 
 fn bench(c: &mut Criterion) {
     let frames_n: usize = std::env::var("OPG_BENCH_FRAMES")
@@ -15,13 +16,9 @@ fn bench(c: &mut Criterion) {
         ..SyntheticConfig::default()
     });
     let segments: usize = frames.iter().map(|f| f.segments.len()).sum();
-    // One timed run, printed with the workload (criterion's figure follows).
-    let mut m = Mapper::new(MapperConfig::default()).expect("config");
+    // One timed run of the batch API, printed with the workload (criterion's figures follow).
     let t0 = std::time::Instant::now();
-    for f in &frames {
-        m.add_frame(f).expect("frame");
-    }
-    let r = m.finish(None);
+    let r = map_frames(&frames, &MapperConfig::default(), None).expect("map");
     let dt = t0.elapsed().as_secs_f64();
     eprintln!(
         "{segments} segments in {dt:.3} s = {:.0} segments/s on {} threads; {} objects",
@@ -32,6 +29,10 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("mapping");
     g.sample_size(10);
     g.throughput(Throughput::Elements(segments as u64));
+    g.bench_function("synthetic_stream_batch", |b| {
+        b.iter(|| map_frames(&frames, &MapperConfig::default(), None).expect("map"))
+    });
+    // The online API, a frame at a time (what `opg map` streaming a recording does).
     g.bench_function("synthetic_stream", |b| {
         b.iter(|| {
             let mut m = Mapper::new(MapperConfig::default()).expect("config");
