@@ -6,11 +6,13 @@
 //! report's seed.
 
 pub mod mapping_score;
+pub mod scene_graph_score;
 
 use crate::record::{RecordConfig, SensedWorld, plan, simulate_frames};
 use crate::world::Scene;
 use crate::world::generate::{GenerateConfig, generate_apartment};
 use mapping_score::{MappingScore, score_mapping};
+use scene_graph_score::{SceneGraphCounts, SceneGraphScore, score_scene_graph};
 use opg_core::recording::Frame;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -34,7 +36,7 @@ pub const EXPERIMENTS: &[(&str, &str)] = &[
 ];
 
 /// The experiments this build implements.
-pub const IMPLEMENTED: &[&str] = &["mapping"];
+pub const IMPLEMENTED: &[&str] = &["mapping", "scene_graph"];
 
 /// What to evaluate.
 #[derive(Clone, Debug, Default)]
@@ -79,6 +81,30 @@ pub struct MappingReport {
     pub per_scene: BTreeMap<String, MappingScore>,
 }
 
+/// Object-scene-graph quality (evaluation.md keys `scene_graph.*`; protocol in
+/// [`scene_graph_score`]): counts pooled over scenes, and per scene.
+#[derive(Clone, Debug, Serialize)]
+pub struct SceneGraphReport {
+    /// Matched predicted rooms / predicted rooms (cell IoU ≥ 0.5).
+    pub room_precision: f64,
+    /// Matched truth rooms / observed truth rooms.
+    pub room_recall: f64,
+    /// Truth doors with a predicted doorway within 0.5 m / truth doors.
+    pub doorway_recall: f64,
+    /// Matched rooms with the right type / matched rooms.
+    pub room_label_accuracy: f64,
+    /// Support pairs with the right supporter / support pairs.
+    pub supporter_accuracy: f64,
+    /// Support pairs with the right relation label / support pairs.
+    pub relation_accuracy: f64,
+    /// Matched objects with the right role (supporter or regular) / matched objects.
+    pub role_accuracy: f64,
+    /// The pooled counts.
+    pub counts: SceneGraphCounts,
+    /// Per scene.
+    pub per_scene: BTreeMap<String, SceneGraphScore>,
+}
+
 /// The report (`report.json`).
 #[derive(Clone, Debug, Serialize)]
 pub struct EvalReport {
@@ -95,6 +121,9 @@ pub struct EvalReport {
     /// Mapping quality, when it ran.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mapping: Option<MappingReport>,
+    /// Scene-graph quality, when it ran.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scene_graph: Option<SceneGraphReport>,
 }
 
 impl EvalReport {
@@ -149,6 +178,9 @@ impl EvalReport {
                 m.under_segmented,
             ));
             s.push('\n');
+        }
+        if let Some(g) = &self.scene_graph {
+            s.push_str(&scene_graph_text(g));
         }
         for p in &self.pending {
             s.push_str(&format!("  {:<12} pending — needs {}\n", p.key, p.needs));
@@ -296,6 +328,66 @@ pub fn evaluate_mapping(runs: &[SceneRun]) -> Result<MappingReport, EvalError> {
     })
 }
 
+/// Builds every scene's object scene graph with the default configuration and scores it.
+pub fn evaluate_scene_graph(runs: &[SceneRun]) -> Result<SceneGraphReport, EvalError> {
+    let cfg = opg_core::scene_graph::SceneGraphConfig::default();
+    let mut per_scene = BTreeMap::new();
+    let mut counts = SceneGraphCounts::default();
+    for run in runs {
+        let graph = opg_core::scene_graph::build_scene_graph(&run.map, &cfg).map_err(|e| {
+            EvalError::Simulation {
+                scene: run.name.clone(),
+                message: e.to_string(),
+            }
+        })?;
+        let score = score_scene_graph(&run.scene, &run.frames, &graph);
+        counts.add(&score.counts);
+        per_scene.insert(run.name.clone(), score);
+    }
+    let s = counts.scores();
+    Ok(SceneGraphReport {
+        room_precision: s[0],
+        room_recall: s[1],
+        doorway_recall: s[2],
+        room_label_accuracy: s[3],
+        supporter_accuracy: s[4],
+        relation_accuracy: s[5],
+        role_accuracy: s[6],
+        counts,
+        per_scene,
+    })
+}
+
+/// The scene-graph table of the text report.
+fn scene_graph_text(g: &SceneGraphReport) -> String {
+    let mut s = String::from(
+        "\nScene graph (rooms: cell IoU ≥ 0.5; doorways within 0.5 m; supporters and relations on\n truth support pairs with both objects matched; truth carried into the odometry frame)\n",
+    );
+    s.push_str(&format!(
+        "{:<24} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>11} {:>9}\n",
+        "scene", "room_p", "room_r", "door_r", "label", "supp", "rel", "role", "rooms p/t", "doors"
+    ));
+    let row = |name: &str, v: [f64; 7], c: &SceneGraphCounts| {
+        format!(
+            "{name:<24} {:>6.3} {:>6.3} {:>6.3} {:>6.3} {:>6.3} {:>6.3} {:>6.3} {:>11} {:>9}\n",
+            v[0],
+            v[1],
+            v[2],
+            v[3],
+            v[4],
+            v[5],
+            v[6],
+            format!("{}/{}", c.rooms_predicted, c.rooms_truth),
+            format!("{}/{}", c.doors_found, c.doors_truth),
+        )
+    };
+    for (name, r) in &g.per_scene {
+        s.push_str(&row(name, r.counts.scores(), &r.counts));
+    }
+    s.push_str(&row("pooled", g.counts.scores(), &g.counts));
+    s
+}
+
 /// Runs the selected experiments.
 pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
     for k in &opts.only {
@@ -329,6 +421,7 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
             })
             .collect(),
         mapping: None,
+        scene_graph: None,
     };
     let needs_runs = IMPLEMENTED.iter().any(|k| wanted(k));
     let mut runs = Vec::new();
@@ -340,6 +433,10 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
     if wanted("mapping") {
         report.mapping = Some(evaluate_mapping(&runs)?);
         report.ran.push("mapping".into());
+    }
+    if wanted("scene_graph") {
+        report.scene_graph = Some(evaluate_scene_graph(&runs)?);
+        report.ran.push("scene_graph".into());
     }
     if let Some(dir) = &opts.out {
         let io = |p: &std::path::Path, source| EvalError::Io {
