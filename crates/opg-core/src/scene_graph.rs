@@ -70,8 +70,8 @@ pub use types::{
 };
 pub use view::{SceneEdge, SceneGraphView, SceneNode};
 
-use crate::mapping::MapResult;
 use crate::RoomId;
+use crate::mapping::MapResult;
 
 /// Builds the object scene graph of a map with the default labelers ([`PriorRoomLabeler`]
 /// over the bundled table, [`GeometricRelationLabeler`] from `cfg.objects`).
@@ -151,7 +151,12 @@ pub fn build_scene_graph_with(
     let trajectory: Vec<[f64; 2]> = map
         .frames
         .iter()
-        .map(|f| [f.world_from_base.translation[0], f.world_from_base.translation[1]])
+        .map(|f| {
+            [
+                f.world_from_base.translation[0],
+                f.world_from_base.translation[1],
+            ]
+        })
         .collect();
     let grid = build_occupancy(&map.structure_points, &trajectory, &cfg.occupancy)?;
     let seg = segment_rooms(&grid, &cfg.rooms);
@@ -205,8 +210,13 @@ pub fn build_scene_graph_with(
             supporters: Vec::new(),
         })
         .collect();
+    let top_z_m: Vec<f64> = map
+        .objects
+        .iter()
+        .map(|o| objects::top_surface_z_m(&o.points, o.bbox_max[2]))
+        .collect();
     objects::assign_roles(&mut objects, &cfg.objects);
-    objects::assign_supporters(&mut objects, &cfg.objects);
+    objects::assign_supporters(&mut objects, &top_z_m, &cfg.objects);
     // A regular object outside every room takes its first supporter's room.
     for i in 0..objects.len() {
         if objects[i].room.is_none()
@@ -216,7 +226,8 @@ pub fn build_scene_graph_with(
         }
     }
     for room in &mut rooms {
-        let inside: Vec<&SceneObject> = objects.iter().filter(|o| o.room == Some(room.id)).collect();
+        let inside: Vec<&SceneObject> =
+            objects.iter().filter(|o| o.room == Some(room.id)).collect();
         let l = room_labeler.label_room(&inside);
         room.label = l.label;
         room.label_score = if l.score.is_finite() {
@@ -225,8 +236,12 @@ pub fn build_scene_graph_with(
             0.0
         };
     }
-    let relations =
-        relations::label_relations(&objects, cfg.relations.candidate_gap_m, relation_labeler);
+    let relations = relations::label_relations(
+        &objects,
+        &top_z_m,
+        cfg.relations.candidate_gap_m,
+        relation_labeler,
+    );
     Ok(SceneGraph {
         grid,
         room_of_cell: seg.room_of_cell,

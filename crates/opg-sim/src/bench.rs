@@ -43,6 +43,22 @@ pub struct MappingBench {
     pub objects: u64,
 }
 
+/// Figures of the object-scene-graph build (`opg_core::scene_graph::build_scene_graph`) on
+/// the benchmark apartment's map.
+#[derive(Clone, Debug, Serialize)]
+pub struct SceneGraphBench {
+    /// Milliseconds per build (median of 5; the map is in memory).
+    pub apartment_ms: f64,
+    /// Occupancy-grid cells.
+    pub cells: u64,
+    /// Rooms found.
+    pub rooms: u64,
+    /// Objects in the graph.
+    pub objects: u64,
+    /// Relations labelled.
+    pub relations: u64,
+}
+
 /// The benchmark report (`opg bench --json`).
 #[derive(Clone, Debug, Serialize)]
 pub struct BenchReport {
@@ -56,12 +72,15 @@ pub struct BenchReport {
     pub record: Option<RecordBench>,
     /// Mapping.
     pub mapping: Option<MappingBench>,
+    /// Scene-graph build.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scene_graph: Option<SceneGraphBench>,
 }
 
 impl BenchReport {
     /// Whether no benchmark ran.
     pub fn is_empty(&self) -> bool {
-        self.record.is_none() && self.mapping.is_none()
+        self.record.is_none() && self.mapping.is_none() && self.scene_graph.is_none()
     }
 
     /// A table.
@@ -97,6 +116,17 @@ impl BenchReport {
                 m.points_per_segment,
                 m.objects,
                 m.seconds
+            ));
+        }
+        if let Some(g) = &self.scene_graph {
+            s.push_str(&format!(
+                "{:<28} {:>12.1}  {} cells → {} rooms, {} objects, {} relations\n",
+                "scene_graph.apartment_ms",
+                g.apartment_ms,
+                g.cells,
+                g.rooms,
+                g.objects,
+                g.relations
             ));
         }
         s
@@ -152,6 +182,45 @@ pub fn run(quick: bool, progress: &(dyn Fn(u64, u64) + Sync)) -> Result<BenchRep
             file_mb: bytes as f64 / 1e6,
         }),
         mapping: Some(mapping),
+        scene_graph: Some(bench_scene_graph(&scene, quick)?),
+    })
+}
+
+/// Builds the benchmark apartment's scene graph from its map (simulated and mapped first, so
+/// that only the build is timed): the median of 5 builds.
+pub fn bench_scene_graph(
+    scene: &crate::world::Scene,
+    quick: bool,
+) -> Result<SceneGraphBench, BenchError> {
+    let mut frames = crate::eval::simulate_scene("bench", scene, 0)
+        .map_err(|e| BenchError::Workload(e.to_string()))?;
+    if quick {
+        frames.truncate(200);
+    }
+    let map = opg_core::mapping::map_frames(
+        frames.iter(),
+        &opg_core::mapping::MapperConfig::default(),
+        None,
+    )
+    .map_err(|e| BenchError::Workload(e.to_string()))?;
+    let cfg = opg_core::scene_graph::SceneGraphConfig::default();
+    let mut ms = Vec::new();
+    let mut graph = None;
+    for _ in 0..5 {
+        let t0 = Instant::now();
+        let g = opg_core::scene_graph::build_scene_graph(&map, &cfg)
+            .map_err(|e| BenchError::Workload(e.to_string()))?;
+        ms.push(t0.elapsed().as_secs_f64() * 1e3);
+        graph = Some(g);
+    }
+    ms.sort_by(f64::total_cmp);
+    let g = graph.ok_or_else(|| BenchError::Workload("no scene graph built".into()))?;
+    Ok(SceneGraphBench {
+        apartment_ms: ms[ms.len() / 2],
+        cells: g.grid.spec.len() as u64,
+        rooms: g.rooms.len() as u64,
+        objects: g.objects.len() as u64,
+        relations: g.relations.len() as u64,
     })
 }
 

@@ -162,10 +162,7 @@ impl RoomLabeler for PriorRoomLabeler {
                 (t.as_str(), l)
             })
             .collect();
-        let max = logp
-            .iter()
-            .map(|x| x.1)
-            .fold(f64::NEG_INFINITY, f64::max);
+        let max = logp.iter().map(|x| x.1).fold(f64::NEG_INFINITY, f64::max);
         let z: f64 = logp.iter().map(|x| (x.1 - max).exp()).sum();
         logp.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(b.0)));
         let (label, l) = logp[0];

@@ -26,6 +26,52 @@ pub fn box_gap_m(a: &SceneObject, b: &SceneObject) -> f64 {
     s.sqrt()
 }
 
+/// The height of an object's top surface (m, world z) from its points: the upper edge of the
+/// highest 2 cm height bin holding at least 30 % as many points as the fullest bin; `bbox_max_z`
+/// without points.
+///
+/// Why not the box top: a supporter's fused points often include a few segments of what
+/// stands on it (a vase merged into the table), which lift its box far above the surface
+/// those objects rest on; a horizontal surface is a dense layer of points, a few merged
+/// objects are not.
+///
+/// # Complexity
+/// O(points + bins).
+pub fn top_surface_z_m(points: &[[f32; 3]], bbox_max_z: f64) -> f64 {
+    const BIN_M: f64 = 0.02;
+    let zs: Vec<f64> = points
+        .iter()
+        .map(|p| f64::from(p[2]))
+        .filter(|z| z.is_finite())
+        .collect();
+    let Some(lo) = zs.iter().copied().reduce(f64::min) else {
+        return bbox_max_z;
+    };
+    let hi = zs.iter().copied().fold(lo, f64::max);
+    let n = (((hi - lo) / BIN_M).floor() as usize + 1).min(4096);
+    let mut bins = vec![0usize; n];
+    for z in &zs {
+        bins[(((z - lo) / BIN_M).floor() as usize).min(n - 1)] += 1;
+    }
+    let max = bins.iter().copied().max().unwrap_or(0);
+    let top = (0..n)
+        .rev()
+        .find(|&b| bins[b] * 10 >= max * 3)
+        .unwrap_or(n - 1);
+    (lo + (top + 1) as f64 * BIN_M).min(bbox_max_z)
+}
+
+/// Share of `a`'s footprint inside `b`'s.
+pub fn footprint_share(a: &SceneObject, b: &SceneObject) -> f64 {
+    let mut inter = 1.0;
+    let mut area = 1.0;
+    for k in 0..2 {
+        inter *= (a.bbox_max[k].min(b.bbox_max[k]) - a.bbox_min[k].max(b.bbox_min[k])).max(0.0);
+        area *= (a.bbox_max[k] - a.bbox_min[k]).max(1e-6);
+    }
+    inter / area
+}
+
 /// Whether `obj`'s centroid lies in `sup`'s footprint grown by `margin_m`.
 pub fn centroid_over(obj: &SceneObject, sup: &SceneObject, margin_m: f64) -> bool {
     (0..2).all(|k| {
@@ -37,24 +83,33 @@ pub fn centroid_over(obj: &SceneObject, sup: &SceneObject, margin_m: f64) -> boo
 /// How `obj` rests on `sup`, if it does, with a cost (lower = better, m).
 ///
 /// - `On`: the centroid is over `sup`'s footprint (grown by `footprint_margin_m`) and the
-///   centroid is above `sup`'s top minus `on_tolerance_m`.
-/// - `Inside`: the centroid is over the footprint and between `sup`'s bottom and top.
+///   object's bottom is within `on_tolerance_m` of `sup_top_z_m` ([`top_surface_z_m`]).
+/// - `Inside`: the centroid is over the footprint itself, at least half the object's
+///   footprint lies in it, and the object's bottom is between `sup`'s bottom (plus 2 cm: the
+///   lowest shelf board) and its top surface — not an object on the floor beside it whose
+///   box overlaps.
 /// - `NextTo`: the footprints are at most `next_to_m` apart.
 pub fn support_of(
     obj: &SceneObject,
     sup: &SceneObject,
+    sup_top_z_m: f64,
     cfg: &ObjectConfig,
 ) -> Option<(SupportKind, f64)> {
+    let tol = cfg.on_tolerance_m;
     if centroid_over(obj, sup, cfg.footprint_margin_m) {
-        let top = sup.bbox_max[2];
-        if obj.centroid[2] >= top - cfg.on_tolerance_m {
-            let gap = (obj.bbox_min[2] - top).abs();
-            if gap <= cfg.on_tolerance_m + (obj.bbox_max[2] - obj.bbox_min[2]) {
-                return Some((SupportKind::On, gap));
-            }
+        let bottom = obj.bbox_min[2];
+        let gap = (bottom - sup_top_z_m).abs();
+        if gap <= tol {
+            return Some((SupportKind::On, gap));
+        }
+        if bottom > sup_top_z_m {
+            // Above the surface without touching it: not supported by it.
             return None;
         }
-        if obj.centroid[2] >= sup.bbox_min[2] {
+        if centroid_over(obj, sup, 0.0)
+            && footprint_share(obj, sup) >= 0.5
+            && bottom >= sup.bbox_min[2] + 0.02
+        {
             return Some((SupportKind::Inside, 0.0));
         }
     }
@@ -87,7 +142,9 @@ pub fn assign_roles(objects: &mut [SceneObject], cfg: &ObjectConfig) {
 ///
 /// # Complexity
 /// O(regular × supporters).
-pub fn assign_supporters(objects: &mut [SceneObject], cfg: &ObjectConfig) {
+///
+/// `top_z_m[i]` is object `i`'s top surface ([`top_surface_z_m`]).
+pub fn assign_supporters(objects: &mut [SceneObject], top_z_m: &[f64], cfg: &ObjectConfig) {
     let supporters: Vec<usize> = (0..objects.len())
         .filter(|&i| objects[i].role == ObjectRole::Supporter)
         .collect();
@@ -109,7 +166,8 @@ pub fn assign_supporters(objects: &mut [SceneObject], cfg: &ObjectConfig) {
             if nearest.is_none_or(|(g, id)| gap < g || (gap == g && s.id < id)) {
                 nearest = Some((gap, s.id));
             }
-            if let Some((kind, cost)) = support_of(o, s, cfg) {
+            let top = top_z_m.get(j).copied().unwrap_or(s.bbox_max[2]);
+            if let Some((kind, cost)) = support_of(o, s, top, cfg) {
                 let rank = u8::from(kind == SupportKind::NextTo);
                 rest.push((rank, cost, s.id, kind));
             }
@@ -161,7 +219,8 @@ pub(crate) mod tests {
     fn assign(objects: &mut [SceneObject]) {
         let cfg = ObjectConfig::default();
         assign_roles(objects, &cfg);
-        assign_supporters(objects, &cfg);
+        let tops: Vec<f64> = objects.iter().map(|o| o.bbox_max[2]).collect();
+        assign_supporters(objects, &tops, &cfg);
     }
 
     #[test]
@@ -178,6 +237,17 @@ pub(crate) mod tests {
         assert_eq!(
             v[2].supporters,
             vec![
+                (ObjectId(0), SupportKind::NextTo),
+                (ObjectId(1), SupportKind::NextTo)
+            ],
+            "equal gaps: lower id first"
+        );
+        // Nearer the second table, that one comes first.
+        v[2] = obj(2, "cup", [1.15, 0.35, 0.0], [1.25, 0.45, 0.1]);
+        assign(&mut v);
+        assert_eq!(
+            v[2].supporters,
+            vec![
                 (ObjectId(1), SupportKind::NextTo),
                 (ObjectId(0), SupportKind::NextTo)
             ]
@@ -186,6 +256,24 @@ pub(crate) mod tests {
         v[2] = obj(2, "cup", [0.4, 0.35, 0.75], [0.5, 0.45, 0.85]);
         assign(&mut v);
         assert_eq!(v[2].supporters, vec![(ObjectId(0), SupportKind::On)]);
+    }
+
+    #[test]
+    fn top_surface_ignores_a_few_points_above() {
+        // A table top at 0.75 m (dense) and a vase's 20 points up to 1.05 m.
+        let mut pts = Vec::new();
+        for i in 0..400 {
+            pts.push([(i % 20) as f32 * 0.05, (i / 20) as f32 * 0.05, 0.745]);
+        }
+        for i in 0..60 {
+            pts.push([0.0, 0.0, i as f32 * 0.0125]);
+        }
+        for i in 0..20 {
+            pts.push([0.5, 0.5, 0.76 + i as f32 * 0.015]);
+        }
+        let top = top_surface_z_m(&pts, 1.05);
+        assert!((top - 0.75).abs() < 0.03, "{top}");
+        assert_eq!(top_surface_z_m(&[], 0.9), 0.9);
     }
 
     #[test]
@@ -207,7 +295,8 @@ pub(crate) mod tests {
         // With the shelf in another room, the orphan hangs off its room only.
         v[0].room = Some(crate::RoomId(0));
         v[3].room = Some(crate::RoomId(1));
-        assign_supporters(&mut v, &ObjectConfig::default());
+        let tops: Vec<f64> = v.iter().map(|o| o.bbox_max[2]).collect();
+        assign_supporters(&mut v, &tops, &ObjectConfig::default());
         assert!(v[3].supporters.is_empty());
     }
 }

@@ -2,22 +2,27 @@
 //! by 3D proximity, labelled by a hook — an LLM in the paper, geometry by default).
 
 use super::objects::{box_gap_m, centroid_over, footprint_gap_m};
-use super::types::{Relation, RelationLabel, SceneObject};
+use super::types::{Relation, RelationLabel, SceneObject, SupportKind};
 
 /// Labels one candidate pair. The builder offers each pair once, the smaller object (by box
 /// volume; ties: lower id) as `subject`: "`subject` is `label` `object`".
 pub trait RelationLabeler {
     /// The relation and a confidence in [0, 1], or `None` for no relation.
-    fn label(&self, subject: &SceneObject, object: &SceneObject) -> Option<(RelationLabel, f32)>;
+    /// `object_top_z_m` is the height of the object's top surface from its points
+    /// ([`super::objects::top_surface_z_m`]), which may lie below its box top.
+    fn label(
+        &self,
+        subject: &SceneObject,
+        object: &SceneObject,
+        object_top_z_m: f64,
+    ) -> Option<(RelationLabel, f32)>;
 }
 
 /// The default labeler: box geometry only, deterministic.
 ///
-/// - `on top of`: the subject's centroid is over the object's footprint (grown by
-///   `footprint_margin_m`), at or above the object's top (less `on_tolerance_m`), and its
-///   bottom is near that top; confidence falls from 1 with the vertical gap.
-/// - `inside`: the centroid is over the footprint and between the object's bottom and top;
-///   confidence = the share of the subject's box inside the object's (at least 0.5).
+/// - `on top of` / `inside`: as [`super::objects::support_of`] decides `On` / `Inside`;
+///   confidence falls from 1 with the vertical gap to the top surface, resp. is the share of
+///   the subject's box inside the object's (at least 0.5).
 /// - `under`: the subject's top is below the object's bottom and the centroid is over its
 ///   footprint (a box under a wall shelf); confidence 0.6.
 /// - `next to`: otherwise, when the footprints are at most `next_to_m` apart and the height
@@ -57,26 +62,32 @@ fn inside_share(a: &SceneObject, b: &SceneObject, margin_m: f64) -> f64 {
 }
 
 impl RelationLabeler for GeometricRelationLabeler {
-    fn label(&self, s: &SceneObject, o: &SceneObject) -> Option<(RelationLabel, f32)> {
+    fn label(
+        &self,
+        s: &SceneObject,
+        o: &SceneObject,
+        o_top_z_m: f64,
+    ) -> Option<(RelationLabel, f32)> {
         let tol = self.on_tolerance_m;
-        if centroid_over(s, o, self.footprint_margin_m) {
-            let top = o.bbox_max[2];
-            if s.centroid[2] >= top - tol {
-                let gap = (s.bbox_min[2] - top).abs();
-                let limit = tol + (s.bbox_max[2] - s.bbox_min[2]);
-                if gap <= limit {
-                    let c = 1.0 - 0.5 * gap / limit.max(1e-6);
-                    return Some((RelationLabel::OnTopOf, c as f32));
-                }
-                return None;
+        let cfg = super::ObjectConfig {
+            on_tolerance_m: tol,
+            footprint_margin_m: self.footprint_margin_m,
+            next_to_m: self.next_to_m,
+            ..Default::default()
+        };
+        match super::objects::support_of(s, o, o_top_z_m, &cfg) {
+            Some((SupportKind::On, gap)) => {
+                let c = 1.0 - 0.5 * gap / tol.max(1e-6);
+                return Some((RelationLabel::OnTopOf, c as f32));
             }
-            if s.centroid[2] >= o.bbox_min[2] {
+            Some((SupportKind::Inside, _)) => {
                 let share = inside_share(s, o, self.footprint_margin_m).clamp(0.5, 1.0);
                 return Some((RelationLabel::Inside, share as f32));
             }
-            if s.bbox_max[2] <= o.bbox_min[2] + tol {
-                return Some((RelationLabel::Under, 0.6));
-            }
+            _ => {}
+        }
+        if centroid_over(s, o, self.footprint_margin_m) && s.bbox_max[2] <= o.bbox_min[2] + tol {
+            return Some((RelationLabel::Under, 0.6));
         }
         let gap = footprint_gap_m(s, o);
         let z_overlap = s.bbox_min[2] <= o.bbox_max[2] && o.bbox_min[2] <= s.bbox_max[2];
@@ -125,15 +136,18 @@ pub fn candidate_pairs(objects: &[SceneObject], gap_m: f64) -> Vec<(usize, usize
 }
 
 /// Labels every candidate pair with `labeler`; relations sorted by (subject, object, label).
+/// `top_z_m[i]` is object `i`'s top surface ([`super::objects::top_surface_z_m`]).
 pub fn label_relations(
     objects: &[SceneObject],
+    top_z_m: &[f64],
     gap_m: f64,
     labeler: &dyn RelationLabeler,
 ) -> Vec<Relation> {
     let mut out: Vec<Relation> = candidate_pairs(objects, gap_m)
         .into_iter()
         .filter_map(|(s, o)| {
-            let (label, confidence) = labeler.label(&objects[s], &objects[o])?;
+            let top = top_z_m.get(o).copied().unwrap_or(objects[o].bbox_max[2]);
+            let (label, confidence) = labeler.label(&objects[s], &objects[o], top)?;
             Some(Relation {
                 subject: objects[s].id,
                 object: objects[o].id,
@@ -146,9 +160,7 @@ pub fn label_relations(
             })
         })
         .collect();
-    out.sort_by(|a, b| {
-        (a.subject, a.object, a.label).cmp(&(b.subject, b.object, b.label))
-    });
+    out.sort_by(|a, b| (a.subject, a.object, a.label).cmp(&(b.subject, b.object, b.label)));
     out
 }
 
@@ -167,7 +179,8 @@ mod tests {
             obj(3, "basket", [1.0, 0.0, 0.0], [1.4, 0.3, 0.3]),
             obj(4, "lamp", [5.0, 5.0, 0.0], [5.2, 5.2, 0.5]),
         ];
-        let r = label_relations(&v, 0.3, &GeometricRelationLabeler::default());
+        let tops: Vec<f64> = v.iter().map(|o| o.bbox_max[2]).collect();
+        let r = label_relations(&v, &tops, 0.3, &GeometricRelationLabeler::default());
         let find = |s: u32, o: u32| {
             r.iter()
                 .find(|x| x.subject == ObjectId(s) && x.object == ObjectId(o))
@@ -176,14 +189,18 @@ mod tests {
         assert_eq!(find(1, 0), Some(RelationLabel::Inside));
         assert_eq!(find(2, 0), Some(RelationLabel::OnTopOf));
         assert_eq!(find(3, 0), Some(RelationLabel::NextTo));
-        assert!(r.iter().all(|x| x.subject != ObjectId(4) && x.object != ObjectId(4)));
+        assert!(
+            r.iter()
+                .all(|x| x.subject != ObjectId(4) && x.object != ObjectId(4))
+        );
         assert!(r.iter().all(|x| (0.0..=1.0).contains(&x.confidence)));
         // Under a wall shelf hanging at 1.2 m.
         let v = vec![
             obj(0, "wall shelf", [0.0, 0.0, 1.2], [1.0, 0.3, 1.5]),
             obj(1, "box", [0.3, 0.0, 0.0], [0.6, 0.25, 0.3]),
         ];
-        let r = label_relations(&v, 1.0, &GeometricRelationLabeler::default());
+        let tops: Vec<f64> = v.iter().map(|o| o.bbox_max[2]).collect();
+        let r = label_relations(&v, &tops, 1.0, &GeometricRelationLabeler::default());
         assert_eq!(r.len(), 1);
         assert_eq!(r[0].label, RelationLabel::Under);
         assert_eq!(r[0].subject, ObjectId(1));

@@ -39,10 +39,10 @@ pub fn interior_mask(grid: &OccupancyGrid, fill_m: f64) -> Vec<bool> {
     let dilated: Vec<bool> = (0..w * h)
         .map(|i| grid.cells[i] != Cell::Occupied && (free[i] || d_free[i] <= fill_sq))
         .collect();
-    // The outside: unknown, not dilated, connected to the border.
+    // The outside: unknown cells connected to the border through unknown cells.
     let mut outside = vec![false; w * h];
     let mut stack = Vec::new();
-    let open = |i: usize| grid.cells[i] == Cell::Unknown && !dilated[i];
+    let open = |i: usize| grid.cells[i] == Cell::Unknown;
     for ix in 0..w {
         for iy in [0, h.saturating_sub(1)] {
             stack.push(iy * w + ix);
@@ -72,13 +72,18 @@ pub fn interior_mask(grid: &OccupancyGrid, fill_m: f64) -> Vec<bool> {
             stack.push(i + w);
         }
     }
-    let d_out = squared_edt(&outside, w, h);
+    // The erosion works against the outside proper: unknown cells connected to the border
+    // that the dilation did not reach, and the border itself (for a grid with a thin margin).
+    let undilated_outside: Vec<bool> = (0..w * h).map(|i| outside[i] && !dilated[i]).collect();
+    let d_out = squared_edt(&undilated_outside, w, h);
     (0..w * h)
         .map(|i| {
+            let (x, y) = ((i % w) as f64, (i / w) as f64);
+            let to_border = x.min(y).min((w - 1) as f64 - x).min((h - 1) as f64 - y) + 1.0;
             free[i]
                 || (grid.cells[i] == Cell::Unknown
-                    && !outside[i]
-                    && (!dilated[i] || d_out[i] > fill_sq))
+                    && (!outside[i]
+                        || (dilated[i] && d_out[i] > fill_sq && to_border * to_border > fill_sq)))
         })
         .collect()
 }
@@ -245,43 +250,77 @@ pub fn segment_rooms(grid: &OccupancyGrid, cfg: &RoomConfig) -> RoomSegmentation
 }
 
 /// Joins regions with fewer than `min_cells` cells to the neighbour with the longest shared
-/// boundary (ties: lower label); isolated small regions are dropped (set to `u32::MAX`).
+/// boundary (ties: lower label), smallest first (ties: lower label); isolated small regions
+/// are dropped (set to `u32::MAX`).
+///
+/// # Complexity
+/// O(cells + regions · neighbours · log regions).
 fn merge_small_regions(region: &mut [u32], w: usize, h: usize, min_cells: f64) {
-    use std::collections::BTreeMap;
+    use std::collections::{BTreeMap, BTreeSet};
     const NONE: u32 = u32::MAX;
-    loop {
-        let mut area: BTreeMap<u32, usize> = BTreeMap::new();
-        for &r in region.iter() {
-            if r != NONE {
-                *area.entry(r).or_default() += 1;
+    let mut area: BTreeMap<u32, usize> = BTreeMap::new();
+    let mut shared: BTreeMap<u32, BTreeMap<u32, usize>> = BTreeMap::new();
+    for i in 0..region.len() {
+        let a = region[i];
+        if a == NONE {
+            continue;
+        }
+        *area.entry(a).or_default() += 1;
+        let (x, y) = (i % w, i / w);
+        for j in [(x + 1 < w).then(|| i + 1), (y + 1 < h).then(|| i + w)]
+            .into_iter()
+            .flatten()
+        {
+            let b = region[j];
+            if b != NONE && b != a {
+                *shared.entry(a).or_default().entry(b).or_default() += 1;
+                *shared.entry(b).or_default().entry(a).or_default() += 1;
             }
         }
-        // The smallest region under the limit (ties: lower label).
-        let Some((&small, _)) = area
-            .iter()
-            .filter(|&(_, &a)| (a as f64) < min_cells)
-            .min_by(|a, b| a.1.cmp(b.1).then(a.0.cmp(b.0)))
-        else {
-            return;
-        };
-        let mut shared: BTreeMap<u32, usize> = BTreeMap::new();
-        for i in 0..region.len() {
-            if region[i] != small {
-                continue;
-            }
-            for nb in neighbours4(i, w, h) {
-                if region[nb] != small && region[nb] != NONE {
-                    *shared.entry(region[nb]).or_default() += 1;
-                }
-            }
-        }
-        let into = shared
+    }
+    // Where each label went (NONE = dropped); followed to the end at relabelling.
+    let mut into_of: BTreeMap<u32, u32> = BTreeMap::new();
+    let mut small: BTreeSet<(usize, u32)> = area
+        .iter()
+        .filter(|&(_, &n)| (n as f64) < min_cells)
+        .map(|(&k, &n)| (n, k))
+        .collect();
+    while let Some((n, k)) = small.pop_first() {
+        let nbrs = shared.remove(&k).unwrap_or_default();
+        let into = nbrs
             .iter()
             .max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(a.0)))
-            .map_or(NONE, |(&k, _)| k);
-        for r in region.iter_mut() {
-            if *r == small {
-                *r = into;
+            .map_or(NONE, |(&j, _)| j);
+        area.remove(&k);
+        into_of.insert(k, into);
+        for (&j, &count) in &nbrs {
+            if let Some(m) = shared.get_mut(&j) {
+                m.remove(&k);
+                if into != NONE && j != into {
+                    *m.entry(into).or_default() += count;
+                }
+            }
+            if into != NONE && j != into {
+                *shared.entry(into).or_default().entry(j).or_default() += count;
+            }
+        }
+        if into != NONE {
+            let old = area[&into];
+            let new = old + n;
+            area.insert(into, new);
+            if small.remove(&(old, into)) && (new as f64) < min_cells {
+                small.insert((new, into));
+            }
+        }
+    }
+    if into_of.is_empty() {
+        return;
+    }
+    for r in region.iter_mut() {
+        while *r != NONE {
+            match into_of.get(r) {
+                Some(&next) => *r = next,
+                None => break,
             }
         }
     }
@@ -344,7 +383,10 @@ pub fn find_doorways(
                 return None;
             }
             let (ci, cj) = (grid.spec.coords(i), grid.spec.coords(j));
-            let (pi, pj) = (grid.spec.center_m(ci.0, ci.1), grid.spec.center_m(cj.0, cj.1));
+            let (pi, pj) = (
+                grid.spec.center_m(ci.0, ci.1),
+                grid.spec.center_m(cj.0, cj.1),
+            );
             Some(DoorwayCell {
                 rooms: [RoomId(a), RoomId(b)],
                 center_xy_m: [(pi[0] + pj[0]) / 2.0, (pi[1] + pj[1]) / 2.0],
@@ -442,7 +484,10 @@ mod tests {
             for (x, v) in row.iter_mut().enumerate().take(66).skip(4) {
                 let inside_l = (x >= 4 && x <= 65 && y >= 46) || (x >= 4 && x <= 25);
                 if inside_l {
-                    let border = x == 4 || x == 65 || y == 65 || (y == 4 && x <= 25)
+                    let border = x == 4
+                        || x == 65
+                        || y == 65
+                        || (y == 4 && x <= 25)
                         || (x == 25 && y < 46)
                         || (y == 46 && x >= 25);
                     *v = if border { b'#' } else { b'.' };

@@ -204,7 +204,13 @@ impl<'a> SceneGraphView<'a> {
         let mut v: Vec<RoomId> = self
             .doors_of(room)
             .into_iter()
-            .map(|d| if d.rooms[0] == room { d.rooms[1] } else { d.rooms[0] })
+            .map(|d| {
+                if d.rooms[0] == room {
+                    d.rooms[1]
+                } else {
+                    d.rooms[0]
+                }
+            })
             .collect();
         v.sort_unstable();
         v.dedup();
@@ -220,5 +226,100 @@ impl<'a> SceneGraphView<'a> {
                 .and_then(|&(s, _)| self.data.objects.get(s.0 as usize))
                 .and_then(|s| s.room)
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene_graph::grid::{GridSpec, OccupancyGrid};
+    use crate::scene_graph::objects::tests::obj;
+    use crate::scene_graph::types::{ObjectRole, RelationLabel, Room};
+
+    fn two_rooms_a_door_a_table_and_a_cup() -> SceneGraph {
+        let spec = GridSpec {
+            origin_xy_m: [0.0, 0.0],
+            resolution_m: 1.0,
+            width: 2,
+            height: 1,
+        };
+        let room = |id: u32, label: &str| Room {
+            id: RoomId(id),
+            label: label.into(),
+            label_score: 0.9,
+            centroid_xy_m: [id as f64 + 0.5, 0.5],
+            area_m2: 1.0,
+        };
+        let mut table = obj(0, "table", [0.1, 0.1, 0.0], [0.9, 0.9, 0.75]);
+        table.role = ObjectRole::Supporter;
+        table.room = Some(RoomId(0));
+        let mut cup = obj(1, "cup", [0.4, 0.4, 0.75], [0.5, 0.5, 0.85]);
+        cup.room = Some(RoomId(0));
+        cup.supporters = vec![(ObjectId(0), SupportKind::On)];
+        let mut book = obj(2, "book", [1.4, 0.4, 0.0], [1.6, 0.6, 0.05]);
+        book.room = Some(RoomId(1));
+        SceneGraph {
+            grid: OccupancyGrid::unknown(spec),
+            room_of_cell: vec![Some(RoomId(0)), Some(RoomId(1))],
+            rooms: vec![room(0, "kitchen"), room(1, "hall")],
+            doorways: vec![Doorway {
+                rooms: [RoomId(0), RoomId(1)],
+                center_xy_m: [1.0, 0.5],
+                width_m: 0.9,
+            }],
+            objects: vec![table, cup, book],
+            relations: vec![Relation {
+                subject: ObjectId(1),
+                object: ObjectId(0),
+                label: RelationLabel::OnTopOf,
+                confidence: 0.9,
+            }],
+            feature_dim: 1,
+        }
+    }
+
+    #[test]
+    fn walks_rooms_supporters_objects_relations_and_doors() {
+        let g = two_rooms_a_door_a_table_and_a_cup();
+        let v = SceneGraphView::new(&g);
+        assert_eq!(v.graph.node_count(), 5);
+        let sup: Vec<u32> = v.supporters_in(RoomId(0)).iter().map(|o| o.id.0).collect();
+        assert_eq!(sup, [0]);
+        let carried: Vec<(u32, SupportKind)> = v
+            .supported_by(ObjectId(0))
+            .iter()
+            .map(|(o, k)| (o.id.0, *k))
+            .collect();
+        assert_eq!(carried, [(1, SupportKind::On)]);
+        let in_0: Vec<u32> = v.objects_in(RoomId(0)).iter().map(|o| o.id.0).collect();
+        assert_eq!(in_0, [0, 1]);
+        // The book has no supporter: the room holds it directly.
+        let kids: Vec<u32> = v.room_children(RoomId(1)).iter().map(|o| o.id.0).collect();
+        assert_eq!(kids, [2]);
+        assert!(v.supporters_in(RoomId(1)).is_empty());
+        let rel = v.relations_of(ObjectId(0));
+        assert_eq!(rel.len(), 1);
+        assert_eq!(rel[0].label.phrase(), "on top of");
+        assert_eq!(v.relations_of(ObjectId(1)).len(), 1);
+        assert!(v.relations_of(ObjectId(2)).is_empty());
+        assert_eq!(v.doors_of(RoomId(1)).len(), 1);
+        assert_eq!(v.neighbours(RoomId(0)), [RoomId(1)]);
+        assert_eq!(v.neighbours(RoomId(1)), [RoomId(0)]);
+        assert_eq!(v.room_of(ObjectId(1)), Some(RoomId(0)));
+        // Out-of-range ids ask for nothing and break nothing.
+        assert!(v.supported_by(ObjectId(99)).is_empty());
+        assert!(v.neighbours(RoomId(7)).is_empty());
+    }
+
+    #[test]
+    fn dangling_ids_are_skipped() {
+        let mut g = two_rooms_a_door_a_table_and_a_cup();
+        g.objects[1]
+            .supporters
+            .push((ObjectId(42), SupportKind::NextTo));
+        g.doorways[0].rooms[1] = RoomId(9);
+        let v = SceneGraphView::new(&g);
+        assert!(v.neighbours(RoomId(0)).is_empty());
+        assert_eq!(v.supported_by(ObjectId(0)).len(), 1);
     }
 }

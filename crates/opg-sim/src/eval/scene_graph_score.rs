@@ -97,6 +97,12 @@ pub struct SceneGraphScore {
     /// RMS residual of the best-fit transform over the trajectory (m): the drift it cannot
     /// absorb.
     pub odom_fit_rms_m: f64,
+    /// Wrong support parents (for diagnosis): `"child relation parent → what the graph
+    /// has"`, with counts.
+    pub support_errors: BTreeMap<String, usize>,
+    /// Wrong relations (for diagnosis): `"child relation parent → labels the graph has"`,
+    /// with counts.
+    pub relation_errors: BTreeMap<String, usize>,
 }
 
 fn ratio(n: usize, d: usize) -> f64 {
@@ -148,7 +154,10 @@ impl Rigid2 {
     /// Applies the transform.
     pub fn apply(&self, p: [f64; 2]) -> [f64; 2] {
         let (s, c) = self.yaw_rad.sin_cos();
-        [c * p[0] - s * p[1] + self.t[0], s * p[0] + c * p[1] + self.t[1]]
+        [
+            c * p[0] - s * p[1] + self.t[0],
+            s * p[0] + c * p[1] + self.t[1],
+        ]
     }
 
     /// The inverse transform.
@@ -309,9 +318,11 @@ pub fn score_scene_graph(scene: &Scene, frames: &[Frame], graph: &SceneGraph) ->
         }
         c.doors_truth += 1;
         let at = fit.apply(d.position);
-        if graph.doorways.iter().any(|g| {
-            (g.center_xy_m[0] - at[0]).hypot(g.center_xy_m[1] - at[1]) <= DOOR_RADIUS_M
-        }) {
+        if graph
+            .doorways
+            .iter()
+            .any(|g| (g.center_xy_m[0] - at[0]).hypot(g.center_xy_m[1] - at[1]) <= DOOR_RADIUS_M)
+        {
             c.doors_found += 1;
         }
     }
@@ -340,6 +351,8 @@ pub fn score_scene_graph(scene: &Scene, frames: &[Frame], graph: &SceneGraph) ->
         }
     }
     c.objects_matched = g_of_t.len();
+    let mut support_errors = BTreeMap::new();
+    let mut relation_errors = BTreeMap::new();
     for t in &scene.objects {
         let Some(&gi) = g_of_t.get(&t.id) else {
             continue;
@@ -355,8 +368,39 @@ pub fn score_scene_graph(scene: &Scene, frames: &[Frame], graph: &SceneGraph) ->
         };
         c.support_pairs += 1;
         let parent_id = graph.objects[pi].id;
+        let parent = &graph.objects[pi];
         if g.supporters.iter().any(|&(s, _)| s == parent_id) {
             c.support_right += 1;
+        } else {
+            let got: Vec<String> = g
+                .supporters
+                .iter()
+                .map(|&(s, k)| {
+                    let l = graph
+                        .objects
+                        .get(s.0 as usize)
+                        .map_or("?", |o| o.label.as_str());
+                    format!("{l} ({k:?})")
+                })
+                .collect();
+            let role = if parent.role == opg_core::scene_graph::ObjectRole::Supporter {
+                ""
+            } else {
+                " [parent is regular]"
+            };
+            *support_errors
+                .entry(format!(
+                    "{} {} {}{role} → {}",
+                    t.category,
+                    sup.relation.as_str(),
+                    parent.label,
+                    if got.is_empty() {
+                        "room".into()
+                    } else {
+                        got.join(", ")
+                    }
+                ))
+                .or_insert(0) += 1;
         }
         let want = match sup.relation {
             TruthRelation::On => RelationLabel::OnTopOf,
@@ -372,6 +416,29 @@ pub fn score_scene_graph(scene: &Scene, frames: &[Frame], graph: &SceneGraph) ->
         });
         if right {
             c.relation_right += 1;
+        } else {
+            let got: Vec<&str> = graph
+                .relations
+                .iter()
+                .filter(|r| {
+                    (r.subject == g.id && r.object == parent_id)
+                        || (r.subject == parent_id && r.object == g.id)
+                })
+                .map(|r| r.label.phrase())
+                .collect();
+            *relation_errors
+                .entry(format!(
+                    "{} {} {} → {}",
+                    t.category,
+                    sup.relation.as_str(),
+                    parent.label,
+                    if got.is_empty() {
+                        "none".into()
+                    } else {
+                        got.join(", ")
+                    }
+                ))
+                .or_insert(0) += 1;
         }
     }
     let s = c.scores();
@@ -386,6 +453,8 @@ pub fn score_scene_graph(scene: &Scene, frames: &[Frame], graph: &SceneGraph) ->
         counts: c,
         odom_from_world_yaw_rad: fit.yaw_rad,
         odom_fit_rms_m: rms,
+        support_errors,
+        relation_errors,
     }
 }
 
