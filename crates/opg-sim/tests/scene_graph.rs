@@ -44,7 +44,7 @@ fn eval_scene_graph_meets_the_targets_on_the_fixture_and_a_generated_apartment()
     .unwrap();
     assert_eq!(report.ran, ["scene_graph"]);
     assert!(report.mapping.is_none());
-    let g = report.scene_graph.expect("scene_graph ran");
+    let g = report.scene_graph.as_ref().expect("scene_graph ran");
     assert_eq!(g.per_scene.len(), 2);
     assert!(
         g.room_precision >= 0.85,

@@ -160,7 +160,7 @@ pub fn label_relations(
             })
         })
         .collect();
-    out.sort_by(|a, b| (a.subject, a.object, a.label).cmp(&(b.subject, b.object, b.label)));
+    out.sort_by_key(|r| (r.subject, r.object, r.label));
     out
 }
 

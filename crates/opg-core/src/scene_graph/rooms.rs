@@ -348,8 +348,10 @@ pub fn find_doorways(
 ) -> Vec<DoorwayCell> {
     use std::collections::BTreeMap;
     let (w, h) = (grid.spec.width, grid.spec.height);
-    // Per pair: (best distance, cell a, cell b), boundary cell count.
-    let mut pairs: BTreeMap<(u32, u32), ((f32, usize, usize), usize)> = BTreeMap::new();
+    /// The widest boundary place of a room pair: (distance, cell a, cell b).
+    type Widest = (f32, usize, usize);
+    // Per pair: the widest place, boundary cell count.
+    let mut pairs: BTreeMap<(u32, u32), (Widest, usize)> = BTreeMap::new();
     for i in 0..w * h {
         let Some(ra) = seg.room_of_cell[i] else {
             continue;
@@ -482,7 +484,7 @@ mod tests {
         let mut c = canvas(70, 70);
         for (y, row) in c.iter_mut().enumerate().take(66).skip(4) {
             for (x, v) in row.iter_mut().enumerate().take(66).skip(4) {
-                let inside_l = (x >= 4 && x <= 65 && y >= 46) || (x >= 4 && x <= 25);
+                let inside_l = y >= 46 || x <= 25;
                 if inside_l {
                     let border = x == 4
                         || x == 65
