@@ -12,8 +12,9 @@ use std::path::Path;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let priors =
-        opg_sim::eval::scene_graph_score::derive_room_priors(&root.join("fixtures/procthor/houses"))?;
+    let priors = opg_sim::eval::scene_graph_score::derive_room_priors(
+        &root.join("fixtures/procthor/houses"),
+    )?;
     let out = root.join("fixtures/room-priors.json");
     opg_core::fsutil::write_atomic(&out, priors.to_json().as_bytes())?;
     println!(
