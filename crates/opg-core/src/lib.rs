@@ -17,11 +17,13 @@ pub mod feature;
 pub mod fsutil;
 pub mod fused;
 pub mod geometry;
+pub mod graph;
 pub mod ids;
 pub mod mapping;
 pub mod observation;
 pub mod path_graph;
 pub mod recording;
+pub mod route;
 pub mod scene_graph;
 
 pub use ids::{NavNodeId, ObjectId, RoomId};
