@@ -27,6 +27,126 @@ pub enum Command {
     Eval(EvalArgs),
     /// Run the benchmarks and print a table of figures.
     Bench(BenchArgs),
+    /// Print what a graph file (`*.opg`) holds: rooms, objects, relations, nodes, components.
+    Inspect(InspectArgs),
+    /// Plan a route on a graph (Dijkstra or A*, paper §III-D.3) and print its nodes and length.
+    Route(RouteArgs),
+    /// Draw a graph: rooms, objects, nav nodes and edges, and a route (PNG or SVG).
+    Render(RenderArgs),
+    /// Export a graph as networkx node-link JSON (lossless), GraphML or DOT.
+    Export(ExportArgs),
+}
+
+/// `opg inspect`.
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    /// The graph file (`*.opg`, docs/graph-format.md).
+    pub graph: PathBuf,
+    #[command(flatten)]
+    pub output: Output,
+}
+
+/// Search algorithm of `opg route`.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum AlgorithmArg {
+    /// A* with the straight-line distance as heuristic.
+    Astar,
+    /// Dijkstra.
+    Dijkstra,
+}
+
+/// Parses `X,Y` (metres).
+fn parse_xy(s: &str) -> Result<[f64; 2], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    match parts.as_slice() {
+        [x, y] => match (x.parse::<f64>(), y.parse::<f64>()) {
+            (Ok(x), Ok(y)) if x.is_finite() && y.is_finite() => Ok([x, y]),
+            _ => Err(format!("{s:?}: expected two finite numbers X,Y (metres)")),
+        },
+        _ => Err(format!("{s:?}: expected X,Y (metres), e.g. 1.5,-2")),
+    }
+}
+
+/// `opg route`.
+#[derive(Debug, Args)]
+pub struct RouteArgs {
+    /// The graph file (`*.opg`).
+    pub graph: PathBuf,
+    /// Start node id.
+    #[arg(long, conflicts_with = "at", required_unless_present = "at")]
+    pub from: Option<u32>,
+    /// Start position X,Y (m, world frame): the nearest node in line of sight.
+    #[arg(long, value_parser = parse_xy, allow_hyphen_values = true)]
+    pub at: Option<[f64; 2]>,
+    /// Goal node id.
+    #[arg(long, conflicts_with = "to_object", required_unless_present = "to_object")]
+    pub to: Option<u32>,
+    /// Goal object id: route to its goal node (the closest node that sees it).
+    #[arg(long)]
+    pub to_object: Option<u32>,
+    /// Search algorithm.
+    #[arg(long, value_enum, default_value_t = AlgorithmArg::Astar)]
+    pub algorithm: AlgorithmArg,
+    #[command(flatten)]
+    pub output: Output,
+}
+
+/// Parses `FROM:TO` (node ids).
+fn parse_route(s: &str) -> Result<(u32, u32), String> {
+    let err = || format!("{s:?}: expected FROM:TO with two node ids, e.g. 0:12");
+    let (a, b) = s.split_once(':').ok_or_else(err)?;
+    Ok((
+        a.trim().parse().map_err(|_| err())?,
+        b.trim().parse().map_err(|_| err())?,
+    ))
+}
+
+/// `opg render`.
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// The graph file (`*.opg`).
+    pub graph: PathBuf,
+    /// Output picture: `.png` or `.svg`.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Also draw the shortest route between two nodes, `FROM:TO` (node ids).
+    #[arg(long, value_parser = parse_route)]
+    pub route: Option<(u32, u32)>,
+    /// Picture width in pixels.
+    #[arg(long, default_value_t = 1400)]
+    pub width: u32,
+    /// Leave out room and object labels.
+    #[arg(long)]
+    pub no_labels: bool,
+    #[command(flatten)]
+    pub out: Output,
+}
+
+/// Export format of `opg export`.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum ExportFormatArg {
+    /// networkx node-link JSON (`networkx.node_link_graph(data, edges="edges")`); lossless.
+    Json,
+    /// GraphML (scalar attributes).
+    Graphml,
+    /// Graphviz DOT (scalar attributes, positions pinned).
+    Dot,
+}
+
+/// `opg export`.
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// The graph file (`*.opg`).
+    pub graph: PathBuf,
+    /// Format.
+    #[arg(long, value_enum, default_value_t = ExportFormatArg::Json)]
+    pub format: ExportFormatArg,
+    /// Output file (written atomically); stdout when absent.
+    #[arg(short, long)]
+    pub output: Option<PathBuf>,
+    /// With `-o`: print what was written as JSON.
+    #[command(flatten)]
+    pub out: Output,
 }
 
 /// `opg world …`.

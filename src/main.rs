@@ -32,6 +32,10 @@ fn run(cli: Cli) -> Result<()> {
         Command::World(WorldCommand::Show(a)) => show(a),
         Command::Eval(a) => eval(a),
         Command::Bench(a) => bench(a),
+        Command::Inspect(a) => inspect(a),
+        Command::Route(a) => route(a),
+        Command::Render(a) => render(a),
+        Command::Export(a) => export(a),
     }
 }
 
@@ -386,5 +390,157 @@ fn bench(a: cli::BenchArgs) -> Result<()> {
     if report.is_empty() {
         bail!("no benchmark ran");
     }
+    Ok(())
+}
+
+fn load_graph(path: &Path) -> Result<(opg_core::graph::ObjectPathGraph, u32)> {
+    // The error names the file and what is wrong in one message; its source chain would
+    // repeat it.
+    opg_core::graph::ObjectPathGraph::load_with_limit(
+        path,
+        opg_core::container::DEFAULT_MAX_FILE_BYTES,
+    )
+    .map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+fn inspect(a: cli::InspectArgs) -> Result<()> {
+    let (graph, version) = load_graph(&a.graph)?;
+    let summary = opg_core::graph::summary::summarize(&graph, version);
+    if a.output.json {
+        return print_json(&summary);
+    }
+    println!("{}", a.graph.display());
+    print!("{}", summary.to_text());
+    Ok(())
+}
+
+fn route(a: cli::RouteArgs) -> Result<()> {
+    use opg_core::route::{Algorithm, Goal, Router, Start, plan_route};
+    use opg_core::{NavNodeId, ObjectId};
+    let (graph, _) = load_graph(&a.graph)?;
+    let router = Router::new(&graph.path)?;
+    let start = match (a.from, a.at) {
+        (Some(n), _) => Start::Node(NavNodeId(n)),
+        (None, Some(xy)) => Start::At(xy),
+        (None, None) => bail!("give --from NODE or --at X,Y"),
+    };
+    let goal = match (a.to, a.to_object) {
+        (Some(n), _) => Goal::Node(NavNodeId(n)),
+        (None, Some(o)) => Goal::Object(ObjectId(o)),
+        (None, None) => bail!("give --to NODE or --to-object ID"),
+    };
+    let algorithm = match a.algorithm {
+        cli::AlgorithmArg::Astar => Algorithm::AStar,
+        cli::AlgorithmArg::Dijkstra => Algorithm::Dijkstra,
+    };
+    let plan = plan_route(&graph, &router, start, goal, algorithm)
+        .with_context(|| format!("routing on {}", a.graph.display()))?;
+    if a.output.json {
+        return print_json(&plan);
+    }
+    if let Some(c) = &plan.from_position {
+        println!(
+            "start: nav node {} at {:.2} m{}",
+            c.node,
+            c.distance_m,
+            if c.line_of_sight {
+                " (in line of sight)"
+            } else {
+                " (nearest; none in line of sight)"
+            }
+        );
+    }
+    if let Some(o) = plan.object {
+        let label = graph
+            .scene
+            .objects
+            .get(o.index())
+            .map_or("", |o| o.label.as_str());
+        println!("goal: object {o} ({label}) seen from nav node {}", plan.to);
+    }
+    let nodes: Vec<String> = plan.route.nodes.iter().map(|n| n.to_string()).collect();
+    println!(
+        "route {} → {}: {} nodes, {:.2} m\n  {}",
+        plan.from,
+        plan.to,
+        plan.route.nodes.len(),
+        plan.route.length_m,
+        nodes.join(" → ")
+    );
+    Ok(())
+}
+
+fn render(a: cli::RenderArgs) -> Result<()> {
+    use opg_core::NavNodeId;
+    use opg_core::route::Router;
+    opg_sim::render::PictureFormat::from_path(&a.output)?;
+    let (graph, _) = load_graph(&a.graph)?;
+    let route = match a.route {
+        Some((from, to)) => {
+            let router = Router::new(&graph.path)?;
+            Some(
+                router
+                    .astar(NavNodeId(from), NavNodeId(to))
+                    .with_context(|| format!("routing on {}", a.graph.display()))?,
+            )
+        }
+        None => None,
+    };
+    let opts = opg_sim::render::graph::GraphRenderOptions {
+        width_px: a.width,
+        labels: !a.no_labels,
+        route: route.as_ref().map(|r| r.nodes.clone()),
+        title: None,
+    };
+    opg_sim::render::graph::render_graph_to_file(&graph, &opts, &a.output)?;
+    if a.out.json {
+        return print_json(&serde_json::json!({
+            "graph": a.graph,
+            "output": a.output,
+            "route": route,
+        }));
+    }
+    match &route {
+        Some(r) => println!(
+            "{} → {} (route of {} nodes, {:.2} m)",
+            a.graph.display(),
+            a.output.display(),
+            r.nodes.len(),
+            r.length_m
+        ),
+        None => println!("{} → {}", a.graph.display(), a.output.display()),
+    }
+    Ok(())
+}
+
+fn export(a: cli::ExportArgs) -> Result<()> {
+    use opg_core::graph::export::ExportFormat;
+    let (graph, _) = load_graph(&a.graph)?;
+    let (format, name) = match a.format {
+        cli::ExportFormatArg::Json => (ExportFormat::Json, "json"),
+        cli::ExportFormatArg::Graphml => (ExportFormat::Graphml, "graphml"),
+        cli::ExportFormatArg::Dot => (ExportFormat::Dot, "dot"),
+    };
+    let doc = opg_core::graph::export::export(&graph, format);
+    let Some(out) = &a.output else {
+        print!("{doc}");
+        return Ok(());
+    };
+    opg_core::fsutil::write_atomic(out, doc.as_bytes())
+        .with_context(|| format!("writing {}", out.display()))?;
+    if a.out.json {
+        return print_json(&serde_json::json!({
+            "graph": a.graph,
+            "output": out,
+            "format": name,
+            "bytes": doc.len(),
+        }));
+    }
+    println!(
+        "{} → {} ({name}, {} bytes)",
+        a.graph.display(),
+        out.display(),
+        doc.len()
+    );
     Ok(())
 }

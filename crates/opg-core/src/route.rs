@@ -328,6 +328,78 @@ pub fn route_to_object(
     router.route(from, goal, algorithm)
 }
 
+/// Where a route starts.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Start {
+    /// At a node.
+    Node(NavNodeId),
+    /// At a world position (m): the nearest node in line of sight ([`nearest_node`]).
+    At([f64; 2]),
+}
+
+/// Where a route ends.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Goal {
+    /// At a node.
+    Node(NavNodeId),
+    /// At an object's goal node.
+    Object(ObjectId),
+}
+
+/// A planned route with how its ends were chosen (what `opg route` prints).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RoutePlan {
+    /// The start node.
+    pub from: NavNodeId,
+    /// How the start node was chosen from a position, when one was given.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub from_position: Option<NodeChoice>,
+    /// The goal node.
+    pub to: NavNodeId,
+    /// The object whose goal node it is, when one was asked for.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub object: Option<ObjectId>,
+    /// The search that ran.
+    pub algorithm: Algorithm,
+    /// The route.
+    pub route: Route,
+}
+
+/// Plans a route on a whole graph: resolves the start (a node, or the nearest node in sight of
+/// a position on the scene graph's grid) and the goal (a node, or an object's goal node), then
+/// searches.
+pub fn plan_route(
+    graph: &crate::graph::ObjectPathGraph,
+    router: &Router,
+    start: Start,
+    goal: Goal,
+    algorithm: Algorithm,
+) -> Result<RoutePlan, RouteError> {
+    let (from, from_position) = match start {
+        Start::Node(n) => (n, None),
+        Start::At(xy) => {
+            let c = nearest_node(&graph.path, &graph.scene.grid, xy)?;
+            (c.node, Some(c))
+        }
+    };
+    let (to, object, route) = match goal {
+        Goal::Node(n) => (n, None, router.route(from, n, algorithm)?),
+        Goal::Object(o) => {
+            let route = route_to_object(router, &graph.path, from, o, algorithm)?;
+            let to = route.nodes.last().copied().unwrap_or(from);
+            (to, Some(o), route)
+        }
+    };
+    Ok(RoutePlan {
+        from,
+        from_position,
+        to,
+        object,
+        algorithm,
+        route,
+    })
+}
+
 /// The node chosen for an arbitrary position.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct NodeChoice {

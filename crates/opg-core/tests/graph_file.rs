@@ -725,3 +725,4 @@ fn measure_save_and_load() {
         std::fs::metadata(&path).unwrap().len() as f64 / 1e6
     );
 }
+

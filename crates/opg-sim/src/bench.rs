@@ -56,12 +56,16 @@ pub struct BenchReport {
     pub record: Option<RecordBench>,
     /// Mapping.
     pub mapping: Option<MappingBench>,
+    /// Routing.
+    pub route: Option<RouteBench>,
+    /// Graph file loading.
+    pub load: Option<LoadBench>,
 }
 
 impl BenchReport {
     /// Whether no benchmark ran.
     pub fn is_empty(&self) -> bool {
-        self.record.is_none() && self.mapping.is_none()
+        self.record.is_none() && self.mapping.is_none() && self.route.is_none() && self.load.is_none()
     }
 
     /// A table.
@@ -97,6 +101,32 @@ impl BenchReport {
                 m.points_per_segment,
                 m.objects,
                 m.seconds
+            ));
+        }
+        if let Some(r) = &self.route {
+            s.push_str(&format!(
+                "{:<28} {:>12.3}  A* corner to corner, {} nodes, {} edges, route of {} nodes ({:.1} m); Dijkstra {:.3} ms; router built in {:.1} ms\n",
+                "route.nodes_100k_ms",
+                r.nodes_100k_ms,
+                r.nodes,
+                r.edges,
+                r.route_nodes,
+                r.route_length_m,
+                r.dijkstra_ms,
+                r.build_router_ms
+            ));
+        }
+        if let Some(l) = &self.load {
+            s.push_str(&format!(
+                "{:<28} {:>12.3}  {} objects × {}-d, {} nodes, {} keypoints, {:.1} MB (save {:.1} ms)\n",
+                "load.objects_1500_ms",
+                l.objects_1500_ms,
+                l.objects,
+                l.feature_dim,
+                l.nodes,
+                l.keypoints,
+                l.file_mb,
+                l.save_ms
             ));
         }
         s
@@ -152,6 +182,8 @@ pub fn run(quick: bool, progress: &(dyn Fn(u64, u64) + Sync)) -> Result<BenchRep
             file_mb: bytes as f64 / 1e6,
         }),
         mapping: Some(mapping),
+        route: Some(bench_route(quick)?),
+        load: Some(bench_load(quick)?),
     })
 }
 
@@ -182,5 +214,123 @@ fn bench_mapping(scene: &crate::world::Scene, quick: bool) -> Result<MappingBenc
         points_per_segment: points as f64 / segments.max(1) as f64,
         segments_per_frame: segments as f64 / frames.len().max(1) as f64,
         objects: result.objects.len() as u64,
+    })
+}
+
+/// Figures of routing (`opg route`) on a synthetic planar graph.
+#[derive(Clone, Debug, Serialize)]
+pub struct RouteBench {
+    /// Median milliseconds of one A* query between far corners of the 100k-node graph (10k
+    /// nodes with `--quick`), the router already built.
+    pub nodes_100k_ms: f64,
+    /// Median milliseconds of the same query by Dijkstra.
+    pub dijkstra_ms: f64,
+    /// Milliseconds to build the router (petgraph graph + components) once.
+    pub build_router_ms: f64,
+    /// Nodes in the graph.
+    pub nodes: usize,
+    /// Edges in the graph.
+    pub edges: usize,
+    /// Nodes on the route.
+    pub route_nodes: usize,
+    /// Route length (m).
+    pub route_length_m: f64,
+}
+
+/// Figures of loading a graph file (`ObjectPathGraph::load`).
+#[derive(Clone, Debug, Serialize)]
+pub struct LoadBench {
+    /// Median milliseconds to load (read, checksum, decode, validate) a graph of 1 500 objects
+    /// with 512-d features (300 with `--quick`).
+    pub objects_1500_ms: f64,
+    /// Milliseconds to save it (validate, encode, write, fsync, rename).
+    pub save_ms: f64,
+    /// Objects.
+    pub objects: usize,
+    /// Feature dimension.
+    pub feature_dim: u32,
+    /// Navigation nodes.
+    pub nodes: usize,
+    /// Snapshot keypoints (each with a feature).
+    pub keypoints: usize,
+    /// File size (MB).
+    pub file_mb: f64,
+}
+
+fn median_ms(mut samples: Vec<f64>) -> f64 {
+    samples.sort_by(f64::total_cmp);
+    samples.get(samples.len() / 2).copied().unwrap_or(f64::NAN)
+}
+
+/// A* (and Dijkstra) between the far corners of a jittered 317 × 317 lattice (100 489 nodes,
+/// about 400 000 edges; 100 × 100 with `quick`), the workload of `route.nodes_100k_ms`.
+pub fn bench_route(quick: bool) -> Result<RouteBench, BenchError> {
+    use opg_core::NavNodeId;
+    use opg_core::route::Router;
+    let side = if quick { 100 } else { 317 };
+    let graph = opg_core::graph::example::synthetic_path_graph(side, BENCH_SEED);
+    let t = Instant::now();
+    let router = Router::new(&graph).map_err(|e| BenchError::Workload(e.to_string()))?;
+    let build_router_ms = t.elapsed().as_secs_f64() * 1e3;
+    let (from, to) = (NavNodeId(0), NavNodeId((side * side - 1) as u32));
+    let mut astar = Vec::new();
+    let mut dijkstra = Vec::new();
+    let mut route = None;
+    for _ in 0..if quick { 3 } else { 7 } {
+        let t = Instant::now();
+        let r = router
+            .astar(from, to)
+            .map_err(|e| BenchError::Workload(e.to_string()))?;
+        astar.push(t.elapsed().as_secs_f64() * 1e3);
+        let t = Instant::now();
+        router
+            .dijkstra(from, to)
+            .map_err(|e| BenchError::Workload(e.to_string()))?;
+        dijkstra.push(t.elapsed().as_secs_f64() * 1e3);
+        route = Some(r);
+    }
+    let route = route.ok_or_else(|| BenchError::Workload("no route query ran".into()))?;
+    Ok(RouteBench {
+        nodes_100k_ms: median_ms(astar),
+        dijkstra_ms: median_ms(dijkstra),
+        build_router_ms,
+        nodes: graph.nodes.len(),
+        edges: graph.edges.len(),
+        route_nodes: route.nodes.len(),
+        route_length_m: route.length_m,
+    })
+}
+
+/// Saves a synthetic graph of 1 500 objects with 512-d features (and a snapshot of 8 objects
+/// at each of its nav nodes) and loads it back, the workload of `load.objects_1500_ms`.
+pub fn bench_load(quick: bool) -> Result<LoadBench, BenchError> {
+    use opg_core::graph::ObjectPathGraph;
+    let n_objects = if quick { 300 } else { 1500 };
+    let graph = opg_core::graph::example::synthetic_graph(n_objects, 512, BENCH_SEED);
+    let dir =
+        tempfile::tempdir().map_err(|e| BenchError::Workload(format!("temporary folder: {e}")))?;
+    let path = dir.path().join("bench.opg");
+    let t = Instant::now();
+    graph
+        .save(&path)
+        .map_err(|e| BenchError::Workload(e.to_string()))?;
+    let save_ms = t.elapsed().as_secs_f64() * 1e3;
+    let mut samples = Vec::new();
+    for _ in 0..if quick { 3 } else { 9 } {
+        let t = Instant::now();
+        let back = ObjectPathGraph::load(&path).map_err(|e| BenchError::Workload(e.to_string()))?;
+        samples.push(t.elapsed().as_secs_f64() * 1e3);
+        if back.scene.objects.len() != n_objects {
+            return Err(BenchError::Workload("the loaded graph lost objects".into()));
+        }
+    }
+    Ok(LoadBench {
+        objects_1500_ms: median_ms(samples),
+        save_ms,
+        objects: n_objects,
+        feature_dim: graph.scene.feature_dim,
+        nodes: graph.path.nodes.len(),
+        keypoints: graph.path.nodes.iter().map(|n| n.snapshot.len()).sum(),
+        file_mb: std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0) as f64 / 1e6,
     })
 }

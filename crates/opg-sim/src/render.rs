@@ -6,11 +6,13 @@
 //!   world metres, haloed labels with a greedy overlap test, a legend and a scale bar;
 //! - [`raster`]: SVG → PNG with resvg and only the bundled DejaVu Sans face, so that a picture
 //!   is the same on every machine;
-//! - [`scene`]: the picture of a [`crate::world::Scene`].
+//! - [`scene`]: the picture of a [`crate::world::Scene`];
+//! - [`graph`]: the picture of an object–path graph (`opg render`).
 //!
 //! Every document is deterministic: same input, same bytes.
 
 pub mod canvas;
+pub mod graph;
 pub mod raster;
 pub mod scene;
 

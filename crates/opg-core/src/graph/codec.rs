@@ -285,6 +285,16 @@ pub(crate) fn encode(g: &ObjectPathGraph) -> Result<Vec<u8>, InvalidGraph> {
             snapshot.len(),
         )?);
     }
+    // A snapshot keypoint usually carries its object's fused feature: stored once, by
+    // reference (flag bit 1), when the bits are identical.
+    let shares = |k: &Keypoint| {
+        k.object
+            .and_then(|o| s.objects.get(o.index()))
+            .is_some_and(|o| {
+                o.feature.len() == k.feature.len()
+                    && o.feature.iter().zip(&k.feature).all(|(a, b)| a.to_bits() == b.to_bits())
+            })
+    };
     for k in p.nodes.iter().flat_map(|n| &n.snapshot) {
         let Keypoint {
             bearing_rad,
@@ -298,9 +308,12 @@ pub(crate) fn encode(g: &ObjectPathGraph) -> Result<Vec<u8>, InvalidGraph> {
         w.f64(range_m.unwrap_or(0.0));
         w.f32(*confidence);
         w.u32(opt_id(object.map(|o| o.0)));
-        w.u8(u8::from(range_m.is_some()));
+        w.u8(u8::from(range_m.is_some()) | (u8::from(shares(k)) << 1));
     }
     for k in p.nodes.iter().flat_map(|n| &n.snapshot) {
+        if shares(k) {
+            continue;
+        }
         if k.feature.len() != dim {
             // validate() checks this; kept so that the bulk section can never be misaligned.
             return Err(InvalidGraph::Length {
@@ -463,20 +476,18 @@ pub(crate) fn decode(payload: &[u8]) -> Result<ObjectPathGraph, GraphError> {
     };
     let at = r.pos;
     let raw = r.take_n(n_cells, 1, "grid cells")?;
-    let mut cells = Vec::with_capacity(n_cells);
-    for (i, &b) in raw.iter().enumerate() {
-        cells.push(match b {
-            0 => Cell::Unknown,
-            1 => Cell::Free,
-            2 => Cell::Occupied,
-            other => {
-                return Err(Reader::err_at(
-                    at + i,
-                    format!("grid cell {i} has code {other}; codes are 0 unknown, 1 free, 2 occupied"),
-                ));
-            }
-        });
+    if let Some(i) = raw.iter().position(|&b| b > 2) {
+        return Err(Reader::err_at(
+            at + i,
+            format!(
+                "grid cell {i} has code {}; codes are 0 unknown, 1 free, 2 occupied",
+                raw[i]
+            ),
+        ));
     }
+    // Checked above: one branch-free pass.
+    const CELLS: [Cell; 3] = [Cell::Unknown, Cell::Free, Cell::Occupied];
+    let cells: Vec<Cell> = raw.iter().map(|&b| CELLS[usize::from(b.min(2))]).collect();
     let raw = r.take_n(n_cells, 4, "room_of_cell")?;
     let (raw, _) = raw.as_chunks::<4>();
     let room_of_cell: Vec<Option<RoomId>> = raw
@@ -669,30 +680,51 @@ pub(crate) fn decode(payload: &[u8]) -> Result<ObjectPathGraph, GraphError> {
     let at = r.pos;
     let raw = r.take_n(total_kp, KEYPOINT_RECORD_LEN, "snapshot keypoint records")?;
     let mut keypoints = Vec::with_capacity(total_kp);
+    let mut shared = Vec::with_capacity(total_kp);
     for (i, c) in raw.chunks_exact(KEYPOINT_RECORD_LEN).enumerate() {
         let c = Rec(c);
         let flags = c.0[24];
         let range_bits = c.u64(8);
-        if flags > 1 || (flags == 0 && range_bits != 0) {
+        let object = opt(c.u32(20), ObjectId);
+        let flag_at = at + i * KEYPOINT_RECORD_LEN + 24;
+        if flags > 3 || (flags & 1 == 0 && range_bits != 0) {
             return Err(Reader::err_at(
-                at + i * KEYPOINT_RECORD_LEN + 24,
+                flag_at,
                 format!(
-                    "snapshot keypoint {i}: flags {flags:#04x} with range bits {range_bits:#x}; flags are 0 (no range, range field 0) or 1 (range)"
+                    "snapshot keypoint {i}: flags {flags:#04x} with range bits {range_bits:#x}; bit 0 = has a range (else the range field is 0), bit 1 = shares its object's feature, no other bits"
                 ),
             ));
         }
+        let shares = flags & 2 != 0;
+        if shares && object.is_none_or(|o| o.index() >= objects.len()) {
+            return Err(Reader::err_at(
+                flag_at,
+                format!(
+                    "snapshot keypoint {i}: shares the feature of object {}, which does not exist (the graph has {} objects)",
+                    object.map_or("none".to_string(), |o| o.to_string()),
+                    objects.len()
+                ),
+            ));
+        }
+        shared.push(shares);
         keypoints.push(Keypoint {
             bearing_rad: c.f64(0),
-            range_m: (flags == 1).then(|| f64::from_bits(range_bits)),
+            range_m: (flags & 1 == 1).then(|| f64::from_bits(range_bits)),
             label: String::new(),
             feature: Vec::new(),
             confidence: c.f32(16),
-            object: opt(c.u32(20), ObjectId),
+            object,
         });
     }
-    let features = r.f32_rows(total_kp, dim, "snapshot keypoint features")?;
-    for (k, f) in keypoints.iter_mut().zip(features) {
-        k.feature = f;
+    let own = shared.iter().filter(|&&s| !s).count();
+    let mut features = r
+        .f32_rows(own, dim, "snapshot keypoint features")?
+        .into_iter();
+    for (k, &shares) in keypoints.iter_mut().zip(&shared) {
+        k.feature = match (shares, k.object) {
+            (true, Some(o)) => objects[o.index()].feature.clone(),
+            _ => features.next().unwrap_or_default(),
+        };
     }
     for (i, k) in keypoints.iter_mut().enumerate() {
         k.label = r.string(&format!("snapshot keypoint {i}: label"))?;

@@ -313,6 +313,26 @@ pub fn to_dot(g: &ObjectPathGraph) -> String {
     out
 }
 
+/// An export format of `opg export`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ExportFormat {
+    /// networkx node-link JSON, lossless ([`super::node_link`]).
+    Json,
+    /// GraphML ([`to_graphml`]).
+    Graphml,
+    /// Graphviz DOT ([`to_dot`]).
+    Dot,
+}
+
+/// The document of `graph` in `format`.
+pub fn export(graph: &ObjectPathGraph, format: ExportFormat) -> String {
+    match format {
+        ExportFormat::Json => super::node_link::to_node_link_string(graph),
+        ExportFormat::Graphml => to_graphml(graph),
+        ExportFormat::Dot => to_dot(graph),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
