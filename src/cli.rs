@@ -79,7 +79,11 @@ pub struct RouteArgs {
     #[arg(long, value_parser = parse_xy, allow_hyphen_values = true)]
     pub at: Option<[f64; 2]>,
     /// Goal node id.
-    #[arg(long, conflicts_with = "to_object", required_unless_present = "to_object")]
+    #[arg(
+        long,
+        conflicts_with = "to_object",
+        required_unless_present = "to_object"
+    )]
     pub to: Option<u32>,
     /// Goal object id: route to its goal node (the closest node that sees it).
     #[arg(long)]

@@ -86,7 +86,10 @@ fn inspect_counts_everything() {
     assert_eq!(v["components"], 1);
     let text = String::from_utf8(run_ok(opg().arg("inspect").arg(&g)).stdout).unwrap();
     assert!(text.contains("connected components: 1"), "{text}");
-    assert!(text.contains("supporters: 4 (fridge 1, shelf 1, sofa 1, table 1)"), "{text}");
+    assert!(
+        text.contains("supporters: 4 (fridge 1, shelf 1, sofa 1, table 1)"),
+        "{text}"
+    );
 }
 
 #[test]
@@ -94,7 +97,10 @@ fn route_by_node_position_and_object() {
     let dir = tempfile::tempdir().unwrap();
     let g = example_file(dir.path());
     let v = json(&run_ok(
-        opg().arg("route").arg(&g).args(["--from", "0", "--to", "4", "--json"]),
+        opg()
+            .arg("route")
+            .arg(&g)
+            .args(["--from", "0", "--to", "4", "--json"]),
     ));
     let nodes: Vec<u64> = v["route"]["nodes"]
         .as_array()
@@ -130,19 +136,31 @@ fn route_by_node_position_and_object() {
     assert_eq!(v["from_position"]["line_of_sight"], true);
     assert_eq!(v["from"], 3, "{v}");
     assert_eq!(v["object"], 7);
-    let goal = example_graph().path.goal_of(opg::core::ObjectId(7)).unwrap();
+    let goal = example_graph()
+        .path
+        .goal_of(opg::core::ObjectId(7))
+        .unwrap();
     assert_eq!(v["to"], goal.0);
     let text = String::from_utf8(
-        run_ok(opg().arg("route").arg(&g).args(["--at", "6,3", "--to-object", "7"])).stdout,
+        run_ok(
+            opg()
+                .arg("route")
+                .arg(&g)
+                .args(["--at", "6,3", "--to-object", "7"]),
+        )
+        .stdout,
     )
     .unwrap();
     assert!(text.contains("goal: object 7 (book)"), "{text}");
     assert!(text.contains(" → "), "{text}");
 
     // Negative coordinates parse (outside the flat: nearest node, not in sight).
-    let v = json(&run_ok(opg().arg("route").arg(&g).args([
-        "--at", "-3,1.4", "--to", "0", "--json",
-    ])));
+    let v = json(&run_ok(
+        opg()
+            .arg("route")
+            .arg(&g)
+            .args(["--at", "-3,1.4", "--to", "0", "--json"]),
+    ));
     assert_eq!(v["from_position"]["line_of_sight"], false);
 }
 
@@ -151,17 +169,34 @@ fn route_errors_say_what_is_wrong() {
     let dir = tempfile::tempdir().unwrap();
     let mut g = example_graph();
     // Node 5 cut off from the rest.
-    g.path.edges.retain(|e| e.a != NavNodeId(5) && e.b != NavNodeId(5));
+    g.path
+        .edges
+        .retain(|e| e.a != NavNodeId(5) && e.b != NavNodeId(5));
     let path = dir.path().join("split.opg");
     g.save(&path).unwrap();
-    let e = run_err(opg().arg("route").arg(&path).args(["--from", "0", "--to", "5"]));
+    let e = run_err(
+        opg()
+            .arg("route")
+            .arg(&path)
+            .args(["--from", "0", "--to", "5"]),
+    );
     assert!(e.contains("split.opg"), "{e}");
     assert!(e.contains("different connected components"), "{e}");
     let v = json(&run_ok(opg().arg("inspect").arg(&path).arg("--json")));
     assert_eq!(v["components"], 2);
-    let e = run_err(opg().arg("route").arg(&path).args(["--from", "0", "--to", "70"]));
+    let e = run_err(
+        opg()
+            .arg("route")
+            .arg(&path)
+            .args(["--from", "0", "--to", "70"]),
+    );
     assert!(e.contains("nav node 70 does not exist"), "{e}");
-    let e = run_err(opg().arg("route").arg(&path).args(["--from", "0", "--to-object", "99"]));
+    let e = run_err(
+        opg()
+            .arg("route")
+            .arg(&path)
+            .args(["--from", "0", "--to-object", "99"]),
+    );
     assert!(e.contains("object 99 does not exist"), "{e}");
     // Arguments: exactly one start, one goal, X,Y well formed (clap's usage error, exit 2).
     for args in [
@@ -181,24 +216,52 @@ fn render_draws_png_and_svg_with_a_route() {
     let g = example_file(dir.path());
     let png = dir.path().join("map.png");
     let v = json(&run_ok(
-        opg().arg("render").arg(&g).arg("-o").arg(&png).args(["--route", "0:5", "--json"]),
+        opg()
+            .arg("render")
+            .arg(&g)
+            .arg("-o")
+            .arg(&png)
+            .args(["--route", "0:5", "--json"]),
     ));
     assert_eq!(v["route"]["nodes"][0], 0);
     let bytes = std::fs::read(&png).unwrap();
     assert!(bytes.starts_with(b"\x89PNG"));
     let svg = dir.path().join("map.svg");
-    run_ok(opg().arg("render").arg(&g).arg("-o").arg(&svg).args(["--route", "0:4"]));
+    run_ok(
+        opg()
+            .arg("render")
+            .arg(&g)
+            .arg("-o")
+            .arg(&svg)
+            .args(["--route", "0:4"]),
+    );
     let text = std::fs::read_to_string(&svg).unwrap();
-    assert!(text.contains("kitchen") && text.contains("route"), "labels and legend");
+    assert!(
+        text.contains("kitchen") && text.contains("route"),
+        "labels and legend"
+    );
     // Kept for a look: target/tmp/graph-example.png.
     let keep = Path::new(env!("CARGO_TARGET_TMPDIR")).join("graph-example.png");
     let _ = std::fs::copy(&png, keep);
 
     // A bad extension is refused before anything is drawn; a failing route leaves the old
     // picture.
-    let e = run_err(opg().arg("render").arg(&g).arg("-o").arg(dir.path().join("map.jpg")));
+    let e = run_err(
+        opg()
+            .arg("render")
+            .arg(&g)
+            .arg("-o")
+            .arg(dir.path().join("map.jpg")),
+    );
     assert!(e.contains("use .svg or .png"), "{e}");
-    let e = run_err(opg().arg("render").arg(&g).arg("-o").arg(&png).args(["--route", "0:77"]));
+    let e = run_err(
+        opg()
+            .arg("render")
+            .arg(&g)
+            .arg("-o")
+            .arg(&png)
+            .args(["--route", "0:77"]),
+    );
     assert!(e.contains("nav node 77 does not exist"), "{e}");
     assert_eq!(std::fs::read(&png).unwrap(), bytes);
 }
@@ -209,11 +272,19 @@ fn export_json_is_lossless_and_graphml_dot_hold_the_graph() {
     let g = example_file(dir.path());
     let out = dir.path().join("g.json");
     let v = json(&run_ok(
-        opg().arg("export").arg(&g).args(["--format", "json", "-o"]).arg(&out).arg("--json"),
+        opg()
+            .arg("export")
+            .arg(&g)
+            .args(["--format", "json", "-o"])
+            .arg(&out)
+            .arg("--json"),
     ));
     assert_eq!(v["format"], "json");
     let text = std::fs::read_to_string(&out).unwrap();
-    assert_eq!(node_link::from_node_link_str(&text).unwrap(), example_graph());
+    assert_eq!(
+        node_link::from_node_link_str(&text).unwrap(),
+        example_graph()
+    );
     // stdout without -o: the same document.
     let stdout = run_ok(opg().arg("export").arg(&g)).stdout;
     assert_eq!(stdout, text.as_bytes());
@@ -227,7 +298,11 @@ fn export_json_is_lossless_and_graphml_dot_hold_the_graph() {
     assert!(dot.contains("\"nav:0\" -- \"nav:1\""), "{dot}");
     // A missing folder: an error naming it, nothing written.
     let e = run_err(
-        opg().arg("export").arg(&g).arg("-o").arg(dir.path().join("no/such/g.json")),
+        opg()
+            .arg("export")
+            .arg(&g)
+            .arg("-o")
+            .arg(dir.path().join("no/such/g.json")),
     );
     assert!(e.contains("no/such/g.json"), "{e}");
 }

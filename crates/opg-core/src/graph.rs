@@ -261,11 +261,7 @@ fn non_negative(at: impl Fn() -> String, field: &'static str, v: f64) -> Result<
     Ok(())
 }
 
-fn unit_interval(
-    at: impl Fn() -> String,
-    field: &'static str,
-    v: f64,
-) -> Result<(), InvalidGraph> {
+fn unit_interval(at: impl Fn() -> String, field: &'static str, v: f64) -> Result<(), InvalidGraph> {
     finite(&at, field, v)?;
     if !(0.0..=1.0).contains(&v) {
         return Err(InvalidGraph::BadValue {
@@ -559,10 +555,8 @@ impl ObjectPathGraph {
             if let Some(r) = n.room {
                 room_ref(&|| format!("nav node {position} room"), r)?;
             }
-            validate_keypoints(&n.snapshot, dim).map_err(|source| InvalidGraph::Snapshot {
-                node: n.id,
-                source,
-            })?;
+            validate_keypoints(&n.snapshot, dim)
+                .map_err(|source| InvalidGraph::Snapshot { node: n.id, source })?;
             for (k, kp) in n.snapshot.iter().enumerate() {
                 if let Some(o) = kp.object
                     && o.index() >= n_objects

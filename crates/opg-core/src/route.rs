@@ -187,9 +187,16 @@ impl Router {
             if straight > 0.0 && straight.is_finite() {
                 heuristic_scale = heuristic_scale.min(e.length_m / straight);
             }
-            graph.add_edge(NodeIndex::new(e.a.index()), NodeIndex::new(e.b.index()), e.length_m);
+            graph.add_edge(
+                NodeIndex::new(e.a.index()),
+                NodeIndex::new(e.b.index()),
+                e.length_m,
+            );
         }
-        if !positions.iter().all(|p| p[0].is_finite() && p[1].is_finite()) {
+        if !positions
+            .iter()
+            .all(|p| p[0].is_finite() && p[1].is_finite())
+        {
             // A heuristic over non-finite positions is meaningless: fall back to Dijkstra.
             heuristic_scale = 0.0;
         }
@@ -277,7 +284,10 @@ impl Router {
         );
         match found {
             Some((length_m, path)) => Ok(Route {
-                nodes: path.into_iter().map(|n| NavNodeId(n.index() as u32)).collect(),
+                nodes: path
+                    .into_iter()
+                    .map(|n| NavNodeId(n.index() as u32))
+                    .collect(),
                 length_m,
             }),
             // Same component means connected; kept as an error rather than a panic.
@@ -470,7 +480,11 @@ pub fn nearest_node(
 /// O(width + height).
 pub fn line_of_sight(grid: &OccupancyGrid, a_m: [f64; 2], b_m: [f64; 2]) -> bool {
     let s = &grid.spec;
-    if s.is_empty() || !(s.resolution_m > 0.0) || grid.cells.len() != s.len() {
+    if s.is_empty()
+        || s.resolution_m.is_nan()
+        || s.resolution_m <= 0.0
+        || grid.cells.len() != s.len()
+    {
         return true;
     }
     let to_grid = |p: [f64; 2]| {
@@ -524,8 +538,16 @@ pub fn line_of_sight(grid: &OccupancyGrid, a_m: [f64; 2], b_m: [f64; 2]) -> bool
     };
     let mut t_max = [t_first(start[0], ix, dd[0]), t_first(start[1], iy, dd[1])];
     let t_delta = [
-        if dd[0] != 0.0 { 1.0 / dd[0].abs() } else { f64::INFINITY },
-        if dd[1] != 0.0 { 1.0 / dd[1].abs() } else { f64::INFINITY },
+        if dd[0] != 0.0 {
+            1.0 / dd[0].abs()
+        } else {
+            f64::INFINITY
+        },
+        if dd[1] != 0.0 {
+            1.0 / dd[1].abs()
+        } else {
+            f64::INFINITY
+        },
     ];
     // The walk ends at the end cell; the step count bounds it against rounding.
     let steps = ix.abs_diff(ex) + iy.abs_diff(ey);
@@ -584,7 +606,9 @@ mod tests {
     fn a_route_between_components_says_so() {
         let mut g = example_graph();
         // Cut node 5 (free space) off: drop its two edges.
-        g.path.edges.retain(|e| e.a != NavNodeId(5) && e.b != NavNodeId(5));
+        g.path
+            .edges
+            .retain(|e| e.a != NavNodeId(5) && e.b != NavNodeId(5));
         let r = Router::new(&g.path).unwrap();
         assert_eq!(r.components().count(), 2);
         let e = r.astar(NavNodeId(0), NavNodeId(5)).unwrap_err();
@@ -607,8 +631,8 @@ mod tests {
     fn route_to_object_goes_to_its_goal() {
         let g = example_graph();
         let r = Router::new(&g.path).unwrap();
-        let route = route_to_object(&r, &g.path, NavNodeId(0), ObjectId(7), Algorithm::AStar)
-            .unwrap();
+        let route =
+            route_to_object(&r, &g.path, NavNodeId(0), ObjectId(7), Algorithm::AStar).unwrap();
         assert_eq!(route.nodes.last().copied(), g.path.goal_of(ObjectId(7)));
         assert!(matches!(
             route_to_object(&r, &g.path, NavNodeId(0), ObjectId(70), Algorithm::AStar),
@@ -660,7 +684,11 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         let mut grid = OccupancyGrid::unknown(spec);
         for c in &mut grid.cells {
-            *c = if rng.random_bool(0.08) { Cell::Occupied } else { Cell::Free };
+            *c = if rng.random_bool(0.08) {
+                Cell::Occupied
+            } else {
+                Cell::Free
+            };
         }
         let mut disagreements = 0;
         for _ in 0..2000 {
@@ -672,7 +700,7 @@ mod tests {
                 grid.at_m(a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])) != Cell::Occupied
             });
             let exact = line_of_sight(&grid, a, b);
-            assert!(!(exact && !sampled), "{a:?} → {b:?}: exact walk missed a wall");
+            assert!(!exact || sampled, "{a:?} → {b:?}: exact walk missed a wall");
             if exact != sampled {
                 disagreements += 1;
             }

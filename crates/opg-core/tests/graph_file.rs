@@ -56,7 +56,13 @@ fn random_graph(seed: u64) -> ObjectPathGraph {
     let n_rooms = rng.random_range(0..4usize);
     let n_objects = rng.random_range(0..7usize);
     let n_nodes = rng.random_range(0..7usize);
-    let words = ["", "mug", "Küchenstuhl 🪑", "a \"quoted\" <b>", "living room"];
+    let words = [
+        "",
+        "mug",
+        "Küchenstuhl 🪑",
+        "a \"quoted\" <b>",
+        "living room",
+    ];
     let word = |rng: &mut ChaCha8Rng| words[rng.random_range(0..words.len())].to_string();
     let f64v = |rng: &mut ChaCha8Rng| rng.random_range(-50.0..50.0f64);
     let feature = |rng: &mut ChaCha8Rng| -> Vec<f32> {
@@ -182,7 +188,7 @@ fn random_graph(seed: u64) -> ObjectPathGraph {
             room: room(&mut rng),
             snapshot: (0..rng.random_range(0..4))
                 .map(|_| Keypoint {
-                    bearing_rad: rng.random_range(-3.14..3.14),
+                    bearing_rad: rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
                     range_m: rng.random_bool(0.6).then(|| rng.random_range(0.0..6.0)),
                     label: word(&mut rng),
                     feature: feature(&mut rng),
@@ -279,10 +285,16 @@ fn extreme_values_round_trip_bit_exactly() {
     g.path.nodes[1].snapshot[0].range_m = None;
     let back = ObjectPathGraph::from_bytes(&g.to_bytes().unwrap()).unwrap();
     assert_eq!(back, g);
-    assert_eq!(back.scene.objects[0].feature[1].to_bits(), (-0.0f32).to_bits());
+    assert_eq!(
+        back.scene.objects[0].feature[1].to_bits(),
+        (-0.0f32).to_bits()
+    );
     let json = node_link::from_node_link_str(&node_link::to_node_link_string(&g)).unwrap();
     assert_eq!(json, g);
-    assert_eq!(json.scene.objects[0].feature[1].to_bits(), (-0.0f32).to_bits());
+    assert_eq!(
+        json.scene.objects[0].feature[1].to_bits(),
+        (-0.0f32).to_bits()
+    );
 }
 
 #[test]
@@ -313,7 +325,10 @@ fn empty_graph_round_trips() {
             object_goals: Vec::new(),
         },
     };
-    assert_eq!(ObjectPathGraph::from_bytes(&g.to_bytes().unwrap()).unwrap(), g);
+    assert_eq!(
+        ObjectPathGraph::from_bytes(&g.to_bytes().unwrap()).unwrap(),
+        g
+    );
 }
 
 // ---------------------------------------------------------------- corruption
@@ -440,7 +455,8 @@ fn other_files_are_not_graph_files() {
     let fused = container::encode_container(Kind::Fused, 2, b"");
     let e = ObjectPathGraph::from_bytes(&fused).unwrap_err();
     assert!(
-        e.to_string().contains("looks like an opg fused segment file"),
+        e.to_string()
+            .contains("looks like an opg fused segment file"),
         "{e}"
     );
     let e = ObjectPathGraph::from_bytes(b"").unwrap_err();
@@ -511,7 +527,11 @@ fn a_failing_save_leaves_the_existing_file_untouched() {
     let mut bad = example_graph();
     bad.path.edges[3].length_m = f64::NAN;
     let e = bad.save(&path).unwrap_err();
-    assert!(e.to_string().contains("edge 3: length_m = NaN is not finite"), "{e}");
+    assert!(
+        e.to_string()
+            .contains("edge 3: length_m = NaN is not finite"),
+        "{e}"
+    );
     assert_eq!(std::fs::read(&path).unwrap(), before);
 
     // A write that fails at the rename (the target is a directory): the error names the path
@@ -519,7 +539,10 @@ fn a_failing_save_leaves_the_existing_file_untouched() {
     let target = dir.path().join("a-directory.opg");
     std::fs::create_dir(&target).unwrap();
     let e = good.save(&target).unwrap_err();
-    assert!(matches!(e, GraphError::Container(ContainerError::Io { .. })), "{e}");
+    assert!(
+        matches!(e, GraphError::Container(ContainerError::Io { .. })),
+        "{e}"
+    );
     assert!(e.to_string().contains("a-directory.opg"), "{e}");
     let names: Vec<_> = std::fs::read_dir(dir.path())
         .unwrap()
@@ -614,7 +637,11 @@ fn validation_failures_are_named() {
             "object 0: supporter 2 is listed, but a supporter has no supporters",
         ),
         (
-            invalid(|g| g.scene.objects[1].supporters.push((ObjectId(0), SupportKind::NextTo))),
+            invalid(|g| {
+                g.scene.objects[1]
+                    .supporters
+                    .push((ObjectId(0), SupportKind::NextTo))
+            }),
             "object 1: supporter 0 is listed twice",
         ),
         (
@@ -725,4 +752,3 @@ fn measure_save_and_load() {
         std::fs::metadata(&path).unwrap().len() as f64 / 1e6
     );
 }
-

@@ -1,10 +1,10 @@
 //! Routing: A* equals Dijkstra equals an all-pairs brute force on random graphs, routes are
 //! walks over real edges, and routes between components are refused with an error that says so.
 
+use opg_core::NavNodeId;
 use opg_core::graph::example::synthetic_path_graph;
 use opg_core::path_graph::{NavEdge, NavNode, NavNodeKind, PathGraph};
 use opg_core::route::{Algorithm, Route, RouteError, Router};
-use opg_core::NavNodeId;
 use proptest::prelude::*;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -85,7 +85,11 @@ fn check_walk(g: &PathGraph, r: &Route, from: usize, to: usize) {
         assert!(e.is_finite(), "{a}–{b} is not an edge");
         sum += e;
     }
-    assert!((sum - r.length_m).abs() <= 1e-9 * sum.max(1.0), "{sum} vs {}", r.length_m);
+    assert!(
+        (sum - r.length_m).abs() <= 1e-9 * sum.max(1.0),
+        "{sum} vs {}",
+        r.length_m
+    );
 }
 
 proptest! {
@@ -135,7 +139,11 @@ fn far_corners_of_a_large_lattice() {
     check_walk(&g, &a, 0, side * side - 1);
     // About the diagonal of a 59 m square, never shorter.
     let diagonal = 59.0 * std::f64::consts::SQRT_2;
-    assert!(a.length_m > diagonal - 1.0 && a.length_m < diagonal * 1.1, "{}", a.length_m);
+    assert!(
+        a.length_m > diagonal - 1.0 && a.length_m < diagonal * 1.1,
+        "{}",
+        a.length_m
+    );
 }
 
 #[test]
@@ -181,5 +189,8 @@ fn bad_edges_are_refused_when_the_router_is_built() {
         object_goals: Vec::new(),
     };
     let r = Router::new(&empty).unwrap();
-    assert_eq!(r.astar(NavNodeId(0), NavNodeId(0)), Err(RouteError::EmptyGraph));
+    assert_eq!(
+        r.astar(NavNodeId(0), NavNodeId(0)),
+        Err(RouteError::EmptyGraph)
+    );
 }

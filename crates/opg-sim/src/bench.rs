@@ -65,7 +65,10 @@ pub struct BenchReport {
 impl BenchReport {
     /// Whether no benchmark ran.
     pub fn is_empty(&self) -> bool {
-        self.record.is_none() && self.mapping.is_none() && self.route.is_none() && self.load.is_none()
+        self.record.is_none()
+            && self.mapping.is_none()
+            && self.route.is_none()
+            && self.load.is_none()
     }
 
     /// A table.

@@ -131,7 +131,12 @@ pub(crate) fn encode(g: &ObjectPathGraph) -> Result<Vec<u8>, InvalidGraph> {
         .iter()
         .map(|o| 8 + o.label.len() + o.caption.len())
         .chain(s.rooms.iter().map(|r| 4 + r.label.len()))
-        .chain(p.nodes.iter().flat_map(|n| &n.snapshot).map(|k| 4 + k.label.len()))
+        .chain(
+            p.nodes
+                .iter()
+                .flat_map(|n| &n.snapshot)
+                .map(|k| 4 + k.label.len()),
+        )
         .sum();
     let capacity = 12
         + g.meta.source.len()
@@ -292,7 +297,10 @@ pub(crate) fn encode(g: &ObjectPathGraph) -> Result<Vec<u8>, InvalidGraph> {
             .and_then(|o| s.objects.get(o.index()))
             .is_some_and(|o| {
                 o.feature.len() == k.feature.len()
-                    && o.feature.iter().zip(&k.feature).all(|(a, b)| a.to_bits() == b.to_bits())
+                    && o.feature
+                        .iter()
+                        .zip(&k.feature)
+                        .all(|(a, b)| a.to_bits() == b.to_bits())
             })
     };
     for k in p.nodes.iter().flat_map(|n| &n.snapshot) {
@@ -326,7 +334,10 @@ pub(crate) fn encode(g: &ObjectPathGraph) -> Result<Vec<u8>, InvalidGraph> {
     }
     for n in &p.nodes {
         for (i, k) in n.snapshot.iter().enumerate() {
-            w.str(|| format!("nav node {} snapshot[{i}] label", n.id), &k.label)?;
+            w.str(
+                || format!("nav node {} snapshot[{i}] label", n.id),
+                &k.label,
+            )?;
         }
     }
     for e in &p.edges {
@@ -362,7 +373,12 @@ impl<'a> Reader<'a> {
     }
 
     /// `count` items of `item_len` bytes, checked against the bytes left.
-    fn take_n(&mut self, count: usize, item_len: usize, what: &str) -> Result<&'a [u8], GraphError> {
+    fn take_n(
+        &mut self,
+        count: usize,
+        item_len: usize,
+        what: &str,
+    ) -> Result<&'a [u8], GraphError> {
         match count.checked_mul(item_len) {
             Some(len) if len <= self.left() => {
                 let s = &self.buf[self.pos..self.pos + len];
@@ -545,7 +561,9 @@ pub(crate) fn decode(payload: &[u8]) -> Result<ObjectPathGraph, GraphError> {
             other => {
                 return Err(Reader::err_at(
                     rec_at + 100,
-                    format!("object at position {i}: role code {other}; codes are 0 supporter, 1 regular"),
+                    format!(
+                        "object at position {i}: role code {other}; codes are 0 supporter, 1 regular"
+                    ),
                 ));
             }
         };
@@ -603,8 +621,7 @@ pub(crate) fn decode(payload: &[u8]) -> Result<ObjectPathGraph, GraphError> {
                     ));
                 }
             };
-            o.supporters
-                .push((ObjectId(Rec(e).u32(0)), kind));
+            o.supporters.push((ObjectId(Rec(e).u32(0)), kind));
         }
     }
     for (i, o) in objects.iter_mut().enumerate() {

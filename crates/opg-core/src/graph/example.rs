@@ -22,16 +22,18 @@ fn random_feature(rng: &mut ChaCha8Rng, dim: usize) -> Vec<f32> {
 
 /// A deterministic unit feature for a label (an FNV-1a seed), so that equal labels share it.
 fn label_feature(label: &str, dim: usize) -> Vec<f32> {
-    let seed = label
-        .bytes()
-        .fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-            (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
-        });
+    let seed = label.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    });
     random_feature(&mut ChaCha8Rng::seed_from_u64(seed), dim)
 }
 
 /// Rooms' centroids and areas from `room_of_cell`.
-fn rooms_from_cells(spec: &GridSpec, room_of_cell: &[Option<RoomId>], labels: &[&str]) -> Vec<Room> {
+fn rooms_from_cells(
+    spec: &GridSpec,
+    room_of_cell: &[Option<RoomId>],
+    labels: &[&str],
+) -> Vec<Room> {
     let mut sums = vec![(0.0f64, 0.0f64, 0usize); labels.len()];
     for (i, r) in room_of_cell.iter().enumerate() {
         if let Some(r) = r {
@@ -57,6 +59,8 @@ fn rooms_from_cells(spec: &GridSpec, room_of_cell: &[Option<RoomId>], labels: &[
         .collect()
 }
 
+// A record constructor: the arguments are the record's fields.
+#[allow(clippy::too_many_arguments)]
 fn object(
     id: u32,
     label: &str,
@@ -120,7 +124,10 @@ fn snapshots_and_goals(
 }
 
 fn edge(nodes: &[NavNode], a: u32, b: u32) -> NavEdge {
-    let (pa, pb) = (nodes[a as usize].position_xy_m, nodes[b as usize].position_xy_m);
+    let (pa, pb) = (
+        nodes[a as usize].position_xy_m,
+        nodes[b as usize].position_xy_m,
+    );
     NavEdge {
         a: NavNodeId(a.min(b)),
         b: NavNodeId(a.max(b)),
@@ -170,14 +177,86 @@ pub fn example_graph() -> ObjectPathGraph {
     use ObjectRole::{Regular, Supporter};
     let on = |s: u32, k| vec![(ObjectId(s), k)];
     let mut objects = vec![
-        object(0, "table", "a wooden dining table", [2.0, 3.5, 0.4], [0.6, 0.5, 0.4], Supporter, vec![], DIM),
-        object(1, "mug", "a red ceramic mug", [2.1, 3.6, 0.85], [0.05, 0.05, 0.05], Regular, on(0, SupportKind::On), DIM),
-        object(2, "fridge", "a tall white fridge", [0.5, 0.6, 0.9], [0.35, 0.35, 0.9], Supporter, vec![], DIM),
-        object(3, "sofa", "a grey fabric sofa", [6.5, 4.3, 0.4], [1.0, 0.4, 0.4], Supporter, vec![], DIM),
-        object(4, "book", "a blue paperback book", [6.2, 4.3, 0.82], [0.1, 0.15, 0.02], Regular, on(3, SupportKind::On), DIM),
-        object(5, "lamp", "a brass floor lamp", [7.8, 4.5, 0.8], [0.15, 0.15, 0.8], Regular, on(3, SupportKind::NextTo), DIM),
-        object(6, "shelf", "a white bookshelf", [8.5, 1.0, 1.0], [0.25, 0.6, 1.0], Supporter, vec![], DIM),
-        object(7, "book", "a green hardcover book", [8.5, 1.1, 1.2], [0.1, 0.12, 0.15], Regular, on(6, SupportKind::Inside), DIM),
+        object(
+            0,
+            "table",
+            "a wooden dining table",
+            [2.0, 3.5, 0.4],
+            [0.6, 0.5, 0.4],
+            Supporter,
+            vec![],
+            DIM,
+        ),
+        object(
+            1,
+            "mug",
+            "a red ceramic mug",
+            [2.1, 3.6, 0.85],
+            [0.05, 0.05, 0.05],
+            Regular,
+            on(0, SupportKind::On),
+            DIM,
+        ),
+        object(
+            2,
+            "fridge",
+            "a tall white fridge",
+            [0.5, 0.6, 0.9],
+            [0.35, 0.35, 0.9],
+            Supporter,
+            vec![],
+            DIM,
+        ),
+        object(
+            3,
+            "sofa",
+            "a grey fabric sofa",
+            [6.5, 4.3, 0.4],
+            [1.0, 0.4, 0.4],
+            Supporter,
+            vec![],
+            DIM,
+        ),
+        object(
+            4,
+            "book",
+            "a blue paperback book",
+            [6.2, 4.3, 0.82],
+            [0.1, 0.15, 0.02],
+            Regular,
+            on(3, SupportKind::On),
+            DIM,
+        ),
+        object(
+            5,
+            "lamp",
+            "a brass floor lamp",
+            [7.8, 4.5, 0.8],
+            [0.15, 0.15, 0.8],
+            Regular,
+            on(3, SupportKind::NextTo),
+            DIM,
+        ),
+        object(
+            6,
+            "shelf",
+            "a white bookshelf",
+            [8.5, 1.0, 1.0],
+            [0.25, 0.6, 1.0],
+            Supporter,
+            vec![],
+            DIM,
+        ),
+        object(
+            7,
+            "book",
+            "a green hardcover book",
+            [8.5, 1.1, 1.2],
+            [0.1, 0.12, 0.15],
+            Regular,
+            on(6, SupportKind::Inside),
+            DIM,
+        ),
     ];
     let mut scene = SceneGraph {
         grid: OccupancyGrid { spec, cells },
@@ -222,10 +301,19 @@ pub fn example_graph() -> ObjectPathGraph {
     let object_goals = snapshots_and_goals(&mut nodes, &scene.objects, |n, o| {
         n.kind == NavNodeKind::Doorway || n.room == o.room
     });
-    let edges = [(0, 1), (1, 2), (2, 3), (2, 6), (3, 4), (3, 6), (4, 5), (5, 6)]
-        .iter()
-        .map(|&(a, b)| edge(&nodes, a, b))
-        .collect();
+    let edges = [
+        (0, 1),
+        (1, 2),
+        (2, 3),
+        (2, 6),
+        (3, 4),
+        (3, 6),
+        (4, 5),
+        (5, 6),
+    ]
+    .iter()
+    .map(|&(a, b)| edge(&nodes, a, b))
+    .collect();
     ObjectPathGraph {
         meta: GraphMeta {
             source: "example".into(),
@@ -311,7 +399,9 @@ pub fn synthetic_graph(n_objects: usize, feature_dim: usize, seed: u64) -> Objec
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     // About 8 m² per object: 1500 objects → a 110 m square → 55 × 55 nodes… keep it realistic:
     // a floor of side √(n · 0.5) · 2 m (1500 objects: 55 m, 784 nodes).
-    let side_m = ((n_objects.max(1) as f64 * 0.5).sqrt() * 2.0).ceil().max(4.0);
+    let side_m = ((n_objects.max(1) as f64 * 0.5).sqrt() * 2.0)
+        .ceil()
+        .max(4.0);
     let spec = GridSpec {
         origin_xy_m: [0.0, 0.0],
         resolution_m: 0.05,
@@ -350,7 +440,11 @@ pub fn synthetic_graph(n_objects: usize, feature_dim: usize, seed: u64) -> Objec
                 doorways.push((r, r + 1, [(rx + 1) as f64 * 5.0, ry as f64 * 5.0 + 2.5]));
             }
             if ry + 1 < rooms_per_side {
-                doorways.push((r, r + rooms_per_side, [rx as f64 * 5.0 + 2.5, (ry + 1) as f64 * 5.0]));
+                doorways.push((
+                    r,
+                    r + rooms_per_side,
+                    [rx as f64 * 5.0 + 2.5, (ry + 1) as f64 * 5.0],
+                ));
             }
         }
     }
@@ -364,36 +458,77 @@ pub fn synthetic_graph(n_objects: usize, feature_dim: usize, seed: u64) -> Objec
         })
         .collect();
 
-    const CATEGORIES: [&str; 8] = ["chair", "mug", "book", "lamp", "plant", "laptop", "bottle", "vase"];
+    const CATEGORIES: [&str; 8] = [
+        "chair", "mug", "book", "lamp", "plant", "laptop", "bottle", "vase",
+    ];
     const SUPPORTERS: [&str; 4] = ["table", "shelf", "bed", "counter"];
     let n_supporters = n_objects.div_ceil(5);
     let mut objects = Vec::with_capacity(n_objects);
     for i in 0..n_objects {
         let supporter = i < n_supporters;
         let c = if supporter {
-            [rng.random_range(0.5..side_m - 0.5), rng.random_range(0.5..side_m - 0.5), 0.4]
+            [
+                rng.random_range(0.5..side_m - 0.5),
+                rng.random_range(0.5..side_m - 0.5),
+                0.4,
+            ]
         } else {
             let s: &SceneObject = &objects[rng.random_range(0..n_supporters)];
-            [s.centroid[0] + rng.random_range(-0.3..0.3), s.centroid[1] + rng.random_range(-0.3..0.3), 0.85]
+            [
+                s.centroid[0] + rng.random_range(-0.3..0.3),
+                s.centroid[1] + rng.random_range(-0.3..0.3),
+                0.85,
+            ]
         };
-        let half = if supporter { [0.5, 0.4, 0.4] } else { [0.06, 0.06, 0.06] };
-        let label = if supporter { SUPPORTERS[i % 4] } else { CATEGORIES[i % 8] };
-        let mut o = object(i as u32, label, &format!("a {label}"), c, half, if supporter { ObjectRole::Supporter } else { ObjectRole::Regular }, Vec::new(), 0);
+        let half = if supporter {
+            [0.5, 0.4, 0.4]
+        } else {
+            [0.06, 0.06, 0.06]
+        };
+        let label = if supporter {
+            SUPPORTERS[i % 4]
+        } else {
+            CATEGORIES[i % 8]
+        };
+        let mut o = object(
+            i as u32,
+            label,
+            &format!("a {label}"),
+            c,
+            half,
+            if supporter {
+                ObjectRole::Supporter
+            } else {
+                ObjectRole::Regular
+            },
+            Vec::new(),
+            0,
+        );
         o.feature = random_feature(&mut rng, feature_dim);
-        o.room = Some(room_at(c[0].clamp(0.0, side_m - 1e-6), c[1].clamp(0.0, side_m - 1e-6)));
+        o.room = Some(room_at(
+            c[0].clamp(0.0, side_m - 1e-6),
+            c[1].clamp(0.0, side_m - 1e-6),
+        ));
         if !supporter {
             // The nearest supporter.
             let (s, _) = objects[..n_supporters]
                 .iter()
                 .map(|s: &SceneObject| (s.id, (s.centroid[0] - c[0]).hypot(s.centroid[1] - c[1])))
-                .fold((ObjectId(0), f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
+                .fold(
+                    (ObjectId(0), f64::INFINITY),
+                    |a, b| if b.1 < a.1 { b } else { a },
+                );
             o.supporters = vec![(s, SupportKind::On)];
         }
         objects.push(o);
     }
     let mut relations: Vec<Relation> = objects
         .iter()
-        .filter_map(|o| o.supporters.first().map(|&(s, _)| relation(o.id.0, s.0, RelationLabel::OnTopOf, 0.9)))
+        .filter_map(|o| {
+            o.supporters
+                .first()
+                .map(|&(s, _)| relation(o.id.0, s.0, RelationLabel::OnTopOf, 0.9))
+        })
         .collect();
     relations.sort_by_key(|r| (r.subject, r.object, r.label));
 
@@ -419,13 +554,21 @@ pub fn synthetic_graph(n_objects: usize, feature_dim: usize, seed: u64) -> Objec
         .map(|n| {
             let mut d: Vec<(f64, ObjectId)> = objects
                 .iter()
-                .map(|o| ((o.centroid[0] - n.position_xy_m[0]).hypot(o.centroid[1] - n.position_xy_m[1]), o.id))
+                .map(|o| {
+                    (
+                        (o.centroid[0] - n.position_xy_m[0])
+                            .hypot(o.centroid[1] - n.position_xy_m[1]),
+                        o.id,
+                    )
+                })
                 .collect();
             d.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
             d.into_iter().take(8).map(|(_, id)| id).collect()
         })
         .collect();
-    let object_goals = snapshots_and_goals(&mut nodes, &objects, |n, o| nearest[n.id.index()].contains(&o.id));
+    let object_goals = snapshots_and_goals(&mut nodes, &objects, |n, o| {
+        nearest[n.id.index()].contains(&o.id)
+    });
     let mut edges = Vec::new();
     for i in 0..per_side * per_side {
         let (ix, iy) = (i % per_side, i / per_side);
@@ -474,7 +617,11 @@ mod tests {
         assert_eq!(p.nodes.len(), 25);
         // 4 rows × 4 right + 4 × 5 up + 2 × 16 diagonals.
         assert_eq!(p.edges.len(), 20 + 20 + 32);
-        assert!(p.edges.windows(2).all(|w| (w[0].a, w[0].b) < (w[1].a, w[1].b)));
+        assert!(
+            p.edges
+                .windows(2)
+                .all(|w| (w[0].a, w[0].b) < (w[1].a, w[1].b))
+        );
     }
 
     #[test]

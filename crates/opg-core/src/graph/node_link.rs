@@ -22,8 +22,7 @@
 use super::{FORMAT_VERSION, GraphMeta, InvalidGraph, ObjectPathGraph};
 use crate::path_graph::{NavEdge, NavNode, PathGraph};
 use crate::scene_graph::{
-    Cell, Doorway, GridSpec, OccupancyGrid, Relation, RelationLabel, Room, SceneGraph,
-    SceneObject,
+    Cell, Doorway, GridSpec, OccupancyGrid, Relation, RelationLabel, Room, SceneGraph, SceneObject,
 };
 use crate::{NavNodeId, ObjectId, RoomId};
 use serde_json::{Map, Value, json};
@@ -110,7 +109,12 @@ pub fn to_node_link(graph: &ObjectPathGraph) -> Value {
     );
     grid.insert(
         "room_of_cell".into(),
-        Value::Array(s.room_of_cell.iter().map(|r| json!(r.map(|r| r.0))).collect()),
+        Value::Array(
+            s.room_of_cell
+                .iter()
+                .map(|r| json!(r.map(|r| r.0)))
+                .collect(),
+        ),
     );
     let mut nodes = Vec::with_capacity(s.rooms.len() + s.objects.len() + p.nodes.len());
     for r in &s.rooms {
@@ -223,8 +227,7 @@ fn get<'a>(m: &'a Map<String, Value>, at: &str, key: &str) -> Result<&'a Value, 
 }
 
 fn as_obj<'a>(v: &'a Value, at: &str) -> Result<&'a Map<String, Value>, NodeLinkError> {
-    v.as_object()
-        .ok_or_else(|| field(at, "expected an object"))
+    v.as_object().ok_or_else(|| field(at, "expected an object"))
 }
 
 fn as_str<'a>(v: &'a Value, at: &str, key: &str) -> Result<&'a str, NodeLinkError> {
@@ -251,7 +254,12 @@ fn node_ref(v: &Value, at: &str, key: &str, kind: &str) -> Result<u32, NodeLinkE
     s.strip_prefix(kind)
         .and_then(|r| r.strip_prefix(':'))
         .and_then(|r| r.parse().ok())
-        .ok_or_else(|| field(at, format!("{key:?} = {s:?} must name a {kind} node ({kind}:<id>)")))
+        .ok_or_else(|| {
+            field(
+                at,
+                format!("{key:?} = {s:?} must name a {kind} node ({kind}:<id>)"),
+            )
+        })
 }
 
 /// Reads a node-link document made by [`to_node_link`] back into a graph, validated.
@@ -322,7 +330,11 @@ pub fn from_node_link(doc: &Value) -> Result<ObjectPathGraph, NodeLinkError> {
     for (i, r) in roc_v.iter().enumerate() {
         room_of_cell.push(match r {
             Value::Null => None,
-            v => Some(RoomId(as_u32(v, &format!("graph.grid.room_of_cell[{i}]"), "room")?)),
+            v => Some(RoomId(as_u32(
+                v,
+                &format!("graph.grid.room_of_cell[{i}]"),
+                "room",
+            )?)),
         });
     }
 
@@ -376,9 +388,12 @@ pub fn from_node_link(doc: &Value) -> Result<ObjectPathGraph, NodeLinkError> {
     let mut doorways = Vec::new();
     let mut relations = Vec::new();
     let mut edges = Vec::new();
-    let edges_v = get(top, "document", "edges")?
-        .as_array()
-        .ok_or_else(|| field("edges", "expected an array (networkx ≥ 3.4: edges=\"edges\")"))?;
+    let edges_v = get(top, "document", "edges")?.as_array().ok_or_else(|| {
+        field(
+            "edges",
+            "expected an array (networkx ≥ 3.4: edges=\"edges\")",
+        )
+    })?;
     for (i, e) in edges_v.iter().enumerate() {
         let at = format!("edges[{i}]");
         let m = as_obj(e, &at)?;

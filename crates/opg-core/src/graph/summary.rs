@@ -108,7 +108,9 @@ pub fn summarize(graph: &ObjectPathGraph, file_version: u32) -> GraphSummary {
     .map(|l| (l.phrase().to_string(), 0))
     .collect();
     for r in &s.relations {
-        *relations_by_label.entry(r.label.phrase().into()).or_insert(0) += 1;
+        *relations_by_label
+            .entry(r.label.phrase().into())
+            .or_insert(0) += 1;
     }
     let mut nav_nodes_by_kind: BTreeMap<String, usize> = [
         NavNodeKind::Trajectory,
@@ -120,7 +122,9 @@ pub fn summarize(graph: &ObjectPathGraph, file_version: u32) -> GraphSummary {
     .map(|&k| (kind_name(k).to_string(), 0))
     .collect();
     for n in &p.nodes {
-        *nav_nodes_by_kind.entry(kind_name(n.kind).into()).or_insert(0) += 1;
+        *nav_nodes_by_kind
+            .entry(kind_name(n.kind).into())
+            .or_insert(0) += 1;
     }
     let components = connected_components(p);
     let mut component_sizes = components.sizes.clone();

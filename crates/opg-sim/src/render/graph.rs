@@ -8,8 +8,8 @@ use super::canvas::{
     Anchor, Canvas, CanvasLayout, LegendEntry, LineCap, Rgb, Style, Swatch, TextStyle,
 };
 use super::scene::{
-    DOOR_COLOR, END_COLOR, START_COLOR, SUPPORTER_FILL, SUPPORTER_STROKE, WALL_COLOR,
-    PictureFormat, room_fill, write_picture,
+    DOOR_COLOR, END_COLOR, PictureFormat, START_COLOR, SUPPORTER_FILL, SUPPORTER_STROKE,
+    WALL_COLOR, room_fill, write_picture,
 };
 use opg_core::NavNodeId;
 use opg_core::graph::ObjectPathGraph;
