@@ -1,8 +1,23 @@
 //! The traversability navigation graph `G_P` (paper §III-C, design.md §4.3): sparse navigation
 //! nodes with panoramic snapshots, joined by collision-free straight edges.
 //!
-//! This module holds the data (what the graph file stores); the construction and its
-//! configuration are added beside it.
+//! This module holds the data (what the graph file stores); the construction is in
+//! [`build`] ([`build_path_graph`]), its settings in [`config`], the grid layers it works on in
+//! [`traversability`] and [`raster`], and what a place sees in [`visibility`].
+
+pub mod build;
+pub mod config;
+pub mod raster;
+pub mod traversability;
+pub mod visibility;
+
+#[cfg(test)]
+mod tests;
+
+pub use build::{PathGraphStats, build_path_graph, build_path_graph_with_stats};
+pub use config::{PathGraphConfig, PathGraphError};
+pub use traversability::{FloorBox, Traversability};
+pub use visibility::{ObjectIndex, snapshot, view_similarity};
 
 use crate::observation::Keypoint;
 use crate::{NavNodeId, ObjectId, RoomId};
@@ -64,5 +79,23 @@ impl PathGraph {
     /// The goal node of `object`, if it has one.
     pub fn goal_of(&self, object: ObjectId) -> Option<NavNodeId> {
         self.object_goals.get(object.index()).copied().flatten()
+    }
+
+    /// The connected components: per node (indexed by id), its component's label, labels
+    /// dense from 0 in order of each component's lowest node id. Edges naming a node that does
+    /// not exist are ignored.
+    ///
+    /// # Complexity
+    /// O(nodes + edges · α(nodes)) (union–find).
+    pub fn component_labels(&self) -> Vec<usize> {
+        build::components(self.nodes.len(), &self.edges)
+    }
+
+    /// The number of connected components (0 for an empty graph).
+    pub fn component_count(&self) -> usize {
+        self.component_labels()
+            .into_iter()
+            .max()
+            .map_or(0, |m| m + 1)
     }
 }

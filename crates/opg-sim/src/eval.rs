@@ -6,12 +6,14 @@
 //! report's seed.
 
 pub mod mapping_score;
+pub mod path_graph_score;
 
 use crate::record::{RecordConfig, SensedWorld, plan, simulate_frames};
 use crate::world::Scene;
 use crate::world::generate::{GenerateConfig, generate_apartment};
 use mapping_score::{MappingScore, score_mapping};
 use opg_core::recording::Frame;
+use path_graph_score::PathGraphScore;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -34,7 +36,7 @@ pub const EXPERIMENTS: &[(&str, &str)] = &[
 ];
 
 /// The experiments this build implements.
-pub const IMPLEMENTED: &[&str] = &["mapping"];
+pub const IMPLEMENTED: &[&str] = &["mapping", "path_graph"];
 
 /// What to evaluate.
 #[derive(Clone, Debug, Default)]
@@ -79,6 +81,26 @@ pub struct MappingReport {
     pub per_scene: BTreeMap<String, MappingScore>,
 }
 
+/// Navigation-graph quality (evaluation.md keys `path_graph.*`, definitions in
+/// [`path_graph_score`]): means over scenes, the worst scene, and per scene.
+#[derive(Clone, Debug, Serialize)]
+pub struct PathGraphReport {
+    /// Mean over scenes of largest component / nodes.
+    pub connected_fraction: f64,
+    /// Mean over scenes of free cells in sight of a node within 3 m / free cells.
+    pub coverage: f64,
+    /// Mean over scenes of the mean graph / free-space shortest-path ratio.
+    pub path_ratio: f64,
+    /// The lowest scene's connected fraction.
+    pub connected_fraction_min: f64,
+    /// The lowest scene's coverage.
+    pub coverage_min: f64,
+    /// The highest scene's path ratio.
+    pub path_ratio_max: f64,
+    /// Per scene.
+    pub per_scene: BTreeMap<String, PathGraphScore>,
+}
+
 /// The report (`report.json`).
 #[derive(Clone, Debug, Serialize)]
 pub struct EvalReport {
@@ -95,6 +117,9 @@ pub struct EvalReport {
     /// Mapping quality, when it ran.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub mapping: Option<MappingReport>,
+    /// Navigation-graph quality, when it ran.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub path_graph: Option<PathGraphReport>,
 }
 
 impl EvalReport {
@@ -149,6 +174,34 @@ impl EvalReport {
                 m.under_segmented,
             ));
             s.push('\n');
+        }
+        if let Some(g) = &self.path_graph {
+            s.push_str("\nPath graph (free cells: navigable with 0.2 m clearance on the map's grid; coverage: a node\n");
+            s.push_str(" in line of sight within 3 m; path ratio: graph / free-space shortest path, random node pairs)\n");
+            s.push_str(&format!(
+                "{:<24} {:>6} {:>6} {:>5} {:>9} {:>8} {:>6} {:>8}\n",
+                "scene", "nodes", "edges", "comp", "connected", "coverage", "ratio", "ratio_mx"
+            ));
+            for (name, r) in &g.per_scene {
+                s.push_str(&format!(
+                    "{name:<24} {:>6} {:>6} {:>5} {:>9.3} {:>8.3} {:>6.3} {:>8.3}\n",
+                    r.nodes,
+                    r.edges,
+                    r.components,
+                    r.connected_fraction,
+                    r.coverage,
+                    r.path_ratio,
+                    r.path_ratio_max
+                ));
+            }
+            s.push_str(&format!(
+                "{:<24} {:>6} {:>6} {:>5} {:>9.3} {:>8.3} {:>6.3}\n",
+                "mean", "", "", "", g.connected_fraction, g.coverage, g.path_ratio
+            ));
+            s.push_str(&format!(
+                "{:<24} {:>6} {:>6} {:>5} {:>9.3} {:>8.3} {:>6.3}\n\n",
+                "worst", "", "", "", g.connected_fraction_min, g.coverage_min, g.path_ratio_max
+            ));
         }
         for p in &self.pending {
             s.push_str(&format!("  {:<12} pending — needs {}\n", p.key, p.needs));
@@ -296,6 +349,39 @@ pub fn evaluate_mapping(runs: &[SceneRun]) -> Result<MappingReport, EvalError> {
     })
 }
 
+/// Builds and scores every scene's path graph with the default configuration (seeded by the
+/// report's seed). The scene graph is [`path_graph_score::provisional_scene_graph`] until the
+/// scene-graph builder lands.
+pub fn evaluate_path_graph(runs: &[SceneRun], seed: u64) -> Result<PathGraphReport, EvalError> {
+    let cfg = opg_core::path_graph::PathGraphConfig {
+        seed,
+        ..Default::default()
+    };
+    let mut per_scene = BTreeMap::new();
+    for run in runs {
+        let (_, score) = path_graph_score::evaluate_scene(run, &cfg, seed).map_err(|message| {
+            EvalError::Simulation {
+                scene: run.name.clone(),
+                message: format!("path graph: {message}"),
+            }
+        })?;
+        per_scene.insert(run.name.clone(), score);
+    }
+    let n = per_scene.len().max(1) as f64;
+    let mean = |f: fn(&PathGraphScore) -> f64| per_scene.values().map(f).sum::<f64>() / n;
+    let min =
+        |f: fn(&PathGraphScore) -> f64| per_scene.values().map(f).fold(f64::INFINITY, f64::min);
+    Ok(PathGraphReport {
+        connected_fraction: mean(|s| s.connected_fraction),
+        coverage: mean(|s| s.coverage),
+        path_ratio: mean(|s| s.path_ratio),
+        connected_fraction_min: min(|s| s.connected_fraction),
+        coverage_min: min(|s| s.coverage),
+        path_ratio_max: per_scene.values().map(|s| s.path_ratio).fold(0.0, f64::max),
+        per_scene,
+    })
+}
+
 /// Runs the selected experiments.
 pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
     for k in &opts.only {
@@ -329,6 +415,7 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
             })
             .collect(),
         mapping: None,
+        path_graph: None,
     };
     let needs_runs = IMPLEMENTED.iter().any(|k| wanted(k));
     let mut runs = Vec::new();
@@ -340,6 +427,10 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
     if wanted("mapping") {
         report.mapping = Some(evaluate_mapping(&runs)?);
         report.ran.push("mapping".into());
+    }
+    if wanted("path_graph") {
+        report.path_graph = Some(evaluate_path_graph(&runs, opts.seed)?);
+        report.ran.push("path_graph".into());
     }
     if let Some(dir) = &opts.out {
         let io = |p: &std::path::Path, source| EvalError::Io {

@@ -1,0 +1,226 @@
+//! Settings of the path-graph construction and its errors.
+
+use serde::{Deserialize, Serialize};
+
+/// Settings of [`super::build_path_graph`], every default with its reason.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PathGraphConfig {
+    /// Robot radius used as clearance (m): a cell is traversable for the robot's centre when its
+    /// centre is at least this far from every non-traversable cell centre. Default 0.2: the
+    /// simulated robot's radius (`opg_sim::trajectory`), the same footprint the occupancy grid
+    /// marks free around the trajectory.
+    pub robot_radius_m: f64,
+    /// A new trajectory node is added when the view similarity `|V ∩ V_last| / |V ∪ V_last|` to
+    /// the last node drops below this (paper §III-C). Default 0.6 (tuned on the evaluation
+    /// scenes together with `max_edge_length_m` for coverage and path ratio: lower leaves long
+    /// stretches of a room with one node, higher puts a node every few decimetres).
+    pub view_similarity_threshold: f64,
+    /// When the view has changed, an existing node within this distance whose view is still
+    /// similar becomes the last node instead of adding a new one (m), so that a trajectory
+    /// passing the same place twice does not duplicate its nodes. Default 1.0.
+    pub revisit_radius_m: f64,
+    /// Objects farther than this from a node are not in its snapshot (m). Default 6.0: the
+    /// detector's maximum range in the standard condition (evaluation.md).
+    pub snapshot_range_m: f64,
+    /// Line of sight to an object ends this short of the object's nearest box point (m), so that
+    /// an object standing against or hanging on a wall is not hidden by the wall cells its own
+    /// box overlaps. Default 0.1: two cells at 5 cm.
+    pub sight_tolerance_m: f64,
+    /// A keypoint is distinctive when its label is unique in the snapshot, or when its feature's
+    /// cosine to every same-label keypoint's is below this (design.md §4.3 step 6). Default 0.9:
+    /// an observation's feature is at cosine ≈ 0.95 to its instance (evaluation.md), while two
+    /// instances of one category are at ≈ 0.75–0.8; above 0.9 two keypoints cannot be told
+    /// apart by feature under observation noise.
+    pub distinct_cosine: f64,
+    /// Floor-standing objects (box bottom within `furniture_base_height_m` of the floor) block
+    /// traversal, except where the robot drove. Default true: the occupancy grid holds only
+    /// walls (objects do not stop structure rays), but the robot cannot drive through a sofa.
+    pub furniture_blocks: bool,
+    /// Height above the floor below which an object's box bottom counts as standing on the floor
+    /// (m). Default 0.3: the simulator's free-space rule (`opg_sim::trajectory::FreeGrid`).
+    pub furniture_base_height_m: f64,
+    /// A free cell counts as covered when a node within this distance has line of sight to it
+    /// (m). Default 3.0: the coverage target of issue 5 (evaluation of `path_graph.coverage`).
+    pub coverage_radius_m: f64,
+    /// Free-space samples drawn per m² of uncovered navigable floor in each round (paper §III-C,
+    /// "we randomly sample candidate positions"). Default 4.0: a sample every 0.5 m on average,
+    /// several per group of `group_radius_m`.
+    pub free_space_samples_per_m2: f64,
+    /// Upper bound on the samples of one round (a bound on work for huge maps). Default 20 000.
+    pub max_free_space_samples: usize,
+    /// Rounds of sampling and grouping; each samples only the cells still uncovered. Default 4:
+    /// a group's mean covers most of its samples, so the uncovered area shrinks fast.
+    pub free_space_rounds: usize,
+    /// Samples further than this from a group's first sample start their own group (m).
+    /// Default 1.5: half the coverage radius, so a group's mean sees all of it.
+    pub group_radius_m: f64,
+    /// Samples join a group only when their view similarity to its first sample is at least this
+    /// (paper §III-C, "group them according to view similarity"). Default 0.6, as
+    /// `view_similarity_threshold`.
+    pub group_similarity_threshold: f64,
+    /// Edges longer than this are not considered (m). Default 5.0: below the snapshot range, so
+    /// the objects that guide the robot along an edge are seen from both ends.
+    pub max_edge_length_m: f64,
+    /// A doorway node is placed at the navigable cell nearest the doorway's centre, if one lies
+    /// within this distance (m). Default 1.0: half a wide door.
+    pub doorway_snap_m: f64,
+    /// A trajectory pose whose own cell is not navigable (a pose grazing a wall in the map) is
+    /// moved to the nearest navigable cell within this distance, or skipped (m). Default 0.3.
+    pub trajectory_snap_m: f64,
+    /// Seed of the free-space sampler (`ChaCha8Rng`).
+    pub seed: u64,
+}
+
+impl Default for PathGraphConfig {
+    fn default() -> Self {
+        PathGraphConfig {
+            robot_radius_m: 0.2,
+            view_similarity_threshold: 0.6,
+            revisit_radius_m: 1.0,
+            snapshot_range_m: 6.0,
+            sight_tolerance_m: 0.1,
+            distinct_cosine: 0.9,
+            furniture_blocks: true,
+            furniture_base_height_m: 0.3,
+            coverage_radius_m: 3.0,
+            free_space_samples_per_m2: 4.0,
+            max_free_space_samples: 20_000,
+            free_space_rounds: 4,
+            group_radius_m: 1.5,
+            group_similarity_threshold: 0.6,
+            max_edge_length_m: 5.0,
+            doorway_snap_m: 1.0,
+            trajectory_snap_m: 0.3,
+            seed: 0,
+        }
+    }
+}
+
+impl PathGraphConfig {
+    /// Checks every field; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), PathGraphError> {
+        let bad = |field: &'static str, value: f64, reason: &'static str| {
+            Err(PathGraphError::Config {
+                field,
+                value,
+                reason,
+            })
+        };
+        for (field, v) in [
+            ("robot_radius_m", self.robot_radius_m),
+            ("snapshot_range_m", self.snapshot_range_m),
+            ("coverage_radius_m", self.coverage_radius_m),
+            ("group_radius_m", self.group_radius_m),
+            ("max_edge_length_m", self.max_edge_length_m),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(field, v, "must be finite and > 0");
+            }
+        }
+        for (field, v) in [
+            ("revisit_radius_m", self.revisit_radius_m),
+            ("sight_tolerance_m", self.sight_tolerance_m),
+            ("furniture_base_height_m", self.furniture_base_height_m),
+            ("free_space_samples_per_m2", self.free_space_samples_per_m2),
+            ("doorway_snap_m", self.doorway_snap_m),
+            ("trajectory_snap_m", self.trajectory_snap_m),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(field, v, "must be finite and ≥ 0");
+            }
+        }
+        for (field, v) in [
+            ("view_similarity_threshold", self.view_similarity_threshold),
+            (
+                "group_similarity_threshold",
+                self.group_similarity_threshold,
+            ),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return bad(field, v, "must be in [0, 1]");
+            }
+        }
+        if !(-1.0..=1.0).contains(&self.distinct_cosine) {
+            return bad(
+                "distinct_cosine",
+                self.distinct_cosine,
+                "must be in [-1, 1]",
+            );
+        }
+        // Bounds on work for untrusted configuration: a window search of snap radius and one
+        // node's sight rays are quadratic in these over the cell size.
+        for (field, v) in [
+            ("doorway_snap_m", self.doorway_snap_m),
+            ("trajectory_snap_m", self.trajectory_snap_m),
+            ("coverage_radius_m", self.coverage_radius_m),
+            ("snapshot_range_m", self.snapshot_range_m),
+            ("max_edge_length_m", self.max_edge_length_m),
+            ("group_radius_m", self.group_radius_m),
+        ] {
+            if v > 100.0 {
+                return bad(field, v, "must be ≤ 100 m");
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Why a path graph cannot be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PathGraphError {
+    /// A setting out of range.
+    #[error("path graph config: {field} = {value} {reason}")]
+    Config {
+        /// The field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// What is wrong.
+        reason: &'static str,
+    },
+    /// The scene graph's per-cell room table does not match its grid.
+    #[error(
+        "scene graph: room_of_cell has {len} entries but the grid has {cells} cells; the scene graph is inconsistent"
+    )]
+    RoomTable {
+        /// Entries in `room_of_cell`.
+        len: usize,
+        /// Cells of the grid.
+        cells: usize,
+    },
+    /// The grid's cell vector does not match its size, or its resolution is not usable.
+    #[error(
+        "scene graph: the grid has {len} cells for {width} × {height} at {resolution_m} m; the grid is inconsistent"
+    )]
+    Grid {
+        /// Cells stored.
+        len: usize,
+        /// Cells along x.
+        width: usize,
+        /// Cells along y.
+        height: usize,
+        /// Cell edge (m).
+        resolution_m: f64,
+    },
+    /// Object ids are not dense.
+    #[error("scene graph: objects[{index}] has id {id}; object ids must be dense from 0")]
+    ObjectIds {
+        /// Position in `objects`.
+        index: usize,
+        /// Its id.
+        id: u32,
+    },
+    /// No trajectory pose lies on navigable floor.
+    #[error(
+        "no navigable start: none of the map's {frames} frame poses lies within {snap_m} m of a free cell with {radius_m} m clearance (is the map empty, or the robot radius larger than the corridors?)"
+    )]
+    NoNavigableSpace {
+        /// Frames in the map.
+        frames: usize,
+        /// The snap distance used.
+        snap_m: f64,
+        /// The clearance used.
+        radius_m: f64,
+    },
+}

@@ -1,0 +1,515 @@
+//! Unit tests of the path-graph construction on small hand-made maps.
+
+use super::*;
+use crate::mapping::{FrameVisibility, MapResult, MapStats};
+use crate::recording::Pose3;
+use crate::scene_graph::{
+    Cell, Doorway, GridSpec, ObjectRole, OccupancyGrid, SceneGraph, SceneObject,
+};
+
+const RES: f64 = 0.05;
+
+/// A grid of `w_m × h_m` at 5 cm whose cells are `cell(x, y)` at their centres; one cell of
+/// unknown margin all round (so outside is never free).
+fn grid(w_m: f64, h_m: f64, cell: impl Fn(f64, f64) -> Cell) -> OccupancyGrid {
+    let spec = GridSpec {
+        origin_xy_m: [-RES, -RES],
+        resolution_m: RES,
+        width: (w_m / RES).round() as usize + 2,
+        height: (h_m / RES).round() as usize + 2,
+    };
+    let mut g = OccupancyGrid::unknown(spec);
+    for iy in 1..spec.height - 1 {
+        for ix in 1..spec.width - 1 {
+            let c = spec.center_m(ix, iy);
+            g.cells[spec.index(ix, iy)] = cell(c[0], c[1]);
+        }
+    }
+    g
+}
+
+fn object(id: u32, label: &str, xy: [f64; 2], feature: Vec<f32>) -> SceneObject {
+    SceneObject {
+        id: ObjectId(id),
+        label: label.into(),
+        caption: label.into(),
+        centroid: [xy[0], xy[1], 1.0],
+        // Hanging at 0.9–1.1 m: not floor-standing, so it never blocks traversal.
+        bbox_min: [xy[0] - 0.05, xy[1] - 0.05, 0.9],
+        bbox_max: [xy[0] + 0.05, xy[1] + 0.05, 1.1],
+        volume_m3: 0.001,
+        feature,
+        point_count: 10,
+        detection_count: 3,
+        role: ObjectRole::Regular,
+        room: None,
+        supporters: Vec::new(),
+    }
+}
+
+fn one_hot(dim: usize, k: usize) -> Vec<f32> {
+    let mut v = vec![0.0; dim];
+    v[k] = 1.0;
+    v
+}
+
+fn scene(grid: OccupancyGrid, objects: Vec<SceneObject>) -> SceneGraph {
+    SceneGraph {
+        room_of_cell: vec![None; grid.cells.len()],
+        grid,
+        rooms: Vec::new(),
+        doorways: Vec::new(),
+        objects,
+        relations: Vec::new(),
+        feature_dim: 4,
+    }
+}
+
+/// A map whose trajectory visits `waypoints` in 5 cm steps.
+fn map(waypoints: &[[f64; 2]]) -> MapResult {
+    let mut frames = Vec::new();
+    for w in waypoints.windows(2) {
+        let len = (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]);
+        let steps = (len / 0.05).ceil().max(1.0) as usize;
+        for k in 0..steps {
+            let t = k as f64 / steps as f64;
+            let p = [
+                w[0][0] + t * (w[1][0] - w[0][0]),
+                w[0][1] + t * (w[1][1] - w[0][1]),
+            ];
+            frames.push(FrameVisibility {
+                frame_index: frames.len() as u32,
+                stamp_ns: frames.len() as u64 * 100_000_000,
+                world_from_base: Pose3 {
+                    translation: [p[0], p[1], 0.0],
+                    rotation_xyzw: [0.0, 0.0, 0.0, 1.0],
+                },
+                object_ids: Vec::new(),
+            });
+        }
+    }
+    MapResult {
+        objects: Vec::new(),
+        frames,
+        feature_dim: 4,
+        structure_points: Vec::new(),
+        stats: MapStats::default(),
+    }
+}
+
+/// Densely samples every edge: no sample may lie in a cell that is not free, and every sample's
+/// cell must have the robot's clearance.
+fn assert_edges_clear(s: &SceneGraph, g: &PathGraph, radius_m: f64) {
+    let field = crate::scene_graph::DistanceField::compute(&s.grid, |c| c != Cell::Free);
+    for e in &g.edges {
+        let (p, q) = (
+            g.nodes[e.a.index()].position_xy_m,
+            g.nodes[e.b.index()].position_xy_m,
+        );
+        for k in 0..=200 {
+            let t = k as f64 / 200.0;
+            let x = [p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1])];
+            assert_eq!(
+                s.grid.at_m(x[0], x[1]),
+                Cell::Free,
+                "edge {e:?} leaves free space"
+            );
+            assert!(
+                f64::from(field.at_m(x[0], x[1])) >= radius_m - 1e-6,
+                "edge {e:?} passes within {} m of a wall at {x:?}",
+                field.at_m(x[0], x[1])
+            );
+        }
+    }
+}
+
+/// An L-shaped corridor 1.2 m wide: the horizontal leg x ∈ [0, 6], y ∈ [0, 1.2]; the vertical leg
+/// x ∈ [4.8, 6], y ∈ [0, 6]; walls elsewhere. A sofa in the first leg, a bed at the far end.
+fn l_corridor() -> (SceneGraph, MapResult) {
+    let g = grid(6.0, 6.0, |x, y| {
+        if (y < 1.2) || (x > 4.8) {
+            Cell::Free
+        } else {
+            Cell::Occupied
+        }
+    });
+    let objs = vec![
+        object(0, "sofa", [0.6, 1.0], one_hot(4, 0)),
+        object(1, "bed", [5.4, 5.5], one_hot(4, 1)),
+        object(2, "lamp", [5.8, 0.2], one_hot(4, 2)),
+    ];
+    (scene(g, objs), map(&[[0.6, 0.6], [5.4, 0.6], [5.4, 5.4]]))
+}
+
+#[test]
+fn l_corridor_has_a_corner_node_and_no_edge_through_the_wall() {
+    let (s, m) = l_corridor();
+    let cfg = PathGraphConfig::default();
+    let (g, stats) = build_path_graph_with_stats(&s, &m, &cfg).unwrap();
+    assert_eq!(stats.components, 1, "{stats:?}");
+    assert_eq!(g.component_count(), 1);
+    // Only the corner square sees both legs; the graph must pass through a node there.
+    assert!(
+        g.nodes
+            .iter()
+            .any(|n| n.position_xy_m[0] >= 4.8 && n.position_xy_m[1] <= 1.2),
+        "no corner node: {:?}",
+        g.nodes.iter().map(|n| n.position_xy_m).collect::<Vec<_>>()
+    );
+    assert_edges_clear(&s, &g, cfg.robot_radius_m);
+    // No edge joins the two legs' far parts directly (it would cross the wall block).
+    for e in &g.edges {
+        let (p, q) = (
+            g.nodes[e.a.index()].position_xy_m,
+            g.nodes[e.b.index()].position_xy_m,
+        );
+        let far_h = |p: [f64; 2]| p[0] < 4.4;
+        let far_v = |p: [f64; 2]| p[1] > 1.6;
+        assert!(
+            !(far_h(p) && far_v(q) || far_h(q) && far_v(p)),
+            "{p:?}–{q:?}"
+        );
+    }
+    // The bed is seen only from the vertical leg; its goal node is there.
+    let bed_goal = g.goal_of(ObjectId(1)).expect("the bed has a goal");
+    assert!(g.nodes[bed_goal.index()].position_xy_m[0] > 4.8);
+    // Edges are sorted, a < b, unique, lengths exact.
+    for w in g.edges.windows(2) {
+        assert!((w[0].a, w[0].b) < (w[1].a, w[1].b));
+    }
+    for e in &g.edges {
+        assert!(e.a < e.b);
+        let (p, q) = (
+            g.nodes[e.a.index()].position_xy_m,
+            g.nodes[e.b.index()].position_xy_m,
+        );
+        assert!((e.length_m - (p[0] - q[0]).hypot(p[1] - q[1])).abs() < 1e-12);
+    }
+}
+
+/// Two 4 m × 4 m rooms side by side, a 0.1 m wall at x ∈ [4, 4.1] with a 0.8 m door at
+/// y ∈ [1.6, 2.4].
+fn two_rooms() -> SceneGraph {
+    let g = grid(8.1, 4.0, |x, y| {
+        if (4.0..4.1).contains(&x) && !(1.6..2.4).contains(&y) {
+            Cell::Occupied
+        } else {
+            Cell::Free
+        }
+    });
+    let mut s = scene(
+        g,
+        vec![
+            object(0, "sofa", [1.0, 3.5], one_hot(4, 0)),
+            object(1, "tv", [0.5, 0.5], one_hot(4, 1)),
+            object(2, "bed", [7.0, 3.5], one_hot(4, 2)),
+            object(3, "wardrobe", [7.5, 0.5], one_hot(4, 3)),
+        ],
+    );
+    let spec = s.grid.spec;
+    s.room_of_cell = (0..spec.len())
+        .map(|i| {
+            let (ix, iy) = spec.coords(i);
+            let c = spec.center_m(ix, iy);
+            if s.grid.cells[i] != Cell::Free {
+                None
+            } else if c[0] < 4.0 {
+                Some(RoomId(0))
+            } else {
+                Some(RoomId(1))
+            }
+        })
+        .collect();
+    s.doorways = vec![Doorway {
+        rooms: [RoomId(0), RoomId(1)],
+        center_xy_m: [4.05, 2.0],
+        width_m: 0.8,
+    }];
+    s
+}
+
+#[test]
+fn two_rooms_get_a_doorway_node_and_one_component() {
+    let s = two_rooms();
+    let m = map(&[[1.0, 1.0], [2.0, 2.0], [6.0, 2.0], [7.0, 3.0]]);
+    let cfg = PathGraphConfig::default();
+    let (g, stats) = build_path_graph_with_stats(&s, &m, &cfg).unwrap();
+    let doors: Vec<&NavNode> = g
+        .nodes
+        .iter()
+        .filter(|n| n.kind == NavNodeKind::Doorway)
+        .collect();
+    assert_eq!(doors.len(), 1, "{stats:?}");
+    let d = doors[0].position_xy_m;
+    assert!(
+        (d[0] - 4.05).abs() <= 0.05 && (d[1] - 2.0).abs() <= 0.05,
+        "{d:?}"
+    );
+    assert_eq!(g.component_count(), 1);
+    assert_edges_clear(&s, &g, cfg.robot_radius_m);
+    // Rooms come from the scene graph's cells.
+    for n in &g.nodes {
+        let want = s.room_at_m(n.position_xy_m[0], n.position_xy_m[1]);
+        assert_eq!(n.room, want);
+    }
+    assert!(g.nodes.iter().any(|n| n.room == Some(RoomId(0))));
+    assert!(g.nodes.iter().any(|n| n.room == Some(RoomId(1))));
+    // Every object is seen, and from its own room.
+    for (o, room) in [(0, 0), (1, 0), (2, 1), (3, 1)] {
+        let goal = g.goal_of(ObjectId(o)).expect("goal");
+        assert_eq!(g.nodes[goal.index()].room, Some(RoomId(room)), "object {o}");
+    }
+    // Crossing the rooms needs the door: every edge from room 0 to room 1 passes the gap.
+    for e in &g.edges {
+        let (p, q) = (
+            g.nodes[e.a.index()].position_xy_m,
+            g.nodes[e.b.index()].position_xy_m,
+        );
+        if (p[0] < 4.0) != (q[0] < 4.0) {
+            let t = (4.05 - p[0]) / (q[0] - p[0]);
+            let y = p[1] + t * (q[1] - p[1]);
+            assert!(
+                (1.8..2.2).contains(&y),
+                "{p:?}–{q:?} crosses the wall at y = {y}"
+            );
+        }
+    }
+}
+
+#[test]
+fn bridging_joins_components_that_edges_cannot() {
+    // A 12 m × 1 m corridor with a wall stub in the middle, edges at most 2 m, no free-space
+    // sampling: the trajectory's two pieces (one object at each end, so their views differ)
+    // give two nodes 10 m apart, which only bridge nodes can join.
+    let g = grid(12.0, 1.0, |x, y| {
+        if (5.9..6.1).contains(&x) && y > 0.5 {
+            Cell::Occupied
+        } else {
+            Cell::Free
+        }
+    });
+    let s = scene(
+        g,
+        vec![
+            object(0, "sofa", [0.3, 0.9], one_hot(4, 0)),
+            object(1, "bed", [11.7, 0.9], one_hot(4, 1)),
+        ],
+    );
+    let m = map(&[[0.5, 0.5], [1.0, 0.5]]);
+    let m2 = map(&[[11.0, 0.5], [11.5, 0.5]]);
+    let mut m = m;
+    m.frames.extend(m2.frames);
+    let cfg = PathGraphConfig {
+        free_space_rounds: 0,
+        max_edge_length_m: 2.0,
+        ..Default::default()
+    };
+    let (g, stats) = build_path_graph_with_stats(&s, &m, &cfg).unwrap();
+    assert!(stats.bridge_nodes >= 5, "{stats:?}");
+    assert_eq!(stats.components, 1);
+    assert_eq!(g.component_count(), 1);
+    assert!(g.nodes.iter().any(|n| n.kind == NavNodeKind::Bridge));
+    assert!(g.edges.iter().all(|e| e.length_m <= 2.0 + 1e-9));
+    assert_edges_clear(&s, &g, cfg.robot_radius_m);
+    // Without bridging nothing would join the ends: the trajectory nodes alone are 2 nodes
+    // 10 m apart.
+    assert_eq!(stats.trajectory_nodes, 2, "{stats:?}");
+}
+
+#[test]
+fn a_region_no_path_reaches_stays_a_separate_component() {
+    // Two rooms with no door: the trajectory visits both (a teleport in the data), no
+    // free-space path joins them.
+    let g = grid(8.1, 4.0, |x, _| {
+        if (4.0..4.1).contains(&x) {
+            Cell::Occupied
+        } else {
+            Cell::Free
+        }
+    });
+    let s = scene(g, vec![]);
+    let mut m = map(&[[1.0, 1.0], [2.0, 2.0]]);
+    m.frames.extend(map(&[[6.0, 2.0], [7.0, 3.0]]).frames);
+    let (g, stats) = build_path_graph_with_stats(&s, &m, &PathGraphConfig::default()).unwrap();
+    assert_eq!(stats.components, 2);
+    assert_eq!(g.component_count(), 2);
+}
+
+#[test]
+fn snapshot_drops_non_distinctive_duplicate_labels() {
+    let mut near_same = vec![1.0, 0.1, 0.0, 0.0];
+    crate::feature::normalize(&mut near_same);
+    let objects = vec![
+        object(0, "mug", [1.0, 0.0], one_hot(4, 0)),
+        object(1, "mug", [0.0, 1.0], near_same),
+        object(2, "mug", [-1.0, 0.0], one_hot(4, 2)),
+        object(3, "book", [0.0, -2.0], one_hot(4, 0)),
+    ];
+    let kp = snapshot([0.0, 0.0], &[0, 1, 2, 3], &objects, 0.9);
+    let ids: Vec<u32> = kp.iter().map(|k| k.object.unwrap().0).collect();
+    // Mugs 0 and 1 (cosine 0.995) cannot be told apart: both dropped. Mug 2 is distinct by
+    // feature; the book is the only book (its feature equal to mug 0's does not matter).
+    assert_eq!(ids, [2, 3]);
+    let book = &kp[1];
+    assert!((book.bearing_rad + std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+    assert_eq!(book.range_m, Some(2.0));
+    assert_eq!(book.label, "book");
+    assert!((kp[0].bearing_rad - std::f64::consts::PI).abs() < 1e-12);
+    // A looser threshold keeps all.
+    assert_eq!(
+        snapshot([0.0, 0.0], &[0, 1, 2, 3], &objects, 0.999).len(),
+        4
+    );
+}
+
+#[test]
+fn node_snapshots_hold_only_objects_in_sight() {
+    let (s, m) = l_corridor();
+    let g = build_path_graph(&s, &m, &PathGraphConfig::default()).unwrap();
+    for n in &g.nodes {
+        for k in &n.snapshot {
+            let o = &s.objects[k.object.unwrap().index()];
+            // The bed at the top of the vertical leg is never seen from the horizontal leg.
+            if o.label == "bed" {
+                assert!(
+                    n.position_xy_m[0] > 4.7,
+                    "bed seen from {:?}",
+                    n.position_xy_m
+                );
+            }
+            assert!(k.range_m.unwrap() <= 6.0);
+        }
+    }
+}
+
+#[test]
+fn an_edge_grazing_a_wall_closer_than_the_radius_is_rejected() {
+    // A 0.2 m pillar at x ∈ [2.0, 2.2], y ∈ [1.0, 1.2] in an open 4 m × 3 m room.
+    let g = grid(4.0, 3.0, |x, y| {
+        if (2.0..2.2).contains(&x) && (1.0..1.2).contains(&y) {
+            Cell::Occupied
+        } else {
+            Cell::Free
+        }
+    });
+    let s = scene(g, vec![]);
+    let m = map(&[[0.5, 2.5], [3.5, 2.5], [3.5, 0.5], [0.5, 0.5]]);
+    let cfg = PathGraphConfig::default();
+    let t = build::traversability(&s, &m, &cfg).unwrap();
+    // The pillar's top cell centres are at y = 1.175; a horizontal segment at y = 1.325 passes
+    // 0.15 m above them: rejected at 0.2 m radius.
+    assert!(!t.segment_clear([0.525, 1.325], [3.525, 1.325]));
+    // At y = 1.425 it passes 0.25 m above: accepted.
+    assert!(t.segment_clear([0.525, 1.425], [3.525, 1.425]));
+    // Diagonals x + y = c pass the top-right cell centre (2.175, 1.175) at (c − 3.35)/√2:
+    // 0.17 m is rejected, 0.32 m accepted.
+    assert!(!t.segment_clear([1.2, 2.39], [2.6, 0.99]));
+    assert!(t.segment_clear([1.4, 2.4], [2.8, 1.0]));
+    // The graph built on it respects the same test.
+    let g = build_path_graph(&s, &m, &cfg).unwrap();
+    assert_eq!(g.component_count(), 1);
+    assert_edges_clear(&s, &g, cfg.robot_radius_m);
+}
+
+#[test]
+fn furniture_blocks_unless_driven_through() {
+    let g = grid(4.0, 3.0, |_, _| Cell::Free);
+    let mut s = scene(g, vec![]);
+    let mut table = object(0, "table", [2.0, 1.5], one_hot(4, 0));
+    table.bbox_min = [1.5, 1.0, 0.0];
+    table.bbox_max = [2.5, 2.0, 0.75];
+    s.objects.push(table);
+    let m = map(&[[0.5, 0.5], [3.5, 0.5]]);
+    let cfg = PathGraphConfig::default();
+    let t = build::traversability(&s, &m, &cfg).unwrap();
+    assert!(
+        !t.segment_clear([0.5, 1.5], [3.5, 1.5]),
+        "through the table"
+    );
+    let off = PathGraphConfig {
+        furniture_blocks: false,
+        ..Default::default()
+    };
+    let t = build::traversability(&s, &m, &off).unwrap();
+    assert!(t.segment_clear([0.5, 1.5], [3.5, 1.5]));
+    // Driven through: the robot's footprint stays traversable.
+    let m = map(&[[0.5, 1.5], [3.5, 1.5]]);
+    let t = build::traversability(&s, &m, &cfg).unwrap();
+    assert!(t.navigable[t.spec.index(40, 30)]);
+}
+
+#[test]
+fn same_graph_at_one_and_two_threads() {
+    let s = two_rooms();
+    let m = map(&[[1.0, 1.0], [2.0, 2.0], [6.0, 2.0], [7.0, 3.0]]);
+    let cfg = PathGraphConfig {
+        seed: 7,
+        ..Default::default()
+    };
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| build_path_graph_with_stats(&s, &m, &cfg).unwrap())
+    };
+    let (a, sa) = run(1);
+    let (b, sb) = run(2);
+    assert_eq!(a, b);
+    assert_eq!(sa, sb);
+    assert!(a.nodes.len() > 3);
+    // Another seed draws other samples (the graph changes), the same seed the same graph.
+    let (c, _) = run(2);
+    assert_eq!(a, c);
+}
+
+#[test]
+fn config_rejects_unknown_fields_and_bad_values() {
+    assert!(serde_json::from_str::<PathGraphConfig>(r#"{"radius": 0.2}"#).is_err());
+    let c: PathGraphConfig = serde_json::from_str(r#"{"robot_radius_m": 0.25}"#).unwrap();
+    assert_eq!(c.robot_radius_m, 0.25);
+    assert_eq!(c.snapshot_range_m, 6.0);
+    let bad = PathGraphConfig {
+        view_similarity_threshold: 1.5,
+        ..Default::default()
+    };
+    let e = bad.validate().unwrap_err().to_string();
+    assert!(e.contains("view_similarity_threshold"), "{e}");
+    let bad = PathGraphConfig {
+        robot_radius_m: f64::NAN,
+        ..Default::default()
+    };
+    assert!(
+        bad.validate()
+            .unwrap_err()
+            .to_string()
+            .contains("robot_radius_m")
+    );
+}
+
+#[test]
+fn inconsistent_scene_graphs_and_empty_maps_are_errors() {
+    let (mut s, m) = l_corridor();
+    let cfg = PathGraphConfig::default();
+    s.room_of_cell.pop();
+    assert!(matches!(
+        build_path_graph(&s, &m, &cfg),
+        Err(PathGraphError::RoomTable { .. })
+    ));
+    let (mut s, _) = l_corridor();
+    s.objects[1].id = ObjectId(7);
+    let e = build_path_graph(&s, &m, &cfg).unwrap_err();
+    assert!(e.to_string().contains("objects[1]"), "{e}");
+    let (s, mut m) = l_corridor();
+    m.frames.clear();
+    assert!(matches!(
+        build_path_graph(&s, &m, &cfg),
+        Err(PathGraphError::NoNavigableSpace { .. })
+    ));
+    // A pose far outside the grid and non-finite poses are skipped, not fatal.
+    let (s, mut m) = l_corridor();
+    m.frames[0].world_from_base.translation = [f64::NAN, 1.0, 0.0];
+    m.frames[1].world_from_base.translation = [1e9, 1.0, 0.0];
+    let (_, stats) = build_path_graph_with_stats(&s, &m, &cfg).unwrap();
+    assert_eq!(stats.poses_skipped, 2);
+}

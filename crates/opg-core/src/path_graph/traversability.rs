@@ -1,0 +1,524 @@
+//! Where the robot's centre may be: the grid's free cells minus floor-standing furniture, shrunk
+//! by the robot's radius, restricted to what is connected to the trajectory (design.md §4.3
+//! step 4: "collision-free with the robot radius as clearance"). Also the grid searches the
+//! construction and the evaluation share: nearest navigable cell, segment and sight tests,
+//! shortest free-space paths.
+
+use super::raster::for_each_cell_on_segment;
+use crate::scene_graph::{Cell, GridSpec, SceneGraph, squared_edt};
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+
+/// The 8 neighbour offsets, orthogonal first.
+const NEIGHBOURS: [(i64, i64); 8] = [
+    (1, 0),
+    (-1, 0),
+    (0, 1),
+    (0, -1),
+    (1, 1),
+    (1, -1),
+    (-1, 1),
+    (-1, -1),
+];
+
+/// The traversability layers of one grid.
+///
+/// Definitions (all on the scene graph's own grid):
+/// - **traversable**: the cell is `Free` and not under the box of a floor-standing object
+///   (unless the robot's footprint covered it on the trajectory).
+/// - **clearance**: the Euclidean distance from the cell's centre to the nearest
+///   non-traversable cell's centre (exact EDT; cells outside the grid count as non-traversable
+///   through the grid's unknown margin).
+/// - **clear**: traversable with clearance ≥ the robot radius.
+/// - **navigable**: clear and 8-connected (no corner cutting) through clear cells to a
+///   trajectory pose. These are the free cells of the evaluation's `coverage`.
+#[derive(Clone, Debug)]
+pub struct Traversability {
+    /// The grid.
+    pub spec: GridSpec,
+    /// Per cell, whether the robot's centre may be there.
+    pub navigable: Vec<bool>,
+    /// Per cell, the clearance (m).
+    pub clearance_m: Vec<f32>,
+    /// Per cell, whether sight is blocked (an `Occupied` cell: a wall).
+    pub sight_blocked: Vec<bool>,
+    /// The robot radius used (m).
+    pub robot_radius_m: f64,
+    clear: Vec<bool>,
+}
+
+/// An axis-aligned xy box (m, world) that blocks traversal.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FloorBox {
+    /// Minimum corner (m).
+    pub min_xy_m: [f64; 2],
+    /// Maximum corner (m).
+    pub max_xy_m: [f64; 2],
+}
+
+impl Traversability {
+    /// Builds the layers.
+    ///
+    /// # Arguments
+    /// - `scene`: its grid (`Free` / `Occupied` / `Unknown`).
+    /// - `blocking_boxes`: footprints of floor-standing objects.
+    /// - `trajectory_xy_m`: the robot's positions: their footprint (`robot_radius_m`) is never
+    ///   blocked by a box (the robot drove there), and they seed the navigable region.
+    /// - `robot_radius_m`: the clearance.
+    /// - `trajectory_snap_m`: a pose whose cell is not clear seeds from the nearest clear cell
+    ///   within this distance.
+    ///
+    /// # Complexity
+    /// O(cells + box cells + poses · footprint cells).
+    pub fn new(
+        scene: &SceneGraph,
+        blocking_boxes: &[FloorBox],
+        trajectory_xy_m: &[[f64; 2]],
+        robot_radius_m: f64,
+        trajectory_snap_m: f64,
+    ) -> Traversability {
+        let spec = scene.grid.spec;
+        let n = spec.len();
+        let mut traversable: Vec<bool> =
+            scene.grid.cells.iter().map(|&c| c == Cell::Free).collect();
+        let mut driven = vec![false; n];
+        let reach = (robot_radius_m / spec.resolution_m).ceil() as i64;
+        for t in trajectory_xy_m {
+            let Some((cx, cy)) = spec.cell_of(t[0], t[1]) else {
+                continue;
+            };
+            for dy in -reach..=reach {
+                for dx in -reach..=reach {
+                    if let Some(i) = index_of(&spec, cx as i64 + dx, cy as i64 + dy) {
+                        let (ix, iy) = spec.coords(i);
+                        let c = spec.center_m(ix, iy);
+                        if (c[0] - t[0]).hypot(c[1] - t[1]) <= robot_radius_m {
+                            driven[i] = true;
+                        }
+                    }
+                }
+            }
+        }
+        for b in blocking_boxes {
+            let lo = spec.cell_of(b.min_xy_m[0], b.min_xy_m[1]);
+            let hi = spec.cell_of(b.max_xy_m[0], b.max_xy_m[1]);
+            // Clamp boxes that stick out of the grid to it.
+            let clamp = |v: f64, o: f64, len: usize| {
+                (((v - o) / spec.resolution_m).floor()).clamp(0.0, len as f64 - 1.0) as usize
+            };
+            let (x0, y0, x1, y1) = match (lo, hi) {
+                (Some(l), Some(h)) => (l.0, l.1, h.0, h.1),
+                _ => {
+                    if !(b.min_xy_m.iter().chain(&b.max_xy_m).all(|v| v.is_finite())) || n == 0 {
+                        continue;
+                    }
+                    (
+                        clamp(b.min_xy_m[0], spec.origin_xy_m[0], spec.width),
+                        clamp(b.min_xy_m[1], spec.origin_xy_m[1], spec.height),
+                        clamp(b.max_xy_m[0], spec.origin_xy_m[0], spec.width),
+                        clamp(b.max_xy_m[1], spec.origin_xy_m[1], spec.height),
+                    )
+                }
+            };
+            for iy in y0..=y1 {
+                for ix in x0..=x1 {
+                    let i = spec.index(ix, iy);
+                    if !driven[i] {
+                        traversable[i] = false;
+                    }
+                }
+            }
+        }
+        let blocked: Vec<bool> = traversable.iter().map(|&t| !t).collect();
+        let sq = squared_edt(&blocked, spec.width, spec.height);
+        let clearance_m: Vec<f32> = sq
+            .iter()
+            .map(|&d| (d.sqrt() * spec.resolution_m) as f32)
+            .collect();
+        // Compare in cells² (exact integers) so that the radius test does not depend on f32
+        // round-off: clearance ≥ r ⇔ d² ≥ (r / res)².
+        let r_cells2 = (robot_radius_m / spec.resolution_m).powi(2) - 1e-9;
+        let clear: Vec<bool> = (0..n)
+            .map(|i| traversable[i] && sq[i] >= r_cells2)
+            .collect();
+        let sight_blocked = scene
+            .grid
+            .cells
+            .iter()
+            .map(|&c| c == Cell::Occupied)
+            .collect();
+        let mut t = Traversability {
+            spec,
+            navigable: vec![false; n],
+            clearance_m,
+            sight_blocked,
+            robot_radius_m,
+            clear,
+        };
+        // Seeds: every pose's cell, or its nearest clear cell.
+        let mut seeds = Vec::new();
+        for p in trajectory_xy_m {
+            if let Some(i) = t.nearest_in(&t.clear, *p, trajectory_snap_m) {
+                seeds.push(i);
+            }
+        }
+        seeds.sort_unstable();
+        seeds.dedup();
+        let mut stack = Vec::new();
+        for s in seeds {
+            if t.navigable[s] {
+                continue;
+            }
+            t.navigable[s] = true;
+            stack.push(s);
+            while let Some(i) = stack.pop() {
+                for j in neighbours(&spec, i, &t.clear) {
+                    if !t.navigable[j] {
+                        t.navigable[j] = true;
+                        stack.push(j);
+                    }
+                }
+            }
+        }
+        t
+    }
+
+    /// Whether cell `i` is clear (traversable with the robot's clearance), connected or not.
+    pub fn is_clear(&self, i: usize) -> bool {
+        self.clear.get(i).copied().unwrap_or(false)
+    }
+
+    /// Number of navigable cells.
+    pub fn navigable_count(&self) -> usize {
+        self.navigable.iter().filter(|&&b| b).count()
+    }
+
+    /// World xy of cell `i`'s centre (m).
+    pub fn center_of(&self, i: usize) -> [f64; 2] {
+        let (ix, iy) = self.spec.coords(i);
+        self.spec.center_m(ix, iy)
+    }
+
+    /// The navigable cell whose centre is nearest `p` within `max_m` (ties: lower index).
+    ///
+    /// # Complexity
+    /// O((max_m / resolution)²).
+    pub fn nearest_navigable(&self, p: [f64; 2], max_m: f64) -> Option<usize> {
+        self.nearest_in(&self.navigable, p, max_m)
+    }
+
+    fn nearest_in(&self, mask: &[bool], p: [f64; 2], max_m: f64) -> Option<usize> {
+        let spec = &self.spec;
+        if !(p[0].is_finite() && p[1].is_finite()) {
+            return None;
+        }
+        let r = spec.resolution_m;
+        let cx = ((p[0] - spec.origin_xy_m[0]) / r).floor();
+        let cy = ((p[1] - spec.origin_xy_m[1]) / r).floor();
+        let k = (max_m / r).ceil() + 1.0;
+        // Entirely outside the grid by more than the search radius: nothing to find.
+        if cx + k < 0.0
+            || cy + k < 0.0
+            || cx - k >= spec.width as f64
+            || cy - k >= spec.height as f64
+        {
+            return None;
+        }
+        let (cx, cy, k) = (cx as i64, cy as i64, k as i64);
+        let mut best: Option<(f64, usize)> = None;
+        for iy in (cy - k).max(0)..=(cy + k).min(spec.height as i64 - 1) {
+            for ix in (cx - k).max(0)..=(cx + k).min(spec.width as i64 - 1) {
+                let i = spec.index(ix as usize, iy as usize);
+                if !mask[i] {
+                    continue;
+                }
+                let c = spec.center_m(ix as usize, iy as usize);
+                let d = (c[0] - p[0]).hypot(c[1] - p[1]);
+                if d <= max_m && best.is_none_or(|(bd, bi)| d < bd || (d == bd && i < bi)) {
+                    best = Some((d, i));
+                }
+            }
+        }
+        best.map(|b| b.1)
+    }
+
+    /// Whether the robot's centre can follow the straight segment `a → b`: every cell the
+    /// segment passes through (exact supercover raster) is navigable, i.e. free with clearance
+    /// ≥ the robot radius and connected to the trajectory.
+    ///
+    /// # Complexity
+    /// O(|b − a| / resolution): one lookup per cell crossed.
+    pub fn segment_clear(&self, a: [f64; 2], b: [f64; 2]) -> bool {
+        for_each_cell_on_segment(&self.spec, a, b, |x, y| {
+            index_of(&self.spec, x, y).is_some_and(|i| self.navigable[i])
+        })
+    }
+
+    /// Whether `b` is in sight of `a`: no wall (`Occupied`) cell and no cell outside the grid
+    /// on the segment.
+    ///
+    /// # Complexity
+    /// O(|b − a| / resolution).
+    pub fn line_of_sight(&self, a: [f64; 2], b: [f64; 2]) -> bool {
+        for_each_cell_on_segment(&self.spec, a, b, |x, y| {
+            index_of(&self.spec, x, y).is_some_and(|i| !self.sight_blocked[i])
+        })
+    }
+
+    /// Marks (in `covered`) every cell within `radius_m` of `p` whose centre a ray from `p` reaches
+    /// before a wall: `rays` rays cast evenly around `p`, each walked by the exact raster. A cell
+    /// is marked when some ray crosses it in sight of `p`.
+    ///
+    /// # Complexity
+    /// O(rays · radius / resolution).
+    pub fn mark_in_sight(&self, p: [f64; 2], radius_m: f64, rays: usize, covered: &mut [bool]) {
+        let spec = &self.spec;
+        for k in 0..rays {
+            let a = k as f64 * std::f64::consts::TAU / rays as f64;
+            let end = [p[0] + radius_m * a.cos(), p[1] + radius_m * a.sin()];
+            for_each_cell_on_segment(spec, p, end, |x, y| {
+                let Some(i) = index_of(spec, x, y) else {
+                    return false;
+                };
+                if self.sight_blocked[i] {
+                    return false;
+                }
+                let c = self.center_of(i);
+                if (c[0] - p[0]).hypot(c[1] - p[1]) <= radius_m {
+                    covered[i] = true;
+                }
+                true
+            });
+        }
+    }
+
+    /// The shortest 8-connected path (no corner cutting) through navigable cells from any cell of
+    /// `sources` to the first cell where `is_target` holds (Dijkstra; steps cost 1 or √2 cells).
+    ///
+    /// # Returns
+    /// The cells from a source to the target and the path length (m), or `None` when no target is
+    /// reachable.
+    ///
+    /// # Complexity
+    /// O(cells log cells).
+    pub fn shortest_path_to(
+        &self,
+        sources: &[usize],
+        mut is_target: impl FnMut(usize) -> bool,
+    ) -> Option<(Vec<usize>, f64)> {
+        let n = self.spec.len();
+        let mut dist = vec![f64::INFINITY; n];
+        let mut prev = vec![usize::MAX; n];
+        let mut heap = BinaryHeap::new();
+        for &s in sources {
+            if s < n && self.navigable[s] && dist[s] > 0.0 {
+                dist[s] = 0.0;
+                heap.push(Reverse((OrdF64(0.0), s)));
+            }
+        }
+        while let Some(Reverse((OrdF64(d), i))) = heap.pop() {
+            if d > dist[i] {
+                continue;
+            }
+            if is_target(i) {
+                let mut path = vec![i];
+                let mut c = i;
+                while prev[c] != usize::MAX {
+                    c = prev[c];
+                    path.push(c);
+                }
+                path.reverse();
+                return Some((path, d * self.spec.resolution_m));
+            }
+            let (x, y) = self.spec.coords(i);
+            for j in neighbours(&self.spec, i, &self.navigable) {
+                let (u, v) = self.spec.coords(j);
+                let step = if u != x && v != y {
+                    std::f64::consts::SQRT_2
+                } else {
+                    1.0
+                };
+                let nd = d + step;
+                if nd < dist[j] {
+                    dist[j] = nd;
+                    prev[j] = i;
+                    heap.push(Reverse((OrdF64(nd), j)));
+                }
+            }
+        }
+        None
+    }
+
+    /// The free-space shortest path length between two navigable points (m), as close to the
+    /// Euclidean shortest path as a grid allows: A* over 16-connected moves (the 8 neighbours and
+    /// the 8 knight moves, each move's segment checked by [`Self::segment_clear`]), then the path
+    /// shortened by string pulling (a vertex is dropped while the segment that skips it stays
+    /// clear). A 16-connected path is at most 2.7 % longer than the straight line it
+    /// approximates, and string pulling removes most of that, so this is a tight upper bound on
+    /// the true shortest path.
+    ///
+    /// # Returns
+    /// The length (m), or `None` when `b` is not reachable from `a`.
+    ///
+    /// # Complexity
+    /// O(cells log cells) per query.
+    pub fn free_space_distance(&self, a: [f64; 2], b: [f64; 2]) -> Option<f64> {
+        let ia = self
+            .spec
+            .cell_of(a[0], a[1])
+            .map(|(x, y)| self.spec.index(x, y))?;
+        let ib = self
+            .spec
+            .cell_of(b[0], b[1])
+            .map(|(x, y)| self.spec.index(x, y))?;
+        if !(self.navigable[ia] && self.navigable[ib]) {
+            return None;
+        }
+        if self.segment_clear(a, b) {
+            return Some((a[0] - b[0]).hypot(a[1] - b[1]));
+        }
+        const MOVES: [(i64, i64); 16] = [
+            (1, 0),
+            (-1, 0),
+            (0, 1),
+            (0, -1),
+            (1, 1),
+            (1, -1),
+            (-1, 1),
+            (-1, -1),
+            (2, 1),
+            (1, 2),
+            (-1, 2),
+            (-2, 1),
+            (-2, -1),
+            (-1, -2),
+            (1, -2),
+            (2, -1),
+        ];
+        let n = self.spec.len();
+        let r = self.spec.resolution_m;
+        let goal = self.center_of(ib);
+        let h = |i: usize| {
+            let c = self.center_of(i);
+            (c[0] - goal[0]).hypot(c[1] - goal[1]) / r
+        };
+        let mut g = vec![f64::INFINITY; n];
+        let mut prev = vec![usize::MAX; n];
+        let mut heap = BinaryHeap::new();
+        g[ia] = 0.0;
+        heap.push(Reverse((OrdF64(h(ia)), ia)));
+        let mut found = false;
+        while let Some(Reverse((OrdF64(f), i))) = heap.pop() {
+            if i == ib {
+                found = true;
+                break;
+            }
+            if f > g[i] + h(i) + 1e-9 {
+                continue;
+            }
+            let (x, y) = self.spec.coords(i);
+            let ci = self.center_of(i);
+            for &(dx, dy) in &MOVES {
+                let Some(j) = index_of(&self.spec, x as i64 + dx, y as i64 + dy) else {
+                    continue;
+                };
+                if !self.navigable[j] {
+                    continue;
+                }
+                if !self.segment_clear(ci, self.center_of(j)) {
+                    continue;
+                }
+                let nd = g[i] + ((dx * dx + dy * dy) as f64).sqrt();
+                if nd < g[j] {
+                    g[j] = nd;
+                    prev[j] = i;
+                    heap.push(Reverse((OrdF64(nd + h(j)), j)));
+                }
+            }
+        }
+        if !found {
+            return None;
+        }
+        let mut cells = vec![ib];
+        let mut c = ib;
+        while prev[c] != usize::MAX {
+            c = prev[c];
+            cells.push(c);
+        }
+        cells.reverse();
+        // The path's points: the exact ends, the cell centres between.
+        let mut pts: Vec<[f64; 2]> = Vec::with_capacity(cells.len() + 1);
+        pts.push(a);
+        pts.extend(
+            cells[1..cells.len().saturating_sub(1)]
+                .iter()
+                .map(|&i| self.center_of(i)),
+        );
+        pts.push(b);
+        Some(self.pulled_length(&pts))
+    }
+
+    /// The length of `pts` after greedy string pulling: from each kept vertex, jump to the
+    /// farthest later vertex in clear view.
+    fn pulled_length(&self, pts: &[[f64; 2]]) -> f64 {
+        let mut len = 0.0;
+        let mut i = 0;
+        while i + 1 < pts.len() {
+            let mut j = i + 1;
+            // Binary search is not valid (clearance is not monotone along the path); scan back
+            // from the end, bounded to keep long paths cheap.
+            let far = (i + 400).min(pts.len() - 1);
+            for k in (i + 2..=far).rev() {
+                if self.segment_clear(pts[i], pts[k]) {
+                    j = k;
+                    break;
+                }
+            }
+            len += (pts[i][0] - pts[j][0]).hypot(pts[i][1] - pts[j][1]);
+            i = j;
+        }
+        len
+    }
+}
+
+/// The 8-neighbours of `i` in `mask`, without cutting corners (a diagonal step needs both
+/// orthogonal cells beside it in `mask`), so that the straight segment between the centres of
+/// two neighbours always passes the raster test of [`Traversability::segment_clear`].
+fn neighbours(spec: &GridSpec, i: usize, mask: &[bool]) -> impl Iterator<Item = usize> {
+    let (x, y) = spec.coords(i);
+    let (x, y) = (x as i64, y as i64);
+    let ok = |dx: i64, dy: i64| index_of(spec, x + dx, y + dy).filter(|&j| mask[j]);
+    let mut out = [usize::MAX; 8];
+    for (k, &(dx, dy)) in NEIGHBOURS.iter().enumerate() {
+        if let Some(j) = ok(dx, dy)
+            && (dx == 0 || dy == 0 || (ok(dx, 0).is_some() && ok(0, dy).is_some()))
+        {
+            out[k] = j;
+        }
+    }
+    out.into_iter().filter(|&j| j != usize::MAX)
+}
+
+/// The row-major index of `(ix, iy)` when inside the grid.
+pub(crate) fn index_of(spec: &GridSpec, ix: i64, iy: i64) -> Option<usize> {
+    if ix < 0 || iy < 0 || ix >= spec.width as i64 || iy >= spec.height as i64 {
+        None
+    } else {
+        Some(spec.index(ix as usize, iy as usize))
+    }
+}
+
+/// A total order on finite `f64` for the heaps.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct OrdF64(f64);
+impl Eq for OrdF64 {}
+impl PartialOrd for OrdF64 {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for OrdF64 {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&other.0)
+    }
+}

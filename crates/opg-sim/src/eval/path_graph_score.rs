@@ -1,0 +1,343 @@
+//! Scoring the traversability navigation graph (evaluation.md keys `path_graph.*`, issue 5).
+//!
+//! Every figure is measured on the map's own grid (the scene graph's occupancy grid, in the
+//! odometry frame), with the construction's traversability layers
+//! ([`opg_core::path_graph::Traversability`]):
+//! - **free cell**: a *navigable* cell — `Free` on the grid, not under a floor-standing
+//!   object's box (except where the robot drove), at least the robot radius (0.2 m) from every
+//!   other cell, and 8-connected through such cells to the trajectory. Cells the robot's centre
+//!   cannot reach are not counted.
+//! - **connected_fraction**: nodes in the largest connected component / nodes.
+//! - **coverage**: free cells with a node within 3 m in line of sight (exact raster from the
+//!   node to the cell's centre crossing no `Occupied` cell) / free cells.
+//! - **path_ratio**: mean over seeded random node pairs (at least 1 m apart, same component) of
+//!   the graph's shortest path (Dijkstra over edge lengths) / the free-space shortest path
+//!   ([`opg_core::path_graph::Traversability::free_space_distance`]: 16-connected A* with the
+//!   robot's clearance, string-pulled — a tight upper bound on the true shortest path, so the
+//!   ratio errs low by at most the 16-connected grid's 2.7 %).
+
+use super::SceneRun;
+use opg_core::RoomId;
+use opg_core::mapping::MapResult;
+use opg_core::path_graph::{
+    NavNodeKind, PathGraph, PathGraphConfig, PathGraphStats, Traversability,
+};
+use opg_core::scene_graph::{
+    Doorway, ObjectRole, OccupancyConfig, SceneGraph, SceneObject, build_occupancy,
+};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::cmp::Reverse;
+use std::collections::{BTreeMap, BinaryHeap};
+
+/// The coverage radius of the evaluation (m): issue 5's target definition.
+pub const COVERAGE_RADIUS_M: f64 = 3.0;
+/// Node pairs drawn for the path ratio.
+pub const PATH_PAIRS: usize = 200;
+/// Pairs closer than this are not drawn (m): the ratio of two short paths is dominated by the
+/// grid's quantisation.
+pub const MIN_PAIR_DISTANCE_M: f64 = 1.0;
+
+/// Path-graph quality of one scene.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PathGraphScore {
+    /// Nodes.
+    pub nodes: usize,
+    /// Nodes per kind.
+    pub nodes_by_kind: BTreeMap<String, usize>,
+    /// Edges.
+    pub edges: usize,
+    /// Connected components.
+    pub components: usize,
+    /// Largest component / nodes.
+    pub connected_fraction: f64,
+    /// Free cells in sight of a node within 3 m / free cells.
+    pub coverage: f64,
+    /// Mean graph / free-space shortest path over the pairs.
+    pub path_ratio: f64,
+    /// Largest ratio among the pairs.
+    pub path_ratio_max: f64,
+    /// Pairs measured.
+    pub pairs: usize,
+    /// Free (navigable) cells.
+    pub free_cells: usize,
+    /// Objects with a goal node / objects.
+    pub objects_with_goal: f64,
+    /// Mean snapshot size (keypoints per node).
+    pub mean_snapshot: f64,
+    /// What the construction reported.
+    pub build: PathGraphStats,
+}
+
+/// **Temporary** (until the scene-graph builder lands, issue 4): a scene graph good enough to
+/// build and score the path graph on — the occupancy grid from the map's structure points and
+/// trajectory, no rooms, the ground-truth doors carried into the odometry frame as doorways
+/// (each through `odom · truth⁻¹` of the frame whose true position is nearest the door), and the
+/// fused objects as objects (supporter when the box exceeds 0.1 m³).
+pub fn provisional_scene_graph(run: &SceneRun) -> Result<SceneGraph, String> {
+    let map = &run.map;
+    let traj: Vec<[f64; 2]> = opg_core::path_graph::build::trajectory_xy(map);
+    let grid = build_occupancy(&map.structure_points, &traj, &OccupancyConfig::default())
+        .map_err(|e| e.to_string())?;
+    let mut doorways: Vec<Doorway> = Vec::new();
+    for d in &run.scene.doors {
+        let nearest = run
+            .frames
+            .iter()
+            .filter_map(|f| f.world_from_base_truth.map(|t| (f, t)))
+            .min_by(|(_, a), (_, b)| {
+                let da = (a.translation[0] - d.position[0]).hypot(a.translation[1] - d.position[1]);
+                let db = (b.translation[0] - d.position[0]).hypot(b.translation[1] - d.position[1]);
+                da.total_cmp(&db)
+            });
+        let center_xy_m = match nearest {
+            Some((f, truth)) => {
+                let odom_from_world =
+                    f.world_from_base_odom.to_isometry() * truth.to_isometry().inverse();
+                let p = odom_from_world * nalgebra::Point3::new(d.position[0], d.position[1], 0.0);
+                [p.x, p.y]
+            }
+            None => d.position,
+        };
+        let (a, b) = match d.rooms.as_slice() {
+            [a, b] => ((*a).min(*b), (*a).max(*b)),
+            _ => (0, 0),
+        };
+        doorways.push(Doorway {
+            rooms: [RoomId(a), RoomId(b)],
+            center_xy_m,
+            width_m: d.width_m,
+        });
+    }
+    doorways.sort_by(|x, y| x.rooms.cmp(&y.rooms));
+    Ok(SceneGraph {
+        room_of_cell: vec![None; grid.cells.len()],
+        grid,
+        rooms: Vec::new(),
+        doorways,
+        objects: scene_objects(map),
+        relations: Vec::new(),
+        feature_dim: map.feature_dim,
+    })
+}
+
+/// The fused objects as scene-graph objects (temporary, see [`provisional_scene_graph`]).
+pub fn scene_objects(map: &MapResult) -> Vec<SceneObject> {
+    map.objects
+        .iter()
+        .map(|o| SceneObject {
+            id: o.id,
+            label: o.label.clone(),
+            caption: o.caption.clone(),
+            centroid: o.centroid,
+            bbox_min: o.bbox_min,
+            bbox_max: o.bbox_max,
+            volume_m3: o.volume_m3,
+            feature: o.feature.clone(),
+            point_count: o.point_count,
+            detection_count: o.detection_count,
+            role: if o.volume_m3 > 0.1 {
+                ObjectRole::Supporter
+            } else {
+                ObjectRole::Regular
+            },
+            room: None,
+            supporters: Vec::new(),
+        })
+        .collect()
+}
+
+/// Graph shortest-path lengths from `source` to every node (Dijkstra over edge lengths).
+fn graph_distances(g: &PathGraph, source: usize) -> Vec<f64> {
+    let n = g.nodes.len();
+    let mut adj: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
+    for e in &g.edges {
+        adj[e.a.index()].push((e.b.index(), e.length_m));
+        adj[e.b.index()].push((e.a.index(), e.length_m));
+    }
+    let mut dist = vec![f64::INFINITY; n];
+    let mut heap = BinaryHeap::new();
+    dist[source] = 0.0;
+    heap.push(Reverse((OrdF64(0.0), source)));
+    while let Some(Reverse((OrdF64(d), i))) = heap.pop() {
+        if d > dist[i] {
+            continue;
+        }
+        for &(j, w) in &adj[i] {
+            if d + w < dist[j] {
+                dist[j] = d + w;
+                heap.push(Reverse((OrdF64(d + w), j)));
+            }
+        }
+    }
+    dist
+}
+
+#[derive(Clone, Copy, PartialEq)]
+struct OrdF64(f64);
+impl Eq for OrdF64 {}
+impl PartialOrd for OrdF64 {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for OrdF64 {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&other.0)
+    }
+}
+
+/// Coverage: free cells with a node within `radius_m` in exact line of sight / free cells.
+///
+/// # Complexity
+/// O(free cells · nodes within radius · radius / resolution).
+pub fn coverage(trav: &Traversability, graph: &PathGraph, radius_m: f64) -> f64 {
+    let cell = radius_m;
+    let key = |p: [f64; 2]| ((p[0] / cell).floor() as i64, (p[1] / cell).floor() as i64);
+    let mut buckets: BTreeMap<(i64, i64), Vec<[f64; 2]>> = BTreeMap::new();
+    for n in &graph.nodes {
+        buckets
+            .entry(key(n.position_xy_m))
+            .or_default()
+            .push(n.position_xy_m);
+    }
+    let free: Vec<usize> = (0..trav.spec.len())
+        .filter(|&i| trav.navigable[i])
+        .collect();
+    if free.is_empty() {
+        return 0.0;
+    }
+    let seen = free
+        .par_iter()
+        .filter(|&&i| {
+            let c = trav.center_of(i);
+            let (bx, by) = key(c);
+            let mut near: Vec<(f64, [f64; 2])> = Vec::new();
+            for gy in by - 1..=by + 1 {
+                for gx in bx - 1..=bx + 1 {
+                    for p in buckets.get(&(gx, gy)).into_iter().flatten() {
+                        let d = (p[0] - c[0]).hypot(p[1] - c[1]);
+                        if d <= radius_m {
+                            near.push((d, *p));
+                        }
+                    }
+                }
+            }
+            near.sort_by(|a, b| a.0.total_cmp(&b.0));
+            near.iter().any(|(_, p)| trav.line_of_sight(*p, c))
+        })
+        .count();
+    seen as f64 / free.len() as f64
+}
+
+/// Scores one scene's graph.
+pub fn score_path_graph(
+    trav: &Traversability,
+    graph: &PathGraph,
+    stats: &PathGraphStats,
+    seed: u64,
+) -> PathGraphScore {
+    let n = graph.nodes.len();
+    let labels = graph.component_labels();
+    let components = labels.iter().copied().max().map_or(0, |m| m + 1);
+    let mut sizes = vec![0usize; components];
+    for &l in &labels {
+        sizes[l] += 1;
+    }
+    let largest = sizes.iter().copied().max().unwrap_or(0);
+    let mut nodes_by_kind = BTreeMap::new();
+    for node in &graph.nodes {
+        let k = match node.kind {
+            NavNodeKind::Trajectory => "trajectory",
+            NavNodeKind::Doorway => "doorway",
+            NavNodeKind::FreeSpace => "free_space",
+            NavNodeKind::Bridge => "bridge",
+        };
+        *nodes_by_kind.entry(k.to_string()).or_insert(0) += 1;
+    }
+    // Pairs: seeded, distinct, ≥ 1 m apart, in one component; at most 50 tries per pair.
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9a7c_6b1d);
+    let mut pairs: Vec<(usize, usize)> = Vec::new();
+    if n >= 2 {
+        let mut tries = 0;
+        while pairs.len() < PATH_PAIRS && tries < PATH_PAIRS * 50 {
+            tries += 1;
+            let (i, j) = (rng.random_range(0..n), rng.random_range(0..n));
+            let (p, q) = (graph.nodes[i].position_xy_m, graph.nodes[j].position_xy_m);
+            if i != j
+                && labels[i] == labels[j]
+                && (p[0] - q[0]).hypot(p[1] - q[1]) >= MIN_PAIR_DISTANCE_M
+            {
+                pairs.push((i, j));
+            }
+        }
+    }
+    let mut by_source: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
+    for &(i, j) in &pairs {
+        by_source.entry(i).or_default().push(j);
+    }
+    let sources: Vec<(usize, Vec<usize>)> = by_source.into_iter().collect();
+    let ratios: Vec<f64> = sources
+        .par_iter()
+        .flat_map_iter(|(i, js)| {
+            let d = graph_distances(graph, *i);
+            let p = graph.nodes[*i].position_xy_m;
+            js.iter()
+                .filter_map(|&j| {
+                    let free = trav.free_space_distance(p, graph.nodes[j].position_xy_m)?;
+                    (free > 0.0 && d[j].is_finite()).then(|| d[j] / free)
+                })
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let path_ratio = if ratios.is_empty() {
+        0.0
+    } else {
+        ratios.iter().sum::<f64>() / ratios.len() as f64
+    };
+    let with_goal = graph.object_goals.iter().filter(|g| g.is_some()).count();
+    PathGraphScore {
+        nodes: n,
+        nodes_by_kind,
+        edges: graph.edges.len(),
+        components,
+        connected_fraction: if n == 0 {
+            0.0
+        } else {
+            largest as f64 / n as f64
+        },
+        coverage: coverage(trav, graph, COVERAGE_RADIUS_M),
+        path_ratio,
+        path_ratio_max: ratios.iter().copied().fold(0.0, f64::max),
+        pairs: ratios.len(),
+        free_cells: trav.navigable_count(),
+        objects_with_goal: if graph.object_goals.is_empty() {
+            0.0
+        } else {
+            with_goal as f64 / graph.object_goals.len() as f64
+        },
+        mean_snapshot: if n == 0 {
+            0.0
+        } else {
+            graph.nodes.iter().map(|v| v.snapshot.len()).sum::<usize>() as f64 / n as f64
+        },
+        build: stats.clone(),
+    }
+}
+
+/// Builds and scores one scene's path graph with `cfg`.
+pub fn evaluate_scene(
+    run: &SceneRun,
+    cfg: &PathGraphConfig,
+    seed: u64,
+) -> Result<(PathGraph, PathGraphScore), String> {
+    let scene = provisional_scene_graph(run)?;
+    let (graph, stats) = opg_core::path_graph::build_path_graph_with_stats(&scene, &run.map, cfg)
+        .map_err(|e| e.to_string())?;
+    let trav = opg_core::path_graph::build::traversability(&scene, &run.map, cfg)
+        .map_err(|e| e.to_string())?;
+    let score = score_path_graph(&trav, &graph, &stats, seed);
+    Ok((graph, score))
+}

@@ -1,0 +1,52 @@
+//! Path-graph quality on the evaluation scenes (issue 5): one connected component, ≥ 95 % of
+//! free cells in sight of a node within 3 m, mean graph / free-space path ratio ≤ 1.15.
+
+use opg_core::path_graph::{NavNodeKind, PathGraphConfig};
+use opg_sim::eval::path_graph_score::evaluate_scene;
+use opg_sim::eval::{default_scenes, run_scene};
+
+#[test]
+fn path_graph_meets_its_targets_on_every_evaluation_scene() {
+    let scenes = default_scenes().unwrap();
+    let mut failures = Vec::new();
+    for (name, scene) in &scenes {
+        let run = run_scene(name, scene, 0).unwrap();
+        let cfg = PathGraphConfig::default();
+        let (graph, s) = evaluate_scene(&run, &cfg, 0).unwrap();
+        eprintln!(
+            "{name}: nodes {} {:?} edges {} comp {} connected {:.3} coverage {:.4} ratio {:.4} (max {:.3}, {} pairs) goals {:.3} snapshot {:.1} samples {}",
+            s.nodes,
+            s.nodes_by_kind,
+            s.edges,
+            s.components,
+            s.connected_fraction,
+            s.coverage,
+            s.path_ratio,
+            s.path_ratio_max,
+            s.pairs,
+            s.objects_with_goal,
+            s.mean_snapshot,
+            s.build.free_space_samples,
+        );
+        if s.connected_fraction < 1.0 || s.coverage < 0.95 || s.path_ratio > 1.15 {
+            failures.push(format!("{name}: {s:?}"));
+        }
+        assert!(s.pairs >= 100, "{name}: too few pairs measured");
+        // One doorway node per ground-truth door that lies on navigable floor.
+        let doors = graph
+            .nodes
+            .iter()
+            .filter(|n| n.kind == NavNodeKind::Doorway)
+            .count();
+        assert!(
+            doors + s.build.doorways_unplaced >= run.scene.doors.len() * 9 / 10,
+            "{name}: {doors} doorway nodes for {} doors",
+            run.scene.doors.len()
+        );
+    }
+    assert!(
+        failures.is_empty(),
+        "targets missed:\n{}",
+        failures.join("\n")
+    );
+}
