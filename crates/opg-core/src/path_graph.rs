@@ -33,7 +33,9 @@ pub enum NavNodeKind {
     Doorway,
     /// The mean of a group of free-space samples the trajectory missed.
     FreeSpace,
-    /// Inserted along a free-space path to join disconnected components.
+    /// Inserted along a free-space path to join disconnected components (or, by the
+    /// construction's route-shortening step, at the bends of a free-space path the graph's
+    /// route was much longer than).
     Bridge,
 }
 

@@ -1,8 +1,8 @@
 //! Path-graph quality on the evaluation scenes (issue 5): one connected component, ≥ 95 % of
 //! free cells in sight of a node within 3 m, mean graph / free-space path ratio ≤ 1.15.
 
-use opg_core::path_graph::{NavNodeKind, PathGraphConfig};
-use opg_sim::eval::path_graph_score::evaluate_scene;
+use opg_core::path_graph::{NavNodeKind, PathGraphConfig, build_path_graph};
+use opg_sim::eval::path_graph_score::{evaluate_scene, provisional_scene_graph};
 use opg_sim::eval::{default_scenes, run_scene};
 
 #[test]
@@ -32,17 +32,35 @@ fn path_graph_meets_its_targets_on_every_evaluation_scene() {
             failures.push(format!("{name}: {s:?}"));
         }
         assert!(s.pairs >= 100, "{name}: too few pairs measured");
-        // One doorway node per ground-truth door that lies on navigable floor.
+        // One doorway node per door (the provisional scene graph's doorways are the true doors
+        // carried into the odometry frame; two may share a node only when they share a cell).
         let doors = graph
             .nodes
             .iter()
             .filter(|n| n.kind == NavNodeKind::Doorway)
             .count();
+        assert_eq!(s.build.doorways_unplaced, 0, "{name}");
+        assert_eq!(doors, run.scene.doors.len(), "{name}");
+        // Nearly every fused object is seen from some node, so it has a goal.
         assert!(
-            doors + s.build.doorways_unplaced >= run.scene.doors.len() * 9 / 10,
-            "{name}: {doors} doorway nodes for {} doors",
-            run.scene.doors.len()
+            s.objects_with_goal >= 0.95,
+            "{name}: {}",
+            s.objects_with_goal
         );
+        if name == "fixture:apartment" {
+            // Same graph at one and two threads, on a real map.
+            let sg = provisional_scene_graph(&run).unwrap();
+            let at = |threads: usize| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap()
+                    .install(|| build_path_graph(&sg, &run.map, &cfg).unwrap())
+            };
+            let one = at(1);
+            assert_eq!(one, at(2), "{name}: graph differs between 1 and 2 threads");
+            assert_eq!(one, graph);
+        }
     }
     assert!(
         failures.is_empty(),

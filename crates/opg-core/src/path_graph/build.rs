@@ -1,12 +1,12 @@
 //! Building the traversability navigation graph `G_P(V_P, E_P)` (paper §III-C, design.md §4.3).
 
 use super::config::{PathGraphConfig, PathGraphError};
-use super::traversability::{FloorBox, Traversability};
+use super::traversability::{FloorBox, Traversability, norm_xy};
 use super::visibility::{ObjectIndex, snapshot, view_similarity};
 use super::{NavEdge, NavNode, NavNodeKind, PathGraph};
 use crate::NavNodeId;
 use crate::mapping::MapResult;
-use crate::scene_graph::{SceneGraph, estimate_floor_z};
+use crate::scene_graph::SceneGraph;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -28,6 +28,8 @@ pub struct PathGraphStats {
     pub free_space_samples: usize,
     /// Bridge nodes (step e).
     pub bridge_nodes: usize,
+    /// Nodes added to shorten routes (kind `Bridge`, step 7 of [`build_path_graph_with_stats`]).
+    pub shortcut_nodes: usize,
     /// Edges.
     pub edges: usize,
     /// Connected components after bridging (1 when the graph is connected; more only when parts
@@ -56,7 +58,7 @@ pub fn blocking_boxes(scene: &SceneGraph, map: &MapResult, cfg: &PathGraphConfig
     if !cfg.furniture_blocks {
         return Vec::new();
     }
-    let floor_z = estimate_floor_z(&map.structure_points).unwrap_or_else(|| {
+    let floor_z = floor_z(&map.structure_points).unwrap_or_else(|| {
         scene
             .objects
             .iter()
@@ -73,6 +75,31 @@ pub fn blocking_boxes(scene: &SceneGraph, map: &MapResult, cfg: &PathGraphConfig
             max_xy_m: [o.bbox_max[0], o.bbox_max[1]],
         })
         .collect()
+}
+
+/// The floor height: the centre of the most populated 5 cm height bin of the structure points
+/// (ties: the lower bin), as [`crate::scene_graph::estimate_floor_z`] defines it, counted in an
+/// array over ±10 m (points beyond are ignored) rather than a tree: the map holds ~10⁵ points
+/// and this runs on every build.
+pub(crate) fn floor_z(points: &[[f32; 3]]) -> Option<f64> {
+    const BINS: usize = 400;
+    let mut count = vec![0u32; BINS];
+    for p in points {
+        let z = f64::from(p[2]);
+        if z.is_finite() && z.abs() < 10.0 {
+            let b = (z / 0.05).floor() as i64 + (BINS / 2) as i64;
+            if (0..BINS as i64).contains(&b) {
+                count[b as usize] += 1;
+            }
+        }
+    }
+    let mut best: Option<(usize, u32)> = None;
+    for (b, &n) in count.iter().enumerate() {
+        if n > 0 && best.is_none_or(|(_, m)| n > m) {
+            best = Some((b, n));
+        }
+    }
+    best.map(|(b, _)| (b as f64 - (BINS / 2) as f64 + 0.5) * 0.05)
 }
 
 /// The trajectory positions (m, world xy) of the map's frames; non-finite ones are dropped.
@@ -185,7 +212,11 @@ impl Nodes {
 ///    graph has several components, the shortest free-space path from the largest one to the
 ///    nearest node of another is walked, and bridge nodes are placed greedily at the farthest
 ///    path cell still in clear straight view of the previous node; their edges are added.
-/// 7. **Snapshots, rooms and goals** (design.md §4.3 step 6): each node's distinctive visible
+/// 7. **Shortcuts**: where a route through the graph is more than `shortcut_ratio` times the
+///    free-space shortest path between two nodes within `shortcut_radius_m`, the bends of the
+///    free-space path become nodes (kind `Bridge`: inserted along a free-space path), for
+///    `shortcut_rounds` rounds.
+/// 8. **Snapshots, rooms and goals** (design.md §4.3 step 6): each node's distinctive visible
 ///    objects ([`snapshot`]), its room (`scene.room_at_m`), and per object the closest node that
 ///    sees it.
 ///
@@ -264,8 +295,10 @@ pub fn build_path_graph_with_stats(
         }
     }
 
-    // Step 3: trajectory nodes. Consecutive poses in one cell (turning on the spot) are one
-    // place.
+    // Step 3: trajectory nodes. Consecutive poses within `PLACE_STEP_M` of the last place
+    // (turning on the spot, or creeping) are one place: the view of a place changes little over
+    // a decimetre, and every place costs a visibility query.
+    const PLACE_STEP_M: f64 = 0.1;
     let mut places: Vec<usize> = Vec::new();
     for p in &traj {
         let cell = trav
@@ -275,7 +308,14 @@ pub fn build_path_graph_with_stats(
             .filter(|&i| trav.navigable[i])
             .or_else(|| trav.nearest_navigable(*p, cfg.trajectory_snap_m));
         match cell {
-            Some(c) if places.last() != Some(&c) => places.push(c),
+            Some(c)
+                if places.last().is_none_or(|&l| {
+                    let (a, b) = (trav.center_of(l), trav.center_of(c));
+                    norm_xy(a[0] - b[0], a[1] - b[1]) >= PLACE_STEP_M
+                }) =>
+            {
+                places.push(c)
+            }
             Some(_) => {}
             None => stats.poses_skipped += 1,
         }
@@ -296,7 +336,7 @@ pub fn build_path_graph_with_stats(
         let mut best: Option<(f64, f64, usize)> = None;
         for (i, &c) in nodes.cell.iter().enumerate() {
             let q = trav.center_of(c);
-            let d = (q[0] - here[0]).hypot(q[1] - here[1]);
+            let d = norm_xy(q[0] - here[0], q[1] - here[1]);
             if d > cfg.revisit_radius_m {
                 continue;
             }
@@ -325,19 +365,11 @@ pub fn build_path_graph_with_stats(
         .ceil()
         .max(8.0) as usize;
     let mut covered = vec![false; trav.spec.len()];
+    // Sequential: marking is cheap (rays × radius cells per node), and one shared mask needs
+    // no merging.
     let mark = |covered: &mut Vec<bool>, cells: &[usize]| {
-        let marks: Vec<Vec<bool>> = cells
-            .par_iter()
-            .map(|&c| {
-                let mut m = vec![false; trav.spec.len()];
-                trav.mark_in_sight(trav.center_of(c), cfg.coverage_radius_m, rays, &mut m);
-                m
-            })
-            .collect();
-        for m in marks {
-            for (a, b) in covered.iter_mut().zip(m) {
-                *a |= b;
-            }
+        for &c in cells {
+            trav.mark_in_sight(trav.center_of(c), cfg.coverage_radius_m, rays, covered);
         }
     };
     mark(&mut covered, &nodes.cell);
@@ -369,7 +401,7 @@ pub fn build_path_graph_with_stats(
             let p = trav.center_of(c);
             let g = groups.iter().position(|(first, _)| {
                 let q = trav.center_of(samples[*first]);
-                (q[0] - p[0]).hypot(q[1] - p[1]) <= cfg.group_radius_m
+                norm_xy(q[0] - p[0], q[1] - p[1]) <= cfg.group_radius_m
                     && view_similarity(&views[k], &views[*first]) >= cfg.group_similarity_threshold
                     && trav.segment_clear(q, p)
             });
@@ -433,37 +465,16 @@ pub fn build_path_graph_with_stats(
             continue;
         };
         let first_new = nodes.cell.len();
-        let mut a = 0;
+        let pts: Vec<[f64; 2]> = path.iter().map(|&c| trav.center_of(c)).collect();
+        let keep = trav.pull(&pts, cfg.max_edge_length_m);
         let last_i = path.len() - 1;
-        while a < last_i {
-            let pa = trav.center_of(path[a]);
-            // The farthest path cell in clear straight view (and edge range) of the anchor;
-            // a few failures in a row end the scan (clearance is not monotone along a path).
-            let mut j = a + 1;
-            let mut misses = 0;
-            for k in a + 1..=last_i {
-                let pk = trav.center_of(path[k]);
-                if (pk[0] - pa[0]).hypot(pk[1] - pa[1]) > cfg.max_edge_length_m {
-                    break;
-                }
-                if trav.segment_clear(pa, pk) {
-                    j = k;
-                    misses = 0;
-                } else {
-                    misses += 1;
-                    if misses > 8 {
-                        break;
-                    }
-                }
-            }
-            if j < last_i
-                && nodes
-                    .add(NavNodeKind::Bridge, path[j], Vec::new())
-                    .is_some()
+        for &k in &keep[1..keep.len().saturating_sub(1)] {
+            if nodes
+                .add(NavNodeKind::Bridge, path[k], Vec::new())
+                .is_some()
             {
                 stats.bridge_nodes += 1;
             }
-            a = j;
         }
         let added = nodes.cell.len() - first_new;
         let new_views: Vec<Vec<usize>> = nodes.cell[first_new..]
@@ -491,7 +502,65 @@ pub fn build_path_graph_with_stats(
                 cfg.max_edge_length_m,
             ));
         }
-        edges.sort_by(|x, y| (x.a, x.b).cmp(&(y.a, y.b)));
+        edges.sort_by_key(|x| (x.a, x.b));
+        edges.dedup_by(|x, y| (x.a, x.b) == (y.a, y.b));
+    }
+    // Step 7: shortcuts.
+    // Routes only get shorter as nodes are added, so a later round re-checks only the nodes
+    // that had a bad route and the nodes just added (against every node).
+    let mut active: Vec<bool> = vec![true; nodes.cell.len()];
+    for round in 0..cfg.shortcut_rounds {
+        let first_new = nodes.cell.len();
+        let proposals = shortcut_proposals(&trav, &nodes.cell, &edges, cfg, &active, round > 0);
+        active = proposals.iter().map(|p| !p.is_empty()).collect();
+        for chain in proposals {
+            // The chain's ends are nodes; each bend becomes a node, unless a node already lies
+            // within `shortcut_merge_m` in clear view of the chain's previous and next points
+            // (it then serves as the bend).
+            let mut prev_p = match chain.first() {
+                Some(&c) => trav.center_of(c),
+                None => continue,
+            };
+            for k in 1..chain.len().saturating_sub(1) {
+                let p = trav.center_of(chain[k]);
+                let next_p = trav.center_of(chain[k + 1]);
+                let substitute = nodes.cell.iter().map(|&q| trav.center_of(q)).find(|q| {
+                    norm_xy(q[0] - p[0], q[1] - p[1]) < cfg.shortcut_merge_m
+                        && trav.segment_clear(prev_p, *q)
+                        && trav.segment_clear(*q, next_p)
+                });
+                match substitute {
+                    Some(q) => prev_p = q,
+                    None => {
+                        if nodes
+                            .add(NavNodeKind::Bridge, chain[k], Vec::new())
+                            .is_some()
+                        {
+                            stats.shortcut_nodes += 1;
+                        }
+                        prev_p = p;
+                    }
+                }
+            }
+        }
+        if nodes.cell.len() == first_new {
+            break;
+        }
+        active.resize(nodes.cell.len(), true);
+        let new_views: Vec<Vec<usize>> = nodes.cell[first_new..]
+            .par_iter()
+            .map(|&c| view_at(c))
+            .collect();
+        for (k, v) in new_views.into_iter().enumerate() {
+            nodes.view[first_new + k] = v;
+        }
+        edges.extend(edges_among(
+            &trav,
+            &nodes.cell,
+            first_new,
+            cfg.max_edge_length_m,
+        ));
+        edges.sort_by_key(|x| (x.a, x.b));
         edges.dedup_by(|x, y| (x.a, x.b) == (y.a, y.b));
     }
     stats.edges = edges.len();
@@ -499,7 +568,7 @@ pub fn build_path_graph_with_stats(
         .filter(|&i| trav.navigable[i] && covered[i])
         .count();
 
-    // Step 7: snapshots, rooms, goals.
+    // Step 8: snapshots, rooms, goals.
     let positions: Vec<[f64; 2]> = nodes.cell.iter().map(|&c| trav.center_of(c)).collect();
     let snapshots: Vec<_> = (0..positions.len())
         .into_par_iter()
@@ -516,7 +585,7 @@ pub fn build_path_graph_with_stats(
     for (i, view) in nodes.view.iter().enumerate() {
         for &o in view {
             let c = scene.objects[o].centroid;
-            let d = (c[0] - positions[i][0]).hypot(c[1] - positions[i][1]);
+            let d = norm_xy(c[0] - positions[i][0], c[1] - positions[i][1]);
             if goal[o].is_none_or(|(bd, _)| d < bd) {
                 goal[o] = Some((d, i));
             }
@@ -544,12 +613,105 @@ pub fn build_path_graph_with_stats(
     Ok((graph, stats))
 }
 
+/// Per node, the cells where nodes would shorten its worst route (paper §III-C leaves route
+/// quality to the sampling; this step makes it explicit): the grid distances from the node to
+/// every node within `shortcut_radius_m` are compared with the graph's; for the node pair whose
+/// graph path exceeds `shortcut_ratio` × the free-space path the most, the free-space path is
+/// string-pulled and its vertices — the two nodes' cells and the bends between, at obstacle
+/// corners — are proposed.
+/// Only `active` nodes are sources; pairs are counted once (from the lower id) unless
+/// `all_targets`.
+///
+/// # Complexity
+/// O(nodes · k log k) for k cells within the radius, in parallel over nodes.
+fn shortcut_proposals(
+    trav: &Traversability,
+    cells: &[usize],
+    edges: &[NavEdge],
+    cfg: &PathGraphConfig,
+    active: &[bool],
+    all_targets: bool,
+) -> Vec<Vec<usize>> {
+    let n = cells.len();
+    let mut adj: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
+    for e in edges {
+        adj[e.a.index()].push((e.b.index(), e.length_m));
+        adj[e.b.index()].push((e.a.index(), e.length_m));
+    }
+    let limit = cfg.shortcut_radius_m;
+    (0..n)
+        .into_par_iter()
+        .map(|s| {
+            if !active[s] {
+                return Vec::new();
+            }
+            let (grid, prev) = trav.distances_from(cells[s], limit);
+            let graph = graph_distances(&adj, s, limit * 2.0 * cfg.shortcut_ratio.max(1.0));
+            // Worst pair by excess over the ratio, checked against the string-pulled length
+            // (the 8-connected distance overestimates the free-space one by up to 8 %).
+            let first = if all_targets { 0 } else { s + 1 };
+            let mut cands: Vec<(f64, usize)> = (first..n)
+                .filter(|&t| t != s)
+                .filter_map(|t| {
+                    let g = grid[cells[t]];
+                    (g.is_finite() && g > 0.0 && graph[t] > cfg.shortcut_ratio * g * 0.92)
+                        .then(|| (graph[t] - g, t))
+                })
+                .collect();
+            cands.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+            for &(_, t) in cands.iter().take(4) {
+                let mut path = vec![cells[t]];
+                while let Some(&c) = path.last() {
+                    let p = prev[c];
+                    if p == u32::MAX {
+                        break;
+                    }
+                    path.push(p as usize);
+                }
+                path.reverse();
+                let pts: Vec<[f64; 2]> = path.iter().map(|&c| trav.center_of(c)).collect();
+                let keep = trav.pull(&pts, cfg.max_edge_length_m);
+                let pulled: f64 = keep
+                    .windows(2)
+                    .map(|w| norm_xy(pts[w[0]][0] - pts[w[1]][0], pts[w[0]][1] - pts[w[1]][1]))
+                    .sum();
+                if graph[t] > cfg.shortcut_ratio * pulled {
+                    return keep.iter().map(|&k| path[k]).collect();
+                }
+            }
+            Vec::new()
+        })
+        .collect()
+}
+
+/// Graph shortest-path lengths from `source` (Dijkstra over edge lengths), up to `max_m`.
+fn graph_distances(adj: &[Vec<(usize, f64)>], source: usize, max_m: f64) -> Vec<f64> {
+    use std::cmp::Reverse;
+    let mut dist = vec![f64::INFINITY; adj.len()];
+    let mut heap = std::collections::BinaryHeap::new();
+    dist[source] = 0.0;
+    heap.push(Reverse((super::traversability::OrdF64(0.0), source)));
+    while let Some(Reverse((super::traversability::OrdF64(d), i))) = heap.pop() {
+        if d > dist[i] {
+            continue;
+        }
+        for &(j, w) in &adj[i] {
+            let nd = d + w;
+            if nd < dist[j] && nd <= max_m {
+                dist[j] = nd;
+                heap.push(Reverse((super::traversability::OrdF64(nd), j)));
+            }
+        }
+    }
+    dist
+}
+
 fn edge(a: usize, b: usize, pa: [f64; 2], pb: [f64; 2]) -> NavEdge {
     let (a, b) = if a < b { (a, b) } else { (b, a) };
     NavEdge {
         a: NavNodeId(a as u32),
         b: NavNodeId(b as u32),
-        length_m: (pa[0] - pb[0]).hypot(pa[1] - pb[1]),
+        length_m: norm_xy(pa[0] - pb[0], pa[1] - pb[1]),
     }
 }
 
@@ -591,7 +753,7 @@ fn edges_among(
                         if j >= i {
                             continue;
                         }
-                        let d = (pos[i][0] - pos[j][0]).hypot(pos[i][1] - pos[j][1]);
+                        let d = norm_xy(pos[i][0] - pos[j][0], pos[i][1] - pos[j][1]);
                         if d <= max_len_m && trav.segment_clear(pos[i], pos[j]) {
                             out.push(edge(i, j, pos[i], pos[j]));
                         }
@@ -601,7 +763,7 @@ fn edges_among(
             out
         })
         .collect();
-    edges.sort_by(|x, y| (x.a, x.b).cmp(&(y.a, y.b)));
+    edges.sort_by_key(|x| (x.a, x.b));
     edges
 }
 
@@ -627,14 +789,14 @@ pub(crate) fn components(n: usize, edges: &[NavEdge]) -> Vec<usize> {
     }
     let mut label = vec![usize::MAX; n];
     let mut next = 0;
-    let mut out = vec![0; n];
-    for i in 0..n {
-        let r = find(&mut parent, i);
-        if label[r] == usize::MAX {
-            label[r] = next;
-            next += 1;
-        }
-        out[i] = label[r];
-    }
-    out
+    (0..n)
+        .map(|i| {
+            let r = find(&mut parent, i);
+            if label[r] == usize::MAX {
+                label[r] = next;
+                next += 1;
+            }
+            label[r]
+        })
+        .collect()
 }

@@ -62,6 +62,19 @@ pub struct PathGraphConfig {
     /// Edges longer than this are not considered (m). Default 5.0: below the snapshot range, so
     /// the objects that guide the robot along an edge are seen from both ends.
     pub max_edge_length_m: f64,
+    /// Rounds of route shortening (step 7 of the construction). Default 2: each round adds
+    /// the bends of the worst route per node; the second catches what the first left (a third
+    /// changed the evaluation's mean path ratio by < 0.01 and doubled the step's cost).
+    pub shortcut_rounds: usize,
+    /// A route through the graph longer than this × the free-space shortest path gets the
+    /// free-space path's bends as nodes. Default 1.1: below the evaluation's 1.15 target for the
+    /// mean, so that the worst pairs, not only the mean, are close to it.
+    pub shortcut_ratio: f64,
+    /// Routes are compared up to this free-space distance (m). Default 6.0: a room and its
+    /// doors; longer routes are chains of shorter ones.
+    pub shortcut_radius_m: f64,
+    /// A proposed bend closer than this to an existing node is not added (m). Default 0.3.
+    pub shortcut_merge_m: f64,
     /// A doorway node is placed at the navigable cell nearest the doorway's centre, if one lies
     /// within this distance (m). Default 1.0: half a wide door.
     pub doorway_snap_m: f64,
@@ -87,6 +100,10 @@ impl Default for PathGraphConfig {
             free_space_samples_per_m2: 4.0,
             max_free_space_samples: 20_000,
             free_space_rounds: 4,
+            shortcut_rounds: 2,
+            shortcut_ratio: 1.1,
+            shortcut_radius_m: 6.0,
+            shortcut_merge_m: 0.3,
             group_radius_m: 1.5,
             group_similarity_threshold: 0.6,
             max_edge_length_m: 5.0,
@@ -113,6 +130,7 @@ impl PathGraphConfig {
             ("coverage_radius_m", self.coverage_radius_m),
             ("group_radius_m", self.group_radius_m),
             ("max_edge_length_m", self.max_edge_length_m),
+            ("shortcut_radius_m", self.shortcut_radius_m),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(field, v, "must be finite and > 0");
@@ -125,6 +143,7 @@ impl PathGraphConfig {
             ("free_space_samples_per_m2", self.free_space_samples_per_m2),
             ("doorway_snap_m", self.doorway_snap_m),
             ("trajectory_snap_m", self.trajectory_snap_m),
+            ("shortcut_merge_m", self.shortcut_merge_m),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(field, v, "must be finite and ≥ 0");
@@ -140,6 +159,13 @@ impl PathGraphConfig {
             if !(0.0..=1.0).contains(&v) {
                 return bad(field, v, "must be in [0, 1]");
             }
+        }
+        if !(self.shortcut_ratio.is_finite() && self.shortcut_ratio >= 1.0) {
+            return bad(
+                "shortcut_ratio",
+                self.shortcut_ratio,
+                "must be finite and ≥ 1",
+            );
         }
         if !(-1.0..=1.0).contains(&self.distinct_cosine) {
             return bad(
@@ -157,6 +183,7 @@ impl PathGraphConfig {
             ("snapshot_range_m", self.snapshot_range_m),
             ("max_edge_length_m", self.max_edge_length_m),
             ("group_radius_m", self.group_radius_m),
+            ("shortcut_radius_m", self.shortcut_radius_m),
         ] {
             if v > 100.0 {
                 return bad(field, v, "must be ≤ 100 m");

@@ -513,3 +513,21 @@ fn inconsistent_scene_graphs_and_empty_maps_are_errors() {
     let (_, stats) = build_path_graph_with_stats(&s, &m, &cfg).unwrap();
     assert_eq!(stats.poses_skipped, 2);
 }
+
+#[test]
+fn floor_estimate_agrees_with_the_occupancy_module() {
+    use rand::{RngExt, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    for floor in [-0.37f32, 0.0, 0.02, 1.3] {
+        let mut pts: Vec<[f32; 3]> = (0..3000)
+            .map(|_| [0.0, 0.0, floor + rng.random_range(-0.02f32..0.02)])
+            .collect();
+        pts.extend((0..2000).map(|_| [0.0, 0.0, rng.random_range(-1.0f32..3.0)]));
+        assert_eq!(
+            build::floor_z(&pts),
+            crate::scene_graph::estimate_floor_z(&pts),
+            "floor {floor}"
+        );
+    }
+    assert_eq!(build::floor_z(&[]), None);
+}

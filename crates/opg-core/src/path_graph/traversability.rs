@@ -45,6 +45,9 @@ pub struct Traversability {
     /// The robot radius used (m).
     pub robot_radius_m: f64,
     clear: Vec<bool>,
+    /// Per cell, bit k set when the move `NEIGHBOURS[k]` to a navigable cell is allowed (see
+    /// [`neighbours`]); 0 for cells that are not navigable.
+    moves: Vec<u8>,
 }
 
 /// An axis-aligned xy box (m, world) that blocks traversal.
@@ -92,7 +95,7 @@ impl Traversability {
                     if let Some(i) = index_of(&spec, cx as i64 + dx, cy as i64 + dy) {
                         let (ix, iy) = spec.coords(i);
                         let c = spec.center_m(ix, iy);
-                        if (c[0] - t[0]).hypot(c[1] - t[1]) <= robot_radius_m {
+                        if norm_xy(c[0] - t[0], c[1] - t[1]) <= robot_radius_m {
                             driven[i] = true;
                         }
                     }
@@ -154,6 +157,7 @@ impl Traversability {
             sight_blocked,
             robot_radius_m,
             clear,
+            moves: Vec::new(),
         };
         // Seeds: every pose's cell, or its nearest clear cell.
         let mut seeds = Vec::new();
@@ -180,6 +184,23 @@ impl Traversability {
                 }
             }
         }
+        t.moves = (0..n)
+            .map(|i| {
+                if !t.navigable[i] {
+                    return 0;
+                }
+                let mut m = 0u8;
+                for j in neighbours(&spec, i, &t.navigable) {
+                    let (x, y) = spec.coords(i);
+                    let (u, v) = spec.coords(j);
+                    let d = (u as i64 - x as i64, v as i64 - y as i64);
+                    if let Some(k) = NEIGHBOURS.iter().position(|&o| o == d) {
+                        m |= 1 << k;
+                    }
+                }
+                m
+            })
+            .collect();
         t
     }
 
@@ -233,7 +254,7 @@ impl Traversability {
                     continue;
                 }
                 let c = spec.center_m(ix as usize, iy as usize);
-                let d = (c[0] - p[0]).hypot(c[1] - p[1]);
+                let d = norm_xy(c[0] - p[0], c[1] - p[1]);
                 if d <= max_m && best.is_none_or(|(bd, bi)| d < bd || (d == bd && i < bi)) {
                     best = Some((d, i));
                 }
@@ -284,7 +305,7 @@ impl Traversability {
                     return false;
                 }
                 let c = self.center_of(i);
-                if (c[0] - p[0]).hypot(c[1] - p[1]) <= radius_m {
+                if norm_xy(c[0] - p[0], c[1] - p[1]) <= radius_m {
                     covered[i] = true;
                 }
                 true
@@ -375,7 +396,7 @@ impl Traversability {
             return None;
         }
         if self.segment_clear(a, b) {
-            return Some((a[0] - b[0]).hypot(a[1] - b[1]));
+            return Some(norm_xy(a[0] - b[0], a[1] - b[1]));
         }
         const MOVES: [(i64, i64); 16] = [
             (1, 0),
@@ -400,7 +421,7 @@ impl Traversability {
         let goal = self.center_of(ib);
         let h = |i: usize| {
             let c = self.center_of(i);
-            (c[0] - goal[0]).hypot(c[1] - goal[1]) / r
+            norm_xy(c[0] - goal[0], c[1] - goal[1]) / r
         };
         let mut g = vec![f64::INFINITY; n];
         let mut prev = vec![usize::MAX; n];
@@ -458,26 +479,123 @@ impl Traversability {
         Some(self.pulled_length(&pts))
     }
 
-    /// The length of `pts` after greedy string pulling: from each kept vertex, jump to the
-    /// farthest later vertex in clear view.
+    /// The length of `pts` after string pulling ([`Self::pull`], no jump limit).
     fn pulled_length(&self, pts: &[[f64; 2]]) -> f64 {
-        let mut len = 0.0;
-        let mut i = 0;
-        while i + 1 < pts.len() {
-            let mut j = i + 1;
-            // Binary search is not valid (clearance is not monotone along the path); scan back
-            // from the end, bounded to keep long paths cheap.
-            let far = (i + 400).min(pts.len() - 1);
-            for k in (i + 2..=far).rev() {
-                if self.segment_clear(pts[i], pts[k]) {
-                    j = k;
+        let keep = self.pull(pts, f64::INFINITY);
+        keep.windows(2)
+            .map(|w| norm_xy(pts[w[0]][0] - pts[w[1]][0], pts[w[0]][1] - pts[w[1]][1]))
+            .sum()
+    }
+
+    /// Greedy string pulling of a path: from each kept vertex, the next kept one is the farthest
+    /// later vertex in clear straight view ([`Self::segment_clear`]) and at most `max_jump_m`
+    /// away; the forward scan tolerates a few blocked vertices in a row (clearance is not
+    /// monotone along a path) before it stops. Consecutive vertices of `pts` must be in clear
+    /// view of each other (as the cell centres of a path from [`Self::shortest_path_to`] are).
+    ///
+    /// # Returns
+    /// Indices into `pts` of the kept vertices, first and last included.
+    ///
+    /// # Complexity
+    /// O(|pts| · jump / resolution).
+    pub fn pull(&self, pts: &[[f64; 2]], max_jump_m: f64) -> Vec<usize> {
+        const MISSES: usize = 12;
+        let mut keep = Vec::new();
+        if pts.is_empty() {
+            return keep;
+        }
+        let last = pts.len() - 1;
+        let mut a = 0;
+        keep.push(0);
+        while a < last {
+            let pa = pts[a];
+            let mut j = a + 1;
+            let mut misses = 0;
+            for (k, pk) in pts.iter().enumerate().skip(a + 1) {
+                if norm_xy(pk[0] - pa[0], pk[1] - pa[1]) > max_jump_m {
                     break;
                 }
+                if self.segment_clear(pa, *pk) {
+                    j = k;
+                    misses = 0;
+                } else {
+                    misses += 1;
+                    if misses > MISSES {
+                        break;
+                    }
+                }
             }
-            len += (pts[i][0] - pts[j][0]).hypot(pts[i][1] - pts[j][1]);
-            i = j;
+            keep.push(j);
+            a = j;
         }
-        len
+        keep
+    }
+
+    /// Free-space distances from cell `source` over navigable cells, 8-connected without corner
+    /// cutting (steps of 1 and 1.4 cells), up to `max_m`.
+    ///
+    /// # Returns
+    /// Per cell the distance (m; `INFINITY` where not reached) and the predecessor on a shortest
+    /// path (`u32::MAX` for the source and cells not reached).
+    ///
+    /// # Complexity
+    /// O(k) for the k cells within `max_m`.
+    pub fn distances_from(&self, source: usize, max_m: f64) -> (Vec<f64>, Vec<u32>) {
+        // Dial's algorithm on integer chamfer costs 5 (orthogonal) and 7 (diagonal): a bucket
+        // queue of 8 rings (a step never lands in the ring being drained), so each reached cell
+        // costs O(1). 7/5 = 1.4 for √2 overestimates nothing and underestimates diagonals by 1 %.
+        let n = self.spec.len();
+        let mut d = vec![u32::MAX; n];
+        let mut prev = vec![u32::MAX; n];
+        if source < n && self.navigable[source] {
+            let w = self.spec.width as isize;
+            let offsets: [isize; 8] = NEIGHBOURS.map(|(dx, dy)| dx as isize + dy as isize * w);
+            let limit = (max_m / self.spec.resolution_m * 5.0).min(f64::from(u32::MAX - 8)) as u32;
+            let mut rings: [Vec<u32>; 8] = Default::default();
+            d[source] = 0;
+            rings[0].push(source as u32);
+            let mut pending = 1usize;
+            let mut cur = 0u32;
+            while pending > 0 {
+                let ring = std::mem::take(&mut rings[(cur % 8) as usize]);
+                pending -= ring.len();
+                for &i in &ring {
+                    let i = i as usize;
+                    if d[i] != cur {
+                        continue;
+                    }
+                    let m = self.moves[i];
+                    for (k, off) in offsets.iter().enumerate() {
+                        if m & (1 << k) == 0 {
+                            continue;
+                        }
+                        let j = (i as isize + off) as usize;
+                        let nd = cur + if k < 4 { 5 } else { 7 };
+                        if nd <= limit && nd < d[j] {
+                            d[j] = nd;
+                            prev[j] = i as u32;
+                            rings[(nd % 8) as usize].push(j as u32);
+                            pending += 1;
+                        }
+                    }
+                }
+                rings[(cur % 8) as usize] = ring;
+                rings[(cur % 8) as usize].clear();
+                cur += 1;
+            }
+        }
+        let r = self.spec.resolution_m / 5.0;
+        let dist = d
+            .into_iter()
+            .map(|v| {
+                if v == u32::MAX {
+                    f64::INFINITY
+                } else {
+                    f64::from(v) * r
+                }
+            })
+            .collect();
+        (dist, prev)
     }
 }
 
@@ -499,6 +617,13 @@ fn neighbours(spec: &GridSpec, i: usize, mask: &[bool]) -> impl Iterator<Item = 
     out.into_iter().filter(|&j| j != usize::MAX)
 }
 
+/// `√(dx² + dy²)`: the plain formula, which is several times faster than `f64::hypot` (that
+/// guards against overflow the metre-scale values here never reach) in the hot loops.
+#[inline]
+pub(crate) fn norm_xy(dx: f64, dy: f64) -> f64 {
+    (dx * dx + dy * dy).sqrt()
+}
+
 /// The row-major index of `(ix, iy)` when inside the grid.
 pub(crate) fn index_of(spec: &GridSpec, ix: i64, iy: i64) -> Option<usize> {
     if ix < 0 || iy < 0 || ix >= spec.width as i64 || iy >= spec.height as i64 {
@@ -510,7 +635,7 @@ pub(crate) fn index_of(spec: &GridSpec, ix: i64, iy: i64) -> Option<usize> {
 
 /// A total order on finite `f64` for the heaps.
 #[derive(Clone, Copy, Debug, PartialEq)]
-struct OrdF64(f64);
+pub(crate) struct OrdF64(pub(crate) f64);
 impl Eq for OrdF64 {}
 impl PartialOrd for OrdF64 {
     fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {

@@ -1,7 +1,7 @@
 //! What a place sees: the objects in line of sight within range (the view sets of the view
 //! similarity, paper §III-C) and the node snapshots built from them (design.md §4.3 step 6).
 
-use super::traversability::Traversability;
+use super::traversability::{Traversability, norm_xy};
 use crate::feature::cosine;
 use crate::geometry::wrap_angle;
 use crate::observation::Keypoint;
@@ -77,11 +77,11 @@ impl ObjectIndex {
                 };
                 for &i in ids {
                     let (c, lo, hi) = self.shapes[i];
-                    if (c[0] - p[0]).hypot(c[1] - p[1]) > range_m {
+                    if norm_xy(c[0] - p[0], c[1] - p[1]) > range_m {
                         continue;
                     }
                     let q = [p[0].clamp(lo[0], hi[0]), p[1].clamp(lo[1], hi[1])];
-                    let d = (q[0] - p[0]).hypot(q[1] - p[1]);
+                    let d = norm_xy(q[0] - p[0], q[1] - p[1]);
                     if d <= tolerance_m {
                         out.push(i);
                         continue;

@@ -111,7 +111,7 @@ pub fn provisional_scene_graph(run: &SceneRun) -> Result<SceneGraph, String> {
             width_m: d.width_m,
         });
     }
-    doorways.sort_by(|x, y| x.rooms.cmp(&y.rooms));
+    doorways.sort_by_key(|x| x.rooms);
     Ok(SceneGraph {
         room_of_cell: vec![None; grid.cells.len()],
         grid,
