@@ -9,9 +9,11 @@
 //! - [`node_link`] — the lossless JSON export, compatible with networkx `node_link_graph`.
 //! - [`export`] — GraphML and DOT for other tools (not lossless).
 //! - [`summary`] — the counts `opg inspect` prints.
+//! - [`build`] — the pipeline map → scene graph → path graph (`opg build`).
 //! - [`example`] — a small hand-built graph and synthetic large ones, for tests, docs and
 //!   benchmarks.
 
+pub mod build;
 mod codec;
 pub mod example;
 pub mod export;

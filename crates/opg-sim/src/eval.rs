@@ -6,6 +6,7 @@
 //! report's seed.
 
 pub mod mapping_score;
+pub mod path_graph_score;
 pub mod scene_graph_score;
 
 use crate::record::{RecordConfig, SensedWorld, plan, simulate_frames};
@@ -13,6 +14,7 @@ use crate::world::Scene;
 use crate::world::generate::{GenerateConfig, generate_apartment};
 use mapping_score::{MappingScore, score_mapping};
 use opg_core::recording::Frame;
+use path_graph_score::PathGraphScore;
 use scene_graph_score::{SceneGraphCounts, SceneGraphScore, score_scene_graph};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -36,7 +38,7 @@ pub const EXPERIMENTS: &[(&str, &str)] = &[
 ];
 
 /// The experiments this build implements.
-pub const IMPLEMENTED: &[&str] = &["mapping", "scene_graph"];
+pub const IMPLEMENTED: &[&str] = &["mapping", "scene_graph", "path_graph"];
 
 /// What to evaluate.
 #[derive(Clone, Debug, Default)]
@@ -105,6 +107,26 @@ pub struct SceneGraphReport {
     pub per_scene: BTreeMap<String, SceneGraphScore>,
 }
 
+/// Navigation-graph quality (evaluation.md keys `path_graph.*`, definitions in
+/// [`path_graph_score`]): means over scenes, the worst scene, and per scene.
+#[derive(Clone, Debug, Serialize)]
+pub struct PathGraphReport {
+    /// Mean over scenes of largest component / nodes.
+    pub connected_fraction: f64,
+    /// Mean over scenes of free cells in sight of a node within 3 m / free cells.
+    pub coverage: f64,
+    /// Mean over scenes of the mean graph / free-space shortest-path ratio.
+    pub path_ratio: f64,
+    /// The lowest scene's connected fraction.
+    pub connected_fraction_min: f64,
+    /// The lowest scene's coverage.
+    pub coverage_min: f64,
+    /// The highest scene's path ratio.
+    pub path_ratio_max: f64,
+    /// Per scene.
+    pub per_scene: BTreeMap<String, PathGraphScore>,
+}
+
 /// The report (`report.json`).
 #[derive(Clone, Debug, Serialize)]
 pub struct EvalReport {
@@ -124,6 +146,9 @@ pub struct EvalReport {
     /// Scene-graph quality, when it ran.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub scene_graph: Option<SceneGraphReport>,
+    /// Navigation-graph quality, when it ran.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub path_graph: Option<PathGraphReport>,
 }
 
 impl EvalReport {
@@ -181,6 +206,34 @@ impl EvalReport {
         }
         if let Some(g) = &self.scene_graph {
             s.push_str(&scene_graph_text(g));
+        }
+        if let Some(g) = &self.path_graph {
+            s.push_str("\nPath graph (free cells: navigable with 0.2 m clearance on the map's grid; coverage: a node\n");
+            s.push_str(" in line of sight within 3 m; path ratio: graph / free-space shortest path, random node pairs)\n");
+            s.push_str(&format!(
+                "{:<24} {:>6} {:>6} {:>5} {:>9} {:>8} {:>6} {:>8}\n",
+                "scene", "nodes", "edges", "comp", "connected", "coverage", "ratio", "ratio_mx"
+            ));
+            for (name, r) in &g.per_scene {
+                s.push_str(&format!(
+                    "{name:<24} {:>6} {:>6} {:>5} {:>9.3} {:>8.3} {:>6.3} {:>8.3}\n",
+                    r.nodes,
+                    r.edges,
+                    r.components,
+                    r.connected_fraction,
+                    r.coverage,
+                    r.path_ratio,
+                    r.path_ratio_max
+                ));
+            }
+            s.push_str(&format!(
+                "{:<24} {:>6} {:>6} {:>5} {:>9.3} {:>8.3} {:>6.3}\n",
+                "mean", "", "", "", g.connected_fraction, g.coverage, g.path_ratio
+            ));
+            s.push_str(&format!(
+                "{:<24} {:>6} {:>6} {:>5} {:>9.3} {:>8.3} {:>6.3}\n\n",
+                "worst", "", "", "", g.connected_fraction_min, g.coverage_min, g.path_ratio_max
+            ));
         }
         for p in &self.pending {
             s.push_str(&format!("  {:<12} pending — needs {}\n", p.key, p.needs));
@@ -358,6 +411,38 @@ pub fn evaluate_scene_graph(runs: &[SceneRun]) -> Result<SceneGraphReport, EvalE
     })
 }
 
+/// Builds and scores every scene's path graph with the default configuration (seeded by the
+/// report's seed), on the scene graph of [`path_graph_score::scene_graph_of`].
+pub fn evaluate_path_graph(runs: &[SceneRun], seed: u64) -> Result<PathGraphReport, EvalError> {
+    let cfg = opg_core::path_graph::PathGraphConfig {
+        seed,
+        ..Default::default()
+    };
+    let mut per_scene = BTreeMap::new();
+    for run in runs {
+        let (_, score) = path_graph_score::evaluate_scene(run, &cfg, seed).map_err(|message| {
+            EvalError::Simulation {
+                scene: run.name.clone(),
+                message: format!("path graph: {message}"),
+            }
+        })?;
+        per_scene.insert(run.name.clone(), score);
+    }
+    let n = per_scene.len().max(1) as f64;
+    let mean = |f: fn(&PathGraphScore) -> f64| per_scene.values().map(f).sum::<f64>() / n;
+    let min =
+        |f: fn(&PathGraphScore) -> f64| per_scene.values().map(f).fold(f64::INFINITY, f64::min);
+    Ok(PathGraphReport {
+        connected_fraction: mean(|s| s.connected_fraction),
+        coverage: mean(|s| s.coverage),
+        path_ratio: mean(|s| s.path_ratio),
+        connected_fraction_min: min(|s| s.connected_fraction),
+        coverage_min: min(|s| s.coverage),
+        path_ratio_max: per_scene.values().map(|s| s.path_ratio).fold(0.0, f64::max),
+        per_scene,
+    })
+}
+
 /// The scene-graph table of the text report.
 fn scene_graph_text(g: &SceneGraphReport) -> String {
     let mut s = String::from(
@@ -422,6 +507,7 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
             .collect(),
         mapping: None,
         scene_graph: None,
+        path_graph: None,
     };
     let needs_runs = IMPLEMENTED.iter().any(|k| wanted(k));
     let mut runs = Vec::new();
@@ -437,6 +523,10 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
     if wanted("scene_graph") {
         report.scene_graph = Some(evaluate_scene_graph(&runs)?);
         report.ran.push("scene_graph".into());
+    }
+    if wanted("path_graph") {
+        report.path_graph = Some(evaluate_path_graph(&runs, opts.seed)?);
+        report.ran.push("path_graph".into());
     }
     if let Some(dir) = &opts.out {
         let io = |p: &std::path::Path, source| EvalError::Io {
