@@ -20,6 +20,9 @@ pub enum Command {
     Demo(DemoArgs),
     /// Fuse a recording's segments into objects (paper §III-A) and write a fused segment file.
     Map(MapArgs),
+    /// Build the object–path graph (`*.opg`) of a recording or fused file: mapping (if needed)
+    /// → object scene graph (§III-B) → navigation graph (§III-C).
+    Build(BuildArgs),
     /// Make, import, record and draw simulated worlds.
     #[command(subcommand)]
     World(WorldCommand),
@@ -35,6 +38,26 @@ pub enum Command {
     Render(RenderArgs),
     /// Export a graph as networkx node-link JSON (lossless), GraphML or DOT.
     Export(ExportArgs),
+}
+
+/// `opg build`.
+#[derive(Debug, Args)]
+pub struct BuildArgs {
+    /// A recording (`*.mcap`) or a fused segment file (`*.fused`, from `opg map`); told apart by
+    /// their first bytes.
+    pub input: PathBuf,
+    /// Output graph file (`*.opg`, docs/graph-format.md).
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Build configuration as JSON (`{"scene_graph": {...}, "path_graph": {...}}`; missing fields
+    /// keep the defaults).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Mapper configuration as JSON when the input is a recording (fields of `MapperConfig`).
+    #[arg(long)]
+    pub mapper_config: Option<PathBuf>,
+    #[command(flatten)]
+    pub out: Output,
 }
 
 /// `opg inspect`.

@@ -26,6 +26,7 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Demo(a) => demo(a),
         Command::Map(a) => map(a),
+        Command::Build(a) => build(a),
         Command::World(WorldCommand::Generate(a)) => generate(a),
         Command::World(WorldCommand::ImportProcthor(a)) => import(a),
         Command::World(WorldCommand::Record(a)) => record(a),
@@ -390,6 +391,122 @@ fn bench(a: cli::BenchArgs) -> Result<()> {
     if report.is_empty() {
         bail!("no benchmark ran");
     }
+    Ok(())
+}
+
+fn read_json_config<T: serde::de::DeserializeOwned + Default>(
+    path: Option<&Path>,
+    what: &str,
+) -> Result<T> {
+    match path {
+        Some(p) => {
+            let bytes = std::fs::read(p).with_context(|| format!("reading {}", p.display()))?;
+            let mut de = serde_json::Deserializer::from_slice(&bytes);
+            serde_path_to_error::deserialize(&mut de)
+                .map_err(|e| anyhow::anyhow!("{what} {}: {}: {}", p.display(), e.path(), e.inner()))
+        }
+        None => Ok(T::default()),
+    }
+}
+
+/// Maps a recording (with a progress bar) or loads a fused file, by the input's magic bytes.
+fn map_or_load(
+    input: &Path,
+    mapper_config: Option<&Path>,
+    json: bool,
+) -> Result<(opg_core::fused::FusedFile, &'static str)> {
+    use std::io::Read;
+    let mut magic = [0u8; 8];
+    let n = std::fs::File::open(input)
+        .and_then(|mut f| f.read(&mut magic))
+        .with_context(|| format!("reading {}", input.display()))?;
+    if n == 8 && &magic == opg_core::container::Kind::Fused.magic() {
+        if mapper_config.is_some() {
+            bail!(
+                "{} is a fused file (already mapped): --mapper-config applies to recordings only",
+                input.display()
+            );
+        }
+        let file = opg_core::fused::FusedFile::load(input).map_err(|e| anyhow::anyhow!("{e}"))?;
+        return Ok((file, "fused"));
+    }
+    let cfg: opg_core::mapping::MapperConfig =
+        read_json_config(mapper_config, "mapper configuration")?;
+    let reader = opg_core::recording::RecordingReader::open(input)?;
+    let source = reader.meta().scene.clone();
+    let mut mapper = opg_core::mapping::Mapper::new(cfg.clone())?;
+    let pb = progress_bar(json, "map");
+    for frame in reader {
+        mapper.add_frame(&frame?)?;
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    Ok((
+        opg_core::fused::FusedFile {
+            source,
+            mapper_config_json: serde_json::to_string(&cfg)?,
+            result: mapper.finish(None),
+        },
+        "recording",
+    ))
+}
+
+fn build(a: cli::BuildArgs) -> Result<()> {
+    use opg_core::graph::build::{BuildConfig, BuildStage, build_graph};
+    let cfg: BuildConfig = read_json_config(a.config.as_deref(), "build configuration")?;
+    let t0 = Instant::now();
+    let (fused, kind) = map_or_load(&a.input, a.mapper_config.as_deref(), a.out.json)?;
+    let map_s = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let verbose = !a.out.json && std::io::stderr().is_terminal();
+    let graph = build_graph(
+        &fused.result,
+        &fused.source,
+        &fused.mapper_config_json,
+        &cfg,
+        &|stage| {
+            if verbose {
+                eprintln!(
+                    "{}",
+                    match stage {
+                        BuildStage::SceneGraph => "building the scene graph…",
+                        BuildStage::PathGraph => "building the navigation graph…",
+                    }
+                );
+            }
+        },
+    )?;
+    let build_s = t1.elapsed().as_secs_f64();
+    graph.save(&a.output).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let summary = opg_core::graph::summary::summarize(&graph, opg_core::graph::FORMAT_VERSION);
+    #[derive(Serialize)]
+    struct Out<'a> {
+        input: &'a Path,
+        input_kind: &'a str,
+        output: &'a Path,
+        map_s: f64,
+        build_s: f64,
+        #[serde(flatten)]
+        summary: &'a opg_core::graph::summary::GraphSummary,
+    }
+    let out = Out {
+        input: &a.input,
+        input_kind: kind,
+        output: &a.output,
+        map_s,
+        build_s,
+        summary: &summary,
+    };
+    if a.out.json {
+        return print_json(&out);
+    }
+    println!(
+        "{} ({kind}) → {}: {} in {map_s:.2} s, graphs in {build_s:.2} s",
+        a.input.display(),
+        a.output.display(),
+        if kind == "fused" { "loaded" } else { "mapped" },
+    );
+    print!("{}", summary.to_text());
     Ok(())
 }
 

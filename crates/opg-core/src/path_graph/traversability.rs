@@ -24,7 +24,7 @@ const NEIGHBOURS: [(i64, i64); 8] = [
 /// The traversability layers of one grid.
 ///
 /// Definitions (all on the scene graph's own grid):
-/// - **traversable**: the cell is `Free` and not under the box of a floor-standing object
+/// - **traversable**: the cell is `Free` (or a non-occupied cell of a room) and not under the box of a floor-standing object
 ///   (unless the robot's footprint covered it on the trajectory).
 /// - **clearance**: the Euclidean distance from the cell's centre to the nearest
 ///   non-traversable cell's centre (exact EDT; cells outside the grid count as non-traversable
@@ -82,8 +82,16 @@ impl Traversability {
     ) -> Traversability {
         let spec = scene.grid.spec;
         let n = spec.len();
-        let mut traversable: Vec<bool> =
-            scene.grid.cells.iter().map(|&c| c == Cell::Free).collect();
+        // Observed free cells, and every non-occupied cell of a room: observed floor is patchy
+        // (a sparse recording, floor hidden under furniture), and the scene graph's rooms are
+        // the building's interior with those holes filled (`scene_graph::rooms::interior_mask`).
+        let mut traversable: Vec<bool> = scene
+            .grid
+            .cells
+            .iter()
+            .zip(&scene.room_of_cell)
+            .map(|(&c, room)| c == Cell::Free || (c != Cell::Occupied && room.is_some()))
+            .collect();
         let mut driven = vec![false; n];
         let reach = (robot_radius_m / spec.resolution_m).ceil() as i64;
         for t in trajectory_xy_m {
