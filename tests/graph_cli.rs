@@ -363,3 +363,80 @@ fn bad_graph_files_give_clear_errors() {
     // The good bytes still load.
     assert!(ObjectPathGraph::from_bytes(&good).is_ok());
 }
+
+/// `opg build` on the committed fixture recording: one connected graph with rooms, doorways and
+/// goals; byte-identical at 1 and 2 threads; the same graph from the fused file as from the
+/// recording; it routes and inspects; a bad input names the file and leaves no output.
+#[test]
+fn build_from_recording_and_fused_is_deterministic_and_routable() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = repo("fixtures/apartment.mcap");
+    let mut bytes = Vec::new();
+    for threads in ["1", "2"] {
+        let out = dir.path().join(format!("t{threads}.opg"));
+        let v = json(&run_ok(
+            opg()
+                .env("RAYON_NUM_THREADS", threads)
+                .arg("build")
+                .arg(&rec)
+                .arg("-o")
+                .arg(&out)
+                .arg("--json"),
+        ));
+        assert_eq!(v["input_kind"], "recording");
+        assert_eq!(v["components"], 1, "{v}");
+        assert!(v["rooms"].as_u64().unwrap() >= 5, "{v}");
+        assert!(v["doorways"].as_u64().unwrap() >= 4, "{v}");
+        bytes.push(std::fs::read(&out).unwrap());
+    }
+    assert_eq!(bytes[0], bytes[1], "graph differs between 1 and 2 threads");
+    let fused = dir.path().join("a.fused");
+    run_ok(opg().arg("map").arg(&rec).arg("-o").arg(&fused));
+    let from_fused = dir.path().join("f.opg");
+    let v = json(&run_ok(
+        opg()
+            .arg("build")
+            .arg(&fused)
+            .arg("-o")
+            .arg(&from_fused)
+            .arg("--json"),
+    ));
+    assert_eq!(v["input_kind"], "fused");
+    assert_eq!(std::fs::read(&from_fused).unwrap(), bytes[0]);
+    let g = ObjectPathGraph::load(&from_fused).unwrap();
+    let goal = g
+        .path
+        .object_goals
+        .iter()
+        .position(|x| x.is_some())
+        .unwrap();
+    let v = json(&run_ok(opg().arg("route").arg(&from_fused).args([
+        "--from",
+        "0",
+        "--to-object",
+        &goal.to_string(),
+        "--json",
+    ])));
+    assert!(!v["route"]["nodes"].as_array().unwrap().is_empty(), "{v}");
+    assert!(v["route"]["length_m"].as_f64().unwrap() >= 0.0, "{v}");
+    // Not a recording nor a fused file: a clear error, no output written.
+    let bad = dir.path().join("bad.mcap");
+    std::fs::write(&bad, b"not a recording at all").unwrap();
+    let out = dir.path().join("bad.opg");
+    let e = run_err(opg().arg("build").arg(&bad).arg("-o").arg(&out));
+    assert!(e.contains("bad.mcap"), "{e}");
+    assert!(!out.exists());
+    // A build configuration with an unknown field is refused, naming it.
+    let cfg = dir.path().join("cfg.json");
+    std::fs::write(&cfg, br#"{"path_graph": {"robot_radius": 0.3}}"#).unwrap();
+    let e = run_err(
+        opg()
+            .arg("build")
+            .arg(&fused)
+            .arg("-o")
+            .arg(&out)
+            .arg("--config")
+            .arg(&cfg),
+    );
+    assert!(e.contains("robot_radius"), "{e}");
+}

@@ -59,6 +59,22 @@ pub struct SceneGraphBench {
     pub relations: u64,
 }
 
+/// Figures of the graph build (`opg build` after mapping: scene graph + path graph).
+#[derive(Clone, Debug, Serialize)]
+pub struct BuildBench {
+    /// Seconds to build the benchmark apartment's graph from its map (median of 3).
+    pub apartment_s: f64,
+    /// Seconds to build a 60-room office floor's graph from its map (median of 3; not in the
+    /// quick run).
+    pub office_s: Option<f64>,
+    /// Navigation nodes of the apartment's graph.
+    pub apartment_nodes: u64,
+    /// Navigation nodes of the office's graph.
+    pub office_nodes: Option<u64>,
+    /// Rooms found in the office.
+    pub office_rooms: Option<u64>,
+}
+
 /// The benchmark report (`opg bench --json`).
 #[derive(Clone, Debug, Serialize)]
 pub struct BenchReport {
@@ -79,6 +95,8 @@ pub struct BenchReport {
     /// Scene-graph build.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub scene_graph: Option<SceneGraphBench>,
+    /// Graph build (scene graph + path graph).
+    pub build: Option<BuildBench>,
     /// Node localisation on synthetic descriptor indexes (design.md §4.4).
     pub localize: Option<opg_retrieve::bench::LocalizeFigures>,
     /// One servo-law step (design.md §4.5).
@@ -100,6 +118,7 @@ impl BenchReport {
         self.record.is_none()
             && self.mapping.is_none()
             && self.scene_graph.is_none()
+            && self.build.is_none()
             && self.localize.is_none()
             && self.servo.is_none()
             && self.route.is_none()
@@ -151,6 +170,18 @@ impl BenchReport {
                 g.objects,
                 g.relations
             ));
+        }
+        if let Some(b) = &self.build {
+            s.push_str(&format!(
+                "{:<28} {:>12.3}  scene graph + path graph from the map, {} nav nodes\n",
+                "build.apartment_s", b.apartment_s, b.apartment_nodes
+            ));
+            if let (Some(o), Some(n), Some(r)) = (b.office_s, b.office_nodes, b.office_rooms) {
+                s.push_str(&format!(
+                    "{:<28} {:>12.3}  60-room floor: {r} rooms found, {n} nav nodes\n",
+                    "build.office_s", o
+                ));
+            }
         }
         if let Some(l) = &self.localize {
             s.push_str(&format!(
@@ -254,6 +285,7 @@ pub fn run(quick: bool, progress: &(dyn Fn(u64, u64) + Sync)) -> Result<BenchRep
         route: Some(bench_route(quick)?),
         load: Some(bench_load(quick)?),
         scene_graph: Some(bench_scene_graph(&scene, quick)?),
+        build: Some(bench_build(&scene, quick)?),
         // Building 100 000 synthetic descriptors takes seconds: left out of the quick run.
         localize: (!quick).then(|| opg_retrieve::bench::localize_figures(BENCH_SEED)),
         servo: Some(ServoBench {
@@ -446,5 +478,62 @@ pub fn bench_load(quick: bool) -> Result<LoadBench, BenchError> {
         nodes: graph.path.nodes.len(),
         keypoints: graph.path.nodes.iter().map(|n| n.snapshot.len()).sum(),
         file_mb: std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0) as f64 / 1e6,
+    })
+}
+
+/// Seconds to build a scene's graph from its map (median of 3) and the graph's node and room
+/// counts. The scene is explored, sensed and mapped first (not timed).
+fn time_build(
+    scene: &crate::world::Scene,
+    max_frames: Option<usize>,
+) -> Result<(f64, u64, u64), BenchError> {
+    let mut frames = crate::eval::simulate_scene("bench", scene, 0)
+        .map_err(|e| BenchError::Workload(e.to_string()))?;
+    if let Some(n) = max_frames {
+        frames.truncate(n);
+    }
+    let map = opg_core::mapping::map_frames(
+        frames.iter(),
+        &opg_core::mapping::MapperConfig::default(),
+        None,
+    )
+    .map_err(|e| BenchError::Workload(e.to_string()))?;
+    let cfg = opg_core::graph::build::BuildConfig::default();
+    let mut s = Vec::new();
+    let mut counts = (0, 0);
+    for _ in 0..3 {
+        let t0 = Instant::now();
+        let g = opg_core::graph::build::build_graph(&map, "bench", "{}", &cfg, &|_| {})
+            .map_err(|e| BenchError::Workload(e.to_string()))?;
+        s.push(t0.elapsed().as_secs_f64());
+        counts = (g.path.nodes.len() as u64, g.scene.rooms.len() as u64);
+    }
+    s.sort_by(f64::total_cmp);
+    Ok((s[1], counts.0, counts.1))
+}
+
+/// `build.apartment_s` on the benchmark apartment and `build.office_s` on a generated 60-room
+/// floor (evaluation.md: ≤ 0.3 s / ≤ 3 s).
+pub fn bench_build(scene: &crate::world::Scene, quick: bool) -> Result<BuildBench, BenchError> {
+    let (apartment_s, apartment_nodes, _) = time_build(scene, quick.then_some(200))?;
+    let office = if quick {
+        None
+    } else {
+        let floor = generate_apartment(
+            BENCH_SEED,
+            &GenerateConfig {
+                rooms: Some(60),
+                ..Default::default()
+            },
+        )
+        .map_err(|e| BenchError::Workload(e.to_string()))?;
+        Some(time_build(&floor, None)?)
+    };
+    Ok(BuildBench {
+        apartment_s,
+        office_s: office.map(|o| o.0),
+        apartment_nodes,
+        office_nodes: office.map(|o| o.1),
+        office_rooms: office.map(|o| o.2),
     })
 }
