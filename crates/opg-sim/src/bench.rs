@@ -512,6 +512,11 @@ fn time_build(
     Ok((s[1], counts.0, counts.1))
 }
 
+/// The generated 60-room floor of `build.office_s`. Not [`BENCH_SEED`]: at 60 rooms that seed
+/// puts furniture across a door, and the exploration reaches only 14 rooms (a generator bug to
+/// fix; seeds 1–3 and 5–12 reach all 60 rooms, ≈ 14 000 frames).
+pub const OFFICE_SEED: u64 = 1;
+
 /// `build.apartment_s` on the benchmark apartment and `build.office_s` on a generated 60-room
 /// floor (evaluation.md: ≤ 0.3 s / ≤ 3 s).
 pub fn bench_build(scene: &crate::world::Scene, quick: bool) -> Result<BuildBench, BenchError> {
@@ -520,7 +525,7 @@ pub fn bench_build(scene: &crate::world::Scene, quick: bool) -> Result<BuildBenc
         None
     } else {
         let floor = generate_apartment(
-            BENCH_SEED,
+            OFFICE_SEED,
             &GenerateConfig {
                 rooms: Some(60),
                 ..Default::default()
