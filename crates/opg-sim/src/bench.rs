@@ -266,7 +266,7 @@ pub fn run(quick: bool, progress: &(dyn Fn(u64, u64) + Sync)) -> Result<BenchRep
         .map_err(|e| BenchError::Workload(e.to_string()))?;
     let s = t0.elapsed().as_secs_f64();
     let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
-    let mapping = bench_mapping(&scene, quick)?;
+    let (mapping, map) = bench_mapping(&scene, quick)?;
     Ok(BenchReport {
         cores: std::thread::available_parallelism()
             .map(|n| n.get())
@@ -284,8 +284,8 @@ pub fn run(quick: bool, progress: &(dyn Fn(u64, u64) + Sync)) -> Result<BenchRep
         mapping: Some(mapping),
         route: Some(bench_route(quick)?),
         load: Some(bench_load(quick)?),
-        scene_graph: Some(bench_scene_graph(&scene, quick)?),
-        build: Some(bench_build(&scene, quick)?),
+        scene_graph: Some(bench_scene_graph(&map)?),
+        build: Some(bench_build(&map, quick)?),
         // Building 100 000 synthetic descriptors takes seconds: left out of the quick run.
         localize: (!quick).then(|| opg_retrieve::bench::localize_figures(BENCH_SEED)),
         servo: Some(ServoBench {
@@ -295,29 +295,17 @@ pub fn run(quick: bool, progress: &(dyn Fn(u64, u64) + Sync)) -> Result<BenchRep
     })
 }
 
-/// Builds the benchmark apartment's scene graph from its map (simulated and mapped first, so
+/// Builds the benchmark apartment's scene graph from its map (mapped by the mapping bench, so
 /// that only the build is timed): the median of 5 builds.
 pub fn bench_scene_graph(
-    scene: &crate::world::Scene,
-    quick: bool,
+    map: &opg_core::mapping::MapResult,
 ) -> Result<SceneGraphBench, BenchError> {
-    let mut frames = crate::eval::simulate_scene("bench", scene, 0)
-        .map_err(|e| BenchError::Workload(e.to_string()))?;
-    if quick {
-        frames.truncate(200);
-    }
-    let map = opg_core::mapping::map_frames(
-        frames.iter(),
-        &opg_core::mapping::MapperConfig::default(),
-        None,
-    )
-    .map_err(|e| BenchError::Workload(e.to_string()))?;
     let cfg = opg_core::scene_graph::SceneGraphConfig::default();
     let mut ms = Vec::new();
     let mut graph = None;
     for _ in 0..5 {
         let t0 = Instant::now();
-        let g = opg_core::scene_graph::build_scene_graph(&map, &cfg)
+        let g = opg_core::scene_graph::build_scene_graph(map, &cfg)
             .map_err(|e| BenchError::Workload(e.to_string()))?;
         ms.push(t0.elapsed().as_secs_f64() * 1e3);
         graph = Some(g);
@@ -335,7 +323,10 @@ pub fn bench_scene_graph(
 
 /// Maps the benchmark apartment's full exploration (simulated into memory first, so that only
 /// the mapper is timed).
-fn bench_mapping(scene: &crate::world::Scene, quick: bool) -> Result<MappingBench, BenchError> {
+fn bench_mapping(
+    scene: &crate::world::Scene,
+    quick: bool,
+) -> Result<(MappingBench, opg_core::mapping::MapResult), BenchError> {
     let mut frames = crate::eval::simulate_scene("bench", scene, 0)
         .map_err(|e| BenchError::Workload(e.to_string()))?;
     if quick {
@@ -352,7 +343,7 @@ fn bench_mapping(scene: &crate::world::Scene, quick: bool) -> Result<MappingBenc
     let result = opg_core::mapping::map_frames(frames.iter(), &cfg, None)
         .map_err(|e| BenchError::Workload(e.to_string()))?;
     let seconds = t0.elapsed().as_secs_f64();
-    Ok(MappingBench {
+    let figures = MappingBench {
         segments_per_s: segments as f64 / seconds,
         seconds,
         frames: frames.len() as u64,
@@ -360,7 +351,8 @@ fn bench_mapping(scene: &crate::world::Scene, quick: bool) -> Result<MappingBenc
         points_per_segment: points as f64 / segments.max(1) as f64,
         segments_per_frame: segments as f64 / frames.len().max(1) as f64,
         objects: result.objects.len() as u64,
-    })
+    };
+    Ok((figures, result))
 }
 
 /// Figures of routing (`opg route`) on a synthetic planar graph.
@@ -481,29 +473,14 @@ pub fn bench_load(quick: bool) -> Result<LoadBench, BenchError> {
     })
 }
 
-/// Seconds to build a scene's graph from its map (median of 3) and the graph's node and room
-/// counts. The scene is explored, sensed and mapped first (not timed).
-fn time_build(
-    scene: &crate::world::Scene,
-    max_frames: Option<usize>,
-) -> Result<(f64, u64, u64), BenchError> {
-    let mut frames = crate::eval::simulate_scene("bench", scene, 0)
-        .map_err(|e| BenchError::Workload(e.to_string()))?;
-    if let Some(n) = max_frames {
-        frames.truncate(n);
-    }
-    let map = opg_core::mapping::map_frames(
-        frames.iter(),
-        &opg_core::mapping::MapperConfig::default(),
-        None,
-    )
-    .map_err(|e| BenchError::Workload(e.to_string()))?;
+/// Seconds to build a graph from a map (median of 3) and the graph's node and room counts.
+fn time_build(map: &opg_core::mapping::MapResult) -> Result<(f64, u64, u64), BenchError> {
     let cfg = opg_core::graph::build::BuildConfig::default();
     let mut s = Vec::new();
     let mut counts = (0, 0);
     for _ in 0..3 {
         let t0 = Instant::now();
-        let g = opg_core::graph::build::build_graph(&map, "bench", "{}", &cfg, &|_| {})
+        let g = opg_core::graph::build::build_graph(map, "bench", "{}", &cfg, &|_| {})
             .map_err(|e| BenchError::Workload(e.to_string()))?;
         s.push(t0.elapsed().as_secs_f64());
         counts = (g.path.nodes.len() as u64, g.scene.rooms.len() as u64);
@@ -517,10 +494,13 @@ fn time_build(
 /// fix; seeds 1–3 and 5–12 reach all 60 rooms, ≈ 14 000 frames).
 pub const OFFICE_SEED: u64 = 1;
 
-/// `build.apartment_s` on the benchmark apartment and `build.office_s` on a generated 60-room
-/// floor (evaluation.md: ≤ 0.3 s / ≤ 3 s).
-pub fn bench_build(scene: &crate::world::Scene, quick: bool) -> Result<BuildBench, BenchError> {
-    let (apartment_s, apartment_nodes, _) = time_build(scene, quick.then_some(200))?;
+/// `build.apartment_s` on the benchmark apartment's map and `build.office_s` on a generated
+/// 60-room floor (explored, sensed and mapped here, not timed; evaluation.md: ≤ 0.3 s / ≤ 3 s).
+pub fn bench_build(
+    apartment: &opg_core::mapping::MapResult,
+    quick: bool,
+) -> Result<BuildBench, BenchError> {
+    let (apartment_s, apartment_nodes, _) = time_build(apartment)?;
     let office = if quick {
         None
     } else {
@@ -532,7 +512,15 @@ pub fn bench_build(scene: &crate::world::Scene, quick: bool) -> Result<BuildBenc
             },
         )
         .map_err(|e| BenchError::Workload(e.to_string()))?;
-        Some(time_build(&floor, None)?)
+        let frames = crate::eval::simulate_scene("bench office", &floor, 0)
+            .map_err(|e| BenchError::Workload(e.to_string()))?;
+        let map = opg_core::mapping::map_frames(
+            frames.iter(),
+            &opg_core::mapping::MapperConfig::default(),
+            None,
+        )
+        .map_err(|e| BenchError::Workload(e.to_string()))?;
+        Some(time_build(&map)?)
     };
     Ok(BuildBench {
         apartment_s,
