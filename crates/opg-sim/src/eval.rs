@@ -5,6 +5,7 @@
 //! imported ProcTHOR house; each is explored and sensed in the standard condition with the
 //! report's seed.
 
+pub mod frames;
 pub mod mapping_score;
 pub mod path_graph_score;
 pub mod scene_graph_score;
@@ -39,6 +40,9 @@ pub const EXPERIMENTS: &[(&str, &str)] = &[
 
 /// The experiments this build implements.
 pub const IMPLEMENTED: &[&str] = &["mapping", "scene_graph", "path_graph"];
+
+/// The experiments that run on each scene's object–path graph.
+pub const NEEDS_GRAPH: &[&str] = &["E1", "E2", "E3", "E4", "E5", "E6"];
 
 /// What to evaluate.
 #[derive(Clone, Debug, Default)]
@@ -516,6 +520,17 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
             runs.push(run_scene(name, scene, opts.seed)?);
         }
     }
+    // The navigation experiments share each run's object–path graph (built once, as `opg build`).
+    let needs_graphs = NEEDS_GRAPH
+        .iter()
+        .any(|k| wanted(k) && IMPLEMENTED.contains(k));
+    let mut graphs = Vec::new();
+    if needs_graphs {
+        for run in &runs {
+            graphs.push(frames::graph_of_run(run, opts.seed)?);
+        }
+    }
+    let _ = &graphs;
     if wanted("mapping") {
         report.mapping = Some(evaluate_mapping(&runs)?);
         report.ran.push("mapping".into());
