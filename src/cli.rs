@@ -32,6 +32,9 @@ pub enum Command {
     Bench(BenchArgs),
     /// Print what a graph file (`*.opg`) holds: rooms, objects, relations, nodes, components.
     Inspect(InspectArgs),
+    /// Localise an observation on a graph's nodes (paper §III-D.2): the top-K nodes with their
+    /// scores and the robot's heading (docs/observation-format.md).
+    Localize(LocalizeArgs),
     /// Plan a route on a graph (Dijkstra or A*, paper §III-D.3) and print its nodes and length.
     Route(RouteArgs),
     /// Draw a graph: rooms, objects, nav nodes and edges, and a route (PNG or SVG).
@@ -88,6 +91,22 @@ fn parse_xy(s: &str) -> Result<[f64; 2], String> {
         },
         _ => Err(format!("{s:?}: expected X,Y (metres), e.g. 1.5,-2")),
     }
+}
+
+/// `opg localize`.
+#[derive(Debug, Args)]
+pub struct LocalizeArgs {
+    /// The graph file (`*.opg`).
+    pub graph: PathBuf,
+    /// The observation (JSON, docs/observation-format.md): detections with base-frame bearing,
+    /// label, feature and optional range.
+    #[arg(long)]
+    pub observation: PathBuf,
+    /// How many nodes to return, best first.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub top: u32,
+    #[command(flatten)]
+    pub output: Output,
 }
 
 /// `opg route`.

@@ -34,6 +34,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Eval(a) => eval(a),
         Command::Bench(a) => bench(a),
         Command::Inspect(a) => inspect(a),
+        Command::Localize(a) => localize(a),
         Command::Route(a) => route(a),
         Command::Render(a) => render(a),
         Command::Export(a) => export(a),
@@ -528,6 +529,127 @@ fn inspect(a: cli::InspectArgs) -> Result<()> {
     }
     println!("{}", a.graph.display());
     print!("{}", summary.to_text());
+    Ok(())
+}
+
+/// What `opg localize --json` prints.
+#[derive(Serialize)]
+struct LocalizeReport {
+    graph: String,
+    observation: String,
+    keypoints: usize,
+    /// Nodes that have a snapshot (the others cannot be told apart by their view).
+    nodes_indexed: usize,
+    matches: Vec<LocalizedNode>,
+    /// Building the node descriptors and answering the query (ms).
+    index_ms: f64,
+    query_ms: f64,
+}
+
+#[derive(Serialize)]
+struct LocalizedNode {
+    rank: usize,
+    node: u32,
+    kind: opg_core::path_graph::NavNodeKind,
+    room: Option<String>,
+    position_xy_m: [f64; 2],
+    score: f32,
+    heading_rad: f64,
+    heading_deg: f64,
+}
+
+fn localize(a: cli::LocalizeArgs) -> Result<()> {
+    use opg_retrieve::{DescriptorConfig, GraphLocalizer, IndexConfig};
+    let (graph, _) = load_graph(&a.graph)?;
+    let bytes = std::fs::read(&a.observation)
+        .with_context(|| format!("reading the observation {}", a.observation.display()))?;
+    let mut de = serde_json::Deserializer::from_slice(&bytes);
+    let obs: opg_core::observation::Observation = serde_path_to_error::deserialize(&mut de)
+        .map_err(|e| {
+            anyhow::anyhow!(
+                "observation {}: {}: {}",
+                a.observation.display(),
+                e.path(),
+                e.inner()
+            )
+        })?;
+    let dim = graph.scene.feature_dim as usize;
+    obs.validate(dim)
+        .map_err(|e| anyhow::anyhow!("observation {}: {e}", a.observation.display()))?;
+    let t0 = std::time::Instant::now();
+    let loc = GraphLocalizer::new(
+        &graph.path,
+        dim,
+        DescriptorConfig::for_feature_dim(dim),
+        IndexConfig::default(),
+    )
+    .map_err(|e| anyhow::anyhow!("graph {}: {e}", a.graph.display()))?;
+    let index_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let t1 = std::time::Instant::now();
+    let found = loc.localize(&obs, a.top as usize).map_err(|e| {
+        anyhow::anyhow!(
+            "localising {} on {}: {e}",
+            a.observation.display(),
+            a.graph.display()
+        )
+    })?;
+    let query_ms = t1.elapsed().as_secs_f64() * 1e3;
+    let matches: Vec<LocalizedNode> = found
+        .iter()
+        .enumerate()
+        .map(|(i, m)| {
+            let n = &graph.path.nodes[m.node.index()];
+            LocalizedNode {
+                rank: i + 1,
+                node: m.node.0,
+                kind: n.kind,
+                room: n
+                    .room
+                    .and_then(|r| graph.scene.rooms.get(r.index()))
+                    .map(|r| r.label.clone()),
+                position_xy_m: n.position_xy_m,
+                score: m.score,
+                heading_rad: m.heading_rad,
+                heading_deg: m.heading_rad.to_degrees(),
+            }
+        })
+        .collect();
+    let report = LocalizeReport {
+        graph: a.graph.display().to_string(),
+        observation: a.observation.display().to_string(),
+        keypoints: obs.keypoints.len(),
+        nodes_indexed: loc.len(),
+        matches,
+        index_ms,
+        query_ms,
+    };
+    if a.output.json {
+        return print_json(&report);
+    }
+    println!(
+        "{} keypoints against {} nodes with a view ({} without); index {:.1} ms, query {:.2} ms",
+        report.keypoints,
+        report.nodes_indexed,
+        loc.skipped(),
+        index_ms,
+        query_ms
+    );
+    println!(
+        "{:>4} {:>6} {:<11} {:<14} {:>16} {:>7} {:>9}",
+        "rank", "node", "kind", "room", "position (m)", "score", "heading"
+    );
+    for m in &report.matches {
+        println!(
+            "{:>4} {:>6} {:<11} {:<14} {:>16} {:>7.3} {:>8.1}°",
+            m.rank,
+            m.node,
+            serde_json::to_value(m.kind)?.as_str().unwrap_or("?"),
+            m.room.as_deref().unwrap_or("-"),
+            format!("({:.2}, {:.2})", m.position_xy_m[0], m.position_xy_m[1]),
+            m.score,
+            m.heading_deg
+        );
+    }
     Ok(())
 }
 

@@ -20,7 +20,7 @@ pub mod export;
 pub mod node_link;
 pub mod summary;
 
-pub use example::example_graph;
+pub use example::{example_graph, example_observation, observation_near};
 
 use crate::container::{self, ContainerError, Kind};
 use crate::observation::{ObservationError, validate_keypoints};

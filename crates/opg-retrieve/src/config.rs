@@ -61,6 +61,16 @@ pub const MAX_BINS: usize = 720;
 pub const MAX_DIM: usize = 1024;
 
 impl DescriptorConfig {
+    /// The default configuration for features of `feature_dim` values: the default `dim`, or
+    /// `feature_dim` itself when the features are shorter (a projection cannot add dimensions).
+    pub fn for_feature_dim(feature_dim: usize) -> Self {
+        let d = Self::default();
+        Self {
+            dim: d.dim.min(feature_dim.max(1)),
+            ..d
+        }
+    }
+
     /// Checks the ranges: `bins` in [4, 720], `dim` in [1, 1024], `range_half_weight_m` finite
     /// and > 0 when set.
     pub fn validate(&self) -> Result<(), RetrieveError> {

@@ -73,4 +73,18 @@ pub enum RetrieveError {
         /// The index's projected dimension.
         index_dim: usize,
     },
+    /// A graph node's snapshot could not be described.
+    #[error("node {node}: {source}")]
+    Node {
+        /// The node id.
+        node: u32,
+        /// Why.
+        source: Box<RetrieveError>,
+    },
+    /// The graph has no node with a snapshot, so there is nothing to localise against.
+    #[error(
+        "the graph has no node with a snapshot (no distinctive object in sight of any node); \
+         localisation needs at least one"
+    )]
+    NoNodes,
 }

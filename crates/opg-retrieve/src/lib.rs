@@ -12,6 +12,8 @@
 //! - [`DescriptorIndex`]: many nodes; [`DescriptorIndex::query`] (prefilter, then exact shift
 //!   search) and [`DescriptorIndex::query_exact`] (brute force) return [`Match`]es.
 //! - [`Localizer`]: the three together, from keypoints and observations to matches.
+//! - [`GraphLocalizer`]: a localiser over a navigation graph's node snapshots, answering in
+//!   node ids (what `opg localize` and the E3 experiment use).
 //! - [`kernels`]: the shift score, the heading convention and the prefilter bound.
 //! - [`bench`](mod@bench): synthetic workloads and timed figures for `opg bench`.
 //!
@@ -29,6 +31,7 @@ pub mod bench;
 mod config;
 mod descriptor;
 mod error;
+mod graph;
 mod index;
 pub mod kernels;
 mod localizer;
@@ -37,6 +40,7 @@ mod projection;
 pub use config::{DescriptorConfig, IndexConfig, MAX_BINS, MAX_DIM};
 pub use descriptor::Descriptor;
 pub use error::RetrieveError;
+pub use graph::{GraphLocalizer, NodeMatch};
 pub use index::{DescriptorIndex, Match};
 pub use localizer::Localizer;
 pub use projection::Projection;

@@ -123,6 +123,59 @@ fn snapshots_and_goals(
     goals.into_iter().map(|g| g.map(|(_, n)| n)).collect()
 }
 
+/// What a robot at `offset_xy_m` from `node` of `graph`, facing `yaw_rad` (world frame), sees
+/// of the objects in the node's snapshot: base-frame bearings and ranges recomputed from its
+/// position, no object ids (a live observation does not know them), panoramic. A noise-free
+/// observation for tests and the command line's examples; `None` for an unknown node.
+pub fn observation_near(
+    graph: &ObjectPathGraph,
+    node: NavNodeId,
+    offset_xy_m: [f64; 2],
+    yaw_rad: f64,
+) -> Option<crate::observation::Observation> {
+    let n = graph.path.nodes.get(node.index())?;
+    let p = [
+        n.position_xy_m[0] + offset_xy_m[0],
+        n.position_xy_m[1] + offset_xy_m[1],
+    ];
+    let keypoints = n
+        .snapshot
+        .iter()
+        .filter_map(|k| {
+            let o = graph.scene.objects.get(k.object?.index())?;
+            let (dx, dy) = (o.centroid[0] - p[0], o.centroid[1] - p[1]);
+            Some(Keypoint {
+                bearing_rad: crate::geometry::wrap_angle(dy.atan2(dx) - yaw_rad),
+                range_m: Some(dx.hypot(dy)),
+                object: None,
+                ..k.clone()
+            })
+        })
+        .collect();
+    Some(crate::observation::Observation {
+        fov_rad: std::f64::consts::TAU,
+        keypoints,
+    })
+}
+
+/// The node [`example_observation`] is taken near.
+pub const EXAMPLE_OBSERVATION_NODE: NavNodeId = NavNodeId(2);
+/// The robot's world heading in [`example_observation`] (rad).
+pub const EXAMPLE_OBSERVATION_YAW_RAD: f64 = 1.0;
+
+/// `fixtures/example.observation.json`: [`observation_near`] node
+/// [`EXAMPLE_OBSERVATION_NODE`] of [`example_graph`], 0.2 m east and 0.1 m south of it, facing
+/// [`EXAMPLE_OBSERVATION_YAW_RAD`].
+pub fn example_observation() -> crate::observation::Observation {
+    observation_near(
+        &example_graph(),
+        EXAMPLE_OBSERVATION_NODE,
+        [0.2, -0.1],
+        EXAMPLE_OBSERVATION_YAW_RAD,
+    )
+    .expect("the example graph has the node")
+}
+
 fn edge(nodes: &[NavNode], a: u32, b: u32) -> NavEdge {
     let (pa, pb) = (
         nodes[a as usize].position_xy_m,
