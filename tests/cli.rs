@@ -186,7 +186,7 @@ fn eval_says_what_is_pending_and_rejects_unknown_keys() {
     let dir = tempfile::tempdir().unwrap();
     let v = json(&run_ok(
         opg()
-            .args(["eval", "--only", "E3,e5", "--json", "--out"])
+            .args(["eval", "--only", "E2,e6", "--json", "--out"])
             .arg(dir.path()),
     ));
     assert_eq!(v["ran"].as_array().unwrap().len(), 0);
@@ -196,8 +196,8 @@ fn eval_says_what_is_pending_and_rejects_unknown_keys() {
         .iter()
         .map(|p| p["key"].as_str().unwrap())
         .collect();
-    assert_eq!(pending, ["E3", "E5"]);
-    for key in ["E3", "E5", "mapping"] {
+    assert_eq!(pending, ["E2", "E6"]);
+    for key in ["E2", "E6", "mapping"] {
         assert!(
             v.get(key).is_none(),
             "no figure may be reported for {key}: it did not run"

@@ -6,9 +6,10 @@
 //! takes milliseconds (`opg bench`), so a stored copy would only add a way for the two to
 //! disagree.
 
+use crate::verify::{VerifyConfig, verify};
 use crate::{DescriptorConfig, IndexConfig, Localizer, RetrieveError};
 use opg_core::ids::NavNodeId;
-use opg_core::observation::Observation;
+use opg_core::observation::{Keypoint, Observation};
 use opg_core::path_graph::PathGraph;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -20,18 +21,49 @@ pub struct NodeMatch {
     pub node: NavNodeId,
     /// Cosine of the observation's descriptor and the node's at the best circular shift.
     pub score: f32,
-    /// The robot's heading in the graph's (world) frame at the best shift (rad, (−π, π]).
+    /// The robot's heading in the graph's (world) frame (rad, (−π, π]): the best shift's,
+    /// refined by verification when it succeeded.
     pub heading_rad: f64,
+    /// The robot's estimated offset from the node (m, world frame) when geometric verification
+    /// placed the robot ([`crate::verify`]); `None` for a descriptor-only result.
+    pub offset_xy_m: Option<[f64; 2]>,
+    /// Detections paired with this node's snapshot keypoints when it is the node that placed the
+    /// robot (0 otherwise).
+    pub inliers: usize,
 }
+
+/// Descriptor candidates geometric verification re-ranks (at least `top_k`). Default 10: the
+/// right node is among the first 5 descriptors in ~94 % of E3's queries, among 10 in more.
+pub const VERIFY_CANDIDATES: usize = 10;
+
+/// Placements of the robot by different verified candidates that agree within this distance
+/// are averaged (m). Default 0.3: a few times the spread of correct placements (~0.05–0.1 m,
+/// range noise and map centroid error), well below the distance between wrong ones.
+pub const CONSENSUS_M: f64 = 0.3;
 
 /// A [`Localizer`] over the nodes of a navigation graph that have a snapshot; nodes whose
 /// snapshot is empty (nothing distinctive in sight) cannot be told apart by their view and are
 /// left out (counted in [`GraphLocalizer::skipped`]).
+///
+/// Queries rank by descriptor (the paper's `v* = argmax cos`); then, unless turned off with
+/// [`GraphLocalizer::set_verification`], the first [`VERIFY_CANDIDATES`] are verified
+/// geometrically ([`crate::verify`]). The candidate with the most paired detections places the
+/// robot (its position plus the verified offset, with the refined heading), and the result is
+/// the nodes nearest that position, nearest first — the node the robot stands at, even when its
+/// descriptor was not among the candidates, and not one of its look-alike neighbours a metre
+/// away. When no candidate verifies (no ranges, too few objects in common), the result is the
+/// descriptor order.
 #[derive(Clone, Debug)]
 pub struct GraphLocalizer {
     localizer: Localizer,
     /// `nodes[i]` = the node of descriptor `i`.
     nodes: Vec<NavNodeId>,
+    /// `snapshots[i]`: node `nodes[i]`'s snapshot keypoints without features (verification
+    /// needs only labels, bearings and ranges).
+    snapshots: Vec<Vec<Keypoint>>,
+    /// `positions[i]`: node `nodes[i]`'s position (m, world xy).
+    positions: Vec<[f64; 2]>,
+    verification: Option<VerifyConfig>,
     skipped: usize,
 }
 
@@ -73,8 +105,28 @@ impl GraphLocalizer {
         Ok(GraphLocalizer {
             localizer,
             nodes: with_view.iter().map(|n| n.id).collect(),
+            snapshots: with_view
+                .iter()
+                .map(|n| {
+                    n.snapshot
+                        .iter()
+                        .map(|k| Keypoint {
+                            feature: Vec::new(),
+                            ..k.clone()
+                        })
+                        .collect()
+                })
+                .collect(),
+            positions: with_view.iter().map(|n| n.position_xy_m).collect(),
+            verification: Some(VerifyConfig::default()),
             skipped: graph.nodes.len() - with_view.len(),
         })
+    }
+
+    /// Turns geometric verification on (with `cfg`) or off (`None`: descriptor ranking only,
+    /// the paper's method).
+    pub fn set_verification(&mut self, cfg: Option<VerifyConfig>) {
+        self.verification = cfg;
     }
 
     /// The `top_k` nodes for a live observation (base-frame bearings), best first.
@@ -89,16 +141,112 @@ impl GraphLocalizer {
         if self.nodes.is_empty() {
             return Err(RetrieveError::NoNodes);
         }
-        Ok(self
+        let Some(vcfg) = &self.verification else {
+            return Ok(self
+                .localizer
+                .localize(observation, top_k)?
+                .into_iter()
+                .map(|m| NodeMatch {
+                    node: self.nodes[m.node],
+                    score: m.score,
+                    heading_rad: m.heading_rad,
+                    offset_xy_m: None,
+                    inliers: 0,
+                })
+                .collect());
+        };
+        let candidates = self
             .localizer
-            .localize(observation, top_k)?
-            .into_iter()
-            .map(|m| NodeMatch {
-                node: self.nodes[m.node],
-                score: m.score,
-                heading_rad: m.heading_rad,
+            .localize(observation, top_k.max(VERIFY_CANDIDATES))?;
+        // Verify every candidate; the anchor is the one with the most pairs (ties: descriptor
+        // order), and its offset places the robot: p̂ = node + offset.
+        let mut anchor: Option<(usize, crate::verify::Verified, f64)> = None;
+        let mut placed: Vec<([f64; 2], usize)> = Vec::new();
+        for m in &candidates {
+            let Some(v) = verify(
+                &observation.keypoints,
+                m.heading_rad,
+                &self.snapshots[m.node],
+                vcfg,
+            ) else {
+                continue;
+            };
+            let q = self.positions[m.node];
+            placed.push((
+                [q[0] + v.offset_xy_m[0], q[1] + v.offset_xy_m[1]],
+                v.inliers,
+            ));
+            if anchor
+                .as_ref()
+                .is_none_or(|(_, a, _)| v.inliers > a.inliers)
+            {
+                let heading =
+                    opg_core::geometry::wrap_angle(m.heading_rad + v.heading_correction_rad);
+                anchor = Some((m.node, v, heading));
+            }
+        }
+        let Some((a, v, heading_rad)) = anchor else {
+            // Nothing verified (no ranges, too few objects): descriptor order.
+            return Ok(candidates
+                .into_iter()
+                .take(top_k)
+                .map(|m| NodeMatch {
+                    node: self.nodes[m.node],
+                    score: m.score,
+                    heading_rad: m.heading_rad,
+                    offset_xy_m: None,
+                    inliers: 0,
+                })
+                .collect());
+        };
+        // Every verified candidate placed the robot from its own snapshot (other objects, other
+        // map errors): the estimate is the inlier-weighted mean of the placements that agree
+        // with the anchor's within CONSENSUS_M.
+        let pa = [
+            self.positions[a][0] + v.offset_xy_m[0],
+            self.positions[a][1] + v.offset_xy_m[1],
+        ];
+        let (mut sx, mut sy, mut sw) = (0.0, 0.0, 0.0);
+        for (q, w) in &placed {
+            if (q[0] - pa[0]).hypot(q[1] - pa[1]) <= CONSENSUS_M {
+                let w = *w as f64;
+                sx += w * q[0];
+                sy += w * q[1];
+                sw += w;
+            }
+        }
+        let p = [sx / sw, sy / sw];
+        // The nodes nearest the estimated position (ties: lower index), each with the offset
+        // of the estimate from it and its descriptor score.
+        let d2 = |q: &[f64; 2]| (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2);
+        let mut near: Vec<(f64, usize)> = self
+            .positions
+            .iter()
+            .enumerate()
+            .map(|(i, q)| (d2(q), i))
+            .collect();
+        let k = top_k.min(near.len());
+        if k == 0 {
+            return Ok(Vec::new());
+        }
+        near.select_nth_unstable_by(k - 1, |x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        near.truncate(k);
+        near.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        let query = self.localizer.describe(&observation.keypoints)?;
+        near.into_iter()
+            .map(|(_, i)| {
+                let raw = self.localizer.index().descriptor(i).unwrap_or_default();
+                let node_d = crate::Descriptor::from_raw(query.bins(), query.dim(), raw.to_vec())?;
+                let (score, _) = query.best_shift_against(&node_d)?;
+                Ok(NodeMatch {
+                    node: self.nodes[i],
+                    score,
+                    heading_rad,
+                    offset_xy_m: Some([p[0] - self.positions[i][0], p[1] - self.positions[i][1]]),
+                    inliers: if i == a { v.inliers } else { 0 },
+                })
             })
-            .collect())
+            .collect()
     }
 
     /// Nodes that can be retrieved.

@@ -13,7 +13,8 @@
 //!   search) and [`DescriptorIndex::query_exact`] (brute force) return [`Match`]es.
 //! - [`Localizer`]: the three together, from keypoints and observations to matches.
 //! - [`GraphLocalizer`]: a localiser over a navigation graph's node snapshots, answering in
-//!   node ids (what `opg localize` and the E3 experiment use).
+//!   node ids (what `opg localize` and the E3 experiment use), re-ranked by geometric
+//!   verification ([`verify`](mod@verify)).
 //! - [`kernels`]: the shift score, the heading convention and the prefilter bound.
 //! - [`bench`](mod@bench): synthetic workloads and timed figures for `opg bench`.
 //!
@@ -36,11 +37,12 @@ mod index;
 pub mod kernels;
 mod localizer;
 mod projection;
+pub mod verify;
 
 pub use config::{DescriptorConfig, IndexConfig, MAX_BINS, MAX_DIM};
 pub use descriptor::Descriptor;
 pub use error::RetrieveError;
-pub use graph::{GraphLocalizer, NodeMatch};
+pub use graph::{GraphLocalizer, NodeMatch, VERIFY_CANDIDATES};
 pub use index::{DescriptorIndex, Match};
 pub use localizer::Localizer;
 pub use projection::Projection;

@@ -5,6 +5,7 @@
 //! imported ProcTHOR house; each is explored and sensed in the standard condition with the
 //! report's seed.
 
+pub mod e3_retrieval;
 pub mod frames;
 pub mod mapping_score;
 pub mod path_graph_score;
@@ -39,7 +40,7 @@ pub const EXPERIMENTS: &[(&str, &str)] = &[
 ];
 
 /// The experiments this build implements.
-pub const IMPLEMENTED: &[&str] = &["mapping", "scene_graph", "path_graph"];
+pub const IMPLEMENTED: &[&str] = &["mapping", "scene_graph", "path_graph", "E3"];
 
 /// The experiments that run on each scene's object–path graph.
 pub const NEEDS_GRAPH: &[&str] = &["E1", "E2", "E3", "E4", "E5", "E6"];
@@ -153,6 +154,9 @@ pub struct EvalReport {
     /// Navigation-graph quality, when it ran.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub path_graph: Option<PathGraphReport>,
+    /// E3, node retrieval, when it ran.
+    #[serde(rename = "E3", skip_serializing_if = "Option::is_none")]
+    pub e3: Option<e3_retrieval::RetrievalReport>,
 }
 
 impl EvalReport {
@@ -238,6 +242,9 @@ impl EvalReport {
                 "{:<24} {:>6} {:>6} {:>5} {:>9.3} {:>8.3} {:>6.3}\n\n",
                 "worst", "", "", "", g.connected_fraction_min, g.coverage_min, g.path_ratio_max
             ));
+        }
+        if let Some(r) = &self.e3 {
+            s.push_str(&e3_retrieval::retrieval_text(r));
         }
         for p in &self.pending {
             s.push_str(&format!("  {:<12} pending — needs {}\n", p.key, p.needs));
@@ -512,6 +519,7 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
         mapping: None,
         scene_graph: None,
         path_graph: None,
+        e3: None,
     };
     let needs_runs = IMPLEMENTED.iter().any(|k| wanted(k));
     let mut runs = Vec::new();
@@ -530,7 +538,10 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
             graphs.push(frames::graph_of_run(run, opts.seed)?);
         }
     }
-    let _ = &graphs;
+    if wanted("E3") {
+        report.e3 = Some(e3_retrieval::evaluate_retrieval(&runs, &graphs, opts.seed)?);
+        report.ran.push("E3".into());
+    }
     if wanted("mapping") {
         report.mapping = Some(evaluate_mapping(&runs)?);
         report.ran.push("mapping".into());

@@ -113,6 +113,21 @@ impl<'a> SensedWorld<'a> {
         &self.features
     }
 
+    /// The occluders (walls, closed doors, tall furniture) line of sight is tested against.
+    pub fn occluders(&self) -> &Occluders {
+        &self.occluders
+    }
+
+    /// The scene.
+    pub fn scene(&self) -> &'a Scene {
+        self.scene
+    }
+
+    /// The sensor configuration.
+    pub fn sensor_config(&self) -> &'a SensorConfig {
+        self.cfg
+    }
+
     /// Simulates frame `index`: sensed from `truth`, stamped with the odometry pose `odom`.
     pub fn frame(&self, index: u32, stamp_ns: u64, truth: Pose2, odom: Pose2) -> Frame {
         let mut rng = ChaCha8Rng::seed_from_u64(mix(self.seed, u64::from(index)));

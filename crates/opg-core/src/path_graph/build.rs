@@ -30,6 +30,8 @@ pub struct PathGraphStats {
     pub bridge_nodes: usize,
     /// Nodes added to shorten routes (kind `Bridge`, step 7 of [`build_path_graph_with_stats`]).
     pub shortcut_nodes: usize,
+    /// Nodes merged into a near neighbour (step 7b), removed from the counts above' total.
+    pub merged_nodes: usize,
     /// Edges.
     pub edges: usize,
     /// Connected components after bridging (1 when the graph is connected; more only when parts
@@ -216,6 +218,13 @@ impl Nodes {
 ///    free-space shortest path between two nodes within `shortcut_radius_m`, the bends of the
 ///    free-space path become nodes (kind `Bridge`: inserted along a free-space path), for
 ///    `shortcut_rounds` rounds.
+///
+///    Then **thinning** (7b): a node closer than `min_node_spacing_m` to a node of higher rank
+///    (doorway > trajectory > free space > bridge, then lower id) is merged into it when each of its
+///    neighbours stays as close to the keeper as through it: by a new collision-free edge of at
+///    most `max_edge_length_m`, or by a path of the graph (avoiding the merged node) at most
+///    2 × `min_node_spacing_m` longer. Nodes are visited lowest rank first, so bends that bridging
+///    and shortcuts left side by side at one corner collapse into one.
 /// 8. **Snapshots, rooms and goals** (design.md §4.3 step 6): each node's distinctive visible
 ///    objects ([`snapshot`]), its room (`scene.room_at_m`), and per object the closest node that
 ///    sees it.
@@ -563,6 +572,8 @@ pub fn build_path_graph_with_stats(
         edges.sort_by_key(|x| (x.a, x.b));
         edges.dedup_by(|x, y| (x.a, x.b) == (y.a, y.b));
     }
+    // Step 7b: thin near-duplicate nodes.
+    let (nodes, edges) = thin_nodes(&trav, nodes, edges, cfg, &mut stats);
     stats.edges = edges.len();
     stats.covered_cells = (0..trav.spec.len())
         .filter(|&i| trav.navigable[i] && covered[i])
@@ -704,6 +715,173 @@ fn graph_distances(adj: &[Vec<(usize, f64)>], source: usize, max_m: f64) -> Vec<
         }
     }
     dist
+}
+
+/// Step 7b of [`build_path_graph_with_stats`]: merges near-duplicate nodes; returns the nodes
+/// and edges with ids compacted (order kept).
+///
+/// # Complexity
+/// O(n² + merges · degree · edge raster) for n nodes.
+fn thin_nodes(
+    trav: &Traversability,
+    nodes: Nodes,
+    edges: Vec<NavEdge>,
+    cfg: &PathGraphConfig,
+    stats: &mut PathGraphStats,
+) -> (Nodes, Vec<NavEdge>) {
+    let n = nodes.cell.len();
+    if cfg.min_node_spacing_m <= 0.0 || n < 2 {
+        return (nodes, edges);
+    }
+    let rank = |k: NavNodeKind| match k {
+        NavNodeKind::Doorway => 0u8,
+        NavNodeKind::Trajectory => 1,
+        NavNodeKind::FreeSpace => 2,
+        NavNodeKind::Bridge => 3,
+    };
+    let pos: Vec<[f64; 2]> = nodes.cell.iter().map(|&c| trav.center_of(c)).collect();
+    let dist = |a: usize, b: usize| norm_xy(pos[a][0] - pos[b][0], pos[a][1] - pos[b][1]);
+    let mut adj: Vec<std::collections::BTreeSet<usize>> = vec![Default::default(); n];
+    for e in &edges {
+        adj[e.a.index()].insert(e.b.index());
+        adj[e.b.index()].insert(e.a.index());
+    }
+    let mut alive = vec![true; n];
+    // Lowest rank first, then highest id first.
+    let mut order: Vec<usize> = (0..n).filter(|&i| rank(nodes.kind[i]) > 0).collect();
+    order.sort_by_key(|&i| (std::cmp::Reverse(rank(nodes.kind[i])), std::cmp::Reverse(i)));
+    for b in order {
+        let outranks = |a: usize| (rank(nodes.kind[a]), a) < (rank(nodes.kind[b]), b);
+        let mut keepers: Vec<(f64, usize)> = (0..n)
+            .filter(|&a| a != b && alive[a] && outranks(a))
+            .map(|a| (dist(a, b), a))
+            .filter(|(d, _)| *d < cfg.min_node_spacing_m)
+            .collect();
+        keepers.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        for (_, a) in keepers {
+            // Each neighbour m of b must stay as close to a as through b: by a new straight
+            // edge a–m, or by a path that avoids b and is at most `slack` longer than a–b–m.
+            let slack = 2.0 * cfg.min_node_spacing_m;
+            let mut direct = Vec::new();
+            let mut via_graph = Vec::new();
+            for &m in adj[b].iter().filter(|&&m| m != a) {
+                if adj[a].contains(&m)
+                    || (dist(a, m) <= cfg.max_edge_length_m && trav.segment_clear(pos[a], pos[m]))
+                {
+                    direct.push(m);
+                } else {
+                    via_graph.push(m);
+                }
+            }
+            if !via_graph.is_empty() {
+                let limit = via_graph
+                    .iter()
+                    .map(|&m| dist(a, b) + dist(b, m) + slack)
+                    .fold(0.0, f64::max);
+                let d = bounded_distances(&adj, &alive, &dist, a, b, limit);
+                let ok = via_graph.iter().all(|&m| {
+                    d.get(&m)
+                        .is_some_and(|&x| x <= dist(a, b) + dist(b, m) + slack)
+                });
+                if !ok {
+                    continue;
+                }
+            }
+            let moved: Vec<usize> = adj[b].iter().copied().collect();
+            for m in moved {
+                adj[m].remove(&b);
+            }
+            for m in direct {
+                adj[m].insert(a);
+                adj[a].insert(m);
+            }
+            adj[b].clear();
+            alive[b] = false;
+            stats.merged_nodes += 1;
+            break;
+        }
+    }
+    if alive.iter().all(|&x| x) {
+        return (nodes, edges);
+    }
+    let mut new_id = vec![usize::MAX; n];
+    let mut out = Nodes {
+        kind: Vec::new(),
+        cell: Vec::new(),
+        view: Vec::new(),
+        at_cell: nodes.at_cell,
+    };
+    let mut view = nodes.view;
+    for i in 0..n {
+        if alive[i] {
+            new_id[i] = out.kind.len();
+            out.kind.push(nodes.kind[i]);
+            out.cell.push(nodes.cell[i]);
+            out.view.push(std::mem::take(&mut view[i]));
+        } else {
+            out.at_cell[nodes.cell[i]] = u32::MAX;
+        }
+    }
+    for (i, &c) in out.cell.iter().enumerate() {
+        out.at_cell[c] = i as u32;
+    }
+    let mut new_edges: Vec<NavEdge> = Vec::new();
+    for a in 0..n {
+        for &m in &adj[a] {
+            if a < m && alive[a] && alive[m] {
+                new_edges.push(edge(new_id[a], new_id[m], pos[a], pos[m]));
+            }
+        }
+    }
+    new_edges.sort_by_key(|x| (x.a, x.b));
+    new_edges.dedup_by(|x, y| (x.a, x.b) == (y.a, y.b));
+    (out, new_edges)
+}
+
+/// Graph distances from `source` over alive nodes other than `skip`, up to `limit` (Dijkstra;
+/// nodes farther than `limit` are absent).
+fn bounded_distances(
+    adj: &[std::collections::BTreeSet<usize>],
+    alive: &[bool],
+    dist: &dyn Fn(usize, usize) -> f64,
+    source: usize,
+    skip: usize,
+    limit: f64,
+) -> BTreeMap<usize, f64> {
+    use std::cmp::Reverse;
+    #[derive(PartialEq)]
+    struct D(f64);
+    impl Eq for D {}
+    impl PartialOrd for D {
+        fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+            Some(self.cmp(o))
+        }
+    }
+    impl Ord for D {
+        fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+            self.0.total_cmp(&o.0)
+        }
+    }
+    let mut best: BTreeMap<usize, f64> = BTreeMap::new();
+    let mut heap = std::collections::BinaryHeap::new();
+    best.insert(source, 0.0);
+    heap.push(Reverse((D(0.0), source)));
+    while let Some(Reverse((D(d), u))) = heap.pop() {
+        if best.get(&u).is_some_and(|&x| d > x) {
+            continue;
+        }
+        for &v in &adj[u] {
+            if v == skip || !alive[v] {
+                continue;
+            }
+            let nd = d + dist(u, v);
+            if nd <= limit && best.get(&v).is_none_or(|&x| nd < x) {
+                best.insert(v, nd);
+                heap.push(Reverse((D(nd), v)));
+            }
+        }
+    }
+    best
 }
 
 fn edge(a: usize, b: usize, pa: [f64; 2], pb: [f64; 2]) -> NavEdge {

@@ -134,8 +134,7 @@ mod tests {
     fn a_constant_drift_is_undone_both_ways() {
         // Truth = odom rotated by 0.1 rad and shifted by (0.5, -0.2).
         let drift = Pose2::new(0.5, -0.2, 0.1);
-        let frames: Vec<([f64; 2], Pose2)> =
-            (0..10).map(|i| ([i as f64, 0.0], drift)).collect();
+        let frames: Vec<([f64; 2], Pose2)> = (0..10).map(|i| ([i as f64, 0.0], drift)).collect();
         let a = FrameAlignment { frames };
         let p = Pose2::new(3.2, 0.4, 1.0);
         let w = a.to_world(&p);
