@@ -22,6 +22,7 @@ pub mod ids;
 pub mod mapping;
 pub mod observation;
 pub mod path_graph;
+pub mod query;
 pub mod recording;
 pub mod route;
 pub mod scene_graph;
