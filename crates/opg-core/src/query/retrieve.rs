@@ -867,3 +867,394 @@ pub fn query_scene<P: QueryParser + ?Sized, E: TextEncoder + ?Sized>(
 ) -> Result<QueryAnswer, QueryError> {
     QueryIndex::new(scene, encoder)?.query_text(parser, text, opts)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::query::encode::VocabularyEncoder;
+    use crate::query::encode::tests::{encoder, minilm};
+    use crate::query::parse::EnglishParser;
+    use crate::scene_graph::{GridSpec, ObjectRole, OccupancyGrid, Relation, Room, SceneObject};
+
+    fn object(
+        id: u32,
+        label: &str,
+        caption: &str,
+        room: u32,
+        center: [f64; 3],
+        half: f64,
+        supporters: Vec<(u32, SupportKind)>,
+    ) -> SceneObject {
+        let role = if supporters.is_empty() && half >= 0.3 {
+            ObjectRole::Supporter
+        } else {
+            ObjectRole::Regular
+        };
+        SceneObject {
+            id: ObjectId(id),
+            label: label.into(),
+            caption: caption.into(),
+            centroid: center,
+            bbox_min: center.map(|c| c - half),
+            bbox_max: center.map(|c| c + half),
+            volume_m3: (2.0 * half).powi(3),
+            // The category's text embedding, like a simulated object's (at cos 0.85–0.9).
+            feature: minilm()
+                .get(label)
+                .map_or_else(|| vec![0.0; 384], <[f32]>::to_vec),
+            point_count: 100,
+            detection_count: 5,
+            role,
+            room: Some(RoomId(room)),
+            supporters: supporters
+                .into_iter()
+                .map(|(s, k)| (ObjectId(s), k))
+                .collect(),
+        }
+    }
+
+    /// An office (room 0: a desk with a book on it, a book under it, two mugs) and a living
+    /// room (room 1: a shelf with a book inside, a sofa).
+    fn scene() -> SceneGraph {
+        let spec = GridSpec {
+            origin_xy_m: [0.0, 0.0],
+            resolution_m: 1.0,
+            width: 1,
+            height: 1,
+        };
+        let room = |id: u32, label: &str| Room {
+            id: RoomId(id),
+            label: label.into(),
+            label_score: 0.9,
+            centroid_xy_m: [0.0, 0.0],
+            area_m2: 10.0,
+        };
+        use SupportKind::{Inside, On};
+        let objects = vec![
+            object(0, "desk", "a wooden desk", 0, [1.0, 1.0, 0.4], 0.4, vec![]),
+            object(
+                1,
+                "book",
+                "a blue book",
+                0,
+                [1.0, 1.0, 0.85],
+                0.05,
+                vec![(0, On)],
+            ),
+            object(2, "shelf", "a white shelf", 1, [8.0, 1.0, 1.0], 0.5, vec![]),
+            object(
+                3,
+                "book",
+                "a green book",
+                1,
+                [8.0, 1.0, 1.2],
+                0.05,
+                vec![(2, Inside)],
+            ),
+            object(4, "sofa", "a grey sofa", 1, [8.0, 5.0, 0.4], 0.5, vec![]),
+            object(5, "book", "a red book", 0, [1.0, 1.0, 0.05], 0.05, vec![]),
+            object(
+                6,
+                "mug",
+                "a red ceramic mug",
+                0,
+                [3.0, 3.0, 0.5],
+                0.05,
+                vec![],
+            ),
+            object(
+                7,
+                "mug",
+                "a white metal mug",
+                0,
+                [3.5, 3.0, 0.5],
+                0.05,
+                vec![],
+            ),
+        ];
+        let relation = |s: u32, o: u32, label, confidence| Relation {
+            subject: ObjectId(s),
+            object: ObjectId(o),
+            label,
+            confidence,
+        };
+        SceneGraph {
+            grid: OccupancyGrid::unknown(spec),
+            room_of_cell: vec![None],
+            rooms: vec![room(0, "office"), room(1, "living room")],
+            doorways: vec![],
+            objects,
+            relations: vec![
+                relation(1, 0, RelationLabel::OnTopOf, 0.95),
+                relation(3, 2, RelationLabel::Inside, 0.9),
+                relation(5, 0, RelationLabel::Under, 0.8),
+                relation(6, 7, RelationLabel::NextTo, 0.7),
+            ],
+            feature_dim: 384,
+        }
+    }
+
+    fn ask(scene: &SceneGraph, text: &str, opts: &QueryOptions) -> QueryAnswer {
+        query_scene(scene, &EnglishParser::default(), encoder(), text, opts).unwrap()
+    }
+
+    fn best(scene: &SceneGraph, text: &str) -> u32 {
+        let a = ask(scene, text, &QueryOptions::default());
+        a.best()
+            .unwrap_or_else(|| panic!("{text:?}: no match: {:?}", a.no_match))
+            .object
+            .0
+    }
+
+    fn score_of(a: &QueryAnswer, id: u32) -> f32 {
+        a.matches
+            .iter()
+            .find(|m| m.object.0 == id)
+            .map(|m| m.score)
+            .unwrap_or_else(|| panic!("object {id} not among {:?}", a.matches))
+    }
+
+    #[test]
+    fn hierarchy_picks_the_right_instance() {
+        let s = scene();
+        assert_eq!(best(&s, "the book on the desk"), 1);
+        assert_eq!(best(&s, "the book in the living room"), 3);
+        assert_eq!(best(&s, "the book under the desk"), 5);
+        assert_eq!(best(&s, "find the book on the desk in the office"), 1);
+        // "on the shelf" of a book the labeler put inside it: compatible, still the one.
+        assert_eq!(best(&s, "the book on the shelf"), 3);
+        assert_eq!(best(&s, "the couch"), 4);
+        assert_eq!(best(&s, "the sofa in the living room"), 4);
+        // Adjectives reach the captions.
+        assert_eq!(best(&s, "the red mug"), 6);
+        assert_eq!(best(&s, "the white mug"), 7);
+    }
+
+    #[test]
+    fn explanation_names_room_supporter_and_relation() {
+        let s = scene();
+        let a = ask(
+            &s,
+            "the book on the desk in the office",
+            &QueryOptions::default(),
+        );
+        assert_eq!(
+            a.levels,
+            Levels {
+                room: LevelStatus::Used,
+                supporter: LevelStatus::Used,
+                relation: LevelStatus::Used
+            }
+        );
+        let m = a.best().unwrap();
+        assert_eq!(m.rank, 1);
+        let room = m.explanation.room.as_ref().unwrap();
+        assert_eq!(
+            (room.room, room.label.as_str(), room.best),
+            (Some(RoomId(0)), "office", true)
+        );
+        assert!(room.similarity > 0.99 && room.term.abs() < 1e-5, "{room:?}");
+        let sup = m.explanation.supporter.as_ref().unwrap();
+        assert_eq!(sup.object, Some(ObjectId(0)));
+        assert_eq!(sup.label, "desk");
+        assert_eq!(sup.relation, Some(RelationLabel::OnTopOf));
+        // The supporter link ("on", weight 1) outweighs the edge at confidence 0.95.
+        assert_eq!(sup.evidence, Evidence::Supporter);
+        assert!(sup.holds);
+        let t = &m.explanation.target;
+        assert!(t.label.unwrap() > 0.99 && t.feature.unwrap() > 0.99 && t.gate > 0.99);
+        let v = serde_json::to_value(&a).unwrap();
+        assert_eq!(
+            v["matches"][0]["explanation"]["supporter"]["relation"],
+            "on_top_of"
+        );
+        assert_eq!(v["matches"][0]["explanation"]["room"]["label"], "office");
+        assert_eq!(v["levels"]["room"], "used");
+        assert_eq!(v["query"]["relation"]["anchor"], "desk");
+    }
+
+    #[test]
+    fn a_relation_that_does_not_hold_lowers_the_rank() {
+        let s = scene();
+        let on = ask(&s, "the book on the desk", &QueryOptions::default());
+        let under = ask(&s, "the book under the desk", &QueryOptions::default());
+        assert!(score_of(&on, 1) > score_of(&under, 1) + 0.3);
+        assert!(score_of(&under, 5) > score_of(&on, 5) + 0.3);
+        // The book on the shelf does not sit on the desk: below the one that does.
+        assert!(score_of(&on, 1) > score_of(&on, 3) + 0.2);
+        let not = on.matches.iter().find(|m| m.object.0 == 5).unwrap();
+        assert!(!not.explanation.supporter.as_ref().unwrap().holds);
+        // The wrong room lowers the rank too.
+        let lr = ask(&s, "the book in the living room", &QueryOptions::default());
+        assert!(score_of(&lr, 3) > score_of(&lr, 1) + 0.1);
+        assert!(
+            !lr.matches
+                .iter()
+                .find(|m| m.object.0 == 1)
+                .unwrap()
+                .explanation
+                .room
+                .as_ref()
+                .unwrap()
+                .best
+        );
+    }
+
+    #[test]
+    fn no_match_is_an_answer_with_the_nearest_candidates() {
+        let s = scene();
+        let a = ask(&s, "the giraffe", &QueryOptions::default());
+        assert!(a.matches.is_empty());
+        let nm = a.no_match.unwrap();
+        assert!(
+            nm.message.starts_with("no object matches \"giraffe\""),
+            "{}",
+            nm.message
+        );
+        assert!(
+            nm.message.contains("knows none of its words"),
+            "{}",
+            nm.message
+        );
+        assert!(nm.nearest.len() == 3);
+        // A known word with nothing like it in the graph.
+        let a = ask(&s, "the toaster on the desk", &QueryOptions::default());
+        assert!(a.matches.is_empty());
+        let nm = a.no_match.unwrap();
+        assert!(
+            nm.message.contains("no object matches \"toaster\""),
+            "{}",
+            nm.message
+        );
+        assert!(nm.message.contains("< 0.65"), "{}", nm.message);
+        assert_eq!(nm.nearest.len(), 3);
+        assert!(nm.nearest.iter().all(|c| c.similarity < 0.65));
+        assert!(
+            nm.nearest
+                .windows(2)
+                .all(|w| w[0].similarity >= w[1].similarity)
+        );
+        // No object at all.
+        let mut empty = scene();
+        empty.objects.clear();
+        empty.relations.clear();
+        let a = ask(&empty, "the book", &QueryOptions::default());
+        assert!(a.no_match.unwrap().message.contains("no objects"));
+    }
+
+    #[test]
+    fn missing_levels_fall_back_to_object_search() {
+        let s = scene();
+        let plain = ask(&s, "the book", &QueryOptions::default());
+        assert_eq!(plain.matches.len(), 3);
+        // Room switched off: the same ranking as the plain query.
+        let off = QueryOptions {
+            use_room: false,
+            ..QueryOptions::default()
+        };
+        let a = ask(&s, "the book in the living room", &off);
+        assert_eq!(a.levels.room, LevelStatus::Disabled);
+        assert_eq!(a.matches, plain.matches);
+        // No labelled rooms in the graph.
+        let mut unlabelled = scene();
+        unlabelled.rooms.iter_mut().for_each(|r| r.label.clear());
+        let a = ask(
+            &unlabelled,
+            "the book in the living room",
+            &QueryOptions::default(),
+        );
+        assert_eq!(a.levels.room, LevelStatus::MissingInGraph);
+        assert_eq!(a.matches.len(), 3);
+        assert!(a.notes[0].contains("no labelled rooms"), "{:?}", a.notes);
+        // A room the graph does not have.
+        let a = ask(&s, "the book in the garage", &QueryOptions::default());
+        assert_eq!(a.levels.room, LevelStatus::NoMatch, "{:?}", a.notes);
+        assert_eq!(a.matches.len(), 3);
+        // An anchor the encoder does not know, or that the graph lacks.
+        let a = ask(&s, "the book on the xqzvw", &QueryOptions::default());
+        assert_eq!(a.levels.supporter, LevelStatus::UnknownWords);
+        assert_eq!(a.levels.relation, LevelStatus::UnknownWords);
+        assert_eq!(a.matches, plain.matches);
+        let a = ask(&s, "the book on the toaster", &QueryOptions::default());
+        assert_eq!(a.levels.supporter, LevelStatus::NoMatch);
+        assert_eq!(a.matches, plain.matches);
+        // Supporter switched off.
+        let off = QueryOptions {
+            use_supporter: false,
+            ..QueryOptions::default()
+        };
+        let a = ask(&s, "the book under the desk", &off);
+        assert_eq!(a.levels.supporter, LevelStatus::Disabled);
+        assert_eq!(a.matches, plain.matches);
+        // Relation kind switched off: both books at the desk count.
+        let off = QueryOptions {
+            use_relation: false,
+            ..QueryOptions::default()
+        };
+        let a = ask(&s, "the book under the desk", &off);
+        assert_eq!(a.levels.relation, LevelStatus::Disabled);
+        assert!((score_of(&a, 1) - score_of(&a, 5)).abs() < 0.1);
+        assert!(score_of(&a, 1) > score_of(&a, 3) + 0.2);
+    }
+
+    #[test]
+    fn labels_alone_or_features_alone() {
+        // Features of another dimension (like the 8-d example graph): labels decide.
+        let mut s = scene();
+        s.feature_dim = 8;
+        s.objects.iter_mut().for_each(|o| o.feature = vec![0.5; 8]);
+        assert_eq!(best(&s, "the book on the desk"), 1);
+        let a = ask(&s, "the giraffe", &QueryOptions::default());
+        assert!(a.matches.is_empty());
+        // No labels or captions: features decide (and gate).
+        let mut s = scene();
+        s.objects.iter_mut().for_each(|o| {
+            o.label.clear();
+            o.caption.clear();
+        });
+        assert_eq!(best(&s, "the book in the living room"), 3);
+        assert_eq!(best(&s, "the couch"), 4);
+        assert!(
+            ask(&s, "the toaster", &QueryOptions::default())
+                .matches
+                .is_empty()
+        );
+    }
+
+    #[test]
+    fn top_k_and_determinism() {
+        let s = scene();
+        let enc = VocabularyEncoder::new(minilm().clone());
+        let index = QueryIndex::new(&s, &enc).unwrap();
+        let p = EnglishParser::default();
+        let one = QueryOptions {
+            top_k: 1,
+            ..QueryOptions::default()
+        };
+        let a = index.query_text(&p, "the book", &one).unwrap();
+        assert_eq!(a.matches.len(), 1);
+        let all = QueryOptions {
+            top_k: 0,
+            ..QueryOptions::default()
+        };
+        let a = index.query_text(&p, "the book", &all).unwrap();
+        assert_eq!(a.matches.len(), 3);
+        assert_eq!(a, index.query_text(&p, "the book", &all).unwrap());
+        assert!(a.matches.windows(2).all(|w| w[0].score >= w[1].score));
+        assert!(matches!(
+            index.query_text(&p, "  ", &all),
+            Err(QueryError::Parse(ParseError::Empty { .. }))
+        ));
+    }
+
+    #[test]
+    fn compatibility_table() {
+        use RelationLabel::*;
+        for l in [OnTopOf, Inside, Under, NextTo] {
+            assert_eq!(relation_compatibility(l, l), 1.0);
+        }
+        assert_eq!(relation_compatibility(Under, OnTopOf), 0.0);
+        assert_eq!(relation_compatibility(OnTopOf, Inside), 0.6);
+        assert_eq!(relation_compatibility(NextTo, Under), 0.3);
+    }
+}
