@@ -34,6 +34,9 @@ pub enum Command {
     Inspect(InspectArgs),
     /// Plan a route on a graph (Dijkstra or A*, paper §III-D.3) and print its nodes and length.
     Route(RouteArgs),
+    /// Find objects by an open-vocabulary text query (paper §IV-A): room → supporter → target,
+    /// ranked, with why each matched (docs/query.md).
+    Query(QueryArgs),
     /// Draw a graph: rooms, objects, nav nodes and edges, and a route (PNG or SVG).
     Render(RenderArgs),
     /// Export a graph as networkx node-link JSON (lossless), GraphML or DOT.
@@ -101,19 +104,48 @@ pub struct RouteArgs {
     /// Start position X,Y (m, world frame): the nearest node in line of sight.
     #[arg(long, value_parser = parse_xy, allow_hyphen_values = true)]
     pub at: Option<[f64; 2]>,
-    /// Goal node id.
+    /// Goal: a node id, or a text query ("the mug on the table in the kitchen") whose best
+    /// match's goal node is the goal (see `opg query`; the bundled MiniLM table encodes it).
     #[arg(
         long,
         conflicts_with = "to_object",
         required_unless_present = "to_object"
     )]
-    pub to: Option<u32>,
+    pub to: Option<String>,
     /// Goal object id: route to its goal node (the closest node that sees it).
     #[arg(long)]
     pub to_object: Option<u32>,
     /// Search algorithm.
     #[arg(long, value_enum, default_value_t = AlgorithmArg::Astar)]
     pub algorithm: AlgorithmArg,
+    #[command(flatten)]
+    pub output: Output,
+}
+
+/// `opg query`.
+#[derive(Debug, Args)]
+pub struct QueryArgs {
+    /// The graph file (`*.opg`).
+    pub graph: PathBuf,
+    /// The query, in English: "the book on the desk in the office", "where is the red mug?".
+    /// Phrases are encoded with the bundled all-MiniLM-L6-v2 phrase table
+    /// (fixtures/text-embeddings/, the table the simulator's object features come from).
+    pub text: String,
+    /// How many matches to print.
+    #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..))]
+    pub top: u64,
+    /// The least label (or feature) similarity at which an object counts as the target.
+    #[arg(long, default_value_t = 0.65)]
+    pub min_similarity: f32,
+    /// Ignore the room the query names.
+    #[arg(long)]
+    pub no_room: bool,
+    /// Ignore the supporter/anchor the query names.
+    #[arg(long)]
+    pub no_supporter: bool,
+    /// Ignore the relation's kind (any link to the anchor counts).
+    #[arg(long)]
+    pub no_relation: bool,
     #[command(flatten)]
     pub output: Output,
 }

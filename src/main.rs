@@ -35,6 +35,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Bench(a) => bench(a),
         Command::Inspect(a) => inspect(a),
         Command::Route(a) => route(a),
+        Command::Query(a) => query(a),
         Command::Render(a) => render(a),
         Command::Export(a) => export(a),
     }
@@ -541,8 +542,21 @@ fn route(a: cli::RouteArgs) -> Result<()> {
         (None, Some(xy)) => Start::At(xy),
         (None, None) => bail!("give --from NODE or --at X,Y"),
     };
-    let goal = match (a.to, a.to_object) {
-        (Some(n), _) => Goal::Node(NavNodeId(n)),
+    // `--to` is a node id when it is a number, otherwise a text query.
+    let mut answer = None;
+    let goal = match (a.to.as_deref().map(str::trim), a.to_object) {
+        (Some(t), _) if t.parse::<u32>().is_ok() => Goal::Node(NavNodeId(t.parse()?)),
+        (Some(t), _) => {
+            let (ans, _) = answer_query(&graph, t, &opg_core::query::QueryOptions::default())
+                .with_context(|| format!("--to {t:?} on {}", a.graph.display()))?;
+            let best = match (ans.best(), &ans.no_match) {
+                (Some(m), _) => m.object,
+                (None, Some(nm)) => bail!("--to {t:?}: {}{}", nm.message, nearest_text(nm)),
+                (None, None) => bail!("--to {t:?}: no object matches"),
+            };
+            answer = Some(ans);
+            Goal::Object(best)
+        }
         (None, Some(o)) => Goal::Object(ObjectId(o)),
         (None, None) => bail!("give --to NODE or --to-object ID"),
     };
@@ -553,7 +567,26 @@ fn route(a: cli::RouteArgs) -> Result<()> {
     let plan = plan_route(&graph, &router, start, goal, algorithm)
         .with_context(|| format!("routing on {}", a.graph.display()))?;
     if a.output.json {
-        return print_json(&plan);
+        #[derive(Serialize)]
+        struct Out<'a> {
+            #[serde(flatten)]
+            plan: &'a opg_core::route::RoutePlan,
+            /// The best match of a text `--to`.
+            #[serde(skip_serializing_if = "Option::is_none")]
+            query: Option<&'a opg_core::query::QueryMatch>,
+        }
+        return print_json(&Out {
+            plan: &plan,
+            query: answer.as_ref().and_then(|a| a.best()),
+        });
+    }
+    if let Some(m) = answer.as_ref().and_then(|a| a.best()) {
+        println!(
+            "query: object {} ({}) — {}",
+            m.object,
+            m.label,
+            explain_line(m)
+        );
     }
     if let Some(c) = &plan.from_position {
         println!(
@@ -584,6 +617,166 @@ fn route(a: cli::RouteArgs) -> Result<()> {
         plan.route.length_m,
         nodes.join(" → ")
     );
+    Ok(())
+}
+
+/// Answers a text query on a graph with the default English parser (plus the graph's room
+/// labels) and the bundled MiniLM table; returns the answer and the query time (s).
+fn answer_query(
+    graph: &opg_core::graph::ObjectPathGraph,
+    text: &str,
+    opts: &opg_core::query::QueryOptions,
+) -> Result<(opg_core::query::QueryAnswer, f64)> {
+    use opg_core::query::{EnglishParser, QueryIndex, VocabularyEncoder};
+    let encoder = VocabularyEncoder::new(opg_sim::vocab::minilm().clone());
+    let parser = EnglishParser::with_room_words(graph.scene.rooms.iter().map(|r| &r.label));
+    let index = QueryIndex::new(&graph.scene, &encoder)?;
+    let t0 = Instant::now();
+    let answer = index.query_text(&parser, text, opts)?;
+    Ok((answer, t0.elapsed().as_secs_f64()))
+}
+
+/// "; nearest: a (0.52), b (0.40)" for a no-match answer.
+fn nearest_text(nm: &opg_core::query::NoMatch) -> String {
+    if nm.nearest.is_empty() {
+        return String::new();
+    }
+    let list: Vec<String> = nm
+        .nearest
+        .iter()
+        .map(|c| format!("{} (object {}, {:.2})", c.label, c.object, c.similarity))
+        .collect();
+    format!("; nearest: {}", list.join(", "))
+}
+
+/// One line on why a match scored what it did.
+fn explain_line(m: &opg_core::query::QueryMatch) -> String {
+    let e = &m.explanation;
+    let mut parts = vec![format!("target {:.2}", e.target.similarity)];
+    let sig: Vec<String> = [
+        ("feature", e.target.feature),
+        ("label", e.target.label),
+        ("caption", e.target.caption),
+    ]
+    .iter()
+    .filter_map(|(n, v)| v.map(|v| format!("{n} {v:.2}")))
+    .collect();
+    parts[0].push_str(&format!(" ({})", sig.join(", ")));
+    if let Some(r) = &e.room {
+        parts.push(format!(
+            "room {} {:?} {:.2}{} ({:+.2})",
+            r.room.map_or("-".to_string(), |r| r.to_string()),
+            r.label,
+            r.similarity,
+            if r.best { ", best" } else { "" },
+            r.term
+        ));
+    }
+    if let Some(s) = &e.supporter {
+        match s.object {
+            Some(o) => parts.push(format!(
+                "{} object {} ({}) {:.2} via {}{} ({:+.2})",
+                s.relation.map_or("related to", |r| r.phrase()),
+                o,
+                s.label,
+                s.similarity,
+                s.evidence.name(),
+                if s.holds && s.anchor_matches {
+                    ", holds"
+                } else {
+                    ", does not hold"
+                },
+                s.term
+            )),
+            None => parts.push(format!("no anchor related ({:+.2})", s.term)),
+        }
+    }
+    parts.join(" · ")
+}
+
+fn query(a: cli::QueryArgs) -> Result<()> {
+    let (graph, _) = load_graph(&a.graph)?;
+    let opts = opg_core::query::QueryOptions {
+        use_room: !a.no_room,
+        use_supporter: !a.no_supporter,
+        use_relation: !a.no_relation,
+        top_k: usize::try_from(a.top).unwrap_or(usize::MAX),
+        min_similarity: a.min_similarity,
+    };
+    let t0 = Instant::now();
+    let (answer, query_s) = answer_query(&graph, &a.text, &opts)
+        .with_context(|| format!("query {:?} on {}", a.text, a.graph.display()))?;
+    let total_s = t0.elapsed().as_secs_f64();
+    let goals: Vec<Option<u32>> = answer
+        .matches
+        .iter()
+        .map(|m| graph.path.goal_of(m.object).map(|n| n.0))
+        .collect();
+    if a.output.json {
+        #[derive(Serialize)]
+        struct Out<'a> {
+            graph: &'a Path,
+            text: &'a str,
+            encoder: &'a str,
+            #[serde(flatten)]
+            answer: &'a opg_core::query::QueryAnswer,
+            /// Per match, its goal node (the closest node that sees it).
+            goal_nodes: &'a [Option<u32>],
+            /// The query alone (parse, encode, score), seconds.
+            query_s: f64,
+            /// Index (label and room encodings) plus query, seconds.
+            index_and_query_s: f64,
+        }
+        return print_json(&Out {
+            graph: &a.graph,
+            text: &a.text,
+            encoder: opg_sim::vocab::minilm().model(),
+            answer: &answer,
+            goal_nodes: &goals,
+            query_s,
+            index_and_query_s: total_s,
+        });
+    }
+    let q = &answer.query;
+    let mut parsed = format!("target {:?}", q.target);
+    if let Some(r) = &q.relation {
+        parsed.push_str(&format!(
+            ", {} {:?} ({:?})",
+            r.label.phrase(),
+            r.anchor,
+            r.preposition
+        ));
+    }
+    if let Some(r) = &q.room {
+        parsed.push_str(&format!(", room {r:?}"));
+    }
+    println!("query {:?} → {parsed}", a.text);
+    let l = &answer.levels;
+    println!(
+        "levels: room {}, supporter {}, relation {}",
+        l.room.name(),
+        l.supporter.name(),
+        l.relation.name()
+    );
+    for n in &answer.notes {
+        println!("note: {n}");
+    }
+    if let Some(nm) = &answer.no_match {
+        println!("{}{}", nm.message, nearest_text(nm));
+        return Ok(());
+    }
+    for (m, goal) in answer.matches.iter().zip(&goals) {
+        println!(
+            "{:>2}. object {} {} ({:?}) score {:.3}, goal node {}",
+            m.rank,
+            m.object,
+            m.label,
+            m.caption,
+            m.score,
+            goal.map_or("none".to_string(), |g| g.to_string())
+        );
+        println!("    {}", explain_line(m));
+    }
     Ok(())
 }
 

@@ -119,6 +119,20 @@ pub enum LevelStatus {
     UnknownWords,
 }
 
+impl LevelStatus {
+    /// The snake-case name (as in JSON).
+    pub fn name(self) -> &'static str {
+        match self {
+            LevelStatus::Used => "used",
+            LevelStatus::NotInQuery => "not_in_query",
+            LevelStatus::Disabled => "disabled",
+            LevelStatus::MissingInGraph => "missing_in_graph",
+            LevelStatus::NoMatch => "no_match",
+            LevelStatus::UnknownWords => "unknown_words",
+        }
+    }
+}
+
 /// The state of each level.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub struct Levels {
@@ -178,6 +192,18 @@ pub enum Evidence {
     None,
 }
 
+impl Evidence {
+    /// The snake-case name (as in JSON).
+    pub fn name(self) -> &'static str {
+        match self {
+            Evidence::Relation => "relation",
+            Evidence::Supporter => "supporter",
+            Evidence::Proximity => "proximity",
+            Evidence::None => "none",
+        }
+    }
+}
+
 /// The supporter/anchor level of one candidate.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct AnchorScore {
@@ -195,7 +221,11 @@ pub struct AnchorScore {
     pub evidence: Evidence,
     /// `ε`: evidence × compatibility with the asked relation, in [0, 1].
     pub relation_score: f32,
-    /// Whether the asked relation holds exactly (same kind, from an edge or supporter link).
+    /// Whether the anchor's similarity reaches [`QueryOptions::min_similarity`] (it is the
+    /// object the query names, not merely the nearest thing to it).
+    pub anchor_matches: bool,
+    /// Whether the asked relation holds exactly (same kind, from an edge or supporter link;
+    /// any link when the relation kind is switched off).
     pub holds: bool,
     /// The term added to the score (≤ 0).
     pub term: f32,
@@ -407,7 +437,8 @@ impl<'a, E: TextEncoder + ?Sized> QueryIndex<'a, E> {
         }
     }
 
-    /// Whether object `i` has a label the encoder knows (the gate then reads the label).
+    /// The gate similarity: the label's (best of whole phrase and head word), else the
+    /// feature's, else the caption's.
     fn gate(&self, full: &Signals, head: Option<&Signals>) -> Option<f32> {
         let best = |f: fn(&Signals) -> Option<f32>| -> Option<f32> {
             let a = f(full);
@@ -418,7 +449,7 @@ impl<'a, E: TextEncoder + ?Sized> QueryIndex<'a, E> {
             }
         };
         best(|s| s.label)
-            .or_else(|| full.feature)
+            .or(full.feature)
             .or_else(|| best(|s| s.caption))
     }
 
@@ -521,7 +552,7 @@ impl<'a, E: TextEncoder + ?Sized> QueryIndex<'a, E> {
             });
             let supporter = match (&anchor_sims, &parsed.relation) {
                 (Some(sims), Some(rel)) => {
-                    let a = self.best_anchor(i, sims, rel.label, opts.use_relation);
+                    let a = self.best_anchor(i, sims, rel.label, opts);
                     score += a.term;
                     Some(a)
                 }
@@ -606,6 +637,7 @@ impl<'a, E: TextEncoder + ?Sized> QueryIndex<'a, E> {
                 label: o.label.clone(),
                 similarity: super::encode::trigram_similarity(&parsed.target, &o.label) as f32,
             })
+            .filter(|c| c.similarity > 0.0)
             .collect();
         nearest.sort_by(|a, b| {
             b.similarity
@@ -739,8 +771,9 @@ impl<'a, E: TextEncoder + ?Sized> QueryIndex<'a, E> {
         i: usize,
         sims: &[f32],
         asked: RelationLabel,
-        use_relation: bool,
+        opts: &QueryOptions,
     ) -> AnchorScore {
+        let use_relation = opts.use_relation;
         let o = &self.scene.objects[i];
         let compat = |held: RelationLabel| {
             if use_relation {
@@ -815,6 +848,7 @@ impl<'a, E: TextEncoder + ?Sized> QueryIndex<'a, E> {
                 relation,
                 evidence,
                 relation_score,
+                anchor_matches: sims[j] >= opts.min_similarity,
                 holds: holds || (!use_relation && relation.is_some()),
                 term,
             },
@@ -825,6 +859,7 @@ impl<'a, E: TextEncoder + ?Sized> QueryIndex<'a, E> {
                 relation: None,
                 evidence: Evidence::None,
                 relation_score: 0.0,
+                anchor_matches: false,
                 holds: false,
                 term,
             },
@@ -1060,7 +1095,7 @@ mod tests {
         assert_eq!(sup.relation, Some(RelationLabel::OnTopOf));
         // The supporter link ("on", weight 1) outweighs the edge at confidence 0.95.
         assert_eq!(sup.evidence, Evidence::Supporter);
-        assert!(sup.holds);
+        assert!(sup.holds && sup.anchor_matches);
         let t = &m.explanation.target;
         assert!(t.label.unwrap() > 0.99 && t.feature.unwrap() > 0.99 && t.gate > 0.99);
         let v = serde_json::to_value(&a).unwrap();
@@ -1083,7 +1118,8 @@ mod tests {
         // The book on the shelf does not sit on the desk: below the one that does.
         assert!(score_of(&on, 1) > score_of(&on, 3) + 0.2);
         let not = on.matches.iter().find(|m| m.object.0 == 5).unwrap();
-        assert!(!not.explanation.supporter.as_ref().unwrap().holds);
+        let sup = not.explanation.supporter.as_ref().unwrap();
+        assert!(sup.anchor_matches && !sup.holds, "{sup:?}");
         // The wrong room lowers the rank too.
         let lr = ask(&s, "the book in the living room", &QueryOptions::default());
         assert!(score_of(&lr, 3) > score_of(&lr, 1) + 0.1);
@@ -1116,7 +1152,14 @@ mod tests {
             "{}",
             nm.message
         );
-        assert!(nm.nearest.len() == 3);
+        // Nothing shares a letter trigram with "giraffe" here: no made-up neighbours.
+        assert!(
+            nm.nearest.iter().all(|c| c.similarity > 0.0),
+            "{:?}",
+            nm.nearest
+        );
+        let a = ask(&s, "the bookz", &QueryOptions::default());
+        assert_eq!(a.best().unwrap().label, "book", "trigram fallback");
         // A known word with nothing like it in the graph.
         let a = ask(&s, "the toaster on the desk", &QueryOptions::default());
         assert!(a.matches.is_empty());
