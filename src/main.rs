@@ -547,7 +547,7 @@ fn route(a: cli::RouteArgs) -> Result<()> {
     let goal = match (a.to.as_deref().map(str::trim), a.to_object) {
         (Some(t), _) if t.parse::<u32>().is_ok() => Goal::Node(NavNodeId(t.parse()?)),
         (Some(t), _) => {
-            let (ans, _) = answer_query(&graph, t, &opg_core::query::QueryOptions::default())
+            let (ans, _, _) = answer_query(&graph, t, &opg_core::query::QueryOptions::default())
                 .with_context(|| format!("--to {t:?} on {}", a.graph.display()))?;
             let best = match (ans.best(), &ans.no_match) {
                 (Some(m), _) => m.object,
@@ -621,19 +621,22 @@ fn route(a: cli::RouteArgs) -> Result<()> {
 }
 
 /// Answers a text query on a graph with the default English parser (plus the graph's room
-/// labels) and the bundled MiniLM table; returns the answer and the query time (s).
+/// labels) and the bundled MiniLM table; returns the answer, the setup time (encoder and
+/// index: every label, caption and room label encoded once) and the query time (s).
 fn answer_query(
     graph: &opg_core::graph::ObjectPathGraph,
     text: &str,
     opts: &opg_core::query::QueryOptions,
-) -> Result<(opg_core::query::QueryAnswer, f64)> {
+) -> Result<(opg_core::query::QueryAnswer, f64, f64)> {
     use opg_core::query::{EnglishParser, QueryIndex, VocabularyEncoder};
+    let t_setup = Instant::now();
     let encoder = VocabularyEncoder::new(opg_sim::vocab::minilm().clone());
     let parser = EnglishParser::with_room_words(graph.scene.rooms.iter().map(|r| &r.label));
     let index = QueryIndex::new(&graph.scene, &encoder)?;
+    let setup_s = t_setup.elapsed().as_secs_f64();
     let t0 = Instant::now();
     let answer = index.query_text(&parser, text, opts)?;
-    Ok((answer, t0.elapsed().as_secs_f64()))
+    Ok((answer, setup_s, t0.elapsed().as_secs_f64()))
 }
 
 /// "; nearest: a (0.52), b (0.40)" for a no-match answer.
@@ -703,10 +706,8 @@ fn query(a: cli::QueryArgs) -> Result<()> {
         top_k: usize::try_from(a.top).unwrap_or(usize::MAX),
         min_similarity: a.min_similarity,
     };
-    let t0 = Instant::now();
-    let (answer, query_s) = answer_query(&graph, &a.text, &opts)
+    let (answer, setup_s, query_s) = answer_query(&graph, &a.text, &opts)
         .with_context(|| format!("query {:?} on {}", a.text, a.graph.display()))?;
-    let total_s = t0.elapsed().as_secs_f64();
     let goals: Vec<Option<u32>> = answer
         .matches
         .iter()
@@ -722,10 +723,10 @@ fn query(a: cli::QueryArgs) -> Result<()> {
             answer: &'a opg_core::query::QueryAnswer,
             /// Per match, its goal node (the closest node that sees it).
             goal_nodes: &'a [Option<u32>],
+            /// Encoder and index (labels, captions, room labels encoded once), seconds.
+            setup_s: f64,
             /// The query alone (parse, encode, score), seconds.
             query_s: f64,
-            /// Index (label and room encodings) plus query, seconds.
-            index_and_query_s: f64,
         }
         return print_json(&Out {
             graph: &a.graph,
@@ -733,8 +734,8 @@ fn query(a: cli::QueryArgs) -> Result<()> {
             encoder: opg_sim::vocab::minilm().model(),
             answer: &answer,
             goal_nodes: &goals,
+            setup_s,
             query_s,
-            index_and_query_s: total_s,
         });
     }
     let q = &answer.query;

@@ -275,7 +275,8 @@ fn apartment_queries_find_the_right_category() {
         "dining room"
     );
     // Absent things.
-    for text in ["the giraffe", "the bathtub"] {
+    // (Neither is in the apartment at all, so a better mapper cannot make them appear.)
+    for text in ["the giraffe", "the piano", "the tv"] {
         let v = query(&g, text);
         assert!(v["matches"].as_array().unwrap().is_empty(), "{text}: {v}");
         assert!(

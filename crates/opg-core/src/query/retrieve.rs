@@ -530,16 +530,21 @@ impl<'a, E: TextEncoder + ?Sized> QueryIndex<'a, E> {
         let mut scored: Vec<QueryMatch> = Vec::new();
         for (i, t) in target.iter().enumerate() {
             let Some(t) = t else { continue };
-            if t.gate < opts.min_similarity {
+            // NaN (a non-finite feature in the file) never passes.
+            if t.gate.is_nan() || t.gate < opts.min_similarity {
                 continue;
             }
             let o = &self.scene.objects[i];
             let mut score = t.similarity;
             let room = room_sims.as_ref().map(|(sims, max)| {
-                let (label, sim) = match o.room.and_then(|r| self.scene.rooms.get(r.index())) {
-                    Some(r) => (r.label.clone(), sims[r.id.index()]),
-                    None => (String::new(), UNKNOWN_ROOM_SIMILARITY),
-                };
+                // Indexed by the object's room id, checked against both lists: a graph file
+                // is untrusted input.
+                let room = o.room.map(|r| r.index());
+                let (label, sim) =
+                    match room.and_then(|r| Some((self.scene.rooms.get(r)?, sims.get(r)?))) {
+                        Some((r, sim)) => (r.label.clone(), *sim),
+                        None => (String::new(), UNKNOWN_ROOM_SIMILARITY),
+                    };
                 let term = W_ROOM * (sim - max);
                 score += term;
                 RoomScore {
