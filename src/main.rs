@@ -557,6 +557,10 @@ struct LocalizedNode {
     score: f32,
     heading_rad: f64,
     heading_deg: f64,
+    /// The robot's estimated offset from the node (m, world frame), when verification placed it.
+    offset_xy_m: Option<[f64; 2]>,
+    /// Detections paired with this node's snapshot (the node that placed the robot).
+    inliers: usize,
 }
 
 fn localize(a: cli::LocalizeArgs) -> Result<()> {
@@ -612,6 +616,8 @@ fn localize(a: cli::LocalizeArgs) -> Result<()> {
                 score: m.score,
                 heading_rad: m.heading_rad,
                 heading_deg: m.heading_rad.to_degrees(),
+                offset_xy_m: m.offset_xy_m,
+                inliers: m.inliers,
             }
         })
         .collect();
@@ -636,19 +642,21 @@ fn localize(a: cli::LocalizeArgs) -> Result<()> {
         query_ms
     );
     println!(
-        "{:>4} {:>6} {:<11} {:<14} {:>16} {:>7} {:>9}",
-        "rank", "node", "kind", "room", "position (m)", "score", "heading"
+        "{:>4} {:>6} {:<11} {:<14} {:>16} {:>7} {:>9} {:>16}",
+        "rank", "node", "kind", "room", "position (m)", "score", "heading", "offset (m)"
     );
     for m in &report.matches {
         println!(
-            "{:>4} {:>6} {:<11} {:<14} {:>16} {:>7.3} {:>8.1}°",
+            "{:>4} {:>6} {:<11} {:<14} {:>16} {:>7.3} {:>8.1}° {:>16}",
             m.rank,
             m.node,
             serde_json::to_value(m.kind)?.as_str().unwrap_or("?"),
             m.room.as_deref().unwrap_or("-"),
             format!("({:.2}, {:.2})", m.position_xy_m[0], m.position_xy_m[1]),
             m.score,
-            m.heading_deg
+            m.heading_deg,
+            m.offset_xy_m
+                .map_or("-".into(), |o| format!("({:+.2}, {:+.2})", o[0], o[1]))
         );
     }
     Ok(())

@@ -84,8 +84,20 @@ fn the_example_observation_finds_its_node_and_heading() {
         wrap_angle(heading - EXAMPLE_OBSERVATION_YAW_RAD).abs() < 0.1,
         "heading {heading}"
     );
-    let scores: Vec<f64> = m.iter().map(|x| x["score"].as_f64().unwrap()).collect();
-    assert!(scores.windows(2).all(|w| w[0] >= w[1]), "{scores:?}");
+    // Verification places the robot where the example put it (0.2 m east, 0.1 m south of the
+    // node; the observation is noise-free), and the other nodes follow by distance from there.
+    let off = |x: &serde_json::Value| {
+        let o = x["offset_xy_m"].as_array().expect("verified");
+        [o[0].as_f64().unwrap(), o[1].as_f64().unwrap()]
+    };
+    let o = off(&m[0]);
+    assert!(
+        (o[0] - 0.2).abs() < 1e-6 && (o[1] + 0.1).abs() < 1e-6,
+        "{o:?}"
+    );
+    assert!(m[0]["inliers"].as_u64().unwrap() >= 3);
+    let d: Vec<f64> = m.iter().map(|x| off(x)[0].hypot(off(x)[1])).collect();
+    assert!(d.windows(2).all(|w| w[0] <= w[1]), "{d:?}");
     assert_eq!(v["keypoints"], example_observation().keypoints.len());
     // The text form names the node and the heading in degrees.
     let text = String::from_utf8(
