@@ -5,6 +5,7 @@
 //! imported ProcTHOR house; each is explored and sensed in the standard condition with the
 //! report's seed.
 
+pub mod e1_query;
 pub mod e3_retrieval;
 pub mod frames;
 pub mod mapping_score;
@@ -40,7 +41,7 @@ pub const EXPERIMENTS: &[(&str, &str)] = &[
 ];
 
 /// The experiments this build implements.
-pub const IMPLEMENTED: &[&str] = &["mapping", "scene_graph", "path_graph", "E3"];
+pub const IMPLEMENTED: &[&str] = &["mapping", "scene_graph", "path_graph", "E1", "E3"];
 
 /// The experiments that run on each scene's object–path graph.
 pub const NEEDS_GRAPH: &[&str] = &["E1", "E2", "E3", "E4", "E5", "E6"];
@@ -154,6 +155,9 @@ pub struct EvalReport {
     /// Navigation-graph quality, when it ran.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub path_graph: Option<PathGraphReport>,
+    /// E1, object query, when it ran.
+    #[serde(rename = "E1", skip_serializing_if = "Option::is_none")]
+    pub e1: Option<e1_query::QueryReport>,
     /// E3, node retrieval, when it ran.
     #[serde(rename = "E3", skip_serializing_if = "Option::is_none")]
     pub e3: Option<e3_retrieval::RetrievalReport>,
@@ -242,6 +246,9 @@ impl EvalReport {
                 "{:<24} {:>6} {:>6} {:>5} {:>9.3} {:>8.3} {:>6.3}\n\n",
                 "worst", "", "", "", g.connected_fraction_min, g.coverage_min, g.path_ratio_max
             ));
+        }
+        if let Some(r) = &self.e1 {
+            s.push_str(&e1_query::query_text(r));
         }
         if let Some(r) = &self.e3 {
             s.push_str(&e3_retrieval::retrieval_text(r));
@@ -519,6 +526,7 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
         mapping: None,
         scene_graph: None,
         path_graph: None,
+        e1: None,
         e3: None,
     };
     let needs_runs = IMPLEMENTED.iter().any(|k| wanted(k));
@@ -537,6 +545,10 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
         for run in &runs {
             graphs.push(frames::graph_of_run(run, opts.seed)?);
         }
+    }
+    if wanted("E1") {
+        report.e1 = Some(e1_query::evaluate_query(&runs, &graphs, opts.seed)?);
+        report.ran.push("E1".into());
     }
     if wanted("E3") {
         report.e3 = Some(e3_retrieval::evaluate_retrieval(&runs, &graphs, opts.seed)?);
