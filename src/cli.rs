@@ -38,6 +38,58 @@ pub enum Command {
     Render(RenderArgs),
     /// Export a graph as networkx node-link JSON (lossless), GraphML or DOT.
     Export(ExportArgs),
+    /// Drive the simulated robot on a graph (servoing node to node, paper §III-D.3).
+    #[command(subcommand)]
+    Sim(SimCommand),
+}
+
+/// `opg sim …`.
+#[derive(Debug, Subcommand)]
+pub enum SimCommand {
+    /// Drive a route between two nodes of a graph in its scene: the robot starts at the first
+    /// node's true position, senses with the standard noise at 10 Hz and servoes from snapshot
+    /// to snapshot; prints the outcome, per-transition errors and the driven length.
+    Nav(SimNavArgs),
+}
+
+/// Kinematics of `opg sim nav`.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum KinematicsArg {
+    /// Forward speed and turn rate.
+    Unicycle,
+    /// Any planar velocity.
+    Holonomic,
+}
+
+/// `opg sim nav`.
+#[derive(Debug, Args)]
+pub struct SimNavArgs {
+    /// The scene the graph was recorded in (`*.scene.json`).
+    pub scene: PathBuf,
+    /// The graph (`*.opg`, e.g. `opg build` of the scene's recording).
+    pub graph: PathBuf,
+    /// Start node id.
+    #[arg(long)]
+    pub from: u32,
+    /// Goal node id.
+    #[arg(long)]
+    pub to: u32,
+    /// Draw the graph with the driven path (PNG or SVG by the extension).
+    #[arg(long)]
+    pub render: Option<PathBuf>,
+    /// Kinematics of the robot.
+    #[arg(long, value_enum, default_value_t = KinematicsArg::Unicycle)]
+    pub kinematics: KinematicsArg,
+    /// Seed of the start heading, sensor noise and odometry errors.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// The recording the graph was built from (`*.mcap`): its frames align the map frame with
+    /// the world and its seed gives the objects' features (default: the graph's source when
+    /// that names an existing file; without one, map = world is assumed).
+    #[arg(long)]
+    pub recording: Option<PathBuf>,
+    #[command(flatten)]
+    pub out: Output,
 }
 
 /// `opg build`.

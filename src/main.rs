@@ -5,7 +5,7 @@ mod cli;
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use cli::{Cli, Command, CompressionArg, WorldCommand};
+use cli::{Cli, Command, CompressionArg, SimCommand, WorldCommand};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use opg_core::recording::{Compression, WriteOptions};
 use opg_sim::world::Scene;
@@ -37,6 +37,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Route(a) => route(a),
         Command::Render(a) => render(a),
         Command::Export(a) => export(a),
+        Command::Sim(SimCommand::Nav(a)) => sim_nav(a),
     }
 }
 
@@ -659,5 +660,208 @@ fn export(a: cli::ExportArgs) -> Result<()> {
         out.display(),
         doc.len()
     );
+    Ok(())
+}
+
+fn sim_nav(a: cli::SimNavArgs) -> Result<()> {
+    use opg_core::NavNodeId;
+    use opg_sim::eval::frames::FrameAlignment;
+    use opg_sim::nav::{NavConfig, NavGraph, NavStop, NavWorld, TransitionEnd, drive_route};
+    let t0 = Instant::now();
+    let scene = load_scene(&a.scene)?;
+    let (graph, _) = load_graph(&a.graph)?;
+    let mut notes = Vec::new();
+    if !graph.meta.source.is_empty() && graph.meta.source != scene.name {
+        notes.push(format!(
+            "the graph's source is {:?} but the scene is {:?}: node positions may not match the scene",
+            graph.meta.source, scene.name
+        ));
+    }
+    // The recording: its frames align map and world, its seed and sensors give the features.
+    let recording = a.recording.clone().or_else(|| {
+        let p = std::path::PathBuf::from(&graph.meta.source);
+        p.is_file().then_some(p)
+    });
+    let (alignment, world_seed, sensors) = match &recording {
+        Some(p) => {
+            let rec = opg_core::recording::read_recording(p)
+                .with_context(|| format!("reading the recording {}", p.display()))?;
+            let sensors = serde_json::from_str::<opg_sim::sensors::SensorConfig>(
+                &rec.meta.sensor_config_json,
+            )
+            .unwrap_or_else(|e| {
+                notes.push(format!(
+                    "{}: sensor configuration unreadable ({e}); the standard condition is used",
+                    p.display()
+                ));
+                opg_sim::sensors::SensorConfig::default()
+            });
+            let alignment = FrameAlignment::new(&rec.frames);
+            if alignment.is_none() {
+                notes.push(format!(
+                    "{} has no truth poses: map = world is assumed",
+                    p.display()
+                ));
+            }
+            (alignment, rec.meta.seed, sensors)
+        }
+        None => {
+            notes.push(
+                "no recording (give --recording): map = world is assumed and the objects' features are drawn with seed 0".into(),
+            );
+            (None, 0, opg_sim::sensors::SensorConfig::default())
+        }
+    };
+    let nodes = graph.path.nodes.len();
+    for (flag, id) in [("--from", a.from), ("--to", a.to)] {
+        if id as usize >= nodes {
+            bail!(
+                "{flag} {id}: no such node in {} (it has {nodes} nav nodes, ids 0..{nodes})",
+                a.graph.display()
+            );
+        }
+    }
+    let mut cfg = NavConfig::default();
+    cfg.robot.kinematics = match a.kinematics {
+        cli::KinematicsArg::Unicycle => opg_sim::robot::Kinematics::Unicycle,
+        cli::KinematicsArg::Holonomic => opg_sim::robot::Kinematics::Holonomic,
+    };
+    let world = NavWorld::new(&scene, &sensors, world_seed)
+        .with_context(|| format!("sensing {}", a.scene.display()))?;
+    let nav = NavGraph::new(&graph, alignment.as_ref(), &cfg.executor.servo)
+        .with_context(|| format!("preparing {}", a.graph.display()))?;
+    let route = nav
+        .router()
+        .astar(NavNodeId(a.from), NavNodeId(a.to))
+        .with_context(|| format!("routing on {}", a.graph.display()))?;
+    let outcome = drive_route(&world, &nav, &route.nodes, &cfg, a.seed)
+        .with_context(|| format!("driving {} → {}", a.from, a.to))?;
+    if let Some(out) = &a.render {
+        let path_map: Vec<[f64; 2]> = outcome
+            .path
+            .iter()
+            .map(|p| match &alignment {
+                Some(al) => {
+                    let q = al.to_odom(p);
+                    [q.x_m, q.y_m]
+                }
+                None => [p.x_m, p.y_m],
+            })
+            .collect();
+        let opts = opg_sim::render::graph::GraphRenderOptions {
+            route: Some(route.nodes.clone()),
+            ..Default::default()
+        };
+        opg_sim::render::nav::render_nav_to_file(&graph, &opts, &path_map, out)?;
+    }
+    let wall_s = t0.elapsed().as_secs_f64();
+    if a.out.json {
+        #[derive(Serialize)]
+        struct Out<'a> {
+            scene: &'a Path,
+            graph: &'a Path,
+            recording: Option<&'a Path>,
+            aligned: bool,
+            from: u32,
+            to: u32,
+            kinematics: &'a str,
+            seed: u64,
+            #[serde(flatten)]
+            outcome: &'a opg_sim::nav::NavOutcome,
+            path_length_ratio: Option<f64>,
+            successes: usize,
+            render: Option<&'a Path>,
+            notes: &'a [String],
+            wall_s: f64,
+        }
+        return print_json(&Out {
+            scene: &a.scene,
+            graph: &a.graph,
+            recording: recording.as_deref(),
+            aligned: nav.aligned(),
+            from: a.from,
+            to: a.to,
+            kinematics: match a.kinematics {
+                cli::KinematicsArg::Unicycle => "unicycle",
+                cli::KinematicsArg::Holonomic => "holonomic",
+            },
+            seed: a.seed,
+            outcome: &outcome,
+            path_length_ratio: outcome.path_length_ratio(),
+            successes: outcome.transitions.iter().filter(|t| t.success()).count(),
+            render: a.render.as_deref(),
+            notes: &notes,
+            wall_s,
+        });
+    }
+    for n in &notes {
+        eprintln!("note: {n}");
+    }
+    let ids: Vec<String> = route.nodes.iter().map(|n| n.to_string()).collect();
+    println!(
+        "route {} → {}: {} nodes, {:.2} m on the graph\n  {}",
+        a.from,
+        a.to,
+        route.nodes.len(),
+        route.length_m,
+        ids.join(" → ")
+    );
+    match outcome.stop {
+        NavStop::Arrived => println!(
+            "outcome: reached node {} ({:.2} m from its true position)",
+            a.to, outcome.final_error_m
+        ),
+        NavStop::Timeout { detail } => println!(
+            "outcome: stopped by a timeout ({detail:?}), {:.2} m from the goal",
+            outcome.final_error_m
+        ),
+        NavStop::RelocalisationLimit { relocalisations } => println!(
+            "outcome: gave up after {relocalisations} re-localisations, {:.2} m from the goal",
+            outcome.final_error_m
+        ),
+    }
+    println!("transitions (end error to the node's true position; ✓ within 0.3 m):");
+    for (i, t) in outcome.transitions.iter().enumerate() {
+        let end = match t.end {
+            TransitionEnd::Reached => "reached",
+            TransitionEnd::Abandoned => "lost, re-planned",
+            TransitionEnd::NotReached => "not reached",
+        };
+        let err = t
+            .end_error_m
+            .map_or("—".to_string(), |e| format!("{e:.2} m"));
+        println!(
+            "  {:>2}. node {:>4} {:<6} {:<16} {:>8} {:>6.1} s {}",
+            i + 1,
+            t.node,
+            format!("{:?}", t.kind).to_lowercase(),
+            end,
+            err,
+            t.time_s,
+            if t.success() { "✓" } else { "" }
+        );
+    }
+    if !outcome.skipped_relays.is_empty() {
+        let s: Vec<String> = outcome.skipped_relays.iter().map(|n| n.to_string()).collect();
+        println!(
+            "  skipped relays (too few usable snapshot keypoints): {}",
+            s.join(", ")
+        );
+    }
+    println!(
+        "driven {:.2} m vs {:.2} m on the graph (ratio {}), {:.1} s simulated in {} steps, {} re-localisations, {} blocked steps ({wall_s:.2} s)",
+        outcome.driven_length_m,
+        outcome.graph_path_length_m,
+        outcome
+            .path_length_ratio()
+            .map_or("—".into(), |r| format!("{r:.2}")),
+        outcome.time_s,
+        outcome.steps,
+        outcome.relocalisations,
+        outcome.blocked_steps
+    );
+    if let Some(out) = &a.render {
+        println!("map with the driven path → {}", out.display());
+    }
     Ok(())
 }

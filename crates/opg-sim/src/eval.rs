@@ -5,6 +5,8 @@
 //! imported ProcTHOR house; each is explored and sensed in the standard condition with the
 //! report's seed.
 
+pub mod e4_servo;
+pub mod e5_nav;
 pub mod frames;
 pub mod mapping_score;
 pub mod path_graph_score;
@@ -39,7 +41,7 @@ pub const EXPERIMENTS: &[(&str, &str)] = &[
 ];
 
 /// The experiments this build implements.
-pub const IMPLEMENTED: &[&str] = &["mapping", "scene_graph", "path_graph"];
+pub const IMPLEMENTED: &[&str] = &["mapping", "scene_graph", "path_graph", "E4", "E5"];
 
 /// The experiments that run on each scene's object–path graph.
 pub const NEEDS_GRAPH: &[&str] = &["E1", "E2", "E3", "E4", "E5", "E6"];
@@ -153,6 +155,12 @@ pub struct EvalReport {
     /// Navigation-graph quality, when it ran.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub path_graph: Option<PathGraphReport>,
+    /// Edge navigation (translation error vs snapshot size and FOV), when it ran.
+    #[serde(rename = "E4", skip_serializing_if = "Option::is_none")]
+    pub e4: Option<e4_servo::E4Report>,
+    /// Route navigation (NSR, PLR), when it ran.
+    #[serde(rename = "E5", skip_serializing_if = "Option::is_none")]
+    pub e5: Option<e5_nav::E5Report>,
 }
 
 impl EvalReport {
@@ -238,6 +246,12 @@ impl EvalReport {
                 "{:<24} {:>6} {:>6} {:>5} {:>9.3} {:>8.3} {:>6.3}\n\n",
                 "worst", "", "", "", g.connected_fraction_min, g.coverage_min, g.path_ratio_max
             ));
+        }
+        if let Some(e) = &self.e4 {
+            s.push_str(&e4_servo::e4_text(e));
+        }
+        if let Some(e) = &self.e5 {
+            s.push_str(&e5_nav::e5_text(e));
         }
         for p in &self.pending {
             s.push_str(&format!("  {:<12} pending — needs {}\n", p.key, p.needs));
@@ -512,6 +526,8 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
         mapping: None,
         scene_graph: None,
         path_graph: None,
+        e4: None,
+        e5: None,
     };
     let needs_runs = IMPLEMENTED.iter().any(|k| wanted(k));
     let mut runs = Vec::new();
@@ -530,7 +546,6 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
             graphs.push(frames::graph_of_run(run, opts.seed)?);
         }
     }
-    let _ = &graphs;
     if wanted("mapping") {
         report.mapping = Some(evaluate_mapping(&runs)?);
         report.ran.push("mapping".into());
@@ -542,6 +557,19 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
     if wanted("path_graph") {
         report.path_graph = Some(evaluate_path_graph(&runs, opts.seed)?);
         report.ran.push("path_graph".into());
+    }
+    if wanted("E4") {
+        let e4 = e4_servo::evaluate_e4(&runs, &graphs, &e4_servo::E4Config::default(), opts.seed)?;
+        if let Some(dir) = &opts.out {
+            e4_servo::write_plot(&e4, dir)?;
+        }
+        report.e4 = Some(e4);
+        report.ran.push("E4".into());
+    }
+    if wanted("E5") {
+        let cfg = e5_nav::E5Config::default();
+        report.e5 = Some(e5_nav::evaluate_e5(&runs, &graphs, &cfg, opts.seed)?);
+        report.ran.push("E5".into());
     }
     if let Some(dir) = &opts.out {
         let io = |p: &std::path::Path, source| EvalError::Io {

@@ -11,6 +11,7 @@ pub mod bench;
 pub mod demo;
 pub mod eval;
 pub mod fixtures;
+pub mod nav;
 pub mod record;
 pub mod render;
 pub mod robot;

@@ -13,6 +13,7 @@
 
 pub mod canvas;
 pub mod graph;
+pub mod nav;
 pub mod raster;
 pub mod scene;
 

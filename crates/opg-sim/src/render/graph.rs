@@ -134,6 +134,15 @@ fn around(p: [f64; 2], gap_px: f64) -> [([f64; 2], Anchor); 4] {
 /// O(cells + objects + nodes + edges); cells are drawn as one rectangle per run of equal cells
 /// in a row, so the document stays small.
 pub fn graph_svg(graph: &ObjectPathGraph, opts: &GraphRenderOptions) -> String {
+    let (mut canvas, legend) = graph_canvas(graph, opts);
+    canvas.set_legend(legend);
+    canvas.finish()
+}
+
+/// The canvas of [`graph_svg`] before its legend is set, with the legend entries, so that
+/// other pictures (the driven path of `opg sim nav`) can draw over the graph and extend the
+/// legend.
+pub fn graph_canvas(graph: &ObjectPathGraph, opts: &GraphRenderOptions) -> (Canvas, Vec<LegendEntry>) {
     let s = &graph.scene;
     let p = &graph.path;
     let mut canvas = Canvas::new(
@@ -386,9 +395,8 @@ pub fn graph_svg(graph: &ObjectPathGraph, opts: &GraphRenderOptions) -> String {
             label: "route".into(),
         });
     }
-    canvas.set_legend(legend);
     canvas.set_scale_bar(true);
-    canvas.finish()
+    (canvas, legend)
 }
 
 /// Draws the graph ([`graph_svg`]) and writes it to `path` as `.svg` or `.png` (atomically);
