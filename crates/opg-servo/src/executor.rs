@@ -21,6 +21,7 @@
 
 use crate::law::{ServoConfig, ServoOutcome, Twist, servo_step};
 use crate::matching::Snapshot;
+use crate::position::{RangeAid, RangeFix, range_fix};
 use crate::{ServoError, check_range};
 use opg_core::observation::Observation;
 use serde::{Deserialize, Serialize};
@@ -88,6 +89,12 @@ pub struct ExecutorConfig {
     pub edge_timeout_s: f64,
     /// Longest time for the whole route, re-plans included (s).
     pub route_timeout_s: f64,
+    /// Range-aided execution (beyond the paper; [`crate::position`]): when set and a step's
+    /// matches give a position fix, relays are passed and nodes reached by the fixed distance
+    /// (not by `‖e‖`, which can be small metres away), and beyond `law_radius_m` the robot
+    /// heads straight for the fixed node. Without a fix (no ranges, too few matches) the
+    /// bearing-only rules apply. `None` (the default): the paper's bearing-only execution.
+    pub range_aid: Option<RangeAid>,
 }
 
 impl Default for ExecutorConfig {
@@ -102,6 +109,7 @@ impl Default for ExecutorConfig {
             reacquire_timeout_s: 2.0 * std::f64::consts::PI / 0.6,
             edge_timeout_s: 60.0,
             route_timeout_s: 600.0,
+            range_aid: None,
         }
     }
 }
@@ -140,7 +148,8 @@ impl ExecutorConfig {
             "must be finite and ≥ 0",
         )?;
         check_range("edge_timeout_s", self.edge_timeout_s, 1e-9, 1e9, pos)?;
-        check_range("route_timeout_s", self.route_timeout_s, 1e-9, 1e9, pos)
+        check_range("route_timeout_s", self.route_timeout_s, 1e-9, 1e9, pos)?;
+        self.range_aid.as_ref().map_or(Ok(()), RangeAid::validate)
     }
 }
 
@@ -235,6 +244,8 @@ pub struct RouteExecutor {
     edge_elapsed_s: f64,
     /// Consecutive converged steps toward the current target.
     settled: u32,
+    /// Smallest fixed distance to the current target so far (range aid; m).
+    closest_m: f64,
 }
 
 fn check_route(route: &[RouteTarget]) -> Result<(), ServoError> {
@@ -279,6 +290,7 @@ impl RouteExecutor {
             route_elapsed_s: 0.0,
             edge_elapsed_s: 0.0,
             settled: 0,
+            closest_m: f64::INFINITY,
         })
     }
 
@@ -291,6 +303,7 @@ impl RouteExecutor {
         self.index = 0;
         self.edge_elapsed_s = 0.0;
         self.settled = 0;
+        self.closest_m = f64::INFINITY;
         if !self.is_done() {
             self.state = ExecutorState::Servoing;
         }
@@ -390,23 +403,62 @@ impl RouteExecutor {
         events: &mut Vec<ExecutorEvent>,
         may_switch: bool,
     ) -> (Twist, Option<f64>) {
-        let Some(step) = outcome.step().copied() else {
+        let target = &self.route[self.index];
+        let aid = self.cfg.range_aid;
+        let fix = aid.and_then(|a| range_fix(obs, &target.snapshot, &self.cfg.servo.matching, &a));
+        let step = outcome.step().copied();
+        if step.is_none() && fix.is_none() {
             return (self.lost(dt, events), None);
-        };
+        }
         if matches!(self.state, ExecutorState::Reacquiring { .. }) {
             events.push(ExecutorEvent::Reacquired {
                 target_index: self.index,
             });
         }
         self.state = ExecutorState::Servoing;
-        let converged = matches!(outcome, ServoOutcome::Converged(_));
+        let law_converged = matches!(outcome, ServoOutcome::Converged(_));
+        // With a fix, the fixed distance decides (the law's ε can be met far from the node);
+        // the law's convergence still counts within the relay radius.
+        let converged = match (fix, aid) {
+            (Some(f), Some(a)) => {
+                f.distance_m < a.arrival_radius_m
+                    || (law_converged && f.distance_m < a.relay_radius_m)
+            }
+            _ => law_converged,
+        };
         self.settled = if converged { self.settled + 1 } else { 0 };
         let settled = self.settled >= self.cfg.settle_steps;
-        let kind = self.route[self.index].kind;
-        let err = Some(step.error_rms_rad);
-        let drive = |s: &crate::law::ServoStep| match self.cfg.drive {
-            Drive::Holonomic => s.holonomic,
-            Drive::Unicycle => s.unicycle,
+        let kind = target.kind;
+        let err = step.map(|s| s.error_rms_rad);
+        let command = |this: &Self| -> Twist {
+            match (fix, aid, step) {
+                (Some(f), Some(a), s) if s.is_none() || f.distance_m > a.law_radius_m => {
+                    // A relay passed through is not slowed down for.
+                    let through = kind == TargetKind::Relay
+                        && this.cfg.relay_mode == RelayMode::PassThrough;
+                    this.head_for(&f, &a, through)
+                }
+                (_, _, Some(s)) => match this.cfg.drive {
+                    Drive::Holonomic => s.holonomic,
+                    Drive::Unicycle => s.unicycle,
+                },
+                _ => Twist::ZERO,
+            }
+        };
+        let closest = self.closest_m;
+        if let Some(f) = fix {
+            self.closest_m = self.closest_m.min(f.distance_m);
+        }
+        let relay_reached = match (fix, aid) {
+            // Within the radius, or past the node: it came within the pass radius and the
+            // distance grows again (a robot at speed passes beside a node rather than on it).
+            (Some(f), Some(a)) => {
+                converged
+                    || f.distance_m < a.relay_radius_m
+                    || (closest < a.relay_pass_radius_m
+                        && f.distance_m > closest + a.relay_pass_margin_m)
+            }
+            _ => converged || step.is_some_and(|s| s.error_rms_rad < self.cfg.relay_epsilon_rad),
         };
         match (kind, self.cfg.relay_mode) {
             (TargetKind::Final, _) if settled => {
@@ -419,19 +471,54 @@ impl RouteExecutor {
                 self.advance(events);
                 (Twist::ZERO, err)
             }
-            // Converged but not yet confirmed: hold still (the law's command is zero).
-            (TargetKind::Final, _) | (TargetKind::Relay, RelayMode::StopAtEveryNode) => {
-                (drive(&step), err)
-            }
-            (TargetKind::Relay, RelayMode::PassThrough)
-                if may_switch && (converged || step.error_rms_rad < self.cfg.relay_epsilon_rad) =>
+            // Converged but not yet confirmed: hold still.
+            (TargetKind::Final, _) | (TargetKind::Relay, RelayMode::StopAtEveryNode)
+                if converged =>
             {
+                (Twist::ZERO, err)
+            }
+            (TargetKind::Final, _) | (TargetKind::Relay, RelayMode::StopAtEveryNode) => {
+                (command(self), err)
+            }
+            (TargetKind::Relay, RelayMode::PassThrough) if may_switch && relay_reached => {
                 // Switch and steer toward the next node with the same view: no stop.
                 self.advance(events);
                 let next = servo_step(obs, &self.route[self.index].snapshot, &self.cfg.servo);
                 self.act(next, obs, 0.0, events, false)
             }
-            (TargetKind::Relay, RelayMode::PassThrough) => (drive(&step), err),
+            (TargetKind::Relay, RelayMode::PassThrough) => (command(self), err),
+        }
+    }
+
+    /// Range-aided command: straight for the fixed node, slowing within `1 / gain` metres
+    /// unless `full_speed`.
+    fn head_for(&self, fix: &RangeFix, aid: &RangeAid, full_speed: bool) -> Twist {
+        let [x, y] = fix.node_base_xy_m;
+        let d = fix.distance_m;
+        if d <= 0.0 || !d.is_finite() {
+            return Twist::ZERO;
+        }
+        let servo = &self.cfg.servo;
+        let speed = if full_speed {
+            servo.max_speed_m_s
+        } else {
+            (aid.gain_per_s * d).min(servo.max_speed_m_s)
+        };
+        match self.cfg.drive {
+            Drive::Holonomic => Twist {
+                linear_x_m_s: speed * x / d,
+                linear_y_m_s: speed * y / d,
+                angular_z_rad_s: 0.0,
+            },
+            Drive::Unicycle => {
+                let angle = y.atan2(x);
+                Twist {
+                    linear_x_m_s: speed * angle.cos().max(0.0),
+                    linear_y_m_s: 0.0,
+                    angular_z_rad_s: (servo.turn_gain_per_s * angle)
+                        .clamp(-servo.max_turn_rate_rad_s, servo.max_turn_rate_rad_s),
+                }
+            }
         }
     }
 
@@ -442,6 +529,7 @@ impl RouteExecutor {
         self.index += 1;
         self.edge_elapsed_s = 0.0;
         self.settled = 0;
+        self.closest_m = f64::INFINITY;
     }
 
     /// Too few matches: rotate, or give up and ask for re-localisation.

@@ -10,6 +10,8 @@
 //!   `‖e‖ < ε`, holonomic and unicycle [`Twist`]s;
 //! - [`executor`]: the route-execution state machine ([`RouteExecutor`]): relay nodes passed
 //!   without stopping, re-acquisition, re-localisation requests, timeouts;
+//! - [`position`]: range-aided position fixes of a node from matched keypoints (beyond the
+//!   paper; the executor's optional `range_aid`);
 //! - [`bench`]: a self-timed servo step for `opg bench` (the only code here that reads a clock).
 //!
 //! Everything outside [`bench`] is pure: a function of (observation, snapshot, configuration,
@@ -31,6 +33,7 @@ pub mod bench;
 pub mod executor;
 pub mod law;
 pub mod matching;
+pub mod position;
 
 pub use executor::{
     Drive, ExecutorConfig, ExecutorEvent, ExecutorState, ExecutorStep, RelayMode, RouteExecutor,
@@ -41,6 +44,7 @@ pub use law::{
     servo_step,
 };
 pub use matching::{Match, MatchConfig, Snapshot, distinctive, match_keypoints};
+pub use position::{RangeAid, RangeFix, range_fix};
 
 /// What is wrong with a snapshot, a configuration or a route.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -311,7 +311,12 @@ impl Default for NavConfig {
     fn default() -> Self {
         NavConfig {
             robot: RobotConfig::default(),
-            executor: ExecutorConfig::default(),
+            // Range-aided (opg-servo's `position`): the map's snapshots carry ranges and the
+            // simulated robot observes them; see E5 in the README for the bearing-only figures.
+            executor: ExecutorConfig {
+                range_aid: Some(opg_servo::RangeAid::default()),
+                ..ExecutorConfig::default()
+            },
             max_relocalisations: 4,
         }
     }

@@ -76,7 +76,11 @@ impl Default for E4Config {
             start_distance_m: (0.5, 1.5),
             limited_fov_heading_spread_rad: 20f64.to_radians(),
             timeout_s: 40.0,
-            nav: NavConfig::default(),
+            // E4 measures the paper's bearing-only law: no range aid.
+            nav: NavConfig {
+                executor: opg_servo::ExecutorConfig::default(),
+                ..NavConfig::default()
+            },
         }
     }
 }
