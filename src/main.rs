@@ -842,7 +842,11 @@ fn sim_nav(a: cli::SimNavArgs) -> Result<()> {
         );
     }
     if !outcome.skipped_relays.is_empty() {
-        let s: Vec<String> = outcome.skipped_relays.iter().map(|n| n.to_string()).collect();
+        let s: Vec<String> = outcome
+            .skipped_relays
+            .iter()
+            .map(|n| n.to_string())
+            .collect();
         println!(
             "  skipped relays (too few usable snapshot keypoints): {}",
             s.join(", ")

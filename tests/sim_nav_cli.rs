@@ -50,7 +50,11 @@ fn sim_nav_drives_a_route_reports_json_and_draws_the_path() {
             .args(extra);
         c
     };
-    let out = run_ok(nav(&["--json", "--render", png.to_str().unwrap()]).arg("--seed").arg("0"));
+    let out = run_ok(
+        nav(&["--json", "--render", png.to_str().unwrap()])
+            .arg("--seed")
+            .arg("0"),
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
     assert_eq!(v["aligned"], true);
     assert_eq!(v["reached"], true, "{v:#}");
@@ -65,7 +69,10 @@ fn sim_nav_drives_a_route_reports_json_and_draws_the_path() {
     assert!(last["end_error_m"].as_f64().unwrap() < 0.3, "{last}");
     let driven = v["driven_length_m"].as_f64().unwrap();
     let graph_m = v["graph_path_length_m"].as_f64().unwrap();
-    assert!(driven > 0.5 * graph_m && driven < 2.0 * graph_m, "{driven} vs {graph_m}");
+    assert!(
+        driven > 0.5 * graph_m && driven < 2.0 * graph_m,
+        "{driven} vs {graph_m}"
+    );
     assert!(v["time_s"].as_f64().unwrap() > 0.0);
     let bytes = std::fs::read(&png).expect("the picture is written");
     assert!(bytes.starts_with(b"\x89PNG"));
@@ -96,37 +103,34 @@ fn sim_nav_errors_name_the_problem() {
     // A graph file that is not one.
     let bogus = dir.path().join("bogus.opg");
     std::fs::write(&bogus, b"not a graph").unwrap();
-    let out = run(
-        opg()
-            .args(["sim", "nav"])
-            .arg(repo("fixtures/apartment.scene.json"))
-            .arg(&bogus)
-            .args(["--from", "0", "--to", "1"]),
-    );
+    let out = run(opg()
+        .args(["sim", "nav"])
+        .arg(repo("fixtures/apartment.scene.json"))
+        .arg(&bogus)
+        .args(["--from", "0", "--to", "1"]));
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("bogus.opg"), "{err}");
 
     // An unknown node.
-    let out = run(
-        opg()
-            .args(["sim", "nav"])
-            .arg(repo("fixtures/apartment.scene.json"))
-            .arg(repo("fixtures/example.opg"))
-            .args(["--from", "0", "--to", "99999"]),
-    );
+    let out = run(opg()
+        .args(["sim", "nav"])
+        .arg(repo("fixtures/apartment.scene.json"))
+        .arg(repo("fixtures/example.opg"))
+        .args(["--from", "0", "--to", "99999"]));
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("--to 99999") && err.contains("no such node"), "{err}");
+    assert!(
+        err.contains("--to 99999") && err.contains("no such node"),
+        "{err}"
+    );
 
     // A missing scene file.
-    let out = run(
-        opg()
-            .args(["sim", "nav"])
-            .arg(dir.path().join("missing.scene.json"))
-            .arg(repo("fixtures/example.opg"))
-            .args(["--from", "0", "--to", "1"]),
-    );
+    let out = run(opg()
+        .args(["sim", "nav"])
+        .arg(dir.path().join("missing.scene.json"))
+        .arg(repo("fixtures/example.opg"))
+        .args(["--from", "0", "--to", "1"]));
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("missing.scene.json"), "{err}");

@@ -434,8 +434,8 @@ impl RouteExecutor {
             match (fix, aid, step) {
                 (Some(f), Some(a), s) if s.is_none() || f.distance_m > a.law_radius_m => {
                     // A relay passed through is not slowed down for.
-                    let through = kind == TargetKind::Relay
-                        && this.cfg.relay_mode == RelayMode::PassThrough;
+                    let through =
+                        kind == TargetKind::Relay && this.cfg.relay_mode == RelayMode::PassThrough;
                     this.head_for(&f, &a, through)
                 }
                 (_, _, Some(s)) => match this.cfg.drive {

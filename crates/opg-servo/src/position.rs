@@ -72,8 +72,20 @@ impl RangeAid {
             1e9,
             "must be at least 2",
         )?;
-        check_range("range_aid.max_residual_m", self.max_residual_m, 1e-9, 1e6, pos)?;
-        check_range("range_aid.relay_radius_m", self.relay_radius_m, 1e-9, 1e6, pos)?;
+        check_range(
+            "range_aid.max_residual_m",
+            self.max_residual_m,
+            1e-9,
+            1e6,
+            pos,
+        )?;
+        check_range(
+            "range_aid.relay_radius_m",
+            self.relay_radius_m,
+            1e-9,
+            1e6,
+            pos,
+        )?;
         check_range(
             "range_aid.relay_pass_radius_m",
             self.relay_pass_radius_m,
@@ -88,7 +100,13 @@ impl RangeAid {
             1e6,
             "must be finite and ≥ 0",
         )?;
-        check_range("range_aid.arrival_radius_m", self.arrival_radius_m, 1e-9, 1e6, pos)?;
+        check_range(
+            "range_aid.arrival_radius_m",
+            self.arrival_radius_m,
+            1e-9,
+            1e6,
+            pos,
+        )?;
         check_range(
             "range_aid.law_radius_m",
             self.law_radius_m,
@@ -133,7 +151,10 @@ fn fit(p: &[[f64; 2]], q: &[[f64; 2]], w: &[f64]) -> ([f64; 2], Vec<f64>) {
         cross += wi * (ax * by - ay * bx);
     }
     let (s, c) = cross.atan2(dot).sin_cos();
-    let t = [qm[0] - (c * pm[0] - s * pm[1]), qm[1] - (s * pm[0] + c * pm[1])];
+    let t = [
+        qm[0] - (c * pm[0] - s * pm[1]),
+        qm[1] - (s * pm[0] + c * pm[1]),
+    ];
     let res = p
         .iter()
         .zip(q)
@@ -171,7 +192,10 @@ pub fn range_fix(
     let mut q = Vec::new();
     let mut w = Vec::new();
     for m in match_keypoints(&obs.keypoints, goal, matching) {
-        let (o, g) = (&obs.keypoints[m.observation_index], &goal.keypoints()[m.snapshot_index]);
+        let (o, g) = (
+            &obs.keypoints[m.observation_index],
+            &goal.keypoints()[m.snapshot_index],
+        );
         let (Some(rc), Some(rg)) = (o.range_m, g.range_m) else {
             continue;
         };
@@ -218,7 +242,13 @@ mod tests {
     use opg_core::geometry::wrap_angle;
     use opg_core::observation::Keypoint;
 
-    const KEYS: [[f64; 2]; 5] = [[2.5, 0.6], [-1.2, 2.2], [-0.8, -2.4], [1.5, -2.0], [0.3, 3.0]];
+    const KEYS: [[f64; 2]; 5] = [
+        [2.5, 0.6],
+        [-1.2, 2.2],
+        [-0.8, -2.4],
+        [1.5, -2.0],
+        [0.3, 3.0],
+    ];
     const LABELS: [&str; 5] = ["sofa", "lamp", "bed", "desk", "tv"];
 
     /// Keypoints seen from `pos` with heading `yaw` (world objects KEYS).
@@ -295,6 +325,11 @@ mod tests {
             relay_radius_m: f64::NAN,
             ..RangeAid::default()
         };
-        assert!(bad.validate().unwrap_err().to_string().contains("relay_radius_m"));
+        assert!(
+            bad.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("relay_radius_m")
+        );
     }
 }

@@ -21,8 +21,8 @@ use opg_core::graph::ObjectPathGraph;
 use opg_core::route::{RouteError, Router};
 use opg_retrieve::{DescriptorConfig, IndexConfig, Localizer, RetrieveError};
 use opg_servo::{
-    Drive, ExecutorConfig, ExecutorEvent, MIN_MATCHES, RouteExecutor, RouteTarget,
-    ServoConfig, ServoError, Snapshot, StopReason, TargetKind,
+    Drive, ExecutorConfig, ExecutorEvent, MIN_MATCHES, RouteExecutor, RouteTarget, ServoConfig,
+    ServoError, Snapshot, StopReason, TargetKind,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -281,7 +281,13 @@ impl<'g> NavGraph<'g> {
 
     /// The length of a node sequence along the graph's straight edges (map frame, m).
     pub fn path_length_m(&self, nodes: &[NavNodeId]) -> f64 {
-        let pos = |n: &NavNodeId| self.graph.path.nodes.get(n.index()).map(|n| n.position_xy_m);
+        let pos = |n: &NavNodeId| {
+            self.graph
+                .path
+                .nodes
+                .get(n.index())
+                .map(|n| n.position_xy_m)
+        };
         nodes
             .windows(2)
             .filter_map(|w| Some((pos(&w[0])?, pos(&w[1])?)))
@@ -354,9 +360,7 @@ impl Transition {
     /// Whether it was reached within [`NODE_SUCCESS_RADIUS_M`] of the node's true position.
     pub fn success(&self) -> bool {
         self.end == TransitionEnd::Reached
-            && self
-                .end_error_m
-                .is_some_and(|e| e <= NODE_SUCCESS_RADIUS_M)
+            && self.end_error_m.is_some_and(|e| e <= NODE_SUCCESS_RADIUS_M)
     }
 }
 
@@ -575,20 +579,48 @@ pub fn drive_route(
             let spent = now - transition_start_s;
             match *ev {
                 ExecutorEvent::ReachedRelay { target_index } => {
-                    end(&mut transitions, &target_ids, target_index, TransitionEnd::Reached, pose, spent);
+                    end(
+                        &mut transitions,
+                        &target_ids,
+                        target_index,
+                        TransitionEnd::Reached,
+                        pose,
+                        spent,
+                    );
                 }
                 ExecutorEvent::Arrived => {
                     let last = target_ids.len() - 1;
-                    end(&mut transitions, &target_ids, last, TransitionEnd::Reached, pose, spent);
+                    end(
+                        &mut transitions,
+                        &target_ids,
+                        last,
+                        TransitionEnd::Reached,
+                        pose,
+                        spent,
+                    );
                     stop = Some(NavStop::Arrived);
                 }
                 ExecutorEvent::Stopped(reason) => {
                     let i = executor.target_index().min(target_ids.len() - 1);
-                    end(&mut transitions, &target_ids, i, TransitionEnd::NotReached, pose, spent);
+                    end(
+                        &mut transitions,
+                        &target_ids,
+                        i,
+                        TransitionEnd::NotReached,
+                        pose,
+                        spent,
+                    );
                     stop = Some(NavStop::Timeout { detail: reason });
                 }
                 ExecutorEvent::NeedRelocalise { target_index } => {
-                    end(&mut transitions, &target_ids, target_index, TransitionEnd::Abandoned, pose, spent);
+                    end(
+                        &mut transitions,
+                        &target_ids,
+                        target_index,
+                        TransitionEnd::Abandoned,
+                        pose,
+                        spent,
+                    );
                     relocalisations += 1;
                     if relocalisations > cfg.max_relocalisations {
                         stop = Some(NavStop::RelocalisationLimit { relocalisations });
@@ -631,7 +663,14 @@ pub fn drive_route(
             // The step guard: the current transition ends unreached here.
             let i = executor.target_index().min(target_ids.len() - 1);
             let spent = executor.elapsed_s() - transition_start_s;
-            end(&mut transitions, &target_ids, i, TransitionEnd::NotReached, robot.truth(), spent);
+            end(
+                &mut transitions,
+                &target_ids,
+                i,
+                TransitionEnd::NotReached,
+                robot.truth(),
+                spent,
+            );
             NavStop::Timeout {
                 detail: StopReason::RouteTimeout {
                     elapsed_s: executor.elapsed_s(),
@@ -642,7 +681,11 @@ pub fn drive_route(
     // The transitions of the route left when the run stopped short: never started.
     if stop != NavStop::Arrived {
         let len = target_ids.len();
-        for (i, &node) in target_ids.iter().enumerate().skip(executor.target_index() + 1) {
+        for (i, &node) in target_ids
+            .iter()
+            .enumerate()
+            .skip(executor.target_index() + 1)
+        {
             transitions.push(Transition {
                 node,
                 kind: kind_of(i, len),
@@ -721,7 +764,11 @@ pub fn servo_to(
     while !executor.is_done() && steps < max_steps {
         let obs = world.sense(robot.truth(), &mut rng);
         let out = executor.step(&obs, dt);
-        if out.events.iter().any(|e| matches!(e, ExecutorEvent::NeedRelocalise { .. })) {
+        if out
+            .events
+            .iter()
+            .any(|e| matches!(e, ExecutorEvent::NeedRelocalise { .. }))
+        {
             // One snapshot, nothing to re-plan to: the run ends where it is.
             break;
         }

@@ -60,7 +60,12 @@ fn drive(from: u32, to: u32, mode: RelayMode, seed: u64) -> opg_sim::nav::NavOut
 fn show(o: &opg_sim::nav::NavOutcome) {
     eprintln!(
         "route {:?}: reached {} ({:?}), final {:.3} m, driven {:.2} / graph {:.2} m, {:.1} s",
-        o.route, o.reached, o.stop, o.final_error_m, o.driven_length_m, o.graph_path_length_m,
+        o.route,
+        o.reached,
+        o.stop,
+        o.final_error_m,
+        o.driven_length_m,
+        o.graph_path_length_m,
         o.time_s
     );
     for t in &o.transitions {
@@ -81,7 +86,11 @@ fn a_short_route_reaches_its_goal_within_the_node_radius() {
     // Every planned node was servoed to, in order, none abandoned.
     let nodes: Vec<NavNodeId> = o.transitions.iter().map(|t| t.node).collect();
     assert_eq!(nodes, o.route[1..].to_vec());
-    assert!(o.transitions.iter().all(|t| t.end == TransitionEnd::Reached));
+    assert!(
+        o.transitions
+            .iter()
+            .all(|t| t.end == TransitionEnd::Reached)
+    );
     // The robot drove about the graph's length, not a detour (nor a teleport).
     let ratio = o.path_length_ratio().unwrap();
     assert!((0.8..1.5).contains(&ratio), "{ratio}");
@@ -96,7 +105,12 @@ fn stopping_at_every_node_takes_longer_than_passing_through() {
     show(&stop);
     assert!(pass.reached && stop.reached);
     // Stopping costs at least the settle steps at each of the three relays.
-    assert!(stop.time_s > pass.time_s + 0.5, "{} vs {}", stop.time_s, pass.time_s);
+    assert!(
+        stop.time_s > pass.time_s + 0.5,
+        "{} vs {}",
+        stop.time_s,
+        pass.time_s
+    );
     // Converging on each relay ends closer to it than passing it does.
     let mean_relay = |o: &opg_sim::nav::NavOutcome| {
         let v: Vec<f64> = o.transitions[..o.transitions.len() - 1]
@@ -203,7 +217,11 @@ fn e4_on_the_fixture_fills_every_cell_and_plots() {
         }
     }
     // Starts are 0.5–1.5 m out.
-    assert!((0.5..=1.5).contains(&r.median_start_m), "{}", r.median_start_m);
+    assert!(
+        (0.5..=1.5).contains(&r.median_start_m),
+        "{}",
+        r.median_start_m
+    );
     let dir = tempfile::tempdir().unwrap();
     e4_servo::write_plot(&r, dir.path()).unwrap();
     let png = std::fs::read(dir.path().join(PLOT_FILE)).unwrap();

@@ -237,8 +237,10 @@ pub fn evaluate_e4(
         scene: name.into(),
         message: format!("E4: {e}"),
     };
-    let alignments: Vec<Option<FrameAlignment>> =
-        runs.iter().map(|r| FrameAlignment::new(&r.frames)).collect();
+    let alignments: Vec<Option<FrameAlignment>> = runs
+        .iter()
+        .map(|r| FrameAlignment::new(&r.frames))
+        .collect();
     // One world per scene and field of view (the detection model's FOV differs).
     let mut worlds: Vec<Vec<NavWorld<'_>>> = Vec::new();
     let mut episodes = Vec::new();
@@ -347,7 +349,11 @@ pub fn e4_text(r: &E4Report) -> String {
     for fov in FOVS_DEG {
         s.push_str(&format!("{:<8}", format!("{fov}°")));
         for size in SNAPSHOT_SIZES {
-            match r.cells.get(&fov.to_string()).and_then(|c| c.get(&size_key(size))) {
+            match r
+                .cells
+                .get(&fov.to_string())
+                .and_then(|c| c.get(&size_key(size)))
+            {
                 Some(c) => s.push_str(&format!(
                     " {:>6.3} ({:>4.2})",
                     c.median_error_m, c.within_0_3_m
@@ -383,7 +389,10 @@ pub fn plot_svg(r: &E4Report) -> String {
         })
         .collect();
     line_plot_svg(
-        &format!("E4: median translation error, {} goal/start pairs", r.episodes),
+        &format!(
+            "E4: median translation error, {} goal/start pairs",
+            r.episodes
+        ),
         "snapshot size (keypoints)",
         "median error (m)",
         &cats,

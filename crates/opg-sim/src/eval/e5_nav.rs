@@ -222,8 +222,10 @@ pub fn evaluate_e5(
         scene: name.into(),
         message: format!("E5: {e}"),
     };
-    let alignments: Vec<Option<FrameAlignment>> =
-        runs.iter().map(|r| FrameAlignment::new(&r.frames)).collect();
+    let alignments: Vec<Option<FrameAlignment>> = runs
+        .iter()
+        .map(|r| FrameAlignment::new(&r.frames))
+        .collect();
     let mut worlds = Vec::new();
     let mut navs = Vec::new();
     for ((run, graph), alignment) in runs.iter().zip(graphs).zip(&alignments) {
@@ -258,7 +260,8 @@ pub fn evaluate_e5(
                 .map_err(|e| sim(&runs[s].name, &e))
         })
         .collect();
-    let mut by_scene: Vec<[Vec<NavOutcome>; 2]> = (0..runs.len()).map(|_| [vec![], vec![]]).collect();
+    let mut by_scene: Vec<[Vec<NavOutcome>; 2]> =
+        (0..runs.len()).map(|_| [vec![], vec![]]).collect();
     for (&(s, _, mode), o) in jobs.iter().zip(outcomes) {
         by_scene[s][usize::from(mode == RelayMode::StopAtEveryNode)].push(o?);
     }
@@ -275,7 +278,11 @@ pub fn evaluate_e5(
         );
     }
     let mean = |f: &dyn Fn(&E5Scene) -> f64| {
-        let v: Vec<f64> = per_scene.values().map(f).filter(|x| x.is_finite()).collect();
+        let v: Vec<f64> = per_scene
+            .values()
+            .map(f)
+            .filter(|x| x.is_finite())
+            .collect();
         if v.is_empty() {
             f64::NAN
         } else {

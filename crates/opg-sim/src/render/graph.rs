@@ -142,7 +142,10 @@ pub fn graph_svg(graph: &ObjectPathGraph, opts: &GraphRenderOptions) -> String {
 /// The canvas of [`graph_svg`] before its legend is set, with the legend entries, so that
 /// other pictures (the driven path of `opg sim nav`) can draw over the graph and extend the
 /// legend.
-pub fn graph_canvas(graph: &ObjectPathGraph, opts: &GraphRenderOptions) -> (Canvas, Vec<LegendEntry>) {
+pub fn graph_canvas(
+    graph: &ObjectPathGraph,
+    opts: &GraphRenderOptions,
+) -> (Canvas, Vec<LegendEntry>) {
     let s = &graph.scene;
     let p = &graph.path;
     let mut canvas = Canvas::new(

@@ -3,7 +3,9 @@
 //! view).
 
 use super::RenderError;
-use super::canvas::{Anchor, Canvas, CanvasLayout, LegendEntry, LineCap, Rgb, Style, Swatch, TextStyle};
+use super::canvas::{
+    Anchor, Canvas, CanvasLayout, LegendEntry, LineCap, Rgb, Style, Swatch, TextStyle,
+};
 use super::graph::{GraphRenderOptions, graph_canvas};
 use super::scene::{PictureFormat, write_picture};
 use opg_core::graph::ObjectPathGraph;
@@ -200,6 +202,10 @@ mod tests {
         for t in ["FOV 90°", "FOV 360°", "snapshot size", "all"] {
             assert!(svg.contains(t), "{t}");
         }
-        assert!(super::super::svg_to_png(&svg).unwrap().starts_with(b"\x89PNG"));
+        assert!(
+            super::super::svg_to_png(&svg)
+                .unwrap()
+                .starts_with(b"\x89PNG")
+        );
     }
 }
