@@ -61,6 +61,12 @@ pub struct E5Mode {
     pub transitions: usize,
     /// Transitions within 0.3 m.
     pub successes: usize,
+    /// Failures: reached (passed or converged) but farther than 0.3 m from the node.
+    pub reached_far: usize,
+    /// Failures: matches lost, re-localised and re-planned.
+    pub abandoned: usize,
+    /// Failures: cut short by a timeout or the re-localisation limit (or never started).
+    pub not_reached: usize,
     /// Routes driven.
     pub routes: usize,
     /// Routes that reached their goal.
@@ -175,6 +181,13 @@ pub fn score_mode(outcomes: &[NavOutcome]) -> E5Mode {
         .iter()
         .map(|o| o.transitions.iter().filter(|t| t.success()).count())
         .sum();
+    let count = |f: &dyn Fn(&crate::nav::Transition) -> bool| {
+        outcomes
+            .iter()
+            .flat_map(|o| &o.transitions)
+            .filter(|t| f(t))
+            .count()
+    };
     let ratios: Vec<f64> = outcomes
         .iter()
         .filter(|o| o.reached)
@@ -199,6 +212,9 @@ pub fn score_mode(outcomes: &[NavOutcome]) -> E5Mode {
         },
         transitions,
         successes,
+        reached_far: count(&|t| t.end == TransitionEnd::Reached && !t.success()),
+        abandoned: count(&|t| t.end == TransitionEnd::Abandoned),
+        not_reached: count(&|t| t.end == TransitionEnd::NotReached),
         routes: outcomes.len(),
         reached: outcomes.iter().filter(|o| o.reached).count(),
         relocalisations: outcomes.iter().map(|o| o.relocalisations).sum(),
@@ -308,32 +324,34 @@ pub fn evaluate_e5(
 /// The E5 table of the text report.
 pub fn e5_text(r: &E5Report) -> String {
     let mut s = String::from(
-        "\nE5 route navigation (standard noise; NSR: transitions ending within 0.3 m of the node's\n true position; PLR: driven / graph path length over reached routes; pass-through relays\n vs stopping at every node, same routes and seeds)\n",
+        "\nE5 route navigation (standard noise; NSR: transitions ending within 0.3 m of the node's\n true position; PLR: driven / graph path length over reached routes; pass-through relays\n vs stopping at every node, same routes and seeds; failures of pass-through: reached > 0.3 m /\n lost and re-planned / cut short)\n",
     );
     s.push_str(&format!(
-        "{:<24} {:>6} {:>6} {:>6} {:>8} {:>7} {:>7} {:>7}\n",
-        "scene", "trans", "NSR", "PLR", "reached", "reloc", "NSR_st", "PLR_st"
+        "{:<24} {:>6} {:>6} {:>6} {:>8} {:>7} {:>12} {:>7} {:>7}\n",
+        "scene", "trans", "NSR", "PLR", "reached", "reloc", "far/lost/cut", "NSR_st", "PLR_st"
     ));
     for (name, e) in &r.per_scene {
         let p = &e.pass_through;
         let q = &e.stop_at_every_node;
         s.push_str(&format!(
-            "{name:<24} {:>6} {:>6.3} {:>6.3} {:>8} {:>7} {:>7.3} {:>7.3}\n",
+            "{name:<24} {:>6} {:>6.3} {:>6.3} {:>8} {:>7} {:>12} {:>7.3} {:>7.3}\n",
             p.transitions,
             p.nsr,
             p.plr,
             format!("{}/{}", p.reached, p.routes),
             p.relocalisations,
+            format!("{}/{}/{}", p.reached_far, p.abandoned, p.not_reached),
             q.nsr,
             q.plr
         ));
     }
     s.push_str(&format!(
-        "{:<24} {:>6} {:>6.3} {:>6.3} {:>8} {:>7} {:>7.3} {:>7.3}\n",
+        "{:<24} {:>6} {:>6.3} {:>6.3} {:>8} {:>7} {:>12} {:>7.3} {:>7.3}\n",
         "mean",
         r.transitions,
         r.nsr,
         r.plr,
+        "",
         "",
         "",
         r.stop_at_every_node.nsr,

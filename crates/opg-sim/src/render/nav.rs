@@ -102,7 +102,7 @@ pub fn line_plot_svg(
     let sy = |v: f64| v / y_top * h;
     let sx = |i: usize| i as f64 + 0.5;
     let mut canvas = Canvas::new(
-        [-0.9, -0.45, n + 0.1, h + 0.1],
+        [-0.9, -0.45, n + 0.1, h + 0.22],
         CanvasLayout {
             width_px: 900,
             margin_px: 24.0,
@@ -130,7 +130,7 @@ pub fn line_plot_svg(
     }
     canvas.text([n / 2.0, -0.4], x_label, &TextStyle::label(13.0));
     canvas.text(
-        [-0.85, h + 0.02],
+        [-0.85, h + 0.14],
         y_label,
         &TextStyle::label(13.0).with_anchor(Anchor::Start),
     );
