@@ -7,6 +7,8 @@
 
 pub mod e1_query;
 pub mod e3_retrieval;
+pub mod e4_servo;
+pub mod e5_nav;
 pub mod frames;
 pub mod mapping_score;
 pub mod path_graph_score;
@@ -41,7 +43,15 @@ pub const EXPERIMENTS: &[(&str, &str)] = &[
 ];
 
 /// The experiments this build implements.
-pub const IMPLEMENTED: &[&str] = &["mapping", "scene_graph", "path_graph", "E1", "E3"];
+pub const IMPLEMENTED: &[&str] = &[
+    "mapping",
+    "scene_graph",
+    "path_graph",
+    "E1",
+    "E3",
+    "E4",
+    "E5",
+];
 
 /// The experiments that run on each scene's object–path graph.
 pub const NEEDS_GRAPH: &[&str] = &["E1", "E2", "E3", "E4", "E5", "E6"];
@@ -161,6 +171,12 @@ pub struct EvalReport {
     /// E3, node retrieval, when it ran.
     #[serde(rename = "E3", skip_serializing_if = "Option::is_none")]
     pub e3: Option<e3_retrieval::RetrievalReport>,
+    /// Edge navigation (translation error vs snapshot size and FOV), when it ran.
+    #[serde(rename = "E4", skip_serializing_if = "Option::is_none")]
+    pub e4: Option<e4_servo::E4Report>,
+    /// Route navigation (NSR, PLR), when it ran.
+    #[serde(rename = "E5", skip_serializing_if = "Option::is_none")]
+    pub e5: Option<e5_nav::E5Report>,
 }
 
 impl EvalReport {
@@ -252,6 +268,12 @@ impl EvalReport {
         }
         if let Some(r) = &self.e3 {
             s.push_str(&e3_retrieval::retrieval_text(r));
+        }
+        if let Some(e) = &self.e4 {
+            s.push_str(&e4_servo::e4_text(e));
+        }
+        if let Some(e) = &self.e5 {
+            s.push_str(&e5_nav::e5_text(e));
         }
         for p in &self.pending {
             s.push_str(&format!("  {:<12} pending — needs {}\n", p.key, p.needs));
@@ -528,6 +550,8 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
         path_graph: None,
         e1: None,
         e3: None,
+        e4: None,
+        e5: None,
     };
     let needs_runs = IMPLEMENTED.iter().any(|k| wanted(k));
     let mut runs = Vec::new();
@@ -565,6 +589,19 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
     if wanted("path_graph") {
         report.path_graph = Some(evaluate_path_graph(&runs, opts.seed)?);
         report.ran.push("path_graph".into());
+    }
+    if wanted("E4") {
+        let e4 = e4_servo::evaluate_e4(&runs, &graphs, &e4_servo::E4Config::default(), opts.seed)?;
+        if let Some(dir) = &opts.out {
+            e4_servo::write_plot(&e4, dir)?;
+        }
+        report.e4 = Some(e4);
+        report.ran.push("E4".into());
+    }
+    if wanted("E5") {
+        let cfg = e5_nav::E5Config::default();
+        report.e5 = Some(e5_nav::evaluate_e5(&runs, &graphs, &cfg, opts.seed)?);
+        report.ran.push("E5".into());
     }
     if let Some(dir) = &opts.out {
         let io = |p: &std::path::Path, source| EvalError::Io {
