@@ -1,299 +1,421 @@
-//! Outlier removal: the largest DBSCAN cluster, grid-accelerated (design.md §4.1).
+//! Outlier removal: the largest cluster of a grid DBSCAN (design.md §4.1: "largest DBSCAN-like
+//! cluster, eps 0.1 m, min 10").
+//!
+//! Why cells rather than exact eps-balls: a segment has ~500 points and the mapper must clean
+//! tens of thousands of segments per second (evaluation.md); an exact DBSCAN over surfaces sampled
+//! at 2.5 cm costs tens of distance tests per point, the cell version 27 table reads per occupied
+//! cell, while separating what outlier removal is for (flying pixels, and background bleed more
+//! than a few centimetres behind the object) the same way.
 
-use super::voxel::{KeyMap, floor_i64};
+use std::collections::HashMap;
+use std::hash::BuildHasherDefault;
 
-/// Dense row tables up to this many `(x, y)` rows; larger clouds (far outliers) use a hash.
-const DENSE_ROWS: u64 = 1 << 16;
+use super::voxel::{KeyHasher, floor_i64};
 
-/// Indices (ascending) of the points of the largest DBSCAN cluster of `points`
-/// (`eps_m`, `min_points` counting the point itself). Empty when no point is a core point.
-///
-/// Exact DBSCAN: a point is core when at least `min_points` points (itself included) lie within
-/// `eps` (`dx² + dy² + dz² ≤ eps²` in f32); core points within `eps` of each other are in one
-/// cluster (connected components); a border point joins the cluster of the lowest-index core
-/// point within `eps`. Ties between equally large clusters (border points counted) go to the
-/// one whose lowest core point index is smaller. Points whose coordinates exceed ±1e9 `eps` are
-/// never in a cluster.
-///
-/// How: points are sorted by their cell of side `eps` (linear index x-major, z-minor), so the
-/// neighbours of a point lie in 9 contiguous runs of the sorted array (the cells `z − 1..=z + 1`
-/// of the 9 `(x, y)` rows around it), found once per cell; distances are then counted over those
-/// runs from coordinate arrays in sorted order (branch-free, vectorisable). A cell whose 27-cell
-/// neighbourhood holds fewer than `min_points` points has no core point (no distance tests).
-/// Union-find links core pairs, testing each unordered pair once.
-///
-/// Complexity: O(n log n + n · k) with k the points in the 27 cells around a point.
-pub fn largest_cluster(points: &[[f32; 3]], eps_m: f32, min_points: usize) -> Vec<usize> {
-    let n = points.len();
-    if n == 0 || min_points > n {
-        return Vec::new();
-    }
-    let inv = 1.0 / f64::from(eps_m);
-    let eps2 = eps_m * eps_m;
-    // Cells of side eps: every neighbour within eps is in the 27 cells around a point.
-    let mut cell_xyz: Vec<([i64; 3], u32)> = Vec::with_capacity(n);
-    let mut lo = [i64::MAX; 3];
-    let mut hi = [i64::MIN; 3];
-    for (i, p) in points.iter().enumerate() {
-        let scaled = p.map(|v| f64::from(v) * inv);
-        let c = scaled.map(floor_i64);
-        // NaN floors to 0 in `floor_i64`: excluded explicitly, like an out-of-range point.
-        if scaled.iter().all(|v| !v.is_nan()) && c.iter().all(|v| v.abs() < 1_000_000_000) {
-            for a in 0..3 {
-                lo[a] = lo[a].min(c[a]);
-                hi[a] = hi[a].max(c[a]);
-            }
-            cell_xyz.push((c, i as u32));
-        }
-    }
-    if cell_xyz.is_empty() {
-        return Vec::new();
-    }
-    // Dense numbering over the cloud's cell range, padded by one so that neighbours of any
-    // occupied cell are in range; saturating: a huge range falls back to hashed rows below.
-    let dims = [0, 1, 2].map(|a| (hi[a] - lo[a] + 3) as u64);
-    let rows_total = dims[0].saturating_mul(dims[1]);
-    let dz = dims[2];
-    let row_of = |c: &[i64; 3]| ((c[0] - lo[0] + 1) as u64) * dims[1] + (c[1] - lo[1] + 1) as u64;
-    // Key = row · dz + z: keys of one row are contiguous, rows in x-major order.
-    let mut keyed: Vec<(u64, u32)> = cell_xyz
-        .iter()
-        .map(|(c, i)| (row_of(c).wrapping_mul(dz) + (c[2] - lo[2] + 1) as u64, *i))
-        .collect();
-    drop(cell_xyz);
-    keyed.sort_unstable();
-    let m = keyed.len();
-    let keys: Vec<u64> = keyed.iter().map(|k| k.0).collect();
-    let orig: Vec<u32> = keyed.iter().map(|k| k.1).collect();
-    let xs: Vec<f32> = orig.iter().map(|&i| points[i as usize][0]).collect();
-    let ys: Vec<f32> = orig.iter().map(|&i| points[i as usize][1]).collect();
-    let zs: Vec<f32> = orig.iter().map(|&i| points[i as usize][2]).collect();
-    drop(keyed);
+/// Dense cell tables up to this many cells (the cloud's cell box, padded by one cell); a larger
+/// box (a cloud with far outliers) uses a hash map of cells.
+const DENSE_CELLS: u64 = 1 << 20;
 
-    // Rows: (row id, first sorted position, end).
-    let mut rows: Vec<(u64, u32, u32)> = Vec::new();
-    let mut cells: Vec<(u32, u32)> = Vec::new(); // (start, end) per occupied cell
+/// Points whose cell index exceeds this in any axis are never clustered.
+const MAX_CELL: i64 = 1_000_000_000;
+
+/// The 27 cell offsets in lexicographic `(dx, dy, dz)` order: index 13 is the cell itself, the
+/// 13 after it are the "forward" half of the 26 neighbours (each adjacent pair once).
+const OFFSETS: [[i32; 3]; 27] = {
+    let mut v = [[0i32; 3]; 27];
     let mut i = 0;
-    while i < m {
-        let k = keys[i];
-        let s = i;
-        while i < m && keys[i] == k {
-            i += 1;
-        }
-        cells.push((s as u32, i as u32));
-        let r = k / dz;
-        match rows.last_mut() {
-            Some(last) if last.0 == r => last.2 = i as u32,
-            _ => rows.push((r, s as u32, i as u32)),
-        }
+    while i < 27 {
+        v[i] = [
+            (i / 9) as i32 - 1,
+            ((i / 3) % 3) as i32 - 1,
+            (i % 3) as i32 - 1,
+        ];
+        i += 1;
     }
-    enum RowTable {
-        Dense(Vec<u32>),
-        Hashed(KeyMap<u32>),
-    }
-    let table = if rows_total <= DENSE_ROWS {
-        let mut t = vec![u32::MAX; rows_total as usize];
-        for (j, r) in rows.iter().enumerate() {
-            t[r.0 as usize] = j as u32;
+    v
+};
+const SELF: usize = 13;
+
+/// The cell side as a fraction of eps: `√π / 3`, so that a cell's 3 × 3 block covers as much of
+/// a surface through it, `(3h)² = π·eps²`, as the eps-disc of DBSCAN does — a surface is dense at
+/// the same sampling density.
+pub(crate) const CELL_PER_EPS: f64 = 0.590_817_950_4;
+
+/// Flag of a dense cell's number in the dense cell table.
+const DENSE: u32 = 1 << 31;
+
+/// Reusable buffers of [`ClusterScratch::largest_cluster`] (the dense cell table is kept all
+/// zero between calls, so a call touches only the cells it uses).
+#[derive(Clone, Debug, Default)]
+pub(crate) struct ClusterScratch {
+    /// Per point: its cell number (1-based), 0 when the point is never clustered.
+    point_cell: Vec<u32>,
+    /// Per point: cell indices (valid where `point_cell` is not 0).
+    point_xyz: Vec<[i32; 3]>,
+    /// Per cell (index 0 is a dummy empty cell): cell indices, dense-table index, point count.
+    cell_xyz: Vec<[i32; 3]>,
+    cell_lin: Vec<usize>,
+    count: Vec<u32>,
+    /// Per cell: the 27 cell numbers around it in [`OFFSETS`] order (0 = empty).
+    around: Vec<u32>,
+    dense: Vec<bool>,
+    /// Union-find parents; after a pass, the root of each dense cell.
+    root: Vec<u32>,
+    /// `(border cell, root of an adjacent component)`, once per pair.
+    border: Vec<(u32, u32)>,
+    size: Vec<u32>,
+    keep: Vec<bool>,
+    /// Dense tables over the padded cell box: point count, and cell number (| [`DENSE`]).
+    table_count: Vec<u32>,
+    table_cell: Vec<u32>,
+    hashed: HashMap<(i32, i32, i32), u32, BuildHasherDefault<KeyHasher>>,
+}
+
+/// Indices (ascending) of the points of the largest cluster of a grid DBSCAN of `points`
+/// (`eps_m`, `min_points`); empty when no cell is dense. See [`ClusterScratch::largest_cluster`]
+/// for the definition.
+///
+/// Complexity: O(n + 27 c), c the occupied cells (≤ n).
+pub fn largest_cluster(points: &[[f32; 3]], eps_m: f32, min_points: usize) -> Vec<usize> {
+    let mut scratch = ClusterScratch::default();
+    let mut out = Vec::new();
+    scratch.largest_cluster(points, eps_m, min_points, &mut out);
+    out.into_iter().map(|i| i as usize).collect()
+}
+
+impl ClusterScratch {
+    /// Writes to `out` the indices (ascending) of the points of the largest cluster of a grid
+    /// DBSCAN of `points`; `out` is left empty when no cell is dense.
+    ///
+    /// Definition — DBSCAN on cells of side `h = eps·√π/3 ≈ 0.59 eps` instead of balls of radius
+    /// eps:
+    /// - A point's cell is `floor(p / h)` per axis (in f64). A point with a NaN coordinate or a
+    ///   cell index beyond ±10⁹ (coordinates beyond ±5.9·10⁸ eps) is never in a cluster. Two
+    ///   cells are *adjacent* when their indices differ by at most 1 in every axis (a cell is
+    ///   adjacent to itself).
+    /// - The *density* of a cell is the number of points in the cells adjacent to it (its
+    ///   3 × 3 × 3 block): a superset of the points within h of any of its points and a subset of
+    ///   those within 2√3·h ≈ 2.05 eps. The block's footprint on a surface through it,
+    ///   `(3h)² = π·eps²`, is the eps-disc's area, so a surface is dense at the sampling density
+    ///   DBSCAN needs. A cell is *dense* (its points are core points) when its density is
+    ///   ≥ `min_points`.
+    /// - Adjacent dense cells are joined (connected components). Worst case, two directly joined
+    ///   points are 2√3·h ≈ 2.05 eps apart (0.205 m at eps 0.1 m); a gap narrower than h between
+    ///   points of two dense cells never separates them, one wider than 2√3·h always does.
+    /// - A *cluster* is the points of one component's cells plus those of every non-dense cell
+    ///   adjacent to one of them (border points; a border cell adjacent to two components belongs
+    ///   to both clusters).
+    /// - The largest cluster by point count is returned; ties go to the cluster whose
+    ///   lowest-index point in a dense cell is smaller.
+    ///
+    /// How: cells are numbered in order of their first point, in a dense table over the cloud's
+    /// cell box (a hash map when the box exceeds 2²⁰ cells); per cell, the 27 cell numbers
+    /// around it are read once and serve the density, the union-find (forward half only; the
+    /// root is the lowest cell number, i.e. the cell of the component's lowest-index point) and
+    /// the border test.
+    ///
+    /// Complexity: O(n + 27 c), c the occupied cells (≤ n); no allocation once the buffers have
+    /// grown.
+    pub(crate) fn largest_cluster(
+        &mut self,
+        points: &[[f32; 3]],
+        eps_m: f32,
+        min_points: usize,
+        out: &mut Vec<u32>,
+    ) {
+        out.clear();
+        if points.is_empty() || min_points > points.len() {
+            return;
         }
-        RowTable::Dense(t)
-    } else {
-        RowTable::Hashed(
-            rows.iter()
+        let inv = 1.0 / (f64::from(eps_m) * CELL_PER_EPS);
+        self.point_cell.clear();
+        self.point_xyz.clear();
+        let mut lo = [i64::MAX; 3];
+        let mut hi = [i64::MIN; 3];
+        for p in points {
+            let s = p.map(|v| f64::from(v) * inv);
+            let c = s.map(floor_i64);
+            // NaN floors to 0 in `floor_i64`: excluded explicitly, like an out-of-range point.
+            if s.iter().all(|v| !v.is_nan()) && c.iter().all(|v| v.abs() < MAX_CELL) {
+                for a in 0..3 {
+                    lo[a] = lo[a].min(c[a]);
+                    hi[a] = hi[a].max(c[a]);
+                }
+                self.point_cell.push(1);
+                self.point_xyz.push(c.map(|v| v as i32));
+            } else {
+                self.point_cell.push(0);
+                self.point_xyz.push([0; 3]);
+            }
+        }
+        if lo[0] > hi[0] {
+            return;
+        }
+        self.cell_xyz.clear();
+        self.cell_lin.clear();
+        self.count.clear();
+        self.cell_xyz.push([0; 3]);
+        self.cell_lin.push(0);
+        self.count.push(0);
+        self.dense.clear();
+        self.dense.push(false);
+        self.root.clear();
+        self.root.push(0);
+        self.border.clear();
+        let min_pts = u64::try_from(min_points).unwrap_or(u64::MAX);
+        // Padded by one cell on each side, so that the cells around any occupied cell are in it.
+        let dims = [0, 1, 2].map(|a| (hi[a] - lo[a] + 3) as u64);
+        let volume = dims[0].saturating_mul(dims[1]).saturating_mul(dims[2]);
+        if volume <= DENSE_CELLS {
+            self.dense_table_pass(lo, dims, min_pts);
+        } else {
+            self.hashed_pass(min_pts);
+        }
+        let m = self.count.len();
+        // Cluster sizes: dense cells, then border cells once per adjacent component.
+        self.size.clear();
+        self.size.resize(m, 0);
+        for c in 1..m {
+            if self.dense[c] {
+                self.size[self.root[c] as usize] += self.count[c];
+            }
+        }
+        for &(c, r) in &self.border {
+            self.size[r as usize] += self.count[c as usize];
+        }
+        // Largest; ties → the lower root (the cluster with the lower-index first core point).
+        let mut best: Option<(u32, u32)> = None; // (size, root)
+        for c in 1..m {
+            if self.dense[c]
+                && self.root[c] == c as u32
+                && best.is_none_or(|(s, _)| self.size[c] > s)
+            {
+                best = Some((self.size[c], c as u32));
+            }
+        }
+        let Some((_, best)) = best else {
+            return;
+        };
+        self.keep.clear();
+        self.keep
+            .extend((0..m).map(|c| self.dense[c] && self.root[c] == best));
+        for &(c, r) in &self.border {
+            if r == best {
+                self.keep[c as usize] = true;
+            }
+        }
+        out.extend(
+            self.point_cell
+                .iter()
                 .enumerate()
-                .map(|(j, r)| (r.0, j as u32))
-                .collect(),
-        )
-    };
-    let row_index = |r: u64| -> Option<usize> {
-        match &table {
-            RowTable::Dense(t) => t
-                .get(r as usize)
-                .copied()
-                .filter(|&j| j != u32::MAX)
-                .map(|j| j as usize),
-            RowTable::Hashed(h) => h.get(&r).map(|&j| j as usize),
+                .filter(|(_, c)| **c != 0 && self.keep[**c as usize])
+                .map(|(i, _)| i as u32),
+        );
+    }
+
+    /// Cells, density, components and border cells through dense tables over the padded cell
+    /// box `lo − 1 ..= hi + 1` (`dims` cells per axis): the 3 × 3 × 3 block of a cell is 9 runs
+    /// of 3 consecutive entries.
+    fn dense_table_pass(&mut self, lo: [i64; 3], dims: [u64; 3], min_pts: u64) {
+        let (sx, sy) = ((dims[1] * dims[2]) as usize, dims[2] as usize);
+        let volume = (dims[0] * dims[1] * dims[2]) as usize;
+        if self.table_count.len() < volume {
+            self.table_count.resize(volume, 0);
+            self.table_cell.resize(volume, 0);
         }
-    };
-    let row_deltas: [i64; 9] = {
-        let mut v = [0i64; 9];
-        let mut t = 0;
-        for dx in -1i64..=1 {
-            for dy in -1i64..=1 {
-                v[t] = dx * dims[1] as i64 + dy;
-                t += 1;
-            }
-        }
-        v
-    };
-    // Per cell: the runs of sorted positions holding its 27-cell neighbourhood (≤ 9, empty ones
-    // dropped), in ascending position order (rows ascend with the delta).
-    let mut runs: Vec<(u32, u32)> = Vec::with_capacity(cells.len() * 9);
-    let mut run_start: Vec<u32> = Vec::with_capacity(cells.len() + 1);
-    let mut hood: Vec<u32> = Vec::with_capacity(cells.len());
-    for &(s, _) in &cells {
-        run_start.push(runs.len() as u32);
-        let k = keys[s as usize];
-        let (r, z) = (k / dz, k % dz);
-        let mut total = 0u32;
-        for d in row_deltas {
-            let Some(j) = row_index(r.wrapping_add_signed(d)) else {
+        let (tc, tl) = (&mut self.table_count, &mut self.table_cell);
+        for (pc, xyz) in self.point_cell.iter_mut().zip(&self.point_xyz) {
+            if *pc == 0 {
                 continue;
-            };
-            let (_, rs, re) = rows[j];
-            let row_keys = &keys[rs as usize..re as usize];
-            let base = r.wrapping_add_signed(d) * dz;
-            let a = row_keys.partition_point(|&q| q < base + z - 1);
-            let b = row_keys.partition_point(|&q| q <= base + z + 1);
-            if a < b {
-                runs.push((rs + a as u32, rs + b as u32));
-                total += (b - a) as u32;
+            }
+            let l = (i64::from(xyz[0]) - lo[0] + 1) as usize * sx
+                + (i64::from(xyz[1]) - lo[1] + 1) as usize * sy
+                + (i64::from(xyz[2]) - lo[2] + 1) as usize;
+            if tc[l] == 0 {
+                tl[l] = self.cell_lin.len() as u32;
+                self.cell_lin.push(l);
+            }
+            tc[l] += 1;
+            *pc = tl[l];
+        }
+        let m = self.cell_lin.len();
+        // Density: the 9 (x, y) rows of the block, 3 cells each.
+        let rows: [usize; 9] = [
+            0,
+            sy,
+            2 * sy,
+            sx,
+            sx + sy,
+            sx + 2 * sy,
+            2 * sx,
+            2 * sx + sy,
+            2 * sx + 2 * sy,
+        ];
+        for c in 1..m {
+            let l = self.cell_lin[c];
+            // The block's first entry, (x − 1, y − 1, z − 1).
+            let base = l - sx - sy - 1;
+            let mut density = 0u64;
+            for r in rows {
+                let run = &tc[base + r..base + r + 3];
+                density += u64::from(run[0]) + u64::from(run[1]) + u64::from(run[2]);
+            }
+            self.count.push(tc[l]);
+            let dense = density >= min_pts;
+            self.dense.push(dense);
+            self.root.push(c as u32);
+            if dense {
+                tl[l] |= DENSE;
             }
         }
-        hood.push(total);
-    }
-    run_start.push(runs.len() as u32);
-    let cell_runs = |c: usize| &runs[run_start[c] as usize..run_start[c + 1] as usize];
-    // Points within eps of (px, py, pz) among sorted positions s..e; the same f32 expression as
-    // `(p - q)²` summed x, y, z (no reassociation: results are bit-identical to a scalar test).
-    let count_within = |px: f32, py: f32, pz: f32, s: usize, e: usize| -> u32 {
-        let (xs, ys, zs) = (&xs[s..e], &ys[s..e], &zs[s..e]);
-        let mut c = 0u32;
-        for j in 0..xs.len().min(ys.len()).min(zs.len()) {
-            let (dx, dy, dz) = (px - xs[j], py - ys[j], pz - zs[j]);
-            c += u32::from(dx * dx + dy * dy + dz * dz <= eps2);
-        }
-        c
-    };
-    let within = |a: usize, b: usize| {
-        let (dx, dy, dz) = (xs[a] - xs[b], ys[a] - ys[b], zs[a] - zs[b]);
-        dx * dx + dy * dy + dz * dz <= eps2
-    };
-
-    // Core points (the point itself counts), counting stops once min_points is reached.
-    let min_pts = u32::try_from(min_points).unwrap_or(u32::MAX);
-    let mut core = vec![false; m];
-    let mut cell_of = vec![0u32; m];
-    for (c, &(s, e)) in cells.iter().enumerate() {
-        for p in s..e {
-            cell_of[p as usize] = c as u32;
-        }
-        if hood[c] < min_pts {
-            continue;
-        }
-        for p in s as usize..e as usize {
-            let (px, py, pz) = (xs[p], ys[p], zs[p]);
-            let mut count = 0u32;
-            for &(rs, re) in cell_runs(c) {
-                count += count_within(px, py, pz, rs as usize, re as usize);
-                if count >= min_pts {
-                    break;
-                }
+        // Union-find over dense cells, the 13 forward neighbours (z + 1; y + 1 row; x + 1
+        // plane); the root is the lowest cell number of a component.
+        let forward: [(usize, usize); 5] = [
+            (sx + sy + 2, 1),     // (0, 0, +1)
+            (sx + 2 * sy, 3),     // (0, +1, −1..=+1)
+            (2 * sx, 3),          // (+1, −1, ·)
+            (2 * sx + sy, 3),     // (+1, 0, ·)
+            (2 * sx + 2 * sy, 3), // (+1, +1, ·)
+        ];
+        for c in 1..m {
+            if !self.dense[c] {
+                continue;
             }
-            core[p] = count >= min_pts;
-        }
-    }
-
-    // Union-find over core points (sorted positions); each unordered pair is tested once (q > p).
-    // Non-core points get infinite coordinates in a copy, so the distance test rejects them
-    // without a branch; hits of a block of 16 are collected in a bit mask (vectorisable), and a
-    // hit already pointing at p's root needs no find.
-    let core_coord = |v: &[f32]| -> Vec<f32> {
-        v.iter()
-            .zip(&core)
-            .map(|(x, &c)| if c { *x } else { f32::INFINITY })
-            .collect()
-    };
-    let (cx, cy, cz) = (core_coord(&xs), core_coord(&ys), core_coord(&zs));
-    let mut parent: Vec<u32> = (0..m as u32).collect();
-    fn find(parent: &mut [u32], mut x: u32) -> u32 {
-        while parent[x as usize] != x {
-            parent[x as usize] = parent[parent[x as usize] as usize];
-            x = parent[x as usize];
-        }
-        x
-    }
-    for p in 0..m {
-        if !core[p] {
-            continue;
-        }
-        let (px, py, pz) = (xs[p], ys[p], zs[p]);
-        let mut rp = find(&mut parent, p as u32);
-        for &(rs, re) in cell_runs(cell_of[p] as usize) {
-            let mut j = (rs as usize).max(p + 1);
-            let re = re as usize;
-            while j < re {
-                let end = (j + 16).min(re);
-                let mut hits = 0u32;
-                // Sliced first: no bounds check in the loop, which then vectorises.
-                let (bx, by, bz) = (&cx[j..end], &cy[j..end], &cz[j..end]);
-                for t in 0..bx.len().min(by.len()).min(bz.len()) {
-                    let (dx, dy, dz) = (px - bx[t], py - by[t], pz - bz[t]);
-                    hits |= u32::from(dx * dx + dy * dy + dz * dz <= eps2) << t;
-                }
-                while hits != 0 {
-                    let q = j + hits.trailing_zeros() as usize;
-                    hits &= hits - 1;
-                    if parent[q] == rp {
-                        continue;
+            let base = self.cell_lin[c] - sx - sy - 1;
+            let mut rc = find(&mut self.root, c as u32);
+            for (off, len) in forward {
+                for &v in &tl[base + off..base + off + len] {
+                    if v & DENSE != 0 {
+                        rc = link(&mut self.root, rc, v & !DENSE);
                     }
-                    let rq = find(&mut parent, q as u32);
-                    if rq != rp {
-                        let (a, b) = (rp.min(rq), rp.max(rq));
-                        parent[b as usize] = a;
-                        rp = a;
+                }
+            }
+        }
+        for c in 1..m {
+            if self.dense[c] {
+                let r = find(&mut self.root, c as u32);
+                self.root[c] = r;
+            }
+        }
+        // Border cells: non-dense cells next to dense ones, once per adjacent component.
+        for c in 1..m {
+            if self.dense[c] {
+                continue;
+            }
+            let first = self.border.len();
+            let base = self.cell_lin[c] - sx - sy - 1;
+            for r in rows {
+                for &v in &tl[base + r..base + r + 3] {
+                    if v & DENSE != 0 {
+                        let root = self.root[(v & !DENSE) as usize];
+                        if !self.border[first..].iter().any(|&(_, q)| q == root) {
+                            self.border.push((c as u32, root));
+                        }
                     }
-                    parent[q] = rp;
-                }
-                j = end;
-            }
-        }
-    }
-    // Labels (roots); a border point takes the root of the lowest-index core point within eps.
-    let mut label = vec![u32::MAX; m];
-    for p in 0..m {
-        if core[p] {
-            label[p] = find(&mut parent, p as u32);
-            continue;
-        }
-        let mut best: Option<(u32, usize)> = None;
-        for &(rs, re) in cell_runs(cell_of[p] as usize) {
-            for q in rs as usize..re as usize {
-                if core[q] && best.is_none_or(|(o, _)| orig[q] < o) && within(p, q) {
-                    best = Some((orig[q], q));
                 }
             }
         }
-        if let Some((_, q)) = best {
-            label[p] = find(&mut parent, q as u32);
+        // Back to all zero for the next call.
+        for &l in &self.cell_lin[1..] {
+            tc[l] = 0;
+            tl[l] = 0;
         }
     }
-    // Per root: size (border included) and lowest original index of a core member.
-    let mut size = vec![0u32; m];
-    let mut min_core = vec![u32::MAX; m];
-    for p in 0..m {
-        let l = label[p];
-        if l == u32::MAX {
-            continue;
+
+    /// The same as [`ClusterScratch::dense_table_pass`] with a hash map of cells (a cloud whose
+    /// cell box is too large for a table).
+    fn hashed_pass(&mut self, min_pts: u64) {
+        self.hashed.clear();
+        for (pc, xyz) in self.point_cell.iter_mut().zip(&self.point_xyz) {
+            if *pc == 0 {
+                continue;
+            }
+            let next = self.count.len() as u32;
+            let c = *self.hashed.entry((xyz[0], xyz[1], xyz[2])).or_insert(next);
+            if c == next {
+                self.cell_xyz.push(*xyz);
+                self.count.push(0);
+            }
+            self.count[c as usize] += 1;
+            *pc = c;
         }
-        size[l as usize] += 1;
-        if core[p] {
-            min_core[l as usize] = min_core[l as usize].min(orig[p]);
+        let m = self.count.len();
+        self.around.clear();
+        for c in &self.cell_xyz[1..] {
+            let hashed = &self.hashed;
+            self.around.extend(OFFSETS.iter().map(|o| {
+                hashed
+                    .get(&(c[0] + o[0], c[1] + o[1], c[2] + o[2]))
+                    .copied()
+                    .unwrap_or(0)
+            }));
+        }
+        self.hashed.clear();
+        let around = |c: usize| (c - 1) * 27..c * 27;
+        for c in 1..m {
+            let density: u64 = self.around[around(c)]
+                .iter()
+                .map(|&d| u64::from(self.count[d as usize]))
+                .sum();
+            self.dense.push(density >= min_pts);
+            self.root.push(c as u32);
+        }
+        for c in 1..m {
+            if !self.dense[c] {
+                continue;
+            }
+            let mut rc = find(&mut self.root, c as u32);
+            for k in SELF + 1..27 {
+                let d = self.around[(c - 1) * 27 + k];
+                if d != 0 && self.dense[d as usize] {
+                    rc = link(&mut self.root, rc, d);
+                }
+            }
+        }
+        for c in 1..m {
+            if self.dense[c] {
+                let r = find(&mut self.root, c as u32);
+                self.root[c] = r;
+            }
+        }
+        for c in 1..m {
+            if self.dense[c] {
+                continue;
+            }
+            let first = self.border.len();
+            for k in around(c) {
+                let d = self.around[k] as usize;
+                if d != 0 && self.dense[d] {
+                    let root = self.root[d];
+                    if !self.border[first..].iter().any(|&(_, q)| q == root) {
+                        self.border.push((c as u32, root));
+                    }
+                }
+            }
         }
     }
-    // Largest; ties → the smaller lowest core index.
-    let Some(best) = (0..m)
-        .filter(|&r| size[r] > 0)
-        .max_by(|&a, &b| size[a].cmp(&size[b]).then(min_core[b].cmp(&min_core[a])))
-    else {
-        return Vec::new();
-    };
-    let mut out: Vec<usize> = (0..m)
-        .filter(|&p| label[p] == best as u32)
-        .map(|p| orig[p] as usize)
-        .collect();
-    out.sort_unstable();
-    out
+}
+
+/// The root of `x` (path halving).
+fn find(parent: &mut [u32], mut x: u32) -> u32 {
+    while parent[x as usize] != x {
+        parent[x as usize] = parent[parent[x as usize] as usize];
+        x = parent[x as usize];
+    }
+    x
+}
+
+/// Joins the set of root `ra` with that of `b`; the lower root survives and is returned. A `b`
+/// already pointing at `ra` needs no find.
+fn link(parent: &mut [u32], ra: u32, b: u32) -> u32 {
+    if parent[b as usize] == ra {
+        return ra;
+    }
+    let rb = find(parent, b);
+    let r = ra.min(rb);
+    parent[ra.max(rb) as usize] = r;
+    parent[b as usize] = r;
+    r
 }
 
 #[cfg(test)]
@@ -301,23 +423,28 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    /// Textbook O(n²) DBSCAN with the documented rules, the reference for the grid version.
+    /// The documented definition, point by point in O(n²) (no cell table, no union-find): the
+    /// reference for the grid version.
     fn reference(points: &[[f32; 3]], eps: f32, min_points: usize) -> Vec<usize> {
         let n = points.len();
-        let eps2 = eps * eps;
-        let ok = |p: &[f32; 3]| {
-            p.iter()
-                .all(|v| (f64::from(*v) / f64::from(eps)).abs() < 1e9)
-        };
-        let within = |a: usize, b: usize| {
-            let (p, q) = (points[a], points[b]);
-            let (dx, dy, dz) = (p[0] - q[0], p[1] - q[1], p[2] - q[2]);
-            ok(&p) && ok(&q) && dx * dx + dy * dy + dz * dz <= eps2
+        let h = f64::from(eps) * CELL_PER_EPS;
+        let cell: Vec<Option<[i64; 3]>> = points
+            .iter()
+            .map(|p| {
+                // `floor(p / h)` computed as `floor(p · (1 / h))`, as the grid does.
+                let s = p.map(|v| f64::from(v) * (1.0 / h));
+                (s.iter().all(|v| !v.is_nan() && v.floor().abs() < 1e9))
+                    .then(|| s.map(|v| v.floor() as i64))
+            })
+            .collect();
+        let adjacent = |a: usize, b: usize| match (cell[a], cell[b]) {
+            (Some(x), Some(y)) => (0..3).all(|k| (x[k] - y[k]).abs() <= 1),
+            _ => false,
         };
         let core: Vec<bool> = (0..n)
-            .map(|p| (0..n).filter(|&q| within(p, q)).count() >= min_points)
+            .map(|p| cell[p].is_some() && (0..n).filter(|&q| adjacent(p, q)).count() >= min_points)
             .collect();
-        // Components of the core graph by flood fill; the label is the lowest member index.
+        // Components of core points by flood fill; the label is the lowest member index.
         let mut label = vec![usize::MAX; n];
         for s in 0..n {
             if !core[s] || label[s] != usize::MAX {
@@ -327,35 +454,38 @@ mod tests {
             label[s] = s;
             while let Some(p) = stack.pop() {
                 for q in 0..n {
-                    if core[q] && label[q] == usize::MAX && within(p, q) {
+                    if core[q] && label[q] == usize::MAX && adjacent(p, q) {
                         label[q] = s;
                         stack.push(q);
                     }
                 }
             }
         }
-        for p in 0..n {
-            if !core[p]
-                && let Some(q) = (0..n).find(|&q| core[q] && within(p, q))
-            {
-                label[p] = label[q];
-            }
-        }
-        let mut best: Option<(usize, usize)> = None; // (size, label)
+        let members = |l: usize| -> Vec<usize> {
+            (0..n)
+                .filter(|&p| {
+                    if core[p] {
+                        label[p] == l
+                    } else {
+                        cell[p].is_some()
+                            && (0..n).any(|q| core[q] && label[q] == l && adjacent(p, q))
+                    }
+                })
+                .collect()
+        };
+        let mut best: Option<Vec<usize>> = None;
         for l in (0..n).filter(|&l| core[l] && label[l] == l) {
-            let size = label.iter().filter(|&&x| x == l).count();
-            if best.is_none_or(|(s, _)| size > s) {
-                best = Some((size, l));
+            let m = members(l);
+            if best.as_ref().is_none_or(|b| m.len() > b.len()) {
+                best = Some(m);
             }
         }
-        best.map_or_else(Vec::new, |(_, l)| {
-            (0..n).filter(|&p| label[p] == l).collect()
-        })
+        best.unwrap_or_default()
     }
 
     fn cloud() -> impl Strategy<Value = Vec<[f32; 3]>> {
-        // Clumps and a sprinkle of noise in a 1 m box, on a 2.5 cm-ish lattice at times (ties
-        // of distance exactly eps), occasionally far away.
+        // Clumps and a sprinkle of noise in a 1 m box, on a 2.5 cm lattice at times (points on
+        // cell boundaries), occasionally far away (the hashed table).
         let pt = prop_oneof![
             8 => [0.0f32..1.0, 0.0f32..1.0, 0.0f32..0.3],
             2 => (0i32..40, 0i32..40).prop_map(|(x, y)| [x as f32 * 0.025, y as f32 * 0.025, 0.5]),
@@ -365,8 +495,8 @@ mod tests {
     }
 
     fn dense_cloud() -> impl Strategy<Value = Vec<[f32; 3]>> {
-        // Dense clumps (cells of eps / 2 holding ≥ min_points points: the all-core shortcut),
-        // thin strips that link only through cells two apart, and scattered noise.
+        // Dense clumps, thin strips whose cells link only diagonally or through one cell, and
+        // scattered noise (border cells next to two components).
         let pt = prop_oneof![
             6 => [0.0f32..0.12, 0.0f32..0.12, 0.0f32..0.12],
             3 => (0i32..60, 0i32..2).prop_map(|(x, y)| [0.3 + x as f32 * 0.045, y as f32 * 0.07, 0.0]),
@@ -376,7 +506,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig { cases: 200, failure_persistence: None, ..ProptestConfig::default() })]
+        #![proptest_config(ProptestConfig { cases: 300, failure_persistence: None, ..ProptestConfig::default() })]
         #[test]
         fn grid_dbscan_equals_the_reference(pts in cloud(), min_points in 1usize..14, eps in prop_oneof![Just(0.1f32), 0.03f32..0.3]) {
             prop_assert_eq!(largest_cluster(&pts, eps, min_points), reference(&pts, eps, min_points));
@@ -385,6 +515,18 @@ mod tests {
         #[test]
         fn grid_dbscan_equals_the_reference_on_dense_clouds(pts in dense_cloud(), min_points in 1usize..30) {
             prop_assert_eq!(largest_cluster(&pts, 0.1, min_points), reference(&pts, 0.1, min_points));
+        }
+
+        #[test]
+        fn scratch_reuse_changes_nothing(a in dense_cloud(), b in cloud(), min_points in 1usize..20) {
+            // One scratch through clouds of different extents (dense and hashed tables).
+            let mut s = ClusterScratch::default();
+            let mut out = Vec::new();
+            for pts in [&a, &b, &a, &b] {
+                s.largest_cluster(pts, 0.1, min_points, &mut out);
+                let got: Vec<usize> = out.iter().map(|&i| i as usize).collect();
+                prop_assert_eq!(got, reference(pts, 0.1, min_points));
+            }
         }
     }
 
@@ -421,6 +563,18 @@ mod tests {
     }
 
     #[test]
+    fn bleed_behind_the_object_is_dropped_beyond_sqrt3_eps() {
+        // The object at z = 1.0; a patch of background 0.25 m behind it (> 2√3·h): dropped.
+        let mut pts = plane([0.0, 0.0, 1.0], 12, 0.025);
+        pts.extend(plane([0.0, 0.0, 1.25], 3, 0.025));
+        assert_eq!(largest_cluster(&pts, 0.1, 10), (0..144).collect::<Vec<_>>());
+        // 4 cm behind (< h ≈ 5.9 cm): part of the object.
+        let mut near = plane([0.0, 0.0, 1.0], 12, 0.025);
+        near.extend(plane([0.0, 0.0, 1.04], 3, 0.025));
+        assert_eq!(largest_cluster(&near, 0.1, 10).len(), 153);
+    }
+
+    #[test]
     fn clusters_link_through_chains_of_core_points() {
         // A 2 m long strip 3 points wide: one cluster although its ends are far apart.
         let mut pts = Vec::new();
@@ -430,6 +584,45 @@ mod tests {
             }
         }
         assert_eq!(largest_cluster(&pts, 0.1, 10).len(), 240);
+    }
+
+    #[test]
+    fn border_points_belong_to_both_clusters_but_do_not_link_them() {
+        // Along x, cells of h: A = 9 points in cell −2 and 1 in cell −1; one point in cell 0
+        // (density 3: a border cell of both sides); B = 1 point in cell 1 and 12 in cell 2. Cells
+        // −1 and 1 are dense but not adjacent: A and B stay two clusters, cell 0 is in both.
+        let h = (0.1 * CELL_PER_EPS) as f32;
+        let at = |cell: i32, n: usize| -> Vec<[f32; 3]> {
+            (0..n)
+                .map(|i| {
+                    [
+                        h * (cell as f32 + 0.2) + 0.0005 * i as f32,
+                        0.3 * h,
+                        0.3 * h,
+                    ]
+                })
+                .collect()
+        };
+        let build = |a: usize| {
+            let mut v = at(-2, a);
+            v.extend(at(-1, 1));
+            v.extend(at(0, 1));
+            v.extend(at(1, 1));
+            v.extend(at(2, 12));
+            v
+        };
+        // |A| = 10 + 1, |B| = 13 + 1: B with the border point.
+        let b_wins = build(9);
+        assert_eq!(
+            largest_cluster(&b_wins, 0.1, 10),
+            (10..24).collect::<Vec<_>>()
+        );
+        // |A| = 16 + 1 > 14: A with the same border point.
+        let a_wins = build(15);
+        assert_eq!(
+            largest_cluster(&a_wins, 0.1, 10),
+            (0..=16).collect::<Vec<_>>()
+        );
     }
 
     #[test]

@@ -5,12 +5,12 @@ use std::collections::BTreeMap;
 use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 
-use super::cluster::largest_cluster;
+use super::cluster::ClusterScratch;
 use super::config::{MapError, MapperConfig, OverlapNorm};
 use super::index::AabbGrid;
 use super::structure::{StructureKeys, StructureMap};
 use super::types::{FrameVisibility, FusedObject, MapResult, MapStats};
-use super::voxel::{Aabb, VoxelCloud, neighbour_offsets, voxel_downsample};
+use super::voxel::{Aabb, DownsampleScratch, Offsets, VoxelCloud, key_of, neighbour_offsets};
 use crate::ObjectId;
 use crate::recording::{Frame, Pose3, Segment};
 
@@ -80,6 +80,8 @@ pub trait CaptionHook: Send + Sync {
 /// A segment after cleaning (world frame).
 struct Cleaned {
     points: Vec<[f32; 3]>,
+    /// Packed voxel key of each point (at the mapper's voxel size).
+    keys: Vec<u64>,
     aabb: Aabb,
     nonfinite: u64,
     out_of_range: u64,
@@ -134,11 +136,10 @@ fn dot(a: &[f32], b: &[f32]) -> f64 {
 /// [`Mapper::add`]), then [`Mapper::finish`].
 pub struct Mapper {
     config: MapperConfig,
-    inv_voxel: f64,
     delta_m: f32,
-    offsets: Vec<i64>,
-    /// Voxel key offsets within δ_f (the fragment join's contact radius).
-    fragment_offsets: Vec<i64>,
+    offsets: Offsets,
+    /// Voxel offsets within δ_f (the fragment join's contact radius).
+    fragment_offsets: Offsets,
     feature_dim: Option<usize>,
     objects: Vec<Obj>,
     /// Union-find parent over object ids (a merged object points at its survivor).
@@ -148,6 +149,7 @@ pub struct Mapper {
     visibility: Vec<(u32, u64, Pose3, Vec<u32>)>,
     structure: StructureMap,
     stats: MapStats,
+    scratch: ScratchPool,
 }
 
 impl Mapper {
@@ -157,7 +159,6 @@ impl Mapper {
         let delta = config.overlap_radius();
         let reach = (delta / config.voxel_size_m).ceil().max(1.0) as i64;
         Ok(Mapper {
-            inv_voxel: 1.0 / config.voxel_size_m,
             delta_m: delta as f32,
             offsets: neighbour_offsets(reach),
             fragment_offsets: neighbour_offsets(
@@ -172,6 +173,7 @@ impl Mapper {
             visibility: Vec::new(),
             structure: StructureMap::new(config.structure_voxel_m),
             stats: MapStats::default(),
+            scratch: ScratchPool::new(),
             config,
         })
     }
@@ -226,7 +228,7 @@ impl Mapper {
             .enumerate()
             .flat_map(|(fi, f)| (0..f.segments.len()).map(move |si| (fi, si)))
             .collect();
-        let (cfg, structure) = (&self.config, &self.structure);
+        let (cfg, structure, scratch) = (&self.config, &self.structure, &self.scratch);
         let (prepared, keys): (Vec<(Cleaned, Vec<f32>)>, Vec<StructureKeys>) = rayon::join(
             || {
                 jobs.par_iter()
@@ -235,7 +237,7 @@ impl Mapper {
                         let (r, t) = &poses[fi];
                         let mut f = s.feature.clone();
                         crate::feature::normalize(&mut f);
-                        (clean_segment(s, r, t, cfg), f)
+                        (scratch.with(|sc| clean_segment(s, r, t, cfg, sc)), f)
                     })
                     .collect()
             },
@@ -265,7 +267,6 @@ impl Mapper {
         features: Vec<Vec<f32>>,
         structure_keys: &StructureKeys,
     ) {
-        let inv_voxel = self.inv_voxel;
         let matches: Vec<Option<u32>> = cleaned
             .par_iter()
             .zip(features.par_iter())
@@ -307,7 +308,7 @@ impl Mapper {
             };
             let o = &mut self.objects[id as usize];
             o.cloud
-                .insert_all(&c.points, inv_voxel, self.config.max_object_points);
+                .insert_all(&c.points, &c.keys, self.config.max_object_points);
             // Paper eq. 1: f = Σ w_i f_i, w_i = n(S_i) / Σ n(S_j).
             for (acc, x) in o.feature_sum.iter_mut().zip(&features[si]) {
                 *acc += n as f64 * f64::from(*x);
@@ -440,7 +441,7 @@ impl Mapper {
             if !o.alive || !o.cloud.aabb.intersects(&c.aabb, self.delta_m) {
                 continue;
             }
-            let Some((ov, cs)) = self.similarity(&c.points, feature, o) else {
+            let Some((ov, cs)) = self.similarity(&c.points, &c.keys, feature, o) else {
                 continue;
             };
             let score = ov + cs;
@@ -453,7 +454,13 @@ impl Mapper {
 
     /// `(O, C)` of points+feature against object `o` when both pass their thresholds.
     /// `a` counts the query's points with a neighbour of `o` within δ.
-    fn similarity(&self, points: &[[f32; 3]], feature: &[f32], o: &Obj) -> Option<(f64, f64)> {
+    fn similarity(
+        &self,
+        points: &[[f32; 3]],
+        keys: &[u64],
+        feature: &[f32],
+        o: &Obj,
+    ) -> Option<(f64, f64)> {
         let cs = dot(feature, &o.feature_unit);
         if cs < self.config.cosine_threshold {
             return None;
@@ -466,13 +473,9 @@ impl Mapper {
         if points.len() < needed {
             return None;
         }
-        let a = o.cloud.count_with_neighbour(
-            points,
-            self.inv_voxel,
-            self.delta_m,
-            &self.offsets,
-            needed,
-        );
+        let a = o
+            .cloud
+            .count_with_neighbour(points, keys, self.delta_m, &self.offsets, needed);
         if a < needed {
             return None;
         }
@@ -512,7 +515,7 @@ impl Mapper {
         }
         let a = large.cloud.count_with_neighbour(
             &small.cloud.points,
-            self.inv_voxel,
+            &small.cloud.keys,
             cfg.fragment_radius_m as f32,
             &self.fragment_offsets,
             needed,
@@ -568,7 +571,12 @@ impl Mapper {
                         (oj, oi)
                     };
                     let Some((ov, cs)) = self
-                        .similarity(&small.cloud.points, &small.feature_unit, large)
+                        .similarity(
+                            &small.cloud.points,
+                            &small.cloud.keys,
+                            &small.feature_unit,
+                            large,
+                        )
                         .or_else(|| self.fragment_similarity(small, large))
                     else {
                         continue;
@@ -607,9 +615,8 @@ impl Mapper {
         self.grid.remove(j);
         self.parent[j as usize] = i;
         let cap = self.config.max_object_points;
-        let inv = self.inv_voxel;
         let oi = &mut self.objects[i as usize];
-        oi.cloud.insert_all(&oj.cloud.points, inv, cap);
+        oi.cloud.insert_all(&oj.cloud.points, &oj.cloud.keys, cap);
         for (a, b) in oi.feature_sum.iter_mut().zip(&oj.feature_sum) {
             *a += b;
         }
@@ -743,18 +750,56 @@ fn to_fused(id: ObjectId, o: &Obj, hook: Option<&dyn CaptionHook>) -> FusedObjec
     }
 }
 
+/// Reusable buffers of [`clean_segment`] (one per worker thread, see [`ScratchPool`]).
+#[derive(Default)]
+struct CleanScratch {
+    world: Vec<[f32; 3]>,
+    down: Vec<[f32; 3]>,
+    down_keys: Vec<u64>,
+    keep: Vec<u32>,
+    downsample: DownsampleScratch,
+    cluster: ClusterScratch,
+}
+
+/// One [`CleanScratch`] per rayon worker (and one for other threads), so that cleaning does not
+/// allocate its big buffers per segment. The buffers never influence a result.
+struct ScratchPool(Vec<std::sync::Mutex<CleanScratch>>);
+
+impl ScratchPool {
+    fn new() -> ScratchPool {
+        ScratchPool(
+            (0..=rayon::current_num_threads())
+                .map(|_| std::sync::Mutex::new(CleanScratch::default()))
+                .collect(),
+        )
+    }
+
+    /// Runs `f` with this thread's scratch (a fresh one if it is busy: a thread of another
+    /// pool sharing the index).
+    fn with<R>(&self, f: impl FnOnce(&mut CleanScratch) -> R) -> R {
+        let last = self.0.len() - 1;
+        let i = rayon::current_thread_index().map_or(last, |i| i.min(last));
+        match self.0[i].try_lock() {
+            Ok(mut s) => f(&mut s),
+            Err(_) => f(&mut CleanScratch::default()),
+        }
+    }
+}
+
 /// Per segment (design.md §4.1): to world, drop non-finite points, voxel-downsample, keep the
-/// largest DBSCAN cluster.
+/// largest grid-DBSCAN cluster ([`ClusterScratch::largest_cluster`]).
 fn clean_segment(
     s: &Segment,
     rotation: &Matrix3<f64>,
     translation: &Vector3<f64>,
     cfg: &MapperConfig,
+    scratch: &mut CleanScratch,
 ) -> Cleaned {
     let mut nonfinite = 0u64;
     let r = rotation;
     let t = translation;
-    let mut world = Vec::with_capacity(s.points_in_camera.len());
+    let world = &mut scratch.world;
+    world.clear();
     for p in &s.points_in_camera {
         let (x, y, z) = (f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
         let w = [
@@ -768,16 +813,32 @@ fn clean_segment(
             nonfinite += 1;
         }
     }
-    let (down, out_of_range) = voxel_downsample(&world, cfg.voxel_size_m);
-    let keep = largest_cluster(&down, cfg.outlier_eps_m as f32, cfg.outlier_min_points);
-    let points: Vec<[f32; 3]> = if keep.len() == down.len() {
-        down
-    } else {
-        keep.into_iter().map(|i| down[i]).collect()
-    };
+    let out_of_range = scratch.downsample.downsample(
+        world,
+        1.0 / cfg.voxel_size_m,
+        &mut scratch.down,
+        &mut scratch.down_keys,
+    );
+    scratch.cluster.largest_cluster(
+        &scratch.down,
+        cfg.outlier_eps_m as f32,
+        cfg.outlier_min_points,
+        &mut scratch.keep,
+    );
+    let points: Vec<[f32; 3]> = scratch
+        .keep
+        .iter()
+        .map(|&i| scratch.down[i as usize])
+        .collect();
+    let keys: Vec<u64> = scratch
+        .keep
+        .iter()
+        .map(|&i| scratch.down_keys[i as usize])
+        .collect();
     Cleaned {
         aabb: Aabb::of(&points),
         points,
+        keys,
         nonfinite,
         out_of_range,
     }
@@ -794,10 +855,17 @@ pub fn overlap_ratio(
     norm: OverlapNorm,
 ) -> f64 {
     let inv = 1.0 / voxel_size_m;
+    // Points beyond the voxel grid's range are neither stored nor counted.
+    let keyed = |s: &[[f32; 3]]| -> (Vec<[f32; 3]>, Vec<u64>) {
+        s.iter()
+            .filter_map(|p| key_of(*p, inv).map(|k| (*p, k)))
+            .unzip()
+    };
+    let ((bp, bk), (ap, ak)) = (keyed(b), keyed(a));
     let mut cloud = VoxelCloud::new();
-    cloud.insert_all(b, inv, usize::MAX);
+    cloud.insert_all(&bp, &bk, usize::MAX);
     let reach = (delta_m / voxel_size_m).ceil().max(1.0) as i64;
-    let hits = cloud.count_with_neighbour(a, inv, delta_m as f32, &neighbour_offsets(reach), 0);
+    let hits = cloud.count_with_neighbour(&ap, &ak, delta_m as f32, &neighbour_offsets(reach), 0);
     let d = match norm {
         OverlapNorm::Max => a.len().max(cloud.len()),
         OverlapNorm::Counted => a.len(),

@@ -97,40 +97,100 @@ pub(crate) fn add_delta(key: u64, delta: i64) -> u64 {
 /// Voxel downsampling: one point per occupied voxel (the mean of its points), in ascending key
 /// order. Points whose voxel index is out of range are dropped and counted in the second value.
 ///
-/// Complexity: O(n log n) (a sort of the keys; no hashing).
+/// Complexity: O(n log n) (hashing, then a sort of the occupied voxels).
 pub fn voxel_downsample(points: &[[f32; 3]], voxel_size_m: f64) -> (Vec<[f32; 3]>, u64) {
-    let inv = 1.0 / voxel_size_m;
-    let mut keyed: Vec<(u64, u32)> = Vec::with_capacity(points.len());
-    let mut out_of_range = 0u64;
-    for (i, p) in points.iter().enumerate() {
-        match key_of(*p, inv) {
-            Some(k) => keyed.push((k, i as u32)),
-            None => out_of_range += 1,
+    let mut scratch = DownsampleScratch::default();
+    let (mut out, mut keys) = (Vec::new(), Vec::new());
+    let oor = scratch.downsample(points, 1.0 / voxel_size_m, &mut out, &mut keys);
+    let mut keyed: Vec<(u64, [f32; 3])> = keys.into_iter().zip(out).collect();
+    // Keys are unique: the order is total.
+    keyed.sort_unstable_by_key(|k| k.0);
+    (keyed.into_iter().map(|k| k.1).collect(), oor)
+}
+
+/// Reusable buffers of [`DownsampleScratch::downsample`]: an open-addressing table of voxel keys
+/// (kept all empty between calls) and per-voxel sums.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct DownsampleScratch {
+    /// `key + 1` per slot, 0 = empty.
+    slot_key: Vec<u64>,
+    slot_voxel: Vec<u32>,
+    /// The slot of each voxel (to empty the table after a call).
+    slot_of: Vec<u32>,
+    sum: Vec<[f64; 3]>,
+    count: Vec<u32>,
+}
+
+impl DownsampleScratch {
+    /// Voxel downsampling at voxel side `inv_voxel⁻¹` into `out` (cleared first): one point per
+    /// occupied voxel, the mean of its points (f64 sums in input order), **in order of each
+    /// voxel's first point**; the packed key ([`pack`]) of each output point's voxel in `keys`.
+    /// Returns the points dropped as out of range.
+    ///
+    /// Complexity: O(n) expected (linear probing in a table of ≥ 2n slots); no allocation once the
+    /// buffers have grown.
+    pub(crate) fn downsample(
+        &mut self,
+        points: &[[f32; 3]],
+        inv_voxel: f64,
+        out: &mut Vec<[f32; 3]>,
+        keys: &mut Vec<u64>,
+    ) -> u64 {
+        out.clear();
+        keys.clear();
+        self.sum.clear();
+        self.count.clear();
+        self.slot_of.clear();
+        let bits = (2 * points.len())
+            .max(64)
+            .next_power_of_two()
+            .trailing_zeros();
+        let size = 1usize << bits;
+        if self.slot_key.len() < size {
+            self.slot_key.resize(size, 0);
+            self.slot_voxel.resize(size, 0);
         }
-    }
-    keyed.sort_unstable();
-    let mut out = Vec::with_capacity(keyed.len());
-    let mut i = 0;
-    while i < keyed.len() {
-        let k = keyed[i].0;
-        let mut sum = [0.0f64; 3];
-        let mut n = 0u32;
-        while i < keyed.len() && keyed[i].0 == k {
-            let p = points[keyed[i].1 as usize];
+        let mask = size - 1;
+        let mut out_of_range = 0u64;
+        for p in points {
+            let Some(k) = key_of(*p, inv_voxel) else {
+                out_of_range += 1;
+                continue;
+            };
+            let mut s = (k.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> (64 - bits)) as usize;
+            let v = loop {
+                let sk = self.slot_key[s];
+                if sk == k + 1 {
+                    break self.slot_voxel[s] as usize;
+                }
+                if sk == 0 {
+                    let v = keys.len();
+                    self.slot_key[s] = k + 1;
+                    self.slot_voxel[s] = v as u32;
+                    keys.push(k);
+                    self.slot_of.push(s as u32);
+                    self.sum.push([0.0; 3]);
+                    self.count.push(0);
+                    break v;
+                }
+                s = (s + 1) & mask;
+            };
+            let sum = &mut self.sum[v];
             for a in 0..3 {
                 sum[a] += f64::from(p[a]);
             }
-            n += 1;
-            i += 1;
+            self.count[v] += 1;
         }
-        let nf = f64::from(n);
-        out.push([
-            (sum[0] / nf) as f32,
-            (sum[1] / nf) as f32,
-            (sum[2] / nf) as f32,
-        ]);
+        out.extend(self.sum.iter().zip(&self.count).map(|(s, &n)| {
+            let nf = f64::from(n);
+            [(s[0] / nf) as f32, (s[1] / nf) as f32, (s[2] / nf) as f32]
+        }));
+        // Back to all empty.
+        for &s in &self.slot_of {
+            self.slot_key[s as usize] = 0;
+        }
+        out_of_range
     }
-    (out, out_of_range)
 }
 
 /// Axis-aligned box `[min, max]` (m, world).
@@ -172,26 +232,68 @@ impl Aabb {
     }
 }
 
-/// An object's points: one per voxel (the running mean of what fell in it), hashed by voxel key,
+/// The voxel indices of a key from [`pack`].
+#[inline]
+pub(crate) fn unpack(k: u64) -> [i64; 3] {
+    let field = |shift: u32| ((k >> shift) & ((1 << BITS) - 1)) as i64 - OFFSET;
+    [field(2 * BITS), field(BITS), field(0)]
+}
+
+/// Dense voxel tables up to this many voxels (the object's padded voxel box: 8 MiB of `u32`); an
+/// object whose box grows beyond it is indexed by a hash map instead.
+const DENSE_VOXELS: u64 = 1 << 21;
+
+/// Where an object's voxels are: a dense table over its voxel box (grown with a margin as the
+/// object grows), or a hash map of voxel keys for an object too large for a table.
+#[derive(Clone, Debug)]
+enum VoxelIndex {
+    /// `slots[(x · dims[1] + y) · dims[2] + z]` = point index + 1 (0 = empty) for the voxel
+    /// `lo + (x, y, z)`.
+    Dense {
+        lo: [i64; 3],
+        dims: [i64; 3],
+        slots: Vec<u32>,
+    },
+    Hashed(KeyMap<u32>),
+}
+
+/// An object's points: one per voxel (the running mean of what fell in it), indexed by voxel,
 /// capped by bottom-k subsampling on `mix(key)` (deterministic, spatially uniform, and a dropped
 /// voxel stays dropped, so a capped object stops growing in cost).
+///
+/// Why a dense table: an object is a few thousand voxels in a box of a few ten thousand, and a
+/// table read is several times cheaper than a hash lookup — the association and the insertion
+/// do one per segment point and neighbour voxel.
 #[derive(Clone, Debug)]
 pub(crate) struct VoxelCloud {
-    index: KeyMap<u32>,
+    index: VoxelIndex,
     pub points: Vec<[f32; 3]>,
     counts: Vec<u32>,
-    keys: Vec<u64>,
+    /// Packed voxel key of each point.
+    pub keys: Vec<u64>,
     /// Voxels with `mix(key) > keep_max` are not stored (u64::MAX until the cap is first hit).
     keep_max: u64,
     /// Contains every stored point (may be slightly loose after running-mean updates).
     pub aabb: Aabb,
 }
 
+/// Neighbour voxels of a voxel (see [`neighbour_offsets`]): as index offsets and as packed-key
+/// deltas, in the same order.
+#[derive(Clone, Debug)]
+pub(crate) struct Offsets {
+    pub xyz: Vec<[i64; 3]>,
+    pub delta: Vec<i64>,
+}
+
 impl VoxelCloud {
-    /// A cloud from points already downsampled at the same voxel size (one per voxel).
+    /// An empty cloud.
     pub fn new() -> VoxelCloud {
         VoxelCloud {
-            index: KeyMap::default(),
+            index: VoxelIndex::Dense {
+                lo: [0; 3],
+                dims: [0; 3],
+                slots: Vec::new(),
+            },
             points: Vec::new(),
             counts: Vec::new(),
             keys: Vec::new(),
@@ -204,17 +306,106 @@ impl VoxelCloud {
         self.points.len()
     }
 
-    /// Inserts (re-downsamples) points, then applies the cap.
-    pub fn insert_all(&mut self, points: &[[f32; 3]], inv_voxel: f64, cap: usize) {
-        for p in points {
-            let Some(k) = key_of(*p, inv_voxel) else {
-                continue;
-            };
+    /// The point index stored for voxel `v` (key `k`), if any.
+    #[inline]
+    fn get(&self, v: [i64; 3], k: u64) -> Option<u32> {
+        match &self.index {
+            VoxelIndex::Dense { lo, dims, slots } => {
+                let (x, y, z) = (v[0] - lo[0], v[1] - lo[1], v[2] - lo[2]);
+                // One unsigned compare per axis covers both ends.
+                if (x as u64) < dims[0] as u64
+                    && (y as u64) < dims[1] as u64
+                    && (z as u64) < dims[2] as u64
+                {
+                    let s = slots[((x * dims[1] + y) * dims[2] + z) as usize];
+                    (s != 0).then(|| s - 1)
+                } else {
+                    None
+                }
+            }
+            VoxelIndex::Hashed(h) => h.get(&k).copied(),
+        }
+    }
+
+    /// Makes the dense table cover the voxels of `keys` (re-laid out with a margin), or switches
+    /// to the hash map when that table would be too large.
+    fn cover(&mut self, keys: &[u64]) {
+        let (lo, dims) = match &self.index {
+            VoxelIndex::Dense { lo, dims, .. } => (*lo, *dims),
+            VoxelIndex::Hashed(_) => return,
+        };
+        let (mut need_lo, mut need_hi) = ([i64::MAX; 3], [i64::MIN; 3]);
+        // Voxels the cap would reject need no slot.
+        for &k in keys.iter().filter(|&&k| mix(k) <= self.keep_max) {
+            let v = unpack(k);
+            for a in 0..3 {
+                need_lo[a] = need_lo[a].min(v[a]);
+                need_hi[a] = need_hi[a].max(v[a]);
+            }
+        }
+        if need_lo[0] > need_hi[0] {
+            return;
+        }
+        let inside = (0..3).all(|a| need_lo[a] >= lo[a] && need_hi[a] < lo[a] + dims[a]);
+        if inside {
+            return;
+        }
+        if dims[0] > 0 {
+            for a in 0..3 {
+                need_lo[a] = need_lo[a].min(lo[a]);
+                need_hi[a] = need_hi[a].max(lo[a] + dims[a] - 1);
+            }
+        }
+        // A margin of 4 voxels + 1/8 of the extent on each side: a growing object re-lays its
+        // table out a few times, not per segment.
+        let mut new_lo = [0i64; 3];
+        let mut new_dims = [0i64; 3];
+        for a in 0..3 {
+            let margin = 4 + (need_hi[a] - need_lo[a]) / 8;
+            new_lo[a] = need_lo[a] - margin;
+            new_dims[a] = need_hi[a] - need_lo[a] + 1 + 2 * margin;
+        }
+        let volume = (new_dims[0] as u64)
+            .saturating_mul(new_dims[1] as u64)
+            .saturating_mul(new_dims[2] as u64);
+        self.index = if volume <= DENSE_VOXELS {
+            VoxelIndex::Dense {
+                lo: new_lo,
+                dims: new_dims,
+                slots: vec![0; volume as usize],
+            }
+        } else {
+            VoxelIndex::Hashed(KeyMap::default())
+        };
+        for i in 0..self.keys.len() {
+            let k = self.keys[i];
+            self.set(k, i as u32);
+        }
+    }
+
+    /// Records point `i` for voxel key `k` (which the table covers).
+    fn set(&mut self, k: u64, i: u32) {
+        match &mut self.index {
+            VoxelIndex::Dense { lo, dims, slots } => {
+                let v = unpack(k);
+                let (x, y, z) = (v[0] - lo[0], v[1] - lo[1], v[2] - lo[2]);
+                slots[((x * dims[1] + y) * dims[2] + z) as usize] = i + 1;
+            }
+            VoxelIndex::Hashed(h) => {
+                h.insert(k, i);
+            }
+        }
+    }
+
+    /// Inserts (re-downsamples) points with their packed voxel keys, then applies the cap.
+    pub fn insert_all(&mut self, points: &[[f32; 3]], keys: &[u64], cap: usize) {
+        self.cover(keys);
+        for (p, &k) in points.iter().zip(keys) {
             if mix(k) > self.keep_max {
                 continue;
             }
-            match self.index.get(&k) {
-                Some(&i) => {
+            match self.get(unpack(k), k) {
+                Some(i) => {
                     let i = i as usize;
                     self.counts[i] += 1;
                     let w = 1.0 / self.counts[i] as f32;
@@ -224,7 +415,8 @@ impl VoxelCloud {
                     }
                 }
                 None => {
-                    self.index.insert(k, self.points.len() as u32);
+                    let i = self.points.len() as u32;
+                    self.set(k, i);
                     self.points.push(*p);
                     self.counts.push(1);
                     self.keys.push(k);
@@ -248,10 +440,13 @@ impl VoxelCloud {
         let old_points = std::mem::take(&mut self.points);
         let old_counts = std::mem::take(&mut self.counts);
         let old_keys = std::mem::take(&mut self.keys);
-        self.index.clear();
+        match &mut self.index {
+            VoxelIndex::Dense { slots, .. } => slots.fill(0),
+            VoxelIndex::Hashed(h) => h.clear(),
+        }
         for ((p, c), k) in old_points.into_iter().zip(old_counts).zip(old_keys) {
             if mix(k) <= self.keep_max {
-                self.index.insert(k, self.points.len() as u32);
+                self.set(k, self.points.len() as u32);
                 self.points.push(p);
                 self.counts.push(c);
                 self.keys.push(k);
@@ -260,38 +455,47 @@ impl VoxelCloud {
         self.aabb = Aabb::of(&self.points);
     }
 
-    /// Number of `query` points with a stored point within `delta` (paper §III-A's
-    /// `a(S_m, S_n)`), looking only at the voxels that can hold one (`offsets`). Stops early,
-    /// returning a value `< needed`, once `needed` can no longer be reached.
+    /// Number of `query` points (with packed voxel keys `query_keys`) with a stored point within
+    /// `delta` (paper §III-A's `a(S_m, S_n)`), looking only at the voxels that can hold one
+    /// (`offsets`, within `delta`). Stops early, returning a value `< needed`, once `needed`
+    /// can no longer be reached.
     pub fn count_with_neighbour(
         &self,
         query: &[[f32; 3]],
-        inv_voxel: f64,
+        query_keys: &[u64],
         delta_m: f32,
-        offsets: &[i64],
+        offsets: &Offsets,
         needed: usize,
     ) -> usize {
         let d2 = delta_m * delta_m;
         let mut count = 0usize;
         let n = query.len();
-        for (i, p) in query.iter().enumerate() {
+        let near = |p: &[f32; 3], j: u32| {
+            let q = self.points[j as usize];
+            let (dx, dy, dz) = (p[0] - q[0], p[1] - q[1], p[2] - q[2]);
+            dx * dx + dy * dy + dz * dz <= d2
+        };
+        for (i, (p, &k)) in query.iter().zip(query_keys).enumerate() {
             if count + (n - i) < needed {
                 return count;
             }
             if !self.aabb.contains_within(*p, delta_m) {
                 continue;
             }
-            let Some(k) = key_of(*p, inv_voxel) else {
-                continue;
-            };
             // offsets[0] is the point's own voxel: the usual hit, tried first.
-            let hit = offsets.iter().any(|d| {
-                self.index.get(&add_delta(k, *d)).is_some_and(|&j| {
-                    let q = self.points[j as usize];
-                    let (dx, dy, dz) = (p[0] - q[0], p[1] - q[1], p[2] - q[2]);
-                    dx * dx + dy * dy + dz * dz <= d2
-                })
-            });
+            let hit = match &self.index {
+                VoxelIndex::Dense { .. } => {
+                    let v = unpack(k);
+                    offsets.xyz.iter().any(|o| {
+                        self.get([v[0] + o[0], v[1] + o[1], v[2] + o[2]], 0)
+                            .is_some_and(|j| near(p, j))
+                    })
+                }
+                VoxelIndex::Hashed(h) => offsets
+                    .delta
+                    .iter()
+                    .any(|d| h.get(&add_delta(k, *d)).is_some_and(|&j| near(p, j))),
+            };
             if hit {
                 count += 1;
             }
@@ -300,9 +504,9 @@ impl VoxelCloud {
     }
 }
 
-/// Key deltas of the voxels within `reach` voxels of a voxel, its own first (then by distance,
-/// so that hits are found early).
-pub(crate) fn neighbour_offsets(reach: i64) -> Vec<i64> {
+/// The voxels within `reach` voxels of a voxel (a cube), its own first, then by distance (so
+/// that hits are found early).
+pub(crate) fn neighbour_offsets(reach: i64) -> Offsets {
     let mut v: Vec<(i64, i64, i64, i64)> = Vec::new();
     for dx in -reach..=reach {
         for dy in -reach..=reach {
@@ -312,9 +516,13 @@ pub(crate) fn neighbour_offsets(reach: i64) -> Vec<i64> {
         }
     }
     v.sort_unstable();
-    v.into_iter()
-        .map(|(_, dx, dy, dz)| offset_delta(dx, dy, dz))
-        .collect()
+    Offsets {
+        xyz: v.iter().map(|&(_, dx, dy, dz)| [dx, dy, dz]).collect(),
+        delta: v
+            .iter()
+            .map(|&(_, dx, dy, dz)| offset_delta(dx, dy, dz))
+            .collect(),
+    }
 }
 
 #[cfg(test)]
@@ -378,10 +586,13 @@ mod tests {
     #[test]
     fn neighbour_offsets_reach_across_axes() {
         let offs = neighbour_offsets(1);
-        assert_eq!(offs.len(), 27);
-        assert_eq!(offs[0], 0);
+        assert_eq!(offs.delta.len(), 27);
+        assert_eq!((offs.delta[0], offs.xyz[0]), (0, [0, 0, 0]));
         let k = pack(-3, 5, 7).unwrap();
-        assert!(offs.contains(&(pack(-4, 6, 6).unwrap() as i64 - k as i64)));
+        let d = pack(-4, 6, 6).unwrap() as i64 - k as i64;
+        let at = offs.delta.iter().position(|&x| x == d).unwrap();
+        assert_eq!(offs.xyz[at], [-1, 1, -1]);
+        assert_eq!(unpack(k), [-3, 5, 7]);
     }
 
     #[test]
@@ -389,11 +600,12 @@ mod tests {
         let pts: Vec<[f32; 3]> = (0..200)
             .map(|i| [i as f32 * 0.03 + 0.001, 0.001, 0.001])
             .collect();
+        let keys: Vec<u64> = pts.iter().map(|p| key_of(*p, 40.0).unwrap()).collect();
         let mut c = VoxelCloud::new();
-        c.insert_all(&pts, 40.0, 50);
+        c.insert_all(&pts, &keys, 50);
         assert_eq!(c.len(), 45);
         // Re-inserting the same points does not grow it past the cap.
-        c.insert_all(&pts, 40.0, 50);
+        c.insert_all(&pts, &keys, 50);
         assert_eq!(c.len(), 45);
     }
 }
