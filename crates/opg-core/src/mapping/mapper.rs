@@ -435,16 +435,26 @@ impl Mapper {
         }
         let mut cands = Vec::new();
         self.grid.query(&c.aabb, &mut cands);
+        // The semantic test first (a dot product); the geometric one counts points.
+        cands.retain(|&id| {
+            let o = &self.objects[id as usize];
+            o.alive
+                && o.cloud.aabb.intersects(&c.aabb, self.delta_m)
+                && dot(feature, &o.feature_unit) >= self.config.cosine_threshold
+        });
+        // A single candidate is the best one whenever it passes: its O need not be known
+        // exactly, only that it reaches the threshold (the count stops there).
+        if let [id] = cands[..] {
+            let o = &self.objects[id as usize];
+            return self.overlap(&c.points, &c.keys, o, true).map(|_| id);
+        }
         let mut best: Option<(f64, u32)> = None;
         for id in cands {
             let o = &self.objects[id as usize];
-            if !o.alive || !o.cloud.aabb.intersects(&c.aabb, self.delta_m) {
-                continue;
-            }
-            let Some((ov, cs)) = self.similarity(&c.points, &c.keys, feature, o) else {
+            let Some(ov) = self.overlap(&c.points, &c.keys, o, false) else {
                 continue;
             };
-            let score = ov + cs;
+            let score = ov + dot(feature, &o.feature_unit);
             if best.is_none_or(|(s, _)| score > s) {
                 best = Some((score, id));
             }
@@ -465,6 +475,13 @@ impl Mapper {
         if cs < self.config.cosine_threshold {
             return None;
         }
+        self.overlap(points, keys, o, false).map(|ov| (ov, cs))
+    }
+
+    /// `O` of points against object `o` when it passes `overlap_threshold`; with `just_pass`,
+    /// the count stops as soon as the threshold is reached and the value returned is the
+    /// threshold's (a lower bound).
+    fn overlap(&self, points: &[[f32; 3]], keys: &[u64], o: &Obj, just_pass: bool) -> Option<f64> {
         let n_max = match self.config.overlap_norm {
             OverlapNorm::Max => points.len().max(o.cloud.len()),
             OverlapNorm::Counted => points.len(),
@@ -473,13 +490,19 @@ impl Mapper {
         if points.len() < needed {
             return None;
         }
-        let a = o
-            .cloud
-            .count_with_neighbour(points, keys, self.delta_m, &self.offsets, needed);
+        let enough = if just_pass { needed } else { usize::MAX };
+        let a = o.cloud.count_with_neighbour(
+            points,
+            keys,
+            self.delta_m,
+            &self.offsets,
+            needed,
+            enough,
+        );
         if a < needed {
             return None;
         }
-        Some((a as f64 / n_max as f64, cs))
+        Some(a as f64 / n_max as f64)
     }
 
     /// The fragment join (post-merge only): `(B, C)` when `C = cos(f_small, f_large)` passes
@@ -519,6 +542,7 @@ impl Mapper {
             cfg.fragment_radius_m as f32,
             &self.fragment_offsets,
             needed,
+            usize::MAX,
         );
         (a >= needed).then_some((a as f64 / n as f64, cs))
     }
@@ -865,7 +889,14 @@ pub fn overlap_ratio(
     let mut cloud = VoxelCloud::new();
     cloud.insert_all(&bp, &bk, usize::MAX);
     let reach = (delta_m / voxel_size_m).ceil().max(1.0) as i64;
-    let hits = cloud.count_with_neighbour(&ap, &ak, delta_m as f32, &neighbour_offsets(reach), 0);
+    let hits = cloud.count_with_neighbour(
+        &ap,
+        &ak,
+        delta_m as f32,
+        &neighbour_offsets(reach),
+        0,
+        usize::MAX,
+    );
     let d = match norm {
         OverlapNorm::Max => a.len().max(cloud.len()),
         OverlapNorm::Counted => a.len(),

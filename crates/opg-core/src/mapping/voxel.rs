@@ -458,7 +458,7 @@ impl VoxelCloud {
     /// Number of `query` points (with packed voxel keys `query_keys`) with a stored point within
     /// `delta` (paper §III-A's `a(S_m, S_n)`), looking only at the voxels that can hold one
     /// (`offsets`, within `delta`). Stops early, returning a value `< needed`, once `needed`
-    /// can no longer be reached.
+    /// can no longer be reached, or returning `enough` once it is reached.
     pub fn count_with_neighbour(
         &self,
         query: &[[f32; 3]],
@@ -466,6 +466,7 @@ impl VoxelCloud {
         delta_m: f32,
         offsets: &Offsets,
         needed: usize,
+        enough: usize,
     ) -> usize {
         let d2 = delta_m * delta_m;
         let mut count = 0usize;
@@ -476,7 +477,7 @@ impl VoxelCloud {
             dx * dx + dy * dy + dz * dz <= d2
         };
         for (i, (p, &k)) in query.iter().zip(query_keys).enumerate() {
-            if count + (n - i) < needed {
+            if count + (n - i) < needed || count >= enough {
                 return count;
             }
             if !self.aabb.contains_within(*p, delta_m) {
