@@ -9,11 +9,14 @@
 //! - [`CaptionHook`] — labels and captions from outside (VLM + LLM in Python).
 //!
 //! Per segment (in parallel): transform to world with the odometry pose, drop non-finite points
-//! (counted), voxel-downsample, keep the largest DBSCAN cluster, reject if < 16 points left.
+//! (counted), voxel-downsample, keep the largest cluster of a grid DBSCAN ([`largest_cluster`]:
+//! cells of side eps·√π/3, dense when their 3 × 3 × 3 block holds enough points, adjacent dense
+//! cells joined), reject if < 16 points left.
 //! Association (in parallel against the objects mapped before the frame, then applied in segment
 //! order): candidates are the objects whose box overlaps the segment's (a uniform grid of boxes),
 //! `O(m, n) = a(S_m, S_n) / max(n(S_m), n(S_n))` with `a` = points of the segment that have an
-//! object point within δ (a voxel hash, 27 voxels per point at most), `C(m, n) = cos(f_m, f_n)`;
+//! object point within δ (a per-object voxel table — dense over the object's voxel box, hashed for
+//! a huge object — read at the voxels within δ, the point's own first), `C(m, n) = cos(f_m, f_n)`;
 //! merge into the candidate with the largest `O + C` (ties: lower id) among those with **both**
 //! over their thresholds. Every `post_merge_every_frames` frames and at the end, a post-merge pass
 //! joins objects that became mergeable: by the same two tests, or as fragments of one object (a

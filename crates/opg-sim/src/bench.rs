@@ -24,23 +24,39 @@ pub struct RecordBench {
     pub file_mb: f64,
 }
 
-/// Figures of the mapper (`opg map`) on a full-length simulated apartment recording.
+/// Figures of the mapper (`opg map`): on evaluation.md's workload (the synthetic stream of
+/// `opg_core::mapping::synthetic`: 30 segments of 500 points per frame, 100 boxes, 384-d
+/// features; 2000 frames, 200 with `--quick`), and on the simulated benchmark apartment's
+/// recording (lighter: a few segments per frame).
 #[derive(Clone, Debug, Serialize)]
 pub struct MappingBench {
-    /// Segments fused per second (mapping only; the frames are in memory).
+    /// Segments fused per second on the synthetic stream (mapping only; the frames are in
+    /// memory).
     pub segments_per_s: f64,
-    /// Seconds to map the whole recording.
+    /// Seconds to map the synthetic stream.
     pub seconds: f64,
-    /// Frames in the recording.
+    /// Frames in the synthetic stream.
     pub frames: u64,
-    /// Segments in the recording.
+    /// Segments in the synthetic stream.
     pub segments: u64,
-    /// Mean points per segment.
+    /// Mean points per segment (synthetic stream).
     pub points_per_segment: f64,
-    /// Mean segments per frame.
+    /// Mean segments per frame (synthetic stream).
     pub segments_per_frame: f64,
-    /// Objects fused.
+    /// Objects fused from the synthetic stream.
     pub objects: u64,
+    /// Segments fused per second on the apartment recording.
+    pub apartment_segments_per_s: f64,
+    /// Seconds to map the apartment recording.
+    pub apartment_seconds: f64,
+    /// Frames in the apartment recording.
+    pub apartment_frames: u64,
+    /// Segments in the apartment recording.
+    pub apartment_segments: u64,
+    /// Mean points per segment (apartment).
+    pub apartment_points_per_segment: f64,
+    /// Objects fused from the apartment recording.
+    pub apartment_objects: u64,
 }
 
 /// Figures of the object-scene-graph build (`opg_core::scene_graph::build_scene_graph`) on
@@ -149,7 +165,7 @@ impl BenchReport {
         }
         if let Some(m) = &self.mapping {
             s.push_str(&format!(
-                "{:<28} {:>12.0}  {} frames, {} segments ({:.1}/frame, {:.0} points each) → {} objects in {:.2} s\n",
+                "{:<28} {:>12.0}  synthetic stream: {} frames, {} segments ({:.1}/frame, {:.0} points each), 100 boxes → {} objects in {:.2} s\n",
                 "mapping.segments_per_s",
                 m.segments_per_s,
                 m.frames,
@@ -158,6 +174,17 @@ impl BenchReport {
                 m.points_per_segment,
                 m.objects,
                 m.seconds
+            ));
+            s.push_str(&format!(
+                // The key is 4 characters wider than the name column: the value column narrows.
+                "{:<32} {:>8.0}  apartment recording: {} frames, {} segments ({:.0} points each) → {} objects in {:.2} s\n",
+                "mapping.apartment_segments_per_s",
+                m.apartment_segments_per_s,
+                m.apartment_frames,
+                m.apartment_segments,
+                m.apartment_points_per_segment,
+                m.apartment_objects,
+                m.apartment_seconds
             ));
         }
         if let Some(g) = &self.scene_graph {
@@ -321,17 +348,11 @@ pub fn bench_scene_graph(
     })
 }
 
-/// Maps the benchmark apartment's full exploration (simulated into memory first, so that only
-/// the mapper is timed).
-fn bench_mapping(
-    scene: &crate::world::Scene,
-    quick: bool,
-) -> Result<(MappingBench, opg_core::mapping::MapResult), BenchError> {
-    let mut frames = crate::eval::simulate_scene("bench", scene, 0)
-        .map_err(|e| BenchError::Workload(e.to_string()))?;
-    if quick {
-        frames.truncate(200);
-    }
+/// Segments, points, seconds and the map of one timed `map_frames` run over `frames` (in
+/// memory, so that only the mapper is timed).
+fn time_mapping(
+    frames: &[opg_core::recording::Frame],
+) -> Result<(u64, u64, f64, opg_core::mapping::MapResult), BenchError> {
     let segments: u64 = frames.iter().map(|f| f.segments.len() as u64).sum();
     let points: u64 = frames
         .iter()
@@ -342,17 +363,47 @@ fn bench_mapping(
     let t0 = Instant::now();
     let result = opg_core::mapping::map_frames(frames.iter(), &cfg, None)
         .map_err(|e| BenchError::Workload(e.to_string()))?;
-    let seconds = t0.elapsed().as_secs_f64();
+    Ok((segments, points, t0.elapsed().as_secs_f64(), result))
+}
+
+/// Maps evaluation.md's workload (the synthetic stream: 2000 frames × 30 segments × 500 points,
+/// 100 boxes; 200 frames with `quick`), then the benchmark apartment's exploration (simulated
+/// into memory first; its first 200 frames with `quick`), whose map is returned for the
+/// scene-graph and build figures.
+fn bench_mapping(
+    scene: &crate::world::Scene,
+    quick: bool,
+) -> Result<(MappingBench, opg_core::mapping::MapResult), BenchError> {
+    use opg_core::mapping::synthetic::{SyntheticConfig, synthetic_stream};
+    let (stream, _) = synthetic_stream(&SyntheticConfig {
+        frames: if quick { 200 } else { 2000 },
+        ..SyntheticConfig::default()
+    });
+    let (segments, points, seconds, result) = time_mapping(&stream)?;
+    let frames = stream.len() as u64;
+    drop(stream);
+    let mut apartment = crate::eval::simulate_scene("bench", scene, 0)
+        .map_err(|e| BenchError::Workload(e.to_string()))?;
+    if quick {
+        apartment.truncate(200);
+    }
+    let (a_segments, a_points, a_seconds, map) = time_mapping(&apartment)?;
     let figures = MappingBench {
         segments_per_s: segments as f64 / seconds,
         seconds,
-        frames: frames.len() as u64,
+        frames,
         segments,
         points_per_segment: points as f64 / segments.max(1) as f64,
-        segments_per_frame: segments as f64 / frames.len().max(1) as f64,
+        segments_per_frame: segments as f64 / frames.max(1) as f64,
         objects: result.objects.len() as u64,
+        apartment_segments_per_s: a_segments as f64 / a_seconds,
+        apartment_seconds: a_seconds,
+        apartment_frames: apartment.len() as u64,
+        apartment_segments: a_segments,
+        apartment_points_per_segment: a_points as f64 / a_segments.max(1) as f64,
+        apartment_objects: map.objects.len() as u64,
     };
-    Ok((figures, result))
+    Ok((figures, map))
 }
 
 /// Figures of routing (`opg route`) on a synthetic planar graph.

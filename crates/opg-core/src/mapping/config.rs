@@ -33,12 +33,22 @@ pub struct MapperConfig {
     /// large objects fragment (measured on apartment 101: precision 0.63 at 0.025, 0.68 at 0.05,
     /// recall 0.91 → 0.93); larger δ starts joining neighbours of the same category.
     pub overlap_radius_m: Option<f64>,
-    /// DBSCAN eps for outlier removal (m). Default 0.1: depth-edge bleed and flying pixels are
-    /// separated from the object's surface by more than 10 cm, while the surface itself is
-    /// connected at 2.5 cm spacing.
+    /// eps of the grid DBSCAN that removes outliers (m; see
+    /// [`crate::mapping::largest_cluster`] for the exact definition): points are binned in cells
+    /// of side `h = eps·√π/3` (5.9 cm at the default), a cell is dense when its 3 × 3 × 3 block
+    /// holds ≥ [`MapperConfig::outlier_min_points`] points, adjacent dense cells are joined,
+    /// non-dense cells next to a cluster are kept with it, and the largest cluster is kept.
+    /// Directly joined points are at most 2√3·h ≈ 2.05 eps apart (0.2 m); a gap wider than that
+    /// always separates, one narrower than h never does. Default 0.1: depth-edge bleed and
+    /// flying pixels are separated from the object's surface by more than 10 cm, while the
+    /// surface itself is connected at 2.5 cm spacing. Measured against the exact DBSCAN it
+    /// replaced (`opg eval --only mapping`, 7 scenes): mean precision 0.950 → 0.945, recall
+    /// 0.952 → 0.947, minimum precision 0.918 both; on the synthetic stream it keeps as many
+    /// points (407 of 442 per segment on average) at a quarter of the cost.
     pub outlier_eps_m: f64,
-    /// DBSCAN min points (the point itself included). Default 10: a surface at 2.5 cm spacing
-    /// has ~50 points within 10 cm, isolated noise has none.
+    /// The grid DBSCAN's min points: a cell is dense when its 3 × 3 × 3 block holds at least
+    /// this many points (the cell's own included). Default 10: a surface at 2.5 cm spacing has
+    /// ~50 points in the block's footprint (π·eps², the eps-disc's area), isolated noise none.
     pub outlier_min_points: usize,
     /// Segments with fewer points after cleaning are rejected. Default 16: below that the
     /// overlap ratio is too coarse (steps of > 6 %) to decide a merge.

@@ -428,7 +428,8 @@ impl Mapper {
 
     /// The existing object a cleaned segment merges into: candidates from the grid whose box
     /// overlaps the segment's; both `O ≥ overlap_threshold` and `C ≥ cosine_threshold`
-    /// (paper §III-A); the best by `O + C`, ties by lower id.
+    /// (paper §III-A); the best by `O + C`, ties by lower id. The cosine is tested first; when a
+    /// single candidate passes it, the overlap count stops once `O` reaches its threshold.
     fn best_match(&self, c: &Cleaned, feature: &[f32]) -> Option<u32> {
         if c.points.len() < self.config.min_segment_points {
             return None;
@@ -491,14 +492,9 @@ impl Mapper {
             return None;
         }
         let enough = if just_pass { needed } else { usize::MAX };
-        let a = o.cloud.count_with_neighbour(
-            points,
-            keys,
-            self.delta_m,
-            &self.offsets,
-            needed,
-            enough,
-        );
+        let a =
+            o.cloud
+                .count_with_neighbour(points, keys, self.delta_m, &self.offsets, needed, enough);
         if a < needed {
             return None;
         }
