@@ -1,32 +1,10 @@
 //! End-to-end tests of the `opg` command: determinism across thread counts, the committed
 //! fixtures, `--json` outputs, clear errors.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-fn opg() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_opg"))
-}
-
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
-
-fn run_ok(cmd: &mut Command) -> Output {
-    let out = cmd.output().expect("opg runs");
-    assert!(
-        out.status.success(),
-        "opg failed: {}\n{}",
-        String::from_utf8_lossy(&out.stderr),
-        String::from_utf8_lossy(&out.stdout)
-    );
-    out
-}
-
-fn json(out: &Output) -> serde_json::Value {
-    serde_json::from_slice(&out.stdout)
-        .unwrap_or_else(|e| panic!("not JSON ({e}): {}", String::from_utf8_lossy(&out.stdout)))
-}
+use common::{json, opg, repo, run_ok};
+use std::path::Path;
 
 #[test]
 fn generate_and_record_are_identical_at_one_and_two_threads() {

@@ -3,45 +3,13 @@
 //! their errors on bad graph files (truncated, corrupted, oversized, future version, not a
 //! graph): a clear message, exit status 1, no panic, nothing half-written.
 
+mod common;
+
+use common::{json, opg, repo, run_err, run_ok};
 use opg::core::NavNodeId;
 use opg::core::container::{self, Kind};
 use opg::core::graph::{FORMAT_VERSION, ObjectPathGraph, example_graph, node_link};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn opg() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_opg"))
-}
-
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
-
-fn run_ok(cmd: &mut Command) -> Output {
-    let out = cmd.output().expect("opg runs");
-    assert!(
-        out.status.success(),
-        "opg failed: {}\n{}",
-        String::from_utf8_lossy(&out.stderr),
-        String::from_utf8_lossy(&out.stdout)
-    );
-    out
-}
-
-/// Runs a command that must fail cleanly; returns its stderr.
-fn run_err(cmd: &mut Command) -> String {
-    let out = cmd.output().expect("opg runs");
-    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
-    assert_eq!(out.status.code(), Some(1), "expected exit 1: {stderr}");
-    assert!(!stderr.contains("panicked"), "{stderr}");
-    assert!(stderr.starts_with("error: "), "{stderr}");
-    stderr
-}
-
-fn json(out: &Output) -> serde_json::Value {
-    serde_json::from_slice(&out.stdout)
-        .unwrap_or_else(|e| panic!("not JSON ({e}): {}", String::from_utf8_lossy(&out.stdout)))
-}
 
 fn example_file(dir: &Path) -> PathBuf {
     let path = dir.join("example.opg");

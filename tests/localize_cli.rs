@@ -2,44 +2,13 @@
 //! example graph and the committed example observation: the right node at rank 1 with the
 //! robot's heading, every node's own view finds it, and bad observations get clear errors.
 
+mod common;
+
+use common::{json, opg, repo, run_err, run_ok};
 use opg::core::geometry::wrap_angle;
 use opg::core::graph::example::{EXAMPLE_OBSERVATION_NODE, EXAMPLE_OBSERVATION_YAW_RAD};
 use opg::core::graph::{example_graph, example_observation, observation_near};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn opg() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_opg"))
-}
-
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
-
-fn run_ok(cmd: &mut Command) -> Output {
-    let out = cmd.output().expect("opg runs");
-    assert!(
-        out.status.success(),
-        "opg failed: {}\n{}",
-        String::from_utf8_lossy(&out.stderr),
-        String::from_utf8_lossy(&out.stdout)
-    );
-    out
-}
-
-fn run_err(cmd: &mut Command) -> String {
-    let out = cmd.output().expect("opg runs");
-    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
-    assert_eq!(out.status.code(), Some(1), "expected exit 1: {stderr}");
-    assert!(!stderr.contains("panicked"), "{stderr}");
-    assert!(stderr.starts_with("error: "), "{stderr}");
-    stderr
-}
-
-fn json(out: &Output) -> serde_json::Value {
-    serde_json::from_slice(&out.stdout)
-        .unwrap_or_else(|e| panic!("not JSON ({e}): {}", String::from_utf8_lossy(&out.stdout)))
-}
 
 fn write_json(dir: &Path, name: &str, v: &impl serde::Serialize) -> PathBuf {
     let p = dir.join(name);

@@ -4,45 +4,13 @@
 //! the fixture recording (`fixtures/apartment.mcap`): real queries find the right category and
 //! instance, a query for something absent says so, bad input fails cleanly.
 
+mod common;
+
+use common::{json, opg, repo, run_err, run_ok};
 use opg::core::ObjectId;
 use opg::core::graph::ObjectPathGraph;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn opg() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_opg"))
-}
-
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
-
-fn run_ok(cmd: &mut Command) -> Output {
-    let out = cmd.output().expect("opg runs");
-    assert!(
-        out.status.success(),
-        "opg failed: {}\n{}",
-        String::from_utf8_lossy(&out.stderr),
-        String::from_utf8_lossy(&out.stdout)
-    );
-    out
-}
-
-/// Runs a command that must fail cleanly; returns its stderr.
-fn run_err(cmd: &mut Command) -> String {
-    let out = cmd.output().expect("opg runs");
-    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
-    assert_eq!(out.status.code(), Some(1), "expected exit 1: {stderr}");
-    assert!(!stderr.contains("panicked"), "{stderr}");
-    assert!(stderr.starts_with("error: "), "{stderr}");
-    stderr
-}
-
-fn json(out: &Output) -> Value {
-    serde_json::from_slice(&out.stdout)
-        .unwrap_or_else(|e| panic!("not JSON ({e}): {}", String::from_utf8_lossy(&out.stdout)))
-}
 
 fn query(graph: &Path, text: &str) -> Value {
     json(&run_ok(

@@ -1,30 +1,14 @@
 //! `opg sim nav` on the fixture: build the graph of the committed recording, drive a route,
 //! check the JSON outcome and the picture, and the errors for bad input.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use common::{opg, repo, run_ok};
+
 use std::process::{Command, Output};
-
-fn opg() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_opg"))
-}
-
-fn repo(p: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
-}
 
 fn run(cmd: &mut Command) -> Output {
     cmd.output().expect("opg runs")
-}
-
-fn run_ok(cmd: &mut Command) -> Output {
-    let out = run(cmd);
-    assert!(
-        out.status.success(),
-        "opg failed: {}\n{}",
-        String::from_utf8_lossy(&out.stderr),
-        String::from_utf8_lossy(&out.stdout)
-    );
-    out
 }
 
 #[test]

@@ -19,6 +19,7 @@
 //!   with other templates); a scene with no eligible target for a type reports none.
 //! - **success**: the first result of `opg query` (default options) is the target's graph object.
 
+use super::frames::name_seed;
 use super::mapping_score::centres_in_odom_frame;
 use super::{EvalError, SceneRun};
 use crate::world::{Relation, Scene};
@@ -246,13 +247,6 @@ fn generate(scene: &Scene, matched: &BTreeMap<u32, u32>, seed: u64) -> Vec<Gener
         }
     }
     out
-}
-
-/// A stable seed component of a scene's name (FNV-1a).
-fn name_seed(name: &str) -> u64 {
-    name.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
-        (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3)
-    })
 }
 
 /// E1 over every run (with its graph, `graphs[i]` of `runs[i]`), seeded by `seed`.

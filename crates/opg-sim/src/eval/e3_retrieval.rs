@@ -22,6 +22,7 @@
 //! runs the same protocol with fewer queries per scene.
 
 use super::frames::FrameAlignment;
+use super::frames::name_seed;
 use super::{EvalError, SceneRun};
 use crate::record::{RecordConfig, SensedWorld};
 use crate::robot::sense;
@@ -155,14 +156,6 @@ fn mix(a: u64, b: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
     z ^ (z >> 31)
-}
-
-/// The scene's name as a seed component (FNV-1a), so a scene's queries do not depend on which
-/// other scenes run.
-fn name_seed(name: &str) -> u64 {
-    name.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
-        (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3)
-    })
 }
 
 /// Draws `n` queries on `graph` (see the module docs).

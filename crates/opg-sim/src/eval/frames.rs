@@ -29,6 +29,14 @@ pub fn graph_of_run(run: &SceneRun, seed: u64) -> Result<ObjectPathGraph, EvalEr
     })
 }
 
+/// A scene's name as a seed component (FNV-1a), so that an experiment's draws for a scene do
+/// not depend on which other scenes run.
+pub fn name_seed(name: &str) -> u64 {
+    name.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3)
+    })
+}
+
 /// Planar pose of a 3D base pose (x, y, yaw about world z).
 fn planar(p: &Pose3) -> Pose2 {
     let iso = p.to_isometry();
