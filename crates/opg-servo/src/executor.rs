@@ -295,8 +295,9 @@ impl RouteExecutor {
     }
 
     /// Replaces the route (after re-localising), from its first target; the route's clock keeps
-    /// running, the edge clock restarts. Allowed in any state but [`ExecutorState::Arrived`] and
-    /// [`ExecutorState::Stopped`], which stay terminal (the route is then still replaced).
+    /// running, the edge clock restarts. It resumes servoing from any state but
+    /// [`ExecutorState::Arrived`] and a route timeout, which stay terminal (the route is then
+    /// still replaced); after an edge timeout it resumes (the caller re-localised).
     pub fn replan(&mut self, route: Vec<RouteTarget>) -> Result<(), ServoError> {
         check_route(&route)?;
         self.route = route;
@@ -304,7 +305,13 @@ impl RouteExecutor {
         self.edge_elapsed_s = 0.0;
         self.settled = 0;
         self.closest_m = f64::INFINITY;
-        if !self.is_done() {
+        // A new route resumes a run that is not over: one that stopped on an edge timeout (the
+        // caller re-localised and re-planned) as well as one still going; an arrival or a
+        // route timeout stays final.
+        if !matches!(
+            self.state,
+            ExecutorState::Arrived | ExecutorState::Stopped(StopReason::RouteTimeout { .. })
+        ) {
             self.state = ExecutorState::Servoing;
         }
         Ok(())
@@ -787,6 +794,10 @@ mod tests {
         assert!((elapsed_s - 1.1).abs() < 1e-9);
         assert_eq!(s.twist, Twist::ZERO);
         assert!(ex.is_done());
+        // After an edge timeout a new route (the caller re-localised) resumes servoing.
+        ex.replan(vec![target(B, TargetKind::Final)]).unwrap();
+        assert_eq!(ex.state(), ExecutorState::Servoing);
+        assert!(!ex.is_done());
 
         let cfg = ExecutorConfig {
             route_timeout_s: 0.25,
@@ -798,6 +809,12 @@ mod tests {
         assert!(matches!(
             s.events[..],
             [ExecutorEvent::Stopped(StopReason::RouteTimeout { .. })]
+        ));
+        // A route timeout is final: re-planning does not resume.
+        ex.replan(vec![target(B, TargetKind::Final)]).unwrap();
+        assert!(matches!(
+            ex.state(),
+            ExecutorState::Stopped(StopReason::RouteTimeout { .. })
         ));
     }
 

@@ -493,9 +493,9 @@ fn kind_of(index: usize, len: usize) -> TargetKind {
 /// The robot starts at the first node's true position (the nearest free cell if that is in an
 /// obstacle's clearance) with a random heading; each later node's snapshot is the goal of one
 /// transition (relays for intermediate nodes, final for the last). On
-/// [`ExecutorEvent::NeedRelocalise`] the current observation is localised, the route re-planned
-/// from the node found (which becomes the first target) to the goal, and the executor given the
-/// new route; at most `cfg.max_relocalisations` times.
+/// [`ExecutorEvent::NeedRelocalise`], and on an edge timeout, the current observation is
+/// localised, the route re-planned from the node found (which becomes the first target) to the
+/// goal, and the executor given the new route; at most `cfg.max_relocalisations` times in all.
 ///
 /// # Returns
 /// The outcome, or an error when the route or the settings are bad or the goal's snapshot has
@@ -610,7 +610,29 @@ pub fn drive_route(
                         pose,
                         spent,
                     );
-                    stop = Some(NavStop::Timeout { detail: reason });
+                    // An edge that timed out (the robot stuck against furniture, or servoing
+                    // to a node it cannot see well) is given up like a lost one: re-localise
+                    // and re-plan, within the same limit. The route's own timeout ends the run.
+                    let StopReason::EdgeTimeout { .. } = reason else {
+                        stop = Some(NavStop::Timeout { detail: reason });
+                        continue;
+                    };
+                    relocalisations += 1;
+                    if relocalisations > cfg.max_relocalisations {
+                        stop = Some(NavStop::Timeout { detail: reason });
+                        continue;
+                    }
+                    let replanned = nav.localize(&obs).and_then(|found| {
+                        let mut nodes = nav.router.astar(found, goal).ok()?.nodes;
+                        nodes.insert(0, found);
+                        targets_of(nav, &nodes, &mut skipped).ok()
+                    });
+                    let Some((t, ids)) = replanned else {
+                        stop = Some(NavStop::Timeout { detail: reason });
+                        continue;
+                    };
+                    executor.replan(t)?;
+                    target_ids = ids;
                 }
                 ExecutorEvent::NeedRelocalise { target_index } => {
                     end(
