@@ -32,13 +32,15 @@ pub struct NodeMatch {
     pub inliers: usize,
 }
 
-/// Descriptor candidates geometric verification re-ranks (at least `top_k`). Default 10: the
-/// right node is among the first 5 descriptors in ~94 % of E3's queries, among 10 in more.
+/// Descriptor candidates geometric verification checks (at least `top_k`). Default 10: the
+/// right node is among the first 5 descriptors in 95 % of E3's queries (R@5 0.954), and any
+/// verified candidate near the robot places it.
 pub const VERIFY_CANDIDATES: usize = 10;
 
 /// Placements of the robot by different verified candidates that agree within this distance
-/// are averaged (m). Default 0.3: a few times the spread of correct placements (~0.05–0.1 m,
-/// range noise and map centroid error), well below the distance between wrong ones.
+/// are averaged (m). Default 0.3: twice the largest error of a correct placement seen in E3's
+/// misses (estimated and true distances to a node differed by up to ~0.15 m: range noise and
+/// map centroid error), below the node spacing (0.5 m) that a wrong placement is off by.
 pub const CONSENSUS_M: f64 = 0.3;
 
 /// A [`Localizer`] over the nodes of a navigation graph that have a snapshot; nodes whose
@@ -155,9 +157,14 @@ impl GraphLocalizer {
                 })
                 .collect());
         };
+        // Described once: the candidates' search and the scores of the nearest nodes below
+        // share it.
+        observation.validate(self.localizer.projection().feature_dim())?;
+        let query = self.localizer.describe(&observation.keypoints)?;
         let candidates = self
             .localizer
-            .localize(observation, top_k.max(VERIFY_CANDIDATES))?;
+            .index()
+            .query(&query, top_k.max(VERIFY_CANDIDATES))?;
         // Verify every candidate; the anchor is the one with the most pairs (ties: descriptor
         // order), and its offset places the robot: p̂ = node + offset.
         let mut anchor: Option<(usize, crate::verify::Verified, f64)> = None;
@@ -232,12 +239,15 @@ impl GraphLocalizer {
         near.select_nth_unstable_by(k - 1, |x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
         near.truncate(k);
         near.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
-        let query = self.localizer.describe(&observation.keypoints)?;
+        let (bins, dim) = (query.bins(), query.dim());
+        let mut shift_scores = vec![0.0f32; bins];
         near.into_iter()
             .map(|(_, i)| {
+                // The node's score at its own best shift (the index holds every descriptor in
+                // the query's shape).
                 let raw = self.localizer.index().descriptor(i).unwrap_or_default();
-                let node_d = crate::Descriptor::from_raw(query.bins(), query.dim(), raw.to_vec())?;
-                let (score, _) = query.best_shift_against(&node_d)?;
+                crate::kernels::shift_scores(query.as_raw(), raw, bins, dim, &mut shift_scores);
+                let (_, score, _) = crate::kernels::best_shift(&shift_scores);
                 Ok(NodeMatch {
                     node: self.nodes[i],
                     score,

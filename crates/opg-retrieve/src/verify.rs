@@ -4,10 +4,10 @@
 //!
 //! Why: nodes a metre apart see the same objects at nearly the same bearings, so their
 //! descriptors are nearly equal and the best descriptor is often the neighbour of the right
-//! node (E3 with descriptors alone: R@1 ≈ 0.63, R@3 ≈ 0.88). Ranges tell them apart: with the
-//! heading of the best shift, each detection and the node's snapshot keypoint of the same object
-//! give one estimate of the robot's offset from the node, and the node nearest to the
-//! observation is the one with the smallest offset. This is classic geometric verification
+//! node (E3 with descriptors alone: R@1 0.70, R@3 0.92; verified, R@1 0.91). Ranges tell them
+//! apart: with the heading of the best shift, the detections and the node's snapshot keypoints
+//! of the same objects give the robot's offset from the node, and so the node nearest to the
+//! robot. This is classic geometric verification
 //! of place-recognition candidates, on a handful of keypoints per candidate (microseconds), with
 //! no metric map: only the node's own snapshot.
 

@@ -17,7 +17,7 @@ fn retrieval_on_the_fixture_apartment() {
     eprintln!("{s:?}");
     assert_eq!(s.queries, opg_sim::eval::e3_retrieval::QUERIES_PER_SCENE);
     assert!(s.r1 <= s.r3 && s.r3 <= s.r5, "{s:?}");
-    // Measured 0.880 / 0.995 with verification, 0.665 by descriptor alone (seed 0).
+    // Measured 0.885 / 0.985 with verification, 0.640 by descriptor alone (seed 0).
     assert!(s.r1 >= 0.8, "R@1 {}", s.r1);
     assert!(s.r5 >= 0.95, "R@5 {}", s.r5);
     assert!(

@@ -79,10 +79,12 @@ pub struct PathGraphConfig {
     /// bridge, then lower id) are merged into it when each neighbour of the merged node stays
     /// as close to it (a new clear edge, or a graph path at most 2 × this longer; m; step 7b;
     /// 0 = off). Default 0.5: bridging and shortcut bends around a door came out 0.07–0.2 m
-    /// apart (56 of 83 nodes of the fixture apartment were bridges, 49 node pairs < 0.5 m),
-    /// places that neither the snapshots (node retrieval) nor the servo can tell apart. Measured
-    /// (`opg eval --only path_graph,E3`, 7 scenes): nodes 473 → 344, E3 R@1 0.876 → 0.909
-    /// (descriptor only 0.619 → 0.708), mean path ratio 1.018 → 1.040, coverage unchanged.
+    /// apart (56 of 83 nodes of the graph of `fixtures/apartment.mcap` were bridges, 28 node
+    /// pairs < 0.3 m), places that neither the snapshots (node retrieval) nor the servo can tell
+    /// apart. Measured (`opg eval --only path_graph,E3`, 7 scenes): 472 nodes without thinning;
+    /// 439 when a node may only be merged if all its edges can be redrawn straight (E3 R@1 0.876,
+    /// descriptor alone 0.619, mean path ratio 1.018); 344 with the graph-path rule (R@1 0.909,
+    /// descriptor alone 0.708, path ratio 1.040); coverage unchanged.
     pub min_node_spacing_m: f64,
     /// A doorway node is placed at the navigable cell nearest the doorway's centre, if one lies
     /// within this distance (m). Default 1.0: half a wide door.
