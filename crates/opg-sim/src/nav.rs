@@ -511,6 +511,35 @@ pub fn drive_route(
     cfg: &NavConfig,
     seed: u64,
 ) -> Result<NavOutcome, NavError> {
+    drive_route_impl(world, nav, route, None, cfg, seed)
+}
+
+/// Drives `route` from a given true pose (E2: the robot starts anywhere, localises, and servoes
+/// to the node it found first): as [`drive_route`], except that the robot starts at `start`
+/// (world frame) and the route's first node is a target of its own (a relay, or the final node
+/// of a one-node route) instead of the place the robot stands.
+///
+/// # Complexity
+/// As [`drive_route`].
+pub fn drive_route_from(
+    world: &NavWorld<'_>,
+    nav: &NavGraph<'_>,
+    route: &[NavNodeId],
+    start: Pose2,
+    cfg: &NavConfig,
+    seed: u64,
+) -> Result<NavOutcome, NavError> {
+    drive_route_impl(world, nav, route, Some(start), cfg, seed)
+}
+
+fn drive_route_impl(
+    world: &NavWorld<'_>,
+    nav: &NavGraph<'_>,
+    route: &[NavNodeId],
+    start_pose: Option<Pose2>,
+    cfg: &NavConfig,
+    seed: u64,
+) -> Result<NavOutcome, NavError> {
     let nodes = nav.graph.path.nodes.len();
     for &n in route {
         if n.index() >= nodes {
@@ -520,9 +549,10 @@ pub fn drive_route(
     let (&start_node, _) = route.split_first().ok_or(NavError::EmptyRoute)?;
     let goal = *route.last().ok_or(NavError::EmptyRoute)?;
     let mut skipped = Vec::new();
-    // A one-node route servoes to its node.
-    let planned: Vec<NavNodeId> = if route.len() == 1 {
-        vec![start_node, start_node]
+    // A one-node route servoes to its node; a route from a given pose servoes to its first
+    // node too (the leading copy stands for where the robot is).
+    let planned: Vec<NavNodeId> = if route.len() == 1 || start_pose.is_some() {
+        std::iter::once(start_node).chain(route.iter().copied()).collect()
     } else {
         route.to_vec()
     };
@@ -534,10 +564,15 @@ pub fn drive_route(
     };
     let mut executor = RouteExecutor::new(targets, exec_cfg)?;
 
-    let mut heading_rng = ChaCha8Rng::seed_from_u64(mix_seed(seed, 3));
-    let yaw = heading_rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
-    let start_xy = world.free_near(nav.true_position(start_node).unwrap_or([0.0, 0.0]));
-    let start = Pose2::new(start_xy[0], start_xy[1], yaw);
+    let start = match start_pose {
+        Some(p) => p,
+        None => {
+            let mut heading_rng = ChaCha8Rng::seed_from_u64(mix_seed(seed, 3));
+            let yaw = heading_rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+            let xy = world.free_near(nav.true_position(start_node).unwrap_or([0.0, 0.0]));
+            Pose2::new(xy[0], xy[1], yaw)
+        }
+    };
     let mut robot = SimRobot::new(start, cfg.robot.clone(), mix_seed(seed, 2))?;
     let mut sense_rng = ChaCha8Rng::seed_from_u64(mix_seed(seed, 1));
     let dt = robot.dt_s();
