@@ -12,6 +12,8 @@
 //!   without stopping, re-acquisition, re-localisation requests, timeouts;
 //! - [`position`]: range-aided position fixes of a node from matched keypoints (beyond the
 //!   paper; the executor's optional `range_aid`);
+//! - [`approach`]: the final approach to a queried object once its goal node is reached (beyond
+//!   the paper; E2);
 //! - [`bench`]: a self-timed servo step for `opg bench` (the only code here that reads a clock).
 //!
 //! Everything outside [`bench`] is pure: a function of (observation, snapshot, configuration,
@@ -29,12 +31,14 @@
 //! (`|bearing| > fov/2`), which is all the limited-FOV rule needs.
 #![deny(missing_docs)]
 
+pub mod approach;
 pub mod bench;
 pub mod executor;
 pub mod law;
 pub mod matching;
 pub mod position;
 
+pub use approach::{ApproachConfig, ApproachStep, ApproachTarget, approach_step};
 pub use executor::{
     Drive, ExecutorConfig, ExecutorEvent, ExecutorState, ExecutorStep, RelayMode, RouteExecutor,
     RouteTarget, StopReason, TargetKind,

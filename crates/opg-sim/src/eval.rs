@@ -6,9 +6,11 @@
 //! report's seed.
 
 pub mod e1_query;
+pub mod e2_objnav;
 pub mod e3_retrieval;
 pub mod e4_servo;
 pub mod e5_nav;
+pub mod e6_ablation;
 pub mod frames;
 pub mod mapping_score;
 pub mod path_graph_score;
@@ -48,9 +50,11 @@ pub const IMPLEMENTED: &[&str] = &[
     "scene_graph",
     "path_graph",
     "E1",
+    "E2",
     "E3",
     "E4",
     "E5",
+    "E6",
 ];
 
 /// The experiments that run on each scene's object–path graph.
@@ -168,6 +172,9 @@ pub struct EvalReport {
     /// E1, object query, when it ran.
     #[serde(rename = "E1", skip_serializing_if = "Option::is_none")]
     pub e1: Option<e1_query::QueryReport>,
+    /// E2, object navigation, when it ran.
+    #[serde(rename = "E2", skip_serializing_if = "Option::is_none")]
+    pub e2: Option<e2_objnav::E2Report>,
     /// E3, node retrieval, when it ran.
     #[serde(rename = "E3", skip_serializing_if = "Option::is_none")]
     pub e3: Option<e3_retrieval::RetrievalReport>,
@@ -177,6 +184,9 @@ pub struct EvalReport {
     /// Route navigation (NSR, PLR), when it ran.
     #[serde(rename = "E5", skip_serializing_if = "Option::is_none")]
     pub e5: Option<e5_nav::E5Report>,
+    /// Ablations (NSR, SPL per variant), when they ran.
+    #[serde(rename = "E6", skip_serializing_if = "Option::is_none")]
+    pub e6: Option<e6_ablation::E6Report>,
 }
 
 impl EvalReport {
@@ -266,6 +276,9 @@ impl EvalReport {
         if let Some(r) = &self.e1 {
             s.push_str(&e1_query::query_text(r));
         }
+        if let Some(r) = &self.e2 {
+            s.push_str(&e2_objnav::e2_text(r));
+        }
         if let Some(r) = &self.e3 {
             s.push_str(&e3_retrieval::retrieval_text(r));
         }
@@ -274,6 +287,9 @@ impl EvalReport {
         }
         if let Some(e) = &self.e5 {
             s.push_str(&e5_nav::e5_text(e));
+        }
+        if let Some(e) = &self.e6 {
+            s.push_str(&e6_ablation::e6_text(e));
         }
         for p in &self.pending {
             s.push_str(&format!("  {:<12} pending — needs {}\n", p.key, p.needs));
@@ -552,6 +568,8 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
         e3: None,
         e4: None,
         e5: None,
+        e2: None,
+        e6: None,
     };
     let needs_runs = IMPLEMENTED.iter().any(|k| wanted(k));
     let mut runs = Vec::new();
@@ -573,6 +591,27 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
     if wanted("E1") {
         report.e1 = Some(e1_query::evaluate_query(&runs, &graphs, opts.seed)?);
         report.ran.push("E1".into());
+    }
+    if wanted("E2") || wanted("E6") {
+        // E6 re-runs E2's episodes: one set of drives serves both.
+        let variants: &[e2_objnav::Variant] = if wanted("E6") {
+            &e2_objnav::Variant::ALL
+        } else {
+            &[e2_objnav::Variant::Full]
+        };
+        let cfg = e2_objnav::E2Config::default();
+        let nav = e2_objnav::run_object_nav(&runs, &graphs, &cfg, opts.seed, variants)?;
+        if let Some(dir) = &opts.out {
+            e2_objnav::write_maps(&nav, &graphs, &runs, dir)?;
+        }
+        if wanted("E2") {
+            report.e2 = Some(e2_objnav::e2_report(&nav));
+            report.ran.push("E2".into());
+        }
+        if wanted("E6") {
+            report.e6 = Some(e6_ablation::e6_report(&nav));
+            report.ran.push("E6".into());
+        }
     }
     if wanted("E3") {
         report.e3 = Some(e3_retrieval::evaluate_retrieval(&runs, &graphs, opts.seed)?);
@@ -603,6 +642,10 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
         report.e5 = Some(e5_nav::evaluate_e5(&runs, &graphs, &cfg, opts.seed)?);
         report.ran.push("E5".into());
     }
+    // Report order, whatever order they ran in.
+    report
+        .ran
+        .sort_by_key(|k| EXPERIMENTS.iter().position(|e| e.0 == k.as_str()));
     if let Some(dir) = &opts.out {
         let io = |p: &std::path::Path, source| EvalError::Io {
             path: p.display().to_string(),

@@ -12,6 +12,7 @@ pub mod demo;
 pub mod eval;
 pub mod fixtures;
 pub mod nav;
+pub mod objnav;
 pub mod record;
 pub mod render;
 pub mod robot;

@@ -123,7 +123,7 @@ fn relation_words(rng: &mut ChaCha8Rng, r: Relation) -> &'static str {
 }
 
 /// The phrase of query type `kind` (0 object, 1 relation, 2 room + relation) for a target.
-fn phrase(
+pub(crate) fn phrase(
     rng: &mut ChaCha8Rng,
     kind: usize,
     target: &str,
@@ -157,7 +157,7 @@ fn phrase(
 }
 
 /// Truth object id → graph object id, one-to-one by category and centroid (map frame).
-fn match_truth(run: &SceneRun, graph: &ObjectPathGraph) -> BTreeMap<u32, u32> {
+pub(crate) fn match_truth(run: &SceneRun, graph: &ObjectPathGraph) -> BTreeMap<u32, u32> {
     let centres = centres_in_odom_frame(&run.scene, &run.frames);
     let mut pairs = Vec::new();
     for o in &run.scene.objects {
