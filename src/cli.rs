@@ -16,7 +16,8 @@ pub struct Cli {
 /// The commands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Run the main job on the bundled fixture: generate → record → picture, with a summary.
+    /// Run the main job on the bundled fixture: record → map → build → query → localise → route →
+    /// simulate → render, with a one-screen summary.
     Demo(DemoArgs),
     /// Fuse a recording's segments into objects (paper §III-A) and write a fused segment file.
     Map(MapArgs),
@@ -309,6 +310,9 @@ pub struct DemoArgs {
     /// Scene to run on (default: the bundled fixture apartment).
     #[arg(long)]
     pub scene: Option<PathBuf>,
+    /// The object to navigate to, in English.
+    #[arg(long, default_value = opg_sim::demo::DEFAULT_QUERY)]
+    pub query: String,
     /// Seed of the sensor noise.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,

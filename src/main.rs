@@ -353,10 +353,16 @@ fn show(a: cli::ShowArgs) -> Result<()> {
 
 fn demo(a: cli::DemoArgs) -> Result<()> {
     let pb = progress_bar(a.output.json, "record");
-    let summary = opg_sim::demo::run(&a.out, a.scene.as_deref(), a.seed, &|done, total| {
-        pb.set_length(total);
-        pb.set_position(done);
-    })?;
+    let summary = opg_sim::demo::run(
+        &a.out,
+        a.scene.as_deref(),
+        &a.query,
+        a.seed,
+        &|done, total| {
+            pb.set_length(total);
+            pb.set_position(done);
+        },
+    )?;
     pb.finish_and_clear();
     if a.output.json {
         return print_json(&summary);

@@ -160,31 +160,16 @@ fn show_writes_png_and_svg() {
 }
 
 #[test]
-fn eval_says_what_is_pending_and_rejects_unknown_keys() {
-    let dir = tempfile::tempdir().unwrap();
-    let v = json(&run_ok(
-        opg()
-            .args(["eval", "--only", "E2,e6", "--json", "--out"])
-            .arg(dir.path()),
-    ));
-    assert_eq!(v["ran"].as_array().unwrap().len(), 0);
-    let pending: Vec<&str> = v["pending"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|p| p["key"].as_str().unwrap())
-        .collect();
-    assert_eq!(pending, ["E2", "E6"]);
-    for key in ["E2", "E6", "mapping"] {
-        assert!(
-            v.get(key).is_none(),
-            "no figure may be reported for {key}: it did not run"
-        );
-    }
-    assert!(dir.path().join("report.json").exists() && dir.path().join("report.md").exists());
+fn eval_rejects_unknown_keys_and_missing_scenes() {
     let out = opg().args(["eval", "--only", "E9"]).output().unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown experiment \"E9\""));
+    let out = opg()
+        .args(["eval", "--only", "E2", "--scenes", "no/such.scene.json"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no/such.scene.json"));
 }
 
 #[test]
@@ -211,9 +196,32 @@ fn demo_runs_and_summarises() {
     ));
     assert!(v["frames"].as_u64().unwrap() > 100);
     assert!(v["fused_objects"].as_u64().unwrap() > 10);
-    for f in ["scene_file", "recording", "fused", "picture"] {
+    for f in [
+        "scene_file",
+        "recording",
+        "fused",
+        "picture",
+        "graph",
+        "nav_picture",
+    ] {
         assert!(Path::new(v[f].as_str().unwrap()).exists(), "{f} missing");
     }
+    // The whole chain ran: the default query found the vase on the TV stand, the route ends at
+    // its goal node and the robot stopped within evaluation.md's 1.0 m of it (measured 0.77 m).
+    assert_eq!(v["stages"].as_array().unwrap().len(), 10);
+    let answer = v["answer"].as_str().unwrap();
+    assert!(
+        answer.starts_with("vase") && answer.contains("tv stand"),
+        "{answer}"
+    );
+    assert!(v["answer_error_m"].as_f64().unwrap() < 0.5);
+    assert!(v["route"].as_array().unwrap().len() >= 2);
+    assert_eq!(v["arrived"], true);
+    assert!(v["final_distance_m"].as_f64().unwrap() < 1.0, "{v}");
+    // The graph it wrote is one `opg` reads back.
+    let graph = v["graph"].as_str().unwrap();
+    let info = json(&run_ok(opg().args(["inspect", graph, "--json"])));
+    assert_eq!(info["nav_nodes"], v["nodes"]);
 }
 
 #[test]

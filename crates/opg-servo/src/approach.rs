@@ -71,7 +71,12 @@ impl ApproachConfig {
         check("approach.min_cosine", f64::from(self.min_cosine), -1.0, 1.0)?;
         check("approach.gain_per_s", self.gain_per_s, 1e-6, 100.0)?;
         check("approach.max_speed_m_s", self.max_speed_m_s, 1e-6, 10.0)?;
-        check("approach.max_turn_rate_rad_s", self.max_turn_rate_rad_s, 1e-6, 100.0)
+        check(
+            "approach.max_turn_rate_rad_s",
+            self.max_turn_rate_rad_s,
+            1e-6,
+            100.0,
+        )
     }
 }
 
@@ -120,7 +125,11 @@ pub enum ApproachStep {
 ///
 /// # Complexity
 /// O(keypoints · d).
-pub fn approach_step(obs: &Observation, target: &ApproachTarget, cfg: &ApproachConfig) -> ApproachStep {
+pub fn approach_step(
+    obs: &Observation,
+    target: &ApproachTarget,
+    cfg: &ApproachConfig,
+) -> ApproachStep {
     let mut best: Option<(f32, f64, usize)> = None;
     for (i, k) in obs.keypoints.iter().enumerate() {
         if !k.label.eq_ignore_ascii_case(&target.label) {
@@ -220,7 +229,10 @@ mod tests {
         let heading = twist.linear_y_m_s.atan2(twist.linear_x_m_s);
         assert!((heading - 1.0).abs() < 1e-9);
         let speed = twist.linear_x_m_s.hypot(twist.linear_y_m_s);
-        assert!((speed - 0.3).abs() < 1e-9, "saturated at the limit: {speed}");
+        assert!(
+            (speed - 0.3).abs() < 1e-9,
+            "saturated at the limit: {speed}"
+        );
     }
 
     #[test]

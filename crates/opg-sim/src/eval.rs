@@ -14,6 +14,7 @@ pub mod e6_ablation;
 pub mod frames;
 pub mod mapping_score;
 pub mod path_graph_score;
+pub mod report_md;
 pub mod scene_graph_score;
 
 use crate::record::{RecordConfig, SensedWorld, plan, simulate_frames};
@@ -297,9 +298,10 @@ impl EvalReport {
         s
     }
 
-    /// `report.md`: the text as a document.
+    /// `report.md`: tables shaped like the paper's, then the text report
+    /// ([`report_md::markdown`]).
     pub fn to_markdown(&self) -> String {
-        format!("# opg evaluation\n\n```\n{}```\n", self.to_text())
+        report_md::markdown(self)
     }
 }
 

@@ -552,7 +552,9 @@ fn drive_route_impl(
     // A one-node route servoes to its node; a route from a given pose servoes to its first
     // node too (the leading copy stands for where the robot is).
     let planned: Vec<NavNodeId> = if route.len() == 1 || start_pose.is_some() {
-        std::iter::once(start_node).chain(route.iter().copied()).collect()
+        std::iter::once(start_node)
+            .chain(route.iter().copied())
+            .collect()
     } else {
         route.to_vec()
     };

@@ -37,7 +37,6 @@ use super::frames::{FrameAlignment, name_seed};
 use super::{EvalError, SceneRun};
 use crate::nav::{NavConfig, NavError, NavGraph, NavOutcome, NavWorld, drive_route_from, mix_seed};
 use crate::objnav::{ApproachEnd, ApproachRun, approach_object, target_of};
-use opg_servo::ApproachConfig;
 use crate::trajectory::FreeGrid;
 use crate::world::Scene;
 use opg_core::geometry::Pose2;
@@ -45,6 +44,7 @@ use opg_core::graph::ObjectPathGraph;
 use opg_core::query::{EnglishParser, QueryIndex, QueryOptions, VocabularyEncoder};
 use opg_core::{NavNodeId, ObjectId};
 use opg_retrieve::{DescriptorConfig, GraphLocalizer, IndexConfig};
+use opg_servo::ApproachConfig;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -214,6 +214,8 @@ pub struct ObjectNavScore {
     pub success_at_node: f64,
     /// Episodes.
     pub episodes: usize,
+    /// Mean SPL per target, targets in drawn order (the paper's Obj-1 … Obj-5 columns).
+    pub spl_by_target: Vec<f64>,
     /// Node success rate over the episodes' transitions.
     pub nsr: f64,
     /// Transitions.
@@ -755,7 +757,13 @@ pub fn score(episodes: &[Episode]) -> ObjectNavScore {
     let n = episodes.len();
     let transitions: usize = episodes.iter().map(|e| e.transitions).sum();
     let ok: usize = episodes.iter().map(|e| e.transition_successes).sum();
-    let frac = |k: usize, of: usize| if of == 0 { f64::NAN } else { k as f64 / of as f64 };
+    let frac = |k: usize, of: usize| {
+        if of == 0 {
+            f64::NAN
+        } else {
+            k as f64 / of as f64
+        }
+    };
     ObjectNavScore {
         spl: if n == 0 {
             f64::NAN
@@ -770,6 +778,19 @@ pub fn score(episodes: &[Episode]) -> ObjectNavScore {
         },
         success_at_node: frac(episodes.iter().filter(|e| e.success_at_node).count(), n),
         episodes: n,
+        spl_by_target: {
+            let mut order: Vec<u32> = Vec::new();
+            let mut sums: BTreeMap<u32, (f64, usize)> = BTreeMap::new();
+            for e in episodes {
+                if !order.contains(&e.target) {
+                    order.push(e.target);
+                }
+                let s = sums.entry(e.target).or_default();
+                s.0 += e.spl;
+                s.1 += 1;
+            }
+            order.iter().map(|t| sums[t].0 / sums[t].1 as f64).collect()
+        },
         nsr: frac(ok, transitions),
         transitions,
         wrong_object: episodes
@@ -883,10 +904,7 @@ pub fn write_maps(
         for (_, c) in nav.targets.get(&run.name).into_iter().flatten() {
             canvas.circle(*c, 7.0, &Style::fill(TARGET).with_stroke(Rgb(0, 0, 0), 1.5));
         }
-        for (color, label) in [
-            (OK, "driven path, success"),
-            (FAIL, "driven path, failure"),
-        ] {
+        for (color, label) in [(OK, "driven path, success"), (FAIL, "driven path, failure")] {
             legend.push(LegendEntry {
                 swatch: Swatch::Line {
                     color,
@@ -1029,7 +1047,10 @@ mod tests {
         assert!(!Variant::WithoutSupporter.query_options().use_supporter);
         assert!(!Variant::WithoutRelation.query_options().use_relation);
         assert!(!Variant::WithoutWeighting.weighting());
-        assert_eq!(Variant::WithoutWeighting.query_options(), QueryOptions::default());
+        assert_eq!(
+            Variant::WithoutWeighting.query_options(),
+            QueryOptions::default()
+        );
         assert!(Variant::Full.weighting());
     }
 }

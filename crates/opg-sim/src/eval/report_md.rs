@@ -1,0 +1,422 @@
+//! `report.md`: the report as a document, its tables shaped like the paper's (Table I object
+//! query SR by type, the SPL table with one column per target object, the ablation table with
+//! NSR and SPL), each with the paper's own figures beside ours, then the other measurements and
+//! the full text report. Pictures written by the same run are linked.
+
+use super::EvalReport;
+use super::e2_objnav::map_file;
+use std::fmt::Write;
+
+fn f3(x: f64) -> String {
+    if x.is_finite() {
+        format!("{x:.3}")
+    } else {
+        "–".into()
+    }
+}
+
+/// The report as Markdown (module docs).
+pub fn markdown(r: &EvalReport) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# opg evaluation\n");
+    let _ = writeln!(
+        s,
+        "Seed {}, sensor condition *{}* (evaluation.md's noise model). Scenes: {}.\n",
+        r.seed,
+        r.condition,
+        r.scenes
+            .iter()
+            .map(|n| format!("`{n}`"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let _ = writeln!(s, "Experiments run: {}.", r.ran.join(", "));
+    if !r.pending.is_empty() {
+        let _ = writeln!(
+            s,
+            "Not run (not implemented in this build): {}.",
+            r.pending
+                .iter()
+                .map(|p| p.key.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    summary(&mut s, r);
+    if let Some(e) = &r.e1 {
+        let _ = writeln!(
+            s,
+            "\n## Object query (E1) — the paper's Table I\n\nSuccess rate of the first result, {} queries generated from the ground truth with synonyms and paraphrases.\n",
+            e.queries
+        );
+        let _ = writeln!(
+            s,
+            "| method / scene | Object | Relation | Room+Relation | Avg. |"
+        );
+        let _ = writeln!(s, "|---|---|---|---|---|");
+        for (m, v) in [
+            ("ConceptGraphs (paper)", [0.58, 0.63, 0.60, 0.60]),
+            ("VLMaps (paper)", [0.60, 0.70, 0.75, 0.68]),
+            ("HOV-SG (paper)", [0.63, 0.75, 0.85, 0.74]),
+            ("object–path graph (paper)", [0.68, 0.88, 0.93, 0.83]),
+        ] {
+            let _ = writeln!(
+                s,
+                "| {m} | {:.2} | {:.2} | {:.2} | {:.2} |",
+                v[0], v[1], v[2], v[3]
+            );
+        }
+        for (name, q) in &e.per_scene {
+            let _ = writeln!(
+                s,
+                "| opg: `{name}` | {} | {} | {} | {} |",
+                f3(q.object),
+                f3(q.relation),
+                f3(q.room_relation),
+                f3(q.avg)
+            );
+        }
+        let _ = writeln!(
+            s,
+            "| **opg, mean** | **{}** | **{}** | **{}** | **{}** |",
+            f3(e.object),
+            f3(e.relation),
+            f3(e.room_relation),
+            f3(e.avg)
+        );
+    }
+    if let Some(e) = &r.e2 {
+        let _ = writeln!(
+            s,
+            "\n## Object navigation (E2) — the paper's SPL table\n\nSPL per target object over 10 start points (localise → route → servo → final approach; success: stopped within 1.0 m of the object). {} episodes. \"at node\": the same drives had the robot stopped at the goal node, the paper's behaviour.\n",
+            e.episodes
+        );
+        let _ = writeln!(
+            s,
+            "| method / scene | Obj-1 | Obj-2 | Obj-3 | Obj-4 | Obj-5 | Avg. SPL | success | SPL at node |"
+        );
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+        for (m, v) in [
+            ("VLMaps (paper)", [0.21, 0.26, 0.18, 0.29, 0.23, 0.234]),
+            ("HOV-SG (paper)", [0.34, 0.38, 0.31, 0.46, 0.36, 0.37]),
+            (
+                "object–path graph (paper)",
+                [0.40, 0.43, 0.38, 0.41, 0.42, 0.408],
+            ),
+        ] {
+            let _ = writeln!(
+                s,
+                "| {m} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.3} | | |",
+                v[0], v[1], v[2], v[3], v[4], v[5]
+            );
+        }
+        for (name, x) in &e.per_scene {
+            let mut cols: Vec<String> = x.spl_by_target.iter().map(|v| f3(*v)).collect();
+            cols.resize(5, "–".into());
+            let _ = writeln!(
+                s,
+                "| opg: `{name}` | {} | {} | {} | {} |",
+                cols.join(" | "),
+                f3(x.spl),
+                f3(x.success),
+                f3(x.spl_at_node)
+            );
+        }
+        let _ = writeln!(
+            s,
+            "| **opg, mean** | | | | | | **{}** | {} | {} |",
+            f3(e.spl),
+            f3(e.success),
+            f3(e.spl_at_node)
+        );
+        let _ = writeln!(s);
+        for name in e.per_scene.keys() {
+            let _ = writeln!(s, "- `{name}`: [{f}]({f})", f = map_file(name));
+        }
+    }
+    if let Some(e) = &r.e3 {
+        let _ = writeln!(
+            s,
+            "\n## Node retrieval (E3)\n\nPanoramic observation within 0.5 m of a node, random heading; {} queries. Paper: R@1 0.72–0.88, R@5 0.92–0.97.\n",
+            e.queries
+        );
+        let _ = writeln!(
+            s,
+            "| scene | R@1 | R@3 | R@5 | R@1 descriptor only |\n|---|---|---|---|---|"
+        );
+        for (name, x) in &e.per_scene {
+            let _ = writeln!(
+                s,
+                "| `{name}` | {} | {} | {} | {} |",
+                f3(x.r1),
+                f3(x.r3),
+                f3(x.r5),
+                f3(x.descriptor_only.r1)
+            );
+        }
+        let _ = writeln!(
+            s,
+            "| **mean** | **{}** | **{}** | **{}** | {} |",
+            f3(e.r1),
+            f3(e.r3),
+            f3(e.r5),
+            f3(e.descriptor_only.r1)
+        );
+    }
+    if let Some(e) = &r.e4 {
+        let _ = writeln!(
+            s,
+            "\n## Edge navigation (E4)\n\nMedian translation error ‖p_r − p_n‖ (m) versus snapshot size and field of view; {} episodes.\n\n![E4 error plot]({})\n",
+            e.episodes,
+            super::e4_servo::PLOT_FILE
+        );
+        let sizes: Vec<&String> = e
+            .median_error_m
+            .values()
+            .next()
+            .map(|m| m.keys().collect())
+            .unwrap_or_default();
+        let _ = writeln!(
+            s,
+            "| FOV | {} |",
+            sizes
+                .iter()
+                .map(|k| k.as_str())
+                .collect::<Vec<_>>()
+                .join(" | ")
+        );
+        let _ = writeln!(s, "|---|{}", "---|".repeat(sizes.len()));
+        for (fov, m) in &e.median_error_m {
+            let _ = writeln!(
+                s,
+                "| {fov}° | {} |",
+                sizes
+                    .iter()
+                    .map(|k| m.get(*k).map_or("–".into(), |v| f3(*v)))
+                    .collect::<Vec<_>>()
+                    .join(" | ")
+            );
+        }
+    }
+    if let Some(e) = &r.e5 {
+        let _ = writeln!(
+            s,
+            "\n## Route navigation (E5)\n\nNSR: node transitions ending within 0.3 m of the node; PLR: driven / graph path length. Paper: NSR 0.91, PLR 1.23 (stopping at every node).\n"
+        );
+        let _ = writeln!(
+            s,
+            "| scene | transitions | NSR | PLR | NSR, stop at every node | PLR, stop at every node |\n|---|---|---|---|---|---|"
+        );
+        for (name, x) in &e.per_scene {
+            let _ = writeln!(
+                s,
+                "| `{name}` | {} | {} | {} | {} | {} |",
+                x.pass_through.transitions,
+                f3(x.pass_through.nsr),
+                f3(x.pass_through.plr),
+                f3(x.stop_at_every_node.nsr),
+                f3(x.stop_at_every_node.plr)
+            );
+        }
+        let _ = writeln!(
+            s,
+            "| **mean** | {} | **{}** | **{}** | {} | {} |",
+            e.transitions,
+            f3(e.nsr),
+            f3(e.plr),
+            f3(e.stop_at_every_node.nsr),
+            f3(e.stop_at_every_node.plr)
+        );
+    }
+    if let Some(e) = &r.e6 {
+        let _ = writeln!(
+            s,
+            "\n## Ablations (E6) — the paper's ablation table\n\nE2's episodes with one part switched off; NSR over their node transitions. Paper's figures in brackets.\n"
+        );
+        let _ = writeln!(
+            s,
+            "| component | setting | NSR | SPL | success | wrong object |\n|---|---|---|---|---|---|"
+        );
+        let paper = [
+            ("Full model", "with weighting", "0.88", "0.42"),
+            ("Graph", "w/o room", "0.83", "0.38"),
+            ("Graph", "w/o supporter", "0.77", "0.32"),
+            ("Graph", "w/o semantic relation", "0.81", "0.36"),
+            ("Weighting", "no weighting", "0.82", "0.36"),
+        ];
+        for ((_, a), (c, set, pn, ps)) in e.rows().iter().zip(paper) {
+            let _ = writeln!(
+                s,
+                "| {c} | {set} | {} ({pn}) | {} ({ps}) | {} | {} |",
+                f3(a.nsr),
+                f3(a.spl),
+                f3(a.success),
+                a.wrong_object
+            );
+        }
+    }
+    if let Some(m) = &r.mapping {
+        let _ = writeln!(
+            s,
+            "\n## Fused objects (mapping)\n\nAgainst ground truth: category and centroid within 0.5 m, one-to-one. Targets: precision and recall ≥ 0.90.\n\n| scene | precision | recall | over-segmented | under-segmented |\n|---|---|---|---|---|"
+        );
+        for (name, x) in &m.per_scene {
+            let _ = writeln!(
+                s,
+                "| `{name}` | {} | {} | {} | {} |",
+                f3(x.precision),
+                f3(x.recall),
+                f3(x.over_segmented),
+                f3(x.under_segmented)
+            );
+        }
+        let _ = writeln!(
+            s,
+            "| **mean** | **{}** | **{}** | {} | {} |",
+            f3(m.precision),
+            f3(m.recall),
+            f3(m.over_segmented),
+            f3(m.under_segmented)
+        );
+    }
+    if let Some(g) = &r.scene_graph {
+        let _ = writeln!(
+            s,
+            "\n## Scene graph\n\nPooled over scenes. HOV-SG reports room precision / recall 84.1 / 83.6 on HM3DSem.\n\n| room precision | room recall | doorway recall | room label accuracy | supporter accuracy | relation accuracy |\n|---|---|---|---|---|---|\n| {} | {} | {} | {} | {} | {} |",
+            f3(g.room_precision),
+            f3(g.room_recall),
+            f3(g.doorway_recall),
+            f3(g.room_label_accuracy),
+            f3(g.supporter_accuracy),
+            f3(g.relation_accuracy)
+        );
+    }
+    if let Some(g) = &r.path_graph {
+        let _ = writeln!(
+            s,
+            "\n## Path graph\n\n| scene | nodes | edges | connected fraction | coverage | path ratio |\n|---|---|---|---|---|---|"
+        );
+        for (name, x) in &g.per_scene {
+            let _ = writeln!(
+                s,
+                "| `{name}` | {} | {} | {} | {} | {} |",
+                x.nodes,
+                x.edges,
+                f3(x.connected_fraction),
+                f3(x.coverage),
+                f3(x.path_ratio)
+            );
+        }
+        let _ = writeln!(
+            s,
+            "| **mean** | | | {} | {} | {} |",
+            f3(g.connected_fraction),
+            f3(g.coverage),
+            f3(g.path_ratio)
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\n## Full text report\n\nEvery table of `opg eval`, with the failure breakdowns.\n\n```\n{}```",
+        r.to_text()
+    );
+    s
+}
+
+/// The headline table: each experiment's figure against its target and the paper's.
+fn summary(s: &mut String, r: &EvalReport) {
+    let mut rows: Vec<[String; 4]> = Vec::new();
+    if let Some(m) = &r.mapping {
+        rows.push([
+            "fused objects: precision / recall".into(),
+            format!("{} / {}", f3(m.precision), f3(m.recall)),
+            "≥ 0.90 / ≥ 0.90".into(),
+            "–".into(),
+        ]);
+    }
+    if let Some(e) = &r.e1 {
+        rows.push([
+            "E1 object query SR (avg)".into(),
+            f3(e.avg),
+            "≥ 0.90".into(),
+            "0.83 (HOV-SG 0.74)".into(),
+        ]);
+    }
+    if let Some(e) = &r.e2 {
+        rows.push([
+            "E2 object navigation SPL".into(),
+            format!("{} (at node {})", f3(e.spl), f3(e.spl_at_node)),
+            "–".into(),
+            "0.408 (HOV-SG 0.37)".into(),
+        ]);
+    }
+    if let Some(e) = &r.e3 {
+        rows.push([
+            "E3 node retrieval R@1 / R@5".into(),
+            format!("{} / {}", f3(e.r1), f3(e.r5)),
+            "–".into(),
+            "0.72–0.88 / 0.92–0.97".into(),
+        ]);
+    }
+    if let Some(e) = &r.e5 {
+        rows.push([
+            "E5 route navigation NSR / PLR".into(),
+            format!("{} / {}", f3(e.nsr), f3(e.plr)),
+            "≥ 0.97 / ≤ 1.10".into(),
+            "0.91 / 1.23".into(),
+        ]);
+    }
+    if let Some(e) = &r.e6 {
+        rows.push([
+            "E6 full system NSR / SPL".into(),
+            format!("{} / {}", f3(e.full.nsr), f3(e.full.spl)),
+            "–".into(),
+            "0.88 / 0.42".into(),
+        ]);
+    }
+    if rows.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "\n## Summary\n\n| measurement | opg | target | paper |\n|---|---|---|---|"
+    );
+    for [a, b, c, d] in rows {
+        let _ = writeln!(s, "| {a} | {b} | {c} | {d} |");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_empty_report_still_names_its_scenes_and_has_no_tables() {
+        let r = EvalReport {
+            seed: 3,
+            condition: "standard".into(),
+            scenes: vec!["fixture:apartment".into()],
+            ran: vec![],
+            pending: vec![],
+            mapping: None,
+            scene_graph: None,
+            path_graph: None,
+            e1: None,
+            e2: None,
+            e3: None,
+            e4: None,
+            e5: None,
+            e6: None,
+        };
+        let md = markdown(&r);
+        assert!(md.starts_with("# opg evaluation"));
+        assert!(md.contains("Seed 3") && md.contains("`fixture:apartment`"));
+        assert!(!md.contains("## Summary") && !md.contains("Table I"));
+    }
+
+    #[test]
+    fn non_finite_figures_print_as_a_dash() {
+        assert_eq!(f3(f64::NAN), "–");
+        assert_eq!(f3(0.12345), "0.123");
+    }
+}

@@ -1,0 +1,79 @@
+//! `opg eval` end to end (issue 8): E2 object navigation and E6 ablations on the fixture
+//! apartment, the report's files, and the same report.json at one and two threads.
+
+mod common;
+use common::{opg, repo, run_ok};
+
+#[test]
+fn e2_and_e6_on_the_fixture_give_the_same_report_at_one_and_two_threads() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut reports = Vec::new();
+    for threads in ["1", "2"] {
+        let out = dir.path().join(format!("t{threads}"));
+        run_ok(
+            opg()
+                .env("RAYON_NUM_THREADS", threads)
+                .args(["eval", "--only", "E2,E6", "--scenes"])
+                .arg(repo("fixtures/apartment.scene.json"))
+                .arg("--out")
+                .arg(&out),
+        );
+        reports.push(std::fs::read(out.join("report.json")).expect("report.json written"));
+    }
+    assert!(
+        reports[0] == reports[1],
+        "report.json differs between 1 and 2 threads"
+    );
+    let v: serde_json::Value = serde_json::from_slice(&reports[0]).unwrap();
+    assert_eq!(v["ran"], serde_json::json!(["E2", "E6"]));
+    let e2 = &v["E2"];
+    // evaluation.md: 5 targets × 10 starts.
+    assert_eq!(e2["episodes"], 50);
+    let (spl, success) = (e2["spl"].as_f64().unwrap(), e2["success"].as_f64().unwrap());
+    // SPL weighs each success by at most 1, so it cannot exceed the success rate. Measured
+    // 0.466 / 0.640 on this scene (seed 0).
+    assert!(spl > 0.2 && spl <= success, "{e2}");
+    // The final approach can only help: the same drives stopped at the goal node succeed less.
+    assert!(e2["success_at_node"].as_f64().unwrap() <= success, "{e2}");
+    let scene = e2["per_scene"]
+        .as_object()
+        .unwrap()
+        .values()
+        .next()
+        .unwrap();
+    assert_eq!(scene["spl_by_target"].as_array().unwrap().len(), 5);
+    // E6: every variant of evaluation.md, with its NSR and SPL; the full system is E2.
+    for key in [
+        "full",
+        "without_room",
+        "without_supporter",
+        "without_relation",
+        "without_weighting",
+    ] {
+        let a = &v["E6"][key];
+        assert!(
+            a["nsr"].as_f64().is_some_and(|x| (0.0..=1.0).contains(&x)),
+            "{key}: {a}"
+        );
+        assert!(a["spl"].as_f64().is_some(), "{key}: {a}");
+    }
+    assert_eq!(v["E6"]["full"]["spl"], e2["spl"]);
+    // report.md holds the paper-shaped tables, and the map of the scene's episodes is written.
+    let out = dir.path().join("t1");
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    for needle in [
+        "## Summary",
+        "| method / scene | Obj-1 | Obj-2 | Obj-3 | Obj-4 | Obj-5 | Avg. SPL |",
+        "| component | setting | NSR | SPL |",
+        "HOV-SG (paper)",
+    ] {
+        assert!(md.contains(needle), "report.md lacks {needle:?}");
+    }
+    let png = std::fs::read_dir(&out)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .find(|e| e.file_name().to_string_lossy().starts_with("e2_"))
+        .expect("an E2 map");
+    let bytes = std::fs::read(png.path()).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+}
