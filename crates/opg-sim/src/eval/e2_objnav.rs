@@ -235,6 +235,9 @@ pub struct ObjectNavScore {
     pub approach_ends: BTreeMap<String, [usize; 2]>,
 }
 
+/// A driven path (true poses in the map frame, m) and whether its episode succeeded.
+pub type DrivenPath = (Vec<[f64; 2]>, bool);
+
 /// The outcomes of the episodes, per variant and scene.
 #[derive(Clone, Debug, Default)]
 pub struct ObjectNavRuns {
@@ -242,7 +245,7 @@ pub struct ObjectNavRuns {
     pub episodes: BTreeMap<Variant, BTreeMap<String, Vec<Episode>>>,
     /// Scene name → the true paths of the full system's episodes, in the map frame, with
     /// success, for the pictures.
-    pub paths: BTreeMap<String, Vec<(Vec<[f64; 2]>, bool)>>,
+    pub paths: BTreeMap<String, Vec<DrivenPath>>,
     /// Scene name → targets drawn (truth id, true centre in the map frame).
     pub targets: BTreeMap<String, Vec<(u32, [f64; 2])>>,
     /// Scene name → distance from each target's true centre to its goal node (m), the goal of
