@@ -128,48 +128,16 @@ impl ClusterScratch {
             return;
         }
         let inv = 1.0 / (f64::from(eps_m) * CELL_PER_EPS);
-        self.point_cell.clear();
-        self.point_xyz.clear();
-        let mut lo = [i64::MAX; 3];
-        let mut hi = [i64::MIN; 3];
-        for p in points {
-            let s = p.map(|v| f64::from(v) * inv);
-            let c = s.map(floor_i64);
-            // NaN floors to 0 in `floor_i64`: excluded explicitly, like an out-of-range point.
-            if s.iter().all(|v| !v.is_nan()) && c.iter().all(|v| v.abs() < MAX_CELL) {
-                for a in 0..3 {
-                    lo[a] = lo[a].min(c[a]);
-                    hi[a] = hi[a].max(c[a]);
-                }
-                self.point_cell.push(1);
-                self.point_xyz.push(c.map(|v| v as i32));
-            } else {
-                self.point_cell.push(0);
-                self.point_xyz.push([0; 3]);
-            }
-        }
-        if lo[0] > hi[0] {
-            return;
-        }
-        self.cell_xyz.clear();
-        self.cell_lin.clear();
-        self.count.clear();
-        self.cell_xyz.push([0; 3]);
-        self.cell_lin.push(0);
-        self.count.push(0);
-        self.dense.clear();
-        self.dense.push(false);
-        self.root.clear();
-        self.root.push(0);
-        self.border.clear();
+        self.reset();
         let min_pts = u64::try_from(min_points).unwrap_or(u64::MAX);
-        // Padded by one cell on each side, so that the cells around any occupied cell are in it.
-        let dims = [0, 1, 2].map(|a| (hi[a] - lo[a] + 3) as u64);
-        let volume = dims[0].saturating_mul(dims[1]).saturating_mul(dims[2]);
-        if volume <= DENSE_CELLS {
-            self.dense_table_pass(lo, dims, min_pts);
-        } else {
-            self.hashed_pass(min_pts);
+        // The usual case in one pass over the points: the cell box from the points' box
+        // (`floor(v · inv)` is monotone in v, so the corners' cells bound every point's), a
+        // dense table over it, each point's cell found and counted as it is computed.
+        if let Some((lo, dims)) = cell_box(points, inv) {
+            self.dense_fill(points, inv, lo, dims);
+            self.dense_table_pass(dims, min_pts);
+        } else if !self.general_pass(points, inv, min_pts) {
+            return;
         }
         let m = self.count.len();
         // Cluster sizes: dense cells, then border cells once per adjacent component.
@@ -213,31 +181,116 @@ impl ClusterScratch {
         );
     }
 
-    /// Cells, density, components and border cells through dense tables over the padded cell
-    /// box `lo − 1 ..= hi + 1` (`dims` cells per axis): the 3 × 3 × 3 block of a cell is 9 runs
-    /// of 3 consecutive entries.
-    fn dense_table_pass(&mut self, lo: [i64; 3], dims: [u64; 3], min_pts: u64) {
-        let (sx, sy) = ((dims[1] * dims[2]) as usize, dims[2] as usize);
+    /// Empties the per-call buffers (index 0 of the per-cell ones is the dummy empty cell).
+    fn reset(&mut self) {
+        self.point_cell.clear();
+        self.point_xyz.clear();
+        self.cell_xyz.clear();
+        self.cell_lin.clear();
+        self.count.clear();
+        self.cell_xyz.push([0; 3]);
+        self.cell_lin.push(0);
+        self.count.push(0);
+        self.dense.clear();
+        self.dense.push(false);
+        self.root.clear();
+        self.root.push(0);
+        self.border.clear();
+    }
+
+    /// Any cloud (far or NaN coordinates, a cell box too large for a table): cells computed per
+    /// point first, then a dense table or the hash map of cells. Returns false when no point
+    /// can be clustered.
+    fn general_pass(&mut self, points: &[[f32; 3]], inv: f64, min_pts: u64) -> bool {
+        let mut lo = [i64::MAX; 3];
+        let mut hi = [i64::MIN; 3];
+        for p in points {
+            let s = p.map(|v| f64::from(v) * inv);
+            let c = s.map(floor_i64);
+            // NaN floors to 0 in `floor_i64`: excluded explicitly, like an out-of-range point.
+            if s.iter().all(|v| !v.is_nan()) && c.iter().all(|v| v.abs() < MAX_CELL) {
+                for a in 0..3 {
+                    lo[a] = lo[a].min(c[a]);
+                    hi[a] = hi[a].max(c[a]);
+                }
+                self.point_cell.push(1);
+                self.point_xyz.push(c.map(|v| v as i32));
+            } else {
+                self.point_cell.push(0);
+                self.point_xyz.push([0; 3]);
+            }
+        }
+        if lo[0] > hi[0] {
+            return false;
+        }
+        // Padded by one cell on each side, so that the cells around any occupied cell are in it.
+        let dims = [0, 1, 2].map(|a| (hi[a] - lo[a] + 3) as u64);
+        let volume = dims[0].saturating_mul(dims[1]).saturating_mul(dims[2]);
+        if volume <= DENSE_CELLS {
+            let (sx, sy) = self.table_strides(dims);
+            let (tc, tl) = (&mut self.table_count, &mut self.table_cell);
+            for (pc, xyz) in self.point_cell.iter_mut().zip(&self.point_xyz) {
+                if *pc == 0 {
+                    continue;
+                }
+                let l = (i64::from(xyz[0]) - lo[0] + 1) as usize * sx
+                    + (i64::from(xyz[1]) - lo[1] + 1) as usize * sy
+                    + (i64::from(xyz[2]) - lo[2] + 1) as usize;
+                if tc[l] == 0 {
+                    tl[l] = self.cell_lin.len() as u32;
+                    self.cell_lin.push(l);
+                }
+                tc[l] += 1;
+                *pc = tl[l];
+            }
+            self.dense_table_pass(dims, min_pts);
+        } else {
+            self.hashed_pass(min_pts);
+        }
+        true
+    }
+
+    /// Grows the dense tables to the padded cell box of `dims` cells per axis; its strides.
+    fn table_strides(&mut self, dims: [u64; 3]) -> (usize, usize) {
         let volume = (dims[0] * dims[1] * dims[2]) as usize;
         if self.table_count.len() < volume {
             self.table_count.resize(volume, 0);
             self.table_cell.resize(volume, 0);
         }
+        ((dims[1] * dims[2]) as usize, dims[2] as usize)
+    }
+
+    /// The cells of `points` counted in the dense tables over the padded box from `lo − 1`
+    /// ([`cell_box`]); a point with a NaN coordinate gets no cell.
+    fn dense_fill(&mut self, points: &[[f32; 3]], inv: f64, lo: [i64; 3], dims: [u64; 3]) {
+        let (sx, sy) = self.table_strides(dims);
         let (tc, tl) = (&mut self.table_count, &mut self.table_cell);
-        for (pc, xyz) in self.point_cell.iter_mut().zip(&self.point_xyz) {
-            if *pc == 0 {
+        self.point_cell.reserve(points.len());
+        for p in points {
+            let s = p.map(|v| f64::from(v) * inv);
+            if s.iter().any(|v| v.is_nan()) {
+                self.point_cell.push(0);
                 continue;
             }
-            let l = (i64::from(xyz[0]) - lo[0] + 1) as usize * sx
-                + (i64::from(xyz[1]) - lo[1] + 1) as usize * sy
-                + (i64::from(xyz[2]) - lo[2] + 1) as usize;
+            let c = s.map(floor_i64);
+            let l = (c[0] - lo[0] + 1) as usize * sx
+                + (c[1] - lo[1] + 1) as usize * sy
+                + (c[2] - lo[2] + 1) as usize;
             if tc[l] == 0 {
                 tl[l] = self.cell_lin.len() as u32;
                 self.cell_lin.push(l);
             }
             tc[l] += 1;
-            *pc = tl[l];
+            self.point_cell.push(tl[l]);
         }
+    }
+
+    /// Density, components and border cells through the dense tables filled over a padded cell
+    /// box of `dims` cells per axis: the 3 × 3 × 3 block of a cell is 9 runs of 3 consecutive
+    /// entries.
+    fn dense_table_pass(&mut self, dims: [u64; 3], min_pts: u64) {
+        let (sx, sy) = ((dims[1] * dims[2]) as usize, dims[2] as usize);
+        let (tc, tl) = (&mut self.table_count, &mut self.table_cell);
         let m = self.cell_lin.len();
         // Density: the 9 (x, y) rows of the block, 3 cells each.
         let rows: [usize; 9] = [
@@ -282,13 +335,19 @@ impl ClusterScratch {
                 continue;
             }
             let base = self.cell_lin[c] - sx - sy - 1;
-            let mut rc = find(&mut self.root, c as u32);
+            // The dense neighbours gathered without a branch per neighbour (which are dense
+            // follows no pattern a branch predictor could learn), then linked.
+            let mut near = [0u32; 13];
+            let mut k = 0usize;
             for (off, len) in forward {
                 for &v in &tl[base + off..base + off + len] {
-                    if v & DENSE != 0 {
-                        rc = link(&mut self.root, rc, v & !DENSE);
-                    }
+                    near[k] = v & !DENSE;
+                    k += usize::from(v & DENSE != 0);
                 }
+            }
+            let mut rc = find(&mut self.root, c as u32);
+            for &d in &near[..k] {
+                rc = link(&mut self.root, rc, d);
             }
         }
         for c in 1..m {
@@ -394,6 +453,36 @@ impl ClusterScratch {
             }
         }
     }
+}
+
+/// The cell index range of `points` at `inv` cells per metre, padded by one cell on each side
+/// (`lo − 1`'s index and the cells per axis), when it fits the dense table and every point with
+/// no NaN coordinate has cell indices below [`MAX_CELL`]; `None` otherwise (or when no point
+/// has three non-NaN coordinates).
+fn cell_box(points: &[[f32; 3]], inv: f64) -> Option<([i64; 3], [u64; 3])> {
+    // f32 min/max ignore NaN: a point's NaN coordinate leaves the box as it is.
+    let mut bmin = [f32::INFINITY; 3];
+    let mut bmax = [f32::NEG_INFINITY; 3];
+    for p in points {
+        for a in 0..3 {
+            bmin[a] = bmin[a].min(p[a]);
+            bmax[a] = bmax[a].max(p[a]);
+        }
+    }
+    let mut lo = [0i64; 3];
+    let mut dims = [0u64; 3];
+    for a in 0..3 {
+        let (l, h) = (f64::from(bmin[a]) * inv, f64::from(bmax[a]) * inv);
+        // Infinite (an empty axis or an infinite coordinate) or far: the general pass.
+        if !(l.abs() < MAX_CELL as f64 && h.abs() < MAX_CELL as f64) {
+            return None;
+        }
+        let (l, h) = (floor_i64(l), floor_i64(h));
+        lo[a] = l;
+        dims[a] = (h - l + 3) as u64;
+    }
+    let volume = dims[0].saturating_mul(dims[1]).saturating_mul(dims[2]);
+    (volume <= DENSE_CELLS).then_some((lo, dims))
 }
 
 /// The root of `x` (path halving).

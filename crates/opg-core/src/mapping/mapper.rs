@@ -208,8 +208,10 @@ impl Mapper {
 
     /// Feeds several frames, in order: the same result as [`Mapper::add`] on each in turn (on an
     /// error, the frames before the failing one have been fed and it and the rest have not),
-    /// faster — the per-segment cleaning, which does not depend on the map, runs for all of them
-    /// in one parallel pass, so that a frame with few segments does not leave cores idle.
+    /// faster — the per-segment cleaning, which does not depend on the map, runs in parallel over
+    /// batches of frames, and the cleaning of the next batch runs while the current one is
+    /// associated and fused (a pipeline: the association's sequential part no longer leaves a
+    /// core idle).
     pub fn add_frames(&mut self, frames: &[FrameInput<'_>]) -> Result<(), MapError> {
         let mut poses = Vec::with_capacity(frames.len());
         let mut error = None;
@@ -223,38 +225,47 @@ impl Mapper {
             }
         }
         let valid = &frames[..poses.len()];
-        let jobs: Vec<(usize, usize)> = valid
-            .iter()
-            .enumerate()
-            .flat_map(|(fi, f)| (0..f.segments.len()).map(move |si| (fi, si)))
-            .collect();
-        let (cfg, structure, scratch) = (&self.config, &self.structure, &self.scratch);
-        let (prepared, keys): (Vec<(Cleaned, Vec<f32>)>, Vec<StructureKeys>) = rayon::join(
-            || {
-                jobs.par_iter()
-                    .map(|&(fi, si)| {
-                        let s = &valid[fi].segments[si];
-                        let (r, t) = &poses[fi];
-                        let mut f = s.feature.clone();
-                        crate::feature::normalize(&mut f);
-                        (scratch.with(|sc| clean_segment(s, r, t, cfg, sc)), f)
-                    })
-                    .collect()
-            },
-            || {
-                valid
-                    .par_iter()
-                    .zip(&poses)
-                    .map(|(f, (r, t))| structure.keys(r, t, f.structure_points_in_camera))
-                    .collect()
-            },
-        );
-        let mut prepared = prepared.into_iter();
-        for (f, k) in valid.iter().zip(keys) {
-            let (cleaned, features): (Vec<Cleaned>, Vec<Vec<f32>>) =
-                prepared.by_ref().take(f.segments.len()).unzip();
-            self.apply_frame(f, cleaned, features, &k);
+        // Batches of whole frames, each with at least PIPELINE_SEGMENTS segments (the last
+        // may have fewer).
+        let mut batches: Vec<std::ops::Range<usize>> = Vec::new();
+        let (mut start, mut segments) = (0, 0);
+        for (i, f) in valid.iter().enumerate() {
+            segments += f.segments.len();
+            if segments >= PIPELINE_SEGMENTS || i + 1 - start >= PIPELINE_FRAMES {
+                batches.push(start..i + 1);
+                (start, segments) = (i + 1, 0);
+            }
         }
+        if start < valid.len() {
+            batches.push(start..valid.len());
+        }
+        // The cleaning borrows only what does not change while frames are fused.
+        let scratch = std::mem::take(&mut self.scratch);
+        let cfg = self.config.clone();
+        let structure = StructureMap::new(cfg.structure_voxel_m);
+        let clean = |range: &std::ops::Range<usize>| {
+            clean_frames(
+                &valid[range.clone()],
+                &poses[range.clone()],
+                &cfg,
+                &structure,
+                &scratch,
+            )
+        };
+        let mut ready = batches.first().map(clean);
+        for (bi, range) in batches.iter().enumerate() {
+            let Some(batch) = ready.take() else { break };
+            let (next, ()) = rayon::join(
+                || batches.get(bi + 1).map(clean),
+                || {
+                    for (f, (cleaned, features, keys)) in valid[range.clone()].iter().zip(batch) {
+                        self.apply_frame(f, cleaned, features, &keys);
+                    }
+                },
+            );
+            ready = next;
+        }
+        self.scratch = scratch;
         error.map_or(Ok(()), Err)
     }
 
@@ -783,6 +794,7 @@ struct CleanScratch {
 
 /// One [`CleanScratch`] per rayon worker (and one for other threads), so that cleaning does not
 /// allocate its big buffers per segment. The buffers never influence a result.
+#[derive(Default)]
 struct ScratchPool(Vec<std::sync::Mutex<CleanScratch>>);
 
 impl ScratchPool {
@@ -797,7 +809,9 @@ impl ScratchPool {
     /// Runs `f` with this thread's scratch (a fresh one if it is busy: a thread of another
     /// pool sharing the index).
     fn with<R>(&self, f: impl FnOnce(&mut CleanScratch) -> R) -> R {
-        let last = self.0.len() - 1;
+        let Some(last) = self.0.len().checked_sub(1) else {
+            return f(&mut CleanScratch::default());
+        };
         let i = rayon::current_thread_index().map_or(last, |i| i.min(last));
         match self.0[i].try_lock() {
             Ok(mut s) => f(&mut s),
@@ -864,6 +878,57 @@ fn clean_segment(
     }
 }
 
+/// One frame cleaned: its segments ([`clean_segment`]), their unit features, its structure
+/// keys.
+type CleanedFrame = (Vec<Cleaned>, Vec<Vec<f32>>, StructureKeys);
+
+/// Cleans the segments of validated frames (`poses[i]` is frame `i`'s camera rotation and
+/// translation) and keys their structure points, in parallel; pure (the scratch buffers never
+/// influence a result).
+fn clean_frames(
+    frames: &[FrameInput<'_>],
+    poses: &[(Matrix3<f64>, Vector3<f64>)],
+    cfg: &MapperConfig,
+    structure: &StructureMap,
+    scratch: &ScratchPool,
+) -> Vec<CleanedFrame> {
+    let jobs: Vec<(usize, usize)> = frames
+        .iter()
+        .enumerate()
+        .flat_map(|(fi, f)| (0..f.segments.len()).map(move |si| (fi, si)))
+        .collect();
+    let (prepared, keys): (Vec<(Cleaned, Vec<f32>)>, Vec<StructureKeys>) = rayon::join(
+        || {
+            jobs.par_iter()
+                .map(|&(fi, si)| {
+                    let s = &frames[fi].segments[si];
+                    let (r, t) = &poses[fi];
+                    let mut f = s.feature.clone();
+                    crate::feature::normalize(&mut f);
+                    (scratch.with(|sc| clean_segment(s, r, t, cfg, sc)), f)
+                })
+                .collect()
+        },
+        || {
+            frames
+                .par_iter()
+                .zip(poses)
+                .map(|(f, (r, t))| structure.keys(r, t, f.structure_points_in_camera))
+                .collect()
+        },
+    );
+    let mut prepared = prepared.into_iter();
+    frames
+        .iter()
+        .zip(keys)
+        .map(|(f, k)| {
+            let (cleaned, features): (Vec<Cleaned>, Vec<Vec<f32>>) =
+                prepared.by_ref().take(f.segments.len()).unzip();
+            (cleaned, features, k)
+        })
+        .collect()
+}
+
 /// `O(m, n)` of two point sets already in one frame (m), as the mapper computes it: `b` is
 /// re-downsampled into a voxel hash at `voxel_size_m`, `a(S_a, S_b)` counts the points of `a`
 /// with a point of `b` within `delta_m`, divided per `norm` (for `Counted`: by `n(a)`).
@@ -900,27 +965,24 @@ pub fn overlap_ratio(
     if d == 0 { 0.0 } else { hits as f64 / d as f64 }
 }
 
-/// Frames [`map_frames`] cleans in one parallel pass: enough segments to keep two cores busy
-/// on a recording of ~4 segments per frame, little memory (cleaned points of 16 frames).
-const BATCH_FRAMES: usize = 16;
+/// Segments per batch of the cleaning pipeline ([`Mapper::add_frames`]): enough to keep two
+/// cores busy while the previous batch is fused, little memory (the cleaned points of a few
+/// frames).
+const PIPELINE_SEGMENTS: usize = 128;
 
-/// Maps a whole recording (the batch API): [`Mapper::new`], [`Mapper::add_frames`] on batches
-/// of frames in order (the same result as [`Mapper::add_frame`] on each), [`Mapper::finish`].
+/// Frames per batch at most (a recording of frames with few or no segments).
+const PIPELINE_FRAMES: usize = 64;
+
+/// Maps a whole recording (the batch API): [`Mapper::new`], [`Mapper::add_frames`] on all
+/// frames (the same result as [`Mapper::add_frame`] on each), [`Mapper::finish`].
 pub fn map_frames<'a>(
     frames: impl IntoIterator<Item = &'a Frame>,
     config: &MapperConfig,
     hook: Option<&dyn CaptionHook>,
 ) -> Result<MapResult, MapError> {
     let mut m = Mapper::new(config.clone())?;
-    let mut batch: Vec<FrameInput<'a>> = Vec::with_capacity(BATCH_FRAMES);
-    for f in frames {
-        batch.push(FrameInput::from(f));
-        if batch.len() == BATCH_FRAMES {
-            m.add_frames(&batch)?;
-            batch.clear();
-        }
-    }
-    m.add_frames(&batch)?;
+    let inputs: Vec<FrameInput<'a>> = frames.into_iter().map(FrameInput::from).collect();
+    m.add_frames(&inputs)?;
     Ok(m.finish(hook))
 }
 
