@@ -12,6 +12,10 @@
 //! (counted), voxel-downsample, keep the largest cluster of a grid DBSCAN ([`largest_cluster`]:
 //! cells of side eps·√π/3, dense when their 3 × 3 × 3 block holds enough points, adjacent dense
 //! cells joined), reject if < 16 points left.
+//! Cleaning does not depend on the map: [`Mapper::add_frames`] (and [`map_frames`], which feeds
+//! it every frame) cleans batches of frames (128 segments, or 64 frames) in parallel, the next batch
+//! while the current one is associated and fused — a pipeline, so that the association's
+//! sequential part does not leave a core idle.
 //! Association (in parallel against the objects mapped before the frame, then applied in segment
 //! order): candidates are the objects whose box overlaps the segment's (a uniform grid of boxes),
 //! `O(m, n) = a(S_m, S_n) / max(n(S_m), n(S_n))` with `a` = points of the segment that have an

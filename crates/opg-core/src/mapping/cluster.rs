@@ -72,7 +72,7 @@ pub(crate) struct ClusterScratch {
 }
 
 /// Indices (ascending) of the points of the largest cluster of a grid DBSCAN of `points`
-/// (`eps_m`, `min_points`); empty when no cell is dense. See [`ClusterScratch::largest_cluster`]
+/// (`eps_m`, `min_points`); empty when no cell is dense. See `ClusterScratch::largest_cluster`
 /// for the definition.
 ///
 /// Complexity: O(n + 27 c), c the occupied cells (≤ n).
