@@ -258,11 +258,22 @@ fn map(a: cli::MapArgs) -> Result<()> {
     let pb = progress_bar(a.out.json, "map");
     let mut read_s = 0.0;
     let mut t_read = Instant::now();
-    for frame in reader {
-        let frame = frame?;
+    // Frames go to the mapper in batches, so that it cleans one batch while it fuses the
+    // previous one (`Mapper::add_frames`); the result is the same as frame by frame.
+    let mut batch = Vec::with_capacity(MAP_BATCH_FRAMES);
+    let mut frames = reader.into_iter();
+    loop {
+        batch.clear();
+        for frame in frames.by_ref().take(MAP_BATCH_FRAMES) {
+            batch.push(frame?);
+        }
         read_s += t_read.elapsed().as_secs_f64();
-        mapper.add_frame(&frame)?;
-        pb.inc(1);
+        if batch.is_empty() {
+            break;
+        }
+        let inputs: Vec<_> = batch.iter().map(opg_core::mapping::FrameInput::from).collect();
+        mapper.add_frames(&inputs)?;
+        pb.inc(batch.len() as u64);
         t_read = Instant::now();
     }
     let result = mapper.finish(None);
@@ -403,6 +414,11 @@ fn bench(a: cli::BenchArgs) -> Result<()> {
     Ok(())
 }
 
+/// Frames read from a recording and given to the mapper at once (`Mapper::add_frames`
+/// pipelines cleaning and fusion within and across its batches): a few seconds of recording,
+/// a few tens of MB of points.
+const MAP_BATCH_FRAMES: usize = 128;
+
 fn read_json_config<T: serde::de::DeserializeOwned + Default>(
     path: Option<&Path>,
     what: &str,
@@ -445,9 +461,18 @@ fn map_or_load(
     let source = reader.meta().scene.clone();
     let mut mapper = opg_core::mapping::Mapper::new(cfg.clone())?;
     let pb = progress_bar(json, "map");
-    for frame in reader {
-        mapper.add_frame(&frame?)?;
-        pb.inc(1);
+    let mut frames = reader.into_iter();
+    loop {
+        let batch = frames
+            .by_ref()
+            .take(MAP_BATCH_FRAMES)
+            .collect::<Result<Vec<_>, _>>()?;
+        if batch.is_empty() {
+            break;
+        }
+        let inputs: Vec<_> = batch.iter().map(opg_core::mapping::FrameInput::from).collect();
+        mapper.add_frames(&inputs)?;
+        pb.inc(batch.len() as u64);
     }
     pb.finish_and_clear();
     Ok((
