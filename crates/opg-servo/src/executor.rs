@@ -23,8 +23,59 @@ use crate::law::{ServoConfig, ServoOutcome, Twist, servo_step};
 use crate::matching::Snapshot;
 use crate::position::{RangeAid, RangeFix, range_fix};
 use crate::{ServoError, check_range};
+use opg_core::geometry::wrap_angle;
 use opg_core::observation::Observation;
 use serde::{Deserialize, Serialize};
+
+/// Progress (m) that restarts the stall clock ([`ExecutorConfig::stall_timeout_s`]).
+pub const STALL_PROGRESS_M: f64 = 0.05;
+
+/// Distance to the node (m) within which no stall is counted (the final approach slows down).
+const STALL_FREE_RADIUS_M: f64 = 0.3;
+
+/// Weight of a new fix in the pose estimate ([`RouteExecutor`]'s dead reckoning).
+const POSE_BLEND: f64 = 0.4;
+
+/// A fix this far from the estimate (m, rad) replaces it instead of being blended in.
+const POSE_RESET_M: f64 = 0.5;
+const POSE_RESET_RAD: f64 = 0.3;
+
+/// Motion since the last fix (m) within which the estimated pose decides relay passing.
+const POSE_FRESH_M: f64 = 0.5;
+
+/// How far an escape backs off (m; [`ExecutorConfig::stall_escapes`]).
+pub const ESCAPE_BACK_M: f64 = 0.15;
+
+/// How far an escape's first sidestep goes (m; the second goes twice as far).
+pub const ESCAPE_SIDE_M: f64 = 0.35;
+
+/// Speed of an escape's moves (m/s) and its turn rate (rad/s).
+const ESCAPE_SPEED_M_S: f64 = 0.25;
+const ESCAPE_TURN_RAD_S: f64 = 1.0;
+
+/// Longest time for one phase of an escape (s): a blocked phase gives way to the next.
+const ESCAPE_PHASE_S: f64 = 3.0;
+
+/// One escape from a stall (see [`ExecutorConfig::stall_escapes`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Escape {
+    phase: EscapePhase,
+    /// What is left of the phase: metres to drive or radians to turn (signed).
+    remaining: f64,
+    /// Time in the phase (s).
+    phase_s: f64,
+    /// The turn toward the side (rad, signed).
+    turn_rad: f64,
+    /// The sidestep (m).
+    side_m: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum EscapePhase {
+    Back,
+    Turn,
+    Side,
+}
 
 /// Whether a node is passed through or is the goal.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -42,6 +93,11 @@ pub struct RouteTarget {
     pub snapshot: Snapshot,
     /// Relay or final.
     pub kind: TargetKind,
+    /// The node's position (m) in the frame of the snapshots' bearings (the map frame of a
+    /// path graph), when known: range-aided dead reckoning ([`RangeAid::dead_reckoning_m`])
+    /// heads for it while the node's own keypoints are out of sight. All targets of a route
+    /// that carry one must share that frame.
+    pub position_xy_m: Option<[f64; 2]>,
 }
 
 /// Which command the executor emits.
@@ -89,6 +145,19 @@ pub struct ExecutorConfig {
     pub edge_timeout_s: f64,
     /// Longest time for the whole route, re-plans included (s).
     pub route_timeout_s: f64,
+    /// An edge also times out ([`StopReason::EdgeTimeout`]) when the measured distance to the
+    /// target (a range fix, or the dead-reckoned estimate) has not come down by
+    /// [`STALL_PROGRESS_M`] for this long (s): the robot is pressed against something the
+    /// straight line to the node runs into, and the caller had better re-plan than wait out
+    /// `edge_timeout_s`. Not counted within 0.3 m of the node nor while re-acquiring. Before
+    /// timing out, the executor tries [`ExecutorConfig::stall_escapes`] escapes.
+    pub stall_timeout_s: f64,
+    /// Escapes from a stall before the edge times out: back off [`ESCAPE_BACK_M`], turn
+    /// square to the direction of the node (left first, then right) and drive
+    /// [`ESCAPE_SIDE_M`] times the attempt's number that way, then servo again: a base
+    /// pressed against a corner of furniture or a door jamb beside the straight line to the
+    /// node gets past it. 0 disables.
+    pub stall_escapes: u32,
     /// Range-aided execution (beyond the paper; [`crate::position`]): when set and a step's
     /// matches give a position fix, relays are passed and nodes reached by the fixed distance
     /// (not by `‖e‖`, which can be small metres away), and beyond `law_radius_m` the robot
@@ -109,6 +178,8 @@ impl Default for ExecutorConfig {
             reacquire_timeout_s: 2.0 * std::f64::consts::PI / 0.6,
             edge_timeout_s: 60.0,
             route_timeout_s: 600.0,
+            stall_timeout_s: 3.0,
+            stall_escapes: 2,
             range_aid: None,
         }
     }
@@ -149,6 +220,7 @@ impl ExecutorConfig {
         )?;
         check_range("edge_timeout_s", self.edge_timeout_s, 1e-9, 1e9, pos)?;
         check_range("route_timeout_s", self.route_timeout_s, 1e-9, 1e9, pos)?;
+        check_range("stall_timeout_s", self.stall_timeout_s, 1e-9, 1e9, pos)?;
         self.range_aid.as_ref().map_or(Ok(()), RangeAid::validate)
     }
 }
@@ -246,6 +318,68 @@ pub struct RouteExecutor {
     settled: u32,
     /// Smallest fixed distance to the current target so far (range aid; m).
     closest_m: f64,
+    /// The robot's pose in the snapshots' (map) frame from the last position fix on a target
+    /// with a known position, carried on by the motion since (range-aided dead reckoning).
+    map_pose: Option<MapPose>,
+    /// The command of the previous step (motion when the caller reports none).
+    last_twist: Twist,
+    /// The distance to the current target that progress is measured from (m).
+    progress_anchor_m: f64,
+    /// Time without progress toward the current target (s).
+    stalled_s: f64,
+    /// Direction of the current target in the base frame at the last measure (rad).
+    target_bearing_rad: f64,
+    /// The escape under way.
+    escape: Option<Escape>,
+    /// Escapes tried on the current edge.
+    escapes: u32,
+    /// The node the route starts from ([`RouteExecutor::set_origin`]).
+    origin: Option<RouteTarget>,
+}
+
+/// A pose in the snapshots' frame: position (m) and the angle of the base's x axis (rad).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct MapPose {
+    xy_m: [f64; 2],
+    yaw_rad: f64,
+    /// Distance moved since the fix it came from (m).
+    since_fix_m: f64,
+}
+
+impl MapPose {
+    /// The pose that puts the node at `node_xy_m` (snapshot frame) where `fix` sees it.
+    fn from_fix(fix: &RangeFix, node_xy_m: [f64; 2]) -> MapPose {
+        // The fix rotates snapshot directions into the base frame by `rotation_rad`, so the
+        // base's x axis points at −rotation_rad in the snapshot frame; the node lies at
+        // `node_base_xy_m` from the robot, rotated back into the snapshot frame.
+        let yaw_rad = -fix.rotation_rad;
+        let [bx, by] = fix.node_base_xy_m;
+        let (s, c) = yaw_rad.sin_cos();
+        MapPose {
+            xy_m: [
+                node_xy_m[0] - (c * bx - s * by),
+                node_xy_m[1] - (s * bx + c * by),
+            ],
+            yaw_rad,
+            since_fix_m: 0.0,
+        }
+    }
+
+    /// Moves by `(dx, dy)` (m, base frame at mid-motion heading) and turns by `dyaw` (rad).
+    fn advance(&mut self, [dx, dy, dyaw]: [f64; 3]) {
+        let (s, c) = (self.yaw_rad + dyaw / 2.0).sin_cos();
+        self.xy_m[0] += c * dx - s * dy;
+        self.xy_m[1] += s * dx + c * dy;
+        self.yaw_rad += dyaw;
+        self.since_fix_m += dx.hypot(dy);
+    }
+
+    /// `xy_m` (snapshot frame) in the base frame.
+    fn to_base(&self, xy_m: [f64; 2]) -> [f64; 2] {
+        let (dx, dy) = (xy_m[0] - self.xy_m[0], xy_m[1] - self.xy_m[1]);
+        let (s, c) = self.yaw_rad.sin_cos();
+        [c * dx + s * dy, -s * dx + c * dy]
+    }
 }
 
 fn check_route(route: &[RouteTarget]) -> Result<(), ServoError> {
@@ -291,6 +425,14 @@ impl RouteExecutor {
             edge_elapsed_s: 0.0,
             settled: 0,
             closest_m: f64::INFINITY,
+            map_pose: None,
+            last_twist: Twist::ZERO,
+            progress_anchor_m: f64::INFINITY,
+            stalled_s: 0.0,
+            target_bearing_rad: 0.0,
+            escape: None,
+            escapes: 0,
+            origin: None,
         })
     }
 
@@ -305,6 +447,10 @@ impl RouteExecutor {
         self.edge_elapsed_s = 0.0;
         self.settled = 0;
         self.closest_m = f64::INFINITY;
+        self.progress_anchor_m = f64::INFINITY;
+        self.stalled_s = 0.0;
+        self.escape = None;
+        self.escapes = 0;
         // A new route resumes a run that is not over: one that stopped on an edge timeout (the
         // caller re-localised and re-planned) as well as one still going; an arrival or a
         // route timeout stays final.
@@ -340,7 +486,8 @@ impl RouteExecutor {
         )
     }
 
-    /// One control step.
+    /// One control step; the motion since the previous step is taken to be its command
+    /// (see [`RouteExecutor::step_with_motion`] for measured motion).
     ///
     /// # Arguments
     /// `obs` — the current view; `dt_s` — the time since the previous step (a negative or
@@ -350,12 +497,43 @@ impl RouteExecutor {
     /// The command, the events and the new state. Terminal states command zero.
     ///
     /// # Complexity
-    /// One or two [`servo_step`]s.
+    /// One or two [`servo_step`]s and a few [`range_fix`]es.
     pub fn step(&mut self, obs: &Observation, dt_s: f64) -> ExecutorStep {
+        self.step_with_motion(obs, dt_s, None)
+    }
+
+    /// One control step, given the robot's measured motion since the previous step (odometry;
+    /// it carries the dead-reckoned pose of range-aided execution).
+    ///
+    /// # Arguments
+    /// `obs` — the current view; `dt_s` — the time since the previous step (a negative or
+    /// non-finite value counts as 0); `motion` — `[dx, dy, dyaw]`: the translation (m) in the
+    /// base frame at the mid-motion heading and the heading change (rad) since the previous
+    /// step; `None` integrates the previous command over `dt_s`.
+    ///
+    /// # Returns
+    /// As [`RouteExecutor::step`].
+    ///
+    /// # Complexity
+    /// As [`RouteExecutor::step`].
+    pub fn step_with_motion(
+        &mut self,
+        obs: &Observation,
+        dt_s: f64,
+        motion: Option<[f64; 3]>,
+    ) -> ExecutorStep {
         let dt = if dt_s.is_finite() { dt_s.max(0.0) } else { 0.0 };
         let mut events = Vec::new();
         if self.is_done() {
             return self.result(Twist::ZERO, events, None);
+        }
+        let moved = motion.filter(|m| m.iter().all(|v| v.is_finite())).unwrap_or([
+            self.last_twist.linear_x_m_s * dt,
+            self.last_twist.linear_y_m_s * dt,
+            self.last_twist.angular_z_rad_s * dt,
+        ]);
+        if let Some(p) = self.map_pose.as_mut() {
+            p.advance(moved);
         }
         self.route_elapsed_s += dt;
         self.edge_elapsed_s += dt;
@@ -381,17 +559,203 @@ impl RouteExecutor {
         if self.state == ExecutorState::AwaitingReplan {
             return self.result(Twist::ZERO, events, None);
         }
+        if self.escape.is_some() {
+            let twist = self.escape_step(moved, dt);
+            return self.result(twist, events, None);
+        }
         let outcome = servo_step(obs, &self.route[self.index].snapshot, &self.cfg.servo);
         let (twist, err) = self.act(outcome, obs, dt, &mut events, true);
+        if self.stalled_s > self.cfg.stall_timeout_s
+            && !self.is_done()
+            && self.escapes < self.cfg.stall_escapes
+        {
+            // Left first, then right and twice as far.
+            let left = self.escapes % 2 == 0;
+            self.escapes += 1;
+            let square = if left {
+                std::f64::consts::FRAC_PI_2
+            } else {
+                -std::f64::consts::FRAC_PI_2
+            };
+            self.escape = Some(Escape {
+                phase: EscapePhase::Back,
+                remaining: ESCAPE_BACK_M,
+                phase_s: 0.0,
+                turn_rad: wrap_angle(self.target_bearing_rad + square),
+                side_m: ESCAPE_SIDE_M * f64::from(self.escapes),
+            });
+            self.stalled_s = 0.0;
+            self.progress_anchor_m = f64::INFINITY;
+            let twist = self.escape_step([0.0; 3], 0.0);
+            return self.result(twist, events, err);
+        }
+        if self.stalled_s > self.cfg.stall_timeout_s && !self.is_done() {
+            let reason = StopReason::EdgeTimeout {
+                target_index: self.index,
+                elapsed_s: self.edge_elapsed_s,
+            };
+            self.state = ExecutorState::Stopped(reason);
+            events.push(ExecutorEvent::Stopped(reason));
+            return self.result(Twist::ZERO, events, None);
+        }
         self.result(twist, events, err)
     }
 
+    /// One step of the escape under way, after the robot moved by `moved` (see
+    /// [`RouteExecutor::step_with_motion`]).
+    fn escape_step(&mut self, moved: [f64; 3], dt: f64) -> Twist {
+        let Some(mut e) = self.escape else {
+            return Twist::ZERO;
+        };
+        e.phase_s += dt;
+        match e.phase {
+            EscapePhase::Back | EscapePhase::Side => e.remaining -= moved[0].hypot(moved[1]),
+            EscapePhase::Turn => e.remaining -= moved[2],
+        }
+        let done = match e.phase {
+            EscapePhase::Back | EscapePhase::Side => e.remaining <= 0.0,
+            // Turned far enough once the rest is within one step or has changed sign.
+            EscapePhase::Turn => {
+                e.remaining.abs() <= ESCAPE_TURN_RAD_S * dt.max(0.05)
+                    || e.remaining.signum() != e.turn_rad.signum()
+            }
+        } || e.phase_s > ESCAPE_PHASE_S;
+        if done {
+            e.phase_s = 0.0;
+            match e.phase {
+                EscapePhase::Back => {
+                    e.phase = EscapePhase::Turn;
+                    e.remaining = e.turn_rad;
+                }
+                EscapePhase::Turn => {
+                    e.phase = EscapePhase::Side;
+                    e.remaining = e.side_m;
+                }
+                EscapePhase::Side => {
+                    self.escape = None;
+                    return Twist::ZERO;
+                }
+            }
+        }
+        self.escape = Some(e);
+        match e.phase {
+            EscapePhase::Back => Twist {
+                linear_x_m_s: -ESCAPE_SPEED_M_S,
+                ..Twist::ZERO
+            },
+            EscapePhase::Turn => Twist {
+                angular_z_rad_s: ESCAPE_TURN_RAD_S * e.remaining.signum(),
+                ..Twist::ZERO
+            },
+            EscapePhase::Side => Twist {
+                linear_x_m_s: ESCAPE_SPEED_M_S,
+                ..Twist::ZERO
+            },
+        }
+    }
+
+    /// Counts time without progress toward the current target at measured distance `d` (m).
+    fn track_progress(&mut self, d: f64, dt: f64) {
+        if !d.is_finite() || d < STALL_FREE_RADIUS_M {
+            self.stalled_s = 0.0;
+            return;
+        }
+        if d < self.progress_anchor_m - STALL_PROGRESS_M || !self.progress_anchor_m.is_finite() {
+            self.progress_anchor_m = d;
+            self.stalled_s = 0.0;
+        } else {
+            self.stalled_s += dt;
+        }
+    }
+
+    /// Re-anchors the dead-reckoned pose on a fix of the current target, else on one of the
+    /// targets just passed (still in sight while the next one is not).
+    fn update_map_pose(&mut self, obs: &Observation, current: Option<&RangeFix>, aid: &RangeAid) {
+        if aid.dead_reckoning_m <= 0.0 {
+            return;
+        }
+        if let (Some(f), Some(p)) = (current, self.route[self.index].position_xy_m) {
+            self.absorb(MapPose::from_fix(f, p));
+            return;
+        }
+        if current.is_some() {
+            return;
+        }
+        let behind = (1..=2)
+            .filter_map(|back| self.index.checked_sub(back).map(|i| &self.route[i]))
+            .chain(self.origin.as_ref());
+        let mut measured = None;
+        for t in behind {
+            let Some(p) = t.position_xy_m else { continue };
+            if let Some(f) = range_fix(obs, &t.snapshot, &self.cfg.servo.matching, aid) {
+                measured = Some(MapPose::from_fix(&f, p));
+                break;
+            }
+        }
+        if let Some(m) = measured {
+            self.absorb(m);
+        }
+    }
+
+    /// Blends a pose measured by a fix into the estimate (a complementary filter: one frame's
+    /// fix scatters by several centimetres, odometry over a step by far less); a measurement
+    /// far from the estimate replaces it.
+    fn absorb(&mut self, measured: MapPose) {
+        let Some(p) = self.map_pose.as_mut() else {
+            self.map_pose = Some(measured);
+            return;
+        };
+        let (dx, dy) = (measured.xy_m[0] - p.xy_m[0], measured.xy_m[1] - p.xy_m[1]);
+        let dyaw = wrap_angle(measured.yaw_rad - p.yaw_rad);
+        if dx.hypot(dy) > POSE_RESET_M || dyaw.abs() > POSE_RESET_RAD {
+            *p = measured;
+            return;
+        }
+        p.xy_m[0] += POSE_BLEND * dx;
+        p.xy_m[1] += POSE_BLEND * dy;
+        p.yaw_rad = wrap_angle(p.yaw_rad + POSE_BLEND * dyaw);
+        p.since_fix_m = 0.0;
+    }
+
+    /// The node the route starts from (the robot stands at or near it): its fixes anchor the
+    /// dead-reckoned pose until the first target is in sight. `None` (the default) for none.
+    pub fn set_origin(&mut self, origin: Option<RouteTarget>) {
+        self.origin = origin;
+    }
+
+    /// The distance to the current target through the estimated pose, while a fix anchored
+    /// it within the last [`POSE_FRESH_M`] of motion.
+    fn estimated_distance_m(&self) -> Option<f64> {
+        let pose = self.map_pose.filter(|p| p.since_fix_m <= POSE_FRESH_M)?;
+        let [x, y] = pose.to_base(self.route[self.index].position_xy_m?);
+        Some(x.hypot(y))
+    }
+
+    /// The current target where the dead-reckoned pose puts it, as a fix (none beyond the
+    /// dead-reckoning distance).
+    fn dead_reckoned(&self, aid: &RangeAid) -> Option<RangeFix> {
+        let pose = self.map_pose?;
+        let target = self.route[self.index].position_xy_m?;
+        if pose.since_fix_m > aid.dead_reckoning_m {
+            return None;
+        }
+        let node_base_xy_m = pose.to_base(target);
+        Some(RangeFix {
+            node_base_xy_m,
+            distance_m: node_base_xy_m[0].hypot(node_base_xy_m[1]),
+            rotation_rad: -pose.yaw_rad,
+            residual_m: 0.0,
+            matches: 0,
+        })
+    }
+
     fn result(
-        &self,
+        &mut self,
         twist: Twist,
         events: Vec<ExecutorEvent>,
         error_rms_rad: Option<f64>,
     ) -> ExecutorStep {
+        self.last_twist = twist;
         ExecutorStep {
             twist,
             events,
@@ -414,9 +778,28 @@ impl RouteExecutor {
         let aid = self.cfg.range_aid;
         let fix = aid.and_then(|a| range_fix(obs, &target.snapshot, &self.cfg.servo.matching, &a));
         let step = outcome.step().copied();
-        if step.is_none() && fix.is_none() {
-            return (self.lost(dt, events), None);
+        if let Some(a) = aid {
+            self.update_map_pose(obs, fix.as_ref(), &a);
         }
+        if step.is_none() && fix.is_none() {
+            // Out of sight: head for where the dead-reckoned pose puts the node (never
+            // reached that way: passing and arrival wait for the node's own keypoints).
+            let reckoned = aid.and_then(|a| Some((self.dead_reckoned(&a)?, a)));
+            let Some((f, a)) = reckoned else {
+                return (self.lost(dt, events), None);
+            };
+            if matches!(self.state, ExecutorState::Reacquiring { .. }) {
+                events.push(ExecutorEvent::Reacquired {
+                    target_index: self.index,
+                });
+            }
+            self.state = ExecutorState::Servoing;
+            self.settled = 0;
+            self.track_progress(f.distance_m, dt);
+            self.target_bearing_rad = f.node_base_xy_m[1].atan2(f.node_base_xy_m[0]);
+            return (self.head_for(&f, &a, false), None);
+        }
+        let target = &self.route[self.index];
         if matches!(self.state, ExecutorState::Reacquiring { .. }) {
             events.push(ExecutorEvent::Reacquired {
                 target_index: self.index,
@@ -453,17 +836,22 @@ impl RouteExecutor {
             }
         };
         let closest = self.closest_m;
+        // Relay passing goes by the filtered pose where there is one (a single frame's fix
+        // scatters, and the smallest of scattered distances is biased low).
+        let relay_d = fix.map(|f| self.estimated_distance_m().unwrap_or(f.distance_m));
         if let Some(f) = fix {
-            self.closest_m = self.closest_m.min(f.distance_m);
+            self.closest_m = self.closest_m.min(relay_d.unwrap_or(f.distance_m));
+            self.track_progress(f.distance_m, dt);
+            self.target_bearing_rad = f.node_base_xy_m[1].atan2(f.node_base_xy_m[0]);
         }
         let relay_reached = match (fix, aid) {
             // Within the radius, or past the node: it came within the pass radius and the
             // distance grows again (a robot at speed passes beside a node rather than on it).
             (Some(f), Some(a)) => {
+                let d = relay_d.unwrap_or(f.distance_m);
                 converged
-                    || f.distance_m < a.relay_radius_m
-                    || (closest < a.relay_pass_radius_m
-                        && f.distance_m > closest + a.relay_pass_margin_m)
+                    || d < a.relay_radius_m
+                    || (closest < a.relay_pass_radius_m && d > closest + a.relay_pass_margin_m)
             }
             _ => converged || step.is_some_and(|s| s.error_rms_rad < self.cfg.relay_epsilon_rad),
         };
@@ -537,6 +925,10 @@ impl RouteExecutor {
         self.edge_elapsed_s = 0.0;
         self.settled = 0;
         self.closest_m = f64::INFINITY;
+        self.progress_anchor_m = f64::INFINITY;
+        self.stalled_s = 0.0;
+        self.escape = None;
+        self.escapes = 0;
     }
 
     /// Too few matches: rotate, or give up and ask for re-localisation.
@@ -600,6 +992,7 @@ mod tests {
         RouteTarget {
             snapshot: Snapshot::new(view(node, 4), &MatchConfig::default()).unwrap(),
             kind,
+            position_xy_m: Some(node),
         }
     }
 

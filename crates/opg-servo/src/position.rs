@@ -44,6 +44,12 @@ pub struct RangeAid {
     /// Speed per metre of fixed distance when heading for the node (1/s), capped by the law's
     /// `max_speed_m_s`.
     pub gain_per_s: f64,
+    /// Dead reckoning between fixes (m; 0 disables): a fix on any node of the route whose map
+    /// position is known gives the robot's pose in the map frame, which odometry carries on;
+    /// when the current target has no fix (its objects are behind a wall until the robot is
+    /// through the door) the robot heads for the target's map position through that pose for
+    /// up to this distance driven since the last fix, instead of rotating in place.
+    pub dead_reckoning_m: f64,
 }
 
 impl Default for RangeAid {
@@ -57,6 +63,7 @@ impl Default for RangeAid {
             arrival_radius_m: 0.1,
             law_radius_m: 0.0,
             gain_per_s: 1.0,
+            dead_reckoning_m: 6.0,
         }
     }
 }
@@ -114,7 +121,14 @@ impl RangeAid {
             1e6,
             "must be finite and ≥ 0",
         )?;
-        check_range("range_aid.gain_per_s", self.gain_per_s, 1e-9, 1e6, pos)
+        check_range("range_aid.gain_per_s", self.gain_per_s, 1e-9, 1e6, pos)?;
+        check_range(
+            "range_aid.dead_reckoning_m",
+            self.dead_reckoning_m,
+            0.0,
+            1e6,
+            "must be finite and ≥ 0",
+        )
     }
 }
 
@@ -125,14 +139,17 @@ pub struct RangeFix {
     pub node_base_xy_m: [f64; 2],
     /// Its distance (m).
     pub distance_m: f64,
+    /// The rotation from the snapshot's bearing frame to the base frame (rad): a direction at
+    /// angle `a` in the snapshot's frame is at `a + rotation_rad` in the base frame.
+    pub rotation_rad: f64,
     /// RMS residual of the fit (m).
     pub residual_m: f64,
     /// Matches used.
     pub matches: usize,
 }
 
-/// Weighted 2D Procrustes `q ≈ R p + t`; returns (t, residuals).
-fn fit(p: &[[f64; 2]], q: &[[f64; 2]], w: &[f64]) -> ([f64; 2], Vec<f64>) {
+/// Weighted 2D Procrustes `q ≈ R p + t`; returns (t, R's angle, residuals).
+fn fit(p: &[[f64; 2]], q: &[[f64; 2]], w: &[f64]) -> ([f64; 2], f64, Vec<f64>) {
     let sw: f64 = w.iter().sum::<f64>().max(1e-12);
     let mean = |v: &[[f64; 2]]| {
         let mut m = [0.0; 2];
@@ -150,7 +167,8 @@ fn fit(p: &[[f64; 2]], q: &[[f64; 2]], w: &[f64]) -> ([f64; 2], Vec<f64>) {
         dot += wi * (ax * bx + ay * by);
         cross += wi * (ax * by - ay * bx);
     }
-    let (s, c) = cross.atan2(dot).sin_cos();
+    let angle = cross.atan2(dot);
+    let (s, c) = angle.sin_cos();
     let t = [
         qm[0] - (c * pm[0] - s * pm[1]),
         qm[1] - (s * pm[0] + c * pm[1]),
@@ -164,7 +182,7 @@ fn fit(p: &[[f64; 2]], q: &[[f64; 2]], w: &[f64]) -> ([f64; 2], Vec<f64>) {
             (x - b[0]).hypot(y - b[1])
         })
         .collect();
-    (t, res)
+    (t, angle, res)
 }
 
 /// The node's position in the base frame from the matched keypoints that carry ranges on both
@@ -211,7 +229,7 @@ pub fn range_fix(
         if p.len() < min {
             return None;
         }
-        let (t, res) = fit(&p, &q, &w);
+        let (t, rotation_rad, res) = fit(&p, &q, &w);
         let rms = (res.iter().map(|r| r * r).sum::<f64>() / res.len() as f64).sqrt();
         let (worst, worst_r) = res
             .iter()
@@ -230,6 +248,7 @@ pub fn range_fix(
         return Some(RangeFix {
             node_base_xy_m: t,
             distance_m: t[0].hypot(t[1]),
+            rotation_rad,
             residual_m: rms,
             matches: p.len(),
         });
@@ -285,6 +304,9 @@ mod tests {
         assert!((f.node_base_xy_m[0] - 0.5).abs() < 1e-9, "{f:?}");
         assert!((f.node_base_xy_m[1] - 1.0).abs() < 1e-9, "{f:?}");
         assert!((f.distance_m - 1.25f64.sqrt()).abs() < 1e-9);
+        // Snapshot bearings at yaw 0.3, base at yaw π/2: world directions turn by 0.3 − π/2.
+        let want = wrap_angle(0.3 - std::f64::consts::FRAC_PI_2);
+        assert!((f.rotation_rad - want).abs() < 1e-9, "{f:?}");
         assert_eq!(f.matches, 5);
     }
 

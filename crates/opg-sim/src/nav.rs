@@ -27,6 +27,8 @@ use opg_servo::{
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
+use std::cmp::Reverse;
+use std::collections::{BTreeSet, BinaryHeap};
 
 /// Radius of the simulated base (m): the clearance of the free-space grid it collides with,
 /// the path graph's default traversability clearance.
@@ -269,6 +271,12 @@ impl<'g> NavGraph<'g> {
         self.true_xy_m.get(node.index()).copied()
     }
 
+    /// The position of `node` in the graph's (map) frame (m), the frame of its snapshot's
+    /// bearings.
+    pub fn map_position(&self, node: NavNodeId) -> Option<[f64; 2]> {
+        self.graph.path.nodes.get(node.index()).map(|n| n.position_xy_m)
+    }
+
     /// The snapshot of `node` when it can be servoed to.
     pub fn snapshot(&self, node: NavNodeId) -> Option<&Snapshot> {
         self.snapshots.get(node.index())?.as_ref()
@@ -452,6 +460,7 @@ fn targets_of(
                 targets.push(RouteTarget {
                     snapshot: s.clone(),
                     kind: TargetKind::Relay,
+                    position_xy_m: nav.map_position(n),
                 });
                 ids.push(n);
             }
@@ -469,6 +478,7 @@ fn targets_of(
     targets.push(RouteTarget {
         snapshot,
         kind: TargetKind::Final,
+        position_xy_m: nav.map_position(goal),
     });
     ids.push(goal);
     Ok((targets, ids))
@@ -563,6 +573,14 @@ fn drive_route_impl(
         Kinematics::Unicycle => Drive::Unicycle,
     };
     let mut executor = RouteExecutor::new(targets, exec_cfg)?;
+    if start_pose.is_none() {
+        // The robot starts at the route's first node: its snapshot anchors dead reckoning.
+        executor.set_origin(nav.snapshot(start_node).map(|s| RouteTarget {
+            snapshot: s.clone(),
+            kind: TargetKind::Relay,
+            position_xy_m: nav.map_position(start_node),
+        }));
+    }
 
     let start = match start_pose {
         Some(p) => p,
@@ -582,6 +600,10 @@ fn drive_route_impl(
             .map_or(f64::INFINITY, |p| (pose.x_m - p[0]).hypot(pose.y_m - p[1]))
     };
     let mut transitions: Vec<Transition> = Vec::new();
+    // The node the current edge starts from (the last one reached, localised or started at),
+    // and the edges given up on for a timeout: re-plans route around them.
+    let mut from_node = start_node;
+    let mut avoid: BTreeSet<(NavNodeId, NavNodeId)> = BTreeSet::new();
     let mut transition_start_s = 0.0;
     let mut relocalisations = 0u32;
     let mut blocked_steps = 0usize;
@@ -605,15 +627,18 @@ fn drive_route_impl(
     };
     // A guard above the executor's own route timeout, should a configuration disable it.
     let max_steps = ((exec_cfg.route_timeout_s / dt).ceil() as usize).saturating_add(10);
+    // The odometry increment of the last robot step (what the executor dead-reckons with).
+    let mut motion = [0.0; 3];
     while stop.is_none() && steps < max_steps {
         let pose = robot.truth();
         let obs = world.sense(pose, &mut sense_rng);
-        let out = executor.step(&obs, dt);
+        let out = executor.step_with_motion(&obs, dt, Some(motion));
         let now = executor.elapsed_s();
         for ev in &out.events {
             let spent = now - transition_start_s;
             match *ev {
                 ExecutorEvent::ReachedRelay { target_index } => {
+                    from_node = target_ids[target_index];
                     end(
                         &mut transitions,
                         &target_ids,
@@ -657,9 +682,14 @@ fn drive_route_impl(
                         stop = Some(NavStop::Timeout { detail: reason });
                         continue;
                     }
+                    let blocked = target_ids[i];
+                    if blocked != from_node {
+                        avoid.insert((from_node.min(blocked), from_node.max(blocked)));
+                    }
                     let replanned = nav.localize(&obs).and_then(|found| {
-                        let mut nodes = nav.router.astar(found, goal).ok()?.nodes;
+                        let mut nodes = route_avoiding(&nav.router, found, goal, &avoid)?;
                         nodes.insert(0, found);
+                        from_node = found;
                         targets_of(nav, &nodes, &mut skipped).ok()
                     });
                     let Some((t, ids)) = replanned else {
@@ -686,9 +716,10 @@ fn drive_route_impl(
                     // Re-localise on this view and re-plan to the goal; without an answer (or
                     // a route), try the rest of the current route again.
                     let replanned = nav.localize(&obs).and_then(|found| {
-                        let mut nodes = nav.router.astar(found, goal).ok()?.nodes;
+                        let mut nodes = route_avoiding(&nav.router, found, goal, &avoid)?;
                         // The node found is servoed to first: the robot is near it, not at it.
                         nodes.insert(0, found);
+                        from_node = found;
                         targets_of(nav, &nodes, &mut skipped).ok()
                     });
                     let (t, ids) = match replanned {
@@ -709,7 +740,10 @@ fn drive_route_impl(
         if stop.is_some() {
             break;
         }
-        if robot.step(&out.twist, Some(world.grid())).blocked {
+        let odom_before = robot.odometry();
+        let blocked = robot.step(&out.twist, Some(world.grid())).blocked;
+        motion = odometry_increment(odom_before, robot.odometry());
+        if blocked {
             blocked_steps += 1;
         }
         steps += 1;
@@ -769,6 +803,90 @@ fn drive_route_impl(
     })
 }
 
+/// The shortest route from `from` to `to` (both included) that uses none of the edges in
+/// `avoid` (pairs, lower id first) when there is one, else the plain shortest route (A*, also
+/// when `avoid` is empty); `None` when `to` cannot be reached at all.
+///
+/// # Complexity
+/// O((nodes + edges) log nodes).
+fn route_avoiding(
+    router: &Router,
+    from: NavNodeId,
+    to: NavNodeId,
+    avoid: &BTreeSet<(NavNodeId, NavNodeId)>,
+) -> Option<Vec<NavNodeId>> {
+    if avoid.is_empty() {
+        return router.astar(from, to).ok().map(|r| r.nodes);
+    }
+    let n = router.node_count();
+    if from.index() >= n || to.index() >= n {
+        return None;
+    }
+    let mut dist = vec![f64::INFINITY; n];
+    let mut prev: Vec<Option<NavNodeId>> = vec![None; n];
+    // (distance, node) ordered by distance then id: the result depends on nothing else.
+    let mut heap = BinaryHeap::new();
+    dist[from.index()] = 0.0;
+    heap.push(Reverse((OrdF64(0.0), from)));
+    while let Some(Reverse((OrdF64(d), u))) = heap.pop() {
+        if d > dist[u.index()] {
+            continue;
+        }
+        if u == to {
+            break;
+        }
+        for (v, len) in router.neighbours(u) {
+            if avoid.contains(&(u.min(v), u.max(v))) {
+                continue;
+            }
+            let nd = d + len;
+            if nd < dist[v.index()] {
+                dist[v.index()] = nd;
+                prev[v.index()] = Some(u);
+                heap.push(Reverse((OrdF64(nd), v)));
+            }
+        }
+    }
+    if !dist[to.index()].is_finite() {
+        return router.astar(from, to).ok().map(|r| r.nodes);
+    }
+    let mut nodes = vec![to];
+    let mut at = to;
+    while let Some(p) = prev[at.index()] {
+        nodes.push(p);
+        at = p;
+    }
+    nodes.reverse();
+    Some(nodes)
+}
+
+/// An `f64` ordered by [`f64::total_cmp`] (for the route heap).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct OrdF64(f64);
+
+impl Eq for OrdF64 {}
+
+impl PartialOrd for OrdF64 {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for OrdF64 {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&other.0)
+    }
+}
+
+/// The motion from odometry pose `a` to `b` as [`RouteExecutor::step_with_motion`] takes it:
+/// the translation in the base frame at the mid-motion heading, and the heading change.
+fn odometry_increment(a: Pose2, b: Pose2) -> [f64; 3] {
+    let dyaw = opg_core::geometry::wrap_angle(b.yaw_rad - a.yaw_rad);
+    let (s, c) = (a.yaw_rad + dyaw / 2.0).sin_cos();
+    let (dx, dy) = (b.x_m - a.x_m, b.y_m - a.y_m);
+    [c * dx + s * dy, -s * dx + c * dy, dyaw]
+}
+
 /// What one servo run to a single snapshot did (E4).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct ServoRun {
@@ -809,6 +927,7 @@ pub fn servo_to(
         vec![RouteTarget {
             snapshot,
             kind: TargetKind::Final,
+            position_xy_m: None,
         }],
         exec_cfg,
     )?;

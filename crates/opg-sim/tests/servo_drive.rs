@@ -108,6 +108,7 @@ fn drive(w: &World, room: u32, seed: u64, kinematics: Kinematics) -> Run {
         vec![RouteTarget {
             snapshot,
             kind: TargetKind::Final,
+            position_xy_m: None,
         }],
         ExecutorConfig {
             servo: cfg,

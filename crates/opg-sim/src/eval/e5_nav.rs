@@ -120,7 +120,7 @@ pub struct E5Report {
 }
 
 /// Seeded routes on `nav`'s graph until `cfg.min_transitions` transitions (scene `scene_index`).
-fn routes_of(
+pub fn routes_of(
     nav: &NavGraph<'_>,
     cfg: &E5Config,
     seed: u64,
