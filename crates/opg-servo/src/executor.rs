@@ -40,8 +40,16 @@ const POSE_BLEND: f64 = 0.4;
 const POSE_RESET_M: f64 = 0.5;
 const POSE_RESET_RAD: f64 = 0.3;
 
+/// The estimated target and the frame's fix must agree this well (m) for the estimate to
+/// stand in for the fix.
+const SMOOTH_AGREE_M: f64 = 0.25;
+
 /// Motion since the last fix (m) within which the estimated pose decides relay passing.
 const POSE_FRESH_M: f64 = 0.5;
+
+/// Time without progress (s) after which a robot within the relay pass radius counts as at
+/// the node.
+const NEAR_STALL_S: f64 = 2.0;
 
 /// How far an escape backs off (m; [`ExecutorConfig::stall_escapes`]).
 pub const ESCAPE_BACK_M: f64 = 0.15;
@@ -327,6 +335,8 @@ pub struct RouteExecutor {
     progress_anchor_m: f64,
     /// Time without progress toward the current target (s).
     stalled_s: f64,
+    /// The last measured distance to the current target (m).
+    progress_d_m: f64,
     /// Direction of the current target in the base frame at the last measure (rad).
     target_bearing_rad: f64,
     /// The escape under way.
@@ -429,6 +439,7 @@ impl RouteExecutor {
             last_twist: Twist::ZERO,
             progress_anchor_m: f64::INFINITY,
             stalled_s: 0.0,
+            progress_d_m: f64::INFINITY,
             target_bearing_rad: 0.0,
             escape: None,
             escapes: 0,
@@ -527,11 +538,13 @@ impl RouteExecutor {
         if self.is_done() {
             return self.result(Twist::ZERO, events, None);
         }
-        let moved = motion.filter(|m| m.iter().all(|v| v.is_finite())).unwrap_or([
-            self.last_twist.linear_x_m_s * dt,
-            self.last_twist.linear_y_m_s * dt,
-            self.last_twist.angular_z_rad_s * dt,
-        ]);
+        let moved = motion
+            .filter(|m| m.iter().all(|v| v.is_finite()))
+            .unwrap_or([
+                self.last_twist.linear_x_m_s * dt,
+                self.last_twist.linear_y_m_s * dt,
+                self.last_twist.angular_z_rad_s * dt,
+            ]);
         if let Some(p) = self.map_pose.as_mut() {
             p.advance(moved);
         }
@@ -565,10 +578,10 @@ impl RouteExecutor {
         }
         let outcome = servo_step(obs, &self.route[self.index].snapshot, &self.cfg.servo);
         let (twist, err) = self.act(outcome, obs, dt, &mut events, true);
-        if self.stalled_s > self.cfg.stall_timeout_s
-            && !self.is_done()
-            && self.escapes < self.cfg.stall_escapes
-        {
+        let stalled = self.stalled_s > self.cfg.stall_timeout_s
+            && self.progress_d_m >= STALL_FREE_RADIUS_M
+            && !self.is_done();
+        if stalled && self.escapes < self.cfg.stall_escapes {
             // Left first, then right and twice as far.
             let left = self.escapes % 2 == 0;
             self.escapes += 1;
@@ -589,7 +602,7 @@ impl RouteExecutor {
             let twist = self.escape_step([0.0; 3], 0.0);
             return self.result(twist, events, err);
         }
-        if self.stalled_s > self.cfg.stall_timeout_s && !self.is_done() {
+        if stalled {
             let reason = StopReason::EdgeTimeout {
                 target_index: self.index,
                 elapsed_s: self.edge_elapsed_s,
@@ -656,10 +669,11 @@ impl RouteExecutor {
 
     /// Counts time without progress toward the current target at measured distance `d` (m).
     fn track_progress(&mut self, d: f64, dt: f64) {
-        if !d.is_finite() || d < STALL_FREE_RADIUS_M {
+        if !d.is_finite() {
             self.stalled_s = 0.0;
             return;
         }
+        self.progress_d_m = d;
         if d < self.progress_anchor_m - STALL_PROGRESS_M || !self.progress_anchor_m.is_finite() {
             self.progress_anchor_m = d;
             self.stalled_s = 0.0;
@@ -723,12 +737,31 @@ impl RouteExecutor {
         self.origin = origin;
     }
 
-    /// The distance to the current target through the estimated pose, while a fix anchored
-    /// it within the last [`POSE_FRESH_M`] of motion.
-    fn estimated_distance_m(&self) -> Option<f64> {
-        let pose = self.map_pose.filter(|p| p.since_fix_m <= POSE_FRESH_M)?;
-        let [x, y] = pose.to_base(self.route[self.index].position_xy_m?);
-        Some(x.hypot(y))
+    /// `fix` of the current target, or the target through the estimated pose while that is
+    /// fresh ([`POSE_FRESH_M`]).
+    fn smoothed(&self, fix: RangeFix) -> RangeFix {
+        let Some(pose) = self.map_pose.filter(|p| p.since_fix_m <= POSE_FRESH_M) else {
+            return fix;
+        };
+        let Some(target) = self.route[self.index].position_xy_m else {
+            return fix;
+        };
+        let node_base_xy_m = pose.to_base(target);
+        let (dx, dy) = (
+            node_base_xy_m[0] - fix.node_base_xy_m[0],
+            node_base_xy_m[1] - fix.node_base_xy_m[1],
+        );
+        // An estimate this far from the frame's own fix rests on something else (a fix on
+        // another node with a poor rotation, a wrong correspondence): the fix decides.
+        if dx.hypot(dy) > SMOOTH_AGREE_M {
+            return fix;
+        }
+        RangeFix {
+            node_base_xy_m,
+            distance_m: node_base_xy_m[0].hypot(node_base_xy_m[1]),
+            rotation_rad: -pose.yaw_rad,
+            ..fix
+        }
     }
 
     /// The current target where the dead-reckoned pose puts it, as a fix (none beyond the
@@ -781,6 +814,10 @@ impl RouteExecutor {
         if let Some(a) = aid {
             self.update_map_pose(obs, fix.as_ref(), &a);
         }
+        // With a pose estimate the frame's fix has just been blended into, the node's place
+        // through the estimate is the steadier measure (for steering, passing and arrival): a
+        // single frame's fix scatters, and the smallest of scattered distances is biased low.
+        let fix = fix.map(|f| self.smoothed(f));
         if step.is_none() && fix.is_none() {
             // Out of sight: head for where the dead-reckoned pose puts the node (never
             // reached that way: passing and arrival wait for the node's own keypoints).
@@ -810,9 +847,12 @@ impl RouteExecutor {
         // With a fix, the fixed distance decides (the law's ε can be met far from the node);
         // the law's convergence still counts within the relay radius.
         let converged = match (fix, aid) {
+            // Also as close as it gets: within the pass radius and no nearer for a while (a
+            // node in an obstacle's clearance margin cannot be stood on).
             (Some(f), Some(a)) => {
                 f.distance_m < a.arrival_radius_m
                     || (law_converged && f.distance_m < a.relay_radius_m)
+                    || (f.distance_m < a.relay_pass_radius_m && self.stalled_s > NEAR_STALL_S)
             }
             _ => law_converged,
         };
@@ -836,11 +876,8 @@ impl RouteExecutor {
             }
         };
         let closest = self.closest_m;
-        // Relay passing goes by the filtered pose where there is one (a single frame's fix
-        // scatters, and the smallest of scattered distances is biased low).
-        let relay_d = fix.map(|f| self.estimated_distance_m().unwrap_or(f.distance_m));
         if let Some(f) = fix {
-            self.closest_m = self.closest_m.min(relay_d.unwrap_or(f.distance_m));
+            self.closest_m = self.closest_m.min(f.distance_m);
             self.track_progress(f.distance_m, dt);
             self.target_bearing_rad = f.node_base_xy_m[1].atan2(f.node_base_xy_m[0]);
         }
@@ -848,7 +885,7 @@ impl RouteExecutor {
             // Within the radius, or past the node: it came within the pass radius and the
             // distance grows again (a robot at speed passes beside a node rather than on it).
             (Some(f), Some(a)) => {
-                let d = relay_d.unwrap_or(f.distance_m);
+                let d = f.distance_m;
                 converged
                     || d < a.relay_radius_m
                     || (closest < a.relay_pass_radius_m && d > closest + a.relay_pass_margin_m)

@@ -274,7 +274,11 @@ impl<'g> NavGraph<'g> {
     /// The position of `node` in the graph's (map) frame (m), the frame of its snapshot's
     /// bearings.
     pub fn map_position(&self, node: NavNodeId) -> Option<[f64; 2]> {
-        self.graph.path.nodes.get(node.index()).map(|n| n.position_xy_m)
+        self.graph
+            .path
+            .nodes
+            .get(node.index())
+            .map(|n| n.position_xy_m)
     }
 
     /// The snapshot of `node` when it can be servoed to.
@@ -562,7 +566,9 @@ fn drive_route_impl(
     // A one-node route servoes to its node; a route from a given pose servoes to its first
     // node too (the leading copy stands for where the robot is).
     let planned: Vec<NavNodeId> = if route.len() == 1 || start_pose.is_some() {
-        std::iter::once(start_node).chain(route.iter().copied()).collect()
+        std::iter::once(start_node)
+            .chain(route.iter().copied())
+            .collect()
     } else {
         route.to_vec()
     };
