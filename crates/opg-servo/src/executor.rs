@@ -385,7 +385,7 @@ impl MapPose {
     }
 
     /// `xy_m` (snapshot frame) in the base frame.
-    fn to_base(&self, xy_m: [f64; 2]) -> [f64; 2] {
+    fn base_of(&self, xy_m: [f64; 2]) -> [f64; 2] {
         let (dx, dy) = (xy_m[0] - self.xy_m[0], xy_m[1] - self.xy_m[1]);
         let (s, c) = self.yaw_rad.sin_cos();
         [c * dx + s * dy, -s * dx + c * dy]
@@ -583,7 +583,7 @@ impl RouteExecutor {
             && !self.is_done();
         if stalled && self.escapes < self.cfg.stall_escapes {
             // Left first, then right and twice as far.
-            let left = self.escapes % 2 == 0;
+            let left = self.escapes.is_multiple_of(2);
             self.escapes += 1;
             let square = if left {
                 std::f64::consts::FRAC_PI_2
@@ -746,7 +746,7 @@ impl RouteExecutor {
         let Some(target) = self.route[self.index].position_xy_m else {
             return fix;
         };
-        let node_base_xy_m = pose.to_base(target);
+        let node_base_xy_m = pose.base_of(target);
         let (dx, dy) = (
             node_base_xy_m[0] - fix.node_base_xy_m[0],
             node_base_xy_m[1] - fix.node_base_xy_m[1],
@@ -772,7 +772,7 @@ impl RouteExecutor {
         if pose.since_fix_m > aid.dead_reckoning_m {
             return None;
         }
-        let node_base_xy_m = pose.to_base(target);
+        let node_base_xy_m = pose.base_of(target);
         Some(RangeFix {
             node_base_xy_m,
             distance_m: node_base_xy_m[0].hypot(node_base_xy_m[1]),
@@ -1246,6 +1246,127 @@ mod tests {
             ex.state(),
             ExecutorState::Stopped(StopReason::RouteTimeout { .. })
         ));
+    }
+
+    /// Keypoints of `labels` at world `objects` seen from `pos` (heading 0) with ranges.
+    fn ranged(pos: [f64; 2], objects: &[[f64; 2]], labels: &[&str]) -> Vec<Keypoint> {
+        objects
+            .iter()
+            .zip(labels)
+            .enumerate()
+            .map(|(i, (o, l))| Keypoint {
+                bearing_rad: wrap_angle((o[1] - pos[1]).atan2(o[0] - pos[0])),
+                range_m: Some((o[0] - pos[0]).hypot(o[1] - pos[1])),
+                label: (*l).into(),
+                feature: feature(i),
+                confidence: 1.0,
+                object: None,
+            })
+            .collect()
+    }
+
+    fn ranged_cfg() -> ExecutorConfig {
+        ExecutorConfig {
+            drive: Drive::Holonomic,
+            range_aid: Some(RangeAid::default()),
+            ..ExecutorConfig::default()
+        }
+    }
+
+    #[test]
+    fn dead_reckoning_heads_for_a_target_out_of_sight() {
+        // Relay A's objects are around it; final B (4 m along +x, behind a wall) sees other
+        // objects the robot cannot see from A.
+        let near = [[1.0, 1.0], [-1.0, 1.2], [0.2, -1.5], [-1.3, -0.8]];
+        let far = [[5.0, 1.0], [3.0, 1.2], [4.2, -1.5], [5.5, -0.8]];
+        let b = [4.0, 0.0];
+        let route = |position: bool| {
+            vec![
+                RouteTarget {
+                    snapshot: Snapshot::new(ranged(A, &near, &LABELS), &MatchConfig::default())
+                        .unwrap(),
+                    kind: TargetKind::Relay,
+                    position_xy_m: position.then_some(A),
+                },
+                RouteTarget {
+                    snapshot: Snapshot::new(
+                        ranged(b, &far, &["tv", "chair", "table", "plant"]),
+                        &MatchConfig::default(),
+                    )
+                    .unwrap(),
+                    kind: TargetKind::Final,
+                    position_xy_m: position.then_some(b),
+                },
+            ]
+        };
+        let at_a = Observation {
+            fov_rad: TAU,
+            keypoints: ranged([0.05, 0.0], &near, &LABELS),
+        };
+        let mut ex = RouteExecutor::new(route(true), ranged_cfg()).unwrap();
+        let s = ex.step(&at_a, 0.1);
+        assert_eq!(
+            s.events,
+            vec![ExecutorEvent::ReachedRelay { target_index: 0 }]
+        );
+        // B unseen: no re-acquisition turn, but a command toward +x.
+        assert_eq!(s.state, ExecutorState::Servoing);
+        assert!(s.twist.linear_x_m_s > 0.3, "{:?}", s.twist);
+        assert!(s.twist.linear_y_m_s.abs() < 0.02, "{:?}", s.twist);
+        // Without node positions there is nothing to reckon with: rotate to re-acquire.
+        let mut ex = RouteExecutor::new(route(false), ranged_cfg()).unwrap();
+        let s = ex.step(&at_a, 0.1);
+        assert_eq!(
+            s.events,
+            vec![
+                ExecutorEvent::ReachedRelay { target_index: 0 },
+                ExecutorEvent::LostMatches { target_index: 1 }
+            ]
+        );
+        assert_eq!(s.twist.linear_x_m_s, 0.0);
+    }
+
+    #[test]
+    fn a_stall_escapes_then_times_out() {
+        let objects = [[1.0, 1.0], [-1.0, 1.2], [0.2, -1.5], [-1.3, -0.8]];
+        let node = [1.0, 0.0];
+        let target = RouteTarget {
+            snapshot: Snapshot::new(ranged(node, &objects, &LABELS), &MatchConfig::default())
+                .unwrap(),
+            kind: TargetKind::Final,
+            position_xy_m: Some(node),
+        };
+        let cfg = ranged_cfg();
+        let mut ex = RouteExecutor::new(vec![target], cfg).unwrap();
+        // The robot is pressed against something: it sees the same view whatever it commands
+        // (and reports that it did not move).
+        let stuck = Observation {
+            fov_rad: TAU,
+            keypoints: ranged(A, &objects, &LABELS),
+        };
+        let (mut t, mut first_back, mut backs, mut stop) = (0.0, None, 0, None);
+        let mut was_back = false;
+        while t < cfg.edge_timeout_s && stop.is_none() {
+            let s = ex.step_with_motion(&stuck, 0.1, Some([0.0; 3]));
+            t += 0.1;
+            let back = s.twist.linear_x_m_s < 0.0;
+            if back && !was_back {
+                backs += 1;
+                first_back.get_or_insert(t);
+            }
+            was_back = back;
+            if let Some(ExecutorEvent::Stopped(r)) = s.events.last() {
+                stop = Some(*r);
+            }
+        }
+        let first_back = first_back.expect("an escape backs off");
+        assert!(first_back > cfg.stall_timeout_s, "{first_back}");
+        assert_eq!(backs, cfg.stall_escapes);
+        // Timed out for the stall, well before the edge's own timeout.
+        let Some(StopReason::EdgeTimeout { elapsed_s, .. }) = stop else {
+            panic!("{stop:?}")
+        };
+        assert!(elapsed_s < cfg.edge_timeout_s - 10.0, "{elapsed_s}");
     }
 
     #[test]

@@ -166,10 +166,11 @@ fn e5_on_the_fixture() {
     assert!(r.transitions >= 12);
     assert_eq!(s.pass_through.routes, s.stop_at_every_node.routes);
     assert!((0.0..=1.0).contains(&r.nsr) && (0.0..=1.0).contains(&r.stop_at_every_node.nsr));
-    // The committed recording is sparse (every 30th frame), its map and snapshots thin: about
-    // half the transitions succeed here (measured 0.53 over 15; the full-rate eval run of the
-    // same apartment reaches 0.9+). Reached routes are driven about as long as the graph says.
-    assert!(r.nsr >= 0.4, "{}", r.nsr);
+    // The committed recording is sparse (every 30th frame), its map and snapshots thin; with
+    // range-aided dead reckoning through the doors every transition succeeds here (measured
+    // 1.00 over 13; 0.53 over 15 before it). Reached routes are driven about as long as the
+    // graph says.
+    assert!(r.nsr >= 0.85, "{}", r.nsr);
     assert!((0.9..1.4).contains(&r.plr), "{}", r.plr);
     let json = serde_json::to_value(&r).unwrap();
     for key in ["nsr", "plr", "transitions"] {
