@@ -8,8 +8,16 @@
 //! final node is servoed down to the law's `ε`. [`RelayMode::StopAtEveryNode`] is the paper's
 //! behaviour, kept for comparison (E5).
 //!
-//! When a step has too few matches the executor rotates in place to re-acquire the snapshot's
-//! keypoints (a limited field of view, or an occluded moment); after
+//! Range-aided execution ([`ExecutorConfig::range_aid`], beyond the paper) also keeps the
+//! robot's pose in the map frame: a position fix on any route node whose map position is known
+//! ([`RouteTarget::position_xy_m`]) is blended into it and odometry
+//! ([`RouteExecutor::step_with_motion`]) carries it on, so a target whose keypoints are out of
+//! sight (behind the wall beside a door) is headed for through the estimate, and passing and
+//! arrival go by the steadier estimated distance. A robot that stops getting nearer
+//! ([`ExecutorConfig::stall_timeout_s`]) backs off and sidesteps, then times the edge out.
+//!
+//! When a step has too few matches (and nothing to dead-reckon with) the executor rotates in
+//! place to re-acquire the snapshot's keypoints (a limited field of view, or an occluded moment); after
 //! [`ExecutorConfig::reacquire_timeout_s`] without them it emits
 //! [`ExecutorEvent::NeedRelocalise`] and waits, commanding zero, until the caller re-localises
 //! (node initialisation, §III-D.2), plans again and hands over a new route

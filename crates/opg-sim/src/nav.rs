@@ -510,6 +510,8 @@ fn kind_of(index: usize, len: usize) -> TargetKind {
 /// [`ExecutorEvent::NeedRelocalise`], and on an edge timeout, the current observation is
 /// localised, the route re-planned from the node found (which becomes the first target) to the
 /// goal, and the executor given the new route; at most `cfg.max_relocalisations` times in all.
+/// An edge that timed out is avoided by later re-plans where another route exists. The
+/// executor dead-reckons with the robot's odometry increments and the nodes' map positions.
 ///
 /// # Returns
 /// The outcome, or an error when the route or the settings are bad or the goal's snapshot has
