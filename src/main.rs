@@ -271,7 +271,10 @@ fn map(a: cli::MapArgs) -> Result<()> {
         if batch.is_empty() {
             break;
         }
-        let inputs: Vec<_> = batch.iter().map(opg_core::mapping::FrameInput::from).collect();
+        let inputs: Vec<_> = batch
+            .iter()
+            .map(opg_core::mapping::FrameInput::from)
+            .collect();
         mapper.add_frames(&inputs)?;
         pb.inc(batch.len() as u64);
         t_read = Instant::now();
@@ -470,7 +473,10 @@ fn map_or_load(
         if batch.is_empty() {
             break;
         }
-        let inputs: Vec<_> = batch.iter().map(opg_core::mapping::FrameInput::from).collect();
+        let inputs: Vec<_> = batch
+            .iter()
+            .map(opg_core::mapping::FrameInput::from)
+            .collect();
         mapper.add_frames(&inputs)?;
         pb.inc(batch.len() as u64);
     }
