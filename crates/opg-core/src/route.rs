@@ -311,6 +311,56 @@ impl Router {
         self.route(from, to, Algorithm::AStar)
     }
 
+    /// The shortest route from `from` to `to` that uses none of the edges in `avoid` (node
+    /// pairs, lower id first) when there is one, else the plain shortest route (A*, also when
+    /// `avoid` is empty): a robot re-planning around an edge it could not drive.
+    ///
+    /// Errors: as [`Router::route`].
+    ///
+    /// # Complexity
+    /// O((nodes + edges) · log nodes) (Dijkstra over the edges not avoided), then at most one A*.
+    pub fn route_avoiding(
+        &self,
+        from: NavNodeId,
+        to: NavNodeId,
+        avoid: &std::collections::BTreeSet<(NavNodeId, NavNodeId)>,
+    ) -> Result<Route, RouteError> {
+        if avoid.is_empty() {
+            return self.astar(from, to);
+        }
+        self.check(from)?;
+        self.check(to)?;
+        let goal = NodeIndex::new(to.index());
+        // An avoided edge costs infinity: a route of finite length uses none of them.
+        let found = petgraph::algo::astar(
+            &self.graph,
+            NodeIndex::new(from.index()),
+            |n| n == goal,
+            |e| {
+                let (a, b) = (
+                    NavNodeId(e.source().index() as u32),
+                    NavNodeId(e.target().index() as u32),
+                );
+                if avoid.contains(&(a.min(b), a.max(b))) {
+                    f64::INFINITY
+                } else {
+                    *e.weight()
+                }
+            },
+            |_| 0.0,
+        );
+        match found {
+            Some((length_m, path)) if length_m.is_finite() => Ok(Route {
+                nodes: path
+                    .into_iter()
+                    .map(|n| NavNodeId(n.index() as u32))
+                    .collect(),
+                length_m,
+            }),
+            _ => self.astar(from, to),
+        }
+    }
+
     /// The neighbours of `node` with the edge lengths (m), for callers that walk the graph.
     pub fn neighbours(&self, node: NavNodeId) -> impl Iterator<Item = (NavNodeId, f64)> + '_ {
         self.graph
@@ -598,6 +648,40 @@ mod tests {
         assert_eq!(same.length_m, 0.0);
         assert!(matches!(
             r.astar(NavNodeId(0), NavNodeId(99)),
+            Err(RouteError::UnknownNode { .. })
+        ));
+    }
+
+    #[test]
+    fn route_avoiding_takes_another_way_when_there_is_one() {
+        use std::collections::BTreeSet;
+        // A square 0–1–2–3–0 with a long edge 1–2: avoiding 0–1 goes round the other side;
+        // avoiding every edge at node 0 leaves no way, so the plain shortest route comes back.
+        let mut g = example_graph();
+        g.path.nodes.truncate(4);
+        let e = |a: u32, b: u32, len: f64| crate::path_graph::NavEdge {
+            a: NavNodeId(a),
+            b: NavNodeId(b),
+            length_m: len,
+        };
+        g.path.edges = vec![e(0, 1, 1.0), e(1, 2, 5.0), e(2, 3, 1.0), e(0, 3, 1.0)];
+        g.path.object_goals.clear();
+        let r = Router::new(&g.path).unwrap();
+        let plain = r
+            .route_avoiding(NavNodeId(0), NavNodeId(1), &BTreeSet::new())
+            .unwrap();
+        assert_eq!(plain.nodes, [0, 1].map(NavNodeId));
+        let avoid: BTreeSet<_> = [(NavNodeId(0), NavNodeId(1))].into();
+        let round = r
+            .route_avoiding(NavNodeId(0), NavNodeId(1), &avoid)
+            .unwrap();
+        assert_eq!(round.nodes, [0, 3, 2, 1].map(NavNodeId));
+        assert!((round.length_m - 7.0).abs() < 1e-12);
+        let all: BTreeSet<_> = [(NavNodeId(0), NavNodeId(1)), (NavNodeId(0), NavNodeId(3))].into();
+        let back = r.route_avoiding(NavNodeId(0), NavNodeId(1), &all).unwrap();
+        assert_eq!(back.nodes, plain.nodes);
+        assert!(matches!(
+            r.route_avoiding(NavNodeId(0), NavNodeId(9), &avoid),
             Err(RouteError::UnknownNode { .. })
         ));
     }

@@ -27,8 +27,7 @@ use opg_servo::{
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
-use std::cmp::Reverse;
-use std::collections::{BTreeSet, BinaryHeap};
+use std::collections::BTreeSet;
 
 /// Radius of the simulated base (m): the clearance of the free-space grid it collides with,
 /// the path graph's default traversability clearance.
@@ -695,7 +694,7 @@ fn drive_route_impl(
                         avoid.insert((from_node.min(blocked), from_node.max(blocked)));
                     }
                     let replanned = nav.localize(&obs).and_then(|found| {
-                        let mut nodes = route_avoiding(&nav.router, found, goal, &avoid)?;
+                        let mut nodes = nav.router.route_avoiding(found, goal, &avoid).ok()?.nodes;
                         nodes.insert(0, found);
                         from_node = found;
                         targets_of(nav, &nodes, &mut skipped).ok()
@@ -724,7 +723,7 @@ fn drive_route_impl(
                     // Re-localise on this view and re-plan to the goal; without an answer (or
                     // a route), try the rest of the current route again.
                     let replanned = nav.localize(&obs).and_then(|found| {
-                        let mut nodes = route_avoiding(&nav.router, found, goal, &avoid)?;
+                        let mut nodes = nav.router.route_avoiding(found, goal, &avoid).ok()?.nodes;
                         // The node found is servoed to first: the robot is near it, not at it.
                         nodes.insert(0, found);
                         from_node = found;
@@ -809,81 +808,6 @@ fn drive_route_impl(
         blocked_steps,
         path: robot.path().to_vec(),
     })
-}
-
-/// The shortest route from `from` to `to` (both included) that uses none of the edges in
-/// `avoid` (pairs, lower id first) when there is one, else the plain shortest route (A*, also
-/// when `avoid` is empty); `None` when `to` cannot be reached at all.
-///
-/// # Complexity
-/// O((nodes + edges) log nodes).
-fn route_avoiding(
-    router: &Router,
-    from: NavNodeId,
-    to: NavNodeId,
-    avoid: &BTreeSet<(NavNodeId, NavNodeId)>,
-) -> Option<Vec<NavNodeId>> {
-    if avoid.is_empty() {
-        return router.astar(from, to).ok().map(|r| r.nodes);
-    }
-    let n = router.node_count();
-    if from.index() >= n || to.index() >= n {
-        return None;
-    }
-    let mut dist = vec![f64::INFINITY; n];
-    let mut prev: Vec<Option<NavNodeId>> = vec![None; n];
-    // (distance, node) ordered by distance then id: the result depends on nothing else.
-    let mut heap = BinaryHeap::new();
-    dist[from.index()] = 0.0;
-    heap.push(Reverse((OrdF64(0.0), from)));
-    while let Some(Reverse((OrdF64(d), u))) = heap.pop() {
-        if d > dist[u.index()] {
-            continue;
-        }
-        if u == to {
-            break;
-        }
-        for (v, len) in router.neighbours(u) {
-            if avoid.contains(&(u.min(v), u.max(v))) {
-                continue;
-            }
-            let nd = d + len;
-            if nd < dist[v.index()] {
-                dist[v.index()] = nd;
-                prev[v.index()] = Some(u);
-                heap.push(Reverse((OrdF64(nd), v)));
-            }
-        }
-    }
-    if !dist[to.index()].is_finite() {
-        return router.astar(from, to).ok().map(|r| r.nodes);
-    }
-    let mut nodes = vec![to];
-    let mut at = to;
-    while let Some(p) = prev[at.index()] {
-        nodes.push(p);
-        at = p;
-    }
-    nodes.reverse();
-    Some(nodes)
-}
-
-/// An `f64` ordered by [`f64::total_cmp`] (for the route heap).
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct OrdF64(f64);
-
-impl Eq for OrdF64 {}
-
-impl PartialOrd for OrdF64 {
-    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(other))
-    }
-}
-
-impl Ord for OrdF64 {
-    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        self.0.total_cmp(&other.0)
-    }
 }
 
 /// The motion from odometry pose `a` to `b` as [`RouteExecutor::step_with_motion`] takes it:
