@@ -10,7 +10,7 @@
 use std::collections::HashMap;
 use std::hash::BuildHasherDefault;
 
-use super::voxel::{KeyHasher, floor_i64};
+use super::voxel::{Aabb, KeyHasher, floor_i64};
 
 /// Dense cell tables up to this many cells (the cloud's cell box, padded by one cell); a larger
 /// box (a cloud with far outliers) uses a hash map of cells.
@@ -43,6 +43,10 @@ pub(crate) const CELL_PER_EPS: f64 = 0.590_817_950_4;
 
 /// Flag of a dense cell's number in the dense cell table.
 const DENSE: u32 = 1 << 31;
+/// Flag of a dense cell already in a component (the flood fill of the dense table).
+const VISITED: u32 = 1 << 30;
+/// The cell number under the flags (cells ≤ points < 2³⁰, see [`ClusterScratch::largest_cluster`]).
+const CELL: u32 = VISITED - 1;
 
 /// Reusable buffers of [`ClusterScratch::largest_cluster`] (the dense cell table is kept all
 /// zero between calls, so a call touches only the cells it uses).
@@ -63,6 +67,8 @@ pub(crate) struct ClusterScratch {
     root: Vec<u32>,
     /// `(border cell, root of an adjacent component)`, once per pair.
     border: Vec<(u32, u32)>,
+    /// Table indices of the flood fill ([`ClusterScratch::dense_components`]).
+    stack: Vec<usize>,
     size: Vec<u32>,
     keep: Vec<bool>,
     /// Dense tables over the padded cell box: point count, and cell number (| [`DENSE`]).
@@ -109,16 +115,29 @@ impl ClusterScratch {
     ///   lowest-index point in a dense cell is smaller.
     ///
     /// How: cells are numbered in order of their first point, in a dense table over the cloud's
-    /// cell box (a hash map when the box exceeds 2²⁰ cells); per cell, the 27 cell numbers
-    /// around it are read once and serve the density, the union-find (forward half only; the
-    /// root is the lowest cell number, i.e. the cell of the component's lowest-index point) and
-    /// the border test.
+    /// cell box (a hash map when the box exceeds 2²⁰ cells); per cell, the 27 entries around it
+    /// give the density, the components (the table: a flood fill seeded in cell order; the hash
+    /// map: a union-find over the forward half) and the border test. Either way a component's
+    /// root is its lowest cell number, i.e. the cell of its lowest-index point.
     ///
     /// Complexity: O(n + 27 c), c the occupied cells (≤ n); no allocation once the buffers have
     /// grown.
     pub(crate) fn largest_cluster(
         &mut self,
         points: &[[f32; 3]],
+        eps_m: f32,
+        min_points: usize,
+        out: &mut Vec<u32>,
+    ) {
+        self.largest_cluster_in_box(points, &Aabb::of(points), eps_m, min_points, out);
+    }
+
+    /// [`ClusterScratch::largest_cluster`] given the box of `points`' non-NaN coordinates
+    /// (per axis, [`Aabb::of`]; a caller that produced the points has it already).
+    pub(crate) fn largest_cluster_in_box(
+        &mut self,
+        points: &[[f32; 3]],
+        points_box: &Aabb,
         eps_m: f32,
         min_points: usize,
         out: &mut Vec<u32>,
@@ -133,7 +152,10 @@ impl ClusterScratch {
         // The usual case in one pass over the points: the cell box from the points' box
         // (`floor(v · inv)` is monotone in v, so the corners' cells bound every point's), a
         // dense table over it, each point's cell found and counted as it is computed.
-        if let Some((lo, dims)) = cell_box(points, inv) {
+        // (The dense tables flag cell numbers in their top two bits: a cloud of 2³⁰ points or
+        // more takes the general pass's hash map.)
+        let table_ok = points.len() <= CELL as usize;
+        if let Some((lo, dims)) = cell_box(points_box, inv).filter(|_| table_ok) {
             self.dense_fill(points, inv, lo, dims);
             self.dense_table_pass(dims, min_pts);
         } else if !self.general_pass(points, inv, min_pts) {
@@ -226,7 +248,7 @@ impl ClusterScratch {
         // Padded by one cell on each side, so that the cells around any occupied cell are in it.
         let dims = [0, 1, 2].map(|a| (hi[a] - lo[a] + 3) as u64);
         let volume = dims[0].saturating_mul(dims[1]).saturating_mul(dims[2]);
-        if volume <= DENSE_CELLS {
+        if volume <= DENSE_CELLS && points.len() <= CELL as usize {
             let (sx, sy) = self.table_strides(dims);
             let (tc, tl) = (&mut self.table_count, &mut self.table_cell);
             for (pc, xyz) in self.point_cell.iter_mut().zip(&self.point_xyz) {
@@ -264,7 +286,7 @@ impl ClusterScratch {
     /// ([`cell_box`]); a point with a NaN coordinate gets no cell.
     fn dense_fill(&mut self, points: &[[f32; 3]], inv: f64, lo: [i64; 3], dims: [u64; 3]) {
         let (sx, sy) = self.table_strides(dims);
-        let (tc, tl) = (&mut self.table_count, &mut self.table_cell);
+        let (tc, tl): (&mut [u32], &mut [u32]) = (&mut self.table_count, &mut self.table_cell);
         self.point_cell.reserve(points.len());
         for p in points {
             let s = p.map(|v| f64::from(v) * inv);
@@ -289,95 +311,108 @@ impl ClusterScratch {
     /// box of `dims` cells per axis: the 3 × 3 × 3 block of a cell is 9 runs of 3 consecutive
     /// entries.
     fn dense_table_pass(&mut self, dims: [u64; 3], min_pts: u64) {
-        let (sx, sy) = ((dims[1] * dims[2]) as usize, dims[2] as usize);
+        let strides = ((dims[1] * dims[2]) as usize, dims[2] as usize);
+        self.dense_density(strides, min_pts);
+        self.dense_components(strides);
+        self.dense_borders(strides);
+        // Back to all zero for the next call.
         let (tc, tl) = (&mut self.table_count, &mut self.table_cell);
+        for &l in &self.cell_lin[1..] {
+            tc[l] = 0;
+            tl[l] = 0;
+        }
+    }
+
+    /// Per cell: its point count, its density (the points of its 3 × 3 × 3 block: 9 runs of 3
+    /// consecutive table entries) and whether it is dense (flagged in the cell table too).
+    fn dense_density(&mut self, (sx, sy): (usize, usize), min_pts: u64) {
         let m = self.cell_lin.len();
-        // Density: the 9 (x, y) rows of the block, 3 cells each.
-        let rows: [usize; 9] = [
-            0,
-            sy,
-            2 * sy,
-            sx,
-            sx + sy,
-            sx + 2 * sy,
-            2 * sx,
-            2 * sx + sy,
-            2 * sx + 2 * sy,
-        ];
-        for c in 1..m {
-            let l = self.cell_lin[c];
+        // Index 0 (the dummy cell) was pushed by `reset`.
+        self.count.resize(m, 0);
+        self.dense.resize(m, false);
+        self.root.clear();
+        self.root.extend(0..m as u32);
+        let (tc, tl): (&[u32], &mut [u32]) = (&self.table_count, &mut self.table_cell);
+        let rows = block_rows(sx, sy);
+        let cells = self.cell_lin[1..]
+            .iter()
+            .zip(&mut self.count[1..])
+            .zip(&mut self.dense[1..]);
+        for ((&l, count), dense) in cells {
             // The block's first entry, (x − 1, y − 1, z − 1).
             let base = l - sx - sy - 1;
             let mut density = 0u64;
             for r in rows {
-                let run = &tc[base + r..base + r + 3];
+                let run: &[u32; 3] = tc[base + r..base + r + 3].try_into().expect("a run of 3");
                 density += u64::from(run[0]) + u64::from(run[1]) + u64::from(run[2]);
             }
-            self.count.push(tc[l]);
-            let dense = density >= min_pts;
-            self.dense.push(dense);
-            self.root.push(c as u32);
-            if dense {
+            *count = tc[l];
+            *dense = density >= min_pts;
+            if *dense {
                 tl[l] |= DENSE;
             }
         }
-        // Union-find over dense cells, the 13 forward neighbours (z + 1; y + 1 row; x + 1
-        // plane); the root is the lowest cell number of a component.
-        let forward: [(usize, usize); 5] = [
-            (sx + sy + 2, 1),     // (0, 0, +1)
-            (sx + 2 * sy, 3),     // (0, +1, −1..=+1)
-            (2 * sx, 3),          // (+1, −1, ·)
-            (2 * sx + sy, 3),     // (+1, 0, ·)
-            (2 * sx + 2 * sy, 3), // (+1, +1, ·)
-        ];
-        for c in 1..m {
-            if !self.dense[c] {
+    }
+
+    /// Components of dense cells by flood fill through the cell table, seeded in cell order, so
+    /// that each component's root is its lowest cell number (the cell of its lowest-index point).
+    /// A cell is marked [`VISITED`] in the table when it joins a component: each dense cell is
+    /// pushed once, and the test of a neighbour is one table read (no union-find: its finds
+    /// follow pointer chains whose branches no predictor learns).
+    fn dense_components(&mut self, (sx, sy): (usize, usize)) {
+        // Plain slices: nothing below reloads a vector's pointer or length per table read.
+        let tl: &mut [u32] = &mut self.table_cell;
+        let root: &mut [u32] = &mut self.root;
+        let (dense, cell_lin) = (&self.dense[..], &self.cell_lin[..]);
+        let rows = block_rows(sx, sy);
+        let stack = &mut self.stack;
+        for (c, (&l, &d)) in cell_lin.iter().zip(dense).enumerate().skip(1) {
+            if !d || tl[l] & VISITED != 0 {
                 continue;
             }
-            let base = self.cell_lin[c] - sx - sy - 1;
-            // The dense neighbours gathered without a branch per neighbour (which are dense
-            // follows no pattern a branch predictor could learn), then linked.
-            let mut near = [0u32; 13];
-            let mut k = 0usize;
-            for (off, len) in forward {
-                for &v in &tl[base + off..base + off + len] {
-                    near[k] = v & !DENSE;
-                    k += usize::from(v & DENSE != 0);
-                }
-            }
-            let mut rc = find(&mut self.root, c as u32);
-            for &d in &near[..k] {
-                rc = link(&mut self.root, rc, d);
-            }
-        }
-        for c in 1..m {
-            if self.dense[c] {
-                let r = find(&mut self.root, c as u32);
-                self.root[c] = r;
-            }
-        }
-        // Border cells: non-dense cells next to dense ones, once per adjacent component.
-        for c in 1..m {
-            if self.dense[c] {
-                continue;
-            }
-            let first = self.border.len();
-            let base = self.cell_lin[c] - sx - sy - 1;
-            for r in rows {
-                for &v in &tl[base + r..base + r + 3] {
-                    if v & DENSE != 0 {
-                        let root = self.root[(v & !DENSE) as usize];
-                        if !self.border[first..].iter().any(|&(_, q)| q == root) {
-                            self.border.push((c as u32, root));
+            tl[l] |= VISITED;
+            stack.clear();
+            stack.push(l);
+            while let Some(x) = stack.pop() {
+                let base = x - sx - sy - 1;
+                for r in rows {
+                    let run: &mut [u32; 3] = (&mut tl[base + r..base + r + 3])
+                        .try_into()
+                        .expect("a run of 3");
+                    for (k, v) in run.iter_mut().enumerate() {
+                        if *v & (DENSE | VISITED) == DENSE {
+                            root[(*v & CELL) as usize] = c as u32;
+                            *v |= VISITED;
+                            stack.push(base + r + k);
                         }
                     }
                 }
             }
         }
-        // Back to all zero for the next call.
-        for &l in &self.cell_lin[1..] {
-            tc[l] = 0;
-            tl[l] = 0;
+    }
+
+    /// Border cells: non-dense cells next to dense ones, once per adjacent component.
+    fn dense_borders(&mut self, (sx, sy): (usize, usize)) {
+        let (tl, root): (&[u32], &[u32]) = (&self.table_cell, &self.root);
+        let rows = block_rows(sx, sy);
+        let border = &mut self.border;
+        for (c, (&l, &d)) in self.cell_lin.iter().zip(&self.dense).enumerate().skip(1) {
+            if d {
+                continue;
+            }
+            let first = border.len();
+            let base = l - sx - sy - 1;
+            for r in rows {
+                let run: &[u32; 3] = tl[base + r..base + r + 3].try_into().expect("a run of 3");
+                for &v in run {
+                    if v & DENSE != 0 {
+                        let q = root[(v & CELL) as usize];
+                        if !border[first..].iter().any(|&(_, b)| b == q) {
+                            border.push((c as u32, q));
+                        }
+                    }
+                }
+            }
         }
     }
 
@@ -455,20 +490,28 @@ impl ClusterScratch {
     }
 }
 
+/// The offsets of the 9 `(x, y)` rows of a cell's 3 × 3 × 3 block from its first entry, in a
+/// table of strides `sx` (x) and `sy` (y).
+fn block_rows(sx: usize, sy: usize) -> [usize; 9] {
+    [
+        0,
+        sy,
+        2 * sy,
+        sx,
+        sx + sy,
+        sx + 2 * sy,
+        2 * sx,
+        2 * sx + sy,
+        2 * sx + 2 * sy,
+    ]
+}
+
 /// The cell index range of `points` at `inv` cells per metre, padded by one cell on each side
 /// (`lo − 1`'s index and the cells per axis), when it fits the dense table and every point with
 /// no NaN coordinate has cell indices below [`MAX_CELL`]; `None` otherwise (or when no point
 /// has three non-NaN coordinates).
-fn cell_box(points: &[[f32; 3]], inv: f64) -> Option<([i64; 3], [u64; 3])> {
-    // f32 min/max ignore NaN: a point's NaN coordinate leaves the box as it is.
-    let mut bmin = [f32::INFINITY; 3];
-    let mut bmax = [f32::NEG_INFINITY; 3];
-    for p in points {
-        for a in 0..3 {
-            bmin[a] = bmin[a].min(p[a]);
-            bmax[a] = bmax[a].max(p[a]);
-        }
-    }
+fn cell_box(points_box: &Aabb, inv: f64) -> Option<([i64; 3], [u64; 3])> {
+    let (bmin, bmax) = (points_box.min, points_box.max);
     let mut lo = [0i64; 3];
     let mut dims = [0u64; 3];
     for a in 0..3 {

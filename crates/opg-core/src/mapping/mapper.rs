@@ -784,7 +784,6 @@ fn to_fused(id: ObjectId, o: &Obj, hook: Option<&dyn CaptionHook>) -> FusedObjec
 /// Reusable buffers of [`clean_segment`] (one per worker thread, see [`ScratchPool`]).
 #[derive(Default)]
 struct CleanScratch {
-    world: Vec<[f32; 3]>,
     down: Vec<[f32; 3]>,
     down_keys: Vec<u64>,
     keep: Vec<u32>,
@@ -832,9 +831,8 @@ fn clean_segment(
     let mut nonfinite = 0u64;
     let r = rotation;
     let t = translation;
-    let world = &mut scratch.world;
-    world.clear();
-    for p in &s.points_in_camera {
+    // To world and straight into the voxel table (no buffer of world points in between).
+    let world = s.points_in_camera.iter().filter_map(|p| {
         let (x, y, z) = (f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
         let w = [
             (r[(0, 0)] * x + r[(0, 1)] * y + r[(0, 2)] * z + t[0]) as f32,
@@ -842,35 +840,38 @@ fn clean_segment(
             (r[(2, 0)] * x + r[(2, 1)] * y + r[(2, 2)] * z + t[2]) as f32,
         ];
         if w.iter().all(|v| v.is_finite()) {
-            world.push(w);
+            Some(w)
         } else {
             nonfinite += 1;
+            None
         }
-    }
-    let out_of_range = scratch.downsample.downsample(
+    });
+    let (out_of_range, down_box) = scratch.downsample.downsample_iter(
         world,
+        s.points_in_camera.len(),
         1.0 / cfg.voxel_size_m,
         &mut scratch.down,
         &mut scratch.down_keys,
     );
-    scratch.cluster.largest_cluster(
+    scratch.cluster.largest_cluster_in_box(
         &scratch.down,
+        &down_box,
         cfg.outlier_eps_m as f32,
         cfg.outlier_min_points,
         &mut scratch.keep,
     );
-    let points: Vec<[f32; 3]> = scratch
-        .keep
-        .iter()
-        .map(|&i| scratch.down[i as usize])
-        .collect();
-    let keys: Vec<u64> = scratch
-        .keep
-        .iter()
-        .map(|&i| scratch.down_keys[i as usize])
-        .collect();
+    // The kept points, their keys and their box in one pass (the points are finite).
+    let mut aabb = Aabb::EMPTY;
+    let mut points = Vec::with_capacity(scratch.keep.len());
+    let mut keys = Vec::with_capacity(scratch.keep.len());
+    for &i in &scratch.keep {
+        let p = scratch.down[i as usize];
+        aabb.grow_finite(p);
+        points.push(p);
+        keys.push(scratch.down_keys[i as usize]);
+    }
     Cleaned {
-        aabb: Aabb::of(&points),
+        aabb,
         points,
         keys,
         nonfinite,

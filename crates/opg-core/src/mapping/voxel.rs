@@ -136,12 +136,28 @@ impl DownsampleScratch {
         out: &mut Vec<[f32; 3]>,
         keys: &mut Vec<u64>,
     ) -> u64 {
+        self.downsample_iter(points.iter().copied(), points.len(), inv_voxel, out, keys)
+            .0
+    }
+
+    /// [`DownsampleScratch::downsample`] of the first `max_points` points an iterator yields
+    /// (a caller producing points, a transform, needs no buffer in between). Returns the points
+    /// dropped as out of range and the box of `out` (finite: every voxel's mean of an in-range
+    /// point is finite).
+    pub(crate) fn downsample_iter(
+        &mut self,
+        points: impl Iterator<Item = [f32; 3]>,
+        max_points: usize,
+        inv_voxel: f64,
+        out: &mut Vec<[f32; 3]>,
+        keys: &mut Vec<u64>,
+    ) -> (u64, Aabb) {
         out.clear();
         keys.clear();
         self.sum.clear();
         self.count.clear();
         self.slot_of.clear();
-        let bits = (2 * points.len())
+        let bits = (2 * max_points)
             .max(64)
             .next_power_of_two()
             .trailing_zeros();
@@ -152,44 +168,50 @@ impl DownsampleScratch {
         }
         let mask = size - 1;
         let mut out_of_range = 0u64;
-        for p in points {
-            let Some(k) = key_of(*p, inv_voxel) else {
+        // Plain slices and local vectors: no vector's pointer or length reloaded per point.
+        let (slot_key, slot_voxel) = (&mut self.slot_key[..size], &mut self.slot_voxel[..size]);
+        let (sum, count, slot_of) = (&mut self.sum, &mut self.count, &mut self.slot_of);
+        for p in points.take(max_points) {
+            let Some(k) = key_of(p, inv_voxel) else {
                 out_of_range += 1;
                 continue;
             };
             let mut s = (k.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> (64 - bits)) as usize;
             let v = loop {
-                let sk = self.slot_key[s];
+                let sk = slot_key[s];
                 if sk == k + 1 {
-                    break self.slot_voxel[s] as usize;
+                    break slot_voxel[s] as usize;
                 }
                 if sk == 0 {
                     let v = keys.len();
-                    self.slot_key[s] = k + 1;
-                    self.slot_voxel[s] = v as u32;
+                    slot_key[s] = k + 1;
+                    slot_voxel[s] = v as u32;
                     keys.push(k);
-                    self.slot_of.push(s as u32);
-                    self.sum.push([0.0; 3]);
-                    self.count.push(0);
+                    slot_of.push(s as u32);
+                    sum.push([0.0; 3]);
+                    count.push(0);
                     break v;
                 }
                 s = (s + 1) & mask;
             };
-            let sum = &mut self.sum[v];
+            let acc = &mut sum[v];
             for a in 0..3 {
-                sum[a] += f64::from(p[a]);
+                acc[a] += f64::from(p[a]);
             }
-            self.count[v] += 1;
+            count[v] += 1;
         }
+        let mut aabb = Aabb::EMPTY;
         out.extend(self.sum.iter().zip(&self.count).map(|(s, &n)| {
             let nf = f64::from(n);
-            [(s[0] / nf) as f32, (s[1] / nf) as f32, (s[2] / nf) as f32]
+            let q = [(s[0] / nf) as f32, (s[1] / nf) as f32, (s[2] / nf) as f32];
+            aabb.grow_finite(q);
+            q
         }));
         // Back to all empty.
         for &s in &self.slot_of {
             self.slot_key[s as usize] = 0;
         }
-        out_of_range
+        (out_of_range, aabb)
     }
 }
 
@@ -218,6 +240,19 @@ impl Aabb {
         for a in 0..3 {
             self.min[a] = self.min[a].min(p[a]);
             self.max[a] = self.max[a].max(p[a]);
+        }
+    }
+
+    /// [`Aabb::grow`] by a point known to be finite (plain comparisons: no NaN handling).
+    #[inline]
+    pub fn grow_finite(&mut self, p: [f32; 3]) {
+        for a in 0..3 {
+            if p[a] < self.min[a] {
+                self.min[a] = p[a];
+            }
+            if p[a] > self.max[a] {
+                self.max[a] = p[a];
+            }
         }
     }
 
