@@ -341,27 +341,6 @@ impl VoxelCloud {
         self.points.len()
     }
 
-    /// The point index stored for voxel `v` (key `k`), if any.
-    #[inline]
-    fn get(&self, v: [i64; 3], k: u64) -> Option<u32> {
-        match &self.index {
-            VoxelIndex::Dense { lo, dims, slots } => {
-                let (x, y, z) = (v[0] - lo[0], v[1] - lo[1], v[2] - lo[2]);
-                // One unsigned compare per axis covers both ends.
-                if (x as u64) < dims[0] as u64
-                    && (y as u64) < dims[1] as u64
-                    && (z as u64) < dims[2] as u64
-                {
-                    let s = slots[((x * dims[1] + y) * dims[2] + z) as usize];
-                    (s != 0).then(|| s - 1)
-                } else {
-                    None
-                }
-            }
-            VoxelIndex::Hashed(h) => h.get(&k).copied(),
-        }
-    }
-
     /// Makes the dense table cover the voxels of `keys` (re-laid out with a margin), or switches
     /// to the hash map when that table would be too large.
     fn cover(&mut self, keys: &[u64]) {
@@ -371,7 +350,8 @@ impl VoxelCloud {
         };
         let (mut need_lo, mut need_hi) = ([i64::MAX; 3], [i64::MIN; 3]);
         // Voxels the cap would reject need no slot.
-        for &k in keys.iter().filter(|&&k| mix(k) <= self.keep_max) {
+        let capped = self.keep_max != u64::MAX;
+        for &k in keys.iter().filter(|&&k| !capped || mix(k) <= self.keep_max) {
             let v = unpack(k);
             for a in 0..3 {
                 need_lo[a] = need_lo[a].min(v[a]);
@@ -435,27 +415,58 @@ impl VoxelCloud {
     /// Inserts (re-downsamples) points with their packed voxel keys, then applies the cap.
     pub fn insert_all(&mut self, points: &[[f32; 3]], keys: &[u64], cap: usize) {
         self.cover(keys);
-        for (p, &k) in points.iter().zip(keys) {
-            if mix(k) > self.keep_max {
-                continue;
-            }
-            match self.get(unpack(k), k) {
-                Some(i) => {
-                    let i = i as usize;
-                    self.counts[i] += 1;
-                    let w = 1.0 / self.counts[i] as f32;
-                    let q = &mut self.points[i];
-                    for a in 0..3 {
-                        q[a] += (p[a] - q[a]) * w;
-                    }
+        // Before the cap is first hit every voxel passes it: no `mix` per point.
+        let keep_max = self.keep_max;
+        let capped = keep_max != u64::MAX;
+        let (pts, counts, stored, aabb) = (
+            &mut self.points,
+            &mut self.counts,
+            &mut self.keys,
+            &mut self.aabb,
+        );
+        // The running mean of voxel `i`, or a new voxel; `slot` is its index entry.
+        let mut add = |p: &[f32; 3], k: u64, slot: &mut u32| {
+            if *slot != 0 {
+                let i = (*slot - 1) as usize;
+                counts[i] += 1;
+                let w = 1.0 / counts[i] as f32;
+                let q = &mut pts[i];
+                for a in 0..3 {
+                    q[a] += (p[a] - q[a]) * w;
                 }
-                None => {
-                    let i = self.points.len() as u32;
-                    self.set(k, i);
-                    self.points.push(*p);
-                    self.counts.push(1);
-                    self.keys.push(k);
-                    self.aabb.grow(*p);
+            } else {
+                pts.push(*p);
+                counts.push(1);
+                stored.push(k);
+                *slot = pts.len() as u32;
+                aabb.grow_finite(*p);
+            }
+        };
+        // One match on the index for all points (not one per point).
+        match &mut self.index {
+            VoxelIndex::Dense { lo, dims, slots } => {
+                let (lo, dims) = (*lo, *dims);
+                for (p, &k) in points.iter().zip(keys) {
+                    if capped && mix(k) > keep_max {
+                        continue;
+                    }
+                    // `cover` made the table hold every voxel that passes the cap.
+                    let v = unpack(k);
+                    let (x, y, z) = (v[0] - lo[0], v[1] - lo[1], v[2] - lo[2]);
+                    add(p, k, &mut slots[((x * dims[1] + y) * dims[2] + z) as usize]);
+                }
+            }
+            VoxelIndex::Hashed(h) => {
+                for (p, &k) in points.iter().zip(keys) {
+                    if capped && mix(k) > keep_max {
+                        continue;
+                    }
+                    let mut slot = h.get(&k).map_or(0, |&i| i + 1);
+                    let new = slot == 0;
+                    add(p, k, &mut slot);
+                    if new {
+                        h.insert(k, slot - 1);
+                    }
                 }
             }
         }
@@ -511,29 +522,53 @@ impl VoxelCloud {
             let (dx, dy, dz) = (p[0] - q[0], p[1] - q[1], p[2] - q[2]);
             dx * dx + dy * dy + dz * dz <= d2
         };
-        for (i, (p, &k)) in query.iter().zip(query_keys).enumerate() {
-            if count + (n - i) < needed || count >= enough {
-                return count;
-            }
-            if !self.aabb.contains_within(*p, delta_m) {
-                continue;
-            }
-            // offsets[0] is the point's own voxel: the usual hit, tried first.
-            let hit = match &self.index {
-                VoxelIndex::Dense { .. } => {
+        // Whether to stop: `needed` out of reach, or `enough` reached.
+        let stop = |i: usize, count: usize| count + (n - i) < needed || count >= enough;
+        // One match on the index for all points; offsets[0] is the point's own voxel: the usual
+        // hit, tried first.
+        match &self.index {
+            VoxelIndex::Dense { lo, dims, slots } => {
+                let (lo, dims) = (*lo, *dims);
+                for (i, (p, &k)) in query.iter().zip(query_keys).enumerate() {
+                    if stop(i, count) {
+                        return count;
+                    }
+                    if !self.aabb.contains_within(*p, delta_m) {
+                        continue;
+                    }
                     let v = unpack(k);
-                    offsets.xyz.iter().any(|o| {
-                        self.get([v[0] + o[0], v[1] + o[1], v[2] + o[2]], 0)
-                            .is_some_and(|j| near(p, j))
-                    })
+                    let hit = offsets.xyz.iter().any(|o| {
+                        let (x, y, z) = (
+                            v[0] + o[0] - lo[0],
+                            v[1] + o[1] - lo[1],
+                            v[2] + o[2] - lo[2],
+                        );
+                        // One unsigned compare per axis covers both ends.
+                        (x as u64) < dims[0] as u64
+                            && (y as u64) < dims[1] as u64
+                            && (z as u64) < dims[2] as u64
+                            && {
+                                let s = slots[((x * dims[1] + y) * dims[2] + z) as usize];
+                                s != 0 && near(p, s - 1)
+                            }
+                    });
+                    count += usize::from(hit);
                 }
-                VoxelIndex::Hashed(h) => offsets
-                    .delta
-                    .iter()
-                    .any(|d| h.get(&add_delta(k, *d)).is_some_and(|&j| near(p, j))),
-            };
-            if hit {
-                count += 1;
+            }
+            VoxelIndex::Hashed(h) => {
+                for (i, (p, &k)) in query.iter().zip(query_keys).enumerate() {
+                    if stop(i, count) {
+                        return count;
+                    }
+                    if !self.aabb.contains_within(*p, delta_m) {
+                        continue;
+                    }
+                    let hit = offsets
+                        .delta
+                        .iter()
+                        .any(|d| h.get(&add_delta(k, *d)).is_some_and(|&j| near(p, j)));
+                    count += usize::from(hit);
+                }
             }
         }
         count
@@ -629,6 +664,69 @@ mod tests {
         let at = offs.delta.iter().position(|&x| x == d).unwrap();
         assert_eq!(offs.xyz[at], [-1, 1, -1]);
         assert_eq!(unpack(k), [-3, 5, 7]);
+    }
+
+    /// The dense table and the hash map (an object whose box is too large for a table) store
+    /// one point per voxel and count neighbours as a brute-force search over the stored points.
+    #[test]
+    fn dense_and_hashed_indexes_agree_with_brute_force() {
+        // A jittered 0.3 m block of points (a fixed LCG).
+        let mut state = 12_345u64;
+        let mut unit = || {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1);
+            (state >> 40) as f32 / (1u64 << 24) as f32
+        };
+        let block: Vec<[f32; 3]> = (0..600)
+            .map(|_| [0.3 * unit(), 0.3 * unit(), 0.3 * unit()])
+            .collect();
+        let inv = 40.0;
+        let keyed = |ps: &[[f32; 3]]| -> Vec<u64> {
+            ps.iter()
+                .map(|p| key_of(*p, inv).expect("in range"))
+                .collect()
+        };
+        let query: Vec<[f32; 3]> = block
+            .iter()
+            .map(|p| [p[0] + 0.02, p[1], p[2] - 0.01])
+            .collect();
+        let query_keys = keyed(&query);
+        let delta = 0.025f32;
+        let offsets = neighbour_offsets(1);
+        for far in [false, true] {
+            let mut stored = block.clone();
+            if far {
+                // 500 m away: the box no longer fits a table.
+                stored.push([500.0, 0.1, 0.1]);
+            }
+            let keys = keyed(&stored);
+            let mut cloud = VoxelCloud::new();
+            // In two halves: the second finds voxels of the first.
+            let half = stored.len() / 2;
+            cloud.insert_all(&stored[..half], &keys[..half], usize::MAX);
+            cloud.insert_all(&stored[half..], &keys[half..], usize::MAX);
+            assert_eq!(matches!(cloud.index, VoxelIndex::Hashed(_)), far);
+            let distinct: std::collections::BTreeSet<u64> = keys.iter().copied().collect();
+            assert_eq!(cloud.len(), distinct.len());
+            assert!(
+                cloud.len() < stored.len(),
+                "some voxels hold several points"
+            );
+            let brute = query
+                .iter()
+                .filter(|q| {
+                    cloud.points.iter().any(|p| {
+                        let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
+                        d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= delta * delta
+                    })
+                })
+                .count();
+            assert!(brute > 100 && brute < query.len(), "{brute}");
+            let counted =
+                cloud.count_with_neighbour(&query, &query_keys, delta, &offsets, 0, usize::MAX);
+            assert_eq!(counted, brute, "far = {far}");
+        }
     }
 
     #[test]
