@@ -112,13 +112,25 @@ pub fn voxel_downsample(points: &[[f32; 3]], voxel_size_m: f64) -> (Vec<[f32; 3]
 /// (kept all empty between calls) and per-voxel sums.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct DownsampleScratch {
-    /// `key + 1` per slot, 0 = empty.
-    slot_key: Vec<u64>,
-    slot_voxel: Vec<u32>,
-    /// The slot of each voxel (to empty the table after a call).
-    slot_of: Vec<u32>,
-    sum: Vec<[f64; 3]>,
-    count: Vec<u32>,
+    /// The open-addressing table.
+    slots: Vec<Slot>,
+    /// Per occupied voxel, in order of its first point.
+    voxels: Vec<VoxelSum>,
+}
+
+/// A slot of [`DownsampleScratch`]'s table: `key + 1` (0 = empty) and the voxel's number.
+#[derive(Clone, Copy, Debug, Default)]
+struct Slot {
+    key1: u64,
+    voxel: u32,
+}
+
+/// An occupied voxel: the f64 sum of its points (in input order), their count, its slot.
+#[derive(Clone, Copy, Debug)]
+struct VoxelSum {
+    sum: [f64; 3],
+    count: u32,
+    slot: u32,
 }
 
 impl DownsampleScratch {
@@ -154,23 +166,19 @@ impl DownsampleScratch {
     ) -> (u64, Aabb) {
         out.clear();
         keys.clear();
-        self.sum.clear();
-        self.count.clear();
-        self.slot_of.clear();
+        self.voxels.clear();
         let bits = (2 * max_points)
             .max(64)
             .next_power_of_two()
             .trailing_zeros();
         let size = 1usize << bits;
-        if self.slot_key.len() < size {
-            self.slot_key.resize(size, 0);
-            self.slot_voxel.resize(size, 0);
+        if self.slots.len() < size {
+            self.slots.resize(size, Slot::default());
         }
         let mask = size - 1;
         let mut out_of_range = 0u64;
-        // Plain slices and local vectors: no vector's pointer or length reloaded per point.
-        let (slot_key, slot_voxel) = (&mut self.slot_key[..size], &mut self.slot_voxel[..size]);
-        let (sum, count, slot_of) = (&mut self.sum, &mut self.count, &mut self.slot_of);
+        // A plain slice and local vectors: no vector's pointer or length reloaded per point.
+        let (slots, voxels) = (&mut self.slots[..size], &mut self.voxels);
         for p in points.take(max_points) {
             let Some(k) = key_of(p, inv_voxel) else {
                 out_of_range += 1;
@@ -178,38 +186,42 @@ impl DownsampleScratch {
             };
             let mut s = (k.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> (64 - bits)) as usize;
             let v = loop {
-                let sk = slot_key[s];
-                if sk == k + 1 {
-                    break slot_voxel[s] as usize;
+                let slot = &mut slots[s];
+                if slot.key1 == k + 1 {
+                    break slot.voxel as usize;
                 }
-                if sk == 0 {
-                    let v = keys.len();
-                    slot_key[s] = k + 1;
-                    slot_voxel[s] = v as u32;
+                if slot.key1 == 0 {
+                    let v = voxels.len();
+                    *slot = Slot {
+                        key1: k + 1,
+                        voxel: v as u32,
+                    };
                     keys.push(k);
-                    slot_of.push(s as u32);
-                    sum.push([0.0; 3]);
-                    count.push(0);
+                    voxels.push(VoxelSum {
+                        sum: [0.0; 3],
+                        count: 0,
+                        slot: s as u32,
+                    });
                     break v;
                 }
                 s = (s + 1) & mask;
             };
-            let acc = &mut sum[v];
+            let acc = &mut voxels[v];
             for a in 0..3 {
-                acc[a] += f64::from(p[a]);
+                acc.sum[a] += f64::from(p[a]);
             }
-            count[v] += 1;
+            acc.count += 1;
         }
         let mut aabb = Aabb::EMPTY;
-        out.extend(self.sum.iter().zip(&self.count).map(|(s, &n)| {
-            let nf = f64::from(n);
+        out.extend(voxels.iter().map(|v| {
+            let (s, nf) = (v.sum, f64::from(v.count));
             let q = [(s[0] / nf) as f32, (s[1] / nf) as f32, (s[2] / nf) as f32];
             aabb.grow_finite(q);
             q
         }));
         // Back to all empty.
-        for &s in &self.slot_of {
-            self.slot_key[s as usize] = 0;
+        for v in voxels.iter() {
+            slots[v.slot as usize].key1 = 0;
         }
         (out_of_range, aabb)
     }
