@@ -256,29 +256,7 @@ fn map(a: cli::MapArgs) -> Result<()> {
     let source = reader.meta().scene.clone();
     let mut mapper = Mapper::new(cfg.clone())?;
     let pb = progress_bar(a.out.json, "map");
-    let mut read_s = 0.0;
-    let mut t_read = Instant::now();
-    // Frames go to the mapper in batches, so that it cleans one batch while it fuses the
-    // previous one (`Mapper::add_frames`); the result is the same as frame by frame.
-    let mut batch = Vec::with_capacity(MAP_BATCH_FRAMES);
-    let mut frames = reader.into_iter();
-    loop {
-        batch.clear();
-        for frame in frames.by_ref().take(MAP_BATCH_FRAMES) {
-            batch.push(frame?);
-        }
-        read_s += t_read.elapsed().as_secs_f64();
-        if batch.is_empty() {
-            break;
-        }
-        let inputs: Vec<_> = batch
-            .iter()
-            .map(opg_core::mapping::FrameInput::from)
-            .collect();
-        mapper.add_frames(&inputs)?;
-        pb.inc(batch.len() as u64);
-        t_read = Instant::now();
-    }
+    let read_s = feed_mapper(&mut mapper, reader, &pb)?;
     let result = mapper.finish(None);
     pb.finish_and_clear();
     let total_s = t0.elapsed().as_secs_f64();
@@ -422,6 +400,38 @@ fn bench(a: cli::BenchArgs) -> Result<()> {
 /// a few tens of MB of points.
 const MAP_BATCH_FRAMES: usize = 128;
 
+/// Feeds a recording's frames to the mapper in batches of [`MAP_BATCH_FRAMES`], so that it
+/// cleans one batch while it fuses the previous one (`Mapper::add_frames`; the result is the
+/// same as frame by frame), counting frames on `pb`. Returns the seconds spent reading.
+fn feed_mapper(
+    mapper: &mut opg_core::mapping::Mapper,
+    frames: impl Iterator<
+        Item = Result<opg_core::recording::Frame, opg_core::recording::RecordingError>,
+    >,
+    pb: &ProgressBar,
+) -> Result<f64> {
+    let mut read_s = 0.0;
+    let mut batch = Vec::with_capacity(MAP_BATCH_FRAMES);
+    let mut frames = frames;
+    loop {
+        let t_read = Instant::now();
+        batch.clear();
+        for frame in frames.by_ref().take(MAP_BATCH_FRAMES) {
+            batch.push(frame?);
+        }
+        read_s += t_read.elapsed().as_secs_f64();
+        if batch.is_empty() {
+            return Ok(read_s);
+        }
+        let inputs: Vec<_> = batch
+            .iter()
+            .map(opg_core::mapping::FrameInput::from)
+            .collect();
+        mapper.add_frames(&inputs)?;
+        pb.inc(batch.len() as u64);
+    }
+}
+
 fn read_json_config<T: serde::de::DeserializeOwned + Default>(
     path: Option<&Path>,
     what: &str,
@@ -464,22 +474,7 @@ fn map_or_load(
     let source = reader.meta().scene.clone();
     let mut mapper = opg_core::mapping::Mapper::new(cfg.clone())?;
     let pb = progress_bar(json, "map");
-    let mut frames = reader.into_iter();
-    loop {
-        let batch = frames
-            .by_ref()
-            .take(MAP_BATCH_FRAMES)
-            .collect::<Result<Vec<_>, _>>()?;
-        if batch.is_empty() {
-            break;
-        }
-        let inputs: Vec<_> = batch
-            .iter()
-            .map(opg_core::mapping::FrameInput::from)
-            .collect();
-        mapper.add_frames(&inputs)?;
-        pb.inc(batch.len() as u64);
-    }
+    feed_mapper(&mut mapper, reader, &pb)?;
     pb.finish_and_clear();
     Ok((
         opg_core::fused::FusedFile {
@@ -602,7 +597,7 @@ struct LocalizedNode {
 }
 
 fn localize(a: cli::LocalizeArgs) -> Result<()> {
-    use opg_retrieve::{DescriptorConfig, GraphLocalizer, IndexConfig};
+    use opg_retrieve::GraphLocalizer;
     let (graph, _) = load_graph(&a.graph)?;
     let bytes = std::fs::read(&a.observation)
         .with_context(|| format!("reading the observation {}", a.observation.display()))?;
@@ -620,13 +615,8 @@ fn localize(a: cli::LocalizeArgs) -> Result<()> {
     obs.validate(dim)
         .map_err(|e| anyhow::anyhow!("observation {}: {e}", a.observation.display()))?;
     let t0 = std::time::Instant::now();
-    let loc = GraphLocalizer::new(
-        &graph.path,
-        dim,
-        DescriptorConfig::for_feature_dim(dim),
-        IndexConfig::default(),
-    )
-    .map_err(|e| anyhow::anyhow!("graph {}: {e}", a.graph.display()))?;
+    let loc = GraphLocalizer::with_defaults(&graph.path, dim)
+        .map_err(|e| anyhow::anyhow!("graph {}: {e}", a.graph.display()))?;
     let index_ms = t0.elapsed().as_secs_f64() * 1e3;
     let t1 = std::time::Instant::now();
     let found = loc.localize(&obs, a.top as usize).map_err(|e| {

@@ -70,6 +70,23 @@ pub struct GraphLocalizer {
 }
 
 impl GraphLocalizer {
+    /// The localiser `opg localize`, `opg demo` and the evaluation use: descriptors sized for
+    /// the feature dimension ([`DescriptorConfig::for_feature_dim`]), the default index.
+    ///
+    /// # Errors
+    /// As [`GraphLocalizer::new`].
+    pub fn with_defaults(
+        graph: &PathGraph,
+        feature_dim: usize,
+    ) -> Result<GraphLocalizer, RetrieveError> {
+        GraphLocalizer::new(
+            graph,
+            feature_dim,
+            DescriptorConfig::for_feature_dim(feature_dim),
+            IndexConfig::default(),
+        )
+    }
+
     /// Builds the descriptors of every node of `graph` with a non-empty snapshot, in parallel
     /// (the result does not depend on the thread count).
     ///

@@ -16,7 +16,7 @@ use opg_core::geometry::Pose2;
 use opg_core::graph::build::{BuildConfig, build_graph};
 use opg_core::query::{EnglishParser, QueryIndex, QueryOptions, VocabularyEncoder};
 use opg_core::recording::{WriteOptions, read_recording};
-use opg_retrieve::{DescriptorConfig, GraphLocalizer, IndexConfig};
+use opg_retrieve::GraphLocalizer;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -334,15 +334,7 @@ pub fn run(
             message: "the recording has no true poses to start the robot at".into(),
         })?;
     let dim = graph.scene.feature_dim as usize;
-    let localizer = stage(
-        "localise",
-        GraphLocalizer::new(
-            &graph.path,
-            dim,
-            DescriptorConfig::for_feature_dim(dim),
-            IndexConfig::default(),
-        ),
-    )?;
+    let localizer = stage("localise", GraphLocalizer::with_defaults(&graph.path, dim))?;
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(
         crate::nav::mix_seed(seed, 0xDE70),
     );

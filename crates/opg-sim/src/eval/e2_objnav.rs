@@ -43,7 +43,7 @@ use opg_core::geometry::Pose2;
 use opg_core::graph::ObjectPathGraph;
 use opg_core::query::{EnglishParser, QueryIndex, QueryOptions, VocabularyEncoder};
 use opg_core::{NavNodeId, ObjectId};
-use opg_retrieve::{DescriptorConfig, GraphLocalizer, IndexConfig};
+use opg_retrieve::GraphLocalizer;
 use opg_servo::ApproachConfig;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -425,13 +425,7 @@ fn setup<'a>(
     let world = NavWorld::new(&run.scene, &sensors, seed).map_err(|e| sim(&e))?;
     let nav = NavGraph::new(graph, alignment, &cfg.nav.executor.servo).map_err(|e| sim(&e))?;
     let dim = graph.scene.feature_dim as usize;
-    let localizer = GraphLocalizer::new(
-        &graph.path,
-        dim,
-        DescriptorConfig::for_feature_dim(dim),
-        IndexConfig::default(),
-    )
-    .map_err(|e| sim(&e))?;
+    let localizer = GraphLocalizer::with_defaults(&graph.path, dim).map_err(|e| sim(&e))?;
     let grid = world.grid().clone();
     let matched = match_truth(run, graph);
     let mut rng = ChaCha8Rng::seed_from_u64(mix_seed(seed ^ name_seed(&run.name), 0xE2));

@@ -31,7 +31,7 @@ use crate::trajectory::FreeGrid;
 use opg_core::geometry::{Pose2, wrap_angle};
 use opg_core::graph::ObjectPathGraph;
 use opg_core::route::nearest_node;
-use opg_retrieve::{DescriptorConfig, GraphLocalizer, IndexConfig};
+use opg_retrieve::GraphLocalizer;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -332,13 +332,8 @@ fn prepare<'a>(
         .ok_or_else(|| sim("E3: the recording has no truth poses".into()))?;
     let free = FreeGrid::from_scene(&run.scene, ROBOT_RADIUS_M, 0.05);
     let dim = graph.scene.feature_dim as usize;
-    let localizer = GraphLocalizer::new(
-        &graph.path,
-        dim,
-        DescriptorConfig::for_feature_dim(dim),
-        IndexConfig::default(),
-    )
-    .map_err(|e| sim(format!("E3: {e}")))?;
+    let localizer =
+        GraphLocalizer::with_defaults(&graph.path, dim).map_err(|e| sim(format!("E3: {e}")))?;
     let mut descriptor_only = localizer.clone();
     descriptor_only.set_verification(None);
     let scene_seed = mix(seed, name_seed(&run.name));
