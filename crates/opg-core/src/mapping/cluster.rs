@@ -74,6 +74,9 @@ pub(crate) struct ClusterScratch {
     /// Dense tables over the padded cell box: point count, and cell number (| [`DENSE`]).
     table_count: Vec<u32>,
     table_cell: Vec<u32>,
+    /// Per table entry: the points of it and its two z-neighbours (a cell's density is 9 of
+    /// these, [`ClusterScratch::dense_density`]).
+    table_zrun: Vec<u32>,
     hashed: HashMap<(i32, i32, i32), u32, BuildHasherDefault<KeyHasher>>,
 }
 
@@ -278,6 +281,7 @@ impl ClusterScratch {
         if self.table_count.len() < volume {
             self.table_count.resize(volume, 0);
             self.table_cell.resize(volume, 0);
+            self.table_zrun.resize(volume, 0);
         }
         ((dims[1] * dims[2]) as usize, dims[2] as usize)
     }
@@ -323,8 +327,10 @@ impl ClusterScratch {
         }
     }
 
-    /// Per cell: its point count, its density (the points of its 3 × 3 × 3 block: 9 runs of 3
-    /// consecutive table entries) and whether it is dense (flagged in the cell table too).
+    /// Per cell: its point count, its density (the points of its 3 × 3 × 3 block) and whether it
+    /// is dense (flagged in the cell table too). The block is 9 z-runs of 3 entries: each
+    /// occupied cell first adds its count to the z-run sums of itself and its two z-neighbours,
+    /// so that a density is 9 reads, not 27 (the same integers).
     fn dense_density(&mut self, (sx, sy): (usize, usize), min_pts: u64) {
         let m = self.cell_lin.len();
         // Index 0 (the dummy cell) was pushed by `reset`.
@@ -332,25 +338,37 @@ impl ClusterScratch {
         self.dense.resize(m, false);
         self.root.clear();
         self.root.extend(0..m as u32);
-        let (tc, tl): (&[u32], &mut [u32]) = (&self.table_count, &mut self.table_cell);
+        let (tc, tl, tz): (&[u32], &mut [u32], &mut [u32]) = (
+            &self.table_count,
+            &mut self.table_cell,
+            &mut self.table_zrun,
+        );
+        let cell_lin = &self.cell_lin[1..];
+        for &l in cell_lin {
+            let n = tc[l];
+            let run: &mut [u32; 3] = (&mut tz[l - 1..l + 2]).try_into().expect("a run of 3");
+            for v in run.iter_mut() {
+                *v += n;
+            }
+        }
         let rows = block_rows(sx, sy);
-        let cells = self.cell_lin[1..]
+        let cells = cell_lin
             .iter()
             .zip(&mut self.count[1..])
             .zip(&mut self.dense[1..]);
         for ((&l, count), dense) in cells {
-            // The block's first entry, (x − 1, y − 1, z − 1).
-            let base = l - sx - sy - 1;
-            let mut density = 0u64;
-            for r in rows {
-                let run: &[u32; 3] = tc[base + r..base + r + 3].try_into().expect("a run of 3");
-                density += u64::from(run[0]) + u64::from(run[1]) + u64::from(run[2]);
-            }
+            // The z-run of (x − 1, y − 1, z).
+            let base = l - sx - sy;
+            let density: u64 = rows.iter().map(|&r| u64::from(tz[base + r])).sum();
             *count = tc[l];
             *dense = density >= min_pts;
             if *dense {
                 tl[l] |= DENSE;
             }
+        }
+        // Back to all zero for the next call.
+        for &l in cell_lin {
+            tz[l - 1..l + 2].fill(0);
         }
     }
 
