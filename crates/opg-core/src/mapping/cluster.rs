@@ -43,10 +43,8 @@ pub(crate) const CELL_PER_EPS: f64 = 0.590_817_950_4;
 
 /// Flag of a dense cell's number in the dense cell table.
 const DENSE: u32 = 1 << 31;
-/// Flag of a dense cell already in a component (the flood fill of the dense table).
-const VISITED: u32 = 1 << 30;
-/// The cell number under the flags (cells ≤ points < 2³⁰, see [`ClusterScratch::largest_cluster`]).
-const CELL: u32 = VISITED - 1;
+/// The cell number under the flag (cells ≤ points < 2³¹, see [`ClusterScratch::largest_cluster`]).
+const CELL: u32 = DENSE - 1;
 
 /// Reusable buffers of [`ClusterScratch::largest_cluster`] (the dense cell table is kept all
 /// zero between calls, so a call touches only the cells it uses).
@@ -74,8 +72,9 @@ pub(crate) struct ClusterScratch {
     /// Dense tables over the padded cell box: point count, and cell number (| [`DENSE`]).
     table_count: Vec<u32>,
     table_cell: Vec<u32>,
-    /// Per table entry: the points of it and its two z-neighbours (a cell's density is 9 of
-    /// these, [`ClusterScratch::dense_density`]).
+    /// Per table entry, over its z-run (itself and its two z-neighbours): the points
+    /// ([`ClusterScratch::dense_density`]), then the cells still to join a component
+    /// ([`ClusterScratch::dense_components`]); all zero between calls.
     table_zrun: Vec<u32>,
     hashed: HashMap<(i32, i32, i32), u32, BuildHasherDefault<KeyHasher>>,
 }
@@ -155,8 +154,8 @@ impl ClusterScratch {
         // The usual case in one pass over the points: the cell box from the points' box
         // (`floor(v · inv)` is monotone in v, so the corners' cells bound every point's), a
         // dense table over it, each point's cell found and counted as it is computed.
-        // (The dense tables flag cell numbers in their top two bits: a cloud of 2³⁰ points or
-        // more takes the general pass's hash map.)
+        // (The dense tables flag cell numbers in their top bit: a cloud of 2³¹ points or more
+        // takes the general pass's hash map.)
         let table_ok = points.len() <= CELL as usize;
         if let Some((lo, dims)) = cell_box(points_box, inv).filter(|_| table_ok) {
             self.dense_fill(points, inv, lo, dims);
@@ -372,37 +371,50 @@ impl ClusterScratch {
         }
     }
 
-    /// Components of dense cells by flood fill through the cell table, seeded in cell order, so
-    /// that each component's root is its lowest cell number (the cell of its lowest-index point).
-    /// A cell is marked [`VISITED`] in the table when it joins a component: each dense cell is
-    /// pushed once, and the test of a neighbour is one table read (no union-find: its finds
-    /// follow pointer chains whose branches no predictor learns).
+    /// Components of dense cells by flood fill, seeded in cell order, so that each component's
+    /// root is its lowest cell number (the cell of its lowest-index point). The fill reads
+    /// z-runs, as the density does: bit `k` of `open[m]` says that the cell at entry `m − 1 + k`
+    /// is dense and in no component yet, so a cell's 26 neighbours are 9 reads and only the
+    /// cells still to join are looked at (each is joined, and its bits cleared, once). When the
+    /// fill ends every bit is clear again: the table is all zero for the next call.
     fn dense_components(&mut self, (sx, sy): (usize, usize)) {
         // Plain slices: nothing below reloads a vector's pointer or length per table read.
-        let tl: &mut [u32] = &mut self.table_cell;
+        let tl: &[u32] = &self.table_cell;
+        let open: &mut [u32] = &mut self.table_zrun;
         let root: &mut [u32] = &mut self.root;
         let (dense, cell_lin) = (&self.dense[..], &self.cell_lin[..]);
+        let close = |open: &mut [u32], l: usize| {
+            open[l - 1] &= !4;
+            open[l] &= !2;
+            open[l + 1] &= !1;
+        };
+        for (&l, &d) in cell_lin.iter().zip(dense).skip(1) {
+            if d {
+                open[l - 1] |= 4;
+                open[l] |= 2;
+                open[l + 1] |= 1;
+            }
+        }
         let rows = block_rows(sx, sy);
         let stack = &mut self.stack;
         for (c, (&l, &d)) in cell_lin.iter().zip(dense).enumerate().skip(1) {
-            if !d || tl[l] & VISITED != 0 {
+            if !d || open[l] & 2 == 0 {
                 continue;
             }
-            tl[l] |= VISITED;
+            close(open, l);
             stack.clear();
             stack.push(l);
             while let Some(x) = stack.pop() {
-                let base = x - sx - sy - 1;
+                // The z-run of (x − 1, y − 1, z) and the 8 others of the block.
+                let base = x - sx - sy;
                 for r in rows {
-                    let run: &mut [u32; 3] = (&mut tl[base + r..base + r + 3])
-                        .try_into()
-                        .expect("a run of 3");
-                    for (k, v) in run.iter_mut().enumerate() {
-                        if *v & (DENSE | VISITED) == DENSE {
-                            root[(*v & CELL) as usize] = c as u32;
-                            *v |= VISITED;
-                            stack.push(base + r + k);
-                        }
+                    let mut bits = open[base + r];
+                    while bits != 0 {
+                        let y = base + r + bits.trailing_zeros() as usize - 1;
+                        bits &= bits - 1;
+                        close(open, y);
+                        root[(tl[y] & CELL) as usize] = c as u32;
+                        stack.push(y);
                     }
                 }
             }

@@ -10,7 +10,9 @@ use super::config::{MapError, MapperConfig, OverlapNorm};
 use super::index::AabbGrid;
 use super::structure::{StructureKeys, StructureMap};
 use super::types::{FrameVisibility, FusedObject, MapResult, MapStats};
-use super::voxel::{Aabb, DownsampleScratch, Offsets, VoxelCloud, key_of, neighbour_offsets};
+use super::voxel::{
+    Aabb, DownsampleScratch, Offsets, VoxelCloud, floor_i64, key_of, neighbour_offsets,
+};
 use crate::ObjectId;
 use crate::recording::{Frame, Pose3, Segment};
 
@@ -83,6 +85,10 @@ struct Cleaned {
     /// Packed voxel key of each point (at the mapper's voxel size).
     keys: Vec<u64>,
     aabb: Aabb,
+    /// A box of voxel indices holding every key's voxel (the box of `aabb` padded by one voxel:
+    /// a voxel's mean, rounded to f32, may sit on its far face); `None` when there are no
+    /// points.
+    voxel_box: Option<([i64; 3], [i64; 3])>,
     nonfinite: u64,
     out_of_range: u64,
 }
@@ -318,8 +324,12 @@ impl Mapper {
                 }
             };
             let o = &mut self.objects[id as usize];
-            o.cloud
-                .insert_all(&c.points, &c.keys, self.config.max_object_points);
+            o.cloud.insert_all_within(
+                &c.points,
+                &c.keys,
+                c.voxel_box,
+                self.config.max_object_points,
+            );
             // Paper eq. 1: f = Σ w_i f_i, w_i = n(S_i) / Σ n(S_j).
             for (acc, x) in o.feature_sum.iter_mut().zip(&features[si]) {
                 *acc += n as f64 * f64::from(*x);
@@ -860,20 +870,34 @@ fn clean_segment(
         cfg.outlier_min_points,
         &mut scratch.keep,
     );
-    // The kept points, their keys and their box in one pass (the points are finite).
+    // The kept points and their keys (collected from exact-size iterators: no capacity test
+    // per point), and their box (the points are finite).
+    let (down, down_keys) = (&scratch.down[..], &scratch.down_keys[..]);
+    let points: Vec<[f32; 3]> = scratch.keep.iter().map(|&i| down[i as usize]).collect();
+    let keys: Vec<u64> = scratch
+        .keep
+        .iter()
+        .map(|&i| down_keys[i as usize])
+        .collect();
     let mut aabb = Aabb::EMPTY;
-    let mut points = Vec::with_capacity(scratch.keep.len());
-    let mut keys = Vec::with_capacity(scratch.keep.len());
-    for &i in &scratch.keep {
-        let p = scratch.down[i as usize];
-        aabb.grow_finite(p);
-        points.push(p);
-        keys.push(scratch.down_keys[i as usize]);
+    for p in &points {
+        aabb.grow_finite(*p);
     }
+    let inv = 1.0 / cfg.voxel_size_m;
+    let voxel_box = (!points.is_empty()).then(|| {
+        let lo = aabb
+            .min
+            .map(|v| floor_i64(f64::from(v) * inv).saturating_sub(1));
+        let hi = aabb
+            .max
+            .map(|v| floor_i64(f64::from(v) * inv).saturating_add(1));
+        (lo, hi)
+    });
     Cleaned {
         aabb,
         points,
         keys,
+        voxel_box,
         nonfinite,
         out_of_range,
     }

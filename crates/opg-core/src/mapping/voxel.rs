@@ -426,7 +426,30 @@ impl VoxelCloud {
 
     /// Inserts (re-downsamples) points with their packed voxel keys, then applies the cap.
     pub fn insert_all(&mut self, points: &[[f32; 3]], keys: &[u64], cap: usize) {
-        self.cover(keys);
+        self.insert_all_within(points, keys, None, cap);
+    }
+
+    /// [`VoxelCloud::insert_all`] given, optionally, a box `[lo, hi]` of voxel indices holding
+    /// every key's voxel: when the table covers it already, the keys need no pass to find their
+    /// box (the usual case: an object seen again). The result does not depend on the box.
+    pub fn insert_all_within(
+        &mut self,
+        points: &[[f32; 3]],
+        keys: &[u64],
+        voxel_box: Option<([i64; 3], [i64; 3])>,
+        cap: usize,
+    ) {
+        let covered = match (&self.index, voxel_box) {
+            (VoxelIndex::Dense { lo, dims, .. }, Some((b_lo, b_hi))) => {
+                (0..3).all(|a| b_lo[a] >= lo[a] && b_hi[a] < lo[a] + dims[a])
+            }
+            // The hash map holds any key.
+            (VoxelIndex::Hashed(_), _) => true,
+            (_, None) => false,
+        };
+        if !covered {
+            self.cover(keys);
+        }
         // Before the cap is first hit every voxel passes it: no `mix` per point.
         let keep_max = self.keep_max;
         let capped = keep_max != u64::MAX;
