@@ -259,12 +259,17 @@ impl Aabb {
     #[inline]
     pub fn grow_finite(&mut self, p: [f32; 3]) {
         for a in 0..3 {
-            if p[a] < self.min[a] {
-                self.min[a] = p[a];
-            }
-            if p[a] > self.max[a] {
-                self.max[a] = p[a];
-            }
+            // Selects, not branches (minss/maxss).
+            self.min[a] = if p[a] < self.min[a] {
+                p[a]
+            } else {
+                self.min[a]
+            };
+            self.max[a] = if p[a] > self.max[a] {
+                p[a]
+            } else {
+                self.max[a]
+            };
         }
     }
 

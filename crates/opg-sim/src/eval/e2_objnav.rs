@@ -982,9 +982,11 @@ mod tests {
         let g = open_grid(50, 10);
         let d = distance_field(&g, [0.5, 0.5], 0.3);
         assert_eq!(d[5 * 50 + 5], 0.0);
-        // 2.0 m along x from the centre: 1.7 m beyond the radius, within one cell.
+        // The cell 20 columns on: its centre is 2.05 m from the goal, 1.75 m beyond the radius;
+        // the field measures from the disc's cells (the last one's centre 0.25 m out), so it
+        // says 1.8 m: within one cell (0.1 m) of the truth, and never below it.
         let far = d[5 * 50 + 25];
-        assert!((far - 1.7).abs() <= 0.1, "{far}");
+        assert!(far >= 1.75 && far - 1.75 <= 0.1 + 1e-9, "{far}");
     }
 
     #[test]
