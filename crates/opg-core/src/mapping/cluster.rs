@@ -3,8 +3,8 @@
 //!
 //! Why cells rather than exact eps-balls: a segment has ~500 points and the mapper must clean
 //! tens of thousands of segments per second (evaluation.md); an exact DBSCAN over surfaces sampled
-//! at 2.5 cm costs tens of distance tests per point, the cell version 27 table reads per occupied
-//! cell, while separating what outlier removal is for (flying pixels, and background bleed more
+//! at 2.5 cm costs tens of distance tests per point, the cell version a few table reads per
+//! occupied cell (9 z-run sums for a density, 9 masks to extend a component), while separating what outlier removal is for (flying pixels, and background bleed more
 //! than a few centimetres behind the object) the same way.
 
 use std::collections::HashMap;
@@ -61,7 +61,8 @@ pub(crate) struct ClusterScratch {
     /// Per cell: the 27 cell numbers around it in [`OFFSETS`] order (0 = empty).
     around: Vec<u32>,
     dense: Vec<bool>,
-    /// Union-find parents; after a pass, the root of each dense cell.
+    /// Per cell: after a pass, the root of each dense cell (the flood fill's seed, or the
+    /// union-find's parents in the hash-map pass).
     root: Vec<u32>,
     /// `(border cell, root of an adjacent component)`, once per pair.
     border: Vec<(u32, u32)>,
