@@ -405,14 +405,13 @@ const MAP_BATCH_FRAMES: usize = 128;
 /// same as frame by frame), counting frames on `pb`. Returns the seconds spent reading.
 fn feed_mapper(
     mapper: &mut opg_core::mapping::Mapper,
-    frames: impl Iterator<
+    mut frames: impl Iterator<
         Item = Result<opg_core::recording::Frame, opg_core::recording::RecordingError>,
     >,
     pb: &ProgressBar,
 ) -> Result<f64> {
     let mut read_s = 0.0;
     let mut batch = Vec::with_capacity(MAP_BATCH_FRAMES);
-    let mut frames = frames;
     loop {
         let t_read = Instant::now();
         batch.clear();

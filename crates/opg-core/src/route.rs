@@ -318,7 +318,8 @@ impl Router {
     /// Errors: as [`Router::route`].
     ///
     /// # Complexity
-    /// O((nodes + edges) · log nodes) (Dijkstra over the edges not avoided), then at most one A*.
+    /// O((nodes + edges) · log nodes): petgraph's A* with a zero heuristic (Dijkstra) and the
+    /// avoided edges at infinite cost, then at most one plain A*.
     pub fn route_avoiding(
         &self,
         from: NavNodeId,

@@ -4,8 +4,9 @@
 //! Why cells rather than exact eps-balls: a segment has ~500 points and the mapper must clean
 //! tens of thousands of segments per second (evaluation.md); an exact DBSCAN over surfaces sampled
 //! at 2.5 cm costs tens of distance tests per point, the cell version a few table reads per
-//! occupied cell (9 z-run sums for a density, 9 masks to extend a component), while separating what outlier removal is for (flying pixels, and background bleed more
-//! than a few centimetres behind the object) the same way.
+//! occupied cell (9 z-run sums for a density, 9 masks to extend a component), while separating
+//! what outlier removal is for (flying pixels, and background bleed more than a few centimetres
+//! behind the object) the same way.
 
 use std::collections::HashMap;
 use std::hash::BuildHasherDefault;
@@ -118,10 +119,12 @@ impl ClusterScratch {
     ///   lowest-index point in a dense cell is smaller.
     ///
     /// How: cells are numbered in order of their first point, in a dense table over the cloud's
-    /// cell box (a hash map when the box exceeds 2²⁰ cells); per cell, the 27 entries around it
-    /// give the density, the components (the table: a flood fill seeded in cell order; the hash
-    /// map: a union-find over the forward half) and the border test. Either way a component's
-    /// root is its lowest cell number, i.e. the cell of its lowest-index point.
+    /// cell box (a hash map when the box exceeds 2²⁰ cells). The table: densities from 9 z-run
+    /// sums per cell, components by a flood fill seeded in cell order over z-run masks, borders
+    /// from the 27 entries around each non-dense cell. The hash map: the 27 cell numbers around
+    /// each cell, read once, serve all three (components by union-find over the forward half).
+    /// Either way a component's root is its lowest cell number, i.e. the cell of its
+    /// lowest-index point.
     ///
     /// Complexity: O(n + 27 c), c the occupied cells (≤ n); no allocation once the buffers have
     /// grown.

@@ -358,6 +358,17 @@ impl VoxelCloud {
         self.points.len()
     }
 
+    /// Whether the index holds every voxel of the box `[lo, hi]` (voxel indices): the hash map
+    /// always, the dense table when the box lies in it.
+    fn covers(&self, lo: [i64; 3], hi: [i64; 3]) -> bool {
+        match &self.index {
+            VoxelIndex::Dense { lo: t_lo, dims, .. } => {
+                (0..3).all(|a| lo[a] >= t_lo[a] && hi[a] < t_lo[a] + dims[a])
+            }
+            VoxelIndex::Hashed(_) => true,
+        }
+    }
+
     /// Makes the dense table cover the voxels of `keys` (re-laid out with a margin), or switches
     /// to the hash map when that table would be too large.
     fn cover(&mut self, keys: &[u64]) {
@@ -378,8 +389,7 @@ impl VoxelCloud {
         if need_lo[0] > need_hi[0] {
             return;
         }
-        let inside = (0..3).all(|a| need_lo[a] >= lo[a] && need_hi[a] < lo[a] + dims[a]);
-        if inside {
+        if self.covers(need_lo, need_hi) {
             return;
         }
         if dims[0] > 0 {
@@ -444,15 +454,7 @@ impl VoxelCloud {
         voxel_box: Option<([i64; 3], [i64; 3])>,
         cap: usize,
     ) {
-        let covered = match (&self.index, voxel_box) {
-            (VoxelIndex::Dense { lo, dims, .. }, Some((b_lo, b_hi))) => {
-                (0..3).all(|a| b_lo[a] >= lo[a] && b_hi[a] < lo[a] + dims[a])
-            }
-            // The hash map holds any key.
-            (VoxelIndex::Hashed(_), _) => true,
-            (_, None) => false,
-        };
-        if !covered {
+        if !voxel_box.is_some_and(|(lo, hi)| self.covers(lo, hi)) {
             self.cover(keys);
         }
         // Before the cap is first hit every voxel passes it: no `mix` per point.
@@ -490,9 +492,14 @@ impl VoxelCloud {
                     if capped && mix(k) > keep_max {
                         continue;
                     }
-                    // `cover` made the table hold every voxel that passes the cap.
+                    // `cover` (or the caller's box) made the table hold every voxel that passes
+                    // the cap.
                     let v = unpack(k);
                     let (x, y, z) = (v[0] - lo[0], v[1] - lo[1], v[2] - lo[2]);
+                    debug_assert!(
+                        (0..3).all(|a| (0..dims[a]).contains(&(v[a] - lo[a]))),
+                        "voxel {v:?} outside the table (a voxel box that misses a key)"
+                    );
                     add(p, k, &mut slots[((x * dims[1] + y) * dims[2] + z) as usize]);
                 }
             }
@@ -767,6 +774,44 @@ mod tests {
                 cloud.count_with_neighbour(&query, &query_keys, delta, &offsets, 0, usize::MAX);
             assert_eq!(counted, brute, "far = {far}");
         }
+    }
+
+    /// Inserting with a voxel box (the mapper's fast path when the table covers it) stores the
+    /// same points as without one.
+    #[test]
+    fn insert_all_within_a_covering_box_equals_insert_all() {
+        let inv = 40.0;
+        let first: Vec<[f32; 3]> = (0..200)
+            .map(|i| [(i % 20) as f32 * 0.013, (i / 20) as f32 * 0.017, 0.05])
+            .collect();
+        let again: Vec<[f32; 3]> = first.iter().map(|p| [p[0] + 0.004, p[1], p[2]]).collect();
+        let keys = |ps: &[[f32; 3]]| -> Vec<u64> {
+            ps.iter()
+                .map(|p| key_of(*p, inv).expect("in range"))
+                .collect()
+        };
+        let (k1, k2) = (keys(&first), keys(&again));
+        let voxel_box = |ks: &[u64]| {
+            let (mut lo, mut hi) = ([i64::MAX; 3], [i64::MIN; 3]);
+            for v in ks.iter().map(|&k| unpack(k)) {
+                for a in 0..3 {
+                    lo[a] = lo[a].min(v[a]);
+                    hi[a] = hi[a].max(v[a]);
+                }
+            }
+            (lo, hi)
+        };
+        let mut plain = VoxelCloud::new();
+        plain.insert_all(&first, &k1, usize::MAX);
+        plain.insert_all(&again, &k2, usize::MAX);
+        let mut boxed = VoxelCloud::new();
+        boxed.insert_all_within(&first, &k1, Some(voxel_box(&k1)), usize::MAX);
+        // The table laid out for `first` covers `again` (its margin): the keys' pass is skipped.
+        assert!(boxed.covers(voxel_box(&k2).0, voxel_box(&k2).1));
+        boxed.insert_all_within(&again, &k2, Some(voxel_box(&k2)), usize::MAX);
+        assert_eq!(boxed.points, plain.points);
+        assert_eq!(boxed.keys, plain.keys);
+        assert_eq!(boxed.counts, plain.counts);
     }
 
     #[test]
