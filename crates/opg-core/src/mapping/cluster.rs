@@ -11,7 +11,7 @@
 use std::collections::HashMap;
 use std::hash::BuildHasherDefault;
 
-use super::voxel::{Aabb, KeyHasher, floor_i64};
+use super::voxel::{Aabb, KeyHasher, floor_i64, floor_small};
 
 /// Dense cell tables up to this many cells (the cloud's cell box, padded by one cell); a larger
 /// box (a cloud with far outliers) uses a hash map of cells.
@@ -46,6 +46,15 @@ pub(crate) const CELL_PER_EPS: f64 = 0.590_817_950_4;
 const DENSE: u32 = 1 << 31;
 /// The cell number under the flag (cells ≤ points < 2³¹, see [`ClusterScratch::largest_cluster`]).
 const CELL: u32 = DENSE - 1;
+
+/// What [`ClusterScratch::largest_cluster_in_box`] wrote.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Kept {
+    /// The largest cluster holds every point (nothing written).
+    All,
+    /// The indices of the largest cluster's points (none: no dense cell).
+    Listed,
+}
 
 /// Reusable buffers of [`ClusterScratch::largest_cluster`] (the dense cell table is kept all
 /// zero between calls, so a call touches only the cells it uses).
@@ -135,11 +144,17 @@ impl ClusterScratch {
         min_points: usize,
         out: &mut Vec<u32>,
     ) {
-        self.largest_cluster_in_box(points, &Aabb::of(points), eps_m, min_points, out);
+        if self.largest_cluster_in_box(points, &Aabb::of(points), eps_m, min_points, out)
+            == Kept::All
+        {
+            out.extend(0..points.len() as u32);
+        }
     }
 
     /// [`ClusterScratch::largest_cluster`] given the box of `points`' non-NaN coordinates
-    /// (per axis, [`Aabb::of`]; a caller that produced the points has it already).
+    /// (per axis, [`Aabb::of`]; a caller that produced the points has it already), except
+    /// that a cluster of every point is answered [`Kept::All`] with `out` left empty (a caller
+    /// can then take the points as they are: about half of all segments).
     pub(crate) fn largest_cluster_in_box(
         &mut self,
         points: &[[f32; 3]],
@@ -147,10 +162,10 @@ impl ClusterScratch {
         eps_m: f32,
         min_points: usize,
         out: &mut Vec<u32>,
-    ) {
+    ) -> Kept {
         out.clear();
         if points.is_empty() || min_points > points.len() {
-            return;
+            return Kept::Listed;
         }
         let inv = 1.0 / (f64::from(eps_m) * CELL_PER_EPS);
         self.reset();
@@ -165,7 +180,7 @@ impl ClusterScratch {
             self.dense_fill(points, inv, lo, dims);
             self.dense_table_pass(dims, min_pts);
         } else if !self.general_pass(points, inv, min_pts) {
-            return;
+            return Kept::Listed;
         }
         let m = self.count.len();
         // Cluster sizes: dense cells, then border cells once per adjacent component.
@@ -189,9 +204,13 @@ impl ClusterScratch {
                 best = Some((self.size[c], c as u32));
             }
         }
-        let Some((_, best)) = best else {
-            return;
+        let Some((size, best)) = best else {
+            return Kept::Listed;
         };
+        // A cluster counts each of its points once (a border cell once per component).
+        if size as usize == points.len() {
+            return Kept::All;
+        }
         self.keep.clear();
         self.keep
             .extend((0..m).map(|c| self.dense[c] && self.root[c] == best));
@@ -207,6 +226,7 @@ impl ClusterScratch {
                 .filter(|(_, c)| **c != 0 && self.keep[**c as usize])
                 .map(|(i, _)| i as u32),
         );
+        Kept::Listed
     }
 
     /// Empties the per-call buffers (index 0 of the per-cell ones is the dummy empty cell).
@@ -301,7 +321,8 @@ impl ClusterScratch {
                 self.point_cell.push(0);
                 continue;
             }
-            let c = s.map(floor_i64);
+            // Inside the box of `cell_box`, |v| < MAX_CELL + 1: in floor_small's range.
+            let c = s.map(floor_small);
             let l = (c[0] - lo[0] + 1) as usize * sx
                 + (c[1] - lo[1] + 1) as usize * sy
                 + (c[2] - lo[2] + 1) as usize;

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 use nalgebra::{Matrix3, Vector3};
 use rayon::prelude::*;
 
-use super::cluster::ClusterScratch;
+use super::cluster::{ClusterScratch, Kept};
 use super::config::{MapError, MapperConfig, OverlapNorm};
 use super::index::AabbGrid;
 use super::structure::{StructureKeys, StructureMap};
@@ -258,19 +258,24 @@ impl Mapper {
                 &scratch,
             )
         };
-        let mut ready = batches.first().map(clean);
-        for (bi, range) in batches.iter().enumerate() {
-            let Some(batch) = ready.take() else { break };
-            let (next, ()) = rayon::join(
-                || batches.get(bi + 1).map(clean),
-                || {
-                    for (f, (cleaned, features, keys)) in valid[range.clone()].iter().zip(batch) {
-                        self.apply_frame(f, cleaned, features, &keys);
-                    }
-                },
-            );
-            ready = next;
-        }
+        // The whole pipeline on one rayon worker: called from outside the pool (the usual
+        // case), each `join` would otherwise be sent to the pool and waited for, per batch.
+        rayon::scope(|_| {
+            let mut ready = batches.first().map(clean);
+            for (bi, range) in batches.iter().enumerate() {
+                let Some(batch) = ready.take() else { break };
+                let (next, ()) = rayon::join(
+                    || batches.get(bi + 1).map(clean),
+                    || {
+                        for (f, (cleaned, features, keys)) in valid[range.clone()].iter().zip(batch)
+                        {
+                            self.apply_frame(f, cleaned, features, &keys);
+                        }
+                    },
+                );
+                ready = next;
+            }
+        });
         self.scratch = scratch;
         error.map_or(Ok(()), Err)
     }
@@ -863,26 +868,32 @@ fn clean_segment(
         &mut scratch.down,
         &mut scratch.down_keys,
     );
-    scratch.cluster.largest_cluster_in_box(
+    let kept = scratch.cluster.largest_cluster_in_box(
         &scratch.down,
         &down_box,
         cfg.outlier_eps_m as f32,
         cfg.outlier_min_points,
         &mut scratch.keep,
     );
-    // The kept points and their keys (collected from exact-size iterators: no capacity test
-    // per point), and their box (the points are finite).
     let (down, down_keys) = (&scratch.down[..], &scratch.down_keys[..]);
-    let points: Vec<[f32; 3]> = scratch.keep.iter().map(|&i| down[i as usize]).collect();
-    let keys: Vec<u64> = scratch
-        .keep
-        .iter()
-        .map(|&i| down_keys[i as usize])
-        .collect();
-    let mut aabb = Aabb::EMPTY;
-    for p in &points {
-        aabb.grow_finite(*p);
-    }
+    let (points, keys, aabb) = if kept == Kept::All {
+        // Every point kept: the downsample's points, keys and box as they are.
+        (down.to_vec(), down_keys.to_vec(), down_box)
+    } else {
+        // The kept points and their keys (collected from exact-size iterators: no capacity
+        // test per point), and their box (the points are finite).
+        let points: Vec<[f32; 3]> = scratch.keep.iter().map(|&i| down[i as usize]).collect();
+        let keys: Vec<u64> = scratch
+            .keep
+            .iter()
+            .map(|&i| down_keys[i as usize])
+            .collect();
+        let mut aabb = Aabb::EMPTY;
+        for p in &points {
+            aabb.grow_finite(*p);
+        }
+        (points, keys, aabb)
+    };
     let inv = 1.0 / cfg.voxel_size_m;
     let voxel_box = (!points.is_empty()).then(|| {
         let lo = aabb

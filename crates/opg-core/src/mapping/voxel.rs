@@ -73,13 +73,37 @@ pub(crate) fn floor_i64(x: f64) -> i64 {
     }
 }
 
-/// The key of the voxel of side `inv_size⁻¹` holding `p`.
+/// 1.5 · 2⁵²: adding it to an `x` with |x| < 2⁵¹ lands in [2⁵², 2⁵³), where the spacing of
+/// doubles is 1, so the sum is `x` rounded to an integer (ties to even) plus this, exactly.
+const ROUND_SHIFT: f64 = 6_755_399_441_055_744.0;
+
+/// `x.floor() as i64` for |x| < 2⁵¹ (exact there; any other `x`, NaN included, gives an
+/// unspecified value — callers test the range first): a rounding by [`ROUND_SHIFT`], read from
+/// the sum's bits, then one down where it rounded up. Five instructions, against about twice
+/// that for [`floor_i64`]'s saturating casts; the downsample and the cluster's cell table floor
+/// three coordinates per point.
+#[inline]
+pub(crate) fn floor_small(x: f64) -> i64 {
+    let r = x + ROUND_SHIFT;
+    let rounded = r.to_bits() as i64 - ROUND_SHIFT.to_bits() as i64;
+    rounded - i64::from(r - ROUND_SHIFT > x)
+}
+
+/// The key of the voxel of side `inv_size⁻¹` holding `p`; `None` when an index is out of
+/// [`pack`]'s range or a coordinate is NaN.
 #[inline]
 pub(crate) fn key_of(p: [f32; 3], inv_size: f64) -> Option<u64> {
-    pack(
-        floor_i64(f64::from(p[0]) * inv_size),
-        floor_i64(f64::from(p[1]) * inv_size),
-        floor_i64(f64::from(p[2]) * inv_size),
+    let s = p.map(|v| f64::from(v) * inv_size);
+    // floor(v) ∈ (−LIMIT, LIMIT) ⇔ v ∈ [1 − LIMIT, LIMIT): what `pack` accepts (false for NaN).
+    let (lo, hi) = ((1 - LIMIT) as f64, LIMIT as f64);
+    if !s.iter().all(|&v| v >= lo && v < hi) {
+        return None;
+    }
+    let [ix, iy, iz] = s.map(floor_small);
+    Some(
+        (((ix + OFFSET) as u64) << (2 * BITS))
+            | (((iy + OFFSET) as u64) << BITS)
+            | ((iz + OFFSET) as u64),
     )
 }
 
@@ -411,10 +435,24 @@ impl VoxelCloud {
             .saturating_mul(new_dims[1] as u64)
             .saturating_mul(new_dims[2] as u64);
         self.index = if volume <= DENSE_VOXELS {
+            // Zeros written, not `vec![0; n]`: a large zeroed allocation is fresh pages that
+            // map the kernel's shared zero page until first written, and then every page's
+            // first write (after the association has read it) is a copy-on-write fault with a
+            // TLB shootdown across the mapper's threads — measured at several percent of the
+            // mapping time on 2 cores.
+            #[expect(
+                clippy::slow_vector_initialization,
+                reason = "the zeros must be written (see above)"
+            )]
+            let slots = {
+                let mut v = Vec::with_capacity(volume as usize);
+                v.resize(volume as usize, 0);
+                v
+            };
             VoxelIndex::Dense {
                 lo: new_lo,
                 dims: new_dims,
-                slots: vec![0; volume as usize],
+                slots,
             }
         } else {
             VoxelIndex::Hashed(KeyMap::default())
@@ -692,6 +730,72 @@ mod tests {
             4_503_599_627_370_495.5,
         ] {
             assert_eq!(floor_i64(x), x.floor() as i64, "{x}");
+        }
+    }
+
+    #[test]
+    fn floor_small_matches_floor_below_2_pow_51() {
+        let edge = 2f64.powi(51);
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.5,
+            2.5,
+            -1.5,
+            -2.5,
+            1e-300,
+            -1e-300,
+            -1e-12,
+            2.999_999_999_999_999_6,
+            -2.000_000_000_000_000_4,
+            edge - 1.0,
+            edge - 0.5,
+            -edge,
+            -edge + 0.5,
+        ];
+        // Doubles next to integers, on both sides, over a wide range of magnitudes.
+        let mut rng = 0x1234_5678_9abc_def0u64;
+        for _ in 0..20_000 {
+            rng = mix(rng);
+            let k = (rng >> 40) as i64 - (1 << 23);
+            let scale = 2f64.powi((rng & 31) as i32);
+            let v = k as f64 * scale;
+            xs.extend([v, v.next_up(), v.next_down(), v * 0.025 * 40.0]);
+        }
+        for x in xs.into_iter().filter(|x| x.abs() < edge) {
+            assert_eq!(floor_small(x), x.floor() as i64, "{x:e}");
+        }
+    }
+
+    #[test]
+    fn key_of_rejects_nan_and_the_indices_pack_rejects() {
+        let inv = 40.0;
+        for p in [
+            [f32::NAN, 0.0, 0.0],
+            [0.0, f32::INFINITY, 0.0],
+            [0.0, 0.0, f32::NEG_INFINITY],
+            [1.0e6, 0.0, 0.0],
+        ] {
+            assert_eq!(key_of(p, inv), None, "{p:?}");
+        }
+        // At the edge of the range, key_of agrees with floor + pack.
+        let lim = LIMIT as f64;
+        for v in [
+            lim - 1.0,
+            lim - 0.5,
+            lim,
+            1.0 - lim,
+            0.5 - lim,
+            -lim,
+            -12.3,
+            7.9,
+        ] {
+            let x = (v / inv) as f32;
+            let s = f64::from(x) * inv;
+            let want = pack(s.floor() as i64, 0, 0);
+            assert_eq!(key_of([x, 0.0, 0.0], inv), want, "{v}");
         }
     }
 
