@@ -138,7 +138,8 @@ pub fn voxel_downsample(points: &[[f32; 3]], voxel_size_m: f64) -> (Vec<[f32; 3]
 pub(crate) struct DownsampleScratch {
     /// The open-addressing table.
     slots: Vec<Slot>,
-    /// Per occupied voxel, in order of its first point.
+    /// Per occupied voxel, in order of its first point (a call's first entries; room for one
+    /// per point).
     voxels: Vec<VoxelSum>,
 }
 
@@ -150,7 +151,7 @@ struct Slot {
 }
 
 /// An occupied voxel: the f64 sum of its points (in input order), their count, its slot.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, Default)]
 struct VoxelSum {
     sum: [f64; 3],
     count: u32,
@@ -190,7 +191,6 @@ impl DownsampleScratch {
     ) -> (u64, Aabb) {
         out.clear();
         keys.clear();
-        self.voxels.clear();
         let bits = (2 * max_points)
             .max(64)
             .next_power_of_two()
@@ -200,9 +200,14 @@ impl DownsampleScratch {
             self.slots.resize(size, Slot::default());
         }
         let mask = size - 1;
+        if self.voxels.len() < max_points {
+            self.voxels.resize(max_points, VoxelSum::default());
+        }
         let mut out_of_range = 0u64;
-        // A plain slice and local vectors: no vector's pointer or length reloaded per point.
-        let (slots, voxels) = (&mut self.slots[..size], &mut self.voxels);
+        // Plain slices and a local count: nothing reloaded or pushed per point (at most
+        // `max_points` voxels, so `voxels` has room for all).
+        let (slots, voxels) = (&mut self.slots[..size], &mut self.voxels[..max_points]);
+        let mut used = 0usize;
         for p in points.take(max_points) {
             let Some(k) = key_of(p, inv_voxel) else {
                 out_of_range += 1;
@@ -215,18 +220,17 @@ impl DownsampleScratch {
                     break slot.voxel as usize;
                 }
                 if slot.key1 == 0 {
-                    let v = voxels.len();
                     *slot = Slot {
                         key1: k + 1,
-                        voxel: v as u32,
+                        voxel: used as u32,
                     };
-                    keys.push(k);
-                    voxels.push(VoxelSum {
+                    voxels[used] = VoxelSum {
                         sum: [0.0; 3],
                         count: 0,
                         slot: s as u32,
-                    });
-                    break v;
+                    };
+                    used += 1;
+                    break used - 1;
                 }
                 s = (s + 1) & mask;
             };
@@ -236,6 +240,7 @@ impl DownsampleScratch {
             }
             acc.count += 1;
         }
+        let voxels = &voxels[..used];
         let mut aabb = Aabb::EMPTY;
         out.extend(voxels.iter().map(|v| {
             let (s, nf) = (v.sum, f64::from(v.count));
@@ -243,10 +248,13 @@ impl DownsampleScratch {
             aabb.grow_finite(q);
             q
         }));
-        // Back to all empty.
-        for v in voxels.iter() {
-            slots[v.slot as usize].key1 = 0;
-        }
+        // The keys, in voxel order, and the table back to all empty.
+        keys.extend(voxels.iter().map(|v| {
+            let slot = &mut slots[v.slot as usize];
+            let k = slot.key1 - 1;
+            slot.key1 = 0;
+            k
+        }));
         (out_of_range, aabb)
     }
 }
