@@ -512,8 +512,20 @@ impl VoxelCloud {
             &mut self.keys,
             &mut self.aabb,
         );
-        // The running mean of voxel `i`, or a new voxel; `slot` is its index entry.
-        let mut add = |p: &[f32; 3], k: u64, slot: &mut u32| {
+        // The running mean of voxel `i`, or a new voxel; `slot` is its index entry. (A function
+        // inlined by force: as a closure it was a call per point.)
+        #[inline(always)]
+        fn add_to(
+            (pts, counts, stored, aabb): (
+                &mut Vec<[f32; 3]>,
+                &mut Vec<u32>,
+                &mut Vec<u64>,
+                &mut Aabb,
+            ),
+            p: &[f32; 3],
+            k: u64,
+            slot: &mut u32,
+        ) {
             if *slot != 0 {
                 let i = (*slot - 1) as usize;
                 counts[i] += 1;
@@ -529,6 +541,9 @@ impl VoxelCloud {
                 *slot = pts.len() as u32;
                 aabb.grow_finite(*p);
             }
+        }
+        let mut add = |p: &[f32; 3], k: u64, slot: &mut u32| {
+            add_to((&mut *pts, &mut *counts, &mut *stored, &mut *aabb), p, k, slot)
         };
         // One match on the index for all points (not one per point).
         match &mut self.index {
