@@ -375,17 +375,21 @@ impl ClusterScratch {
                 *v += n;
             }
         }
-        let rows = block_rows(sx, sy);
         let cells = cell_lin
             .iter()
             .zip(&mut self.count[1..])
             .zip(&mut self.dense[1..]);
         for ((&l, count), dense) in cells {
-            // The z-run of (x − 1, y − 1, z).
-            let base = l - sx - sy;
-            let density: u64 = rows.iter().map(|&r| u64::from(tz[base + r])).sum();
+            // The z-runs of (x − 1, y − 1, z) … (x + 1, y + 1, z), plane by plane; u32: a block
+            // holds at most every point (< 2³¹, see `CELL`).
+            let mut plane = l - sx - sy;
+            let mut density = 0u32;
+            for _ in 0..3 {
+                density += tz[plane] + tz[plane + sy] + tz[plane + 2 * sy];
+                plane += sx;
+            }
             *count = tc[l];
-            *dense = density >= min_pts;
+            *dense = u64::from(density) >= min_pts;
             if *dense {
                 tl[l] |= DENSE;
             }
@@ -420,7 +424,6 @@ impl ClusterScratch {
                 open[l + 1] |= 1;
             }
         }
-        let rows = block_rows(sx, sy);
         let stack = &mut self.stack;
         for (c, (&l, &d)) in cell_lin.iter().zip(dense).enumerate().skip(1) {
             if !d || open[l] & 2 == 0 {
@@ -430,17 +433,21 @@ impl ClusterScratch {
             stack.clear();
             stack.push(l);
             while let Some(x) = stack.pop() {
-                // The z-run of (x − 1, y − 1, z) and the 8 others of the block.
-                let base = x - sx - sy;
-                for r in rows {
-                    let mut bits = open[base + r];
-                    while bits != 0 {
-                        let y = base + r + bits.trailing_zeros() as usize - 1;
-                        bits &= bits - 1;
-                        close(open, y);
-                        root[(tl[y] & CELL) as usize] = c as u32;
-                        stack.push(y);
+                // The z-runs of (x − 1, y − 1, z) … (x + 1, y + 1, z), plane by plane (offsets
+                // computed, not read from an array: fewer registers spilled).
+                let mut plane = x - sx - sy;
+                for _ in 0..3 {
+                    for run in [plane, plane + sy, plane + 2 * sy] {
+                        let mut bits = open[run];
+                        while bits != 0 {
+                            let y = run + bits.trailing_zeros() as usize - 1;
+                            bits &= bits - 1;
+                            close(open, y);
+                            root[(tl[y] & CELL) as usize] = c as u32;
+                            stack.push(y);
+                        }
                     }
+                    plane += sx;
                 }
             }
         }
@@ -449,24 +456,27 @@ impl ClusterScratch {
     /// Border cells: non-dense cells next to dense ones, once per adjacent component.
     fn dense_borders(&mut self, (sx, sy): (usize, usize)) {
         let (tl, root): (&[u32], &[u32]) = (&self.table_cell, &self.root);
-        let rows = block_rows(sx, sy);
         let border = &mut self.border;
         for (c, (&l, &d)) in self.cell_lin.iter().zip(&self.dense).enumerate().skip(1) {
             if d {
                 continue;
             }
             let first = border.len();
-            let base = l - sx - sy - 1;
-            for r in rows {
-                let run: &[u32; 3] = tl[base + r..base + r + 3].try_into().expect("a run of 3");
-                for &v in run {
-                    if v & DENSE != 0 {
-                        let q = root[(v & CELL) as usize];
-                        if !border[first..].iter().any(|&(_, b)| b == q) {
-                            border.push((c as u32, q));
+            // The block's 9 runs of 3 entries, plane by plane.
+            let mut plane = l - sx - sy - 1;
+            for _ in 0..3 {
+                for start in [plane, plane + sy, plane + 2 * sy] {
+                    let run: &[u32; 3] = tl[start..start + 3].try_into().expect("a run of 3");
+                    for &v in run {
+                        if v & DENSE != 0 {
+                            let q = root[(v & CELL) as usize];
+                            if !border[first..].iter().any(|&(_, b)| b == q) {
+                                border.push((c as u32, q));
+                            }
                         }
                     }
                 }
+                plane += sx;
             }
         }
     }
@@ -543,22 +553,6 @@ impl ClusterScratch {
             }
         }
     }
-}
-
-/// The offsets of the 9 `(x, y)` rows of a cell's 3 × 3 × 3 block from its first entry, in a
-/// table of strides `sx` (x) and `sy` (y).
-fn block_rows(sx: usize, sy: usize) -> [usize; 9] {
-    [
-        0,
-        sy,
-        2 * sy,
-        sx,
-        sx + sy,
-        sx + 2 * sy,
-        2 * sx,
-        2 * sx + sy,
-        2 * sx + 2 * sy,
-    ]
 }
 
 /// The cell index range of `points` at `inv` cells per metre, padded by one cell on each side
