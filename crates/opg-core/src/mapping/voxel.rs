@@ -208,7 +208,7 @@ impl DownsampleScratch {
         // `max_points` voxels, so `voxels` has room for all).
         let (slots, voxels) = (&mut self.slots[..size], &mut self.voxels[..max_points]);
         let mut used = 0usize;
-        for p in points.take(max_points) {
+        'points: for p in points.take(max_points) {
             let Some(k) = key_of(p, inv_voxel) else {
                 out_of_range += 1;
                 continue;
@@ -224,13 +224,16 @@ impl DownsampleScratch {
                         key1: k + 1,
                         voxel: used as u32,
                     };
+                    // Most points start a voxel: its sum written once (`0.0 + x`, the sum's
+                    // first step, so that −0.0 becomes +0.0 as it always has), not zeroed and
+                    // read back.
                     voxels[used] = VoxelSum {
-                        sum: [0.0; 3],
-                        count: 0,
+                        sum: p.map(|x| 0.0 + f64::from(x)),
+                        count: 1,
                         slot: s as u32,
                     };
                     used += 1;
-                    break used - 1;
+                    continue 'points;
                 }
                 s = (s + 1) & mask;
             };
@@ -321,6 +324,15 @@ impl Aabb {
 pub(crate) fn unpack(k: u64) -> [i64; 3] {
     let field = |shift: u32| ((k >> shift) & ((1 << BITS) - 1)) as i64 - OFFSET;
     [field(2 * BITS), field(BITS), field(0)]
+}
+
+/// The entry of voxel key `k` in a dense table from voxel `lo` with `dims` voxels per axis
+/// (which must hold it).
+#[inline]
+fn dense_index(k: u64, lo: &[i64; 3], dims: &[i64; 3]) -> usize {
+    let v = unpack(k);
+    let (x, y, z) = (v[0] - lo[0], v[1] - lo[1], v[2] - lo[2]);
+    ((x * dims[1] + y) * dims[2] + z) as usize
 }
 
 /// Dense voxel tables up to this many voxels (the object's padded voxel box: 8 MiB of `u32`); an
@@ -475,13 +487,18 @@ impl VoxelCloud {
     fn set(&mut self, k: u64, i: u32) {
         match &mut self.index {
             VoxelIndex::Dense { lo, dims, slots } => {
-                let v = unpack(k);
-                let (x, y, z) = (v[0] - lo[0], v[1] - lo[1], v[2] - lo[2]);
-                slots[((x * dims[1] + y) * dims[2] + z) as usize] = i + 1;
+                slots[dense_index(k, lo, dims)] = i + 1;
             }
             VoxelIndex::Hashed(h) => {
                 h.insert(k, i);
             }
+        }
+    }
+
+    /// Empties the dense table's entry of voxel key `k` (which the table covers).
+    fn set_empty(&mut self, k: u64) {
+        if let VoxelIndex::Dense { lo, dims, slots } = &mut self.index {
+            slots[dense_index(k, lo, dims)] = 0;
         }
     }
 
@@ -543,7 +560,12 @@ impl VoxelCloud {
             }
         }
         let mut add = |p: &[f32; 3], k: u64, slot: &mut u32| {
-            add_to((&mut *pts, &mut *counts, &mut *stored, &mut *aabb), p, k, slot)
+            add_to(
+                (&mut *pts, &mut *counts, &mut *stored, &mut *aabb),
+                p,
+                k,
+                slot,
+            )
         };
         // One match on the index for all points (not one per point).
         match &mut self.index {
@@ -594,9 +616,10 @@ impl VoxelCloud {
         let old_points = std::mem::take(&mut self.points);
         let old_counts = std::mem::take(&mut self.counts);
         let old_keys = std::mem::take(&mut self.keys);
-        match &mut self.index {
-            VoxelIndex::Dense { slots, .. } => slots.fill(0),
-            VoxelIndex::Hashed(h) => h.clear(),
+        // Each stored voxel's entry renumbered or emptied: the dense table is left as a fill
+        // and re-insertion would leave it, without writing all of it (it is mostly empty).
+        if let VoxelIndex::Hashed(h) = &mut self.index {
+            h.clear();
         }
         for ((p, c), k) in old_points.into_iter().zip(old_counts).zip(old_keys) {
             if mix(k) <= self.keep_max {
@@ -604,6 +627,8 @@ impl VoxelCloud {
                 self.points.push(p);
                 self.counts.push(c);
                 self.keys.push(k);
+            } else if let VoxelIndex::Dense { .. } = self.index {
+                self.set_empty(k);
             }
         }
         self.aabb = Aabb::of(&self.points);
@@ -953,5 +978,14 @@ mod tests {
         // Re-inserting the same points does not grow it past the cap.
         c.insert_all(&pts, &keys, 50);
         assert_eq!(c.len(), 45);
+        // The table holds exactly the kept voxels (the dropped ones' entries emptied, the kept
+        // ones' renumbered).
+        let VoxelIndex::Dense { lo, dims, slots } = &c.index else {
+            panic!("a small cloud has a dense table");
+        };
+        assert_eq!(slots.iter().filter(|&&s| s != 0).count(), c.len());
+        for (i, k) in c.keys.iter().enumerate() {
+            assert_eq!(slots[dense_index(*k, lo, dims)], i as u32 + 1);
+        }
     }
 }
