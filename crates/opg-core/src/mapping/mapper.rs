@@ -843,25 +843,19 @@ fn clean_segment(
     cfg: &MapperConfig,
     scratch: &mut CleanScratch,
 ) -> Cleaned {
-    let mut nonfinite = 0u64;
     let r = rotation;
     let t = translation;
-    // To world and straight into the voxel table (no buffer of world points in between).
-    let world = s.points_in_camera.iter().filter_map(|p| {
+    // To world and straight into the voxel table (no buffer of world points in between); the
+    // downsample drops (and counts) non-finite points.
+    let world = s.points_in_camera.iter().map(|p| {
         let (x, y, z) = (f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
-        let w = [
+        [
             (r[(0, 0)] * x + r[(0, 1)] * y + r[(0, 2)] * z + t[0]) as f32,
             (r[(1, 0)] * x + r[(1, 1)] * y + r[(1, 2)] * z + t[1]) as f32,
             (r[(2, 0)] * x + r[(2, 1)] * y + r[(2, 2)] * z + t[2]) as f32,
-        ];
-        if w.iter().all(|v| v.is_finite()) {
-            Some(w)
-        } else {
-            nonfinite += 1;
-            None
-        }
+        ]
     });
-    let (out_of_range, down_box) = scratch.downsample.downsample_iter(
+    let (dropped, down_box) = scratch.downsample.downsample_iter(
         world,
         s.points_in_camera.len(),
         1.0 / cfg.voxel_size_m,
@@ -909,8 +903,8 @@ fn clean_segment(
         points,
         keys,
         voxel_box,
-        nonfinite,
-        out_of_range,
+        nonfinite: dropped.nonfinite,
+        out_of_range: dropped.out_of_range,
     }
 }
 

@@ -119,7 +119,8 @@ pub(crate) fn add_delta(key: u64, delta: i64) -> u64 {
 }
 
 /// Voxel downsampling: one point per occupied voxel (the mean of its points), in ascending key
-/// order. Points whose voxel index is out of range are dropped and counted in the second value.
+/// order. Points with a non-finite coordinate or a voxel index out of range are dropped and
+/// counted in the second value.
 ///
 /// Complexity: O(n log n) (hashing, then a sort of the occupied voxels).
 pub fn voxel_downsample(points: &[[f32; 3]], voxel_size_m: f64) -> (Vec<[f32; 3]>, u64) {
@@ -143,6 +144,15 @@ pub(crate) struct DownsampleScratch {
     voxels: Vec<VoxelSum>,
 }
 
+/// Points [`DownsampleScratch::downsample_iter`] dropped.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub(crate) struct Dropped {
+    /// With a NaN or infinite coordinate.
+    pub nonfinite: u64,
+    /// Finite, with a voxel index beyond [`pack`]'s range.
+    pub out_of_range: u64,
+}
+
 /// A slot of [`DownsampleScratch`]'s table: `key + 1` (0 = empty) and the voxel's number.
 #[derive(Clone, Copy, Debug, Default)]
 struct Slot {
@@ -162,7 +172,7 @@ impl DownsampleScratch {
     /// Voxel downsampling at voxel side `inv_voxel⁻¹` into `out` (cleared first): one point per
     /// occupied voxel, the mean of its points (f64 sums in input order), **in order of each
     /// voxel's first point**; the packed key ([`pack`]) of each output point's voxel in `keys`.
-    /// Returns the points dropped as out of range.
+    /// Returns the points dropped as not finite or out of range.
     ///
     /// Complexity: O(n) expected (linear probing in a table of ≥ 2n slots); no allocation once the
     /// buffers have grown.
@@ -173,14 +183,15 @@ impl DownsampleScratch {
         out: &mut Vec<[f32; 3]>,
         keys: &mut Vec<u64>,
     ) -> u64 {
-        self.downsample_iter(points.iter().copied(), points.len(), inv_voxel, out, keys)
-            .0
+        let (d, _) =
+            self.downsample_iter(points.iter().copied(), points.len(), inv_voxel, out, keys);
+        d.nonfinite + d.out_of_range
     }
 
     /// [`DownsampleScratch::downsample`] of the first `max_points` points an iterator yields
     /// (a caller producing points, a transform, needs no buffer in between). Returns the points
-    /// dropped as out of range and the box of `out` (finite: every voxel's mean of an in-range
-    /// point is finite).
+    /// dropped (not finite, or finite and out of range) and the box of `out` (finite: every
+    /// voxel's mean of an in-range point is finite).
     pub(crate) fn downsample_iter(
         &mut self,
         points: impl Iterator<Item = [f32; 3]>,
@@ -188,7 +199,7 @@ impl DownsampleScratch {
         inv_voxel: f64,
         out: &mut Vec<[f32; 3]>,
         keys: &mut Vec<u64>,
-    ) -> (u64, Aabb) {
+    ) -> (Dropped, Aabb) {
         out.clear();
         keys.clear();
         let bits = (2 * max_points)
@@ -203,14 +214,19 @@ impl DownsampleScratch {
         if self.voxels.len() < max_points {
             self.voxels.resize(max_points, VoxelSum::default());
         }
-        let mut out_of_range = 0u64;
+        let mut dropped = Dropped::default();
         // Plain slices and a local count: nothing reloaded or pushed per point (at most
         // `max_points` voxels, so `voxels` has room for all).
         let (slots, voxels) = (&mut self.slots[..size], &mut self.voxels[..max_points]);
         let mut used = 0usize;
         'points: for p in points.take(max_points) {
+            // No key for a non-finite point either: the finite test only on that rare path.
             let Some(k) = key_of(p, inv_voxel) else {
-                out_of_range += 1;
+                if p.iter().all(|v| v.is_finite()) {
+                    dropped.out_of_range += 1;
+                } else {
+                    dropped.nonfinite += 1;
+                }
                 continue;
             };
             let mut s = (k.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> (64 - bits)) as usize;
@@ -258,7 +274,7 @@ impl DownsampleScratch {
             slot.key1 = 0;
             k
         }));
-        (out_of_range, aabb)
+        (dropped, aabb)
     }
 }
 
