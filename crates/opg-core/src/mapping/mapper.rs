@@ -11,7 +11,7 @@ use super::index::AabbGrid;
 use super::structure::{StructureKeys, StructureMap};
 use super::types::{FrameVisibility, FusedObject, MapResult, MapStats};
 use super::voxel::{
-    Aabb, DownsampleScratch, Offsets, VoxelCloud, floor_i64, key_of, neighbour_offsets,
+    Aabb, AsPoint, DownsampleScratch, Offsets, VoxelCloud, floor_i64, key_of, neighbour_offsets,
 };
 use crate::ObjectId;
 use crate::recording::{Frame, Pose3, Segment};
@@ -493,7 +493,7 @@ impl Mapper {
     /// `a` counts the query's points with a neighbour of `o` within δ.
     fn similarity(
         &self,
-        points: &[[f32; 3]],
+        points: &[impl AsPoint],
         keys: &[u64],
         feature: &[f32],
         o: &Obj,
@@ -508,7 +508,13 @@ impl Mapper {
     /// `O` of points against object `o` when it passes `overlap_threshold`; with `just_pass`,
     /// the count stops as soon as the threshold is reached and the value returned is the
     /// threshold's (a lower bound).
-    fn overlap(&self, points: &[[f32; 3]], keys: &[u64], o: &Obj, just_pass: bool) -> Option<f64> {
+    fn overlap(
+        &self,
+        points: &[impl AsPoint],
+        keys: &[u64],
+        o: &Obj,
+        just_pass: bool,
+    ) -> Option<f64> {
         let n_max = match self.config.overlap_norm {
             OverlapNorm::Max => points.len().max(o.cloud.len()),
             OverlapNorm::Counted => points.len(),
@@ -559,7 +565,7 @@ impl Mapper {
             return None;
         }
         let a = large.cloud.count_with_neighbour(
-            &small.cloud.points,
+            small.cloud.voxels(),
             &small.cloud.keys,
             cfg.fragment_radius_m as f32,
             &self.fragment_offsets,
@@ -618,7 +624,7 @@ impl Mapper {
                     };
                     let Some((ov, cs)) = self
                         .similarity(
-                            &small.cloud.points,
+                            small.cloud.voxels(),
                             &small.cloud.keys,
                             &small.feature_unit,
                             large,
@@ -662,7 +668,7 @@ impl Mapper {
         self.parent[j as usize] = i;
         let cap = self.config.max_object_points;
         let oi = &mut self.objects[i as usize];
-        oi.cloud.insert_all(&oj.cloud.points, &oj.cloud.keys, cap);
+        oi.cloud.insert_all(oj.cloud.voxels(), &oj.cloud.keys, cap);
         for (a, b) in oi.feature_sum.iter_mut().zip(&oj.feature_sum) {
             *a += b;
         }
@@ -747,11 +753,11 @@ fn ranked(votes: &BTreeMap<String, f64>) -> Vec<(String, f64)> {
 }
 
 fn to_fused(id: ObjectId, o: &Obj, hook: Option<&dyn CaptionHook>) -> FusedObject {
-    let pts = &o.cloud.points;
+    let pts: Vec<[f32; 3]> = o.cloud.points().collect();
     let mut sum = [0.0f64; 3];
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];
-    for p in pts {
+    for p in &pts {
         for a in 0..3 {
             let v = f64::from(p[a]);
             sum[a] += v;
@@ -792,7 +798,7 @@ fn to_fused(id: ObjectId, o: &Obj, hook: Option<&dyn CaptionHook>) -> FusedObjec
         caption,
         point_count: o.point_count,
         detection_count: o.detections,
-        points: pts.clone(),
+        points: pts,
     }
 }
 

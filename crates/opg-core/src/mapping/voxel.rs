@@ -379,14 +379,43 @@ enum VoxelIndex {
 #[derive(Clone, Debug)]
 pub(crate) struct VoxelCloud {
     index: VoxelIndex,
-    pub points: Vec<[f32; 3]>,
-    counts: Vec<u32>,
+    /// The stored points, each with its voxel's point count.
+    voxels: Vec<Voxel>,
     /// Packed voxel key of each point.
     pub keys: Vec<u64>,
     /// Voxels with `mix(key) > keep_max` are not stored (u64::MAX until the cap is first hit).
     keep_max: u64,
     /// Contains every stored point (may be slightly loose after running-mean updates).
     pub aabb: Aabb,
+}
+
+/// A stored point: the running mean of its voxel's points, and their number — one 16-byte
+/// entry, so that a running-mean update reads and writes one cache line, not two (the objects'
+/// points are the mapper's largest working set: most updates miss the caches).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Voxel {
+    pub p: [f32; 3],
+    pub n: u32,
+}
+
+/// A point, or something holding one (query points of [`VoxelCloud::count_with_neighbour`] and
+/// [`VoxelCloud::insert_all`]: a segment's points or another cloud's voxels).
+pub(crate) trait AsPoint {
+    fn point(&self) -> [f32; 3];
+}
+
+impl AsPoint for [f32; 3] {
+    #[inline]
+    fn point(&self) -> [f32; 3] {
+        *self
+    }
+}
+
+impl AsPoint for Voxel {
+    #[inline]
+    fn point(&self) -> [f32; 3] {
+        self.p
+    }
 }
 
 /// Neighbour voxels of a voxel (see [`neighbour_offsets`]): as index offsets and as packed-key
@@ -406,8 +435,7 @@ impl VoxelCloud {
                 dims: [0; 3],
                 slots: Vec::new(),
             },
-            points: Vec::new(),
-            counts: Vec::new(),
+            voxels: Vec::new(),
             keys: Vec::new(),
             keep_max: u64::MAX,
             aabb: Aabb::EMPTY,
@@ -415,7 +443,17 @@ impl VoxelCloud {
     }
 
     pub fn len(&self) -> usize {
-        self.points.len()
+        self.voxels.len()
+    }
+
+    /// The stored points with their counts, in insertion order.
+    pub fn voxels(&self) -> &[Voxel] {
+        &self.voxels
+    }
+
+    /// The stored points, in insertion order.
+    pub fn points(&self) -> impl ExactSizeIterator<Item = [f32; 3]> + '_ {
+        self.voxels.iter().map(|v| v.p)
     }
 
     /// Whether the index holds every voxel of the box `[lo, hi]` (voxel indices): the hash map
@@ -519,7 +557,7 @@ impl VoxelCloud {
     }
 
     /// Inserts (re-downsamples) points with their packed voxel keys, then applies the cap.
-    pub fn insert_all(&mut self, points: &[[f32; 3]], keys: &[u64], cap: usize) {
+    pub fn insert_all(&mut self, points: &[impl AsPoint], keys: &[u64], cap: usize) {
         self.insert_all_within(points, keys, None, cap);
     }
 
@@ -528,7 +566,7 @@ impl VoxelCloud {
     /// box (the usual case: an object seen again). The result does not depend on the box.
     pub fn insert_all_within(
         &mut self,
-        points: &[[f32; 3]],
+        points: &[impl AsPoint],
         keys: &[u64],
         voxel_box: Option<([i64; 3], [i64; 3])>,
         cap: usize,
@@ -539,49 +577,32 @@ impl VoxelCloud {
         // Before the cap is first hit every voxel passes it: no `mix` per point.
         let keep_max = self.keep_max;
         let capped = keep_max != u64::MAX;
-        let (pts, counts, stored, aabb) = (
-            &mut self.points,
-            &mut self.counts,
-            &mut self.keys,
-            &mut self.aabb,
-        );
+        let (voxels, stored, aabb) = (&mut self.voxels, &mut self.keys, &mut self.aabb);
         // The running mean of voxel `i`, or a new voxel; `slot` is its index entry. (A function
         // inlined by force: as a closure it was a call per point.)
         #[inline(always)]
         fn add_to(
-            (pts, counts, stored, aabb): (
-                &mut Vec<[f32; 3]>,
-                &mut Vec<u32>,
-                &mut Vec<u64>,
-                &mut Aabb,
-            ),
-            p: &[f32; 3],
+            (voxels, stored, aabb): (&mut Vec<Voxel>, &mut Vec<u64>, &mut Aabb),
+            p: [f32; 3],
             k: u64,
             slot: &mut u32,
         ) {
             if *slot != 0 {
-                let i = (*slot - 1) as usize;
-                counts[i] += 1;
-                let w = 1.0 / counts[i] as f32;
-                let q = &mut pts[i];
+                let v = &mut voxels[(*slot - 1) as usize];
+                v.n += 1;
+                let w = 1.0 / v.n as f32;
                 for a in 0..3 {
-                    q[a] += (p[a] - q[a]) * w;
+                    v.p[a] += (p[a] - v.p[a]) * w;
                 }
             } else {
-                pts.push(*p);
-                counts.push(1);
+                voxels.push(Voxel { p, n: 1 });
                 stored.push(k);
-                *slot = pts.len() as u32;
-                aabb.grow_finite(*p);
+                *slot = voxels.len() as u32;
+                aabb.grow_finite(p);
             }
         }
-        let mut add = |p: &[f32; 3], k: u64, slot: &mut u32| {
-            add_to(
-                (&mut *pts, &mut *counts, &mut *stored, &mut *aabb),
-                p,
-                k,
-                slot,
-            )
+        let mut add = |p: [f32; 3], k: u64, slot: &mut u32| {
+            add_to((&mut *voxels, &mut *stored, &mut *aabb), p, k, slot)
         };
         // One match on the index for all points (not one per point).
         match &mut self.index {
@@ -599,7 +620,11 @@ impl VoxelCloud {
                         (0..3).all(|a| (0..dims[a]).contains(&(v[a] - lo[a]))),
                         "voxel {v:?} outside the table (a voxel box that misses a key)"
                     );
-                    add(p, k, &mut slots[((x * dims[1] + y) * dims[2] + z) as usize]);
+                    add(
+                        p.point(),
+                        k,
+                        &mut slots[((x * dims[1] + y) * dims[2] + z) as usize],
+                    );
                 }
             }
             VoxelIndex::Hashed(h) => {
@@ -609,14 +634,14 @@ impl VoxelCloud {
                     }
                     let mut slot = h.get(&k).map_or(0, |&i| i + 1);
                     let new = slot == 0;
-                    add(p, k, &mut slot);
+                    add(p.point(), k, &mut slot);
                     if new {
                         h.insert(k, slot - 1);
                     }
                 }
             }
         }
-        if self.points.len() > cap {
+        if self.voxels.len() > cap {
             self.apply_cap(cap);
         }
     }
@@ -629,25 +654,27 @@ impl VoxelCloud {
         let mut hashes: Vec<u64> = self.keys.iter().map(|k| mix(*k)).collect();
         let (_, nth, _) = hashes.select_nth_unstable(keep - 1);
         self.keep_max = *nth;
-        let old_points = std::mem::take(&mut self.points);
-        let old_counts = std::mem::take(&mut self.counts);
+        let old_voxels = std::mem::take(&mut self.voxels);
         let old_keys = std::mem::take(&mut self.keys);
         // Each stored voxel's entry renumbered or emptied: the dense table is left as a fill
         // and re-insertion would leave it, without writing all of it (it is mostly empty).
         if let VoxelIndex::Hashed(h) = &mut self.index {
             h.clear();
         }
-        for ((p, c), k) in old_points.into_iter().zip(old_counts).zip(old_keys) {
+        for (v, k) in old_voxels.into_iter().zip(old_keys) {
             if mix(k) <= self.keep_max {
-                self.set(k, self.points.len() as u32);
-                self.points.push(p);
-                self.counts.push(c);
+                self.set(k, self.voxels.len() as u32);
+                self.voxels.push(v);
                 self.keys.push(k);
             } else if let VoxelIndex::Dense { .. } = self.index {
                 self.set_empty(k);
             }
         }
-        self.aabb = Aabb::of(&self.points);
+        let mut aabb = Aabb::EMPTY;
+        for v in &self.voxels {
+            aabb.grow(v.p);
+        }
+        self.aabb = aabb;
     }
 
     /// Number of `query` points (with packed voxel keys `query_keys`) with a stored point within
@@ -656,7 +683,7 @@ impl VoxelCloud {
     /// can no longer be reached, or returning `enough` once it is reached.
     pub fn count_with_neighbour(
         &self,
-        query: &[[f32; 3]],
+        query: &[impl AsPoint],
         query_keys: &[u64],
         delta_m: f32,
         offsets: &Offsets,
@@ -667,7 +694,7 @@ impl VoxelCloud {
         let mut count = 0usize;
         let n = query.len();
         let near = |p: &[f32; 3], j: u32| {
-            let q = self.points[j as usize];
+            let q = self.voxels[j as usize].p;
             let (dx, dy, dz) = (p[0] - q[0], p[1] - q[1], p[2] - q[2]);
             dx * dx + dy * dy + dz * dz <= d2
         };
@@ -682,6 +709,7 @@ impl VoxelCloud {
                     if stop(i, count) {
                         return count;
                     }
+                    let p = &p.point();
                     if !self.aabb.contains_within(*p, delta_m) {
                         continue;
                     }
@@ -709,6 +737,7 @@ impl VoxelCloud {
                     if stop(i, count) {
                         return count;
                     }
+                    let p = &p.point();
                     if !self.aabb.contains_within(*p, delta_m) {
                         continue;
                     }
@@ -931,7 +960,7 @@ mod tests {
             let brute = query
                 .iter()
                 .filter(|q| {
-                    cloud.points.iter().any(|p| {
+                    cloud.points().any(|p| {
                         let d = [q[0] - p[0], q[1] - p[1], q[2] - p[2]];
                         d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= delta * delta
                     })
@@ -977,9 +1006,8 @@ mod tests {
         // The table laid out for `first` covers `again` (its margin): the keys' pass is skipped.
         assert!(boxed.covers(voxel_box(&k2).0, voxel_box(&k2).1));
         boxed.insert_all_within(&again, &k2, Some(voxel_box(&k2)), usize::MAX);
-        assert_eq!(boxed.points, plain.points);
+        assert_eq!(boxed.voxels, plain.voxels);
         assert_eq!(boxed.keys, plain.keys);
-        assert_eq!(boxed.counts, plain.counts);
     }
 
     #[test]
