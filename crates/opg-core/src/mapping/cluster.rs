@@ -314,24 +314,26 @@ impl ClusterScratch {
     fn dense_fill(&mut self, points: &[[f32; 3]], inv: f64, lo: [i64; 3], dims: [u64; 3]) {
         let (sx, sy) = self.table_strides(dims);
         let (tc, tl): (&mut [u32], &mut [u32]) = (&mut self.table_count, &mut self.table_cell);
-        self.point_cell.reserve(points.len());
-        for p in points {
+        // The entry of cell c is c · strides + off (`lo − 1` is entry 0).
+        let (sxi, syi) = (sx as i64, sy as i64);
+        let off = (1 - lo[0]) * sxi + (1 - lo[1]) * syi + (1 - lo[2]);
+        // Written in place (0 where a point has no cell): no push per point.
+        self.point_cell.resize(points.len(), 0);
+        let cell_lin = &mut self.cell_lin;
+        for (pc, p) in self.point_cell.iter_mut().zip(points) {
             let s = p.map(|v| f64::from(v) * inv);
             if s.iter().any(|v| v.is_nan()) {
-                self.point_cell.push(0);
                 continue;
             }
             // Inside the box of `cell_box`, |v| < MAX_CELL + 1: in floor_small's range.
             let c = s.map(floor_small);
-            let l = (c[0] - lo[0] + 1) as usize * sx
-                + (c[1] - lo[1] + 1) as usize * sy
-                + (c[2] - lo[2] + 1) as usize;
+            let l = (c[0] * sxi + c[1] * syi + c[2] + off) as usize;
             if tc[l] == 0 {
-                tl[l] = self.cell_lin.len() as u32;
-                self.cell_lin.push(l);
+                tl[l] = cell_lin.len() as u32;
+                cell_lin.push(l);
             }
             tc[l] += 1;
-            self.point_cell.push(tl[l]);
+            *pc = tl[l];
         }
     }
 

@@ -863,7 +863,6 @@ fn clean_segment(
     });
     let (dropped, down_box) = scratch.downsample.downsample_iter(
         world,
-        s.points_in_camera.len(),
         1.0 / cfg.voxel_size_m,
         &mut scratch.down,
         &mut scratch.down_keys,

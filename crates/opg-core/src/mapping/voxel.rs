@@ -183,25 +183,24 @@ impl DownsampleScratch {
         out: &mut Vec<[f32; 3]>,
         keys: &mut Vec<u64>,
     ) -> u64 {
-        let (d, _) =
-            self.downsample_iter(points.iter().copied(), points.len(), inv_voxel, out, keys);
+        let (d, _) = self.downsample_iter(points.iter().copied(), inv_voxel, out, keys);
         d.nonfinite + d.out_of_range
     }
 
-    /// [`DownsampleScratch::downsample`] of the first `max_points` points an iterator yields
+    /// [`DownsampleScratch::downsample`] of the points an exact-size iterator yields
     /// (a caller producing points, a transform, needs no buffer in between). Returns the points
     /// dropped (not finite, or finite and out of range) and the box of `out` (finite: every
     /// voxel's mean of an in-range point is finite).
     pub(crate) fn downsample_iter(
         &mut self,
-        points: impl Iterator<Item = [f32; 3]>,
-        max_points: usize,
+        points: impl ExactSizeIterator<Item = [f32; 3]>,
         inv_voxel: f64,
         out: &mut Vec<[f32; 3]>,
         keys: &mut Vec<u64>,
     ) -> (Dropped, Aabb) {
         out.clear();
         keys.clear();
+        let max_points = points.len();
         let bits = (2 * max_points)
             .max(64)
             .next_power_of_two()
@@ -216,10 +215,11 @@ impl DownsampleScratch {
         }
         let mut dropped = Dropped::default();
         // Plain slices and a local count: nothing reloaded or pushed per point (at most
-        // `max_points` voxels, so `voxels` has room for all).
+        // `max_points` voxels, so `voxels` has room for all; an iterator longer than its `len`
+        // would panic on `voxels[used]`, never write past it).
         let (slots, voxels) = (&mut self.slots[..size], &mut self.voxels[..max_points]);
         let mut used = 0usize;
-        'points: for p in points.take(max_points) {
+        'points: for p in points {
             // No key for a non-finite point either: the finite test only on that rare path.
             let Some(k) = key_of(p, inv_voxel) else {
                 if p.iter().all(|v| v.is_finite()) {
