@@ -79,9 +79,9 @@ const ROUND_SHIFT: f64 = 6_755_399_441_055_744.0;
 
 /// `x.floor() as i64` for |x| < 2⁵¹ (exact there; any other `x`, NaN included, gives an
 /// unspecified value — callers test the range first): a rounding by [`ROUND_SHIFT`], read from
-/// the sum's bits, then one down where it rounded up. Five instructions, against about twice
-/// that for [`floor_i64`]'s saturating casts; the downsample and the cluster's cell table floor
-/// three coordinates per point.
+/// the sum's bits, then one down where it rounded up: about 4 instructions a call in the
+/// mapper (cachegrind), a quarter of what [`floor_i64`]'s saturating casts cost there; the
+/// downsample and the cluster's cell table floor three coordinates per point.
 #[inline]
 pub(crate) fn floor_small(x: f64) -> i64 {
     let r = x + ROUND_SHIFT;
@@ -391,7 +391,8 @@ pub(crate) struct VoxelCloud {
 
 /// A stored point: the running mean of its voxel's points, and their number — one 16-byte
 /// entry, so that a running-mean update reads and writes one cache line, not two (the objects'
-/// points are the mapper's largest working set: most updates miss the caches).
+/// points and tables are the mapper's largest working set: in cachegrind with a 2 MiB cache,
+/// the insertion missed it 4.2 M times for 3.6 M points with two vectors, 3.2 M with one).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct Voxel {
     pub p: [f32; 3],
@@ -654,22 +655,26 @@ impl VoxelCloud {
         let mut hashes: Vec<u64> = self.keys.iter().map(|k| mix(*k)).collect();
         let (_, nth, _) = hashes.select_nth_unstable(keep - 1);
         self.keep_max = *nth;
-        let old_voxels = std::mem::take(&mut self.voxels);
-        let old_keys = std::mem::take(&mut self.keys);
-        // Each stored voxel's entry renumbered or emptied: the dense table is left as a fill
-        // and re-insertion would leave it, without writing all of it (it is mostly empty).
+        // Compacted in place, in order; each stored voxel's entry renumbered or emptied: the
+        // dense table is left as a fill and re-insertion would leave it, without writing all of
+        // it (it is mostly empty).
         if let VoxelIndex::Hashed(h) = &mut self.index {
             h.clear();
         }
-        for (v, k) in old_voxels.into_iter().zip(old_keys) {
+        let mut kept = 0;
+        for i in 0..self.voxels.len() {
+            let k = self.keys[i];
             if mix(k) <= self.keep_max {
-                self.set(k, self.voxels.len() as u32);
-                self.voxels.push(v);
-                self.keys.push(k);
-            } else if let VoxelIndex::Dense { .. } = self.index {
+                self.set(k, kept as u32);
+                self.voxels[kept] = self.voxels[i];
+                self.keys[kept] = k;
+                kept += 1;
+            } else {
                 self.set_empty(k);
             }
         }
+        self.voxels.truncate(kept);
+        self.keys.truncate(kept);
         let mut aabb = Aabb::EMPTY;
         for v in &self.voxels {
             aabb.grow(v.p);
