@@ -696,30 +696,43 @@ impl VoxelCloud {
         enough: usize,
     ) -> usize {
         let d2 = delta_m * delta_m;
-        let mut count = 0usize;
-        let n = query.len();
         let near = |p: &[f32; 3], j: u32| {
             let q = self.voxels[j as usize].p;
             let (dx, dy, dz) = (p[0] - q[0], p[1] - q[1], p[2] - q[2]);
             dx * dx + dy * dy + dz * dz <= d2
         };
-        // Whether to stop: `needed` out of reach, or `enough` reached.
-        let stop = |i: usize, count: usize| count + (n - i) < needed || count >= enough;
-        // One match on the index for all points; offsets[0] is the point's own voxel: the usual
-        // hit, tried first.
+        // The loop over the query points, given whether a point (in the box) has a hit; each
+        // index calls it with its own test, so the index is matched once per call, not per
+        // point. Stops when `needed` is out of reach or `enough` is reached.
+        #[inline(always)]
+        fn count_hits(
+            query: &[impl AsPoint],
+            query_keys: &[u64],
+            in_box: impl Fn(&[f32; 3]) -> bool,
+            (needed, enough): (usize, usize),
+            hit: impl Fn(&[f32; 3], u64) -> bool,
+        ) -> usize {
+            let (n, mut count) = (query.len(), 0usize);
+            for (i, (p, &k)) in query.iter().zip(query_keys).enumerate() {
+                if count + (n - i) < needed || count >= enough {
+                    return count;
+                }
+                let p = &p.point();
+                if in_box(p) {
+                    count += usize::from(hit(p, k));
+                }
+            }
+            count
+        }
+        let in_box = |p: &[f32; 3]| self.aabb.contains_within(*p, delta_m);
+        let stops = (needed, enough);
+        // offsets[0] is the point's own voxel: the usual hit, tried first.
         match &self.index {
             VoxelIndex::Dense { lo, dims, slots } => {
                 let (lo, dims) = (*lo, *dims);
-                for (i, (p, &k)) in query.iter().zip(query_keys).enumerate() {
-                    if stop(i, count) {
-                        return count;
-                    }
-                    let p = &p.point();
-                    if !self.aabb.contains_within(*p, delta_m) {
-                        continue;
-                    }
+                count_hits(query, query_keys, in_box, stops, |p, k| {
                     let v = unpack(k);
-                    let hit = offsets.xyz.iter().any(|o| {
+                    offsets.xyz.iter().any(|o| {
                         let (x, y, z) = (
                             v[0] + o[0] - lo[0],
                             v[1] + o[1] - lo[1],
@@ -733,28 +746,16 @@ impl VoxelCloud {
                                 let s = slots[((x * dims[1] + y) * dims[2] + z) as usize];
                                 s != 0 && near(p, s - 1)
                             }
-                    });
-                    count += usize::from(hit);
-                }
+                    })
+                })
             }
-            VoxelIndex::Hashed(h) => {
-                for (i, (p, &k)) in query.iter().zip(query_keys).enumerate() {
-                    if stop(i, count) {
-                        return count;
-                    }
-                    let p = &p.point();
-                    if !self.aabb.contains_within(*p, delta_m) {
-                        continue;
-                    }
-                    let hit = offsets
-                        .delta
-                        .iter()
-                        .any(|d| h.get(&add_delta(k, *d)).is_some_and(|&j| near(p, j)));
-                    count += usize::from(hit);
-                }
-            }
+            VoxelIndex::Hashed(h) => count_hits(query, query_keys, in_box, stops, |p, k| {
+                offsets
+                    .delta
+                    .iter()
+                    .any(|d| h.get(&add_delta(k, *d)).is_some_and(|&j| near(p, j)))
+            }),
         }
-        count
     }
 }
 
