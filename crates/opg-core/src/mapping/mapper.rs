@@ -849,8 +849,8 @@ fn clean_segment(
     cfg: &MapperConfig,
     scratch: &mut CleanScratch,
 ) -> Cleaned {
-    let r = rotation;
-    let t = translation;
+    let (r, t) = (rotation, translation);
+    let inv = 1.0 / cfg.voxel_size_m;
     // To world and straight into the voxel table (no buffer of world points in between); the
     // downsample drops (and counts) non-finite points.
     let world = s.points_in_camera.iter().map(|p| {
@@ -861,12 +861,10 @@ fn clean_segment(
             (r[(2, 0)] * x + r[(2, 1)] * y + r[(2, 2)] * z + t[2]) as f32,
         ]
     });
-    let (dropped, down_box) = scratch.downsample.downsample_iter(
-        world,
-        1.0 / cfg.voxel_size_m,
-        &mut scratch.down,
-        &mut scratch.down_keys,
-    );
+    let (dropped, down_box) =
+        scratch
+            .downsample
+            .downsample_iter(world, inv, &mut scratch.down, &mut scratch.down_keys);
     let kept = scratch.cluster.largest_cluster_in_box(
         &scratch.down,
         &down_box,
@@ -893,7 +891,6 @@ fn clean_segment(
         }
         (points, keys, aabb)
     };
-    let inv = 1.0 / cfg.voxel_size_m;
     let voxel_box = (!points.is_empty()).then(|| {
         let lo = aabb
             .min

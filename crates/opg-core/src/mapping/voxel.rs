@@ -54,11 +54,15 @@ pub(crate) fn pack(ix: i64, iy: i64, iz: i64) -> Option<u64> {
     if ix.abs() >= LIMIT || iy.abs() >= LIMIT || iz.abs() >= LIMIT {
         return None;
     }
-    Some(
-        (((ix + OFFSET) as u64) << (2 * BITS))
-            | (((iy + OFFSET) as u64) << BITS)
-            | ((iz + OFFSET) as u64),
-    )
+    Some(pack_in_range([ix, iy, iz]))
+}
+
+/// [`pack`] of indices already known to lie in `(-LIMIT, LIMIT)`.
+#[inline]
+fn pack_in_range([ix, iy, iz]: [i64; 3]) -> u64 {
+    (((ix + OFFSET) as u64) << (2 * BITS))
+        | (((iy + OFFSET) as u64) << BITS)
+        | ((iz + OFFSET) as u64)
 }
 
 /// `x.floor() as i64` without the libm call (`floor` is not inlined without SSE4.1): the same
@@ -99,12 +103,7 @@ pub(crate) fn key_of(p: [f32; 3], inv_size: f64) -> Option<u64> {
     if !s.iter().all(|&v| v >= lo && v < hi) {
         return None;
     }
-    let [ix, iy, iz] = s.map(floor_small);
-    Some(
-        (((ix + OFFSET) as u64) << (2 * BITS))
-            | (((iy + OFFSET) as u64) << BITS)
-            | ((iz + OFFSET) as u64),
-    )
+    Some(pack_in_range(s.map(floor_small)))
 }
 
 /// The key delta of a neighbour offset (valid for keys built by [`pack`], whose indices keep a
@@ -615,17 +614,12 @@ impl VoxelCloud {
                     }
                     // `cover` (or the caller's box) made the table hold every voxel that passes
                     // the cap.
-                    let v = unpack(k);
-                    let (x, y, z) = (v[0] - lo[0], v[1] - lo[1], v[2] - lo[2]);
                     debug_assert!(
-                        (0..3).all(|a| (0..dims[a]).contains(&(v[a] - lo[a]))),
-                        "voxel {v:?} outside the table (a voxel box that misses a key)"
+                        (0..3).all(|a| (0..dims[a]).contains(&(unpack(k)[a] - lo[a]))),
+                        "voxel {:?} outside the table (a voxel box that misses a key)",
+                        unpack(k)
                     );
-                    add(
-                        p.point(),
-                        k,
-                        &mut slots[((x * dims[1] + y) * dims[2] + z) as usize],
-                    );
+                    add(p.point(), k, &mut slots[dense_index(k, &lo, &dims)]);
                 }
             }
             VoxelIndex::Hashed(h) => {
@@ -655,9 +649,9 @@ impl VoxelCloud {
         let mut hashes: Vec<u64> = self.keys.iter().map(|k| mix(*k)).collect();
         let (_, nth, _) = hashes.select_nth_unstable(keep - 1);
         self.keep_max = *nth;
-        // Compacted in place, in order; each stored voxel's entry renumbered or emptied: the
-        // dense table is left as a fill and re-insertion would leave it, without writing all of
-        // it (it is mostly empty).
+        // Compacted in place, in order; each stored voxel's entry renumbered or emptied, which
+        // leaves the dense table as clearing it and re-inserting would, without writing all
+        // of it (it is mostly empty).
         if let VoxelIndex::Hashed(h) = &mut self.index {
             h.clear();
         }
@@ -896,6 +890,35 @@ mod tests {
             let want = pack(s.floor() as i64, 0, 0);
             assert_eq!(key_of([x, 0.0, 0.0], inv), want, "{v}");
         }
+    }
+
+    /// The downsample tells non-finite points from finite ones out of range (the mapper's two
+    /// counts), and keeps the rest.
+    #[test]
+    fn downsample_counts_nonfinite_and_out_of_range_apart() {
+        let points = [
+            [0.01, 0.01, 0.01],
+            [f32::NAN, 0.0, 0.0],
+            [0.0, f32::INFINITY, 0.0],
+            [1.0e6, 0.0, 0.0],
+            [0.012, 0.011, 0.013],
+            [0.0, 0.0, f32::NEG_INFINITY],
+            [0.2, 0.0, 0.0],
+        ];
+        let mut scratch = DownsampleScratch::default();
+        let (mut out, mut keys) = (Vec::new(), Vec::new());
+        let (dropped, aabb) =
+            scratch.downsample_iter(points.iter().copied(), 40.0, &mut out, &mut keys);
+        assert_eq!(
+            dropped,
+            Dropped {
+                nonfinite: 3,
+                out_of_range: 1
+            }
+        );
+        assert_eq!(out.len(), 2);
+        assert_eq!(keys.len(), 2);
+        assert_eq!(aabb.max[0], 0.2);
     }
 
     #[test]
