@@ -201,7 +201,7 @@ pub struct QueryArgs {
     pub graph: PathBuf,
     /// The query, in English: "the book on the desk in the office", "where is the red mug?".
     /// Phrases are encoded with the bundled all-MiniLM-L6-v2 phrase table
-    /// (fixtures/text-embeddings/, the table the simulator's object features come from).
+    /// (crates/opg-core/data/text-embeddings/, the table the simulator's object features come from).
     pub text: String,
     /// How many matches to print.
     #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..))]
@@ -311,7 +311,7 @@ pub struct DemoArgs {
     #[arg(long)]
     pub scene: Option<PathBuf>,
     /// The object to navigate to, in English.
-    #[arg(long, default_value = opg_sim::demo::DEFAULT_QUERY)]
+    #[arg(long, default_value = opg_eval::demo::DEFAULT_QUERY)]
     pub query: String,
     /// Seed of the sensor noise.
     #[arg(long, default_value_t = 0)]

@@ -7,10 +7,14 @@
 //! - [`core`]: data model, file formats, mapping, scene graph, path graph, routing.
 //! - [`retrieve`]: node localisation with panoramic descriptors.
 //! - [`servo`]: the semantic visual-servoing law and route execution.
-//! - [`sim`]: worlds, sensor models, recordings, pictures and the evaluation harness.
+//! - [`viz`]: pictures of scenes and graphs (SVG, PNG).
+//! - [`sim`]: worlds, sensor models, recordings of worlds, the simulated robot.
+//! - [`eval`]: the evaluation harness (the paper's experiments), `opg bench`, `opg demo`.
 #![deny(missing_docs)]
 
 pub use opg_core as core;
+pub use opg_eval as eval;
 pub use opg_retrieve as retrieve;
 pub use opg_servo as servo;
 pub use opg_sim as sim;
+pub use opg_viz as viz;

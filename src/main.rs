@@ -328,12 +328,12 @@ fn show(a: cli::ShowArgs) -> Result<()> {
     } else {
         None
     };
-    let opts = opg_sim::render::RenderOptions {
+    let opts = opg_viz::RenderOptions {
         width_px: a.width,
         trajectory,
         ..Default::default()
     };
-    opg_sim::render::render_scene_to_file(&scene, &opts, &a.output)?;
+    opg_viz::render_scene_to_file(&scene.picture(), &opts, &a.output)?;
     if a.out.json {
         return print_json(
             &serde_json::json!({"scene": scene.name, "output": a.output, "trajectory": a.trajectory}),
@@ -345,7 +345,7 @@ fn show(a: cli::ShowArgs) -> Result<()> {
 
 fn demo(a: cli::DemoArgs) -> Result<()> {
     let pb = progress_bar(a.output.json, "record");
-    let summary = opg_sim::demo::run(
+    let summary = opg_eval::demo::run(
         &a.out,
         a.scene.as_deref(),
         &a.query,
@@ -364,13 +364,13 @@ fn demo(a: cli::DemoArgs) -> Result<()> {
 }
 
 fn eval(a: cli::EvalArgs) -> Result<()> {
-    let opts = opg_sim::eval::EvalOptions {
+    let opts = opg_eval::EvalOptions {
         only: a.only,
         scenes: a.scenes,
         out: a.out,
         seed: a.seed,
     };
-    let report = opg_sim::eval::run(&opts)?;
+    let report = opg_eval::run(&opts)?;
     if a.output.json {
         return print_json(&report);
     }
@@ -380,7 +380,7 @@ fn eval(a: cli::EvalArgs) -> Result<()> {
 
 fn bench(a: cli::BenchArgs) -> Result<()> {
     let pb = progress_bar(a.output.json, "bench");
-    let report = opg_sim::bench::run(a.quick, &|done, total| {
+    let report = opg_eval::bench::run(a.quick, &|done, total| {
         pb.set_length(total);
         pb.set_position(done);
     })?;
@@ -787,7 +787,7 @@ fn answer_query(
 ) -> Result<(opg_core::query::QueryAnswer, f64, f64)> {
     use opg_core::query::{EnglishParser, QueryIndex, VocabularyEncoder};
     let t_setup = Instant::now();
-    let encoder = VocabularyEncoder::new(opg_sim::vocab::minilm().clone());
+    let encoder = VocabularyEncoder::new(opg_core::query::bundled::minilm().clone());
     let parser = EnglishParser::with_room_words(graph.scene.rooms.iter().map(|r| &r.label));
     let index = QueryIndex::new(&graph.scene, &encoder)?;
     let setup_s = t_setup.elapsed().as_secs_f64();
@@ -888,7 +888,7 @@ fn query(a: cli::QueryArgs) -> Result<()> {
         return print_json(&Out {
             graph: &a.graph,
             text: &a.text,
-            encoder: opg_sim::vocab::minilm().model(),
+            encoder: opg_core::query::bundled::minilm().model(),
             answer: &answer,
             goal_nodes: &goals,
             setup_s,
@@ -941,7 +941,7 @@ fn query(a: cli::QueryArgs) -> Result<()> {
 fn render(a: cli::RenderArgs) -> Result<()> {
     use opg_core::NavNodeId;
     use opg_core::route::Router;
-    opg_sim::render::PictureFormat::from_path(&a.output)?;
+    opg_viz::PictureFormat::from_path(&a.output)?;
     let (graph, _) = load_graph(&a.graph)?;
     let route = match a.route {
         Some((from, to)) => {
@@ -954,13 +954,13 @@ fn render(a: cli::RenderArgs) -> Result<()> {
         }
         None => None,
     };
-    let opts = opg_sim::render::graph::GraphRenderOptions {
+    let opts = opg_viz::graph::GraphRenderOptions {
         width_px: a.width,
         labels: !a.no_labels,
         route: route.as_ref().map(|r| r.nodes.clone()),
         title: None,
     };
-    opg_sim::render::graph::render_graph_to_file(&graph, &opts, &a.output)?;
+    opg_viz::graph::render_graph_to_file(&graph, &opts, &a.output)?;
     if a.out.json {
         return print_json(&serde_json::json!({
             "graph": a.graph,
@@ -994,7 +994,7 @@ fn export(a: cli::ExportArgs) -> Result<()> {
         print!("{doc}");
         return Ok(());
     };
-    opg_core::fsutil::write_atomic(out, doc.as_bytes())
+    opg_core::atomic::write_atomic(out, doc.as_bytes())
         .with_context(|| format!("writing {}", out.display()))?;
     if a.out.json {
         return print_json(&serde_json::json!({
@@ -1015,7 +1015,7 @@ fn export(a: cli::ExportArgs) -> Result<()> {
 
 fn sim_nav(a: cli::SimNavArgs) -> Result<()> {
     use opg_core::NavNodeId;
-    use opg_sim::eval::frames::FrameAlignment;
+    use opg_sim::frames::FrameAlignment;
     use opg_sim::nav::{NavConfig, NavGraph, NavStop, NavWorld, TransitionEnd, drive_route};
     let t0 = Instant::now();
     let scene = load_scene(&a.scene)?;
@@ -1098,11 +1098,11 @@ fn sim_nav(a: cli::SimNavArgs) -> Result<()> {
                 None => [p.x_m, p.y_m],
             })
             .collect();
-        let opts = opg_sim::render::graph::GraphRenderOptions {
+        let opts = opg_viz::graph::GraphRenderOptions {
             route: Some(route.nodes.clone()),
             ..Default::default()
         };
-        opg_sim::render::nav::render_nav_to_file(&graph, &opts, &path_map, out)?;
+        opg_viz::nav::render_nav_to_file(&graph, &opts, &path_map, out)?;
     }
     let wall_s = t0.elapsed().as_secs_f64();
     if a.out.json {

@@ -69,9 +69,9 @@ fn committed_fixtures_are_what_regeneration_makes() {
             .arg(&house),
     );
     for (made, committed) in [
-        (scene, "fixtures/apartment.scene.json"),
+        (scene, "crates/opg-sim/data/apartment.scene.json"),
         (rec, "fixtures/apartment.mcap"),
-        (house, "fixtures/procthor_746.scene.json"),
+        (house, "crates/opg-sim/data/procthor_746.scene.json"),
     ] {
         let a = std::fs::read(&made).unwrap();
         let b = std::fs::read(repo(committed)).unwrap_or_default();
@@ -89,7 +89,7 @@ fn record_json_reports_channels() {
     let out = run_ok(
         opg()
             .args(["world", "record"])
-            .arg(repo("fixtures/apartment.scene.json"))
+            .arg(repo("crates/opg-sim/data/apartment.scene.json"))
             .arg("-o")
             .arg(&rec)
             .args(["--frames", "20", "--json"]),
@@ -146,7 +146,7 @@ fn show_writes_png_and_svg() {
         run_ok(
             opg()
                 .args(["world", "show"])
-                .arg(repo("fixtures/apartment.scene.json"))
+                .arg(repo("crates/opg-sim/data/apartment.scene.json"))
                 .arg("-o")
                 .arg(&p)
                 .arg("--trajectory"),
@@ -279,8 +279,8 @@ fn mapping_quality_holds_on_the_fixture_scenes() {
     let v = json(&run_ok(
         opg()
             .args(["eval", "--only", "mapping", "--json", "--scenes"])
-            .arg(repo("fixtures/apartment.scene.json"))
-            .arg(repo("fixtures/procthor_746.scene.json")),
+            .arg(repo("crates/opg-sim/data/apartment.scene.json"))
+            .arg(repo("crates/opg-sim/data/procthor_746.scene.json")),
     ));
     let per_scene = v["mapping"]["per_scene"].as_object().unwrap();
     assert_eq!(per_scene.len(), 2);

@@ -14,7 +14,7 @@ fn e2_and_e6_on_the_fixture_give_the_same_report_at_one_and_two_threads() {
             opg()
                 .env("RAYON_NUM_THREADS", threads)
                 .args(["eval", "--only", "E2,E6", "--scenes"])
-                .arg(repo("fixtures/apartment.scene.json"))
+                .arg(repo("crates/opg-sim/data/apartment.scene.json"))
                 .arg("--out")
                 .arg(&out),
         );

@@ -307,7 +307,7 @@ fn bad_graph_files_give_clear_errors() {
         ),
         (&huge, "over the 4294967296-byte limit"),
         (
-            &repo("fixtures/apartment.scene.json"),
+            &repo("crates/opg-sim/data/apartment.scene.json"),
             "not an opg graph file (.opg)",
         ),
     ];

@@ -27,7 +27,7 @@ fn sim_nav_drives_a_route_reports_json_and_draws_the_path() {
     let nav = |extra: &[&str]| {
         let mut c = opg();
         c.args(["sim", "nav"])
-            .arg(repo("fixtures/apartment.scene.json"))
+            .arg(repo("crates/opg-sim/data/apartment.scene.json"))
             .arg(&graph)
             .args(["--from", "11", "--to", "13", "--recording"])
             .arg(repo("fixtures/apartment.mcap"))
@@ -71,7 +71,7 @@ fn sim_nav_drives_a_route_reports_json_and_draws_the_path() {
     let out = run_ok(
         opg()
             .args(["sim", "nav"])
-            .arg(repo("fixtures/apartment.scene.json"))
+            .arg(repo("crates/opg-sim/data/apartment.scene.json"))
             .arg(&graph)
             .args(["--from", "11", "--to", "13", "--json"]),
     );
@@ -89,7 +89,7 @@ fn sim_nav_errors_name_the_problem() {
     std::fs::write(&bogus, b"not a graph").unwrap();
     let out = run(opg()
         .args(["sim", "nav"])
-        .arg(repo("fixtures/apartment.scene.json"))
+        .arg(repo("crates/opg-sim/data/apartment.scene.json"))
         .arg(&bogus)
         .args(["--from", "0", "--to", "1"]));
     assert!(!out.status.success());
@@ -99,7 +99,7 @@ fn sim_nav_errors_name_the_problem() {
     // An unknown node.
     let out = run(opg()
         .args(["sim", "nav"])
-        .arg(repo("fixtures/apartment.scene.json"))
+        .arg(repo("crates/opg-sim/data/apartment.scene.json"))
         .arg(repo("fixtures/example.opg"))
         .args(["--from", "0", "--to", "99999"]));
     assert!(!out.status.success());

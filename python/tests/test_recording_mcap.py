@@ -122,7 +122,7 @@ def test_opg_world_record_is_readable_by_independent_tools(tmp_path: Path) -> No
             opg_bin,
             "world",
             "record",
-            str(REPO / "fixtures" / "apartment.scene.json"),
+            str(REPO / "crates" / "opg-sim" / "data" / "apartment.scene.json"),
             "-o",
             str(out),
             "--frames",

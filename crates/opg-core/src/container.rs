@@ -14,7 +14,7 @@
 //!
 //! The framing is frozen for every version of every kind: a reader can always tell a file of a
 //! newer version from a corrupt one, and name the version. Files are written atomically
-//! ([`crate::fsutil::write_atomic_with`]); readers treat their input as untrusted (a size limit
+//! ([`crate::atomic::write_atomic_with`]); readers treat their input as untrusted (a size limit
 //! before reading, a checksum before decoding, no panic).
 
 use std::fmt;
@@ -283,7 +283,7 @@ pub fn write_container(
     crc.update(&head);
     crc.update(payload);
     let crc = crc.finalize();
-    crate::fsutil::write_atomic_with(path, |w| {
+    crate::atomic::write_atomic_with(path, |w| {
         w.write_all(&head)?;
         w.write_all(payload)?;
         w.write_all(&crc.to_le_bytes())

@@ -1,5 +1,5 @@
 //! Phrase → vector tables, such as the all-MiniLM-L6-v2 table in
-//! `fixtures/text-embeddings/minilm-vocab.json` (format: `{"model", "dim", "pooling",
+//! `crates/opg-core/data/text-embeddings/minilm-vocab.json` (format: `{"model", "dim", "pooling",
 //! "vectors": {phrase: [dim floats]}}`).
 
 use std::collections::BTreeMap;

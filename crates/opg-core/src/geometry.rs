@@ -54,6 +54,15 @@ impl Pose2 {
     }
 }
 
+/// The four floor-footprint corners `[x, y]` (m, counter-clockwise) of a box with centre
+/// `center_xy`, full extents `size_xy` along its own axes and yaw `yaw_rad` about world z.
+pub fn box_footprint(center_xy: [f64; 2], size_xy: [f64; 2], yaw_rad: f64) -> [[f64; 2]; 4] {
+    let (s, c) = yaw_rad.sin_cos();
+    let (hx, hy) = (size_xy[0] / 2.0, size_xy[1] / 2.0);
+    [[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]]
+        .map(|[u, v]| [center_xy[0] + c * u - s * v, center_xy[1] + s * u + c * v])
+}
+
 /// Whether `p` lies inside the simple polygon `polygon` (even–odd rule; boundary points may go
 /// either way).
 pub fn point_in_polygon(p: [f64; 2], polygon: &[[f64; 2]]) -> bool {

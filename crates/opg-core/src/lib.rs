@@ -11,10 +11,10 @@
 //! features are L2-normalised `f32` vectors of one dimension per graph.
 #![deny(missing_docs)]
 
+pub mod atomic;
 pub mod container;
 pub mod embedding;
 pub mod feature;
-pub mod fsutil;
 pub mod fused;
 pub mod geometry;
 pub mod graph;

@@ -137,6 +137,34 @@ pub fn validate_keypoints(
     Ok(())
 }
 
+/// Panoramic detections (a recording's, a simulator's or a robot's detector's) as the
+/// localiser's and servo's observation (base frame): bearing, range, label, feature and
+/// confidence carried over; no object id (a live detection does not know which graph object it
+/// is, `Observation`'s convention).
+///
+/// # Complexity
+/// O(n·d).
+pub fn observation_from_detections(
+    detections: &[crate::recording::Detection],
+    fov_rad: f64,
+) -> Observation {
+    Observation {
+        fov_rad,
+        keypoints: detections
+            .iter()
+            .map(|d| Keypoint {
+                // f32 → f64 can land a hair outside (−π, π]; wrap again.
+                bearing_rad: crate::geometry::wrap_angle(f64::from(d.bearing_rad)),
+                range_m: d.range_m.map(f64::from),
+                label: d.label.clone(),
+                feature: d.feature.clone(),
+                confidence: d.confidence.clamp(0.0, 1.0),
+                object: None,
+            })
+            .collect(),
+    }
+}
+
 impl Observation {
     /// Checks the observation against the graph's feature dimension: at least one keypoint,
     /// the field of view in (0, 2π], and [`validate_keypoints`].

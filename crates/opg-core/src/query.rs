@@ -12,6 +12,8 @@
 //! # Ok::<(), opg_core::query::ParseError>(())
 //! ```
 
+#[cfg(feature = "bundled-phrases")]
+pub mod bundled;
 pub mod encode;
 pub mod parse;
 pub mod retrieve;

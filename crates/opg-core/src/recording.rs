@@ -5,6 +5,9 @@
 //! Frames: the camera optical frame is x right, y down, z forward; the base frame follows REP-103
 //! (x forward, y left, z up); poses are `world_from_camera` / `world_from_base`.
 //!
+//! The frame data types are always built; the MCAP reader and writer need the cargo feature
+//! `recording` (on by default).
+//!
 //! Writing: [`RecordingWriter`] (any `Write + Seek`) or [`write_recording_file`] (atomic).
 //! Reading: [`read_recording`] / [`Recording::from_bytes`] (whole), or [`RecordingReader`]
 //! (streaming, one frame at a time). Every file is ROS 2 flavoured MCAP (profile `ros2`, schemas
@@ -34,19 +37,32 @@
 //! # Ok::<(), RecordingError>(())
 //! ```
 
+// The MCAP file format (cargo feature `recording`, on by default): the data types above
+// it (frames, segments, detections, poses) are the mapper's and localiser's input and build
+// without it, so the algorithms compile as pure Rust (no zstd/lz4 C libraries).
+#[cfg(feature = "recording")]
 mod cdr;
+#[cfg(feature = "recording")]
 mod codec;
+#[cfg(feature = "recording")]
 mod error;
+#[cfg(feature = "recording")]
 mod read;
+#[cfg(feature = "recording")]
 mod schema;
+#[cfg(feature = "recording")]
 mod write;
 
+#[cfg(feature = "recording")]
 pub use error::RecordingError;
+#[cfg(feature = "recording")]
 pub use read::{MAX_RECORD_BYTES, Recording, RecordingReader, read_recording};
+#[cfg(feature = "recording")]
 pub use schema::{
     FORMAT_VERSION, METADATA_NAME, TOPIC_DETECTIONS, TOPIC_POSE_ODOM, TOPIC_POSE_TRUTH,
     TOPIC_SEGMENTS, TOPIC_STRUCTURE,
 };
+#[cfg(feature = "recording")]
 pub use write::{
     Compression, DEFAULT_CHUNK_SIZE, RecordingSummary, RecordingWriter, WriteOptions,
     write_recording_file,

@@ -328,7 +328,7 @@ fn corrupt_payload_with_a_fixed_checksum_is_an_error_not_a_panic() {
 
 #[test]
 fn a_scene_json_is_not_a_fused_file() {
-    let path = repo_file("fixtures/apartment.scene.json");
+    let path = repo_file("crates/opg-sim/data/apartment.scene.json");
     let e = FusedFile::load(&path).unwrap_err();
     let msg = e.to_string();
     assert!(msg.contains("apartment.scene.json"), "{msg}");

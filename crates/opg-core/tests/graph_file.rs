@@ -445,7 +445,8 @@ fn huge_counts_do_not_allocate() {
 
 #[test]
 fn other_files_are_not_graph_files() {
-    let e = ObjectPathGraph::load(&repo_file("fixtures/apartment.scene.json")).unwrap_err();
+    let e =
+        ObjectPathGraph::load(&repo_file("crates/opg-sim/data/apartment.scene.json")).unwrap_err();
     let msg = e.to_string();
     assert!(msg.contains("apartment.scene.json"), "{msg}");
     assert!(msg.contains("not an opg graph file"), "{msg}");

@@ -10,7 +10,7 @@ const DIM: u32 = 8;
 
 fn meta(dim: u32) -> RecordingMeta {
     RecordingMeta {
-        scene: "fixtures/apartment.scene.json".into(),
+        scene: "crates/opg-sim/data/apartment.scene.json".into(),
         seed: 42,
         feature_dim: dim,
         sensor_config_json: r#"{"camera":{"width":64}}"#.into(),

@@ -5,7 +5,6 @@
 mod common;
 
 use common::{FEATURE_DIM, Scene};
-use opg_core::embedding::PhraseTable;
 use opg_retrieve::{DescriptorConfig, IndexConfig, Localizer};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -20,11 +19,7 @@ struct Figures {
 /// Twelve household categories of the bundled MiniLM table (real, correlated 384-d text
 /// embeddings: harder than random vectors once projected to 16 dimensions).
 fn minilm_categories() -> Vec<Vec<f32>> {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../fixtures/text-embeddings/minilm-vocab.json"
-    );
-    let table = PhraseTable::from_json(&std::fs::read(path).unwrap()).unwrap();
+    let table = opg_core::query::bundled::minilm();
     [
         "chair",
         "armchair",

@@ -3,8 +3,11 @@
 
 use crate::world::{Scene, SceneError};
 
-/// The fixture apartment (`fixtures/apartment.scene.json`): `opg world generate --seed 1`.
-pub const APARTMENT_JSON: &[u8] = include_bytes!("../../../fixtures/apartment.scene.json");
+/// The fixture apartment (`crates/opg-sim/data/apartment.scene.json`): `opg world generate --seed 1`.
+pub const APARTMENT_JSON: &[u8] = include_bytes!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/data/apartment.scene.json"
+));
 /// The seed the fixture apartment was generated with.
 pub const APARTMENT_SEED: u64 = 1;
 
@@ -13,8 +16,11 @@ pub fn apartment() -> Result<Scene, SceneError> {
     Scene::from_json(APARTMENT_JSON)
 }
 
-/// The imported ProcTHOR house (`fixtures/procthor_746.scene.json`).
-pub const PROCTHOR_746_JSON: &[u8] = include_bytes!("../../../fixtures/procthor_746.scene.json");
+/// The imported ProcTHOR house (`crates/opg-sim/data/procthor_746.scene.json`).
+pub const PROCTHOR_746_JSON: &[u8] = include_bytes!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/data/procthor_746.scene.json"
+));
 
 /// The imported ProcTHOR house, parsed and validated.
 pub fn procthor_746() -> Result<Scene, SceneError> {

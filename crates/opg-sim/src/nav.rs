@@ -10,7 +10,7 @@
 //! the map frame: the servo law uses bearing *differences* only (opg-servo's module docs), so
 //! the robot needs no heading in either frame.
 
-use crate::eval::frames::FrameAlignment;
+use crate::frames::FrameAlignment;
 use crate::robot::{Kinematics, RobotConfig, RobotError, SimRobot, sense};
 use crate::sensors::{DetectionConfig, FeatureModel, Occluders, SensorConfig, SensorError};
 use crate::trajectory::FreeGrid;

@@ -97,7 +97,12 @@ impl<'a> SensedWorld<'a> {
     pub fn new(scene: &'a Scene, cfg: &'a SensorConfig, seed: u64) -> Result<Self, SensorError> {
         cfg.validate()?;
         let mut rng = ChaCha8Rng::seed_from_u64(mix(seed, u64::MAX));
-        let features = FeatureModel::build(scene, crate::vocab::minilm(), &cfg.features, &mut rng)?;
+        let features = FeatureModel::build(
+            scene,
+            opg_core::query::bundled::minilm(),
+            &cfg.features,
+            &mut rng,
+        )?;
         let occluders = Occluders::from_scene(scene, &cfg.occlusion);
         Ok(SensedWorld {
             scene,

@@ -12,9 +12,8 @@ use crate::trajectory::{FreeGrid, OdometryConfig};
 use crate::world::Scene;
 use nalgebra::Point2;
 use opg_core::ObjectId;
-use opg_core::geometry::{Pose2, wrap_angle};
-use opg_core::observation::{Keypoint, Observation};
-use opg_core::recording::Detection;
+use opg_core::geometry::Pose2;
+use opg_core::observation::{Keypoint, Observation, observation_from_detections};
 use opg_servo::Twist;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -287,30 +286,6 @@ impl SimRobot {
 
 fn normal(rng: &mut ChaCha8Rng) -> f64 {
     StandardNormal.sample(rng)
-}
-
-/// Detections as the servo's observation (base frame): bearing, range, label, feature and
-/// confidence carried over; no object id (a live detection does not know which graph object it
-/// is, `Observation`'s convention).
-///
-/// # Complexity
-/// O(n·d).
-pub fn observation_from_detections(detections: &[Detection], fov_rad: f64) -> Observation {
-    Observation {
-        fov_rad,
-        keypoints: detections
-            .iter()
-            .map(|d| Keypoint {
-                // f32 → f64 can land a hair outside (−π, π]; wrap again.
-                bearing_rad: wrap_angle(f64::from(d.bearing_rad)),
-                range_m: d.range_m.map(f64::from),
-                label: d.label.clone(),
-                feature: d.feature.clone(),
-                confidence: d.confidence.clamp(0.0, 1.0),
-                object: None,
-            })
-            .collect(),
-    }
 }
 
 /// What the robot sees from `pose`: [`detect`] with the standard noise of `cfg`, as an

@@ -142,7 +142,7 @@ fn room_types_are_lower_case_words() {
 #[test]
 fn every_object_type_maps_to_a_minilm_phrase() {
     let db = bundled_assets().unwrap();
-    let table = opg_sim::vocab::minilm();
+    let table = opg_core::query::bundled::minilm();
     let mut types = std::collections::BTreeSet::new();
     for name in HOUSES {
         let raw: Value = serde_json::from_slice(&house_bytes(name)).unwrap();

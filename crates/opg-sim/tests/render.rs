@@ -2,9 +2,9 @@
 //! room fills and dark walls where they should be, byte-identical reruns, bad extensions
 //! rejected.
 
-use opg_sim::render::{RenderError, RenderOptions, parse_svg, render_scene_to_file, scene_svg};
-use opg_sim::render::{room_fill, svg_to_png};
 use opg_sim::world::{Door, Object, Relation, Room, Scene, Support, Wall};
+use opg_viz::{RenderError, RenderOptions, parse_svg, render_scene_to_file, scene_svg};
+use opg_viz::{room_fill, svg_to_png};
 use resvg::tiny_skia::Pixmap;
 
 const WALL_T: f64 = 0.12;
@@ -155,7 +155,7 @@ fn labels_layer(svg: &str) -> &str {
 #[test]
 fn svg_has_every_label_and_is_well_formed() {
     let s = scene();
-    let svg = scene_svg(&s, &RenderOptions::default());
+    let svg = scene_svg(&s.picture(), &RenderOptions::default());
     let labels = labels_layer(&svg);
     for label in ["kitchen", "living room", "bedroom"] {
         assert!(
@@ -185,7 +185,7 @@ fn svg_has_every_label_and_is_well_formed() {
 
     // Without labels, no room text at all.
     let bare = scene_svg(
-        &s,
+        &s.picture(),
         &RenderOptions {
             labels: false,
             ..RenderOptions::default()
@@ -205,7 +205,7 @@ fn png_has_size_fills_and_walls() {
         width_px: 1000,
         ..RenderOptions::default()
     };
-    let svg = scene_svg(&s, &opts);
+    let svg = scene_svg(&s.picture(), &opts);
     let png = svg_to_png(&svg).expect("rasterises");
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     let pix = Pixmap::decode_png(&png).expect("decodes");
@@ -252,19 +252,19 @@ fn same_input_gives_identical_bytes() {
         title: Some("determinism & <escaping>".into()),
         ..RenderOptions::default()
     };
-    let a = scene_svg(&s, &opts);
-    let b = scene_svg(&s.clone(), &opts.clone());
+    let a = scene_svg(&s.picture(), &opts);
+    let b = scene_svg(&s.clone().picture(), &opts.clone());
     assert_eq!(a, b);
     assert!(a.contains("determinism &amp; &lt;escaping&gt;"));
     assert_eq!(svg_to_png(&a).unwrap(), svg_to_png(&b).unwrap());
 
     let dir = tempfile::tempdir().unwrap();
     let (p1, p2) = (dir.path().join("a.png"), dir.path().join("b.png"));
-    render_scene_to_file(&s, &opts, &p1).unwrap();
-    render_scene_to_file(&s, &opts, &p2).unwrap();
+    render_scene_to_file(&s.picture(), &opts, &p1).unwrap();
+    render_scene_to_file(&s.picture(), &opts, &p2).unwrap();
     assert_eq!(std::fs::read(&p1).unwrap(), std::fs::read(&p2).unwrap());
     let svg_path = dir.path().join("a.svg");
-    render_scene_to_file(&s, &opts, &svg_path).unwrap();
+    render_scene_to_file(&s.picture(), &opts, &svg_path).unwrap();
     assert_eq!(std::fs::read_to_string(&svg_path).unwrap(), a);
 }
 
@@ -274,7 +274,7 @@ fn unknown_extension_is_rejected_and_nothing_written() {
     let dir = tempfile::tempdir().unwrap();
     for name in ["map.jpg", "map"] {
         let p = dir.path().join(name);
-        let e = render_scene_to_file(&s, &RenderOptions::default(), &p).unwrap_err();
+        let e = render_scene_to_file(&s.picture(), &RenderOptions::default(), &p).unwrap_err();
         assert!(
             matches!(e, RenderError::UnknownExtension { .. }),
             "{name}: {e}"
@@ -309,8 +309,8 @@ fn preview_when_asked() {
     };
     let dir = std::path::PathBuf::from(dir);
     let mut s = scene();
-    render_scene_to_file(&s, &opts, &dir.join("render-test.png")).unwrap();
-    render_scene_to_file(&s, &opts, &dir.join("render-test.svg")).unwrap();
+    render_scene_to_file(&s.picture(), &opts, &dir.join("render-test.png")).unwrap();
+    render_scene_to_file(&s.picture(), &opts, &dir.join("render-test.svg")).unwrap();
     // A cluttered table: labels that would pile up are dropped.
     for (k, cat) in ["plate", "fork", "knife", "glass", "bowl", "apple", "napkin"]
         .iter()
@@ -336,5 +336,5 @@ fn preview_when_asked() {
         width_px: 700,
         ..opts
     };
-    render_scene_to_file(&s, &small, &dir.join("render-clutter.png")).unwrap();
+    render_scene_to_file(&s.picture(), &small, &dir.join("render-clutter.png")).unwrap();
 }

@@ -3,13 +3,13 @@
 use nalgebra::{Isometry3, Point2, Point3, Vector3};
 use opg_core::feature::cosine;
 use opg_core::geometry::{Pose2, wrap_angle};
+use opg_core::query::bundled::minilm;
 use opg_core::recording::{Detection, Segment};
 use opg_sim::sensors::{
     CameraConfig, DetectionConfig, FeatureConfig, FeatureModel, Occluders, OcclusionConfig,
     SensorConfig, SensorError, StructureConfig, camera_segments, detect, structure_points,
     world_from_camera,
 };
-use opg_sim::vocab::minilm;
 use opg_sim::world::{Object, Relation, Room, Scene, Support, Wall};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;

@@ -7,6 +7,7 @@
 //! Run with `--nocapture` to see the per-run table.
 
 use opg_core::geometry::{Pose2, point_in_polygon};
+use opg_core::query::bundled::minilm;
 use opg_servo::{
     Drive, ExecutorConfig, ExecutorState, RouteExecutor, RouteTarget, ServoConfig, Snapshot,
     TargetKind,
@@ -15,7 +16,6 @@ use opg_sim::fixtures;
 use opg_sim::robot::{Kinematics, RobotConfig, SimRobot, sense, snapshot_keypoints};
 use opg_sim::sensors::{DetectionConfig, FeatureConfig, FeatureModel, Occluders, OcclusionConfig};
 use opg_sim::trajectory::FreeGrid;
-use opg_sim::vocab::minilm;
 use opg_sim::world::Scene;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

@@ -326,20 +326,13 @@ pub(crate) mod tests {
     use super::*;
     use crate::feature::cosine;
 
-    /// The bundled MiniLM table (the simulator's; read from the repository's fixtures).
+    /// The bundled MiniLM table.
     pub(crate) fn minilm() -> &'static PhraseTable {
-        static T: std::sync::OnceLock<PhraseTable> = std::sync::OnceLock::new();
-        T.get_or_init(|| {
-            PhraseTable::from_json(include_bytes!(
-                "../../../../fixtures/text-embeddings/minilm-vocab.json"
-            ))
-            .expect("the fixture table parses")
-        })
+        crate::query::bundled::minilm()
     }
 
     pub(crate) fn encoder() -> &'static VocabularyEncoder {
-        static E: std::sync::OnceLock<VocabularyEncoder> = std::sync::OnceLock::new();
-        E.get_or_init(|| VocabularyEncoder::new(minilm().clone()))
+        crate::query::bundled::minilm_encoder()
     }
 
     #[test]

@@ -297,7 +297,7 @@ pub fn write_recording_file(
     let file = path.display().to_string();
     let mut failure: Option<RecordingError> = None;
     let mut summary = None;
-    let result = crate::fsutil::write_atomic_with(path, |w| {
+    let result = crate::atomic::write_atomic_with(path, |w| {
         let run = || -> Result<RecordingSummary, RecordingError> {
             let mut writer = RecordingWriter::with_file_name(w, meta, opts, file.clone())?;
             for f in frames {

@@ -3,8 +3,8 @@
 //!
 //! The default, [`PriorRoomLabeler`], is a naive-Bayes vote: `P(type | objects) ∝ P(type) ·
 //! Π P(category | type)` with add-α smoothing, over a table of how often each object category
-//! stands in each room type ([`RoomPriors`]). The bundled table (`fixtures/room-priors.json`)
-//! is derived by `cargo run --example derive_room_priors -p opg-sim` from generated apartments
+//! stands in each room type ([`RoomPriors`]). The bundled table (`crates/opg-core/data/room-priors.json`)
+//! is derived by `cargo run --example derive_room_priors -p opg-eval` from generated apartments
 //! and imported ProcTHOR houses that are not evaluation scenes (see its `source` field).
 
 use super::types::SceneObject;
@@ -83,8 +83,11 @@ impl RoomPriors {
     }
 }
 
-/// The bundled table's bytes (`fixtures/room-priors.json`).
-pub const BUNDLED_ROOM_PRIORS: &str = include_str!("../../../../fixtures/room-priors.json");
+/// The bundled table's bytes (`crates/opg-core/data/room-priors.json`).
+pub const BUNDLED_ROOM_PRIORS: &str = include_str!(concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/data/room-priors.json"
+));
 
 /// The default room labeler: naive Bayes over [`RoomPriors`].
 #[derive(Clone, Debug, PartialEq)]

@@ -170,7 +170,7 @@ impl FeatureModel {
     /// Builds the features of `scene`.
     ///
     /// # Arguments
-    /// `table` — phrase embeddings (e.g. [`crate::vocab::minilm`]); `cfg` — cosines; `rng` — the
+    /// `table` — phrase embeddings (e.g. [`opg_core::query::bundled::minilm`]); `cfg` — cosines; `rng` — the
     /// scene's generator (instance features are drawn in ascending object-id order).
     ///
     /// # Returns
@@ -429,7 +429,7 @@ mod tests {
 
     #[test]
     fn exact_cosine() {
-        let t = crate::vocab::minilm();
+        let t = opg_core::query::bundled::minilm();
         let base = t.get("mug").unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         for c in [0.0, 0.5, 0.85, 0.95, 1.0] {
@@ -442,7 +442,7 @@ mod tests {
 
     #[test]
     fn word_average_fallback() {
-        let t = crate::vocab::minilm();
+        let t = opg_core::query::bundled::minilm();
         assert_eq!(category_embedding(t, "mug").unwrap(), t.get("mug").unwrap());
         assert_eq!(
             category_embedding(t, "Dining_Table").unwrap(),
@@ -456,7 +456,7 @@ mod tests {
 
     #[test]
     fn synonyms_are_not_near() {
-        let t = crate::vocab::minilm();
+        let t = opg_core::query::bundled::minilm();
         let mut m = BTreeMap::new();
         for c in ["sofa", "couch", "armchair", "mug"] {
             m.insert(c.to_string(), t.get(c).unwrap().to_vec());
@@ -470,7 +470,7 @@ mod tests {
 
     #[test]
     fn household_list_is_in_the_table() {
-        let t = crate::vocab::minilm();
+        let t = opg_core::query::bundled::minilm();
         for c in HOUSEHOLD_CATEGORIES {
             assert!(t.get(c).is_some(), "{c}");
         }

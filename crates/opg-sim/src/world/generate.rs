@@ -995,7 +995,7 @@ mod tests {
 
     #[test]
     fn categories_repeat_and_are_in_the_vocabulary() {
-        let table = crate::vocab::minilm();
+        let table = opg_core::query::bundled::minilm();
         let mut repeated = 0;
         for seed in 0..5 {
             let s = generate_apartment(seed, &GenerateConfig::default()).unwrap();

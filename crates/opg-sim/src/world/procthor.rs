@@ -86,11 +86,11 @@ pub const SUPPORTED_SCHEMAS: [&str; 2] = ["1.0.0", "0.0.1"];
 /// Wall height used when a house has no walls (m).
 const FALLBACK_WALL_HEIGHT_M: f64 = 2.5;
 
-/// The raw bundled asset database (`fixtures/procthor/asset-database.json`, Apache-2.0, see the
+/// The raw bundled asset database (`crates/opg-sim/data/procthor/asset-database.json`, Apache-2.0, see the
 /// NOTICE there).
 pub const BUNDLED_ASSETS_JSON: &[u8] = include_bytes!(concat!(
     env!("CARGO_MANIFEST_DIR"),
-    "/../../fixtures/procthor/asset-database.json"
+    "/data/procthor/asset-database.json"
 ));
 
 /// Why a house could not be imported.

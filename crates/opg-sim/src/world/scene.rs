@@ -141,14 +141,11 @@ pub struct Object {
 impl Object {
     /// The four floor-footprint corners `[x, y]` of the box (counter-clockwise).
     pub fn footprint(&self) -> [[f64; 2]; 4] {
-        let (s, c) = self.yaw_rad.sin_cos();
-        let (hx, hy) = (self.size[0] / 2.0, self.size[1] / 2.0);
-        [[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]].map(|[u, v]| {
-            [
-                self.center[0] + c * u - s * v,
-                self.center[1] + s * u + c * v,
-            ]
-        })
+        opg_core::geometry::box_footprint(
+            [self.center[0], self.center[1]],
+            [self.size[0], self.size[1]],
+            self.yaw_rad,
+        )
     }
 
     /// Box volume (m³).
@@ -330,7 +327,7 @@ impl Scene {
     pub fn save(&self, path: &Path) -> Result<(), SceneError> {
         let name = path.display().to_string();
         self.validate().map_err(|e| e.with_path(&name))?;
-        opg_core::fsutil::write_atomic(path, &self.to_json())
+        opg_core::atomic::write_atomic(path, &self.to_json())
             .map_err(|source| SceneError::Io { path: name, source })
     }
 
@@ -603,5 +600,59 @@ fn finite(field: &str, values: &[f64]) -> Result<(), SceneError> {
             format!("is {} (must be finite)", values[k]),
         )),
         Some(k) => Err(invalid(field, format!("is {} (must be finite)", values[k]))),
+    }
+}
+
+impl From<Relation> for opg_viz::Relation {
+    fn from(r: Relation) -> Self {
+        match r {
+            Relation::On => opg_viz::Relation::On,
+            Relation::Inside => opg_viz::Relation::Inside,
+            Relation::NextTo => opg_viz::Relation::NextTo,
+        }
+    }
+}
+
+impl Scene {
+    /// What `opg world show` draws of this scene ([`opg_viz::scene_svg`]).
+    pub fn picture(&self) -> opg_viz::ScenePicture {
+        opg_viz::ScenePicture {
+            name: self.name.clone(),
+            source: self.source.clone(),
+            rooms: (self.rooms.iter())
+                .map(|r| opg_viz::PictureRoom {
+                    id: r.id,
+                    room_type: r.room_type.clone(),
+                    polygon: r.polygon.clone(),
+                })
+                .collect(),
+            walls: (self.walls.iter())
+                .map(|w| opg_viz::PictureWall {
+                    start: w.start,
+                    end: w.end,
+                    thickness_m: w.thickness_m,
+                })
+                .collect(),
+            doors: (self.doors.iter())
+                .map(|d| opg_viz::PictureDoor {
+                    position: d.position,
+                    width_m: d.width_m,
+                    rooms: d.rooms.clone(),
+                })
+                .collect(),
+            objects: (self.objects.iter())
+                .map(|o| opg_viz::PictureObject {
+                    id: o.id,
+                    category: o.category.clone(),
+                    center: o.center,
+                    size: o.size,
+                    yaw_rad: o.yaw_rad,
+                    support: o.support.map(|s| opg_viz::Support {
+                        parent: s.parent,
+                        relation: s.relation.into(),
+                    }),
+                })
+                .collect(),
+        }
     }
 }

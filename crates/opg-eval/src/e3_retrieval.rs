@@ -1,0 +1,574 @@
+//! E3, node retrieval (evaluation.md E3; the paper's node-retrieval experiment, §III-D.2).
+//!
+//! Per scene, on the graph `opg build` makes from the scene's recording:
+//! - **query**: a node drawn uniformly, a position within 0.5 m of it (uniform over the disc,
+//!   map frame), a uniformly random heading; carried into the true world
+//!   ([`opg_sim::frames::FrameAlignment`]) and redrawn while the robot could not stand there (a
+//!   cell of the truth free grid at 0.2 m clearance) or no node is in line of sight of it.
+//! - **observation**: the panoramic detections the sensor model makes from the true pose in the
+//!   standard condition (σ_bearing 1.5°, 10 % misses, 3 % label confusion, false detections),
+//!   each query with its own seed.
+//! - **truth**: the nearest node in line of sight of the query position on the map's occupancy
+//!   grid ([`opg_core::route::nearest_node`], the node a robot standing there should be told).
+//! - **retrieval**: [`opg_retrieve::GraphLocalizer`] (default descriptors) over the graph's node
+//!   snapshots, top 5, re-ranked by geometric verification (`opg_retrieve::verify`; what
+//!   `opg localize` does). R@k = queries whose truth is among the first k. An observation with no
+//!   detection at all counts as a miss at every k. The same observations ranked by descriptor
+//!   alone (the paper's `v* = argmax cos`) are reported beside, as `descriptor_only`.
+//! - **heading error**: `|wrap(ψ̂ − ψ)|` of the best shift's heading ψ̂ against the query's
+//!   map-frame heading ψ, over the queries whose first node is the truth.
+//!
+//! A sweep over bearing noise and miss rate (the other noise sources at their standard values)
+//! runs the same protocol with fewer queries per scene.
+
+use super::{EvalError, SceneRun};
+use crate::graphs::name_seed;
+use opg_core::geometry::{Pose2, wrap_angle};
+use opg_core::graph::ObjectPathGraph;
+use opg_core::route::nearest_node;
+use opg_retrieve::GraphLocalizer;
+use opg_sim::frames::FrameAlignment;
+use opg_sim::record::{RecordConfig, SensedWorld};
+use opg_sim::robot::sense;
+use opg_sim::sensors::DetectionConfig;
+use opg_sim::trajectory::FreeGrid;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::f64::consts::PI;
+
+/// Queries per scene in the standard condition.
+pub const QUERIES_PER_SCENE: usize = 200;
+/// Queries per scene at each sweep point.
+pub const SWEEP_QUERIES_PER_SCENE: usize = 60;
+/// Largest distance of a query from its node (m), evaluation.md.
+pub const MAX_OFFSET_M: f64 = 0.5;
+/// The robot's clearance for a query position to count as standable (m).
+const ROBOT_RADIUS_M: f64 = 0.2;
+/// Draws per query before the scene is declared unusable.
+const MAX_DRAWS: usize = 50;
+/// Bearing noise values of the sweep (degrees), at the standard miss rate.
+pub const SWEEP_BEARING_SIGMA_DEG: &[f64] = &[0.0, 1.5, 5.0, 10.0];
+/// Miss rates of the sweep, at the standard bearing noise.
+pub const SWEEP_MISS_PROBABILITY: &[f64] = &[0.0, 0.1, 0.3, 0.5];
+
+/// Recall at 1, 3 and 5.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Recalls {
+    /// Recall@1.
+    pub r1: f64,
+    /// Recall@3.
+    pub r3: f64,
+    /// Recall@5.
+    pub r5: f64,
+}
+
+/// E3 figures of one scene (or pooled).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RetrievalScore {
+    /// Recall@1.
+    pub r1: f64,
+    /// Recall@3.
+    pub r3: f64,
+    /// Recall@5.
+    pub r5: f64,
+    /// Queries.
+    pub queries: usize,
+    /// Median heading error of the correct first matches (degrees).
+    pub heading_error_deg_median: f64,
+    /// Mean heading error of the correct first matches (degrees).
+    pub heading_error_deg_mean: f64,
+    /// Mean detections per observation.
+    pub mean_detections: f64,
+    /// Nodes in the graph.
+    pub nodes: usize,
+    /// Nodes with a snapshot (retrievable).
+    pub nodes_indexed: usize,
+    /// The same queries ranked by descriptor alone (no verification).
+    pub descriptor_only: Recalls,
+}
+
+/// One point of the noise sweep (pooled over scenes).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SweepPoint {
+    /// Bearing noise σ (degrees).
+    pub bearing_sigma_deg: f64,
+    /// Probability that a visible object is not detected.
+    pub miss_probability: f64,
+    /// Recall@1.
+    pub r1: f64,
+    /// Recall@3.
+    pub r3: f64,
+    /// Recall@5.
+    pub r5: f64,
+    /// Queries.
+    pub queries: usize,
+    /// The same queries ranked by descriptor alone.
+    pub descriptor_only: Recalls,
+}
+
+/// E3 (`report.json` key `E3`): means over scenes, per scene, and the sweep.
+#[derive(Clone, Debug, Serialize)]
+pub struct RetrievalReport {
+    /// Recall@1, mean over scenes.
+    pub r1: f64,
+    /// Recall@3, mean over scenes.
+    pub r3: f64,
+    /// Recall@5, mean over scenes.
+    pub r5: f64,
+    /// Queries, all scenes.
+    pub queries: usize,
+    /// Median heading error of the correct first matches, all scenes (degrees).
+    pub heading_error_deg_median: f64,
+    /// The same queries ranked by descriptor alone, mean over scenes.
+    pub descriptor_only: Recalls,
+    /// Per scene.
+    pub per_scene: BTreeMap<String, RetrievalScore>,
+    /// Bearing-noise and miss-rate sweep.
+    pub sweep: Vec<SweepPoint>,
+}
+
+/// One query's outcome.
+#[derive(Clone, Copy, Debug)]
+struct Outcome {
+    /// Rank of the truth among the results (0 = first), if within the top 5.
+    rank: Option<usize>,
+    /// The same by descriptor alone.
+    rank_descriptor: Option<usize>,
+    /// Heading error of the first result when it is the truth (rad).
+    heading_error_rad: Option<f64>,
+    detections: usize,
+}
+
+/// A drawn query: the true world pose, its map-frame heading, the truth node.
+#[derive(Clone, Copy, Debug)]
+struct Query {
+    world: Pose2,
+    map_yaw_rad: f64,
+    truth: opg_core::NavNodeId,
+}
+
+/// A stable 64-bit mix (splitmix64 of `a` xor a rotated `b`).
+fn mix(a: u64, b: u64) -> u64 {
+    let mut z = a ^ b.rotate_left(29) ^ 0x9e37_79b9_7f4a_7c15;
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+/// Draws `n` queries on `graph` (see the module docs).
+fn draw_queries(
+    run: &SceneRun,
+    graph: &ObjectPathGraph,
+    alignment: &FrameAlignment,
+    free: &FreeGrid,
+    n: usize,
+    seed: u64,
+) -> Result<Vec<Query>, EvalError> {
+    let nodes = &graph.path.nodes;
+    let fail = |message: String| EvalError::Simulation {
+        scene: run.name.clone(),
+        message,
+    };
+    if nodes.is_empty() {
+        return Err(fail("E3: the graph has no nodes".into()));
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let standable = |p: [f64; 2]| free.cell_of(p).is_some_and(|(c, r)| free.is_free(c, r));
+    let mut out = Vec::with_capacity(n);
+    for i in 0..n {
+        let mut drawn = None;
+        for _ in 0..MAX_DRAWS {
+            let node = &nodes[rng.random_range(0..nodes.len())];
+            let r = MAX_OFFSET_M * rng.random::<f64>().sqrt();
+            let phi = rng.random_range(-PI..PI);
+            let yaw = rng.random_range(-PI..PI);
+            let p = [
+                node.position_xy_m[0] + r * phi.cos(),
+                node.position_xy_m[1] + r * phi.sin(),
+            ];
+            let world = alignment.to_world(&Pose2::new(p[0], p[1], yaw));
+            if !standable([world.x_m, world.y_m]) {
+                continue;
+            }
+            let Ok(choice) = nearest_node(&graph.path, &graph.scene.grid, p) else {
+                continue;
+            };
+            if choice.line_of_sight {
+                drawn = Some(Query {
+                    world,
+                    map_yaw_rad: yaw,
+                    truth: choice.node,
+                });
+                break;
+            }
+        }
+        out.push(drawn.ok_or_else(|| {
+            fail(format!(
+                "E3: query {i}: no standable position in sight of a node after {MAX_DRAWS} draws"
+            ))
+        })?);
+    }
+    Ok(out)
+}
+
+/// Runs `queries` with detection settings `det`: sensing and retrieval in parallel, each query
+/// seeded by its index (the outcome does not depend on the thread count).
+fn run_queries(
+    world: &SensedWorld<'_>,
+    localizer: &GraphLocalizer,
+    descriptor_only: &GraphLocalizer,
+    queries: &[Query],
+    det: &DetectionConfig,
+    seed: u64,
+) -> Vec<Outcome> {
+    queries
+        .par_iter()
+        .enumerate()
+        .map(|(i, q)| {
+            let mut rng = ChaCha8Rng::seed_from_u64(mix(seed, i as u64));
+            let obs = sense(
+                world.scene(),
+                world.occluders(),
+                world.features(),
+                q.world,
+                det,
+                &mut rng,
+            );
+            let detections = obs.keypoints.len();
+            let (Ok(found), Ok(plain)) = (
+                localizer.localize(&obs, 5),
+                descriptor_only.localize(&obs, 5),
+            ) else {
+                return Outcome {
+                    rank: None,
+                    rank_descriptor: None,
+                    heading_error_rad: None,
+                    detections,
+                };
+            };
+            let rank = found.iter().position(|m| m.node == q.truth);
+            Outcome {
+                rank,
+                rank_descriptor: plain.iter().position(|m| m.node == q.truth),
+                heading_error_rad: (rank == Some(0))
+                    .then(|| wrap_angle(found[0].heading_rad - q.map_yaw_rad).abs()),
+                detections,
+            }
+        })
+        .collect()
+}
+
+fn recall(outcomes: &[Outcome], k: usize) -> f64 {
+    recall_by(outcomes, k, |o| o.rank)
+}
+
+fn recall_by(outcomes: &[Outcome], k: usize, rank: fn(&Outcome) -> Option<usize>) -> f64 {
+    if outcomes.is_empty() {
+        return 0.0;
+    }
+    outcomes
+        .iter()
+        .filter(|o| rank(o).is_some_and(|r| r < k))
+        .count() as f64
+        / outcomes.len() as f64
+}
+
+fn recalls_descriptor(outcomes: &[Outcome]) -> Recalls {
+    let r = |k| recall_by(outcomes, k, |o| o.rank_descriptor);
+    Recalls {
+        r1: r(1),
+        r3: r(3),
+        r5: r(5),
+    }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let m = v.len() / 2;
+    if v.len() % 2 == 1 {
+        v[m]
+    } else {
+        0.5 * (v[m - 1] + v[m])
+    }
+}
+
+fn heading_errors_deg(outcomes: &[Outcome]) -> Vec<f64> {
+    outcomes
+        .iter()
+        .filter_map(|o| o.heading_error_rad.map(f64::to_degrees))
+        .collect()
+}
+
+/// One scene's prepared pieces: the sensed world, the localiser and the drawn queries.
+struct Prepared<'a> {
+    world: SensedWorld<'a>,
+    localizer: GraphLocalizer,
+    descriptor_only: GraphLocalizer,
+    queries: Vec<Query>,
+    sweep_queries: Vec<Query>,
+    seed: u64,
+}
+
+fn prepare<'a>(
+    run: &'a SceneRun,
+    graph: &ObjectPathGraph,
+    sensors: &'a opg_sim::sensors::SensorConfig,
+    seed: u64,
+) -> Result<Prepared<'a>, EvalError> {
+    let sim = |message: String| EvalError::Simulation {
+        scene: run.name.clone(),
+        message,
+    };
+    // The recording's sensor world: the same seed gives the same instance features the
+    // recording (and so the map) was made with.
+    let world = SensedWorld::new(&run.scene, sensors, seed).map_err(|e| sim(e.to_string()))?;
+    let alignment = FrameAlignment::new(&run.frames)
+        .ok_or_else(|| sim("E3: the recording has no truth poses".into()))?;
+    let free = FreeGrid::from_scene(&run.scene, ROBOT_RADIUS_M, 0.05);
+    let dim = graph.scene.feature_dim as usize;
+    let localizer =
+        GraphLocalizer::with_defaults(&graph.path, dim).map_err(|e| sim(format!("E3: {e}")))?;
+    let mut descriptor_only = localizer.clone();
+    descriptor_only.set_verification(None);
+    let scene_seed = mix(seed, name_seed(&run.name));
+    let queries = draw_queries(run, graph, &alignment, &free, QUERIES_PER_SCENE, scene_seed)?;
+    let sweep_queries = draw_queries(
+        run,
+        graph,
+        &alignment,
+        &free,
+        SWEEP_QUERIES_PER_SCENE,
+        mix(scene_seed, 1),
+    )?;
+    Ok(Prepared {
+        world,
+        localizer,
+        descriptor_only,
+        queries,
+        sweep_queries,
+        seed: scene_seed,
+    })
+}
+
+/// E3 over every run (with its graph, `graphs[i]` of `runs[i]`), seeded by `seed`.
+pub fn evaluate_retrieval(
+    runs: &[SceneRun],
+    graphs: &[ObjectPathGraph],
+    seed: u64,
+) -> Result<RetrievalReport, EvalError> {
+    let record = RecordConfig {
+        seed,
+        ..Default::default()
+    };
+    let standard = record.sensors.detection.clone();
+    let prepared: Vec<Prepared<'_>> = runs
+        .iter()
+        .zip(graphs)
+        .map(|(run, graph)| prepare(run, graph, &record.sensors, seed))
+        .collect::<Result<_, _>>()?;
+    let mut per_scene = BTreeMap::new();
+    let mut all_errors = Vec::new();
+    let mut queries = 0;
+    for (run, (p, graph)) in runs.iter().zip(prepared.iter().zip(graphs)) {
+        let out = run_queries(
+            &p.world,
+            &p.localizer,
+            &p.descriptor_only,
+            &p.queries,
+            &standard,
+            p.seed,
+        );
+        let errors = heading_errors_deg(&out);
+        queries += out.len();
+        all_errors.extend(errors.iter().copied());
+        let n = out.len().max(1) as f64;
+        per_scene.insert(
+            run.name.clone(),
+            RetrievalScore {
+                r1: recall(&out, 1),
+                r3: recall(&out, 3),
+                r5: recall(&out, 5),
+                queries: out.len(),
+                heading_error_deg_mean: if errors.is_empty() {
+                    f64::NAN
+                } else {
+                    errors.iter().sum::<f64>() / errors.len() as f64
+                },
+                heading_error_deg_median: median(errors),
+                mean_detections: out.iter().map(|o| o.detections as f64).sum::<f64>() / n,
+                nodes: graph.path.nodes.len(),
+                nodes_indexed: p.localizer.len(),
+                descriptor_only: recalls_descriptor(&out),
+            },
+        );
+    }
+    let mut points: Vec<(f64, f64)> = SWEEP_BEARING_SIGMA_DEG
+        .iter()
+        .map(|&s| (s, standard.miss_probability))
+        .collect();
+    for &m in SWEEP_MISS_PROBABILITY {
+        let p = (standard.bearing_sigma_rad.to_degrees(), m);
+        if !points
+            .iter()
+            .any(|q| (q.0 - p.0).abs() < 1e-9 && (q.1 - p.1).abs() < 1e-9)
+        {
+            points.push(p);
+        }
+    }
+    let sweep = points
+        .into_iter()
+        .map(|(sigma_deg, miss)| {
+            let det = DetectionConfig {
+                bearing_sigma_rad: sigma_deg.to_radians(),
+                miss_probability: miss,
+                ..standard.clone()
+            };
+            let out: Vec<Outcome> = prepared
+                .iter()
+                .flat_map(|p| {
+                    run_queries(
+                        &p.world,
+                        &p.localizer,
+                        &p.descriptor_only,
+                        &p.sweep_queries,
+                        &det,
+                        mix(p.seed, 2),
+                    )
+                })
+                .collect();
+            SweepPoint {
+                bearing_sigma_deg: sigma_deg,
+                miss_probability: miss,
+                r1: recall(&out, 1),
+                r3: recall(&out, 3),
+                r5: recall(&out, 5),
+                queries: out.len(),
+                descriptor_only: recalls_descriptor(&out),
+            }
+        })
+        .collect();
+    let n = per_scene.len().max(1) as f64;
+    let mean = |f: fn(&RetrievalScore) -> f64| per_scene.values().map(f).sum::<f64>() / n;
+    Ok(RetrievalReport {
+        r1: mean(|s| s.r1),
+        r3: mean(|s| s.r3),
+        r5: mean(|s| s.r5),
+        queries,
+        heading_error_deg_median: median(all_errors),
+        descriptor_only: Recalls {
+            r1: mean(|s| s.descriptor_only.r1),
+            r3: mean(|s| s.descriptor_only.r3),
+            r5: mean(|s| s.descriptor_only.r5),
+        },
+        per_scene,
+        sweep,
+    })
+}
+
+/// The E3 tables of the text report.
+pub fn retrieval_text(r: &RetrievalReport) -> String {
+    let mut s = format!(
+        "\nE3 node retrieval (query within {MAX_OFFSET_M} m of a node, random heading, standard noise;\n truth: nearest node in line of sight; heading error of correct first matches)\n"
+    );
+    s.push_str(&format!(
+        "{:<24} {:>6} {:>6} {:>6} {:>7} {:>6} {:>7} {:>8} {:>8} {:>18}\n",
+        "scene",
+        "R@1",
+        "R@3",
+        "R@5",
+        "queries",
+        "nodes",
+        "indexed",
+        "det/obs",
+        "head°med",
+        "descriptor R@1/3/5"
+    ));
+    let d = |x: &Recalls| format!("{:.3}/{:.3}/{:.3}", x.r1, x.r3, x.r5);
+    for (name, x) in &r.per_scene {
+        s.push_str(&format!(
+            "{name:<24} {:>6.3} {:>6.3} {:>6.3} {:>7} {:>6} {:>7} {:>8.1} {:>8.2} {:>18}\n",
+            x.r1,
+            x.r3,
+            x.r5,
+            x.queries,
+            x.nodes,
+            x.nodes_indexed,
+            x.mean_detections,
+            x.heading_error_deg_median,
+            d(&x.descriptor_only)
+        ));
+    }
+    s.push_str(&format!(
+        "{:<24} {:>6.3} {:>6.3} {:>6.3} {:>7} {:>6} {:>7} {:>8} {:>8.2} {:>18}\n",
+        "mean",
+        r.r1,
+        r.r3,
+        r.r5,
+        r.queries,
+        "",
+        "",
+        "",
+        r.heading_error_deg_median,
+        d(&r.descriptor_only)
+    ));
+    s.push_str(&format!(
+        "\nE3 sweep ({SWEEP_QUERIES_PER_SCENE} queries per scene; other noise standard)\n"
+    ));
+    s.push_str(&format!(
+        "{:>12} {:>6} {:>6} {:>6} {:>6} {:>7} {:>18}\n",
+        "σ_bearing°", "miss", "R@1", "R@3", "R@5", "queries", "descriptor R@1/3/5"
+    ));
+    for p in &r.sweep {
+        s.push_str(&format!(
+            "{:>12.1} {:>6.2} {:>6.3} {:>6.3} {:>6.3} {:>7} {:>18}\n",
+            p.bearing_sigma_deg,
+            p.miss_probability,
+            p.r1,
+            p.r3,
+            p.r5,
+            p.queries,
+            d(&p.descriptor_only)
+        ));
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn recall_counts_ranks_below_k() {
+        let o = |rank| Outcome {
+            rank,
+            rank_descriptor: None,
+            heading_error_rad: None,
+            detections: 3,
+        };
+        let v = [o(Some(0)), o(Some(2)), o(None), o(Some(4))];
+        assert_eq!(recall(&v, 1), 0.25);
+        assert_eq!(recall(&v, 3), 0.5);
+        assert_eq!(recall(&v, 5), 0.75);
+    }
+
+    #[test]
+    fn median_of_even_and_odd() {
+        assert_eq!(median(vec![3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(vec![4.0, 1.0, 2.0, 3.0]), 2.5);
+        assert!(median(vec![]).is_nan());
+    }
+
+    #[test]
+    fn name_seeds_differ() {
+        assert_ne!(
+            name_seed("fixture:apartment"),
+            name_seed("generated:seed=101")
+        );
+    }
+}

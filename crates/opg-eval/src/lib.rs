@@ -1,0 +1,675 @@
+//! # opg-eval
+//!
+//! `opg eval`: the evaluation harness that reproduces the paper's experiments
+//! (docs/evaluation.md, `docs/eval.md`): mapping, scene-graph and path-graph scores and E1–E6,
+//! written as `report.json` / `report.md`; also `opg bench` ([`bench`]) and `opg demo`
+//! ([`demo`]). It sits on top of every other crate: worlds, sensors and the simulated robot
+//! come from `opg-sim`, pictures from `opg-viz`.
+//!
+//! Scenes: by default the fixture apartment, 5 generated apartments (seeds 101–105) and the
+//! imported ProcTHOR house; each is explored and sensed in the standard condition with the
+//! report's seed.
+
+#![deny(missing_docs)]
+
+pub mod bench;
+pub mod demo;
+pub mod e1_query;
+pub mod e2_objnav;
+pub mod e3_retrieval;
+pub mod e4_servo;
+pub mod e5_nav;
+pub mod e6_ablation;
+pub mod graphs;
+pub mod mapping_score;
+pub mod path_graph_score;
+pub mod report_md;
+pub mod scene_graph_score;
+
+use mapping_score::{MappingScore, score_mapping};
+use opg_core::recording::Frame;
+use opg_sim::record::{RecordConfig, SensedWorld, plan, simulate_frames};
+use opg_sim::world::Scene;
+use opg_sim::world::generate::{GenerateConfig, generate_apartment};
+use path_graph_score::PathGraphScore;
+use scene_graph_score::{SceneGraphCounts, SceneGraphScore, score_scene_graph};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+/// Every experiment key of `report.json`, in report order, with the part of the design that
+/// implements it.
+pub const EXPERIMENTS: &[(&str, &str)] = &[
+    ("mapping", "open-vocabulary 3D object mapping (design §4.1)"),
+    ("scene_graph", "object scene graph (design §4.2)"),
+    (
+        "path_graph",
+        "traversability navigation graph (design §4.3)",
+    ),
+    ("E1", "object query (design §4.6)"),
+    ("E2", "object navigation (design §4.5–4.6)"),
+    ("E3", "node retrieval (design §4.4)"),
+    ("E4", "edge navigation (design §4.5)"),
+    ("E5", "route navigation (design §4.5)"),
+    ("E6", "ablations"),
+];
+
+/// The experiments this build implements.
+pub const IMPLEMENTED: &[&str] = &[
+    "mapping",
+    "scene_graph",
+    "path_graph",
+    "E1",
+    "E2",
+    "E3",
+    "E4",
+    "E5",
+    "E6",
+];
+
+/// The experiments that run on each scene's object–path graph.
+pub const NEEDS_GRAPH: &[&str] = &["E1", "E2", "E3", "E4", "E5", "E6"];
+
+/// What to evaluate.
+#[derive(Clone, Debug, Default)]
+pub struct EvalOptions {
+    /// Subset of [`EXPERIMENTS`] keys (empty = all).
+    pub only: Vec<String>,
+    /// Scene files (empty = the default set).
+    pub scenes: Vec<PathBuf>,
+    /// Folder for `report.json` and `report.md`.
+    pub out: Option<PathBuf>,
+    /// Seed.
+    pub seed: u64,
+}
+
+/// An experiment that cannot run yet.
+#[derive(Clone, Debug, Serialize)]
+pub struct Pending {
+    /// Its key.
+    pub key: String,
+    /// What it needs.
+    pub needs: String,
+}
+
+/// Fused-object quality (evaluation.md keys `mapping.*`): means over scenes, and per scene.
+#[derive(Clone, Debug, Serialize)]
+pub struct MappingReport {
+    /// Mean precision over scenes.
+    pub precision: f64,
+    /// Mean recall over scenes.
+    pub recall: f64,
+    /// Mean precision against the world-frame truth (no drift compensation).
+    pub precision_world: f64,
+    /// Mean recall against the world-frame truth (no drift compensation).
+    pub recall_world: f64,
+    /// Mean fraction of matched truth objects with a fragment.
+    pub over_segmented: f64,
+    /// Mean fraction of fused objects covering two or more truth objects.
+    pub under_segmented: f64,
+    /// Segments mapped, all scenes.
+    pub segments: u64,
+    /// Per scene.
+    pub per_scene: BTreeMap<String, MappingScore>,
+}
+
+/// Object-scene-graph quality (evaluation.md keys `scene_graph.*`; protocol in
+/// [`scene_graph_score`]): counts pooled over scenes, and per scene.
+#[derive(Clone, Debug, Serialize)]
+pub struct SceneGraphReport {
+    /// Matched predicted rooms / predicted rooms (cell IoU ≥ 0.5).
+    pub room_precision: f64,
+    /// Matched truth rooms / observed truth rooms.
+    pub room_recall: f64,
+    /// Truth doors with a predicted doorway within 0.5 m / truth doors.
+    pub doorway_recall: f64,
+    /// Matched rooms with the right type / matched rooms.
+    pub room_label_accuracy: f64,
+    /// Support pairs with the right supporter / support pairs.
+    pub supporter_accuracy: f64,
+    /// Support pairs with the right relation label / support pairs.
+    pub relation_accuracy: f64,
+    /// Matched objects with the right role (supporter or regular) / matched objects.
+    pub role_accuracy: f64,
+    /// The pooled counts.
+    pub counts: SceneGraphCounts,
+    /// Per scene.
+    pub per_scene: BTreeMap<String, SceneGraphScore>,
+}
+
+/// Navigation-graph quality (evaluation.md keys `path_graph.*`, definitions in
+/// [`path_graph_score`]): means over scenes, the worst scene, and per scene.
+#[derive(Clone, Debug, Serialize)]
+pub struct PathGraphReport {
+    /// Mean over scenes of largest component / nodes.
+    pub connected_fraction: f64,
+    /// Mean over scenes of free cells in sight of a node within 3 m / free cells.
+    pub coverage: f64,
+    /// Mean over scenes of the mean graph / free-space shortest-path ratio.
+    pub path_ratio: f64,
+    /// The lowest scene's connected fraction.
+    pub connected_fraction_min: f64,
+    /// The lowest scene's coverage.
+    pub coverage_min: f64,
+    /// The highest scene's path ratio.
+    pub path_ratio_max: f64,
+    /// Per scene.
+    pub per_scene: BTreeMap<String, PathGraphScore>,
+}
+
+/// The report (`report.json`).
+#[derive(Clone, Debug, Serialize)]
+pub struct EvalReport {
+    /// Seed.
+    pub seed: u64,
+    /// Sensor condition.
+    pub condition: String,
+    /// Scenes.
+    pub scenes: Vec<String>,
+    /// Experiments that ran.
+    pub ran: Vec<String>,
+    /// Experiments asked for that are not implemented yet.
+    pub pending: Vec<Pending>,
+    /// Mapping quality, when it ran.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mapping: Option<MappingReport>,
+    /// Scene-graph quality, when it ran.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scene_graph: Option<SceneGraphReport>,
+    /// Navigation-graph quality, when it ran.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub path_graph: Option<PathGraphReport>,
+    /// E1, object query, when it ran.
+    #[serde(rename = "E1", skip_serializing_if = "Option::is_none")]
+    pub e1: Option<e1_query::QueryReport>,
+    /// E2, object navigation, when it ran.
+    #[serde(rename = "E2", skip_serializing_if = "Option::is_none")]
+    pub e2: Option<e2_objnav::E2Report>,
+    /// E3, node retrieval, when it ran.
+    #[serde(rename = "E3", skip_serializing_if = "Option::is_none")]
+    pub e3: Option<e3_retrieval::RetrievalReport>,
+    /// Edge navigation (translation error vs snapshot size and FOV), when it ran.
+    #[serde(rename = "E4", skip_serializing_if = "Option::is_none")]
+    pub e4: Option<e4_servo::E4Report>,
+    /// Route navigation (NSR, PLR), when it ran.
+    #[serde(rename = "E5", skip_serializing_if = "Option::is_none")]
+    pub e5: Option<e5_nav::E5Report>,
+    /// Ablations (NSR, SPL per variant), when they ran.
+    #[serde(rename = "E6", skip_serializing_if = "Option::is_none")]
+    pub e6: Option<e6_ablation::E6Report>,
+}
+
+impl EvalReport {
+    /// Plain text (also the body of `report.md`).
+    pub fn to_text(&self) -> String {
+        let mut s = format!(
+            "opg eval — seed {}, condition {}, scenes: {}\n",
+            self.seed,
+            self.condition,
+            self.scenes.join(", ")
+        );
+        if self.ran.is_empty() {
+            s.push_str("Nothing evaluated: none of the experiments asked for is implemented in this build.\n");
+        }
+        if let Some(m) = &self.mapping {
+            s.push_str("\nMapping (fused objects vs ground truth: category + centroid within 0.5 m, one-to-one;\n");
+            s.push_str(" truth carried into the odometry frame; prec_w/rec_w: world frame, no drift compensation)\n");
+            s.push_str(&format!(
+                "{:<24} {:>9} {:>7} {:>7} {:>7} {:>6} {:>6} {:>6} {:>6}\n",
+                "scene",
+                "precision",
+                "recall",
+                "prec_w",
+                "rec_w",
+                "over",
+                "under",
+                "fused",
+                "truth"
+            ));
+            let row = |name: &str, p: f64, r: f64, pw: f64, rw: f64, o: f64, u: f64| {
+                format!("{name:<24} {p:>9.3} {r:>7.3} {pw:>7.3} {rw:>7.3} {o:>6.3} {u:>6.3}")
+            };
+            for (name, r) in &m.per_scene {
+                s.push_str(&row(
+                    name,
+                    r.precision,
+                    r.recall,
+                    r.precision_world,
+                    r.recall_world,
+                    r.over_segmented,
+                    r.under_segmented,
+                ));
+                s.push_str(&format!(" {:>6} {:>6}\n", r.predicted, r.truth));
+            }
+            s.push_str(&row(
+                "mean",
+                m.precision,
+                m.recall,
+                m.precision_world,
+                m.recall_world,
+                m.over_segmented,
+                m.under_segmented,
+            ));
+            s.push('\n');
+        }
+        if let Some(g) = &self.scene_graph {
+            s.push_str(&scene_graph_text(g));
+        }
+        if let Some(g) = &self.path_graph {
+            s.push_str("\nPath graph (free cells: navigable with 0.2 m clearance on the map's grid; coverage: a node\n");
+            s.push_str(" in line of sight within 3 m; path ratio: graph / free-space shortest path, random node pairs)\n");
+            s.push_str(&format!(
+                "{:<24} {:>6} {:>6} {:>5} {:>9} {:>8} {:>6} {:>8}\n",
+                "scene", "nodes", "edges", "comp", "connected", "coverage", "ratio", "ratio_mx"
+            ));
+            for (name, r) in &g.per_scene {
+                s.push_str(&format!(
+                    "{name:<24} {:>6} {:>6} {:>5} {:>9.3} {:>8.3} {:>6.3} {:>8.3}\n",
+                    r.nodes,
+                    r.edges,
+                    r.components,
+                    r.connected_fraction,
+                    r.coverage,
+                    r.path_ratio,
+                    r.path_ratio_max
+                ));
+            }
+            s.push_str(&format!(
+                "{:<24} {:>6} {:>6} {:>5} {:>9.3} {:>8.3} {:>6.3}\n",
+                "mean", "", "", "", g.connected_fraction, g.coverage, g.path_ratio
+            ));
+            s.push_str(&format!(
+                "{:<24} {:>6} {:>6} {:>5} {:>9.3} {:>8.3} {:>6.3}\n\n",
+                "worst", "", "", "", g.connected_fraction_min, g.coverage_min, g.path_ratio_max
+            ));
+        }
+        if let Some(r) = &self.e1 {
+            s.push_str(&e1_query::query_text(r));
+        }
+        if let Some(r) = &self.e2 {
+            s.push_str(&e2_objnav::e2_text(r));
+        }
+        if let Some(r) = &self.e3 {
+            s.push_str(&e3_retrieval::retrieval_text(r));
+        }
+        if let Some(e) = &self.e4 {
+            s.push_str(&e4_servo::e4_text(e));
+        }
+        if let Some(e) = &self.e5 {
+            s.push_str(&e5_nav::e5_text(e));
+        }
+        if let Some(e) = &self.e6 {
+            s.push_str(&e6_ablation::e6_text(e));
+        }
+        for p in &self.pending {
+            s.push_str(&format!("  {:<12} pending — needs {}\n", p.key, p.needs));
+        }
+        s
+    }
+
+    /// `report.md`: tables shaped like the paper's, then the text report
+    /// ([`report_md::markdown`]).
+    pub fn to_markdown(&self) -> String {
+        report_md::markdown(self)
+    }
+}
+
+/// Why the evaluation could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// `--only` names no experiment.
+    #[error("eval: unknown experiment {0:?}; known: {known}", known = EXPERIMENTS.iter().map(|e| e.0).collect::<Vec<_>>().join(", "))]
+    UnknownExperiment(String),
+    /// A scene file is bad.
+    #[error(transparent)]
+    Scene(#[from] opg_sim::world::SceneError),
+    /// A scene could not be made, explored or sensed.
+    #[error("eval: scene {scene}: {message}")]
+    Simulation {
+        /// The scene.
+        scene: String,
+        /// What failed.
+        message: String,
+    },
+    /// The report could not be written.
+    #[error("eval: writing {path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// The error.
+        source: std::io::Error,
+    },
+}
+
+/// The default scenes: the fixture, 5 generated apartments and the imported ProcTHOR house.
+pub fn default_scenes() -> Result<Vec<(String, Scene)>, EvalError> {
+    let sim = |scene: &str, e: &dyn std::fmt::Display| EvalError::Simulation {
+        scene: scene.into(),
+        message: e.to_string(),
+    };
+    let mut v = vec![(
+        "fixture:apartment".to_string(),
+        opg_sim::fixtures::apartment()?,
+    )];
+    for seed in 101..=105 {
+        let name = format!("generated:seed={seed}");
+        let s = generate_apartment(seed, &GenerateConfig::default()).map_err(|e| sim(&name, &e))?;
+        v.push((name, s));
+    }
+    v.push((
+        "procthor:procthor_746".into(),
+        opg_sim::fixtures::procthor_746()?,
+    ));
+    Ok(v)
+}
+
+/// Explores and senses a scene in the standard condition: the frames a recording would hold.
+pub fn simulate_scene(name: &str, scene: &Scene, seed: u64) -> Result<Vec<Frame>, EvalError> {
+    let cfg = RecordConfig {
+        seed,
+        ..Default::default()
+    };
+    let sim = |e: &dyn std::fmt::Display| EvalError::Simulation {
+        scene: name.into(),
+        message: e.to_string(),
+    };
+    let world = SensedWorld::new(scene, &cfg.sensors, seed).map_err(|e| sim(&e))?;
+    let traj = plan(scene, &cfg).map_err(|e| sim(&e))?;
+    Ok(simulate_frames(
+        &world,
+        &traj,
+        0..traj.truth.len(),
+        cfg.exploration.frame_period_ns,
+    ))
+}
+
+/// One scene explored, sensed and mapped in the standard condition: what every experiment
+/// starts from (so each scene is simulated and mapped once per `opg eval`).
+#[derive(Clone, Debug)]
+pub struct SceneRun {
+    /// The scene's name in the report.
+    pub name: String,
+    /// The ground truth.
+    pub scene: Scene,
+    /// The recorded frames (odometry poses, with truth poses).
+    pub frames: Vec<Frame>,
+    /// The mapper configuration used.
+    pub mapper_config: opg_core::mapping::MapperConfig,
+    /// The mapper's output on `frames`.
+    pub map: opg_core::mapping::MapResult,
+}
+
+/// Simulates and maps one scene with the default mapper configuration.
+pub fn run_scene(name: &str, scene: &Scene, seed: u64) -> Result<SceneRun, EvalError> {
+    let frames = simulate_scene(name, scene, seed)?;
+    let mapper_config = opg_core::mapping::MapperConfig::default();
+    let map = opg_core::mapping::map_frames(frames.iter(), &mapper_config, None).map_err(|e| {
+        EvalError::Simulation {
+            scene: name.into(),
+            message: e.to_string(),
+        }
+    })?;
+    Ok(SceneRun {
+        name: name.into(),
+        scene: scene.clone(),
+        frames,
+        mapper_config,
+        map,
+    })
+}
+
+/// Scores every scene's fused objects.
+pub fn evaluate_mapping(runs: &[SceneRun]) -> Result<MappingReport, EvalError> {
+    let mut per_scene = BTreeMap::new();
+    let mut segments = 0;
+    for run in runs {
+        let (name, scene, frames, result) = (&run.name, &run.scene, &run.frames, &run.map);
+        segments += result.stats.segments_in;
+        let score = score_mapping(
+            scene,
+            frames,
+            &result.objects,
+            run.mapper_config.min_detections as usize,
+            0.5,
+        );
+        per_scene.insert(name.clone(), score);
+    }
+    let n = per_scene.len().max(1) as f64;
+    let mean = |f: fn(&MappingScore) -> f64| per_scene.values().map(f).sum::<f64>() / n;
+    Ok(MappingReport {
+        precision: mean(|s| s.precision),
+        recall: mean(|s| s.recall),
+        precision_world: mean(|s| s.precision_world),
+        recall_world: mean(|s| s.recall_world),
+        over_segmented: mean(|s| s.over_segmented),
+        under_segmented: mean(|s| s.under_segmented),
+        segments,
+        per_scene,
+    })
+}
+
+/// Builds every scene's object scene graph with the default configuration and scores it.
+pub fn evaluate_scene_graph(runs: &[SceneRun]) -> Result<SceneGraphReport, EvalError> {
+    let cfg = opg_core::scene_graph::SceneGraphConfig::default();
+    let mut per_scene = BTreeMap::new();
+    let mut counts = SceneGraphCounts::default();
+    for run in runs {
+        let graph = opg_core::scene_graph::build_scene_graph(&run.map, &cfg).map_err(|e| {
+            EvalError::Simulation {
+                scene: run.name.clone(),
+                message: e.to_string(),
+            }
+        })?;
+        let score = score_scene_graph(&run.scene, &run.frames, &graph);
+        counts.add(&score.counts);
+        per_scene.insert(run.name.clone(), score);
+    }
+    let s = counts.scores();
+    Ok(SceneGraphReport {
+        room_precision: s[0],
+        room_recall: s[1],
+        doorway_recall: s[2],
+        room_label_accuracy: s[3],
+        supporter_accuracy: s[4],
+        relation_accuracy: s[5],
+        role_accuracy: s[6],
+        counts,
+        per_scene,
+    })
+}
+
+/// Builds and scores every scene's path graph with the default configuration (seeded by the
+/// report's seed), on the scene graph of [`path_graph_score::scene_graph_of`].
+pub fn evaluate_path_graph(runs: &[SceneRun], seed: u64) -> Result<PathGraphReport, EvalError> {
+    let cfg = opg_core::path_graph::PathGraphConfig {
+        seed,
+        ..Default::default()
+    };
+    let mut per_scene = BTreeMap::new();
+    for run in runs {
+        let (_, score) = path_graph_score::evaluate_scene(run, &cfg, seed).map_err(|message| {
+            EvalError::Simulation {
+                scene: run.name.clone(),
+                message: format!("path graph: {message}"),
+            }
+        })?;
+        per_scene.insert(run.name.clone(), score);
+    }
+    let n = per_scene.len().max(1) as f64;
+    let mean = |f: fn(&PathGraphScore) -> f64| per_scene.values().map(f).sum::<f64>() / n;
+    let min =
+        |f: fn(&PathGraphScore) -> f64| per_scene.values().map(f).fold(f64::INFINITY, f64::min);
+    Ok(PathGraphReport {
+        connected_fraction: mean(|s| s.connected_fraction),
+        coverage: mean(|s| s.coverage),
+        path_ratio: mean(|s| s.path_ratio),
+        connected_fraction_min: min(|s| s.connected_fraction),
+        coverage_min: min(|s| s.coverage),
+        path_ratio_max: per_scene.values().map(|s| s.path_ratio).fold(0.0, f64::max),
+        per_scene,
+    })
+}
+
+/// The scene-graph table of the text report.
+fn scene_graph_text(g: &SceneGraphReport) -> String {
+    let mut s = String::from(
+        "\nScene graph (rooms: cell IoU ≥ 0.5; doorways within 0.5 m; supporters and relations on\n truth support pairs with both objects matched; truth carried into the odometry frame)\n",
+    );
+    s.push_str(&format!(
+        "{:<24} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>11} {:>9}\n",
+        "scene", "room_p", "room_r", "door_r", "label", "supp", "rel", "role", "rooms p/t", "doors"
+    ));
+    let row = |name: &str, v: [f64; 7], c: &SceneGraphCounts| {
+        format!(
+            "{name:<24} {:>6.3} {:>6.3} {:>6.3} {:>6.3} {:>6.3} {:>6.3} {:>6.3} {:>11} {:>9}\n",
+            v[0],
+            v[1],
+            v[2],
+            v[3],
+            v[4],
+            v[5],
+            v[6],
+            format!("{}/{}", c.rooms_predicted, c.rooms_truth),
+            format!("{}/{}", c.doors_found, c.doors_truth),
+        )
+    };
+    for (name, r) in &g.per_scene {
+        s.push_str(&row(name, r.counts.scores(), &r.counts));
+    }
+    s.push_str(&row("pooled", g.counts.scores(), &g.counts));
+    s
+}
+
+/// Runs the selected experiments.
+pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
+    for k in &opts.only {
+        if !EXPERIMENTS.iter().any(|e| e.0.eq_ignore_ascii_case(k)) {
+            return Err(EvalError::UnknownExperiment(k.clone()));
+        }
+    }
+    let wanted =
+        |key: &str| opts.only.is_empty() || opts.only.iter().any(|k| k.eq_ignore_ascii_case(key));
+    let scenes: Vec<(String, Scene)> = if opts.scenes.is_empty() {
+        default_scenes()?
+    } else {
+        let mut v = Vec::new();
+        for p in &opts.scenes {
+            let s = Scene::load(p)?;
+            v.push((p.display().to_string(), s));
+        }
+        v
+    };
+    let mut report = EvalReport {
+        seed: opts.seed,
+        condition: "standard".into(),
+        scenes: scenes.iter().map(|s| s.0.clone()).collect(),
+        ran: Vec::new(),
+        pending: EXPERIMENTS
+            .iter()
+            .filter(|e| wanted(e.0) && !IMPLEMENTED.contains(&e.0))
+            .map(|e| Pending {
+                key: e.0.into(),
+                needs: e.1.into(),
+            })
+            .collect(),
+        mapping: None,
+        scene_graph: None,
+        path_graph: None,
+        e1: None,
+        e3: None,
+        e4: None,
+        e5: None,
+        e2: None,
+        e6: None,
+    };
+    let needs_runs = IMPLEMENTED.iter().any(|k| wanted(k));
+    let mut runs = Vec::new();
+    if needs_runs {
+        for (name, scene) in &scenes {
+            runs.push(run_scene(name, scene, opts.seed)?);
+        }
+    }
+    // The navigation experiments share each run's object–path graph (built once, as `opg build`).
+    let needs_graphs = NEEDS_GRAPH
+        .iter()
+        .any(|k| wanted(k) && IMPLEMENTED.contains(k));
+    let mut graphs = Vec::new();
+    if needs_graphs {
+        for run in &runs {
+            graphs.push(graphs::graph_of_run(run, opts.seed)?);
+        }
+    }
+    if wanted("E1") {
+        report.e1 = Some(e1_query::evaluate_query(&runs, &graphs, opts.seed)?);
+        report.ran.push("E1".into());
+    }
+    if wanted("E2") || wanted("E6") {
+        // E6 re-runs E2's episodes: one set of drives serves both.
+        let variants: &[e2_objnav::Variant] = if wanted("E6") {
+            &e2_objnav::Variant::ALL
+        } else {
+            &[e2_objnav::Variant::Full]
+        };
+        let cfg = e2_objnav::E2Config::default();
+        let nav = e2_objnav::run_object_nav(&runs, &graphs, &cfg, opts.seed, variants)?;
+        if let Some(dir) = &opts.out {
+            e2_objnav::write_maps(&nav, &graphs, &runs, dir)?;
+        }
+        if wanted("E2") {
+            report.e2 = Some(e2_objnav::e2_report(&nav));
+            report.ran.push("E2".into());
+        }
+        if wanted("E6") {
+            report.e6 = Some(e6_ablation::e6_report(&nav));
+            report.ran.push("E6".into());
+        }
+    }
+    if wanted("E3") {
+        report.e3 = Some(e3_retrieval::evaluate_retrieval(&runs, &graphs, opts.seed)?);
+        report.ran.push("E3".into());
+    }
+    if wanted("mapping") {
+        report.mapping = Some(evaluate_mapping(&runs)?);
+        report.ran.push("mapping".into());
+    }
+    if wanted("scene_graph") {
+        report.scene_graph = Some(evaluate_scene_graph(&runs)?);
+        report.ran.push("scene_graph".into());
+    }
+    if wanted("path_graph") {
+        report.path_graph = Some(evaluate_path_graph(&runs, opts.seed)?);
+        report.ran.push("path_graph".into());
+    }
+    if wanted("E4") {
+        let e4 = e4_servo::evaluate_e4(&runs, &graphs, &e4_servo::E4Config::default(), opts.seed)?;
+        if let Some(dir) = &opts.out {
+            e4_servo::write_plot(&e4, dir)?;
+        }
+        report.e4 = Some(e4);
+        report.ran.push("E4".into());
+    }
+    if wanted("E5") {
+        let cfg = e5_nav::E5Config::default();
+        report.e5 = Some(e5_nav::evaluate_e5(&runs, &graphs, &cfg, opts.seed)?);
+        report.ran.push("E5".into());
+    }
+    // Report order, whatever order they ran in.
+    report
+        .ran
+        .sort_by_key(|k| EXPERIMENTS.iter().position(|e| e.0 == k.as_str()));
+    if let Some(dir) = &opts.out {
+        let io = |p: &std::path::Path, source| EvalError::Io {
+            path: p.display().to_string(),
+            source,
+        };
+        std::fs::create_dir_all(dir).map_err(|e| io(dir, e))?;
+        let json = dir.join("report.json");
+        let mut bytes = serde_json::to_vec_pretty(&report).expect("report serialises");
+        bytes.push(b'\n');
+        opg_core::atomic::write_atomic(&json, &bytes).map_err(|e| io(&json, e))?;
+        let md = dir.join("report.md");
+        opg_core::atomic::write_atomic(&md, report.to_markdown().as_bytes())
+            .map_err(|e| io(&md, e))?;
+    }
+    Ok(report)
+}

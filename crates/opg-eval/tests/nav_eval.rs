@@ -1,0 +1,231 @@
+//! Closed-loop route navigation on the fixture apartment (issue 7): `opg_sim::nav::drive_route`
+//! on the graph built from the committed recording, and the E4 / E5 harness on that one scene
+//! with small counts.
+//!
+//! Run with `--nocapture` to see the figures.
+
+use opg_core::NavNodeId;
+use opg_core::graph::ObjectPathGraph;
+use opg_core::recording::read_recording;
+use opg_eval::e4_servo::{E4Config, FOVS_DEG, PLOT_FILE, SNAPSHOT_SIZES, evaluate_e4};
+use opg_eval::e5_nav::{E5Config, evaluate_e5};
+use opg_eval::graphs::graph_of_run;
+use opg_eval::{SceneRun, e4_servo};
+use opg_servo::RelayMode;
+use opg_sim::frames::FrameAlignment;
+use opg_sim::nav::{NavConfig, NavGraph, NavWorld, TransitionEnd, drive_route};
+use std::path::Path;
+use std::sync::OnceLock;
+
+struct Fixture {
+    run: SceneRun,
+    graph: ObjectPathGraph,
+}
+
+/// The committed recording mapped and built as `opg build` does (once per test binary).
+fn fixture() -> &'static Fixture {
+    static F: OnceLock<Fixture> = OnceLock::new();
+    F.get_or_init(|| {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/apartment.mcap");
+        let rec = read_recording(&path).expect("the fixture recording reads");
+        let mapper_config = opg_core::mapping::MapperConfig::default();
+        let map = opg_core::mapping::map_frames(rec.frames.iter(), &mapper_config, None)
+            .expect("the fixture maps");
+        let run = SceneRun {
+            name: "fixture:apartment".into(),
+            scene: opg_sim::fixtures::apartment().expect("the fixture scene loads"),
+            frames: rec.frames,
+            mapper_config,
+            map,
+        };
+        let graph = graph_of_run(&run, 0).expect("the graph builds");
+        Fixture { run, graph }
+    })
+}
+
+/// The fixture recording was made with seed 0 (scripts/regen-fixtures).
+const RECORDING_SEED: u64 = 0;
+
+fn drive(from: u32, to: u32, mode: RelayMode, seed: u64) -> opg_sim::nav::NavOutcome {
+    let f = fixture();
+    let sensors = opg_sim::record::RecordConfig::default().sensors;
+    let world = NavWorld::new(&f.run.scene, &sensors, RECORDING_SEED).unwrap();
+    let alignment = FrameAlignment::new(&f.run.frames);
+    let mut cfg = NavConfig::default();
+    cfg.executor.relay_mode = mode;
+    let nav = NavGraph::new(&f.graph, alignment.as_ref(), &cfg.executor.servo).unwrap();
+    let route = nav.router().astar(NavNodeId(from), NavNodeId(to)).unwrap();
+    drive_route(&world, &nav, &route.nodes, &cfg, seed).unwrap()
+}
+
+fn show(o: &opg_sim::nav::NavOutcome) {
+    eprintln!(
+        "route {:?}: reached {} ({:?}), final {:.3} m, driven {:.2} / graph {:.2} m, {:.1} s",
+        o.route,
+        o.reached,
+        o.stop,
+        o.final_error_m,
+        o.driven_length_m,
+        o.graph_path_length_m,
+        o.time_s
+    );
+    for t in &o.transitions {
+        eprintln!("   {:?}", t);
+    }
+}
+
+#[test]
+fn a_short_route_reaches_its_goal_within_the_node_radius() {
+    // Living room → kitchen through the doorway: four transitions.
+    let o = drive(11, 13, RelayMode::PassThrough, 0);
+    show(&o);
+    assert!(o.reached, "{:?}", o.stop);
+    let last = o.transitions.last().unwrap();
+    assert_eq!(last.node, NavNodeId(13));
+    assert!(last.success(), "{last:?}");
+    assert!(o.final_error_m < 0.3, "{}", o.final_error_m);
+    // Every planned node was servoed to, in order, none abandoned.
+    let nodes: Vec<NavNodeId> = o.transitions.iter().map(|t| t.node).collect();
+    assert_eq!(nodes, o.route[1..].to_vec());
+    assert!(
+        o.transitions
+            .iter()
+            .all(|t| t.end == TransitionEnd::Reached)
+    );
+    // The robot drove about the graph's length, not a detour (nor a teleport).
+    let ratio = o.path_length_ratio().unwrap();
+    assert!((0.8..1.5).contains(&ratio), "{ratio}");
+    assert_eq!(o.path.len(), o.steps + 1);
+}
+
+#[test]
+fn stopping_at_every_node_takes_longer_than_passing_through() {
+    let pass = drive(11, 13, RelayMode::PassThrough, 1);
+    let stop = drive(11, 13, RelayMode::StopAtEveryNode, 1);
+    show(&pass);
+    show(&stop);
+    assert!(pass.reached && stop.reached);
+    // Stopping costs at least the settle steps at each of the three relays.
+    assert!(
+        stop.time_s > pass.time_s + 0.5,
+        "{} vs {}",
+        stop.time_s,
+        pass.time_s
+    );
+    // Converging on each relay ends closer to it than passing it does.
+    let mean_relay = |o: &opg_sim::nav::NavOutcome| {
+        let v: Vec<f64> = o.transitions[..o.transitions.len() - 1]
+            .iter()
+            .filter_map(|t| t.end_error_m)
+            .collect();
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    assert!(mean_relay(&stop) < mean_relay(&pass));
+}
+
+#[test]
+fn bad_routes_are_errors() {
+    let f = fixture();
+    let sensors = opg_sim::record::RecordConfig::default().sensors;
+    let world = NavWorld::new(&f.run.scene, &sensors, RECORDING_SEED).unwrap();
+    let cfg = NavConfig::default();
+    let nav = NavGraph::new(&f.graph, None, &cfg.executor.servo).unwrap();
+    let e = drive_route(&world, &nav, &[], &cfg, 0).unwrap_err();
+    assert!(e.to_string().contains("no nodes"), "{e}");
+    let e = drive_route(&world, &nav, &[NavNodeId(0), NavNodeId(100_000)], &cfg, 0).unwrap_err();
+    assert!(e.to_string().contains("100000"), "{e}");
+    // A goal whose snapshot the law cannot use is refused up front.
+    if let Some(bad) = f
+        .graph
+        .path
+        .nodes
+        .iter()
+        .find(|n| nav.snapshot(n.id).is_none())
+    {
+        let e = drive_route(&world, &nav, &[NavNodeId(11), bad.id], &cfg, 0).unwrap_err();
+        assert!(e.to_string().contains("usable snapshot keypoints"), "{e}");
+    }
+}
+
+#[test]
+fn e5_on_the_fixture() {
+    let f = fixture();
+    let cfg = E5Config {
+        min_transitions: 12,
+        ..E5Config::default()
+    };
+    let r = evaluate_e5(
+        std::slice::from_ref(&f.run),
+        std::slice::from_ref(&f.graph),
+        &cfg,
+        0,
+    )
+    .unwrap();
+    eprintln!("{}", opg_eval::e5_nav::e5_text(&r));
+    let s = &r.per_scene["fixture:apartment"];
+    assert!(s.aligned);
+    assert!(r.transitions >= 12);
+    assert_eq!(s.pass_through.routes, s.stop_at_every_node.routes);
+    assert!((0.0..=1.0).contains(&r.nsr) && (0.0..=1.0).contains(&r.stop_at_every_node.nsr));
+    // The committed recording is sparse (every 30th frame), its map and snapshots thin; with
+    // range-aided dead reckoning through the doors every transition succeeds here (measured
+    // 1.00 over 13; 0.53 over 15 before it). Reached routes are driven about as long as the
+    // graph says.
+    assert!(r.nsr >= 0.85, "{}", r.nsr);
+    assert!((0.9..1.4).contains(&r.plr), "{}", r.plr);
+    let json = serde_json::to_value(&r).unwrap();
+    for key in ["nsr", "plr", "transitions"] {
+        assert!(json[key].is_number(), "{key}");
+        assert!(json["stop_at_every_node"][key].is_number(), "{key}");
+    }
+    // Same seed, same figures.
+    let again = evaluate_e5(
+        std::slice::from_ref(&f.run),
+        std::slice::from_ref(&f.graph),
+        &cfg,
+        0,
+    )
+    .unwrap();
+    assert_eq!(r, again);
+}
+
+#[test]
+fn e4_on_the_fixture_fills_every_cell_and_plots() {
+    let f = fixture();
+    let cfg = E4Config {
+        goals_per_scene: 2,
+        min_usable_keypoints: 12,
+        timeout_s: 25.0,
+        ..E4Config::default()
+    };
+    let r = evaluate_e4(
+        std::slice::from_ref(&f.run),
+        std::slice::from_ref(&f.graph),
+        &cfg,
+        0,
+    )
+    .unwrap();
+    eprintln!("{}", e4_servo::e4_text(&r));
+    assert_eq!(r.episodes, 2);
+    for fov in FOVS_DEG {
+        for size in SNAPSHOT_SIZES {
+            let c = &r.cells[&fov.to_string()][&e4_servo::size_key(size)];
+            assert_eq!(c.runs, 2);
+            assert!(c.median_error_m.is_finite() && c.median_error_m >= 0.0);
+            assert_eq!(
+                r.median_error_m[&fov.to_string()][&e4_servo::size_key(size)],
+                c.median_error_m
+            );
+        }
+    }
+    // Starts are 0.5–1.5 m out.
+    assert!(
+        (0.5..=1.5).contains(&r.median_start_m),
+        "{}",
+        r.median_start_m
+    );
+    let dir = tempfile::tempdir().unwrap();
+    e4_servo::write_plot(&r, dir.path()).unwrap();
+    let png = std::fs::read(dir.path().join(PLOT_FILE)).unwrap();
+    assert!(png.starts_with(b"\x89PNG"));
+}
