@@ -1,5 +1,6 @@
 //! A small versioned binary container shared by opg's own file kinds (design.md §5): the fused
-//! segment file (`*.fused`, [`crate::fused`]) now, the graph file (`*.opg`) later.
+//! segment file (`*.fused`, [`crate::fused`]) and the graph file (`*.opg`, [`crate::graph`]);
+//! their payloads are read through one bounds-checked cursor ([`PayloadReader`]).
 //!
 //! Layout (all integers little-endian; `docs/fused-format.md` has the full description):
 //!
@@ -21,6 +22,9 @@ use std::fmt;
 use std::io::{Read, Write};
 use std::ops::RangeInclusive;
 use std::path::{Path, PathBuf};
+
+mod payload;
+pub use payload::{DecodeError, PayloadReader, Record};
 
 /// Bytes before the payload: magic, version, flags, payload length.
 pub const HEADER_LEN: usize = 24;

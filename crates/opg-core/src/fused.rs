@@ -10,7 +10,7 @@
 //! returned, so later stages may rely on dense ids, finite values and sorted visibility.
 
 use crate::ObjectId;
-use crate::container::{self, ContainerError, Kind};
+use crate::container::{self, ContainerError, Kind, PayloadReader};
 use crate::mapping::{FrameVisibility, FusedObject, MapResult, MapStats};
 use crate::recording::Pose3;
 use std::ops::RangeInclusive;
@@ -180,6 +180,15 @@ pub enum FusedError {
         /// What is wrong.
         source: Box<FusedError>,
     },
+}
+
+impl From<crate::container::DecodeError> for FusedError {
+    fn from(e: crate::container::DecodeError) -> Self {
+        FusedError::Decode {
+            offset: e.offset,
+            what: e.what,
+        }
+    }
 }
 
 impl FusedError {
@@ -523,75 +532,6 @@ fn put_str(w: &mut Vec<u8>, what: &str, s: &str) -> Result<(), InvalidFused> {
     Ok(())
 }
 
-/// A cursor over the payload that never reads past its end and never allocates more than the
-/// bytes left could hold.
-struct Reader<'a> {
-    buf: &'a [u8],
-    pos: usize,
-}
-
-impl<'a> Reader<'a> {
-    fn err(&self, what: String) -> FusedError {
-        FusedError::Decode {
-            offset: self.pos,
-            what,
-        }
-    }
-
-    fn left(&self) -> usize {
-        self.buf.len() - self.pos
-    }
-
-    /// `count` items of `item_len` bytes, checked against the bytes left.
-    fn take_n(
-        &mut self,
-        count: usize,
-        item_len: usize,
-        what: &str,
-    ) -> Result<&'a [u8], FusedError> {
-        let len = count.checked_mul(item_len);
-        match len {
-            Some(len) if len <= self.left() => {
-                let s = &self.buf[self.pos..self.pos + len];
-                self.pos += len;
-                Ok(s)
-            }
-            _ => Err(self.err(format!(
-                "{what}: {count} × {item_len} bytes needed, {} left (truncated or corrupt length)",
-                self.left()
-            ))),
-        }
-    }
-
-    fn array<const N: usize>(&mut self, what: &str) -> Result<[u8; N], FusedError> {
-        let s = self.take_n(1, N, what)?;
-        let mut a = [0u8; N];
-        a.copy_from_slice(s);
-        Ok(a)
-    }
-
-    fn u32(&mut self, what: &str) -> Result<u32, FusedError> {
-        self.array::<4>(what).map(u32::from_le_bytes)
-    }
-
-    fn u64(&mut self, what: &str) -> Result<u64, FusedError> {
-        self.array::<8>(what).map(u64::from_le_bytes)
-    }
-
-    fn string(&mut self, what: &str) -> Result<String, FusedError> {
-        let len = self.u32(what)? as usize;
-        let start = self.pos;
-        let bytes = self.take_n(len, 1, what)?;
-        match std::str::from_utf8(bytes) {
-            Ok(s) => Ok(s.to_owned()),
-            Err(e) => Err(FusedError::Decode {
-                offset: start + e.valid_up_to(),
-                what: format!("{what} is not valid UTF-8"),
-            }),
-        }
-    }
-}
-
 fn le_f64(b: &[u8; 8]) -> f64 {
     f64::from_le_bytes(*b)
 }
@@ -601,10 +541,7 @@ fn f64x3(c: &[[u8; 8]]) -> [f64; 3] {
 }
 
 fn decode_payload(payload: &[u8], version: u32) -> Result<FusedFile, FusedError> {
-    let mut r = Reader {
-        buf: payload,
-        pos: 0,
-    };
+    let mut r = PayloadReader::new(payload);
     let source = r.string("source")?;
     let mapper_config_json = r.string("mapper_config_json")?;
     let feature_dim = r.u32("feature_dim")?;
@@ -700,11 +637,11 @@ fn decode_payload(payload: &[u8], version: u32) -> Result<FusedFile, FusedError>
 
     // Each frame is at least FRAME_RECORD_LEN bytes (no ids): bound the allocation.
     if n_frames.saturating_mul(FRAME_RECORD_LEN) > r.left() {
-        return Err(r.err(format!(
+        return Err(FusedError::from(r.err(format!(
             "frame count {n_frames} needs at least {} bytes, {} left (truncated or corrupt count)",
             n_frames.saturating_mul(FRAME_RECORD_LEN),
             r.left()
-        )));
+        ))));
     }
     let mut frames = Vec::with_capacity(n_frames);
     for i in 0..n_frames {
@@ -746,7 +683,7 @@ fn decode_payload(payload: &[u8], version: u32) -> Result<FusedFile, FusedError>
             .collect();
     }
     if r.left() != 0 {
-        return Err(r.err(format!(
+        return Err(FusedError::from(r.err(format!(
             "{} bytes after the last {}; the payload should end here",
             r.left(),
             if version >= 2 {
@@ -754,7 +691,7 @@ fn decode_payload(payload: &[u8], version: u32) -> Result<FusedFile, FusedError>
             } else {
                 "frame"
             }
-        )));
+        ))));
     }
     Ok(FusedFile {
         source,

@@ -227,6 +227,15 @@ pub enum GraphError {
     },
 }
 
+impl From<crate::container::DecodeError> for GraphError {
+    fn from(e: crate::container::DecodeError) -> Self {
+        GraphError::Decode {
+            offset: e.offset,
+            what: e.what,
+        }
+    }
+}
+
 impl GraphError {
     /// The error without the [`GraphError::InFile`] / [`ContainerError::InFile`] wrappers.
     pub fn root(&self) -> &GraphError {

@@ -21,6 +21,7 @@ pub mod graph;
 pub mod ids;
 pub mod mapping;
 pub mod observation;
+pub mod ordered;
 pub mod path_graph;
 pub mod query;
 pub mod recording;

@@ -17,6 +17,7 @@
 //!   ratio errs low by at most the 16-connected grid's 2.7 %).
 
 use super::SceneRun;
+use opg_core::ordered::OrdF64;
 use opg_core::path_graph::{
     NavNodeKind, PathGraph, PathGraphConfig, PathGraphStats, Traversability,
 };
@@ -101,20 +102,6 @@ fn graph_distances(g: &PathGraph, source: usize) -> Vec<f64> {
         }
     }
     dist
-}
-
-#[derive(Clone, Copy, PartialEq)]
-struct OrdF64(f64);
-impl Eq for OrdF64 {}
-impl PartialOrd for OrdF64 {
-    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(other))
-    }
-}
-impl Ord for OrdF64 {
-    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        self.0.total_cmp(&other.0)
-    }
 }
 
 /// Coverage: free cells with a node within `radius_m` in exact line of sight / free cells.

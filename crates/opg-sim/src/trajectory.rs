@@ -8,6 +8,7 @@
 
 use crate::world::Scene;
 use opg_core::geometry::{Pose2, point_in_polygon, point_segment_distance, wrap_angle};
+use opg_core::ordered::OrdF64;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -292,7 +293,7 @@ impl FreeGrid {
         let mut heap = BinaryHeap::new();
         let mut counter = 0u64;
         g[idx(from.0, from.1)] = 0.0;
-        heap.push(Reverse((OrdF(h(from.0, from.1)), counter, from)));
+        heap.push(Reverse((OrdF64(h(from.0, from.1)), counter, from)));
         while let Some(Reverse((_, _, (c, r)))) = heap.pop() {
             if (c, r) == to {
                 let mut path = vec![to];
@@ -336,7 +337,7 @@ impl FreeGrid {
                     g[idx(nc, nr)] = ng;
                     prev[idx(nc, nr)] = idx(c, r);
                     counter += 1;
-                    heap.push(Reverse((OrdF(ng + h(nc, nr)), counter, (nc, nr))));
+                    heap.push(Reverse((OrdF64(ng + h(nc, nr)), counter, (nc, nr))));
                 }
             }
         }
@@ -353,26 +354,6 @@ impl FreeGrid {
             let p = [a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])];
             self.cell_of(p).is_some_and(|(c, r)| self.is_free(c, r))
         })
-    }
-}
-
-/// An `f64` ordered by `total_cmp`, for the A* heap.
-#[derive(Clone, Copy)]
-struct OrdF(f64);
-impl PartialEq for OrdF {
-    fn eq(&self, other: &Self) -> bool {
-        self.cmp(other) == std::cmp::Ordering::Equal
-    }
-}
-impl Eq for OrdF {}
-impl PartialOrd for OrdF {
-    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(other))
-    }
-}
-impl Ord for OrdF {
-    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        self.0.total_cmp(&other.0)
     }
 }
 

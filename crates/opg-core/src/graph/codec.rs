@@ -4,6 +4,7 @@
 //! Every count is checked against the bytes left before anything is allocated.
 
 use super::{GraphError, GraphMeta, InvalidGraph, ObjectPathGraph};
+use crate::container::{DecodeError, PayloadReader, Record};
 use crate::observation::Keypoint;
 use crate::path_graph::{NavEdge, NavNode, NavNodeKind, PathGraph};
 use crate::scene_graph::{
@@ -352,136 +353,30 @@ pub(crate) fn encode(g: &ObjectPathGraph) -> Result<Vec<u8>, InvalidGraph> {
     Ok(w.0)
 }
 
-/// A cursor over the payload that never reads past its end and never allocates more than the
-/// bytes left could hold.
-struct Reader<'a> {
-    buf: &'a [u8],
-    pos: usize,
-}
-
-impl<'a> Reader<'a> {
-    fn err_at(offset: usize, what: String) -> GraphError {
-        GraphError::Decode { offset, what }
-    }
-
-    fn err(&self, what: String) -> GraphError {
-        Reader::err_at(self.pos, what)
-    }
-
-    fn left(&self) -> usize {
-        self.buf.len() - self.pos
-    }
-
-    /// `count` items of `item_len` bytes, checked against the bytes left.
-    fn take_n(
-        &mut self,
-        count: usize,
-        item_len: usize,
-        what: &str,
-    ) -> Result<&'a [u8], GraphError> {
-        match count.checked_mul(item_len) {
-            Some(len) if len <= self.left() => {
-                let s = &self.buf[self.pos..self.pos + len];
-                self.pos += len;
-                Ok(s)
-            }
-            _ => Err(self.err(format!(
-                "{what}: {count} × {item_len} bytes needed, {} left (truncated or corrupt count)",
-                self.left()
-            ))),
-        }
-    }
-
-    fn u32(&mut self, what: &str) -> Result<u32, GraphError> {
-        let s = self.take_n(1, 4, what)?;
-        Ok(u32::from_le_bytes([s[0], s[1], s[2], s[3]]))
-    }
-
-    fn string(&mut self, what: &str) -> Result<String, GraphError> {
-        let len = self.u32(what)? as usize;
-        let start = self.pos;
-        let bytes = self.take_n(len, 1, what)?;
-        match std::str::from_utf8(bytes) {
-            Ok(s) => Ok(s.to_owned()),
-            Err(e) => Err(Reader::err_at(
-                start + e.valid_up_to(),
-                format!("{what} is not valid UTF-8"),
-            )),
-        }
-    }
-
-    /// `count × dim` `f32`s as `count` rows.
-    fn f32_rows(
-        &mut self,
-        count: usize,
-        dim: usize,
-        what: &str,
-    ) -> Result<Vec<Vec<f32>>, GraphError> {
-        let raw = self.take_n(count, dim.saturating_mul(4), what)?;
-        if dim == 0 {
-            return Ok(vec![Vec::new(); count]);
-        }
-        let (values, _) = raw.as_chunks::<4>();
-        Ok(values
-            .chunks_exact(dim)
-            .map(|row| row.iter().map(|b| f32::from_le_bytes(*b)).collect())
-            .collect())
-    }
-}
-
-/// Little-endian field access inside one fixed-size record.
-struct Rec<'a>(&'a [u8]);
-
-impl Rec<'_> {
-    fn u32(&self, at: usize) -> u32 {
-        u32::from_le_bytes([self.0[at], self.0[at + 1], self.0[at + 2], self.0[at + 3]])
-    }
-    fn f32(&self, at: usize) -> f32 {
-        f32::from_bits(self.u32(at))
-    }
-    fn u64(&self, at: usize) -> u64 {
-        let mut b = [0u8; 8];
-        b.copy_from_slice(&self.0[at..at + 8]);
-        u64::from_le_bytes(b)
-    }
-    fn f64(&self, at: usize) -> f64 {
-        f64::from_bits(self.u64(at))
-    }
-    fn f64x2(&self, at: usize) -> [f64; 2] {
-        [self.f64(at), self.f64(at + 8)]
-    }
-    fn f64x3(&self, at: usize) -> [f64; 3] {
-        [self.f64(at), self.f64(at + 8), self.f64(at + 16)]
-    }
-}
-
 fn opt<T>(v: u32, f: impl Fn(u32) -> T) -> Option<T> {
     (v != NONE).then(|| f(v))
 }
 
 /// Decodes a payload of version 1 (not yet validated).
 pub(crate) fn decode(payload: &[u8]) -> Result<ObjectPathGraph, GraphError> {
-    let mut r = Reader {
-        buf: payload,
-        pos: 0,
-    };
+    let mut r = PayloadReader::new(payload);
     let source = r.string("meta.source")?;
     let mapper_config_json = r.string("meta.mapper_config_json")?;
     let build_config_json = r.string("meta.build_config_json")?;
     let feature_dim = r.u32("feature_dim")?;
     let dim = feature_dim as usize;
 
-    let gh = Rec(r.take_n(1, GRID_HEADER_LEN, "grid header")?);
+    let gh = Record(r.take_n(1, GRID_HEADER_LEN, "grid header")?);
     let (width, height) = (gh.u32(24) as usize, gh.u32(28) as usize);
     let n_cells = (width as u64) * (height as u64);
     if n_cells > super::MAX_GRID_CELLS {
-        return Err(Reader::err_at(
-            r.pos - 8,
+        return Err(GraphError::from(DecodeError::at(
+            r.pos() - 8,
             format!(
                 "grid of {width} × {height} cells is over the limit of {}",
                 super::MAX_GRID_CELLS
             ),
-        ));
+        )));
     }
     let n_cells = n_cells as usize;
     let spec = GridSpec {
@@ -490,16 +385,16 @@ pub(crate) fn decode(payload: &[u8]) -> Result<ObjectPathGraph, GraphError> {
         width,
         height,
     };
-    let at = r.pos;
+    let at = r.pos();
     let raw = r.take_n(n_cells, 1, "grid cells")?;
     if let Some(i) = raw.iter().position(|&b| b > 2) {
-        return Err(Reader::err_at(
+        return Err(GraphError::from(DecodeError::at(
             at + i,
             format!(
                 "grid cell {i} has code {}; codes are 0 unknown, 1 free, 2 occupied",
                 raw[i]
             ),
-        ));
+        )));
     }
     // Checked above: one branch-free pass.
     const CELLS: [Cell; 3] = [Cell::Unknown, Cell::Free, Cell::Occupied];
@@ -522,7 +417,7 @@ pub(crate) fn decode(payload: &[u8]) -> Result<ObjectPathGraph, GraphError> {
     let mut rooms: Vec<Room> = raw
         .chunks_exact(ROOM_RECORD_LEN)
         .map(|c| {
-            let c = Rec(c);
+            let c = Record(c);
             Room {
                 id: RoomId(c.u32(0)),
                 label: String::new(),
@@ -539,7 +434,7 @@ pub(crate) fn decode(payload: &[u8]) -> Result<ObjectPathGraph, GraphError> {
     let doorways: Vec<Doorway> = raw
         .chunks_exact(DOORWAY_RECORD_LEN)
         .map(|c| {
-            let c = Rec(c);
+            let c = Record(c);
             Doorway {
                 rooms: [RoomId(c.u32(0)), RoomId(c.u32(4))],
                 center_xy_m: c.f64x2(8),
@@ -548,30 +443,30 @@ pub(crate) fn decode(payload: &[u8]) -> Result<ObjectPathGraph, GraphError> {
         })
         .collect();
 
-    let at = r.pos;
+    let at = r.pos();
     let raw = r.take_n(n_objects, OBJECT_RECORD_LEN, "object records")?;
     let mut objects = Vec::with_capacity(n_objects);
     let mut n_supporters_of = Vec::with_capacity(n_objects);
     for (i, c) in raw.chunks_exact(OBJECT_RECORD_LEN).enumerate() {
-        let c = Rec(c);
+        let c = Record(c);
         let rec_at = at + i * OBJECT_RECORD_LEN;
         let role = match c.0[100] {
             0 => ObjectRole::Supporter,
             1 => ObjectRole::Regular,
             other => {
-                return Err(Reader::err_at(
+                return Err(GraphError::from(DecodeError::at(
                     rec_at + 100,
                     format!(
                         "object at position {i}: role code {other}; codes are 0 supporter, 1 regular"
                     ),
-                ));
+                )));
             }
         };
         if c.0[101..104] != [0, 0, 0] {
-            return Err(Reader::err_at(
+            return Err(GraphError::from(DecodeError::at(
                 rec_at + 101,
                 format!("object at position {i}: reserved bytes are not 0"),
-            ));
+            )));
         }
         n_supporters_of.push(c.u32(104) as usize);
         objects.push(SceneObject {
@@ -596,7 +491,7 @@ pub(crate) fn decode(payload: &[u8]) -> Result<ObjectPathGraph, GraphError> {
     }
     // A sum of u32 counts fits in u64; checked against the bytes left before any allocation.
     let total: u64 = n_supporters_of.iter().map(|&n| n as u64).sum();
-    let at = r.pos;
+    let at = r.pos();
     let raw = r.take_n(
         usize::try_from(total).unwrap_or(usize::MAX),
         SUPPORTER_LEN,
@@ -612,16 +507,16 @@ pub(crate) fn decode(payload: &[u8]) -> Result<ObjectPathGraph, GraphError> {
                 2 => SupportKind::NextTo,
                 3 => SupportKind::Nearest,
                 other => {
-                    return Err(Reader::err_at(
+                    return Err(GraphError::from(DecodeError::at(
                         at + j * SUPPORTER_LEN + 4,
                         format!(
                             "object {}: support kind code {other}; codes are 0 on, 1 inside, 2 next_to, 3 nearest",
                             o.id
                         ),
-                    ));
+                    )));
                 }
             };
-            o.supporters.push((ObjectId(Rec(e).u32(0)), kind));
+            o.supporters.push((ObjectId(Record(e).u32(0)), kind));
         }
     }
     for (i, o) in objects.iter_mut().enumerate() {
@@ -629,23 +524,23 @@ pub(crate) fn decode(payload: &[u8]) -> Result<ObjectPathGraph, GraphError> {
         o.caption = r.string(&format!("object at position {i}: caption"))?;
     }
 
-    let at = r.pos;
+    let at = r.pos();
     let raw = r.take_n(n_relations, RELATION_RECORD_LEN, "relation records")?;
     let mut relations = Vec::with_capacity(n_relations);
     for (i, c) in raw.chunks_exact(RELATION_RECORD_LEN).enumerate() {
-        let c = Rec(c);
+        let c = Record(c);
         let label = match c.0[8] {
             0 => RelationLabel::OnTopOf,
             1 => RelationLabel::Inside,
             2 => RelationLabel::Under,
             3 => RelationLabel::NextTo,
             other => {
-                return Err(Reader::err_at(
+                return Err(GraphError::from(DecodeError::at(
                     at + i * RELATION_RECORD_LEN + 8,
                     format!(
                         "relation at position {i}: label code {other}; codes are 0 on_top_of, 1 inside, 2 under, 3 next_to"
                     ),
-                ));
+                )));
             }
         };
         relations.push(Relation {
@@ -656,12 +551,12 @@ pub(crate) fn decode(payload: &[u8]) -> Result<ObjectPathGraph, GraphError> {
         });
     }
 
-    let at = r.pos;
+    let at = r.pos();
     let raw = r.take_n(n_nodes, NODE_RECORD_LEN, "nav node records")?;
     let mut nodes = Vec::with_capacity(n_nodes);
     let mut n_kp_of = Vec::with_capacity(n_nodes);
     for (i, c) in raw.chunks_exact(NODE_RECORD_LEN).enumerate() {
-        let c = Rec(c);
+        let c = Record(c);
         let rec_at = at + i * NODE_RECORD_LEN;
         let kind = match c.0[4] {
             0 => NavNodeKind::Trajectory,
@@ -669,19 +564,19 @@ pub(crate) fn decode(payload: &[u8]) -> Result<ObjectPathGraph, GraphError> {
             2 => NavNodeKind::FreeSpace,
             3 => NavNodeKind::Bridge,
             other => {
-                return Err(Reader::err_at(
+                return Err(GraphError::from(DecodeError::at(
                     rec_at + 4,
                     format!(
                         "nav node at position {i}: kind code {other}; codes are 0 trajectory, 1 doorway, 2 free_space, 3 bridge"
                     ),
-                ));
+                )));
             }
         };
         if c.0[5..8] != [0, 0, 0] {
-            return Err(Reader::err_at(
+            return Err(GraphError::from(DecodeError::at(
                 rec_at + 5,
                 format!("nav node at position {i}: reserved bytes are not 0"),
-            ));
+            )));
         }
         n_kp_of.push(c.u32(28) as usize);
         nodes.push(NavNode {
@@ -694,34 +589,34 @@ pub(crate) fn decode(payload: &[u8]) -> Result<ObjectPathGraph, GraphError> {
     }
     let total_kp: u64 = n_kp_of.iter().map(|&n| n as u64).sum();
     let total_kp = usize::try_from(total_kp).unwrap_or(usize::MAX);
-    let at = r.pos;
+    let at = r.pos();
     let raw = r.take_n(total_kp, KEYPOINT_RECORD_LEN, "snapshot keypoint records")?;
     let mut keypoints = Vec::with_capacity(total_kp);
     let mut shared = Vec::with_capacity(total_kp);
     for (i, c) in raw.chunks_exact(KEYPOINT_RECORD_LEN).enumerate() {
-        let c = Rec(c);
+        let c = Record(c);
         let flags = c.0[24];
         let range_bits = c.u64(8);
         let object = opt(c.u32(20), ObjectId);
         let flag_at = at + i * KEYPOINT_RECORD_LEN + 24;
         if flags > 3 || (flags & 1 == 0 && range_bits != 0) {
-            return Err(Reader::err_at(
+            return Err(GraphError::from(DecodeError::at(
                 flag_at,
                 format!(
                     "snapshot keypoint {i}: flags {flags:#04x} with range bits {range_bits:#x}; bit 0 = has a range (else the range field is 0), bit 1 = shares its object's feature, no other bits"
                 ),
-            ));
+            )));
         }
         let shares = flags & 2 != 0;
         if shares && object.is_none_or(|o| o.index() >= objects.len()) {
-            return Err(Reader::err_at(
+            return Err(GraphError::from(DecodeError::at(
                 flag_at,
                 format!(
                     "snapshot keypoint {i}: shares the feature of object {}, which does not exist (the graph has {} objects)",
                     object.map_or("none".to_string(), |o| o.to_string()),
                     objects.len()
                 ),
-            ));
+            )));
         }
         shared.push(shares);
         keypoints.push(Keypoint {
@@ -755,7 +650,7 @@ pub(crate) fn decode(payload: &[u8]) -> Result<ObjectPathGraph, GraphError> {
     let edges: Vec<NavEdge> = raw
         .chunks_exact(EDGE_RECORD_LEN)
         .map(|c| {
-            let c = Rec(c);
+            let c = Record(c);
             NavEdge {
                 a: NavNodeId(c.u32(0)),
                 b: NavNodeId(c.u32(4)),
@@ -770,10 +665,10 @@ pub(crate) fn decode(payload: &[u8]) -> Result<ObjectPathGraph, GraphError> {
         .map(|b| opt(u32::from_le_bytes(*b), NavNodeId))
         .collect();
     if r.left() != 0 {
-        return Err(r.err(format!(
+        return Err(GraphError::from(r.err(format!(
             "{} bytes after the object goals; the payload should end here",
             r.left()
-        )));
+        ))));
     }
     Ok(ObjectPathGraph {
         meta: GraphMeta {

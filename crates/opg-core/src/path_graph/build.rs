@@ -255,331 +255,401 @@ pub fn build_path_graph_with_stats(
     cfg: &PathGraphConfig,
 ) -> Result<(PathGraph, PathGraphStats), PathGraphError> {
     let trav = traversability(scene, map, cfg)?;
-    let traj = trajectory_xy(map);
-    let mut stats = PathGraphStats {
-        navigable_cells: trav.navigable_count(),
-        ..Default::default()
-    };
-    if stats.navigable_cells == 0 {
+    let navigable_cells = trav.navigable_count();
+    if navigable_cells == 0 {
         return Err(PathGraphError::NoNavigableSpace {
             frames: map.frames.len(),
             snap_m: cfg.trajectory_snap_m,
             radius_m: cfg.robot_radius_m,
         });
     }
-    let objects = ObjectIndex::new(&scene.objects, cfg.snapshot_range_m);
-    let view_at = |cell: usize| {
-        objects.visible_from(
-            &trav,
-            trav.center_of(cell),
-            cfg.snapshot_range_m,
-            cfg.sight_tolerance_m,
-        )
+    let mut b = Builder {
+        objects: ObjectIndex::new(&scene.objects, cfg.snapshot_range_m),
+        trav: &trav,
+        cfg,
+        nodes: Nodes {
+            kind: Vec::new(),
+            cell: Vec::new(),
+            view: Vec::new(),
+            at_cell: vec![u32::MAX; trav.spec.len()],
+        },
+        edges: Vec::new(),
+        stats: PathGraphStats {
+            navigable_cells,
+            ..Default::default()
+        },
     };
-    let mut nodes = Nodes {
-        kind: Vec::new(),
-        cell: Vec::new(),
-        view: Vec::new(),
-        at_cell: vec![u32::MAX; trav.spec.len()],
-    };
-
-    // Step 2: doorway nodes.
-    let door_cells: Vec<Option<usize>> = scene
-        .doorways
-        .iter()
-        .map(|d| trav.nearest_navigable(d.center_xy_m, cfg.doorway_snap_m))
-        .collect();
-    let door_views: Vec<Vec<usize>> = door_cells
-        .par_iter()
-        .map(|c| c.map(view_at).unwrap_or_default())
-        .collect();
-    for (c, v) in door_cells.iter().zip(door_views) {
-        match c {
-            Some(c) => {
-                if nodes.add(NavNodeKind::Doorway, *c, v).is_some() {
-                    stats.doorway_nodes += 1;
-                }
-            }
-            None => stats.doorways_unplaced += 1,
-        }
-    }
-
-    // Step 3: trajectory nodes. Consecutive poses within `PLACE_STEP_M` of the last place
-    // (turning on the spot, or creeping) are one place: the view of a place changes little over
-    // a decimetre, and every place costs a visibility query.
-    const PLACE_STEP_M: f64 = 0.1;
-    let mut places: Vec<usize> = Vec::new();
-    for p in &traj {
-        let cell = trav
-            .spec
-            .cell_of(p[0], p[1])
-            .map(|(x, y)| trav.spec.index(x, y))
-            .filter(|&i| trav.navigable[i])
-            .or_else(|| trav.nearest_navigable(*p, cfg.trajectory_snap_m));
-        match cell {
-            Some(c)
-                if places.last().is_none_or(|&l| {
-                    let (a, b) = (trav.center_of(l), trav.center_of(c));
-                    norm_xy(a[0] - b[0], a[1] - b[1]) >= PLACE_STEP_M
-                }) =>
-            {
-                places.push(c)
-            }
-            Some(_) => {}
-            None => stats.poses_skipped += 1,
-        }
-    }
-    stats.poses_skipped += map.frames.len() - traj.len();
-    let place_views: Vec<Vec<usize>> = places.par_iter().map(|&c| view_at(c)).collect();
-    let mut last: Option<usize> = None;
-    for (&cell, view) in places.iter().zip(place_views) {
-        if let Some(l) = last
-            && (nodes.cell[l] == cell
-                || view_similarity(&view, &nodes.view[l]) >= cfg.view_similarity_threshold)
-        {
-            continue;
-        }
-        // The view changed (or this is the first place): return to a similar node nearby, if
-        // any (best similarity, then nearest, then lowest id), else add one.
-        let here = trav.center_of(cell);
-        let mut best: Option<(f64, f64, usize)> = None;
-        for (i, &c) in nodes.cell.iter().enumerate() {
-            let q = trav.center_of(c);
-            let d = norm_xy(q[0] - here[0], q[1] - here[1]);
-            if d > cfg.revisit_radius_m {
-                continue;
-            }
-            let s = view_similarity(&view, &nodes.view[i]);
-            if s >= cfg.view_similarity_threshold
-                && best.is_none_or(|(bs, bd, _)| s > bs || (s == bs && d < bd))
-            {
-                best = Some((s, d, i));
-            }
-        }
-        if let Some((_, _, i)) = best {
-            last = Some(i);
-            continue;
-        }
-        match nodes.add(NavNodeKind::Trajectory, cell, view) {
-            Some(i) => {
-                stats.trajectory_nodes += 1;
-                last = Some(i);
-            }
-            None => last = Some(nodes.at_cell[cell] as usize),
-        }
-    }
-
-    // Step 4: free-space nodes.
-    let rays = ((std::f64::consts::TAU * cfg.coverage_radius_m / trav.spec.resolution_m) * 1.5)
-        .ceil()
-        .max(8.0) as usize;
-    let mut covered = vec![false; trav.spec.len()];
-    // Sequential: marking is cheap (rays × radius cells per node), and one shared mask needs
-    // no merging.
-    let mark = |covered: &mut Vec<bool>, cells: &[usize]| {
-        for &c in cells {
-            trav.mark_in_sight(trav.center_of(c), cfg.coverage_radius_m, rays, covered);
-        }
-    };
-    mark(&mut covered, &nodes.cell);
-    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-    let cell_area = trav.spec.resolution_m * trav.spec.resolution_m;
-    for _round in 0..cfg.free_space_rounds {
-        let mut uncovered: Vec<usize> = (0..trav.spec.len())
-            .filter(|&i| trav.navigable[i] && !covered[i])
-            .collect();
-        if uncovered.is_empty() {
-            break;
-        }
-        let want = (uncovered.len() as f64 * cell_area * cfg.free_space_samples_per_m2).ceil();
-        let count = (want as usize)
-            .min(cfg.max_free_space_samples)
-            .min(uncovered.len())
-            .max(1);
-        // Partial Fisher–Yates: `count` distinct cells in random order.
-        for k in 0..count {
-            let j = rng.random_range(k..uncovered.len());
-            uncovered.swap(k, j);
-        }
-        let samples = &uncovered[..count];
-        stats.free_space_samples += count;
-        let views: Vec<Vec<usize>> = samples.par_iter().map(|&c| view_at(c)).collect();
-        // Greedy grouping: (first sample, members).
-        let mut groups: Vec<(usize, Vec<usize>)> = Vec::new();
-        for (k, &c) in samples.iter().enumerate() {
-            let p = trav.center_of(c);
-            let g = groups.iter().position(|(first, _)| {
-                let q = trav.center_of(samples[*first]);
-                norm_xy(q[0] - p[0], q[1] - p[1]) <= cfg.group_radius_m
-                    && view_similarity(&views[k], &views[*first]) >= cfg.group_similarity_threshold
-                    && trav.segment_clear(q, p)
-            });
-            match g {
-                Some(g) => groups[g].1.push(k),
-                None => groups.push((k, vec![k])),
-            }
-        }
-        let mut new_cells = Vec::new();
-        for (_, members) in &groups {
-            let n = members.len() as f64;
-            let mean = members.iter().fold([0.0, 0.0], |s, &k| {
-                let p = trav.center_of(samples[k]);
-                [s[0] + p[0] / n, s[1] + p[1] / n]
-            });
-            if let Some(c) = trav.nearest_navigable(mean, cfg.group_radius_m)
-                && nodes.at_cell[c] == u32::MAX
-            {
-                new_cells.push(c);
-                nodes.add(NavNodeKind::FreeSpace, c, Vec::new());
-                stats.free_space_nodes += 1;
-            }
-        }
-        let new_views: Vec<Vec<usize>> = new_cells.par_iter().map(|&c| view_at(c)).collect();
-        for (c, v) in new_cells.iter().zip(new_views) {
-            nodes.view[nodes.at_cell[*c] as usize] = v;
-        }
-        mark(&mut covered, &new_cells);
-    }
-
-    // Step 5: edges.
-    let mut edges = edges_among(&trav, &nodes.cell, 0, cfg.max_edge_length_m);
-
-    // Step 6: bridging.
-    let mut unreachable_from_main = false;
-    loop {
-        let comp = components(nodes.cell.len(), &edges);
-        let count = comp.iter().copied().max().map_or(0, |m| m + 1);
-        if count <= 1 || unreachable_from_main {
-            stats.components = count;
-            break;
-        }
-        let mut sizes = vec![0usize; count];
-        for &c in &comp {
-            sizes[c] += 1;
-        }
-        // Largest component; ties by lowest label (components are labelled by lowest node id).
-        let main = (0..count)
-            .max_by(|&a, &b| sizes[a].cmp(&sizes[b]).then(b.cmp(&a)))
-            .unwrap_or(0);
-        let sources: Vec<usize> = (0..nodes.cell.len())
-            .filter(|&i| comp[i] == main)
-            .map(|i| nodes.cell[i])
-            .collect();
-        let at_cell = &nodes.at_cell;
-        let path = trav.shortest_path_to(&sources, |c| {
-            at_cell[c] != u32::MAX && comp[at_cell[c] as usize] != main
-        });
-        let Some((path, _)) = path else {
-            unreachable_from_main = true;
-            continue;
-        };
-        let first_new = nodes.cell.len();
-        let pts: Vec<[f64; 2]> = path.iter().map(|&c| trav.center_of(c)).collect();
-        let keep = trav.pull(&pts, cfg.max_edge_length_m);
-        let last_i = path.len() - 1;
-        for &k in &keep[1..keep.len().saturating_sub(1)] {
-            if nodes
-                .add(NavNodeKind::Bridge, path[k], Vec::new())
-                .is_some()
-            {
-                stats.bridge_nodes += 1;
-            }
-        }
-        let added = nodes.cell.len() - first_new;
-        let new_views: Vec<Vec<usize>> = nodes.cell[first_new..]
-            .par_iter()
-            .map(|&c| view_at(c))
-            .collect();
-        for (k, v) in new_views.into_iter().enumerate() {
-            nodes.view[first_new + k] = v;
-        }
-        if added == 0 {
-            // The path joins two nodes in direct clear view but longer than an edge may be
-            // (cannot happen: the scan stops at the edge length), or at the same cell: add the
-            // edge from the path's ends directly.
-            let (s, t) = (
-                nodes.at_cell[path[0]] as usize,
-                nodes.at_cell[path[last_i]] as usize,
-            );
-            let (ps, pt) = (trav.center_of(path[0]), trav.center_of(path[last_i]));
-            edges.push(edge(s, t, ps, pt));
-        } else {
-            edges.extend(edges_among(
-                &trav,
-                &nodes.cell,
-                first_new,
-                cfg.max_edge_length_m,
-            ));
-        }
-        edges.sort_by_key(|x| (x.a, x.b));
-        edges.dedup_by(|x, y| (x.a, x.b) == (y.a, y.b));
-    }
-    // Step 7: shortcuts.
-    // Routes only get shorter as nodes are added, so a later round re-checks only the nodes
-    // that had a bad route and the nodes just added (against every node).
-    let mut active: Vec<bool> = vec![true; nodes.cell.len()];
-    for round in 0..cfg.shortcut_rounds {
-        let first_new = nodes.cell.len();
-        let proposals = shortcut_proposals(&trav, &nodes.cell, &edges, cfg, &active, round > 0);
-        active = proposals.iter().map(|p| !p.is_empty()).collect();
-        for chain in proposals {
-            // The chain's ends are nodes; each bend becomes a node, unless a node already lies
-            // within `shortcut_merge_m` in clear view of the chain's previous and next points
-            // (it then serves as the bend).
-            let mut prev_p = match chain.first() {
-                Some(&c) => trav.center_of(c),
-                None => continue,
-            };
-            for k in 1..chain.len().saturating_sub(1) {
-                let p = trav.center_of(chain[k]);
-                let next_p = trav.center_of(chain[k + 1]);
-                let substitute = nodes.cell.iter().map(|&q| trav.center_of(q)).find(|q| {
-                    norm_xy(q[0] - p[0], q[1] - p[1]) < cfg.shortcut_merge_m
-                        && trav.segment_clear(prev_p, *q)
-                        && trav.segment_clear(*q, next_p)
-                });
-                match substitute {
-                    Some(q) => prev_p = q,
-                    None => {
-                        if nodes
-                            .add(NavNodeKind::Bridge, chain[k], Vec::new())
-                            .is_some()
-                        {
-                            stats.shortcut_nodes += 1;
-                        }
-                        prev_p = p;
-                    }
-                }
-            }
-        }
-        if nodes.cell.len() == first_new {
-            break;
-        }
-        active.resize(nodes.cell.len(), true);
-        let new_views: Vec<Vec<usize>> = nodes.cell[first_new..]
-            .par_iter()
-            .map(|&c| view_at(c))
-            .collect();
-        for (k, v) in new_views.into_iter().enumerate() {
-            nodes.view[first_new + k] = v;
-        }
-        edges.extend(edges_among(
-            &trav,
-            &nodes.cell,
-            first_new,
-            cfg.max_edge_length_m,
-        ));
-        edges.sort_by_key(|x| (x.a, x.b));
-        edges.dedup_by(|x, y| (x.a, x.b) == (y.a, y.b));
-    }
+    b.add_doorway_nodes(scene);
+    b.add_trajectory_nodes(map);
+    let covered = b.add_free_space_nodes();
+    b.edges = edges_among(&trav, &b.nodes.cell, 0, cfg.max_edge_length_m);
+    b.bridge_components();
+    b.add_shortcuts();
+    let Builder {
+        nodes,
+        edges,
+        mut stats,
+        ..
+    } = b;
     // Step 7b: thin near-duplicate nodes.
     let (nodes, edges) = thin_nodes(&trav, nodes, edges, cfg, &mut stats);
     stats.edges = edges.len();
     stats.covered_cells = (0..trav.spec.len())
         .filter(|&i| trav.navigable[i] && covered[i])
         .count();
+    let graph = finish_nodes(&trav, scene, nodes, edges, cfg);
+    Ok((graph, stats))
+}
 
-    // Step 8: snapshots, rooms, goals.
+/// The path graph under construction: what each step of [`build_path_graph_with_stats`] reads
+/// and extends.
+struct Builder<'a> {
+    trav: &'a Traversability,
+    objects: ObjectIndex,
+    cfg: &'a PathGraphConfig,
+    nodes: Nodes,
+    edges: Vec<NavEdge>,
+    stats: PathGraphStats,
+}
+
+impl Builder<'_> {
+    /// The objects in line of sight of `cell` within the snapshot range (a place's view set).
+    fn view_at(&self, cell: usize) -> Vec<usize> {
+        self.objects.visible_from(
+            self.trav,
+            self.trav.center_of(cell),
+            self.cfg.snapshot_range_m,
+            self.cfg.sight_tolerance_m,
+        )
+    }
+
+    /// The view sets of the nodes from `first` on (added without one), in parallel.
+    fn fill_views_from(&mut self, first: usize) {
+        let views: Vec<Vec<usize>> = self.nodes.cell[first..]
+            .par_iter()
+            .map(|&c| self.view_at(c))
+            .collect();
+        for (k, v) in views.into_iter().enumerate() {
+            self.nodes.view[first + k] = v;
+        }
+    }
+
+    /// The edges of the nodes from `first` on, merged into the sorted, duplicate-free list.
+    fn add_edges_from(&mut self, first: usize) {
+        let more = edges_among(
+            self.trav,
+            &self.nodes.cell,
+            first,
+            self.cfg.max_edge_length_m,
+        );
+        self.edges.extend(more);
+        self.sort_edges();
+    }
+
+    fn sort_edges(&mut self) {
+        self.edges.sort_by_key(|x| (x.a, x.b));
+        self.edges.dedup_by(|x, y| (x.a, x.b) == (y.a, y.b));
+    }
+
+    /// Step 2: a node at the navigable cell nearest each doorway's centre.
+    fn add_doorway_nodes(&mut self, scene: &SceneGraph) {
+        let (trav, cfg) = (self.trav, self.cfg);
+        let door_cells: Vec<Option<usize>> = scene
+            .doorways
+            .iter()
+            .map(|d| trav.nearest_navigable(d.center_xy_m, cfg.doorway_snap_m))
+            .collect();
+        let door_views: Vec<Vec<usize>> = door_cells
+            .par_iter()
+            .map(|c| c.map(|c| self.view_at(c)).unwrap_or_default())
+            .collect();
+        for (c, v) in door_cells.iter().zip(door_views) {
+            match c {
+                Some(c) => {
+                    if self.nodes.add(NavNodeKind::Doorway, *c, v).is_some() {
+                        self.stats.doorway_nodes += 1;
+                    }
+                }
+                None => self.stats.doorways_unplaced += 1,
+            }
+        }
+    }
+
+    /// Step 3: trajectory nodes where the view changes.
+    fn add_trajectory_nodes(&mut self, map: &MapResult) {
+        let (trav, cfg) = (self.trav, self.cfg);
+        let traj = trajectory_xy(map);
+        // Consecutive poses within `PLACE_STEP_M` of the last place (turning on the spot, or
+        // creeping) are one place: the view of a place changes little over a decimetre, and
+        // every place costs a visibility query.
+        const PLACE_STEP_M: f64 = 0.1;
+        let mut places: Vec<usize> = Vec::new();
+        for p in &traj {
+            let cell = trav
+                .spec
+                .cell_of(p[0], p[1])
+                .map(|(x, y)| trav.spec.index(x, y))
+                .filter(|&i| trav.navigable[i])
+                .or_else(|| trav.nearest_navigable(*p, cfg.trajectory_snap_m));
+            match cell {
+                Some(c)
+                    if places.last().is_none_or(|&l| {
+                        let (a, b) = (trav.center_of(l), trav.center_of(c));
+                        norm_xy(a[0] - b[0], a[1] - b[1]) >= PLACE_STEP_M
+                    }) =>
+                {
+                    places.push(c)
+                }
+                Some(_) => {}
+                None => self.stats.poses_skipped += 1,
+            }
+        }
+        self.stats.poses_skipped += map.frames.len() - traj.len();
+        let place_views: Vec<Vec<usize>> = places.par_iter().map(|&c| self.view_at(c)).collect();
+        let nodes = &mut self.nodes;
+        let mut last: Option<usize> = None;
+        for (&cell, view) in places.iter().zip(place_views) {
+            if let Some(l) = last
+                && (nodes.cell[l] == cell
+                    || view_similarity(&view, &nodes.view[l]) >= cfg.view_similarity_threshold)
+            {
+                continue;
+            }
+            // The view changed (or this is the first place): return to a similar node nearby,
+            // if any (best similarity, then nearest, then lowest id), else add one.
+            let here = trav.center_of(cell);
+            let mut best: Option<(f64, f64, usize)> = None;
+            for (i, &c) in nodes.cell.iter().enumerate() {
+                let q = trav.center_of(c);
+                let d = norm_xy(q[0] - here[0], q[1] - here[1]);
+                if d > cfg.revisit_radius_m {
+                    continue;
+                }
+                let s = view_similarity(&view, &nodes.view[i]);
+                if s >= cfg.view_similarity_threshold
+                    && best.is_none_or(|(bs, bd, _)| s > bs || (s == bs && d < bd))
+                {
+                    best = Some((s, d, i));
+                }
+            }
+            if let Some((_, _, i)) = best {
+                last = Some(i);
+                continue;
+            }
+            match nodes.add(NavNodeKind::Trajectory, cell, view) {
+                Some(i) => {
+                    self.stats.trajectory_nodes += 1;
+                    last = Some(i);
+                }
+                None => last = Some(nodes.at_cell[cell] as usize),
+            }
+        }
+    }
+
+    /// Step 4: free-space nodes where no node sees; returns the coverage mask (navigable cells
+    /// some node sees within `coverage_radius_m`).
+    fn add_free_space_nodes(&mut self) -> Vec<bool> {
+        let (trav, cfg) = (self.trav, self.cfg);
+        let rays = ((std::f64::consts::TAU * cfg.coverage_radius_m / trav.spec.resolution_m) * 1.5)
+            .ceil()
+            .max(8.0) as usize;
+        let mut covered = vec![false; trav.spec.len()];
+        // Sequential: marking is cheap (rays × radius cells per node), and one shared mask needs
+        // no merging.
+        let mark = |covered: &mut Vec<bool>, cells: &[usize]| {
+            for &c in cells {
+                trav.mark_in_sight(trav.center_of(c), cfg.coverage_radius_m, rays, covered);
+            }
+        };
+        mark(&mut covered, &self.nodes.cell);
+        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+        let cell_area = trav.spec.resolution_m * trav.spec.resolution_m;
+        for _round in 0..cfg.free_space_rounds {
+            let mut uncovered: Vec<usize> = (0..trav.spec.len())
+                .filter(|&i| trav.navigable[i] && !covered[i])
+                .collect();
+            if uncovered.is_empty() {
+                break;
+            }
+            let want = (uncovered.len() as f64 * cell_area * cfg.free_space_samples_per_m2).ceil();
+            let count = (want as usize)
+                .min(cfg.max_free_space_samples)
+                .min(uncovered.len())
+                .max(1);
+            // Partial Fisher–Yates: `count` distinct cells in random order.
+            for k in 0..count {
+                let j = rng.random_range(k..uncovered.len());
+                uncovered.swap(k, j);
+            }
+            let samples = &uncovered[..count];
+            self.stats.free_space_samples += count;
+            let views: Vec<Vec<usize>> = samples.par_iter().map(|&c| self.view_at(c)).collect();
+            // Greedy grouping: (first sample, members).
+            let mut groups: Vec<(usize, Vec<usize>)> = Vec::new();
+            for (k, &c) in samples.iter().enumerate() {
+                let p = trav.center_of(c);
+                let g = groups.iter().position(|(first, _)| {
+                    let q = trav.center_of(samples[*first]);
+                    norm_xy(q[0] - p[0], q[1] - p[1]) <= cfg.group_radius_m
+                        && view_similarity(&views[k], &views[*first])
+                            >= cfg.group_similarity_threshold
+                        && trav.segment_clear(q, p)
+                });
+                match g {
+                    Some(g) => groups[g].1.push(k),
+                    None => groups.push((k, vec![k])),
+                }
+            }
+            let first_new = self.nodes.cell.len();
+            for (_, members) in &groups {
+                let n = members.len() as f64;
+                let mean = members.iter().fold([0.0, 0.0], |s, &k| {
+                    let p = trav.center_of(samples[k]);
+                    [s[0] + p[0] / n, s[1] + p[1] / n]
+                });
+                if let Some(c) = trav.nearest_navigable(mean, cfg.group_radius_m)
+                    && self.nodes.at_cell[c] == u32::MAX
+                {
+                    self.nodes.add(NavNodeKind::FreeSpace, c, Vec::new());
+                    self.stats.free_space_nodes += 1;
+                }
+            }
+            self.fill_views_from(first_new);
+            mark(&mut covered, &self.nodes.cell[first_new..]);
+        }
+        covered
+    }
+
+    /// Step 6: while the graph has several components, bridge nodes along the shortest
+    /// free-space path from the largest one to the nearest node of another.
+    fn bridge_components(&mut self) {
+        let (trav, cfg) = (self.trav, self.cfg);
+        loop {
+            let comp = components(self.nodes.cell.len(), &self.edges);
+            let count = comp.iter().copied().max().map_or(0, |m| m + 1);
+            self.stats.components = count;
+            if count <= 1 {
+                return;
+            }
+            let mut sizes = vec![0usize; count];
+            for &c in &comp {
+                sizes[c] += 1;
+            }
+            // Largest component; ties by lowest label (components are labelled by lowest node
+            // id).
+            let main = (0..count)
+                .max_by(|&a, &b| sizes[a].cmp(&sizes[b]).then(b.cmp(&a)))
+                .unwrap_or(0);
+            let sources: Vec<usize> = (0..self.nodes.cell.len())
+                .filter(|&i| comp[i] == main)
+                .map(|i| self.nodes.cell[i])
+                .collect();
+            let at_cell = &self.nodes.at_cell;
+            let path = trav.shortest_path_to(&sources, |c| {
+                at_cell[c] != u32::MAX && comp[at_cell[c] as usize] != main
+            });
+            // No other component is reachable through free space: the count stands.
+            let Some((path, _)) = path else {
+                return;
+            };
+            let first_new = self.nodes.cell.len();
+            let pts: Vec<[f64; 2]> = path.iter().map(|&c| trav.center_of(c)).collect();
+            let keep = trav.pull(&pts, cfg.max_edge_length_m);
+            let last_i = path.len() - 1;
+            for &k in &keep[1..keep.len().saturating_sub(1)] {
+                if self
+                    .nodes
+                    .add(NavNodeKind::Bridge, path[k], Vec::new())
+                    .is_some()
+                {
+                    self.stats.bridge_nodes += 1;
+                }
+            }
+            let added = self.nodes.cell.len() - first_new;
+            self.fill_views_from(first_new);
+            if added == 0 {
+                // The path joins two nodes in direct clear view but longer than an edge may be
+                // (cannot happen: the scan stops at the edge length), or at the same cell: add
+                // the edge from the path's ends directly.
+                let (s, t) = (
+                    self.nodes.at_cell[path[0]] as usize,
+                    self.nodes.at_cell[path[last_i]] as usize,
+                );
+                let (ps, pt) = (trav.center_of(path[0]), trav.center_of(path[last_i]));
+                self.edges.push(edge(s, t, ps, pt));
+                self.sort_edges();
+            } else {
+                self.add_edges_from(first_new);
+            }
+        }
+    }
+
+    /// Step 7: nodes at the bends of free-space paths that the graph's routes detour around.
+    /// Routes only get shorter as nodes are added, so a later round re-checks only the nodes
+    /// that had a bad route and the nodes just added (against every node).
+    fn add_shortcuts(&mut self) {
+        let (trav, cfg) = (self.trav, self.cfg);
+        let mut active: Vec<bool> = vec![true; self.nodes.cell.len()];
+        for round in 0..cfg.shortcut_rounds {
+            let first_new = self.nodes.cell.len();
+            let proposals =
+                shortcut_proposals(trav, &self.nodes.cell, &self.edges, cfg, &active, round > 0);
+            active = proposals.iter().map(|p| !p.is_empty()).collect();
+            for chain in proposals {
+                // The chain's ends are nodes; each bend becomes a node, unless a node already
+                // lies within `shortcut_merge_m` in clear view of the chain's previous and next
+                // points (it then serves as the bend).
+                let mut prev_p = match chain.first() {
+                    Some(&c) => trav.center_of(c),
+                    None => continue,
+                };
+                for k in 1..chain.len().saturating_sub(1) {
+                    let p = trav.center_of(chain[k]);
+                    let next_p = trav.center_of(chain[k + 1]);
+                    let substitute = self
+                        .nodes
+                        .cell
+                        .iter()
+                        .map(|&q| trav.center_of(q))
+                        .find(|q| {
+                            norm_xy(q[0] - p[0], q[1] - p[1]) < cfg.shortcut_merge_m
+                                && trav.segment_clear(prev_p, *q)
+                                && trav.segment_clear(*q, next_p)
+                        });
+                    match substitute {
+                        Some(q) => prev_p = q,
+                        None => {
+                            if self
+                                .nodes
+                                .add(NavNodeKind::Bridge, chain[k], Vec::new())
+                                .is_some()
+                            {
+                                self.stats.shortcut_nodes += 1;
+                            }
+                            prev_p = p;
+                        }
+                    }
+                }
+            }
+            if self.nodes.cell.len() == first_new {
+                return;
+            }
+            active.resize(self.nodes.cell.len(), true);
+            self.fill_views_from(first_new);
+            self.add_edges_from(first_new);
+        }
+    }
+}
+
+/// Step 8: each node's snapshot ([`snapshot`]) and room, and per object the closest node that
+/// sees it.
+fn finish_nodes(
+    trav: &Traversability,
+    scene: &SceneGraph,
+    nodes: Nodes,
+    edges: Vec<NavEdge>,
+    cfg: &PathGraphConfig,
+) -> PathGraph {
     let positions: Vec<[f64; 2]> = nodes.cell.iter().map(|&c| trav.center_of(c)).collect();
     let snapshots: Vec<_> = (0..positions.len())
         .into_par_iter()
@@ -613,15 +683,14 @@ pub fn build_path_graph_with_stats(
             snapshot,
         })
         .collect();
-    let graph = PathGraph {
+    PathGraph {
         nodes: graph_nodes,
         edges,
         object_goals: goal
             .into_iter()
             .map(|g| g.map(|(_, i)| NavNodeId(i as u32)))
             .collect(),
-    };
-    Ok((graph, stats))
+    }
 }
 
 /// Per node, the cells where nodes would shorten its worst route (paper §III-C leaves route
@@ -701,8 +770,8 @@ fn graph_distances(adj: &[Vec<(usize, f64)>], source: usize, max_m: f64) -> Vec<
     let mut dist = vec![f64::INFINITY; adj.len()];
     let mut heap = std::collections::BinaryHeap::new();
     dist[source] = 0.0;
-    heap.push(Reverse((super::traversability::OrdF64(0.0), source)));
-    while let Some(Reverse((super::traversability::OrdF64(d), i))) = heap.pop() {
+    heap.push(Reverse((crate::ordered::OrdF64(0.0), source)));
+    while let Some(Reverse((crate::ordered::OrdF64(d), i))) = heap.pop() {
         if d > dist[i] {
             continue;
         }
@@ -710,7 +779,7 @@ fn graph_distances(adj: &[Vec<(usize, f64)>], source: usize, max_m: f64) -> Vec<
             let nd = d + w;
             if nd < dist[j] && nd <= max_m {
                 dist[j] = nd;
-                heap.push(Reverse((super::traversability::OrdF64(nd), j)));
+                heap.push(Reverse((crate::ordered::OrdF64(nd), j)));
             }
         }
     }
@@ -848,20 +917,8 @@ fn bounded_distances(
     skip: usize,
     limit: f64,
 ) -> BTreeMap<usize, f64> {
+    use crate::ordered::OrdF64 as D;
     use std::cmp::Reverse;
-    #[derive(PartialEq)]
-    struct D(f64);
-    impl Eq for D {}
-    impl PartialOrd for D {
-        fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
-            Some(self.cmp(o))
-        }
-    }
-    impl Ord for D {
-        fn cmp(&self, o: &Self) -> std::cmp::Ordering {
-            self.0.total_cmp(&o.0)
-        }
-    }
     let mut best: BTreeMap<usize, f64> = BTreeMap::new();
     let mut heap = std::collections::BinaryHeap::new();
     best.insert(source, 0.0);

@@ -5,6 +5,7 @@
 //! shortest free-space paths.
 
 use super::raster::for_each_cell_on_segment;
+use crate::ordered::OrdF64;
 use crate::scene_graph::{Cell, GridSpec, SceneGraph, squared_edt};
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -638,20 +639,5 @@ pub(crate) fn index_of(spec: &GridSpec, ix: i64, iy: i64) -> Option<usize> {
         None
     } else {
         Some(spec.index(ix as usize, iy as usize))
-    }
-}
-
-/// A total order on finite `f64` for the heaps.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub(crate) struct OrdF64(pub(crate) f64);
-impl Eq for OrdF64 {}
-impl PartialOrd for OrdF64 {
-    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
-        Some(self.cmp(other))
-    }
-}
-impl Ord for OrdF64 {
-    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        self.0.total_cmp(&other.0)
     }
 }
