@@ -15,11 +15,14 @@
 
 pub mod build;
 mod codec;
+// Test and benchmark fixtures (a small hand-made graph): not part of the public API.
+#[doc(hidden)]
 pub mod example;
 pub mod export;
 pub mod node_link;
 pub mod summary;
 
+#[doc(hidden)]
 pub use example::{example_graph, example_observation, observation_near};
 
 use crate::container::{self, ContainerError, Kind};

@@ -46,6 +46,8 @@ mod config;
 mod index;
 mod mapper;
 mod structure;
+// The benchmarks' synthetic segment stream: not part of the public API.
+#[doc(hidden)]
 pub mod synthetic;
 mod types;
 mod voxel;

@@ -16,7 +16,7 @@
 //!   node ids (what `opg localize` and the E3 experiment use), re-ranked by geometric
 //!   verification ([`verify`](mod@verify)).
 //! - [`kernels`]: the shift score, the heading convention and the prefilter bound.
-//! - [`bench`](mod@bench): synthetic workloads and timed figures for `opg bench`.
+//! - `bench` (hidden): synthetic workloads and timed figures for `opg bench`.
 //!
 //! **Heading convention.** Bin `b` is centred on bearing `b · 2π/N` in the descriptor's frame.
 //! The score of shift `k` is `⟨q, shift_k(s)⟩` with `shift_k(s)[b] = s[(b + k) mod N]`. When the
@@ -25,9 +25,11 @@
 //! refined between bins by a parabola through the neighbouring shift scores
 //! ([`Match::heading_rad`]).
 //!
-//! The crate reads no clock and does no I/O (except [`bench`](mod@bench), which times queries).
+//! The crate reads no clock and does no I/O (except `bench` (hidden), which times queries).
 #![deny(missing_docs)]
 
+// Synthetic workloads timed by `opg bench`: not part of the public API.
+#[doc(hidden)]
 pub mod bench;
 mod config;
 mod descriptor;

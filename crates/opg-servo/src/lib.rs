@@ -14,9 +14,9 @@
 //!   paper; the executor's optional `range_aid`);
 //! - [`approach`]: the final approach to a queried object once its goal node is reached (beyond
 //!   the paper; E2);
-//! - [`bench`]: a self-timed servo step for `opg bench` (the only code here that reads a clock).
+//! - `bench` (hidden): a self-timed servo step for `opg bench` (the only code here that reads a clock).
 //!
-//! Everything outside [`bench`] is pure: a function of (observation, snapshot, configuration,
+//! Everything outside `bench` (hidden) is pure: a function of (observation, snapshot, configuration,
 //! dt) — no clock, no I/O, no global state.
 //!
 //! ## Frames
@@ -32,6 +32,8 @@
 #![deny(missing_docs)]
 
 pub mod approach;
+// A self-timed servo step for `opg bench`: not part of the public API.
+#[doc(hidden)]
 pub mod bench;
 pub mod executor;
 pub mod law;
