@@ -565,36 +565,6 @@ fn inspect(a: cli::InspectArgs) -> Result<()> {
     Ok(())
 }
 
-/// What `opg localize --json` prints.
-#[derive(Serialize)]
-struct LocalizeReport {
-    graph: String,
-    observation: String,
-    keypoints: usize,
-    /// Nodes that have a snapshot (the others cannot be told apart by their view).
-    nodes_indexed: usize,
-    matches: Vec<LocalizedNode>,
-    /// Building the node descriptors and answering the query (ms).
-    index_ms: f64,
-    query_ms: f64,
-}
-
-#[derive(Serialize)]
-struct LocalizedNode {
-    rank: usize,
-    node: u32,
-    kind: opg_core::path_graph::NavNodeKind,
-    room: Option<String>,
-    position_xy_m: [f64; 2],
-    score: f32,
-    heading_rad: f64,
-    heading_deg: f64,
-    /// The robot's estimated offset from the node (m, world frame), when verification placed it.
-    offset_xy_m: Option<[f64; 2]>,
-    /// Detections paired with this node's snapshot (the node that placed the robot).
-    inliers: usize,
-}
-
 fn localize(a: cli::LocalizeArgs) -> Result<()> {
     use opg_retrieve::GraphLocalizer;
     let (graph, _) = load_graph(&a.graph)?;
@@ -626,66 +596,20 @@ fn localize(a: cli::LocalizeArgs) -> Result<()> {
         )
     })?;
     let query_ms = t1.elapsed().as_secs_f64() * 1e3;
-    let matches: Vec<LocalizedNode> = found
-        .iter()
-        .enumerate()
-        .map(|(i, m)| {
-            let n = &graph.path.nodes[m.node.index()];
-            LocalizedNode {
-                rank: i + 1,
-                node: m.node.0,
-                kind: n.kind,
-                room: n
-                    .room
-                    .and_then(|r| graph.scene.rooms.get(r.index()))
-                    .map(|r| r.label.clone()),
-                position_xy_m: n.position_xy_m,
-                score: m.score,
-                heading_rad: m.heading_rad,
-                heading_deg: m.heading_rad.to_degrees(),
-                offset_xy_m: m.offset_xy_m,
-                inliers: m.inliers,
-            }
-        })
-        .collect();
-    let report = LocalizeReport {
-        graph: a.graph.display().to_string(),
-        observation: a.observation.display().to_string(),
-        keypoints: obs.keypoints.len(),
-        nodes_indexed: loc.len(),
-        matches,
+    let report = opg_retrieve::LocalizeReport::new(
+        &graph,
+        &loc,
+        &found,
+        &a.graph.display().to_string(),
+        &a.observation.display().to_string(),
+        obs.keypoints.len(),
         index_ms,
         query_ms,
-    };
+    );
     if a.output.json {
         return print_json(&report);
     }
-    println!(
-        "{} keypoints against {} nodes with a view ({} without); index {:.1} ms, query {:.2} ms",
-        report.keypoints,
-        report.nodes_indexed,
-        loc.skipped(),
-        index_ms,
-        query_ms
-    );
-    println!(
-        "{:>4} {:>6} {:<11} {:<14} {:>16} {:>7} {:>9} {:>16}",
-        "rank", "node", "kind", "room", "position (m)", "score", "heading", "offset (m)"
-    );
-    for m in &report.matches {
-        println!(
-            "{:>4} {:>6} {:<11} {:<14} {:>16} {:>7.3} {:>8.1}° {:>16}",
-            m.rank,
-            m.node,
-            serde_json::to_value(m.kind)?.as_str().unwrap_or("?"),
-            m.room.as_deref().unwrap_or("-"),
-            format!("({:.2}, {:.2})", m.position_xy_m[0], m.position_xy_m[1]),
-            m.score,
-            m.heading_deg,
-            m.offset_xy_m
-                .map_or("-".into(), |o| format!("({:+.2}, {:+.2})", o[0], o[1]))
-        );
-    }
+    print!("{}", report.to_text());
     Ok(())
 }
 

@@ -39,6 +39,18 @@ pub enum NavNodeKind {
     Bridge,
 }
 
+impl NavNodeKind {
+    /// The snake_case name (as in JSON and the exports).
+    pub fn name(self) -> &'static str {
+        match self {
+            NavNodeKind::Trajectory => "trajectory",
+            NavNodeKind::Doorway => "doorway",
+            NavNodeKind::FreeSpace => "free_space",
+            NavNodeKind::Bridge => "bridge",
+        }
+    }
+}
+
 /// A navigation node.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct NavNode {

@@ -18,9 +18,7 @@
 
 use super::SceneRun;
 use opg_core::ordered::OrdF64;
-use opg_core::path_graph::{
-    NavNodeKind, PathGraph, PathGraphConfig, PathGraphStats, Traversability,
-};
+use opg_core::path_graph::{PathGraph, PathGraphConfig, PathGraphStats, Traversability};
 use opg_core::scene_graph::SceneGraph;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -164,12 +162,7 @@ pub fn score_path_graph(
     let largest = sizes.iter().copied().max().unwrap_or(0);
     let mut nodes_by_kind = BTreeMap::new();
     for node in &graph.nodes {
-        let k = match node.kind {
-            NavNodeKind::Trajectory => "trajectory",
-            NavNodeKind::Doorway => "doorway",
-            NavNodeKind::FreeSpace => "free_space",
-            NavNodeKind::Bridge => "bridge",
-        };
+        let k = node.kind.name();
         *nodes_by_kind.entry(k.to_string()).or_insert(0) += 1;
     }
     // Pairs: seeded, distinct, ≥ 1 m apart, in one component; at most 50 tries per pair.

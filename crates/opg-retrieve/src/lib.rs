@@ -15,6 +15,7 @@
 //! - [`GraphLocalizer`]: a localiser over a navigation graph's node snapshots, answering in
 //!   node ids (what `opg localize` and the E3 experiment use), re-ranked by geometric
 //!   verification ([`verify`](mod@verify)).
+//! - [`LocalizeReport`]: what `opg localize` prints (JSON or a table).
 //! - [`kernels`]: the shift score, the heading convention and the prefilter bound.
 //! - `bench` (hidden): synthetic workloads and timed figures for `opg bench`.
 //!
@@ -39,6 +40,7 @@ mod index;
 pub mod kernels;
 mod localizer;
 mod projection;
+mod report;
 pub mod verify;
 
 pub use config::{DescriptorConfig, IndexConfig, MAX_BINS, MAX_DIM};
@@ -48,3 +50,4 @@ pub use graph::{GraphLocalizer, NodeMatch, VERIFY_CANDIDATES};
 pub use index::{DescriptorIndex, Match};
 pub use localizer::Localizer;
 pub use projection::Projection;
+pub use report::{LocalizeReport, LocalizedNode};

@@ -43,12 +43,7 @@ fn dot_escape(s: &str) -> String {
 
 /// The snake_case name of a nav node kind.
 pub fn kind_name(k: NavNodeKind) -> &'static str {
-    match k {
-        NavNodeKind::Trajectory => "trajectory",
-        NavNodeKind::Doorway => "doorway",
-        NavNodeKind::FreeSpace => "free_space",
-        NavNodeKind::Bridge => "bridge",
-    }
+    k.name()
 }
 
 fn role_name(r: ObjectRole) -> &'static str {
