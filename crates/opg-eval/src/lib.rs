@@ -2,7 +2,7 @@
 //!
 //! `opg eval`: the evaluation harness that reproduces the paper's experiments
 //! (docs/evaluation.md, `docs/eval.md`): mapping, scene-graph and path-graph scores and E1–E6,
-//! written as `report.json` / `report.md`; also `opg bench` ([`bench`]) and `opg demo`
+//! written as `report.json` / `report.md`; also `opg bench` ([`bench`](mod@bench)) and `opg demo`
 //! ([`demo`]). It sits on top of every other crate: worlds, sensors and the simulated robot
 //! come from `opg-sim`, pictures from `opg-viz`.
 //!
