@@ -40,7 +40,7 @@ pub const DEFAULT_MAX_FILE_BYTES: u64 = 4 << 30;
 pub enum Kind {
     /// The mapper's output, `*.fused` ([`crate::fused`]).
     Fused,
-    /// The object–path graph, `*.opg` (a later issue).
+    /// The object–path graph, `*.opg` ([`crate::graph`]).
     Graph,
 }
 

@@ -1,8 +1,13 @@
 //! # opg-core
 //!
-//! The data model and file formats of **opg** (object–path graphs, see `docs/design.md`), and —
-//! as later issues land — segment fusion (`mapping`, paper §III-A), the object scene graph
-//! (§III-B), the path graph (§III-C) and routing (§III-D.3).
+//! The data model and file formats of **opg** (object–path graphs, see `docs/architecture.md`),
+//! segment fusion ([`mapping`], paper §III-A), the object scene graph ([`scene_graph`], §III-B),
+//! the path graph ([`path_graph`], §III-C), routing ([`route`], §III-D.3) and the object query
+//! ([`query`], §IV-A).
+//!
+//! Cargo features (both on by default): `recording`, the MCAP recording format
+//! ([`recording`]'s reader and writer; without it the crate is pure Rust), and
+//! `bundled-phrases`, the bundled all-MiniLM-L6-v2 phrase table (`query::bundled`).
 //!
 //! This crate does no I/O beyond its file formats, reads no clock and holds no global state.
 //!
