@@ -75,49 +75,6 @@ fn compression(c: CompressionArg) -> Compression {
     }
 }
 
-#[derive(Serialize)]
-struct SceneCounts {
-    name: String,
-    rooms: usize,
-    walls: usize,
-    doors: usize,
-    objects: usize,
-    supporters: usize,
-    regular_objects: usize,
-    categories: usize,
-}
-
-fn counts(scene: &Scene) -> SceneCounts {
-    let supporters = scene.objects.iter().filter(|o| o.support.is_none()).count();
-    let categories: std::collections::BTreeSet<&str> =
-        scene.objects.iter().map(|o| o.category.as_str()).collect();
-    SceneCounts {
-        name: scene.name.clone(),
-        rooms: scene.rooms.len(),
-        walls: scene.walls.len(),
-        doors: scene.doors.len(),
-        objects: scene.objects.len(),
-        supporters,
-        regular_objects: scene.objects.len() - supporters,
-        categories: categories.len(),
-    }
-}
-
-fn print_counts(c: &SceneCounts, path: &Path) {
-    println!(
-        "{}: {} rooms, {} doors, {} walls, {} objects ({} supporters, {} regular, {} categories) → {}",
-        c.name,
-        c.rooms,
-        c.doors,
-        c.walls,
-        c.objects,
-        c.supporters,
-        c.regular_objects,
-        c.categories,
-        path.display()
-    );
-}
-
 fn generate(a: cli::GenerateArgs) -> Result<()> {
     let cfg = opg_sim::world::generate::GenerateConfig {
         rooms: a.rooms,
@@ -125,11 +82,11 @@ fn generate(a: cli::GenerateArgs) -> Result<()> {
     };
     let scene = opg_sim::world::generate::generate_apartment(a.seed, &cfg)?;
     scene.save(&a.output)?;
-    let c = counts(&scene);
+    let c = scene.counts();
     if a.out.json {
         print_json(&c)
     } else {
-        print_counts(&c, &a.output);
+        println!("{}", c.to_text(&a.output));
         Ok(())
     }
 }
@@ -160,17 +117,17 @@ fn import(a: cli::ImportArgs) -> Result<()> {
     #[derive(Serialize)]
     struct Out<'a> {
         #[serde(flatten)]
-        counts: SceneCounts,
+        counts: opg_sim::world::SceneCounts,
         report: &'a procthor::ImportReport,
     }
     let out = Out {
-        counts: counts(&scene),
+        counts: scene.counts(),
         report: &report,
     };
     if a.out.json {
         return print_json(&out);
     }
-    print_counts(&out.counts, &a.output);
+    println!("{}", out.counts.to_text(&a.output));
     for w in &report.warnings {
         eprintln!("warning: {w}");
     }

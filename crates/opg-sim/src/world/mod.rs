@@ -4,4 +4,4 @@ pub mod generate;
 pub mod procthor;
 pub mod scene;
 
-pub use scene::{Door, Object, Relation, Room, Scene, SceneError, Support, Wall};
+pub use scene::{Door, Object, Relation, Room, Scene, SceneCounts, SceneError, Support, Wall};

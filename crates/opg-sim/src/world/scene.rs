@@ -603,6 +603,45 @@ fn finite(field: &str, values: &[f64]) -> Result<(), SceneError> {
     }
 }
 
+/// What `opg world generate` and `opg world import-procthor` report about a scene.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub struct SceneCounts {
+    /// The scene's name.
+    pub name: String,
+    /// Rooms.
+    pub rooms: usize,
+    /// Wall segments.
+    pub walls: usize,
+    /// Doors.
+    pub doors: usize,
+    /// Objects.
+    pub objects: usize,
+    /// Objects without a support parent (furniture).
+    pub supporters: usize,
+    /// Objects with one.
+    pub regular_objects: usize,
+    /// Distinct categories.
+    pub categories: usize,
+}
+
+impl SceneCounts {
+    /// One line: the counts and where the scene was written.
+    pub fn to_text(&self, written_to: &std::path::Path) -> String {
+        format!(
+            "{}: {} rooms, {} doors, {} walls, {} objects ({} supporters, {} regular, {} categories) → {}",
+            self.name,
+            self.rooms,
+            self.doors,
+            self.walls,
+            self.objects,
+            self.supporters,
+            self.regular_objects,
+            self.categories,
+            written_to.display()
+        )
+    }
+}
+
 impl From<Relation> for opg_viz::Relation {
     fn from(r: Relation) -> Self {
         match r {
@@ -614,6 +653,23 @@ impl From<Relation> for opg_viz::Relation {
 }
 
 impl Scene {
+    /// How many rooms, walls, doors and objects (by role and category) the scene has.
+    pub fn counts(&self) -> SceneCounts {
+        let supporters = self.objects.iter().filter(|o| o.support.is_none()).count();
+        let categories: std::collections::BTreeSet<&str> =
+            self.objects.iter().map(|o| o.category.as_str()).collect();
+        SceneCounts {
+            name: self.name.clone(),
+            rooms: self.rooms.len(),
+            walls: self.walls.len(),
+            doors: self.doors.len(),
+            objects: self.objects.len(),
+            supporters,
+            regular_objects: self.objects.len() - supporters,
+            categories: categories.len(),
+        }
+    }
+
     /// What `opg world show` draws of this scene ([`opg_viz::scene_svg`]).
     pub fn picture(&self) -> opg_viz::ScenePicture {
         opg_viz::ScenePicture {
