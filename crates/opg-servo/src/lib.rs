@@ -12,6 +12,9 @@
 //!   without stopping, re-acquisition, re-localisation requests, timeouts;
 //! - [`position`]: range-aided position fixes of a node from matched keypoints (beyond the
 //!   paper; the executor's optional `range_aid`);
+//! - [`navigator`]: the [`Navigator`], localiser (opg-retrieve's verified `GraphLocalizer`),
+//!   router and executor behind one pure `step(observation, odometry delta, dt)` → command +
+//!   events, with the re-localise / re-plan policy and goals by node, object or text;
 //! - [`approach`]: the final approach to a queried object once its goal node is reached (beyond
 //!   the paper; E2);
 //! - [`bench`]: a self-timed servo step for `opg bench` (the only code here that reads a clock).
@@ -36,6 +39,7 @@ pub mod bench;
 pub mod executor;
 pub mod law;
 pub mod matching;
+pub mod navigator;
 pub mod position;
 
 pub use approach::{ApproachConfig, ApproachStep, ApproachTarget, approach_step};
@@ -48,6 +52,10 @@ pub use law::{
     servo_step,
 };
 pub use matching::{Match, MatchConfig, Snapshot, distinctive, match_keypoints};
+pub use navigator::{
+    GiveUpReason, NavEvent, NavState, NavStep, Navigator, NavigatorConfig, NavigatorError,
+    PreparedGraph, ServoMode, usable_keypoints,
+};
 pub use position::{RangeAid, RangeFix, range_fix};
 
 /// What is wrong with a snapshot, a configuration or a route.
