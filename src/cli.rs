@@ -68,6 +68,24 @@ pub enum KinematicsArg {
     Holonomic,
 }
 
+/// The servo law of `opg sim nav` and `opg eval` (`opg_servo::ServoMode`).
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum ServoArg {
+    /// Range-aided execution (beyond the paper): position fixes from the keypoints' ranges.
+    RangeAided,
+    /// The paper's bearing-only law, no range aid.
+    BearingOnly,
+}
+
+impl From<ServoArg> for opg_servo::ServoMode {
+    fn from(a: ServoArg) -> Self {
+        match a {
+            ServoArg::RangeAided => opg_servo::ServoMode::RangeAided,
+            ServoArg::BearingOnly => opg_servo::ServoMode::BearingOnly,
+        }
+    }
+}
+
 /// `opg sim nav`.
 #[derive(Debug, Args)]
 pub struct SimNavArgs {
@@ -87,6 +105,9 @@ pub struct SimNavArgs {
     /// Kinematics of the robot.
     #[arg(long, value_enum, default_value_t = KinematicsArg::Unicycle)]
     pub kinematics: KinematicsArg,
+    /// The servo law.
+    #[arg(long, value_enum, default_value_t = ServoArg::RangeAided)]
+    pub servo: ServoArg,
     /// Seed of the start heading, sensor noise and odometry errors.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -441,6 +462,9 @@ pub struct EvalArgs {
     /// Seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// The servo law E2, E5 and E6 drive with (E4 always measures the bearing-only law).
+    #[arg(long, value_enum, default_value_t = ServoArg::RangeAided)]
+    pub servo: ServoArg,
     #[command(flatten)]
     pub output: Output,
 }

@@ -369,6 +369,7 @@ fn eval(a: cli::EvalArgs) -> Result<()> {
         scenes: a.scenes,
         out: a.out,
         seed: a.seed,
+        servo: a.servo.into(),
     };
     let report = opg_sim::eval::run(&opts)?;
     if a.output.json {
@@ -1014,95 +1015,27 @@ fn export(a: cli::ExportArgs) -> Result<()> {
 }
 
 fn sim_nav(a: cli::SimNavArgs) -> Result<()> {
-    use opg_core::NavNodeId;
-    use opg_sim::eval::frames::FrameAlignment;
-    use opg_sim::nav::{NavConfig, NavGraph, NavStop, NavWorld, TransitionEnd, drive_route};
+    use opg_sim::nav::{NavConfig, NavStop, SimNav, TransitionEnd};
     let t0 = Instant::now();
-    let scene = load_scene(&a.scene)?;
-    let (graph, _) = load_graph(&a.graph)?;
-    let mut notes = Vec::new();
-    if !graph.meta.source.is_empty() && graph.meta.source != scene.name {
-        notes.push(format!(
-            "the graph's source is {:?} but the scene is {:?}: node positions may not match the scene",
-            graph.meta.source, scene.name
-        ));
-    }
-    // The recording: its frames align map and world, its seed and sensors give the features.
-    let recording = a.recording.clone().or_else(|| {
-        let p = std::path::PathBuf::from(&graph.meta.source);
-        p.is_file().then_some(p)
-    });
-    let (alignment, world_seed, sensors) = match &recording {
-        Some(p) => {
-            let rec = opg_core::recording::read_recording(p)
-                .with_context(|| format!("reading the recording {}", p.display()))?;
-            let sensors = serde_json::from_str::<opg_sim::sensors::SensorConfig>(
-                &rec.meta.sensor_config_json,
-            )
-            .unwrap_or_else(|e| {
-                notes.push(format!(
-                    "{}: sensor configuration unreadable ({e}); the standard condition is used",
-                    p.display()
-                ));
-                opg_sim::sensors::SensorConfig::default()
-            });
-            let alignment = FrameAlignment::new(&rec.frames);
-            if alignment.is_none() {
-                notes.push(format!(
-                    "{} has no truth poses: map = world is assumed",
-                    p.display()
-                ));
-            }
-            (alignment, rec.meta.seed, sensors)
-        }
-        None => {
-            notes.push(
-                "no recording (give --recording): map = world is assumed and the objects' features are drawn with seed 0".into(),
-            );
-            (None, 0, opg_sim::sensors::SensorConfig::default())
-        }
-    };
-    let nodes = graph.path.nodes.len();
-    for (flag, id) in [("--from", a.from), ("--to", a.to)] {
-        if id as usize >= nodes {
-            bail!(
-                "{flag} {id}: no such node in {} (it has {nodes} nav nodes, ids 0..{nodes})",
-                a.graph.display()
-            );
-        }
-    }
+    let setup = SimNav::load(&a.scene, &a.graph, a.recording.as_deref())?;
+    let notes = &setup.notes;
+    let recording = setup.recording.as_deref();
     let mut cfg = NavConfig::default();
     cfg.robot.kinematics = match a.kinematics {
         cli::KinematicsArg::Unicycle => opg_sim::robot::Kinematics::Unicycle,
         cli::KinematicsArg::Holonomic => opg_sim::robot::Kinematics::Holonomic,
     };
-    let world = NavWorld::new(&scene, &sensors, world_seed)
-        .with_context(|| format!("sensing {}", a.scene.display()))?;
-    let nav = NavGraph::new(&graph, alignment.as_ref(), &cfg.executor.servo)
-        .with_context(|| format!("preparing {}", a.graph.display()))?;
-    let route = nav
-        .router()
-        .astar(NavNodeId(a.from), NavNodeId(a.to))
-        .with_context(|| format!("routing on {}", a.graph.display()))?;
-    let outcome = drive_route(&world, &nav, &route.nodes, &cfg, a.seed)
-        .with_context(|| format!("driving {} → {}", a.from, a.to))?;
+    let servo = opg_servo::ServoMode::from(a.servo);
+    cfg.navigator.set_servo_mode(servo);
+    let run = setup.run(a.from, a.to, &cfg, a.seed)?;
+    let (route, outcome) = (&run.route, &run.outcome);
     if let Some(out) = &a.render {
-        let path_map: Vec<[f64; 2]> = outcome
-            .path
-            .iter()
-            .map(|p| match &alignment {
-                Some(al) => {
-                    let q = al.to_odom(p);
-                    [q.x_m, q.y_m]
-                }
-                None => [p.x_m, p.y_m],
-            })
-            .collect();
+        let path_map: Vec<[f64; 2]> = outcome.path.iter().map(|p| setup.to_map(p)).collect();
         let opts = opg_sim::render::graph::GraphRenderOptions {
             route: Some(route.nodes.clone()),
             ..Default::default()
         };
-        opg_sim::render::nav::render_nav_to_file(&graph, &opts, &path_map, out)?;
+        opg_sim::render::nav::render_nav_to_file(&setup.graph, &opts, &path_map, out)?;
     }
     let wall_s = t0.elapsed().as_secs_f64();
     if a.out.json {
@@ -1115,6 +1048,7 @@ fn sim_nav(a: cli::SimNavArgs) -> Result<()> {
             from: u32,
             to: u32,
             kinematics: &'a str,
+            servo: &'a str,
             seed: u64,
             #[serde(flatten)]
             outcome: &'a opg_sim::nav::NavOutcome,
@@ -1127,24 +1061,25 @@ fn sim_nav(a: cli::SimNavArgs) -> Result<()> {
         return print_json(&Out {
             scene: &a.scene,
             graph: &a.graph,
-            recording: recording.as_deref(),
-            aligned: nav.aligned(),
+            recording,
+            aligned: run.aligned,
             from: a.from,
             to: a.to,
             kinematics: match a.kinematics {
                 cli::KinematicsArg::Unicycle => "unicycle",
                 cli::KinematicsArg::Holonomic => "holonomic",
             },
+            servo: servo.name(),
             seed: a.seed,
-            outcome: &outcome,
+            outcome,
             path_length_ratio: outcome.path_length_ratio(),
             successes: outcome.transitions.iter().filter(|t| t.success()).count(),
             render: a.render.as_deref(),
-            notes: &notes,
+            notes,
             wall_s,
         });
     }
-    for n in &notes {
+    for n in notes {
         eprintln!("note: {n}");
     }
     let ids: Vec<String> = route.nodes.iter().map(|n| n.to_string()).collect();
@@ -1169,6 +1104,10 @@ fn sim_nav(a: cli::SimNavArgs) -> Result<()> {
             "outcome: gave up after {relocalisations} re-localisations, {:.2} m from the goal",
             outcome.final_error_m
         ),
+        NavStop::NotLocalised { attempts } => {
+            println!("outcome: the start was not localised ({attempts} attempts)")
+        }
+        NavStop::NoRoute { from, to } => println!("outcome: no route from node {from} to {to}"),
     }
     println!("transitions (end error to the node's true position; ✓ within 0.3 m):");
     for (i, t) in outcome.transitions.iter().enumerate() {

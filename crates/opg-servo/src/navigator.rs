@@ -154,11 +154,13 @@ pub enum NavigatorError {
 }
 
 /// Which servo law drives the edges.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ServoMode {
     /// Range-aided execution ([`RangeAid`], beyond the paper): position fixes from the matched
-    /// keypoints' ranges decide passing and arrival and head the robot for the node.
+    /// keypoints' ranges decide passing and arrival and head the robot for the node. The
+    /// default ([`NavigatorConfig::default`]).
+    #[default]
     RangeAided,
     /// The paper's bearing-only law (§III-D.3), no range aid.
     BearingOnly,

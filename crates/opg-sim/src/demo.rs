@@ -5,7 +5,7 @@
 //! final approach to the object) → render (the graph with the route and the driven path).
 
 use crate::eval::frames::FrameAlignment;
-use crate::nav::{NavConfig, NavGraph, NavWorld, drive_route_from};
+use crate::nav::{NavConfig, NavGraph, NavStop, NavWorld, drive_navigator};
 use crate::objnav::{ApproachEnd, approach_object, target_of};
 use crate::record::{RecordConfig, record_scene};
 use crate::render::graph::GraphRenderOptions;
@@ -16,7 +16,6 @@ use opg_core::geometry::Pose2;
 use opg_core::graph::build::{BuildConfig, build_graph};
 use opg_core::query::{EnglishParser, QueryIndex, QueryOptions, VocabularyEncoder};
 use opg_core::recording::{WriteOptions, read_recording};
-use opg_retrieve::GraphLocalizer;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -257,31 +256,29 @@ pub fn run(
     let graph_file = out.join("run.opg");
     stage("save graph", graph.save(&graph_file))?;
 
+    // The navigator on the graph (its verified localiser, router and executor); the map's
+    // frame is carried into the world by the recording's truth poses.
+    let alignment = FrameAlignment::new(&back.frames);
+    let nav_cfg = NavConfig::default();
+    let world = stage("localise", NavWorld::new(&scene, &cfg.sensors, seed))?;
+    let nav = stage(
+        "localise",
+        NavGraph::new(
+            &graph,
+            alignment.as_ref(),
+            &nav_cfg.navigator.executor.servo,
+        ),
+    )?;
+    let mut navigator = stage("localise", nav.navigator(&nav_cfg))?;
+
     // Query: the answer's goal node is where the route ends.
     let encoder = VocabularyEncoder::new(crate::vocab::minilm().clone());
     let index = stage("query", QueryIndex::new(&graph.scene, &encoder))?;
     let parser = EnglishParser::with_room_words(graph.scene.rooms.iter().map(|r| &r.label));
-    let answer = stage(
+    let best = stage(
         "query",
-        index.query_text(&parser, query, &QueryOptions::default()),
+        navigator.set_goal_text(query, &index, &parser, &QueryOptions::default()),
     )?;
-    let Some(best) = answer.best() else {
-        let why = answer
-            .no_match
-            .as_ref()
-            .map_or("no object matches".into(), |n| {
-                let near: Vec<String> = n
-                    .nearest
-                    .iter()
-                    .map(|c| format!("{} ({:.2})", c.label, c.similarity))
-                    .collect();
-                format!("{}; nearest: {}", n.message, near.join(", "))
-            });
-        return Err(DemoError {
-            stage: "query",
-            message: format!("{query:?}: {why}"),
-        });
-    };
     let object = graph
         .scene
         .objects
@@ -290,10 +287,6 @@ pub fn run(
             stage: "query",
             message: format!("the answer {} is not in the graph", best.object),
         })?;
-    let goal = graph.path.goal_of(best.object).ok_or_else(|| DemoError {
-        stage: "route",
-        message: format!("object {} ({}) has no goal node", best.object, best.label),
-    })?;
     let describe = {
         let e = &best.explanation;
         let mut d = format!("{} {}", best.label, best.object);
@@ -309,14 +302,8 @@ pub fn run(
         d
     };
 
-    // Localise: the robot where its exploration began, one panoramic observation.
-    let alignment = FrameAlignment::new(&back.frames);
-    let nav_cfg = NavConfig::default();
-    let world = stage("localise", NavWorld::new(&scene, &cfg.sensors, seed))?;
-    let nav = stage(
-        "localise",
-        NavGraph::new(&graph, alignment.as_ref(), &nav_cfg.executor.servo),
-    )?;
+    // Localise, route and simulate: the robot where its exploration began; the navigator
+    // localises its first panoramic observation, plans to the answer's goal node and servoes.
     let start = back
         .frames
         .iter()
@@ -333,24 +320,31 @@ pub fn run(
             stage: "localise",
             message: "the recording has no true poses to start the robot at".into(),
         })?;
-    let dim = graph.scene.feature_dim as usize;
-    let localizer = stage("localise", GraphLocalizer::with_defaults(&graph.path, dim))?;
-    let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(
-        crate::nav::mix_seed(seed, 0xDE70),
-    );
-    let observation = world.sense(start, &mut rng);
-    let found = stage("localise", localizer.localize(&observation, 1))?;
-    let start_node = found.first().map(|m| m.node).ok_or_else(|| DemoError {
-        stage: "localise",
-        message: "the localiser returned no node".into(),
-    })?;
-
-    // Route and simulate.
-    let route = stage("route", nav.router().astar(start_node, goal))?;
     let driven = stage(
         "simulate",
-        drive_route_from(&world, &nav, &route.nodes, start, &nav_cfg, seed),
+        drive_navigator(&world, &nav, navigator, start, &nav_cfg.robot, seed),
     )?;
+    let start_node = match (driven.stop, driven.route.first()) {
+        (NavStop::NotLocalised { attempts }, _) => {
+            return Err(DemoError {
+                stage: "localise",
+                message: format!("the start observation was not localised ({attempts} attempts)"),
+            });
+        }
+        (NavStop::NoRoute { from, to }, _) => {
+            return Err(DemoError {
+                stage: "route",
+                message: format!("no route from node {from} to the goal node {to}"),
+            });
+        }
+        (_, Some(&n)) => n,
+        (_, None) => {
+            return Err(DemoError {
+                stage: "route",
+                message: "the navigator planned no route".into(),
+            });
+        }
+    };
     let approach = match (driven.reached, driven.path.last()) {
         (true, Some(&end)) => Some(stage(
             "simulate",
@@ -386,7 +380,7 @@ pub fn run(
     let path_map: Vec<[f64; 2]> = path_world.iter().map(to_map).collect();
     let nav_picture = out.join("nav.png");
     let nav_opts = GraphRenderOptions {
-        route: Some(route.nodes.clone()),
+        route: Some(driven.route.clone()),
         title: Some(format!("{} — {query:?}", scene.name)),
         ..GraphRenderOptions::default()
     };
@@ -431,8 +425,8 @@ pub fn run(
         answer_error_m,
         start_node: start_node.0,
         start_node_distance_m,
-        route: route.nodes.iter().map(|n| n.0).collect(),
-        route_length_m: nav.path_length_m(&route.nodes),
+        route: driven.route.iter().map(|n| n.0).collect(),
+        route_length_m: driven.graph_path_length_m,
         arrived: driven.reached,
         approach: approach.as_ref().map(|a| a.end),
         transitions: [

@@ -72,6 +72,8 @@ pub struct EvalOptions {
     pub out: Option<PathBuf>,
     /// Seed.
     pub seed: u64,
+    /// The servo law E2, E5 and E6 drive with (E4 measures the bearing-only law always).
+    pub servo: opg_servo::ServoMode,
 }
 
 /// An experiment that cannot run yet.
@@ -155,6 +157,8 @@ pub struct EvalReport {
     pub seed: u64,
     /// Sensor condition.
     pub condition: String,
+    /// The servo law E2, E5 and E6 drove with.
+    pub servo: opg_servo::ServoMode,
     /// Scenes.
     pub scenes: Vec<String>,
     /// Experiments that ran.
@@ -194,9 +198,10 @@ impl EvalReport {
     /// Plain text (also the body of `report.md`).
     pub fn to_text(&self) -> String {
         let mut s = format!(
-            "opg eval — seed {}, condition {}, scenes: {}\n",
+            "opg eval — seed {}, condition {}, servo {}, scenes: {}\n",
             self.seed,
             self.condition,
+            self.servo,
             self.scenes.join(", ")
         );
         if self.ran.is_empty() {
@@ -553,6 +558,7 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
     let mut report = EvalReport {
         seed: opts.seed,
         condition: "standard".into(),
+        servo: opts.servo,
         scenes: scenes.iter().map(|s| s.0.clone()).collect(),
         ran: Vec::new(),
         pending: EXPERIMENTS
@@ -601,7 +607,8 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
         } else {
             &[e2_objnav::Variant::Full]
         };
-        let cfg = e2_objnav::E2Config::default();
+        let mut cfg = e2_objnav::E2Config::default();
+        cfg.nav.navigator.set_servo_mode(opts.servo);
         let nav = e2_objnav::run_object_nav(&runs, &graphs, &cfg, opts.seed, variants)?;
         if let Some(dir) = &opts.out {
             e2_objnav::write_maps(&nav, &graphs, &runs, dir)?;
@@ -640,7 +647,8 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
         report.ran.push("E4".into());
     }
     if wanted("E5") {
-        let cfg = e5_nav::E5Config::default();
+        let mut cfg = e5_nav::E5Config::default();
+        cfg.nav.navigator.set_servo_mode(opts.servo);
         report.e5 = Some(e5_nav::evaluate_e5(&runs, &graphs, &cfg, opts.seed)?);
         report.ran.push("E5".into());
     }

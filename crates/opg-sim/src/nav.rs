@@ -1,14 +1,20 @@
-//! Closed-loop route navigation in the simulator (issue 7; evaluation.md E4, E5; paper
-//! §III-D.3, design.md §4.5): a [`SimRobot`] senses the world through the standard sensor model
-//! at its control rate, a [`RouteExecutor`] servoes it from node snapshot to node snapshot of an
-//! object–path graph, and lost matches end in re-localisation ([`Localizer`]) and a new route
-//! ([`Router`]).
+//! Closed-loop route navigation in the simulator (issue 7, issue 15; evaluation.md E2, E4, E5;
+//! paper §III-D, design.md §4.5): a [`SimRobot`] senses the world through the standard sensor
+//! model at its control rate and an [`opg_servo::Navigator`] — the same one a real robot runs:
+//! the verified localiser, the router, the route executor and the re-localise / re-plan policy
+//! — turns each observation and odometry delta into a command. The loop here is only
+//! sense → `navigator.step` → `robot.step`, with the bookkeeping of what happened
+//! ([`NavOutcome`]) against the simulator's truth.
 //!
 //! Frames: the graph lives in the map (odometry) frame of the recording it was built from,
 //! which drifts from the world frame; a [`FrameAlignment`] carries node positions into the world
 //! so that "at a node" means where the map's node is in the world. Snapshot bearings stay in
 //! the map frame: the servo law uses bearing *differences* only (opg-servo's module docs), so
 //! the robot needs no heading in either frame.
+
+mod setup;
+
+pub use setup::{SimNav, SimNavError, SimNavRun};
 
 use crate::eval::frames::FrameAlignment;
 use crate::robot::{Kinematics, RobotConfig, RobotError, SimRobot, sense};
@@ -18,16 +24,19 @@ use crate::world::Scene;
 use opg_core::NavNodeId;
 use opg_core::geometry::Pose2;
 use opg_core::graph::ObjectPathGraph;
-use opg_core::route::{RouteError, Router};
-use opg_retrieve::{DescriptorConfig, IndexConfig, Localizer, RetrieveError};
+use opg_core::route::{Goal, Router};
+use opg_retrieve::GraphLocalizer;
 use opg_servo::{
-    Drive, ExecutorConfig, ExecutorEvent, MIN_MATCHES, RouteExecutor, RouteTarget, ServoConfig,
-    ServoError, Snapshot, StopReason, TargetKind,
+    Drive, ExecutorConfig, ExecutorEvent, GiveUpReason, NavEvent, Navigator, NavigatorConfig,
+    NavigatorError, PreparedGraph, RouteExecutor, RouteTarget, ServoConfig, ServoError, Snapshot,
+    StopReason, TargetKind,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
-use std::collections::BTreeSet;
+use std::sync::Arc;
+
+pub use opg_servo::usable_keypoints;
 
 /// Radius of the simulated base (m): the clearance of the free-space grid it collides with,
 /// the path graph's default traversability clearance.
@@ -49,39 +58,12 @@ pub enum NavError {
     /// The robot configuration or start is bad.
     #[error("nav: robot: {0}")]
     Robot(#[from] RobotError),
-    /// The executor configuration or a route is bad.
+    /// The executor configuration is bad (E4's single-snapshot runs).
     #[error("nav: servo: {0}")]
     Servo(#[from] ServoError),
-    /// Routing failed.
-    #[error("nav: route: {0}")]
-    Route(#[from] RouteError),
-    /// The localiser could not be built.
-    #[error("nav: localiser: {0}")]
-    Localizer(#[from] RetrieveError),
-    /// The route asked for is empty.
-    #[error("nav: the route has no nodes")]
-    EmptyRoute,
-    /// A route node is not in the graph.
-    #[error("nav: node {node} is not in the graph ({nodes} nodes, ids 0..{nodes})")]
-    UnknownNode {
-        /// The id given.
-        node: NavNodeId,
-        /// Nodes in the graph.
-        nodes: usize,
-    },
-    /// The goal's snapshot cannot be servoed to.
-    #[error(
-        "nav: goal node {node} has {usable} usable snapshot keypoints (distinctive, at least \
-         {min_range_m} m away); the servo law needs {MIN_MATCHES}"
-    )]
-    GoalNotServoable {
-        /// The goal.
-        node: NavNodeId,
-        /// Its usable keypoints.
-        usable: usize,
-        /// The servo's `min_goal_range_m`.
-        min_range_m: f64,
-    },
+    /// The navigator's graph, configuration, route or goal is bad.
+    #[error("{0}")]
+    Navigator(#[from] NavigatorError),
 }
 
 /// The world as the robot senses it: the scene, what blocks sight, the instance features (the
@@ -160,104 +142,76 @@ impl<'a> NavWorld<'a> {
     }
 }
 
-/// Keypoints of `snapshot` the servo law uses: distinctive ones not nearer the node than
-/// `cfg.min_goal_range_m` (opg-servo drops those).
-pub fn usable_keypoints(snapshot: &Snapshot, cfg: &ServoConfig) -> usize {
-    snapshot
-        .keypoints()
-        .iter()
-        .enumerate()
-        .filter(|(i, k)| {
-            snapshot.is_distinctive(*i) && k.range_m.is_none_or(|r| r >= cfg.min_goal_range_m)
-        })
-        .count()
-}
-
-/// A graph prepared for driving: router, localiser, each node's snapshot (when it can be
-/// servoed to) and its true position.
+/// A graph prepared for driving in the simulator: the [`PreparedGraph`] every navigator on it
+/// shares (router, verified localiser, servoable snapshots) and each node's true position.
 #[derive(Clone, Debug)]
-pub struct NavGraph<'g> {
-    graph: &'g ObjectPathGraph,
-    router: Router,
-    localizer: Option<Localizer>,
-    /// Localiser index → node.
-    localizer_nodes: Vec<NavNodeId>,
-    /// Per node: its snapshot when it has at least [`MIN_MATCHES`] usable keypoints.
-    snapshots: Vec<Option<Snapshot>>,
-    /// Per node: usable keypoints.
-    usable: Vec<usize>,
+pub struct NavGraph {
+    prepared: Arc<PreparedGraph>,
     /// Per node: its position in the world frame.
     true_xy_m: Vec<[f64; 2]>,
     aligned: bool,
 }
 
-impl<'g> NavGraph<'g> {
-    /// Prepares `graph`; `alignment` carries its map frame into the world (`None`: map = world
-    /// is assumed).
+impl NavGraph {
+    /// Prepares (a copy of) `graph` for navigators with `servo`'s snapshot matching;
+    /// `alignment` carries its map frame into the world (`None`: map = world is assumed).
     ///
     /// # Complexity
     /// O(nodes · snapshot · d) (the localiser's descriptors).
     pub fn new(
-        graph: &'g ObjectPathGraph,
+        graph: &ObjectPathGraph,
         alignment: Option<&FrameAlignment>,
         servo: &ServoConfig,
-    ) -> Result<NavGraph<'g>, NavError> {
-        let router = Router::new(&graph.path)?;
-        let dim = graph.scene.feature_dim as usize;
-        let mut localizer = None;
-        let mut localizer_nodes = Vec::new();
-        let mut snapshots = Vec::with_capacity(graph.path.nodes.len());
-        let mut usable = Vec::with_capacity(graph.path.nodes.len());
-        let mut true_xy_m = Vec::with_capacity(graph.path.nodes.len());
-        for node in &graph.path.nodes {
-            let p = node.position_xy_m;
-            true_xy_m.push(match alignment {
-                Some(a) => {
-                    let w = a.to_world(&Pose2::new(p[0], p[1], 0.0));
-                    [w.x_m, w.y_m]
+    ) -> Result<NavGraph, NavError> {
+        NavGraph::from_shared(Arc::new(graph.clone()), alignment, servo)
+    }
+
+    /// As [`NavGraph::new`], on a shared graph (no copy).
+    pub fn from_shared(
+        graph: Arc<ObjectPathGraph>,
+        alignment: Option<&FrameAlignment>,
+        servo: &ServoConfig,
+    ) -> Result<NavGraph, NavError> {
+        let true_xy_m = graph
+            .path
+            .nodes
+            .iter()
+            .map(|node| {
+                let p = node.position_xy_m;
+                match alignment {
+                    Some(a) => {
+                        let w = a.to_world(&Pose2::new(p[0], p[1], 0.0));
+                        [w.x_m, w.y_m]
+                    }
+                    None => p,
                 }
-                None => p,
-            });
-            let snap = Snapshot::new(node.snapshot.clone(), &servo.matching).ok();
-            let n = snap.as_ref().map_or(0, |s| usable_keypoints(s, servo));
-            usable.push(n);
-            snapshots.push(snap.filter(|_| n >= MIN_MATCHES));
-            if node.snapshot.is_empty() || dim == 0 {
-                continue;
-            }
-            if localizer.is_none() {
-                localizer = Some(Localizer::new(
-                    dim,
-                    DescriptorConfig::default(),
-                    IndexConfig::default(),
-                )?);
-            }
-            if let Some(loc) = localizer.as_mut()
-                && loc.add_node(&node.snapshot).is_ok()
-            {
-                localizer_nodes.push(node.id);
-            }
-        }
+            })
+            .collect();
         Ok(NavGraph {
-            graph,
-            router,
-            localizer,
-            localizer_nodes,
-            snapshots,
-            usable,
+            prepared: Arc::new(PreparedGraph::new(graph, servo)?),
             true_xy_m,
             aligned: alignment.is_some(),
         })
     }
 
+    /// The prepared graph navigators share.
+    pub fn prepared(&self) -> &Arc<PreparedGraph> {
+        &self.prepared
+    }
+
     /// The graph.
     pub fn graph(&self) -> &ObjectPathGraph {
-        self.graph
+        self.prepared.graph()
     }
 
     /// The router.
     pub fn router(&self) -> &Router {
-        &self.router
+        self.prepared.router()
+    }
+
+    /// The verified localiser every navigator on this graph uses.
+    pub fn localizer(&self) -> &GraphLocalizer {
+        self.prepared.localizer()
     }
 
     /// Whether node positions were carried into the world through a frame alignment.
@@ -273,43 +227,34 @@ impl<'g> NavGraph<'g> {
     /// The position of `node` in the graph's (map) frame (m), the frame of its snapshot's
     /// bearings.
     pub fn map_position(&self, node: NavNodeId) -> Option<[f64; 2]> {
-        self.graph
-            .path
-            .nodes
-            .get(node.index())
-            .map(|n| n.position_xy_m)
+        self.prepared.map_position(node)
     }
 
     /// The snapshot of `node` when it can be servoed to.
     pub fn snapshot(&self, node: NavNodeId) -> Option<&Snapshot> {
-        self.snapshots.get(node.index())?.as_ref()
+        self.prepared.snapshot(node)
     }
 
     /// Usable keypoints of `node`'s snapshot ([`usable_keypoints`]).
     pub fn usable_keypoints(&self, node: NavNodeId) -> usize {
-        self.usable.get(node.index()).copied().unwrap_or(0)
+        self.prepared.usable_keypoints(node)
     }
 
     /// The length of a node sequence along the graph's straight edges (map frame, m).
     pub fn path_length_m(&self, nodes: &[NavNodeId]) -> f64 {
-        let pos = |n: &NavNodeId| {
-            self.graph
-                .path
-                .nodes
-                .get(n.index())
-                .map(|n| n.position_xy_m)
-        };
-        nodes
-            .windows(2)
-            .filter_map(|w| Some((pos(&w[0])?, pos(&w[1])?)))
-            .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]))
-            .sum()
+        self.prepared.path_length_m(nodes)
     }
 
-    /// The best node for an observation (paper §III-D.2), when the localiser answers.
-    pub fn localize(&self, obs: &opg_core::observation::Observation) -> Option<NavNodeId> {
-        let m = self.localizer.as_ref()?.localize(obs, 1).ok()?;
-        self.localizer_nodes.get(m.first()?.node).copied()
+    /// A navigator on this graph with `cfg`'s navigator settings, its command kind set from
+    /// the robot's kinematics.
+    ///
+    /// # Errors
+    /// An invalid configuration, or one with other snapshot matching than the graph was
+    /// prepared with.
+    pub fn navigator(&self, cfg: &NavConfig) -> Result<Navigator, NavError> {
+        let mut ncfg = cfg.navigator;
+        ncfg.executor = executor_config(cfg);
+        Ok(Navigator::with_prepared(self.prepared.clone(), ncfg)?)
     }
 }
 
@@ -318,25 +263,29 @@ impl<'g> NavGraph<'g> {
 pub struct NavConfig {
     /// The robot (kinematics, rate, limits, odometry).
     pub robot: RobotConfig,
-    /// The route executor (its `drive` is set from the robot's kinematics).
-    pub executor: ExecutorConfig,
-    /// Re-localisations allowed before the run gives up.
-    pub max_relocalisations: u32,
+    /// The navigator (its executor's `drive` is set from the robot's kinematics). Default:
+    /// range-aided ([`NavigatorConfig::default`]); see E5 in the README for the bearing-only
+    /// figures.
+    pub navigator: NavigatorConfig,
 }
 
 impl Default for NavConfig {
     fn default() -> Self {
         NavConfig {
             robot: RobotConfig::default(),
-            // Range-aided (opg-servo's `position`): the map's snapshots carry ranges and the
-            // simulated robot observes them; see E5 in the README for the bearing-only figures.
-            executor: ExecutorConfig {
-                range_aid: Some(opg_servo::RangeAid::default()),
-                ..ExecutorConfig::default()
-            },
-            max_relocalisations: 4,
+            navigator: NavigatorConfig::default(),
         }
     }
+}
+
+/// `cfg`'s executor settings with the command kind of the robot's kinematics.
+fn executor_config(cfg: &NavConfig) -> ExecutorConfig {
+    let mut exec = cfg.navigator.executor;
+    exec.drive = match cfg.robot.kinematics {
+        Kinematics::Holonomic => Drive::Holonomic,
+        Kinematics::Unicycle => Drive::Unicycle,
+    };
+    exec
 }
 
 /// How a transition ended.
@@ -386,17 +335,43 @@ pub enum NavStop {
         /// The executor's reason.
         detail: StopReason,
     },
-    /// More re-localisations than [`NavConfig::max_relocalisations`].
+    /// More re-localisations than [`NavigatorConfig::max_relocalisations`].
     RelocalisationLimit {
         /// Re-localisations made.
         relocalisations: u32,
     },
+    /// The start observation could not be localised (a robot started anywhere).
+    NotLocalised {
+        /// Attempts made.
+        attempts: u32,
+    },
+    /// No route from the start node to the goal.
+    NoRoute {
+        /// The start node.
+        from: NavNodeId,
+        /// The goal.
+        to: NavNodeId,
+    },
+}
+
+impl From<GiveUpReason> for NavStop {
+    fn from(r: GiveUpReason) -> NavStop {
+        match r {
+            GiveUpReason::Timeout { detail } => NavStop::Timeout { detail },
+            GiveUpReason::RelocalisationLimit { relocalisations } => {
+                NavStop::RelocalisationLimit { relocalisations }
+            }
+            GiveUpReason::NotLocalised { attempts } => NavStop::NotLocalised { attempts },
+            GiveUpReason::NoRoute { from, to } => NavStop::NoRoute { from, to },
+        }
+    }
 }
 
 /// What a run did.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct NavOutcome {
-    /// The route asked for.
+    /// The route asked for, or the first one planned from the node the start was localised
+    /// at (empty when none was).
     pub route: Vec<NavNodeId>,
     /// Whether the final node was reached.
     pub reached: bool,
@@ -442,51 +417,6 @@ pub fn mix_seed(seed: u64, stream: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-/// The executor targets of a route (`nodes`, start first, at least two): every node after the
-/// first that can be servoed to (relays, the last final); relays without a usable snapshot go
-/// to `skipped`.
-fn targets_of(
-    nav: &NavGraph<'_>,
-    nodes: &[NavNodeId],
-    skipped: &mut Vec<NavNodeId>,
-) -> Result<(Vec<RouteTarget>, Vec<NavNodeId>), NavError> {
-    let Some((&goal, rest)) = nodes.split_last() else {
-        return Err(NavError::EmptyRoute);
-    };
-    // The first node is where the robot starts (or was localised): not a target of its own.
-    let rest = rest.get(1..).unwrap_or(&[]);
-    let mut targets = Vec::new();
-    let mut ids = Vec::new();
-    for &n in rest {
-        match nav.snapshot(n) {
-            Some(s) => {
-                targets.push(RouteTarget {
-                    snapshot: s.clone(),
-                    kind: TargetKind::Relay,
-                    position_xy_m: nav.map_position(n),
-                });
-                ids.push(n);
-            }
-            None => skipped.push(n),
-        }
-    }
-    let snapshot = nav
-        .snapshot(goal)
-        .ok_or(NavError::GoalNotServoable {
-            node: goal,
-            usable: nav.usable_keypoints(goal),
-            min_range_m: ExecutorConfig::default().servo.min_goal_range_m,
-        })?
-        .clone();
-    targets.push(RouteTarget {
-        snapshot,
-        kind: TargetKind::Final,
-        position_xy_m: nav.map_position(goal),
-    });
-    ids.push(goal);
-    Ok((targets, ids))
-}
-
 fn kind_of(index: usize, len: usize) -> TargetKind {
     if index + 1 == len {
         TargetKind::Final
@@ -495,22 +425,19 @@ fn kind_of(index: usize, len: usize) -> TargetKind {
     }
 }
 
-/// Drives `route` in the simulator (module docs).
+/// Drives `route` in the simulator (module docs): the navigator follows it
+/// ([`Navigator::follow_route`]) from its first node, where the robot starts.
 ///
 /// # Arguments
 /// `world` — what the robot senses and collides with; `nav` — the prepared graph; `route` —
 /// node ids, start first (consecutive nodes joined by edges, e.g. a [`Router`] route; a single
-/// node servoes to it from its own position); `cfg` — robot and executor settings; `seed` —
+/// node servoes to it from its own position); `cfg` — robot and navigator settings; `seed` —
 /// draws the start heading, the sensor noise and the odometry errors.
 ///
 /// The robot starts at the first node's true position (the nearest free cell if that is in an
 /// obstacle's clearance) with a random heading; each later node's snapshot is the goal of one
-/// transition (relays for intermediate nodes, final for the last). On
-/// [`ExecutorEvent::NeedRelocalise`], and on an edge timeout, the current observation is
-/// localised, the route re-planned from the node found (which becomes the first target) to the
-/// goal, and the executor given the new route; at most `cfg.max_relocalisations` times in all.
-/// An edge that timed out is avoided by later re-plans where another route exists. The
-/// executor dead-reckons with the robot's odometry increments and the nodes' map positions.
+/// transition (relays for intermediate nodes, final for the last). Lost matches and edge
+/// timeouts re-localise and re-plan as the navigator decides.
 ///
 /// # Returns
 /// The outcome, or an error when the route or the settings are bad or the goal's snapshot has
@@ -521,228 +448,140 @@ fn kind_of(index: usize, len: usize) -> TargetKind {
 /// timeout × the control rate.
 pub fn drive_route(
     world: &NavWorld<'_>,
-    nav: &NavGraph<'_>,
+    nav: &NavGraph,
     route: &[NavNodeId],
     cfg: &NavConfig,
     seed: u64,
 ) -> Result<NavOutcome, NavError> {
-    drive_route_impl(world, nav, route, None, cfg, seed)
+    let mut navigator = nav.navigator(cfg)?;
+    navigator.follow_route(route)?;
+    let start_node = route.first().copied().unwrap_or(NavNodeId(0));
+    let mut heading_rng = ChaCha8Rng::seed_from_u64(mix_seed(seed, 3));
+    let yaw = heading_rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+    let xy = world.free_near(nav.true_position(start_node).unwrap_or([0.0, 0.0]));
+    drive_navigator(
+        world,
+        nav,
+        navigator,
+        Pose2::new(xy[0], xy[1], yaw),
+        &cfg.robot,
+        seed,
+    )
 }
 
-/// Drives `route` from a given true pose (E2: the robot starts anywhere, localises, and servoes
-/// to the node it found first): as [`drive_route`], except that the robot starts at `start`
-/// (world frame) and the route's first node is a target of its own (a relay, or the final node
-/// of a one-node route) instead of the place the robot stands.
+/// Drives to `goal` from the true pose `start` (world frame), the robot's node unknown (E2,
+/// the demo: the robot starts anywhere): the navigator localises the first observation with
+/// the verified localiser, plans from the node found and servoes to it first.
+///
+/// # Errors
+/// An unknown goal, one whose snapshot cannot be servoed to, or bad settings. A start that
+/// cannot be localised, or without a route, is an outcome ([`NavStop::NotLocalised`],
+/// [`NavStop::NoRoute`]).
 ///
 /// # Complexity
 /// As [`drive_route`].
-pub fn drive_route_from(
+pub fn drive_to_goal(
     world: &NavWorld<'_>,
-    nav: &NavGraph<'_>,
-    route: &[NavNodeId],
+    nav: &NavGraph,
+    goal: Goal,
     start: Pose2,
     cfg: &NavConfig,
     seed: u64,
 ) -> Result<NavOutcome, NavError> {
-    drive_route_impl(world, nav, route, Some(start), cfg, seed)
+    let mut navigator = nav.navigator(cfg)?;
+    navigator.set_goal(goal)?;
+    drive_navigator(world, nav, navigator, start, &cfg.robot, seed)
 }
 
-fn drive_route_impl(
+/// The simulation loop: a robot (`robot` settings) at the true pose `start` senses `world`,
+/// `navigator` (with its start and goal set) steps on each observation and the odometry
+/// increment of the last robot step, the robot executes the twist; until the navigator is
+/// done, or a guard above its route timeout. What happened is read from the navigator's
+/// events and compared with the simulator's truth.
+///
+/// # Arguments
+/// `seed` — the sensor noise (stream 1) and the odometry errors (stream 2).
+///
+/// # Errors
+/// Bad robot settings or start.
+///
+/// # Complexity
+/// As [`drive_route`].
+pub fn drive_navigator(
     world: &NavWorld<'_>,
-    nav: &NavGraph<'_>,
-    route: &[NavNodeId],
-    start_pose: Option<Pose2>,
-    cfg: &NavConfig,
+    nav: &NavGraph,
+    mut navigator: Navigator,
+    start: Pose2,
+    robot_cfg: &RobotConfig,
     seed: u64,
 ) -> Result<NavOutcome, NavError> {
-    let nodes = nav.graph.path.nodes.len();
-    for &n in route {
-        if n.index() >= nodes {
-            return Err(NavError::UnknownNode { node: n, nodes });
-        }
-    }
-    let (&start_node, _) = route.split_first().ok_or(NavError::EmptyRoute)?;
-    let goal = *route.last().ok_or(NavError::EmptyRoute)?;
-    let mut skipped = Vec::new();
-    // A one-node route servoes to its node; a route from a given pose servoes to its first
-    // node too (the leading copy stands for where the robot is).
-    let planned: Vec<NavNodeId> = if route.len() == 1 || start_pose.is_some() {
-        std::iter::once(start_node)
-            .chain(route.iter().copied())
-            .collect()
-    } else {
-        route.to_vec()
-    };
-    let (targets, mut target_ids) = targets_of(nav, &planned, &mut skipped)?;
-    let mut exec_cfg = cfg.executor;
-    exec_cfg.drive = match cfg.robot.kinematics {
-        Kinematics::Holonomic => Drive::Holonomic,
-        Kinematics::Unicycle => Drive::Unicycle,
-    };
-    let mut executor = RouteExecutor::new(targets, exec_cfg)?;
-    if start_pose.is_none() {
-        // The robot starts at the route's first node: its snapshot anchors dead reckoning.
-        executor.set_origin(nav.snapshot(start_node).map(|s| RouteTarget {
-            snapshot: s.clone(),
-            kind: TargetKind::Relay,
-            position_xy_m: nav.map_position(start_node),
-        }));
-    }
-
-    let start = match start_pose {
-        Some(p) => p,
-        None => {
-            let mut heading_rng = ChaCha8Rng::seed_from_u64(mix_seed(seed, 3));
-            let yaw = heading_rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
-            let xy = world.free_near(nav.true_position(start_node).unwrap_or([0.0, 0.0]));
-            Pose2::new(xy[0], xy[1], yaw)
-        }
-    };
-    let mut robot = SimRobot::new(start, cfg.robot.clone(), mix_seed(seed, 2))?;
+    let goal = navigator.goal();
+    let mut robot = SimRobot::new(start, robot_cfg.clone(), mix_seed(seed, 2))?;
     let mut sense_rng = ChaCha8Rng::seed_from_u64(mix_seed(seed, 1));
     let dt = robot.dt_s();
-
     let error_to = |pose: Pose2, node: NavNodeId| {
         nav.true_position(node)
             .map_or(f64::INFINITY, |p| (pose.x_m - p[0]).hypot(pose.y_m - p[1]))
     };
+    let mut route = Vec::new();
+    let mut skipped = Vec::new();
     let mut transitions: Vec<Transition> = Vec::new();
-    // The node the current edge starts from (the last one reached, localised or started at),
-    // and the edges given up on for a timeout: re-plans route around them.
-    let mut from_node = start_node;
-    let mut avoid: BTreeSet<(NavNodeId, NavNodeId)> = BTreeSet::new();
     let mut transition_start_s = 0.0;
-    let mut relocalisations = 0u32;
     let mut blocked_steps = 0usize;
     let mut steps = 0usize;
     let mut stop = None;
-    // Ends transition `index` of the current route at `pose`.
-    let end = |transitions: &mut Vec<Transition>,
-               ids: &[NavNodeId],
-               index: usize,
-               how: TransitionEnd,
-               pose: Pose2,
-               time_s: f64| {
-        let node = ids[index];
-        transitions.push(Transition {
-            node,
-            kind: kind_of(index, ids.len()),
-            end: how,
-            end_error_m: Some(error_to(pose, node)),
-            time_s,
-        });
-    };
-    // A guard above the executor's own route timeout, should a configuration disable it.
-    let max_steps = ((exec_cfg.route_timeout_s / dt).ceil() as usize).saturating_add(10);
+    // A guard above the executor's own route timeout (should a configuration disable it),
+    // with room for the failed start localisations the navigator allows.
+    let ncfg = navigator.config();
+    let max_steps = ((ncfg.executor.route_timeout_s / dt).ceil() as usize)
+        .saturating_add(ncfg.max_relocalisations as usize)
+        .saturating_add(11);
     // The odometry increment of the last robot step (what the executor dead-reckons with).
     let mut motion = [0.0; 3];
     while stop.is_none() && steps < max_steps {
         let pose = robot.truth();
         let obs = world.sense(pose, &mut sense_rng);
-        let out = executor.step_with_motion(&obs, dt, Some(motion));
-        let now = executor.elapsed_s();
-        for ev in &out.events {
-            let spent = now - transition_start_s;
-            match *ev {
-                ExecutorEvent::ReachedRelay { target_index } => {
-                    from_node = target_ids[target_index];
-                    end(
-                        &mut transitions,
-                        &target_ids,
-                        target_index,
-                        TransitionEnd::Reached,
-                        pose,
-                        spent,
-                    );
+        let out = navigator.step(&obs, Some(motion), dt);
+        let now = navigator.elapsed_s();
+        for ev in out.events {
+            // Ends a transition to `node` at this pose.
+            let mut end = |node: NavNodeId, kind: TargetKind, how: TransitionEnd| {
+                transitions.push(Transition {
+                    node,
+                    kind,
+                    end: how,
+                    end_error_m: Some(error_to(pose, node)),
+                    time_s: now - transition_start_s,
+                });
+                transition_start_s = now;
+            };
+            match ev {
+                NavEvent::Planned {
+                    route: r,
+                    skipped: s,
+                } => {
+                    route = r;
+                    skipped.extend(s);
                 }
-                ExecutorEvent::Arrived => {
-                    let last = target_ids.len() - 1;
-                    end(
-                        &mut transitions,
-                        &target_ids,
-                        last,
-                        TransitionEnd::Reached,
-                        pose,
-                        spent,
-                    );
+                NavEvent::Replanned { skipped: s, .. } => skipped.extend(s),
+                NavEvent::PassedRelay { node } => {
+                    end(node, TargetKind::Relay, TransitionEnd::Reached);
+                }
+                NavEvent::Arrived { node } => {
+                    end(node, TargetKind::Final, TransitionEnd::Reached);
                     stop = Some(NavStop::Arrived);
                 }
-                ExecutorEvent::Stopped(reason) => {
-                    let i = executor.target_index().min(target_ids.len() - 1);
-                    end(
-                        &mut transitions,
-                        &target_ids,
-                        i,
-                        TransitionEnd::NotReached,
-                        pose,
-                        spent,
-                    );
-                    // An edge that timed out (the robot stuck against furniture, or servoing
-                    // to a node it cannot see well) is given up like a lost one: re-localise
-                    // and re-plan, within the same limit. The route's own timeout ends the run.
-                    let StopReason::EdgeTimeout { .. } = reason else {
-                        stop = Some(NavStop::Timeout { detail: reason });
-                        continue;
-                    };
-                    relocalisations += 1;
-                    if relocalisations > cfg.max_relocalisations {
-                        stop = Some(NavStop::Timeout { detail: reason });
-                        continue;
-                    }
-                    let blocked = target_ids[i];
-                    if blocked != from_node {
-                        avoid.insert((from_node.min(blocked), from_node.max(blocked)));
-                    }
-                    let replanned = nav.localize(&obs).and_then(|found| {
-                        let mut nodes = nav.router.route_avoiding(found, goal, &avoid).ok()?.nodes;
-                        nodes.insert(0, found);
-                        from_node = found;
-                        targets_of(nav, &nodes, &mut skipped).ok()
-                    });
-                    let Some((t, ids)) = replanned else {
-                        stop = Some(NavStop::Timeout { detail: reason });
-                        continue;
-                    };
-                    executor.replan(t)?;
-                    target_ids = ids;
+                // Matches lost: re-localised and re-planned from here.
+                NavEvent::Lost { node, kind } => end(node, kind, TransitionEnd::Abandoned),
+                NavEvent::TimedOut { node, kind, .. } => {
+                    end(node, kind, TransitionEnd::NotReached);
                 }
-                ExecutorEvent::NeedRelocalise { target_index } => {
-                    end(
-                        &mut transitions,
-                        &target_ids,
-                        target_index,
-                        TransitionEnd::Abandoned,
-                        pose,
-                        spent,
-                    );
-                    relocalisations += 1;
-                    if relocalisations > cfg.max_relocalisations {
-                        stop = Some(NavStop::RelocalisationLimit { relocalisations });
-                        continue;
-                    }
-                    // Re-localise on this view and re-plan to the goal; without an answer (or
-                    // a route), try the rest of the current route again.
-                    let replanned = nav.localize(&obs).and_then(|found| {
-                        let mut nodes = nav.router.route_avoiding(found, goal, &avoid).ok()?.nodes;
-                        // The node found is servoed to first: the robot is near it, not at it.
-                        nodes.insert(0, found);
-                        from_node = found;
-                        targets_of(nav, &nodes, &mut skipped).ok()
-                    });
-                    let (t, ids) = match replanned {
-                        Some(v) => v,
-                        None => {
-                            let mut nodes = vec![target_ids[target_index]];
-                            nodes.extend_from_slice(&target_ids[target_index..]);
-                            targets_of(nav, &nodes, &mut skipped)?
-                        }
-                    };
-                    executor.replan(t)?;
-                    target_ids = ids;
-                }
-                ExecutorEvent::LostMatches { .. } | ExecutorEvent::Reacquired { .. } => continue,
+                NavEvent::GaveUp { reason } => stop = Some(NavStop::from(reason)),
+                NavEvent::Localised { .. }
+                | NavEvent::LostSight { .. }
+                | NavEvent::Reacquired { .. }
+                | NavEvent::Relocalised { .. } => {}
             }
-            transition_start_s = now;
         }
         if stop.is_some() {
             break;
@@ -755,38 +594,34 @@ fn drive_route_impl(
         }
         steps += 1;
     }
+    let targets = navigator.targets();
+    let index = navigator.target_index();
     let stop = match stop {
         Some(s) => s,
         None => {
             // The step guard: the current transition ends unreached here.
-            let i = executor.target_index().min(target_ids.len() - 1);
-            let spent = executor.elapsed_s() - transition_start_s;
-            end(
-                &mut transitions,
-                &target_ids,
-                i,
-                TransitionEnd::NotReached,
-                robot.truth(),
-                spent,
-            );
+            if let Some(&node) = targets.get(index) {
+                transitions.push(Transition {
+                    node,
+                    kind: kind_of(index, targets.len()),
+                    end: TransitionEnd::NotReached,
+                    end_error_m: Some(error_to(robot.truth(), node)),
+                    time_s: navigator.elapsed_s() - transition_start_s,
+                });
+            }
             NavStop::Timeout {
                 detail: StopReason::RouteTimeout {
-                    elapsed_s: executor.elapsed_s(),
+                    elapsed_s: navigator.elapsed_s(),
                 },
             }
         }
     };
     // The transitions of the route left when the run stopped short: never started.
     if stop != NavStop::Arrived {
-        let len = target_ids.len();
-        for (i, &node) in target_ids
-            .iter()
-            .enumerate()
-            .skip(executor.target_index() + 1)
-        {
+        for (i, &node) in targets.iter().enumerate().skip(index + 1) {
             transitions.push(Transition {
                 node,
-                kind: kind_of(i, len),
+                kind: kind_of(i, targets.len()),
                 end: TransitionEnd::NotReached,
                 end_error_m: None,
                 time_s: 0.0,
@@ -794,17 +629,17 @@ fn drive_route_impl(
         }
     }
     Ok(NavOutcome {
-        route: route.to_vec(),
+        graph_path_length_m: nav.path_length_m(&route),
+        route,
         reached: stop == NavStop::Arrived,
         stop,
         transitions,
         skipped_relays: skipped,
-        final_error_m: error_to(robot.truth(), goal),
+        final_error_m: goal.map_or(f64::INFINITY, |g| error_to(robot.truth(), g)),
         driven_length_m: robot.driven_length_m(),
-        graph_path_length_m: nav.path_length_m(route),
-        time_s: executor.elapsed_s(),
+        time_s: navigator.elapsed_s(),
         steps,
-        relocalisations,
+        relocalisations: navigator.relocalisations(),
         blocked_steps,
         path: robot.path().to_vec(),
     })
@@ -850,11 +685,7 @@ pub fn servo_to(
     cfg: &NavConfig,
     seed: u64,
 ) -> Result<ServoRun, NavError> {
-    let mut exec_cfg = cfg.executor;
-    exec_cfg.drive = match cfg.robot.kinematics {
-        Kinematics::Holonomic => Drive::Holonomic,
-        Kinematics::Unicycle => Drive::Unicycle,
-    };
+    let exec_cfg = executor_config(cfg);
     let mut executor = RouteExecutor::new(
         vec![RouteTarget {
             snapshot,

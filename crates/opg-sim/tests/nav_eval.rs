@@ -51,8 +51,8 @@ fn drive(from: u32, to: u32, mode: RelayMode, seed: u64) -> opg_sim::nav::NavOut
     let world = NavWorld::new(&f.run.scene, &sensors, RECORDING_SEED).unwrap();
     let alignment = FrameAlignment::new(&f.run.frames);
     let mut cfg = NavConfig::default();
-    cfg.executor.relay_mode = mode;
-    let nav = NavGraph::new(&f.graph, alignment.as_ref(), &cfg.executor.servo).unwrap();
+    cfg.navigator.executor.relay_mode = mode;
+    let nav = NavGraph::new(&f.graph, alignment.as_ref(), &cfg.navigator.executor.servo).unwrap();
     let route = nav.router().astar(NavNodeId(from), NavNodeId(to)).unwrap();
     drive_route(&world, &nav, &route.nodes, &cfg, seed).unwrap()
 }
@@ -128,7 +128,7 @@ fn bad_routes_are_errors() {
     let sensors = opg_sim::record::RecordConfig::default().sensors;
     let world = NavWorld::new(&f.run.scene, &sensors, RECORDING_SEED).unwrap();
     let cfg = NavConfig::default();
-    let nav = NavGraph::new(&f.graph, None, &cfg.executor.servo).unwrap();
+    let nav = NavGraph::new(&f.graph, None, &cfg.navigator.executor.servo).unwrap();
     let e = drive_route(&world, &nav, &[], &cfg, 0).unwrap_err();
     assert!(e.to_string().contains("no nodes"), "{e}");
     let e = drive_route(&world, &nav, &[NavNodeId(0), NavNodeId(100_000)], &cfg, 0).unwrap_err();

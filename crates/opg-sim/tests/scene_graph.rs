@@ -40,6 +40,7 @@ fn eval_scene_graph_meets_the_targets_on_the_fixture_and_a_generated_apartment()
         scenes: vec![root().join("fixtures/apartment.scene.json"), generated],
         out: None,
         seed: 0,
+        ..EvalOptions::default()
     })
     .unwrap();
     assert_eq!(report.ran, ["scene_graph"]);

@@ -11,12 +11,12 @@
 //!   among those from which the target can be reached and that are at least
 //!   [`E2Config::min_start_distance_m`] of free-space path from succeeding, with a random
 //!   heading.
-//! - **an episode** is what a user of `opg` gets: the robot senses a panoramic observation at
-//!   the start and localises on the graph ([`GraphLocalizer`], geometric verification on); the
-//!   query is answered by [`QueryIndex`] (the variant's [`QueryOptions`]); the route runs from
-//!   the node found to the answer's goal node (`PathGraph::object_goals`: the closest node that
-//!   sees it); the simulator drives it from the start pose ([`drive_route_from`]: the node found
-//!   is servoed to first), under the standard noise. At the goal node the final approach
+//! - **an episode** is what a user of `opg` gets: the query is answered by [`QueryIndex`] (the
+//!   variant's [`QueryOptions`]); the navigator ([`opg_servo::Navigator`], through
+//!   [`drive_to_goal`]) localises the robot's first panoramic observation at the start on the
+//!   graph (the verified `GraphLocalizer`), plans from the node found to the answer's goal node
+//!   (`PathGraph::object_goals`: the closest node that sees it) and servoes there, the node
+//!   found first, under the standard noise. At the goal node the final approach
 //!   ([`crate::objnav`], beyond the paper) drives at the object answered while it is in view.
 //! - **success** `S`: the executor arrived at the goal node and the approach stopped of its own
 //!   accord (close to the object, blocked, or out of sight — not cut off by a timeout), within
@@ -35,16 +35,18 @@
 use super::e1_query::{match_truth, phrase};
 use super::frames::{FrameAlignment, name_seed};
 use super::{EvalError, SceneRun};
-use crate::nav::{NavConfig, NavError, NavGraph, NavOutcome, NavWorld, drive_route_from, mix_seed};
+use crate::nav::{
+    NavConfig, NavError, NavGraph, NavOutcome, NavStop, NavWorld, drive_to_goal, mix_seed,
+};
 use crate::objnav::{ApproachEnd, ApproachRun, approach_object, target_of};
 use crate::trajectory::FreeGrid;
 use crate::world::Scene;
 use opg_core::geometry::Pose2;
 use opg_core::graph::ObjectPathGraph;
 use opg_core::query::{EnglishParser, QueryIndex, QueryOptions, VocabularyEncoder};
+use opg_core::route::Goal;
 use opg_core::{NavNodeId, ObjectId};
-use opg_retrieve::GraphLocalizer;
-use opg_servo::ApproachConfig;
+use opg_servo::{ApproachConfig, NavigatorError};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -277,8 +279,7 @@ pub struct E2Report {
 /// Per-target seeds and draws of one scene.
 struct SceneSetup<'a> {
     world: NavWorld<'a>,
-    nav: NavGraph<'a>,
-    localizer: GraphLocalizer,
+    nav: NavGraph,
     /// (truth id, graph object, query, distance field).
     targets: Vec<(u32, u32, String, Vec<f64>)>,
     grid: FreeGrid,
@@ -423,9 +424,8 @@ fn setup<'a>(
     let sensors = crate::record::RecordConfig::default().sensors;
     // The recording's instance features: `simulate_scene` draws them with the report seed.
     let world = NavWorld::new(&run.scene, &sensors, seed).map_err(|e| sim(&e))?;
-    let nav = NavGraph::new(graph, alignment, &cfg.nav.executor.servo).map_err(|e| sim(&e))?;
-    let dim = graph.scene.feature_dim as usize;
-    let localizer = GraphLocalizer::with_defaults(&graph.path, dim).map_err(|e| sim(&e))?;
+    let nav =
+        NavGraph::new(graph, alignment, &cfg.nav.navigator.executor.servo).map_err(|e| sim(&e))?;
     let grid = world.grid().clone();
     let matched = match_truth(run, graph);
     let mut rng = ChaCha8Rng::seed_from_u64(mix_seed(seed ^ name_seed(&run.name), 0xE2));
@@ -449,18 +449,16 @@ fn setup<'a>(
     Ok(SceneSetup {
         world,
         nav,
-        localizer,
         targets,
         grid,
     })
 }
 
-/// One drawn start: pose (world), shortest path, the node it was localised at.
+/// One drawn start: pose (world), shortest path, the episode's seed.
 #[derive(Clone, Copy, Debug)]
 struct Start {
     pose: Pose2,
     shortest_m: f64,
-    node: Option<NavNodeId>,
     seed: u64,
 }
 
@@ -476,19 +474,10 @@ fn starts_of(s: &SceneSetup<'_>, target: usize, cfg: &E2Config, seed: u64) -> Ve
             let p = s.grid.center(i % s.grid.width, i / s.grid.width);
             let yaw = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
             let pose = Pose2::new(p[0], p[1], yaw);
-            let episode_seed = mix_seed(seed, ((target as u64) << 16) + k as u64);
-            let mut sense_rng = ChaCha8Rng::seed_from_u64(mix_seed(episode_seed, 7));
-            let obs = s.world.sense(pose, &mut sense_rng);
-            let node = s
-                .localizer
-                .localize(&obs, 1)
-                .ok()
-                .and_then(|m| m.first().map(|m| m.node));
             Start {
                 pose,
                 shortest_m: field[i],
-                node,
-                seed: episode_seed,
+                seed: mix_seed(seed, ((target as u64) << 16) + k as u64),
             }
         })
         .collect()
@@ -561,10 +550,8 @@ pub fn run_object_nav(
         let Some(obj) = a.filter(|&o| goal_of(si, o).is_some()) else {
             continue;
         };
-        for (k, st) in starts[si][ti].iter().enumerate() {
-            if st.node.is_some() {
-                keys.insert((si, ti, k, obj, v.weighting()));
-            }
+        for k in 0..starts[si][ti].len() {
+            keys.insert((si, ti, k, obj, v.weighting()));
         }
     }
     let keys: Vec<DriveKey> = keys.into_iter().collect();
@@ -577,19 +564,17 @@ pub fn run_object_nav(
                 scene: runs[si].name.clone(),
                 message: format!("E2: {e}"),
             };
-            let (Some(from), Some(goal)) = (st.node, goal_of(si, obj)) else {
+            let Some(goal) = goal_of(si, obj) else {
                 return Ok(None);
             };
-            let route = match s.nav.router().astar(from, goal) {
-                Ok(r) => r.nodes,
-                Err(_) => return Ok(None),
-            };
             let mut nav_cfg = cfg.nav.clone();
-            nav_cfg.executor.servo.weighting = weighting;
-            let route = match drive_route_from(&s.world, &s.nav, &route, st.pose, &nav_cfg, st.seed)
-            {
+            nav_cfg.navigator.executor.servo.weighting = weighting;
+            let goal = Goal::Node(goal);
+            let route = match drive_to_goal(&s.world, &s.nav, goal, st.pose, &nav_cfg, st.seed) {
                 Ok(o) => o,
-                Err(NavError::GoalNotServoable { .. }) => return Ok(None),
+                Err(NavError::Navigator(NavigatorError::GoalNotServoable { .. })) => {
+                    return Ok(None);
+                }
                 Err(e) => return Err(err(e)),
             };
             let approach = match (&cfg.approach, route.reached, route.path.last()) {
@@ -659,25 +644,27 @@ pub fn run_object_nav(
                 let answer = answers[&(v, si, ti)];
                 let goal = answer.and_then(|o| goal_of(si, o));
                 for (k, st) in starts[si][ti].iter().enumerate() {
-                    let drove = match (answer.filter(|_| goal.is_some()), st.node) {
-                        (Some(o), Some(_)) => outcome[&(si, ti, k, o, v.weighting())].as_ref(),
-                        _ => None,
+                    let drove = match answer.filter(|_| goal.is_some()) {
+                        Some(o) => outcome[&(si, ti, k, o, v.weighting())].as_ref(),
+                        None => None,
                     };
-                    let driven = drove.map(|d| &d.route);
-                    let end = match (answer, goal, st.node, driven) {
+                    let end = match (answer, goal, drove.map(|d| &d.route)) {
                         (None, ..) => EpisodeEnd::NoMatch,
-                        (_, None, ..) => EpisodeEnd::NoGoal,
-                        (_, _, None, _) => EpisodeEnd::NotLocalised,
-                        (_, Some(g), Some(from), None) => {
-                            if s.nav.router().astar(from, g).is_err() {
-                                EpisodeEnd::NoRoute
-                            } else {
-                                EpisodeEnd::GoalNotServoable
+                        (_, None, _) => EpisodeEnd::NoGoal,
+                        (.., None) => EpisodeEnd::GoalNotServoable,
+                        (.., Some(o)) => match o.stop {
+                            NavStop::Arrived => EpisodeEnd::Arrived,
+                            NavStop::NotLocalised { .. } => EpisodeEnd::NotLocalised,
+                            NavStop::NoRoute { .. } => EpisodeEnd::NoRoute,
+                            NavStop::Timeout { .. } | NavStop::RelocalisationLimit { .. } => {
+                                EpisodeEnd::NotArrived
                             }
-                        }
-                        (.., Some(o)) if o.reached => EpisodeEnd::Arrived,
-                        _ => EpisodeEnd::NotArrived,
+                        },
                     };
+                    // Only episodes that drove have a drive to report.
+                    let driven = drove
+                        .map(|d| &d.route)
+                        .filter(|_| matches!(end, EpisodeEnd::Arrived | EpisodeEnd::NotArrived));
                     let approach = drove.and_then(|d| d.approach.as_ref());
                     let dist = |p: Option<&Pose2>| {
                         let p = p.map_or([st.pose.x_m, st.pose.y_m], |p| [p.x_m, p.y_m]);
@@ -725,7 +712,10 @@ pub fn run_object_nav(
                         shortest_m: l,
                         answer,
                         answer_correct: answer == Some(t.1),
-                        start_node: st.node,
+                        start_node: drove.and_then(|d| match d.route.stop {
+                            NavStop::NoRoute { from, .. } => Some(from),
+                            _ => d.route.route.first().copied(),
+                        }),
                         goal_node: goal,
                         end,
                         approach: approach.map(|a| a.end),

@@ -78,7 +78,8 @@ impl Default for E4Config {
             timeout_s: 40.0,
             // E4 measures the paper's bearing-only law: no range aid.
             nav: NavConfig {
-                executor: opg_servo::ExecutorConfig::default(),
+                navigator: opg_servo::NavigatorConfig::default()
+                    .with_servo_mode(opg_servo::ServoMode::BearingOnly),
                 ..NavConfig::default()
             },
         }
@@ -130,11 +131,11 @@ struct Episode {
 fn episodes_of(
     scene: usize,
     world: &NavWorld<'_>,
-    nav: &NavGraph<'_>,
+    nav: &NavGraph,
     cfg: &E4Config,
     seed: u64,
 ) -> Vec<Episode> {
-    let servo = &cfg.nav.executor.servo;
+    let servo = &cfg.nav.navigator.executor.servo;
     let mut goals: Vec<_> = nav
         .graph()
         .path
@@ -247,7 +248,7 @@ pub fn evaluate_e4(
     let mut goals_per_scene = BTreeMap::new();
     for (s, ((run, graph), alignment)) in runs.iter().zip(graphs).zip(&alignments).enumerate() {
         let base = NavWorld::new(&run.scene, &sensors, seed).map_err(|e| sim(&run.name, &e))?;
-        let nav = NavGraph::new(graph, alignment.as_ref(), &cfg.nav.executor.servo)
+        let nav = NavGraph::new(graph, alignment.as_ref(), &cfg.nav.navigator.executor.servo)
             .map_err(|e| sim(&run.name, &e))?;
         let eps = episodes_of(s, &base, &nav, cfg, seed);
         goals_per_scene.insert(run.name.clone(), eps.len());
@@ -264,7 +265,7 @@ pub fn evaluate_e4(
         );
     }
     let mut nav_cfg = cfg.nav.clone();
-    nav_cfg.executor.edge_timeout_s = cfg.timeout_s;
+    nav_cfg.navigator.executor.edge_timeout_s = cfg.timeout_s;
     let jobs: Vec<(usize, usize, usize)> = (0..episodes.len())
         .flat_map(|e| {
             (0..FOVS_DEG.len()).flat_map(move |f| (0..SNAPSHOT_SIZES.len()).map(move |z| (e, f, z)))

@@ -121,7 +121,7 @@ pub struct E5Report {
 
 /// Seeded routes on `nav`'s graph until `cfg.min_transitions` transitions (scene `scene_index`).
 pub fn routes_of(
-    nav: &NavGraph<'_>,
+    nav: &NavGraph,
     cfg: &E5Config,
     seed: u64,
     scene_index: u64,
@@ -248,7 +248,7 @@ pub fn evaluate_e5(
         // The recording's instance features: `simulate_scene` draws them with the report seed.
         worlds.push(NavWorld::new(&run.scene, &sensors, seed).map_err(|e| sim(&run.name, &e))?);
         navs.push(
-            NavGraph::new(graph, alignment.as_ref(), &cfg.nav.executor.servo)
+            NavGraph::new(graph, alignment.as_ref(), &cfg.nav.navigator.executor.servo)
                 .map_err(|e| sim(&run.name, &e))?,
         );
     }
@@ -270,7 +270,7 @@ pub fn evaluate_e5(
         .par_iter()
         .map(|&(s, k, mode)| {
             let mut nav_cfg = cfg.nav.clone();
-            nav_cfg.executor.relay_mode = mode;
+            nav_cfg.navigator.executor.relay_mode = mode;
             let episode_seed = mix_seed(mix_seed(seed, 0xE5 + s as u64), k as u64);
             drive_route(&worlds[s], &navs[s], &routes[s][k], &nav_cfg, episode_seed)
                 .map_err(|e| sim(&runs[s].name, &e))

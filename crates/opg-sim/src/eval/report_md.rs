@@ -21,9 +21,11 @@ pub fn markdown(r: &EvalReport) -> String {
     let _ = writeln!(s, "# opg evaluation\n");
     let _ = writeln!(
         s,
-        "Seed {}, sensor condition *{}* (evaluation.md's noise model). Scenes: {}.\n",
+        "Seed {}, sensor condition *{}* (evaluation.md's noise model), servo *{}* (E2, E5, E6; \
+         E4 measures the bearing-only law). Scenes: {}.\n",
         r.seed,
         r.condition,
+        r.servo,
         r.scenes
             .iter()
             .map(|n| format!("`{n}`"))
@@ -395,6 +397,7 @@ mod tests {
         let r = EvalReport {
             seed: 3,
             condition: "standard".into(),
+            servo: opg_servo::ServoMode::RangeAided,
             scenes: vec!["fixture:apartment".into()],
             ran: vec![],
             pending: vec![],
