@@ -61,6 +61,22 @@ fn sim_nav_drives_a_route_reports_json_and_draws_the_path() {
     let bytes = std::fs::read(&png).expect("the picture is written");
     assert!(bytes.starts_with(b"\x89PNG"));
 
+    assert_eq!(v["servo"], "range-aided");
+
+    // The paper's bearing-only law is an option: same route and seed, another drive.
+    let out = run_ok(&mut nav(&[
+        "--json",
+        "--servo",
+        "bearing-only",
+        "--seed",
+        "0",
+    ]));
+    let b: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON on stdout");
+    assert_eq!(b["servo"], "bearing-only");
+    assert_eq!(b["route"], v["route"]);
+    assert!(b["time_s"].as_f64().unwrap() > 0.0);
+    assert_ne!(b["driven_length_m"], v["driven_length_m"], "{b:#}");
+
     // Text output names the route and the outcome.
     let out = run_ok(&mut nav(&[]));
     let text = String::from_utf8_lossy(&out.stdout);

@@ -259,7 +259,7 @@ impl NavGraph {
 }
 
 /// Settings of a navigation run.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct NavConfig {
     /// The robot (kinematics, rate, limits, odometry).
     pub robot: RobotConfig,
@@ -267,15 +267,6 @@ pub struct NavConfig {
     /// range-aided ([`NavigatorConfig::default`]); see E5 in the README for the bearing-only
     /// figures.
     pub navigator: NavigatorConfig,
-}
-
-impl Default for NavConfig {
-    fn default() -> Self {
-        NavConfig {
-            robot: RobotConfig::default(),
-            navigator: NavigatorConfig::default(),
-        }
-    }
 }
 
 /// `cfg`'s executor settings with the command kind of the robot's kinematics.
@@ -381,7 +372,7 @@ pub struct NavOutcome {
     /// the route left when the run stopped.
     pub transitions: Vec<Transition>,
     /// Relay nodes driven past without servoing: their snapshots have fewer than
-    /// [`MIN_MATCHES`] usable keypoints.
+    /// [`opg_servo::MIN_MATCHES`] usable keypoints.
     pub skipped_relays: Vec<NavNodeId>,
     /// Distance from the end pose to the goal's true position (m).
     pub final_error_m: f64,

@@ -1,5 +1,5 @@
 //! Object navigation in the simulator (E2, `opg demo`): after the route to a queried object's
-//! goal node ([`crate::nav::drive_route_from`]), the final approach
+//! goal node ([`crate::nav::drive_to_goal`], [`crate::nav::drive_navigator`]), the final approach
 //! ([`opg_servo::approach_step`], beyond the paper) drives the robot at the object it sees until
 //! it is close, blocked, or loses sight of it.
 

@@ -8,8 +8,9 @@
 //!
 //! With the range aid on (`NavConfig::default`), the executor heads for the range-fixed node
 //! position and the servo law steers only when no fix is available, so the weighting changes
-//! little; measured with the range aid off (bearings only) in this build, route driving itself
-//! fails (E2 NSR 0.04), which is why those variants are not run here.
+//! little. With the paper's bearing-only law (`opg eval --servo bearing-only`, seed 0) route
+//! driving itself fails — full NSR 0.046, SPL 0.016; without weighting NSR 0.048, SPL 0.018 —
+//! so the ablation shows nothing there either (README, E6).
 //!
 //! Each variant reports SPL (as E2) and NSR over its episodes' node transitions (as E5: ending
 //! within 0.3 m of the node). A drive shared by two variants (same start, goal node and servo)
