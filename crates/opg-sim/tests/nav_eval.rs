@@ -5,14 +5,18 @@
 //! Run with `--nocapture` to see the figures.
 
 use opg_core::NavNodeId;
+use opg_core::geometry::Pose2;
 use opg_core::graph::ObjectPathGraph;
 use opg_core::recording::read_recording;
+use opg_core::route::Goal;
 use opg_servo::RelayMode;
 use opg_sim::eval::e4_servo::{E4Config, FOVS_DEG, PLOT_FILE, SNAPSHOT_SIZES, evaluate_e4};
 use opg_sim::eval::e5_nav::{E5Config, evaluate_e5};
 use opg_sim::eval::frames::{FrameAlignment, graph_of_run};
 use opg_sim::eval::{SceneRun, e4_servo};
-use opg_sim::nav::{NavConfig, NavGraph, NavWorld, TransitionEnd, drive_route};
+use opg_sim::nav::{
+    NavConfig, NavGraph, NavStop, NavWorld, TransitionEnd, drive_route, drive_to_goal,
+};
 use std::path::Path;
 use std::sync::OnceLock;
 
@@ -120,6 +124,37 @@ fn stopping_at_every_node_takes_longer_than_passing_through() {
         v.iter().sum::<f64>() / v.len() as f64
     };
     assert!(mean_relay(&stop) < mean_relay(&pass));
+}
+
+#[test]
+fn a_robot_started_anywhere_is_localised_by_the_navigator_and_reaches_the_goal() {
+    let f = fixture();
+    let sensors = opg_sim::record::RecordConfig::default().sensors;
+    let world = NavWorld::new(&f.run.scene, &sensors, RECORDING_SEED).unwrap();
+    let alignment = FrameAlignment::new(&f.run.frames);
+    let cfg = NavConfig::default();
+    let nav = NavGraph::new(&f.graph, alignment.as_ref(), &cfg.navigator.executor.servo).unwrap();
+    // Half a metre off node 11 (living room), facing anywhere; the goal is node 13 (kitchen).
+    let p = nav.true_position(NavNodeId(11)).unwrap();
+    let xy = world.free_near([p[0] + 0.3, p[1] - 0.4]);
+    let start = Pose2::new(xy[0], xy[1], 2.0);
+    let o = drive_to_goal(&world, &nav, Goal::Node(NavNodeId(13)), start, &cfg, 5).unwrap();
+    show(&o);
+    assert_eq!(o.stop, NavStop::Arrived, "{:?}", o.stop);
+    // The route was planned from the node the first observation was localised at: one near
+    // the start, servoed to first.
+    let first = *o.route.first().unwrap();
+    let d = nav
+        .true_position(first)
+        .map(|q| (q[0] - xy[0]).hypot(q[1] - xy[1]))
+        .unwrap();
+    assert!(d < 1.0, "localised at node {first}, {d} m from the start");
+    assert_eq!(o.transitions.first().map(|t| t.node), Some(first));
+    assert_eq!(*o.route.last().unwrap(), NavNodeId(13));
+    assert!(o.final_error_m < 0.3, "{}", o.final_error_m);
+    // The same seed drives the same way.
+    let again = drive_to_goal(&world, &nav, Goal::Node(NavNodeId(13)), start, &cfg, 5).unwrap();
+    assert_eq!(o, again);
 }
 
 #[test]
