@@ -587,7 +587,7 @@ pub enum NavEvent {
 pub enum NavState {
     /// No goal.
     Idle,
-    /// A goal, and the robot's node still unknown: the next step localises.
+    /// A goal and no route yet: the next step localises the robot (unknown start) and plans.
     Localising,
     /// Servoing to the current target.
     Servoing,
