@@ -976,15 +976,13 @@ impl Navigator {
             Start::Unknown => {
                 let candidates = self.candidates(obs);
                 if candidates.is_empty() {
+                    // Held still; the next observation is tried, within the limit.
                     self.localisation_attempts += 1;
-                    if self.localisation_attempts > self.cfg.max_relocalisations {
-                        self.give_up(
-                            GiveUpReason::NotLocalised {
-                                attempts: self.localisation_attempts,
-                            },
-                            events,
-                        );
-                    }
+                    self.within_limit(
+                        self.localisation_attempts,
+                        |attempts| GiveUpReason::NotLocalised { attempts },
+                        events,
+                    );
                     return false;
                 }
                 let Some((fix, route)) = self.route_from(&candidates, goal) else {
@@ -1156,13 +1154,23 @@ impl Navigator {
     /// Counts a re-localisation; gives up (and returns false) past the limit.
     fn count_relocalisation(&mut self, events: &mut Vec<NavEvent>) -> bool {
         self.relocalisations += 1;
-        if self.relocalisations > self.cfg.max_relocalisations {
-            self.give_up(
-                GiveUpReason::RelocalisationLimit {
-                    relocalisations: self.relocalisations,
-                },
-                events,
-            );
+        self.within_limit(
+            self.relocalisations,
+            |relocalisations| GiveUpReason::RelocalisationLimit { relocalisations },
+            events,
+        )
+    }
+
+    /// Whether `count` is within [`NavigatorConfig::max_relocalisations`]; past it, gives up
+    /// with `reason(count)`.
+    fn within_limit(
+        &mut self,
+        count: u32,
+        reason: fn(u32) -> GiveUpReason,
+        events: &mut Vec<NavEvent>,
+    ) -> bool {
+        if count > self.cfg.max_relocalisations {
+            self.give_up(reason(count), events);
             return false;
         }
         true
