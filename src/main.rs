@@ -257,7 +257,7 @@ fn map(a: cli::MapArgs) -> Result<()> {
     let mut mapper = Mapper::new(cfg.clone())?;
     let pb = progress_bar(a.out.json, "map");
     let read_s = feed_mapper(&mut mapper, reader, &pb)?;
-    let result = mapper.finish(None);
+    let result = mapper.finish(None)?;
     pb.finish_and_clear();
     let total_s = t0.elapsed().as_secs_f64();
     let map_s = total_s - read_s;
@@ -479,7 +479,7 @@ fn map_or_load(
         opg_core::fused::FusedFile {
             source,
             mapper_config_json: serde_json::to_string(&cfg)?,
-            result: mapper.finish(None),
+            result: mapper.finish(None)?,
         },
         "recording",
     ))
@@ -792,7 +792,8 @@ fn answer_query(
     let index = QueryIndex::new(&graph.scene, &encoder)?;
     let setup_s = t_setup.elapsed().as_secs_f64();
     let t0 = Instant::now();
-    let answer = index.query_text(&parser, text, opts)?;
+    // The grammar's own error (not wrapped as a hook's): the CLI's message stays the grammar's.
+    let answer = index.query(&parser.parse_english(text)?, opts)?;
     Ok((answer, setup_s, t0.elapsed().as_secs_f64()))
 }
 

@@ -50,7 +50,7 @@ fn bench(c: &mut Criterion) {
             for f in &frames {
                 m.add_frame(f).expect("frame");
             }
-            m.finish(None)
+            m.finish(None).expect("no hook")
         })
     });
     g.finish();

@@ -92,7 +92,7 @@ fn main() -> Result<()> {
         for f in &rec.frames {
             mapper.add_frame(f)?;
         }
-        let map = mapper.finish(None);
+        let map = mapper.finish(None)?;
         let dt = t0.elapsed().as_secs_f64();
         let gt: Vec<u32> = seen
             .iter()

@@ -18,6 +18,7 @@ pub mod fsutil;
 pub mod fused;
 pub mod geometry;
 pub mod graph;
+pub mod hooks;
 pub mod ids;
 pub mod mapping;
 pub mod observation;

@@ -4,8 +4,8 @@
 //! room → supporter → target and explains its ranking, or says that no object matches.
 //!
 //! ```
-//! use opg_core::query::{EnglishParser, QueryParser};
-//! let q = EnglishParser::default().parse("Find the red mug on the table in the kitchen.")?;
+//! use opg_core::query::EnglishParser;
+//! let q = EnglishParser::default().parse_english("Find the red mug on the table in the kitchen.")?;
 //! assert_eq!(q.target, "red mug");
 //! assert_eq!(q.relation.as_ref().map(|r| r.anchor.as_str()), Some("table"));
 //! assert_eq!(q.room.as_deref(), Some("kitchen"));
@@ -20,5 +20,6 @@ pub use encode::{EncodeError, Encoding, Piece, TextEncoder, VocabularyEncoder};
 pub use parse::{EnglishParser, ParseError, ParsedQuery, QueryParser, RelationClause};
 pub use retrieve::{
     AnchorScore, Candidate, Evidence, Explanation, LevelStatus, Levels, NoMatch, QueryAnswer,
-    QueryError, QueryIndex, QueryMatch, QueryOptions, RoomScore, TargetScore, query_scene,
+    QueryError, QueryIndex, QueryMatch, QueryOptions, RoomScore, SceneSource, SharedQueryIndex,
+    TargetScore, query_scene,
 };

@@ -71,6 +71,7 @@ pub use types::{
 pub use view::{SceneEdge, SceneGraphView, SceneNode};
 
 use crate::RoomId;
+use crate::hooks::HookKind;
 use crate::mapping::MapResult;
 
 /// Builds the object scene graph of a map with the default labelers ([`PriorRoomLabeler`]
@@ -81,11 +82,7 @@ pub fn build_scene_graph(
     map: &MapResult,
     cfg: &SceneGraphConfig,
 ) -> Result<SceneGraph, SceneGraphError> {
-    let rel = GeometricRelationLabeler {
-        on_tolerance_m: cfg.objects.on_tolerance_m,
-        footprint_margin_m: cfg.objects.footprint_margin_m,
-        next_to_m: cfg.objects.next_to_m,
-    };
+    let rel = GeometricRelationLabeler::from_config(&cfg.objects);
     build_scene_graph_with(map, cfg, &PriorRoomLabeler::bundled(), &rel)
 }
 
@@ -106,8 +103,11 @@ pub fn build_scene_graph(
 /// reaches the output.
 ///
 /// # Errors
-/// A bad config, an object with a non-finite box or a feature of the wrong dimension, or an
-/// occupancy grid that cannot be built (no data, too large).
+/// A bad config, an object with a non-finite box or a feature of the wrong dimension, an
+/// occupancy grid that cannot be built (no data, too large), or a labeler's failure
+/// ([`SceneGraphError::Hook`], naming the room or the object pair): rooms are labelled in id
+/// order, then pairs in [`relations::candidate_pairs`] order, and the first failure is
+/// returned.
 ///
 /// # Complexity
 /// O(cells log cells + objects · supporters + candidate pairs).
@@ -225,10 +225,13 @@ pub fn build_scene_graph_with(
             objects[i].room = objects[s.0 as usize].room;
         }
     }
+    // Rooms in id order: the first labeler failure in that order stops the build.
     for room in &mut rooms {
         let inside: Vec<&SceneObject> =
             objects.iter().filter(|o| o.room == Some(room.id)).collect();
-        let l = room_labeler.label_room(&inside);
+        let l = room_labeler
+            .label_room(&inside)
+            .map_err(|e| e.in_call(HookKind::RoomLabeler, format!("room {}", room.id)))?;
         room.label = l.label;
         room.label_score = if l.score.is_finite() {
             l.score.clamp(0.0, 1.0)
@@ -241,7 +244,7 @@ pub fn build_scene_graph_with(
         &top_z_m,
         cfg.relations.candidate_gap_m,
         relation_labeler,
-    );
+    )?;
     Ok(SceneGraph {
         grid,
         room_of_cell: seg.room_of_cell,

@@ -1,6 +1,7 @@
 //! Integration tests of the mapper (design.md §4.1).
 
 use opg_core::ObjectId;
+use opg_core::hooks::HookError;
 use opg_core::mapping::synthetic::{SyntheticConfig, synthetic_stream};
 use opg_core::mapping::{
     CaptionHook, HookCaption, MapError, Mapper, MapperConfig, ObjectVotes, OverlapNorm, map_frames,
@@ -231,11 +232,11 @@ fn labels_by_confidence_vote_and_hook() {
     assert_eq!(m.objects[0].label, "mug"); // 0.9 > 0.8
     struct Hook;
     impl CaptionHook for Hook {
-        fn caption(&self, v: &ObjectVotes) -> Option<HookCaption> {
-            (v.label_votes[0].0 == "mug").then(|| HookCaption {
+        fn caption(&self, v: &ObjectVotes) -> Result<Option<HookCaption>, HookError> {
+            Ok((v.label_votes[0].0 == "mug").then(|| HookCaption {
                 label: "coffee mug".into(),
                 caption: format!("a mug seen {} times", v.detection_count),
-            })
+            }))
         }
     }
     let m = map_frames(&frames, &cfg(), Some(&Hook)).unwrap();

@@ -305,4 +305,7 @@ pub enum MapError {
         /// The value.
         confidence: f32,
     },
+    /// The caption hook failed (the error names the object); no map was returned.
+    #[error(transparent)]
+    Hook(#[from] crate::hooks::HookError),
 }

@@ -14,6 +14,7 @@ use super::voxel::{
     Aabb, AsPoint, DownsampleScratch, Offsets, VoxelCloud, floor_i64, key_of, neighbour_offsets,
 };
 use crate::ObjectId;
+use crate::hooks::{HookError, HookKind};
 use crate::recording::{Frame, Pose3, Segment};
 
 /// One frame as the mapper takes it (borrowed): the odometry poses, the segments and the
@@ -73,10 +74,12 @@ pub struct HookCaption {
 }
 
 /// Supplies an object's label and caption (paper §III-A: a VLM over multi-view crops refined by
-/// an LLM, supplied from Python). Called once per final object, in id order.
+/// an LLM, supplied from Python; a hook, see [`crate::hooks`]). Called once per final object,
+/// in id order.
 pub trait CaptionHook: Send + Sync {
-    /// The label and caption of the object, or `None` to keep the confidence-weighted vote.
-    fn caption(&self, votes: &ObjectVotes) -> Option<HookCaption>;
+    /// The label and caption of the object, or `None` to keep the confidence-weighted vote, or
+    /// the hook's failure, which stops [`Mapper::finish`] ([`MapError::Hook`]).
+    fn caption(&self, votes: &ObjectVotes) -> Result<Option<HookCaption>, HookError>;
 }
 
 /// A segment after cleaning (world frame).
@@ -689,7 +692,11 @@ impl Mapper {
     /// Runs the final post-merge pass, drops objects with fewer than `min_detections`
     /// detections, votes labels and captions (or asks the hook), and renumbers the objects
     /// densely in creation order.
-    pub fn finish(self, hook: Option<&dyn CaptionHook>) -> MapResult {
+    ///
+    /// # Errors
+    /// [`MapError::Hook`]: the hook's first failure in object id order, naming the object; no
+    /// map is returned then. Without a hook it never fails.
+    pub fn finish(self, hook: Option<&dyn CaptionHook>) -> Result<MapResult, MapError> {
         let mut me = self;
         me.post_merge();
         let mut out_id = vec![u32::MAX; me.objects.len()];
@@ -704,7 +711,7 @@ impl Mapper {
             }
             let id = ObjectId(objects.len() as u32);
             out_id[i] = id.0;
-            objects.push(to_fused(id, o, hook));
+            objects.push(to_fused(id, o, hook)?);
         }
         me.stats.objects = objects.len() as u64;
         let mut frames = Vec::with_capacity(me.visibility.len());
@@ -727,13 +734,13 @@ impl Mapper {
                 object_ids: ids,
             });
         }
-        MapResult {
+        Ok(MapResult {
             objects,
             frames,
             feature_dim: me.feature_dim.unwrap_or(0) as u32,
             structure_points: me.structure.points(),
             stats: me.stats,
-        }
+        })
     }
 }
 
@@ -752,7 +759,11 @@ fn ranked(votes: &BTreeMap<String, f64>) -> Vec<(String, f64)> {
     v
 }
 
-fn to_fused(id: ObjectId, o: &Obj, hook: Option<&dyn CaptionHook>) -> FusedObject {
+fn to_fused(
+    id: ObjectId,
+    o: &Obj,
+    hook: Option<&dyn CaptionHook>,
+) -> Result<FusedObject, HookError> {
     let pts: Vec<[f32; 3]> = o.cloud.points().collect();
     let mut sum = [0.0f64; 3];
     let mut lo = [f64::INFINITY; 3];
@@ -782,12 +793,15 @@ fn to_fused(id: ObjectId, o: &Obj, hook: Option<&dyn CaptionHook>) -> FusedObjec
             detection_count: o.detections,
             centroid,
         };
-        if let Some(c) = h.caption(&votes) {
+        let hooked = h
+            .caption(&votes)
+            .map_err(|e| e.in_call(HookKind::CaptionHook, format!("object {id}")))?;
+        if let Some(c) = hooked {
             label = c.label;
             caption = c.caption;
         }
     }
-    FusedObject {
+    Ok(FusedObject {
         id,
         centroid,
         bbox_min: lo,
@@ -799,7 +813,7 @@ fn to_fused(id: ObjectId, o: &Obj, hook: Option<&dyn CaptionHook>) -> FusedObjec
         point_count: o.point_count,
         detection_count: o.detections,
         points: pts,
-    }
+    })
 }
 
 /// Reusable buffers of [`clean_segment`] (one per worker thread, see [`ScratchPool`]).
@@ -1015,7 +1029,7 @@ pub fn map_frames<'a>(
     let mut m = Mapper::new(config.clone())?;
     let inputs: Vec<FrameInput<'a>> = frames.into_iter().map(FrameInput::from).collect();
     m.add_frames(&inputs)?;
-    Ok(m.finish(hook))
+    m.finish(hook)
 }
 
 #[cfg(test)]
@@ -1048,7 +1062,7 @@ mod tests {
             let inputs: Vec<FrameInput<'_>> = chunk.iter().map(FrameInput::from).collect();
             batched.add_frames(&inputs).unwrap();
         }
-        let (a, b) = (one.finish(None), batched.finish(None));
+        let (a, b) = (one.finish(None).unwrap(), batched.finish(None).unwrap());
         assert!(a.objects.len() > 3, "{}", a.objects.len());
         assert_eq!(a, b);
         assert_eq!(a, map_frames(&frames, &cfg, None).unwrap());
@@ -1071,6 +1085,6 @@ mod tests {
         for f in &frames[..4] {
             one.add_frame(f).unwrap();
         }
-        assert_eq!(batched.finish(None), one.finish(None));
+        assert_eq!(batched.finish(None).unwrap(), one.finish(None).unwrap());
     }
 }

@@ -14,6 +14,7 @@
 //! 4. the normalised mean of the pieces' vectors; no piece at all → [`EncodeError::Unknown`].
 
 use crate::embedding::PhraseTable;
+use crate::hooks::HookError;
 use serde::Serialize;
 
 /// Why a text could not be encoded.
@@ -37,22 +38,19 @@ pub enum EncodeError {
         /// The table's size.
         phrases: usize,
     },
-    /// An encoder's own failure (a model that could not run).
-    #[error("cannot encode {text:?}: {message}")]
-    Failed {
-        /// The text as given.
-        text: String,
-        /// What went wrong.
-        message: String,
-    },
 }
 
-/// Maps text into the objects' feature space.
-pub trait TextEncoder {
+/// Maps text into the objects' feature space (a hook, see [`crate::hooks`]).
+pub trait TextEncoder: Send + Sync {
     /// The dimension of every vector it returns.
     fn dim(&self) -> usize;
-    /// The L2-normalised vector of `text` (of length [`TextEncoder::dim`]).
-    fn encode(&self, text: &str) -> Result<Vec<f32>, EncodeError>;
+    /// The vector of `text`: [`TextEncoder::dim`] finite values, L2-normalised (similarities
+    /// are cosines, so another norm does not change a ranking); `None` when the encoder has no
+    /// vector for the text (no words, or none it knows: the retrieval says so and goes on);
+    /// or the encoder's failure, which stops the retrieval ([`super::QueryError::Hook`]).
+    /// A vector of another length or with a non-finite value is refused as the encoder's
+    /// failure too.
+    fn encode(&self, text: &str) -> Result<Option<Vec<f32>>, HookError>;
 }
 
 /// The least character-trigram Jaccard similarity at which an unknown word stands for a table
@@ -316,8 +314,13 @@ impl TextEncoder for VocabularyEncoder {
         self.table.dim()
     }
 
-    fn encode(&self, text: &str) -> Result<Vec<f32>, EncodeError> {
-        self.explain(text).map(|e| e.vector)
+    /// [`VocabularyEncoder::explain`]'s vector; `None` for [`EncodeError::Empty`] and
+    /// [`EncodeError::Unknown`]. Never fails.
+    fn encode(&self, text: &str) -> Result<Option<Vec<f32>>, HookError> {
+        match self.explain(text) {
+            Ok(e) => Ok(Some(e.vector)),
+            Err(EncodeError::Empty { .. } | EncodeError::Unknown { .. }) => Ok(None),
+        }
     }
 }
 
@@ -345,14 +348,17 @@ pub(crate) mod tests {
     #[test]
     fn exact_phrase_is_the_table_vector() {
         let e = encoder();
-        assert_eq!(e.encode("mug").unwrap(), minilm().get("mug").unwrap());
+        assert_eq!(
+            e.explain("mug").unwrap().vector,
+            minilm().get("mug").unwrap()
+        );
         // Normalised like the simulator's category_embedding: case, '_' and '-'.
         assert_eq!(
-            e.encode("Dining_Table").unwrap(),
+            e.explain("Dining_Table").unwrap().vector,
             minilm().get("dining table").unwrap()
         );
         assert_eq!(
-            e.encode("coffee-machine").unwrap(),
+            e.explain("coffee-machine").unwrap().vector,
             minilm().get("coffee machine").unwrap()
         );
         let x = e.explain("living room").unwrap();
@@ -379,7 +385,7 @@ pub(crate) mod tests {
         let c_red = cosine(&x.vector, t.get("red").unwrap());
         assert!(c_table > 0.7 && c_red > 0.5, "{c_table} {c_red}");
         // Synonym-ish: "big comfy couch" lies nearer the sofa than the bed.
-        let v = e.encode("the big comfy couch").unwrap();
+        let v = e.explain("the big comfy couch").unwrap().vector;
         assert!(
             cosine(&v, t.get("sofa").unwrap()) > cosine(&v, t.get("bed").unwrap()) + 0.1,
             "couch vs sofa/bed"
@@ -413,7 +419,7 @@ pub(crate) mod tests {
             }]
         );
         assert_eq!(x.vector, minilm().get("book").unwrap());
-        let v = e.encode("refridgerator").unwrap();
+        let v = e.explain("refridgerator").unwrap().vector;
         assert!(cosine(&v, minilm().get("fridge").unwrap()) > 0.9);
         // Known words stay; a hopeless word is skipped.
         let x = e.explain("red xqzvw mug").unwrap();
@@ -426,26 +432,41 @@ pub(crate) mod tests {
     #[test]
     fn all_unknown_and_empty_are_clear_errors() {
         let e = encoder();
-        let err = e.encode("giraffe").unwrap_err();
+        let err = e.explain("giraffe").unwrap_err();
         assert!(matches!(err, EncodeError::Unknown { .. }), "{err}");
         assert!(err.to_string().contains("\"giraffe\""), "{err}");
         assert!(err.to_string().contains("vocabulary"), "{err}");
         assert!(matches!(
-            e.encode(" ?! ").unwrap_err(),
+            e.explain(" ?! ").unwrap_err(),
             EncodeError::Empty { .. }
         ));
         assert!(matches!(
-            e.encode("the of").unwrap_err(),
+            e.explain("the of").unwrap_err(),
             EncodeError::Unknown { .. }
         ));
+    }
+
+    #[test]
+    fn the_hook_returns_none_for_unknown_and_empty_text() {
+        let e: &dyn TextEncoder = encoder();
+        assert_eq!(e.encode("giraffe"), Ok(None));
+        assert_eq!(e.encode(" ?! "), Ok(None));
+        assert_eq!(
+            e.encode("mug").unwrap().as_deref(),
+            minilm().get("mug"),
+            "a known phrase is its table vector"
+        );
     }
 
     #[test]
     fn deterministic_and_unit_norm() {
         let e = encoder();
         for t in ["red mug", "bookk on a shelff", "Television"] {
-            let a = e.encode(t).unwrap();
-            let b = VocabularyEncoder::new(minilm().clone()).encode(t).unwrap();
+            let a = e.explain(t).unwrap().vector;
+            let b = VocabularyEncoder::new(minilm().clone())
+                .explain(t)
+                .unwrap()
+                .vector;
             assert_eq!(a, b);
             let n: f32 = a.iter().map(|x| x * x).sum();
             assert!((n - 1.0).abs() < 1e-5, "{t}: {n}");

@@ -2,6 +2,7 @@
 //! relation, optionally a room). [`QueryParser`] is the hook (Python may pass an LLM);
 //! [`EnglishParser`] is the deterministic default grammar, documented in `docs/query.md`.
 
+use crate::hooks::HookError;
 use crate::scene_graph::RelationLabel;
 use serde::Serialize;
 
@@ -76,10 +77,11 @@ pub enum ParseError {
     },
 }
 
-/// Splits a query into target, relation and room.
-pub trait QueryParser {
-    /// Parses one query.
-    fn parse(&self, query: &str) -> Result<ParsedQuery, ParseError>;
+/// Splits a query into target, relation and room (a hook, see [`crate::hooks`]).
+pub trait QueryParser: Send + Sync {
+    /// Parses one query, or says why it cannot (the retrieval stops with
+    /// [`super::QueryError::Hook`], naming the query).
+    fn parse(&self, query: &str) -> Result<ParsedQuery, HookError>;
 }
 
 /// Room types the default grammar knows (a phrase ending in one of them, or in "room", names a
@@ -510,11 +512,22 @@ fn noun_phrase(words: &[&str]) -> String {
 }
 
 impl QueryParser for EnglishParser {
+    /// [`EnglishParser::parse_english`], its [`ParseError`] as the message and the source.
+    fn parse(&self, query: &str) -> Result<ParsedQuery, HookError> {
+        self.parse_english(query)
+            .map_err(|e| HookError::with_source(e.to_string(), e))
+    }
+}
+
+impl EnglishParser {
     /// Parses with the default grammar.
+    ///
+    /// # Errors
+    /// [`ParseError`]: no words, no object, or a preposition without its object.
     ///
     /// # Complexity
     /// O(words × (prepositions + openings)).
-    fn parse(&self, query: &str) -> Result<ParsedQuery, ParseError> {
+    pub fn parse_english(&self, query: &str) -> Result<ParsedQuery, ParseError> {
         let mut words = tokens(query);
         strip_openings_and_closings(&mut words);
         let clauses = clauses(&words);
@@ -825,17 +838,19 @@ mod tests {
         assert!(cases.len() >= 50, "{} phrasings", cases.len());
         let p = EnglishParser::default();
         for (text, want) in cases {
-            assert_eq!(p.parse(text), Ok(want), "{text:?}");
+            assert_eq!(p.parse_english(text), Ok(want), "{text:?}");
         }
     }
 
     #[test]
     fn later_clauses_are_kept_as_ignored() {
         let p = EnglishParser::default();
-        let got = p.parse("the mug on the table by the window").unwrap();
+        let got = p
+            .parse_english("the mug on the table by the window")
+            .unwrap();
         assert_eq!(got.relation.unwrap().anchor, "table");
         assert_eq!(got.ignored, vec!["by window".to_string()]);
-        let got = p.parse("the mug, the kettle").unwrap();
+        let got = p.parse_english("the mug, the kettle").unwrap();
         assert_eq!(got.target, "mug");
         assert_eq!(got.ignored, vec!["kettle".to_string()]);
     }
@@ -844,12 +859,12 @@ mod tests {
     fn extra_room_words() {
         let p = EnglishParser::with_room_words(["Sun Porch"]);
         assert_eq!(
-            p.parse("the chair on the sun porch").unwrap(),
+            p.parse_english("the chair on the sun porch").unwrap(),
             q("chair", None, Some("sun porch"))
         );
         // Without it the porch is an anchor.
         let d = EnglishParser::default()
-            .parse("the chair on the sun porch")
+            .parse_english("the chair on the sun porch")
             .unwrap();
         assert_eq!(d.relation.unwrap().anchor, "sun porch");
     }
@@ -858,16 +873,16 @@ mod tests {
     fn errors_say_what_is_wrong() {
         let p = EnglishParser::default();
         for empty in ["", "   ", "?!.", "find", "please, find the", "go to"] {
-            let e = p.parse(empty).unwrap_err();
+            let e = p.parse_english(empty).unwrap_err();
             assert!(matches!(e, ParseError::Empty { .. }), "{empty:?}: {e}");
             assert!(e.to_string().contains("is empty"), "{e}");
         }
-        let e = p.parse("on the desk").unwrap_err();
+        let e = p.parse_english("on the desk").unwrap_err();
         assert!(matches!(e, ParseError::NoTarget { .. }), "{e}");
         assert!(e.to_string().contains("names no object"), "{e}");
-        let e = p.parse("in the kitchen").unwrap_err();
+        let e = p.parse_english("in the kitchen").unwrap_err();
         assert!(matches!(e, ParseError::NoTarget { .. }), "{e}");
-        let e = p.parse("the mug on").unwrap_err();
+        let e = p.parse_english("the mug on").unwrap_err();
         assert_eq!(
             e,
             ParseError::MissingAnchor {

@@ -16,14 +16,18 @@
 //! with `ρ` the room label's similarity to the query's room and `ε` the evidence that the
 //! asked relation holds between `o` and `a` (relation edge, supporter link, or proximity).
 
-use super::encode::{EncodeError, TextEncoder};
-use super::parse::{ParseError, ParsedQuery, QueryParser};
+use super::encode::TextEncoder;
+use super::parse::{ParsedQuery, QueryParser};
 use crate::ObjectId;
 use crate::RoomId;
 use crate::feature::cosine;
+use crate::graph::ObjectPathGraph;
+use crate::hooks::{HookError, HookKind};
 use crate::scene_graph::objects::box_gap_m;
 use crate::scene_graph::{RelationLabel, SceneGraph, SupportKind};
 use serde::Serialize;
+use std::ops::Deref;
+use std::sync::Arc;
 
 /// Weight of the fused feature in the target similarity: the paper's signal (§IV-A compares
 /// the text feature with the objects' fused features) and the only one every graph has.
@@ -90,12 +94,11 @@ impl Default for QueryOptions {
 /// Why a query failed (a query that matches nothing is not an error: see [`QueryAnswer`]).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum QueryError {
-    /// The text could not be parsed.
+    /// The parser refused the query, or the encoder failed (not merely an unknown word) or
+    /// returned a vector of the wrong length or with a non-finite value; the error names the
+    /// hook and the text.
     #[error(transparent)]
-    Parse(#[from] ParseError),
-    /// The encoder failed (not merely an unknown word).
-    #[error(transparent)]
-    Encode(#[from] EncodeError),
+    Hook(#[from] HookError),
     /// The encoder's dimension is zero.
     #[error("the text encoder has dimension 0")]
     ZeroDimension,
@@ -331,11 +334,41 @@ fn support_relation(k: SupportKind) -> RelationLabel {
     }
 }
 
+/// Where a [`QueryIndex`] reads its scene graph: borrowed (`&SceneGraph`) or shared
+/// (`Arc<SceneGraph>`, `Arc<ObjectPathGraph>`, what a binding holds).
+pub trait SceneSource {
+    /// The scene graph.
+    fn scene_graph(&self) -> &SceneGraph;
+}
+
+impl SceneSource for &SceneGraph {
+    fn scene_graph(&self) -> &SceneGraph {
+        self
+    }
+}
+
+impl SceneSource for Arc<SceneGraph> {
+    fn scene_graph(&self) -> &SceneGraph {
+        self
+    }
+}
+
+impl SceneSource for Arc<ObjectPathGraph> {
+    fn scene_graph(&self) -> &SceneGraph {
+        &self.scene
+    }
+}
+
 /// Per-graph precomputation for many queries: each object's label and caption embedding and
 /// each room's label embedding, encoded once.
-pub struct QueryIndex<'a, E: TextEncoder + ?Sized> {
-    scene: &'a SceneGraph,
-    encoder: &'a E,
+///
+/// `G` holds the scene graph ([`SceneSource`]), `E` the encoder (a reference or a smart
+/// pointer to a [`TextEncoder`]): `QueryIndex::new(&graph.scene, &encoder)` borrows both,
+/// a [`SharedQueryIndex`] owns shared handles (no lifetime, `Send + Sync`) and answers the
+/// same.
+pub struct QueryIndex<G, E> {
+    graph: G,
+    encoder: E,
     labels: Vec<Option<Vec<f32>>>,
     captions: Vec<Option<Vec<f32>>>,
     rooms: Vec<Option<Vec<f32>>>,
@@ -344,16 +377,35 @@ pub struct QueryIndex<'a, E: TextEncoder + ?Sized> {
     use_features: bool,
 }
 
-/// Encodes, mapping "no such word" to `None` and keeping real failures.
+/// The index a binding holds: the graph and the encoder shared, no lifetime.
+pub type SharedQueryIndex = QueryIndex<Arc<ObjectPathGraph>, Arc<dyn TextEncoder>>;
+
+/// Encodes `text` (`what` it is, for errors: "the label of object 3"): `None` when the encoder
+/// has no vector for it; the encoder's failure, or a vector of a length other than its
+/// dimension or with a non-finite value, is a [`HookError`] naming the text.
 fn encode_opt<E: TextEncoder + ?Sized>(
     encoder: &E,
     text: &str,
-) -> Result<Option<Vec<f32>>, EncodeError> {
-    match encoder.encode(text) {
-        Ok(v) => Ok(Some(v)),
-        Err(EncodeError::Empty { .. } | EncodeError::Unknown { .. }) => Ok(None),
-        Err(e) => Err(e),
+    what: impl Fn() -> String,
+) -> Result<Option<Vec<f32>>, HookError> {
+    let stamp = |e: HookError| e.in_call(HookKind::TextEncoder, format!("{} {text:?}", what()));
+    let v = encoder.encode(text).map_err(stamp)?;
+    if let Some(v) = &v {
+        let dim = encoder.dim();
+        if v.len() != dim {
+            return Err(stamp(HookError::new(format!(
+                "returned {} values, its dimension is {dim}",
+                v.len()
+            ))));
+        }
+        if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+            return Err(stamp(HookError::new(format!(
+                "returned the non-finite value {} at index {i}",
+                v[i]
+            ))));
+        }
     }
+    Ok(v)
 }
 
 /// The per-object signals of one query phrase.
@@ -378,29 +430,36 @@ impl Signals {
     }
 }
 
-impl<'a, E: TextEncoder + ?Sized> QueryIndex<'a, E> {
-    /// Encodes the graph's labels, captions and room labels once.
+impl<G: SceneSource, E: Deref<Target: TextEncoder>> QueryIndex<G, E> {
+    /// Encodes the graph's labels, captions and room labels once (objects in id order, then
+    /// rooms).
     ///
     /// # Returns
-    /// The index, or [`QueryError::Encode`] when the encoder fails outright (a label made of
-    /// unknown words is simply not used).
+    /// The index, or [`QueryError::Hook`] when the encoder fails outright, naming the text
+    /// (a label made of unknown words is simply not used).
     ///
     /// # Complexity
     /// O(objects + rooms) encodings.
-    pub fn new(scene: &'a SceneGraph, encoder: &'a E) -> Result<Self, QueryError> {
-        if encoder.dim() == 0 {
+    pub fn new(graph: G, encoder: E) -> Result<Self, QueryError> {
+        let scene = graph.scene_graph();
+        let enc = &*encoder;
+        if enc.dim() == 0 {
             return Err(QueryError::ZeroDimension);
         }
         let mut labels = Vec::with_capacity(scene.objects.len());
         let mut captions = Vec::with_capacity(scene.objects.len());
         for o in &scene.objects {
-            labels.push(encode_opt(encoder, &o.label)?);
-            captions.push(encode_opt(encoder, &o.caption)?);
+            labels.push(encode_opt(enc, &o.label, || {
+                format!("the label of object {}", o.id)
+            })?);
+            captions.push(encode_opt(enc, &o.caption, || {
+                format!("the caption of object {}", o.id)
+            })?);
         }
         let rooms = scene
             .rooms
             .iter()
-            .map(|r| encode_opt(encoder, &r.label))
+            .map(|r| encode_opt(enc, &r.label, || format!("the label of room {}", r.id)))
             .collect::<Result<_, _>>()?;
         let mut relations_of = vec![Vec::new(); scene.objects.len()];
         for (k, r) in scene.relations.iter().enumerate() {
@@ -411,24 +470,30 @@ impl<'a, E: TextEncoder + ?Sized> QueryIndex<'a, E> {
                 list.push(k);
             }
         }
+        let use_features = scene.feature_dim as usize == enc.dim();
         Ok(Self {
-            scene,
+            graph,
             encoder,
             labels,
             captions,
             rooms,
             relations_of,
-            use_features: scene.feature_dim as usize == encoder.dim(),
+            use_features,
         })
     }
 
     /// The scene graph.
     pub fn scene(&self) -> &SceneGraph {
-        self.scene
+        self.graph.scene_graph()
+    }
+
+    /// The encoder.
+    pub fn encoder(&self) -> &E::Target {
+        &self.encoder
     }
 
     fn signals(&self, i: usize, q: &[f32]) -> Signals {
-        let o = &self.scene.objects[i];
+        let o = &self.scene().objects[i];
         Signals {
             feature: (self.use_features && o.feature.len() == q.len())
                 .then(|| cosine(q, &o.feature)),
@@ -454,13 +519,19 @@ impl<'a, E: TextEncoder + ?Sized> QueryIndex<'a, E> {
     }
 
     /// Parses `text` with `parser` and answers it ([`QueryIndex::query`]).
+    ///
+    /// # Errors
+    /// [`QueryError::Hook`] when the parser refuses the text (naming the query) or the
+    /// encoder fails.
     pub fn query_text<P: QueryParser + ?Sized>(
         &self,
         parser: &P,
         text: &str,
         opts: &QueryOptions,
     ) -> Result<QueryAnswer, QueryError> {
-        let parsed = parser.parse(text)?;
+        let parsed = parser
+            .parse(text)
+            .map_err(|e| e.in_call(HookKind::QueryParser, format!("query {text:?}")))?;
         self.query(&parsed, opts)
     }
 
@@ -482,13 +553,16 @@ impl<'a, E: TextEncoder + ?Sized> QueryIndex<'a, E> {
         opts: &QueryOptions,
     ) -> Result<QueryAnswer, QueryError> {
         let mut notes = Vec::new();
-        let n = self.scene.objects.len();
+        let n = self.scene().objects.len();
         let mut levels = Levels {
             room: LevelStatus::NotInQuery,
             supporter: LevelStatus::NotInQuery,
             relation: LevelStatus::NotInQuery,
         };
-        let Some(q) = encode_opt(self.encoder, &parsed.target)? else {
+        let Some(q) = encode_opt(self.encoder(), &parsed.target, || {
+            "the query's target".into()
+        })?
+        else {
             return Ok(self.unknown_target(parsed, levels));
         };
         let head_word = parsed
@@ -497,7 +571,9 @@ impl<'a, E: TextEncoder + ?Sized> QueryIndex<'a, E> {
             .next()
             .filter(|h| *h != parsed.target);
         let q_head = match head_word {
-            Some(h) => encode_opt(self.encoder, h)?,
+            Some(h) => encode_opt(self.encoder(), h, || {
+                "the head word of the query's target".into()
+            })?,
             None => None,
         };
         let mut target = Vec::with_capacity(n);
@@ -534,14 +610,14 @@ impl<'a, E: TextEncoder + ?Sized> QueryIndex<'a, E> {
             if t.gate.is_nan() || t.gate < opts.min_similarity {
                 continue;
             }
-            let o = &self.scene.objects[i];
+            let o = &self.scene().objects[i];
             let mut score = t.similarity;
             let room = room_sims.as_ref().map(|(sims, max)| {
                 // Indexed by the object's room id, checked against both lists: a graph file
                 // is untrusted input.
                 let room = o.room.map(|r| r.index());
                 let (label, sim) =
-                    match room.and_then(|r| Some((self.scene.rooms.get(r)?, sims.get(r)?))) {
+                    match room.and_then(|r| Some((self.scene().rooms.get(r)?, sims.get(r)?))) {
                         Some((r, sim)) => (r.label.clone(), *sim),
                         None => (String::new(), UNKNOWN_ROOM_SIMILARITY),
                     };
@@ -590,8 +666,8 @@ impl<'a, E: TextEncoder + ?Sized> QueryIndex<'a, E> {
                 .enumerate()
                 .filter_map(|(i, t)| {
                     t.as_ref().map(|t| Candidate {
-                        object: self.scene.objects[i].id,
-                        label: self.scene.objects[i].label.clone(),
+                        object: self.scene().objects[i].id,
+                        label: self.scene().objects[i].label.clone(),
                         similarity: t.gate,
                     })
                 })
@@ -634,7 +710,7 @@ impl<'a, E: TextEncoder + ?Sized> QueryIndex<'a, E> {
     /// labels by character trigrams.
     fn unknown_target(&self, parsed: &ParsedQuery, levels: Levels) -> QueryAnswer {
         let mut nearest: Vec<Candidate> = self
-            .scene
+            .scene()
             .objects
             .iter()
             .map(|o| Candidate {
@@ -688,7 +764,7 @@ impl<'a, E: TextEncoder + ?Sized> QueryIndex<'a, E> {
             ));
             return Ok(None);
         }
-        let Some(q) = encode_opt(self.encoder, room)? else {
+        let Some(q) = encode_opt(self.encoder(), room, || "the query's room".into())? else {
             levels.room = LevelStatus::UnknownWords;
             notes.push(format!(
                 "the text encoder knows no word of the room {room:?}: it is not used"
@@ -732,7 +808,8 @@ impl<'a, E: TextEncoder + ?Sized> QueryIndex<'a, E> {
             levels.supporter = LevelStatus::Disabled;
             return Ok(None);
         }
-        let Some(q) = encode_opt(self.encoder, &rel.anchor)? else {
+        let Some(q) = encode_opt(self.encoder(), &rel.anchor, || "the query's anchor".into())?
+        else {
             levels.supporter = LevelStatus::UnknownWords;
             notes.push(format!(
                 "the text encoder knows no word of the anchor {:?}: it is not used",
@@ -741,7 +818,7 @@ impl<'a, E: TextEncoder + ?Sized> QueryIndex<'a, E> {
             return Ok(None);
         };
         let mut best_gate = f32::NEG_INFINITY;
-        let sims: Vec<f32> = (0..self.scene.objects.len())
+        let sims: Vec<f32> = (0..self.scene().objects.len())
             .map(|i| {
                 let s = self.signals(i, &q);
                 if let Some(g) = self.gate(&s, None) {
@@ -779,7 +856,7 @@ impl<'a, E: TextEncoder + ?Sized> QueryIndex<'a, E> {
         opts: &QueryOptions,
     ) -> AnchorScore {
         let use_relation = opts.use_relation;
-        let o = &self.scene.objects[i];
+        let o = &self.scene().objects[i];
         let compat = |held: RelationLabel| {
             if use_relation {
                 relation_compatibility(asked, held)
@@ -796,7 +873,7 @@ impl<'a, E: TextEncoder + ?Sized> QueryIndex<'a, E> {
             f32,
             bool,
         ) = (0.0, None, None, Evidence::None, 0.0, false);
-        for (j, a) in self.scene.objects.iter().enumerate() {
+        for (j, a) in self.scene().objects.iter().enumerate() {
             if j == i || sims[j] <= 0.0 {
                 continue;
             }
@@ -847,8 +924,8 @@ impl<'a, E: TextEncoder + ?Sized> QueryIndex<'a, E> {
         let term = W_ANCHOR * (s - 1.0);
         match j {
             Some(j) => AnchorScore {
-                object: Some(self.scene.objects[j].id),
-                label: self.scene.objects[j].label.clone(),
+                object: Some(self.scene().objects[j].id),
+                label: self.scene().objects[j].label.clone(),
                 similarity: sims[j],
                 relation,
                 evidence,
@@ -878,7 +955,7 @@ impl<'a, E: TextEncoder + ?Sized> QueryIndex<'a, E> {
         a: ObjectId,
         b: ObjectId,
     ) -> impl Iterator<Item = &crate::scene_graph::Relation> + '_ {
-        let rels = &self.scene.relations;
+        let rels = &self.scene().relations;
         let of = |s: ObjectId| {
             self.relations_of
                 .get(s.index())
@@ -913,7 +990,7 @@ mod tests {
     use super::*;
     use crate::query::encode::VocabularyEncoder;
     use crate::query::encode::tests::{encoder, minilm};
-    use crate::query::parse::EnglishParser;
+    use crate::query::parse::{EnglishParser, ParseError};
     use crate::scene_graph::{GridSpec, ObjectRole, OccupancyGrid, Relation, Room, SceneObject};
 
     fn object(
@@ -1289,9 +1366,20 @@ mod tests {
         assert_eq!(a.matches.len(), 3);
         assert_eq!(a, index.query_text(&p, "the book", &all).unwrap());
         assert!(a.matches.windows(2).all(|w| w[0].score >= w[1].score));
+        let Err(QueryError::Hook(e)) = index.query_text(&p, "  ", &all) else {
+            panic!("an empty query is the parser's error");
+        };
+        assert_eq!(e.hook(), Some(HookKind::QueryParser));
+        assert_eq!(e.context(), "query \"  \"");
+        assert!(
+            e.to_string()
+                .starts_with("query parser failed on query \"  \": the query \"  \" is empty"),
+            "{e}"
+        );
+        let source = std::error::Error::source(&e).expect("the grammar's error is the source");
         assert!(matches!(
-            index.query_text(&p, "  ", &all),
-            Err(QueryError::Parse(ParseError::Empty { .. }))
+            source.downcast_ref::<ParseError>(),
+            Some(ParseError::Empty { .. })
         ));
     }
 

@@ -1,6 +1,7 @@
 //! Settings of the scene-graph build ([`super::build_scene_graph`]) and its errors.
 
 use super::occupancy::{OccupancyConfig, OccupancyError};
+use crate::hooks::HookError;
 use serde::{Deserialize, Serialize};
 
 /// Room segmentation (design.md §4.2: seeds from the distance field, region growing).
@@ -137,6 +138,10 @@ pub enum SceneGraphError {
         /// What is wrong.
         reason: String,
     },
+    /// The room labeler or the relation labeler failed (it names itself and the room or
+    /// pair); nothing was built.
+    #[error(transparent)]
+    Hook(#[from] HookError),
 }
 
 impl SceneGraphConfig {

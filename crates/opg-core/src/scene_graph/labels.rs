@@ -8,6 +8,7 @@
 //! and imported ProcTHOR houses that are not evaluation scenes (see its `source` field).
 
 use super::types::SceneObject;
+use crate::hooks::HookError;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -20,10 +21,11 @@ pub struct RoomLabel {
     pub score: f32,
 }
 
-/// Names a room from the objects in it.
-pub trait RoomLabeler {
-    /// The label of a room holding `objects` (its supporters and regular objects, by id).
-    fn label_room(&self, objects: &[&SceneObject]) -> RoomLabel;
+/// Names a room from the objects in it (a hook, see [`crate::hooks`]).
+pub trait RoomLabeler: Send + Sync {
+    /// The label of a room holding `objects` (its supporters and regular objects, by id), or
+    /// the labeler's failure, which stops the build ([`super::SceneGraphError::Hook`]).
+    fn label_room(&self, objects: &[&SceneObject]) -> Result<RoomLabel, HookError>;
 }
 
 /// The value of [`RoomPriors::format`].
@@ -128,14 +130,15 @@ impl Default for PriorRoomLabeler {
 }
 
 impl RoomLabeler for PriorRoomLabeler {
-    fn label_room(&self, objects: &[&SceneObject]) -> RoomLabel {
+    /// Never fails.
+    fn label_room(&self, objects: &[&SceneObject]) -> Result<RoomLabel, HookError> {
         let p = &self.priors;
         let total_rooms: u64 = p.rooms.values().sum();
         if total_rooms == 0 {
-            return RoomLabel {
+            return Ok(RoomLabel {
                 label: String::new(),
                 score: 0.0,
-            };
+            });
         }
         let vocab = p.counts.len().max(1) as f64;
         let mut per_type_objects: BTreeMap<&str, u64> = BTreeMap::new();
@@ -166,10 +169,10 @@ impl RoomLabeler for PriorRoomLabeler {
         let z: f64 = logp.iter().map(|x| (x.1 - max).exp()).sum();
         logp.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(b.0)));
         let (label, l) = logp[0];
-        RoomLabel {
+        Ok(RoomLabel {
             label: label.to_string(),
             score: ((l - max).exp() / z) as f32,
-        }
+        })
     }
 }
 
@@ -184,13 +187,13 @@ mod tests {
         assert!(l.priors().rooms.len() >= 4);
         let o = |label: &str| obj(0, label, [0.0; 3], [1.0; 3]);
         let (a, b, c) = (o("bed"), o("nightstand"), o("pillow"));
-        assert_eq!(l.label_room(&[&a, &b, &c]).label, "bedroom");
+        assert_eq!(l.label_room(&[&a, &b, &c]).unwrap().label, "bedroom");
         let (a, b) = (o("fridge"), o("stove"));
-        let r = l.label_room(&[&a, &b]);
+        let r = l.label_room(&[&a, &b]).unwrap();
         assert_eq!(r.label, "kitchen");
         assert!(r.score > 0.5 && r.score <= 1.0);
         let (a, b) = (o("toilet"), o("toilet paper"));
-        assert_eq!(l.label_room(&[&a, &b]).label, "bathroom");
+        assert_eq!(l.label_room(&[&a, &b]).unwrap().label, "bathroom");
     }
 
     #[test]

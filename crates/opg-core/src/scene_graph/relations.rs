@@ -3,11 +3,14 @@
 
 use super::objects::{box_gap_m, centroid_over, footprint_gap_m};
 use super::types::{Relation, RelationLabel, SceneObject, SupportKind};
+use crate::hooks::{HookError, HookKind};
 
-/// Labels one candidate pair. The builder offers each pair once, the smaller object (by box
-/// volume; ties: lower id) as `subject`: "`subject` is `label` `object`".
-pub trait RelationLabeler {
-    /// The relation and a confidence in [0, 1], or `None` for no relation.
+/// Labels one candidate pair (a hook, see [`crate::hooks`]). The builder offers each pair
+/// once, the smaller object (by box volume; ties: lower id) as `subject`: "`subject` is
+/// `label` `object`".
+pub trait RelationLabeler: Send + Sync {
+    /// The relation and a confidence in [0, 1], or `None` for no relation, or the labeler's
+    /// failure, which stops the build ([`super::SceneGraphError::Hook`]).
     /// `object_top_z_m` is the height of the object's top surface from its points
     /// ([`super::objects::top_surface_z_m`]), which may lie below its box top.
     fn label(
@@ -15,7 +18,7 @@ pub trait RelationLabeler {
         subject: &SceneObject,
         object: &SceneObject,
         object_top_z_m: f64,
-    ) -> Option<(RelationLabel, f32)>;
+    ) -> Result<Option<(RelationLabel, f32)>, HookError>;
 }
 
 /// The default labeler: box geometry only, deterministic.
@@ -39,12 +42,7 @@ pub struct GeometricRelationLabeler {
 
 impl Default for GeometricRelationLabeler {
     fn default() -> Self {
-        let c = super::ObjectConfig::default();
-        GeometricRelationLabeler {
-            on_tolerance_m: c.on_tolerance_m,
-            footprint_margin_m: c.footprint_margin_m,
-            next_to_m: c.next_to_m,
-        }
+        GeometricRelationLabeler::from_config(&super::ObjectConfig::default())
     }
 }
 
@@ -62,7 +60,29 @@ fn inside_share(a: &SceneObject, b: &SceneObject, margin_m: f64) -> f64 {
 }
 
 impl RelationLabeler for GeometricRelationLabeler {
+    /// Never fails.
     fn label(
+        &self,
+        s: &SceneObject,
+        o: &SceneObject,
+        o_top_z_m: f64,
+    ) -> Result<Option<(RelationLabel, f32)>, HookError> {
+        Ok(self.geometric(s, o, o_top_z_m))
+    }
+}
+
+impl GeometricRelationLabeler {
+    /// The labeler with the tolerances of `cfg` (what the scene-graph build uses by default).
+    pub fn from_config(cfg: &super::ObjectConfig) -> GeometricRelationLabeler {
+        GeometricRelationLabeler {
+            on_tolerance_m: cfg.on_tolerance_m,
+            footprint_margin_m: cfg.footprint_margin_m,
+            next_to_m: cfg.next_to_m,
+        }
+    }
+
+    /// The relation of `s` to `o` by box geometry (see the type's docs).
+    fn geometric(
         &self,
         s: &SceneObject,
         o: &SceneObject,
@@ -135,33 +155,44 @@ pub fn candidate_pairs(objects: &[SceneObject], gap_m: f64) -> Vec<(usize, usize
     pairs
 }
 
-/// Labels every candidate pair with `labeler`; relations sorted by (subject, object, label).
-/// `top_z_m[i]` is object `i`'s top surface ([`super::objects::top_surface_z_m`]).
+/// Labels every candidate pair with `labeler`, in the order of [`candidate_pairs`];
+/// relations sorted by (subject, object, label). `top_z_m[i]` is object `i`'s top surface
+/// ([`super::objects::top_surface_z_m`]).
+///
+/// # Errors
+/// The labeler's first failure in that order, stamped with the pair ("objects 4 and 7",
+/// subject first); no relation is returned then.
 pub fn label_relations(
     objects: &[SceneObject],
     top_z_m: &[f64],
     gap_m: f64,
     labeler: &dyn RelationLabeler,
-) -> Vec<Relation> {
-    let mut out: Vec<Relation> = candidate_pairs(objects, gap_m)
-        .into_iter()
-        .filter_map(|(s, o)| {
-            let top = top_z_m.get(o).copied().unwrap_or(objects[o].bbox_max[2]);
-            let (label, confidence) = labeler.label(&objects[s], &objects[o], top)?;
-            Some(Relation {
-                subject: objects[s].id,
-                object: objects[o].id,
+) -> Result<Vec<Relation>, HookError> {
+    let mut out = Vec::new();
+    for (s, o) in candidate_pairs(objects, gap_m) {
+        let top = top_z_m.get(o).copied().unwrap_or(objects[o].bbox_max[2]);
+        let (subject, object) = (&objects[s], &objects[o]);
+        let labelled = labeler.label(subject, object, top).map_err(|e| {
+            e.in_call(
+                HookKind::RelationLabeler,
+                format!("objects {} and {}", subject.id, object.id),
+            )
+        })?;
+        if let Some((label, confidence)) = labelled {
+            out.push(Relation {
+                subject: subject.id,
+                object: object.id,
                 label,
                 confidence: if confidence.is_finite() {
                     confidence.clamp(0.0, 1.0)
                 } else {
                     0.0
                 },
-            })
-        })
-        .collect();
+            });
+        }
+    }
     out.sort_by_key(|r| (r.subject, r.object, r.label));
-    out
+    Ok(out)
 }
 
 #[cfg(test)]
@@ -180,7 +211,7 @@ mod tests {
             obj(4, "lamp", [5.0, 5.0, 0.0], [5.2, 5.2, 0.5]),
         ];
         let tops: Vec<f64> = v.iter().map(|o| o.bbox_max[2]).collect();
-        let r = label_relations(&v, &tops, 0.3, &GeometricRelationLabeler::default());
+        let r = label_relations(&v, &tops, 0.3, &GeometricRelationLabeler::default()).unwrap();
         let find = |s: u32, o: u32| {
             r.iter()
                 .find(|x| x.subject == ObjectId(s) && x.object == ObjectId(o))
@@ -200,7 +231,7 @@ mod tests {
             obj(1, "box", [0.3, 0.0, 0.0], [0.6, 0.25, 0.3]),
         ];
         let tops: Vec<f64> = v.iter().map(|o| o.bbox_max[2]).collect();
-        let r = label_relations(&v, &tops, 1.0, &GeometricRelationLabeler::default());
+        let r = label_relations(&v, &tops, 1.0, &GeometricRelationLabeler::default()).unwrap();
         assert_eq!(r.len(), 1);
         assert_eq!(r[0].label, RelationLabel::Under);
         assert_eq!(r[0].subject, ObjectId(1));
