@@ -4,6 +4,9 @@
 //! feature.
 //!
 //! - [`Mapper`] — the online API (feed one frame at a time) and [`map_frames`] — the batch API.
+//! - [`FrameInput`], [`Segments`], [`SegmentView`] — what goes in, borrowed: recorded
+//!   segments, or views over buffers held elsewhere (numpy arrays, a ROS message), read in
+//!   place.
 //! - [`FusedObject`], [`FrameVisibility`], [`MapResult`] — what comes out.
 //! - [`MapperConfig`] — every threshold, with its default and the reason for it.
 //! - [`CaptionHook`] — labels and captions from outside (VLM + LLM in Python).
@@ -44,6 +47,7 @@
 mod cluster;
 mod config;
 mod index;
+mod input;
 mod mapper;
 mod structure;
 pub mod synthetic;
@@ -52,6 +56,7 @@ mod voxel;
 
 pub use cluster::largest_cluster;
 pub use config::{MapError, MapperConfig, OverlapNorm};
+pub use input::{FlatPointsError, SegmentView, Segments};
 pub use mapper::{
     CaptionHook, FrameInput, HookCaption, Mapper, ObjectVotes, map_frames, overlap_ratio,
 };

@@ -8,6 +8,7 @@ use rayon::prelude::*;
 use super::cluster::{ClusterScratch, Kept};
 use super::config::{MapError, MapperConfig, OverlapNorm};
 use super::index::AabbGrid;
+use super::input::{SegmentView, Segments};
 use super::structure::{StructureKeys, StructureMap};
 use super::types::{FrameVisibility, FusedObject, MapResult, MapStats};
 use super::voxel::{
@@ -15,7 +16,7 @@ use super::voxel::{
 };
 use crate::ObjectId;
 use crate::hooks::{HookError, HookKind};
-use crate::recording::{Frame, Pose3, Segment};
+use crate::recording::{Frame, Pose3};
 
 /// One frame as the mapper takes it (borrowed): the odometry poses, the segments and the
 /// structure points (not associated; accumulated into [`MapResult::structure_points`] for the
@@ -30,8 +31,8 @@ pub struct FrameInput<'a> {
     pub world_from_camera: &'a Pose3,
     /// Base pose from odometry, `world_from_base` (copied to the visibility log).
     pub world_from_base: &'a Pose3,
-    /// The segments, points in the camera optical frame.
-    pub segments: &'a [Segment],
+    /// The segments, points in the camera optical frame, read in place.
+    pub segments: Segments<'a>,
     /// Structure points (walls, floor) in the camera optical frame.
     pub structure_points_in_camera: &'a [[f32; 3]],
 }
@@ -43,7 +44,7 @@ impl<'a> From<&'a Frame> for FrameInput<'a> {
             stamp_ns: f.stamp_ns,
             world_from_camera: &f.world_from_camera,
             world_from_base: &f.world_from_base_odom,
-            segments: &f.segments,
+            segments: Segments::Recorded(&f.segments),
             structure_points_in_camera: &f.structure_points_in_camera,
         }
     }
@@ -306,7 +307,6 @@ impl Mapper {
                 self.stats.segments_rejected += 1;
                 continue;
             }
-            let seg = &frame.segments[si];
             let n = c.points.len() as u64;
             let id = match m {
                 Some(id) => {
@@ -345,12 +345,16 @@ impl Mapper {
             o.point_count += n;
             o.refresh_feature();
             o.detections += 1;
-            let w = f64::from(seg.confidence.clamp(0.0, 1.0));
-            if !seg.label.is_empty() {
-                *o.label_votes.entry(seg.label.clone()).or_insert(0.0) += w;
-            }
-            if !seg.caption.is_empty() {
-                *o.caption_votes.entry(seg.caption.clone()).or_insert(0.0) += w;
+            if let Some(seg) = frame.segments.get(si) {
+                let w = f64::from(seg.confidence.clamp(0.0, 1.0));
+                for (text, votes) in [
+                    (seg.label, &mut o.label_votes),
+                    (seg.caption, &mut o.caption_votes),
+                ] {
+                    if let Some(t) = text.filter(|t| !t.is_empty()) {
+                        *votes.entry(t.to_string()).or_insert(0.0) += w;
+                    }
+                }
             }
             o.dirty = true;
             let aabb = o.cloud.aabb;
@@ -857,7 +861,7 @@ impl ScratchPool {
 /// Per segment (design.md §4.1): to world, drop non-finite points, voxel-downsample, keep the
 /// largest grid-DBSCAN cluster ([`ClusterScratch::largest_cluster`]).
 fn clean_segment(
-    s: &Segment,
+    s: &SegmentView<'_>,
     rotation: &Matrix3<f64>,
     translation: &Vector3<f64>,
     cfg: &MapperConfig,
@@ -938,18 +942,17 @@ fn clean_frames(
     structure: &StructureMap,
     scratch: &ScratchPool,
 ) -> Vec<CleanedFrame> {
-    let jobs: Vec<(usize, usize)> = frames
+    let jobs: Vec<(usize, SegmentView<'_>)> = frames
         .iter()
         .enumerate()
-        .flat_map(|(fi, f)| (0..f.segments.len()).map(move |si| (fi, si)))
+        .flat_map(|(fi, f)| f.segments.iter().map(move |s| (fi, s)))
         .collect();
     let (prepared, keys): (Vec<(Cleaned, Vec<f32>)>, Vec<StructureKeys>) = rayon::join(
         || {
             jobs.par_iter()
-                .map(|&(fi, si)| {
-                    let s = &frames[fi].segments[si];
-                    let (r, t) = &poses[fi];
-                    let mut f = s.feature.clone();
+                .map(|(fi, s)| {
+                    let (r, t) = &poses[*fi];
+                    let mut f = s.feature.to_vec();
                     crate::feature::normalize(&mut f);
                     (scratch.with(|sc| clean_segment(s, r, t, cfg, sc)), f)
                 })
@@ -1066,6 +1069,52 @@ mod tests {
         assert!(a.objects.len() > 3, "{}", a.objects.len());
         assert_eq!(a, b);
         assert_eq!(a, map_frames(&frames, &cfg, None).unwrap());
+    }
+
+    #[test]
+    fn views_over_flat_buffers_map_as_recorded_segments() {
+        let frames = stream();
+        let cfg = MapperConfig::default();
+        // Each segment's points as one flat buffer (a numpy array's), label, caption and
+        // confidence as recorded.
+        let flat: Vec<Vec<Vec<f32>>> = frames
+            .iter()
+            .map(|f| {
+                f.segments
+                    .iter()
+                    .map(|s| s.points_in_camera.iter().flatten().copied().collect())
+                    .collect()
+            })
+            .collect();
+        let views: Vec<Vec<SegmentView<'_>>> = frames
+            .iter()
+            .zip(&flat)
+            .map(|(f, bufs)| {
+                f.segments
+                    .iter()
+                    .zip(bufs)
+                    .map(|(s, xyz)| SegmentView {
+                        label: Some(s.label.as_str()),
+                        caption: Some(s.caption.as_str()),
+                        confidence: s.confidence,
+                        ..SegmentView::from_flat(xyz, &s.feature).unwrap()
+                    })
+                    .collect()
+            })
+            .collect();
+        let inputs: Vec<FrameInput<'_>> = frames
+            .iter()
+            .zip(&views)
+            .map(|(f, v)| FrameInput {
+                segments: Segments::Views(v),
+                ..FrameInput::from(f)
+            })
+            .collect();
+        let mut m = Mapper::new(cfg.clone()).unwrap();
+        m.add_frames(&inputs).unwrap();
+        let from_views = m.finish(None).unwrap();
+        assert!(from_views.objects.len() > 3);
+        assert_eq!(from_views, map_frames(&frames, &cfg, None).unwrap());
     }
 
     #[test]
