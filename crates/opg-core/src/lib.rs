@@ -23,6 +23,7 @@ pub mod feature;
 pub mod fused;
 pub mod geometry;
 pub mod graph;
+pub mod hooks;
 pub mod ids;
 pub mod mapping;
 pub mod observation;

@@ -8,13 +8,15 @@ use rayon::prelude::*;
 use super::cluster::{ClusterScratch, Kept};
 use super::config::{MapError, MapperConfig, OverlapNorm};
 use super::index::AabbGrid;
+use super::input::{SegmentView, Segments};
 use super::structure::{StructureKeys, StructureMap};
 use super::types::{FrameVisibility, FusedObject, MapResult, MapStats};
 use super::voxel::{
     Aabb, AsPoint, DownsampleScratch, Offsets, VoxelCloud, floor_i64, key_of, neighbour_offsets,
 };
 use crate::ObjectId;
-use crate::recording::{Frame, Pose3, Segment};
+use crate::hooks::{HookError, HookKind};
+use crate::recording::{Frame, Pose3};
 
 /// One frame as the mapper takes it (borrowed): the odometry poses, the segments and the
 /// structure points (not associated; accumulated into [`MapResult::structure_points`] for the
@@ -29,8 +31,8 @@ pub struct FrameInput<'a> {
     pub world_from_camera: &'a Pose3,
     /// Base pose from odometry, `world_from_base` (copied to the visibility log).
     pub world_from_base: &'a Pose3,
-    /// The segments, points in the camera optical frame.
-    pub segments: &'a [Segment],
+    /// The segments, points in the camera optical frame, read in place.
+    pub segments: Segments<'a>,
     /// Structure points (walls, floor) in the camera optical frame.
     pub structure_points_in_camera: &'a [[f32; 3]],
 }
@@ -42,7 +44,7 @@ impl<'a> From<&'a Frame> for FrameInput<'a> {
             stamp_ns: f.stamp_ns,
             world_from_camera: &f.world_from_camera,
             world_from_base: &f.world_from_base_odom,
-            segments: &f.segments,
+            segments: Segments::Recorded(&f.segments),
             structure_points_in_camera: &f.structure_points_in_camera,
         }
     }
@@ -73,10 +75,12 @@ pub struct HookCaption {
 }
 
 /// Supplies an object's label and caption (paper §III-A: a VLM over multi-view crops refined by
-/// an LLM, supplied from Python). Called once per final object, in id order.
+/// an LLM, supplied from Python; a hook, see [`crate::hooks`]). Called once per final object,
+/// in id order.
 pub trait CaptionHook: Send + Sync {
-    /// The label and caption of the object, or `None` to keep the confidence-weighted vote.
-    fn caption(&self, votes: &ObjectVotes) -> Option<HookCaption>;
+    /// The label and caption of the object, or `None` to keep the confidence-weighted vote, or
+    /// the hook's failure, which stops [`Mapper::finish`] ([`MapError::Hook`]).
+    fn caption(&self, votes: &ObjectVotes) -> Result<Option<HookCaption>, HookError>;
 }
 
 /// A segment after cleaning (world frame).
@@ -303,7 +307,6 @@ impl Mapper {
                 self.stats.segments_rejected += 1;
                 continue;
             }
-            let seg = &frame.segments[si];
             let n = c.points.len() as u64;
             let id = match m {
                 Some(id) => {
@@ -342,12 +345,16 @@ impl Mapper {
             o.point_count += n;
             o.refresh_feature();
             o.detections += 1;
-            let w = f64::from(seg.confidence.clamp(0.0, 1.0));
-            if !seg.label.is_empty() {
-                *o.label_votes.entry(seg.label.clone()).or_insert(0.0) += w;
-            }
-            if !seg.caption.is_empty() {
-                *o.caption_votes.entry(seg.caption.clone()).or_insert(0.0) += w;
+            if let Some(seg) = frame.segments.get(si) {
+                let w = f64::from(seg.confidence.clamp(0.0, 1.0));
+                for (text, votes) in [
+                    (seg.label, &mut o.label_votes),
+                    (seg.caption, &mut o.caption_votes),
+                ] {
+                    if let Some(t) = text.filter(|t| !t.is_empty()) {
+                        *votes.entry(t.to_string()).or_insert(0.0) += w;
+                    }
+                }
             }
             o.dirty = true;
             let aabb = o.cloud.aabb;
@@ -689,7 +696,11 @@ impl Mapper {
     /// Runs the final post-merge pass, drops objects with fewer than `min_detections`
     /// detections, votes labels and captions (or asks the hook), and renumbers the objects
     /// densely in creation order.
-    pub fn finish(self, hook: Option<&dyn CaptionHook>) -> MapResult {
+    ///
+    /// # Errors
+    /// [`MapError::Hook`]: the hook's first failure in object id order, naming the object; no
+    /// map is returned then. Without a hook it never fails.
+    pub fn finish(self, hook: Option<&dyn CaptionHook>) -> Result<MapResult, MapError> {
         let mut me = self;
         me.post_merge();
         let mut out_id = vec![u32::MAX; me.objects.len()];
@@ -704,7 +715,7 @@ impl Mapper {
             }
             let id = ObjectId(objects.len() as u32);
             out_id[i] = id.0;
-            objects.push(to_fused(id, o, hook));
+            objects.push(to_fused(id, o, hook)?);
         }
         me.stats.objects = objects.len() as u64;
         let mut frames = Vec::with_capacity(me.visibility.len());
@@ -727,13 +738,13 @@ impl Mapper {
                 object_ids: ids,
             });
         }
-        MapResult {
+        Ok(MapResult {
             objects,
             frames,
             feature_dim: me.feature_dim.unwrap_or(0) as u32,
             structure_points: me.structure.points(),
             stats: me.stats,
-        }
+        })
     }
 }
 
@@ -752,7 +763,11 @@ fn ranked(votes: &BTreeMap<String, f64>) -> Vec<(String, f64)> {
     v
 }
 
-fn to_fused(id: ObjectId, o: &Obj, hook: Option<&dyn CaptionHook>) -> FusedObject {
+fn to_fused(
+    id: ObjectId,
+    o: &Obj,
+    hook: Option<&dyn CaptionHook>,
+) -> Result<FusedObject, HookError> {
     let pts: Vec<[f32; 3]> = o.cloud.points().collect();
     let mut sum = [0.0f64; 3];
     let mut lo = [f64::INFINITY; 3];
@@ -782,12 +797,15 @@ fn to_fused(id: ObjectId, o: &Obj, hook: Option<&dyn CaptionHook>) -> FusedObjec
             detection_count: o.detections,
             centroid,
         };
-        if let Some(c) = h.caption(&votes) {
+        let hooked = h
+            .caption(&votes)
+            .map_err(|e| e.in_call(HookKind::CaptionHook, format!("object {id}")))?;
+        if let Some(c) = hooked {
             label = c.label;
             caption = c.caption;
         }
     }
-    FusedObject {
+    Ok(FusedObject {
         id,
         centroid,
         bbox_min: lo,
@@ -799,7 +817,7 @@ fn to_fused(id: ObjectId, o: &Obj, hook: Option<&dyn CaptionHook>) -> FusedObjec
         point_count: o.point_count,
         detection_count: o.detections,
         points: pts,
-    }
+    })
 }
 
 /// Reusable buffers of [`clean_segment`] (one per worker thread, see [`ScratchPool`]).
@@ -843,7 +861,7 @@ impl ScratchPool {
 /// Per segment (design.md §4.1): to world, drop non-finite points, voxel-downsample, keep the
 /// largest grid-DBSCAN cluster ([`ClusterScratch::largest_cluster`]).
 fn clean_segment(
-    s: &Segment,
+    s: &SegmentView<'_>,
     rotation: &Matrix3<f64>,
     translation: &Vector3<f64>,
     cfg: &MapperConfig,
@@ -924,18 +942,17 @@ fn clean_frames(
     structure: &StructureMap,
     scratch: &ScratchPool,
 ) -> Vec<CleanedFrame> {
-    let jobs: Vec<(usize, usize)> = frames
+    let jobs: Vec<(usize, SegmentView<'_>)> = frames
         .iter()
         .enumerate()
-        .flat_map(|(fi, f)| (0..f.segments.len()).map(move |si| (fi, si)))
+        .flat_map(|(fi, f)| f.segments.iter().map(move |s| (fi, s)))
         .collect();
     let (prepared, keys): (Vec<(Cleaned, Vec<f32>)>, Vec<StructureKeys>) = rayon::join(
         || {
             jobs.par_iter()
-                .map(|&(fi, si)| {
-                    let s = &frames[fi].segments[si];
-                    let (r, t) = &poses[fi];
-                    let mut f = s.feature.clone();
+                .map(|(fi, s)| {
+                    let (r, t) = &poses[*fi];
+                    let mut f = s.feature.to_vec();
                     crate::feature::normalize(&mut f);
                     (scratch.with(|sc| clean_segment(s, r, t, cfg, sc)), f)
                 })
@@ -1015,7 +1032,7 @@ pub fn map_frames<'a>(
     let mut m = Mapper::new(config.clone())?;
     let inputs: Vec<FrameInput<'a>> = frames.into_iter().map(FrameInput::from).collect();
     m.add_frames(&inputs)?;
-    Ok(m.finish(hook))
+    m.finish(hook)
 }
 
 #[cfg(test)]
@@ -1048,10 +1065,56 @@ mod tests {
             let inputs: Vec<FrameInput<'_>> = chunk.iter().map(FrameInput::from).collect();
             batched.add_frames(&inputs).unwrap();
         }
-        let (a, b) = (one.finish(None), batched.finish(None));
+        let (a, b) = (one.finish(None).unwrap(), batched.finish(None).unwrap());
         assert!(a.objects.len() > 3, "{}", a.objects.len());
         assert_eq!(a, b);
         assert_eq!(a, map_frames(&frames, &cfg, None).unwrap());
+    }
+
+    #[test]
+    fn views_over_flat_buffers_map_as_recorded_segments() {
+        let frames = stream();
+        let cfg = MapperConfig::default();
+        // Each segment's points as one flat buffer (a numpy array's), label, caption and
+        // confidence as recorded.
+        let flat: Vec<Vec<Vec<f32>>> = frames
+            .iter()
+            .map(|f| {
+                f.segments
+                    .iter()
+                    .map(|s| s.points_in_camera.iter().flatten().copied().collect())
+                    .collect()
+            })
+            .collect();
+        let views: Vec<Vec<SegmentView<'_>>> = frames
+            .iter()
+            .zip(&flat)
+            .map(|(f, bufs)| {
+                f.segments
+                    .iter()
+                    .zip(bufs)
+                    .map(|(s, xyz)| SegmentView {
+                        label: Some(s.label.as_str()),
+                        caption: Some(s.caption.as_str()),
+                        confidence: s.confidence,
+                        ..SegmentView::from_flat(xyz, &s.feature).unwrap()
+                    })
+                    .collect()
+            })
+            .collect();
+        let inputs: Vec<FrameInput<'_>> = frames
+            .iter()
+            .zip(&views)
+            .map(|(f, v)| FrameInput {
+                segments: Segments::Views(v),
+                ..FrameInput::from(f)
+            })
+            .collect();
+        let mut m = Mapper::new(cfg.clone()).unwrap();
+        m.add_frames(&inputs).unwrap();
+        let from_views = m.finish(None).unwrap();
+        assert!(from_views.objects.len() > 3);
+        assert_eq!(from_views, map_frames(&frames, &cfg, None).unwrap());
     }
 
     #[test]
@@ -1071,6 +1134,6 @@ mod tests {
         for f in &frames[..4] {
             one.add_frame(f).unwrap();
         }
-        assert_eq!(batched.finish(None), one.finish(None));
+        assert_eq!(batched.finish(None).unwrap(), one.finish(None).unwrap());
     }
 }
