@@ -46,7 +46,9 @@ use crate::matching::{MatchConfig, Snapshot};
 use crate::position::RangeAid;
 use opg_core::graph::ObjectPathGraph;
 use opg_core::observation::Observation;
-use opg_core::query::{QueryError, QueryIndex, QueryMatch, QueryOptions, QueryParser, TextEncoder};
+use opg_core::query::{
+    QueryError, QueryIndex, QueryMatch, QueryOptions, QueryParser, SceneSource, TextEncoder,
+};
 use opg_core::route::{Goal, RouteError, Router};
 use opg_core::{NavNodeId, ObjectId};
 use opg_retrieve::{GraphLocalizer, NodeMatch, RetrieveError};
@@ -794,15 +796,16 @@ impl Navigator {
     /// # Errors
     /// No object matches (the error lists the nearest), the query layer fails, the index is
     /// over another graph, or as [`Navigator::set_goal`].
-    pub fn set_goal_text<E, P>(
+    pub fn set_goal_text<G, E, P>(
         &mut self,
         text: &str,
-        index: &QueryIndex<'_, E>,
+        index: &QueryIndex<G, E>,
         parser: &P,
         opts: &QueryOptions,
     ) -> Result<QueryMatch, NavigatorError>
     where
-        E: TextEncoder + ?Sized,
+        G: SceneSource,
+        E: std::ops::Deref<Target: TextEncoder>,
         P: QueryParser + ?Sized,
     {
         let (index_objects, graph_objects) = (

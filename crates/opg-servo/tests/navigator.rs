@@ -4,10 +4,9 @@
 //! matches that re-localise and re-plan; the re-localisation limit; determinism.
 
 use opg_core::graph::{ObjectPathGraph, example_graph};
+use opg_core::hooks::HookError;
 use opg_core::observation::{Keypoint, Observation};
-use opg_core::query::{
-    EncodeError, EnglishParser, QueryIndex, QueryOptions, TextEncoder, encode::normalise,
-};
+use opg_core::query::{EnglishParser, QueryIndex, QueryOptions, TextEncoder, encode::normalise};
 use opg_core::route::Goal;
 use opg_core::{NavNodeId, ObjectId};
 use opg_servo::{
@@ -210,7 +209,7 @@ impl TextEncoder for WordAxes {
         WORDS.len()
     }
 
-    fn encode(&self, text: &str) -> Result<Vec<f32>, EncodeError> {
+    fn encode(&self, text: &str) -> Result<Option<Vec<f32>>, HookError> {
         let mut v = vec![0.0f32; WORDS.len()];
         for w in normalise(text) {
             if let Some(i) = WORDS.iter().position(|k| *k == w) {
@@ -218,14 +217,11 @@ impl TextEncoder for WordAxes {
             }
         }
         let n = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+        // No known word: no vector (the query layer falls back to labels).
         if n == 0.0 {
-            return Err(EncodeError::Unknown {
-                text: text.into(),
-                model: "word axes".into(),
-                phrases: WORDS.len(),
-            });
+            return Ok(None);
         }
-        Ok(v.into_iter().map(|x| x / n).collect())
+        Ok(Some(v.into_iter().map(|x| x / n).collect()))
     }
 }
 
