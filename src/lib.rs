@@ -2,7 +2,8 @@
 //!
 //! Object–path graphs for open-vocabulary topological navigation (the paper in
 //! `docs/design.md`'s reference). This package is a thin facade over the workspace crates and
-//! the `opg` command-line program; it has no logic of its own.
+//! the `opg` command-line program; its one piece of its own is [`Error`], the error every
+//! crate's error converts into (with an [`ErrorKind`] per family).
 //!
 //! - [`core`]: data model, file formats, mapping, scene graph, path graph, routing.
 //! - [`retrieve`]: node localisation with panoramic descriptors.
@@ -11,6 +12,10 @@
 //! - [`sim`]: worlds, sensor models, recordings of worlds, the simulated robot.
 //! - [`eval`]: the evaluation harness (the paper's experiments), `opg bench`, `opg demo`.
 #![deny(missing_docs)]
+
+mod error;
+
+pub use error::{Classify, Error, ErrorKind, Result};
 
 pub use opg_core as core;
 pub use opg_eval as eval;
