@@ -143,9 +143,7 @@ fn record(a: cli::RecordArgs) -> Result<()> {
         ..Default::default()
     };
     if let Some(p) = &a.sensors {
-        let bytes = std::fs::read(p).with_context(|| format!("reading {}", p.display()))?;
-        cfg.sensors = serde_json::from_slice(&bytes)
-            .with_context(|| format!("sensor configuration {}", p.display()))?;
+        cfg.sensors = opg_core::pipeline::read_config(Some(p), "sensor configuration")?;
     }
     let write = WriteOptions {
         compression: compression(a.compression),
@@ -198,32 +196,30 @@ fn record(a: cli::RecordArgs) -> Result<()> {
 }
 
 fn map(a: cli::MapArgs) -> Result<()> {
-    use opg_core::mapping::{Mapper, MapperConfig};
-    use opg_core::recording::RecordingReader;
-    let cfg: MapperConfig = match &a.config {
-        Some(p) => {
-            let bytes = std::fs::read(p).with_context(|| format!("reading {}", p.display()))?;
-            serde_json::from_slice(&bytes)
-                .with_context(|| format!("mapper configuration {}", p.display()))?
-        }
-        None => MapperConfig::default(),
-    };
+    use opg_core::mapping::MapperConfig;
+    use opg_core::pipeline::{map_frames_to_fused, map_summary_text, read_config};
+    let cfg: MapperConfig = read_config(a.config.as_deref(), "mapper configuration")?;
     let t0 = Instant::now();
-    let reader = RecordingReader::open(&a.recording)?;
+    let reader = opg_core::recording::RecordingReader::open(&a.recording)?;
     let source = reader.meta().scene.clone();
-    let mut mapper = Mapper::new(cfg.clone())?;
     let pb = progress_bar(a.out.json, "map");
-    let read_s = feed_mapper(&mut mapper, reader, &pb)?;
-    let result = mapper.finish(None)?;
+    // Time spent reading frames, apart from mapping them.
+    let mut read_s = 0.0;
+    let timed = std::iter::from_fn({
+        let mut reader = reader;
+        let read_s = &mut read_s;
+        move || {
+            let t = Instant::now();
+            let next = reader.next();
+            *read_s += t.elapsed().as_secs_f64();
+            next
+        }
+    });
+    let file = map_frames_to_fused(&a.recording, source, &cfg, timed, &mut |n| pb.inc(n as u64))?;
     pb.finish_and_clear();
     let total_s = t0.elapsed().as_secs_f64();
     let map_s = total_s - read_s;
     let t_write = Instant::now();
-    let file = opg_core::fused::FusedFile {
-        source,
-        mapper_config_json: serde_json::to_string(&cfg)?,
-        result,
-    };
     file.save(&a.output)?;
     let write_s = t_write.elapsed().as_secs_f64();
     let stats = &file.result.stats;
@@ -252,20 +248,7 @@ fn map(a: cli::MapArgs) -> Result<()> {
     if a.out.json {
         return print_json(&out);
     }
-    println!(
-        "{}: {} frames, {} segments ({} rejected, {} non-finite points dropped) → {} objects ({} merges, {} post-merges, {} dropped for few detections), {} structure voxels → {}",
-        file.source,
-        stats.frames,
-        stats.segments_in,
-        stats.segments_rejected,
-        stats.nonfinite_points_dropped,
-        stats.objects,
-        stats.merges,
-        stats.post_merges,
-        stats.dropped_few_detections,
-        out.structure_points,
-        a.output.display()
-    );
+    println!("{}", map_summary_text(&file, &a.output));
     println!(
         "  read {read_s:.2} s, map {map_s:.2} s ({:.0} segments/s), write {write_s:.2} s",
         out.segments_per_s
@@ -353,101 +336,18 @@ fn bench(a: cli::BenchArgs) -> Result<()> {
     Ok(())
 }
 
-/// Frames read from a recording and given to the mapper at once (`Mapper::add_frames`
-/// pipelines cleaning and fusion within and across its batches): a few seconds of recording,
-/// a few tens of MB of points.
-const MAP_BATCH_FRAMES: usize = 128;
-
-/// Feeds a recording's frames to the mapper in batches of [`MAP_BATCH_FRAMES`], so that it
-/// cleans one batch while it fuses the previous one (`Mapper::add_frames`; the result is the
-/// same as frame by frame), counting frames on `pb`. Returns the seconds spent reading.
-fn feed_mapper(
-    mapper: &mut opg_core::mapping::Mapper,
-    mut frames: impl Iterator<
-        Item = Result<opg_core::recording::Frame, opg_core::recording::RecordingError>,
-    >,
-    pb: &ProgressBar,
-) -> Result<f64> {
-    let mut read_s = 0.0;
-    let mut batch = Vec::with_capacity(MAP_BATCH_FRAMES);
-    loop {
-        let t_read = Instant::now();
-        batch.clear();
-        for frame in frames.by_ref().take(MAP_BATCH_FRAMES) {
-            batch.push(frame?);
-        }
-        read_s += t_read.elapsed().as_secs_f64();
-        if batch.is_empty() {
-            return Ok(read_s);
-        }
-        let inputs: Vec<_> = batch
-            .iter()
-            .map(opg_core::mapping::FrameInput::from)
-            .collect();
-        mapper.add_frames(&inputs)?;
-        pb.inc(batch.len() as u64);
-    }
-}
-
-fn read_json_config<T: serde::de::DeserializeOwned + Default>(
-    path: Option<&Path>,
-    what: &str,
-) -> Result<T> {
-    match path {
-        Some(p) => {
-            let bytes = std::fs::read(p).with_context(|| format!("reading {}", p.display()))?;
-            let mut de = serde_json::Deserializer::from_slice(&bytes);
-            serde_path_to_error::deserialize(&mut de)
-                .map_err(|e| anyhow::anyhow!("{what} {}: {}: {}", p.display(), e.path(), e.inner()))
-        }
-        None => Ok(T::default()),
-    }
-}
-
-/// Maps a recording (with a progress bar) or loads a fused file, by the input's magic bytes.
-fn map_or_load(
-    input: &Path,
-    mapper_config: Option<&Path>,
-    json: bool,
-) -> Result<(opg_core::fused::FusedFile, &'static str)> {
-    use std::io::Read;
-    let mut magic = [0u8; 8];
-    let n = std::fs::File::open(input)
-        .and_then(|mut f| f.read(&mut magic))
-        .with_context(|| format!("reading {}", input.display()))?;
-    if n == 8 && &magic == opg_core::container::Kind::Fused.magic() {
-        if mapper_config.is_some() {
-            bail!(
-                "{} is a fused file (already mapped): --mapper-config applies to recordings only",
-                input.display()
-            );
-        }
-        let file = opg_core::fused::FusedFile::load(input).map_err(|e| anyhow::anyhow!("{e}"))?;
-        return Ok((file, "fused"));
-    }
-    let cfg: opg_core::mapping::MapperConfig =
-        read_json_config(mapper_config, "mapper configuration")?;
-    let reader = opg_core::recording::RecordingReader::open(input)?;
-    let source = reader.meta().scene.clone();
-    let mut mapper = opg_core::mapping::Mapper::new(cfg.clone())?;
-    let pb = progress_bar(json, "map");
-    feed_mapper(&mut mapper, reader, &pb)?;
-    pb.finish_and_clear();
-    Ok((
-        opg_core::fused::FusedFile {
-            source,
-            mapper_config_json: serde_json::to_string(&cfg)?,
-            result: mapper.finish(None)?,
-        },
-        "recording",
-    ))
-}
-
 fn build(a: cli::BuildArgs) -> Result<()> {
     use opg_core::graph::build::{BuildConfig, BuildStage, build_graph};
-    let cfg: BuildConfig = read_json_config(a.config.as_deref(), "build configuration")?;
+    let cfg: BuildConfig =
+        opg_core::pipeline::read_config(a.config.as_deref(), "build configuration")?;
     let t0 = Instant::now();
-    let (fused, kind) = map_or_load(&a.input, a.mapper_config.as_deref(), a.out.json)?;
+    let pb = progress_bar(a.out.json, "map");
+    let (fused, kind) =
+        opg_core::pipeline::map_or_load(&a.input, a.mapper_config.as_deref(), &mut |n| {
+            pb.inc(n as u64)
+        })?;
+    pb.finish_and_clear();
+    let kind = kind.name();
     let map_s = t0.elapsed().as_secs_f64();
     let t1 = Instant::now();
     let verbose = !a.out.json && std::io::stderr().is_terminal();
@@ -590,7 +490,7 @@ fn route(a: cli::RouteArgs) -> Result<()> {
                 .with_context(|| format!("--to {t:?} on {}", a.graph.display()))?;
             let best = match (ans.best(), &ans.no_match) {
                 (Some(m), _) => m.object,
-                (None, Some(nm)) => bail!("--to {t:?}: {}{}", nm.message, nearest_text(nm)),
+                (None, Some(nm)) => bail!("--to {t:?}: {}{}", nm.message, nm.nearest_text()),
                 (None, None) => bail!("--to {t:?}: no object matches"),
             };
             answer = Some(ans);
@@ -624,7 +524,7 @@ fn route(a: cli::RouteArgs) -> Result<()> {
             "query: object {} ({}) — {}",
             m.object,
             m.label,
-            explain_line(m)
+            m.explain_line()
         );
     }
     if let Some(c) = &plan.from_position {
@@ -677,64 +577,6 @@ fn answer_query(
     // The grammar's own error (not wrapped as a hook's): the CLI's message stays the grammar's.
     let answer = index.query(&parser.parse_english(text)?, opts)?;
     Ok((answer, setup_s, t0.elapsed().as_secs_f64()))
-}
-
-/// "; nearest: a (0.52), b (0.40)" for a no-match answer.
-fn nearest_text(nm: &opg_core::query::NoMatch) -> String {
-    if nm.nearest.is_empty() {
-        return String::new();
-    }
-    let list: Vec<String> = nm
-        .nearest
-        .iter()
-        .map(|c| format!("{} (object {}, {:.2})", c.label, c.object, c.similarity))
-        .collect();
-    format!("; nearest: {}", list.join(", "))
-}
-
-/// One line on why a match scored what it did.
-fn explain_line(m: &opg_core::query::QueryMatch) -> String {
-    let e = &m.explanation;
-    let mut parts = vec![format!("target {:.2}", e.target.similarity)];
-    let sig: Vec<String> = [
-        ("feature", e.target.feature),
-        ("label", e.target.label),
-        ("caption", e.target.caption),
-    ]
-    .iter()
-    .filter_map(|(n, v)| v.map(|v| format!("{n} {v:.2}")))
-    .collect();
-    parts[0].push_str(&format!(" ({})", sig.join(", ")));
-    if let Some(r) = &e.room {
-        parts.push(format!(
-            "room {} {:?} {:.2}{} ({:+.2})",
-            r.room.map_or("-".to_string(), |r| r.to_string()),
-            r.label,
-            r.similarity,
-            if r.best { ", best" } else { "" },
-            r.term
-        ));
-    }
-    if let Some(s) = &e.supporter {
-        match s.object {
-            Some(o) => parts.push(format!(
-                "{} object {} ({}) {:.2} via {}{} ({:+.2})",
-                s.relation.map_or("related to", |r| r.phrase()),
-                o,
-                s.label,
-                s.similarity,
-                s.evidence.name(),
-                if s.holds && s.anchor_matches {
-                    ", holds"
-                } else {
-                    ", does not hold"
-                },
-                s.term
-            )),
-            None => parts.push(format!("no anchor related ({:+.2})", s.term)),
-        }
-    }
-    parts.join(" · ")
 }
 
 fn query(a: cli::QueryArgs) -> Result<()> {
@@ -803,7 +645,7 @@ fn query(a: cli::QueryArgs) -> Result<()> {
         println!("note: {n}");
     }
     if let Some(nm) = &answer.no_match {
-        println!("{}{}", nm.message, nearest_text(nm));
+        println!("{}{}", nm.message, nm.nearest_text());
         return Ok(());
     }
     for (m, goal) in answer.matches.iter().zip(&goals) {
@@ -816,7 +658,7 @@ fn query(a: cli::QueryArgs) -> Result<()> {
             m.score,
             goal.map_or("none".to_string(), |g| g.to_string())
         );
-        println!("    {}", explain_line(m));
+        println!("    {}", m.explain_line());
     }
     Ok(())
 }

@@ -29,6 +29,7 @@ pub mod mapping;
 pub mod observation;
 pub mod ordered;
 pub mod path_graph;
+pub mod pipeline;
 pub mod query;
 pub mod recording;
 pub mod route;

@@ -15,6 +15,7 @@
 #[cfg(feature = "bundled-phrases")]
 pub mod bundled;
 pub mod encode;
+mod explain;
 pub mod parse;
 pub mod retrieve;
 

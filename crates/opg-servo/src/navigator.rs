@@ -821,19 +821,7 @@ impl Navigator {
         let answer = index.query_text(parser, text, opts)?;
         let Some(best) = answer.best() else {
             let (message, nearest) = match &answer.no_match {
-                Some(n) => {
-                    let near: Vec<String> = n
-                        .nearest
-                        .iter()
-                        .map(|c| format!("{} ({:.2})", c.label, c.similarity))
-                        .collect();
-                    let nearest = if near.is_empty() {
-                        String::new()
-                    } else {
-                        format!("; nearest: {}", near.join(", "))
-                    };
-                    (n.message.clone(), nearest)
-                }
+                Some(n) => (n.message.clone(), n.nearest_text()),
                 None => ("no object matches".to_string(), String::new()),
             };
             return Err(NavigatorError::NoMatch {
