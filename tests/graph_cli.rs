@@ -408,3 +408,48 @@ fn build_from_recording_and_fused_is_deterministic_and_routable() {
     );
     assert!(e.contains("robot_radius"), "{e}");
 }
+
+/// `opg map --config` and `opg build --mapper-config` read a mapper configuration through one
+/// reader: the same bad file gets the same error (file and field named), for a parse error, an
+/// unknown field, trailing bytes and an out-of-range value alike, and neither writes anything.
+#[test]
+fn map_and_build_refuse_a_bad_mapper_config_alike() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("mapper.json");
+    let rec = repo("fixtures/apartment.mcap");
+    for (text, expect) in [
+        (r#"{"voxel_size_m": "small"}"#, "voxel_size_m: invalid type"),
+        (r#"{"voxel_size": 0.02}"#, "unknown field `voxel_size`"),
+        (r#"{"voxel_size_m": 0.02} {}"#, "trailing characters"),
+        (r#"{"voxel_size_m": -1.0}"#, "voxel_size_m"),
+    ] {
+        std::fs::write(&cfg, text).unwrap();
+        let fused = dir.path().join("out.fused");
+        let graph = dir.path().join("out.opg");
+        let from_map = run_err(
+            opg()
+                .arg("map")
+                .arg(&rec)
+                .arg("-o")
+                .arg(&fused)
+                .arg("--config")
+                .arg(&cfg),
+        );
+        let from_build = run_err(
+            opg()
+                .arg("build")
+                .arg(&rec)
+                .arg("-o")
+                .arg(&graph)
+                .arg("--mapper-config")
+                .arg(&cfg),
+        );
+        assert_eq!(from_map, from_build, "{text}");
+        assert!(
+            from_map.contains("mapper.json") || from_map.contains("apartment.mcap"),
+            "{from_map}"
+        );
+        assert!(from_map.contains(expect), "{text}: {from_map}");
+        assert!(!fused.exists() && !graph.exists(), "{text}");
+    }
+}

@@ -21,9 +21,13 @@
 //! sequential part does not leave a core idle.
 //! Association (in parallel against the objects mapped before the frame, then applied in segment
 //! order): candidates are the objects whose box overlaps the segment's (a uniform grid of boxes),
-//! `O(m, n) = a(S_m, S_n) / max(n(S_m), n(S_n))` with `a` = points of the segment that have an
-//! object point within δ (a per-object voxel table — dense over the object's voxel box, hashed for
-//! a huge object — read at the voxels within δ, the point's own first), `C(m, n) = cos(f_m, f_n)`;
+//! `O(m, n) = a(S_m, S_n) / n(S_counted)` with `a` = points of the counted set (the segment; in
+//! the post-merge pass the smaller object) that have a point of the other within δ — by
+//! default ([`OverlapNorm::Counted`], ConceptGraphs' reading); the paper's literal
+//! `max(n(S_m), n(S_n))` is [`OverlapNorm::Max`] (see [`MapperConfig::overlap_norm`] for why
+//! the default differs); the neighbour test reads a per-object voxel table (dense over the
+//! object's voxel box, hashed for a huge object) at the voxels within δ, the point's own first;
+//! `C(m, n) = cos(f_m, f_n)`;
 //! merge into the candidate with the largest `O + C` (ties: lower id) among those with **both**
 //! over their thresholds. Every `post_merge_every_frames` frames and at the end, a post-merge pass
 //! joins objects that became mergeable: by the same two tests, or as fragments of one object (a
@@ -51,9 +55,9 @@ mod input;
 mod mapper;
 mod structure;
 // The benchmarks' synthetic segment stream: not part of the public API.
+mod result;
 #[doc(hidden)]
 pub mod synthetic;
-mod types;
 mod voxel;
 
 pub use cluster::largest_cluster;
@@ -62,5 +66,5 @@ pub use input::{FlatPointsError, SegmentView, Segments};
 pub use mapper::{
     CaptionHook, FrameInput, HookCaption, Mapper, ObjectVotes, map_frames, overlap_ratio,
 };
-pub use types::{FrameVisibility, FusedObject, MapResult, MapStats};
+pub use result::{FrameVisibility, FusedObject, MapResult, MapStats};
 pub use voxel::voxel_downsample;

@@ -7,6 +7,7 @@
 //! Build a [`Router`] once per graph (O(nodes + edges)) and ask it many routes.
 
 use crate::path_graph::PathGraph;
+use crate::path_graph::{Components, connected_components};
 use crate::scene_graph::{Cell, OccupancyGrid};
 use crate::{NavNodeId, ObjectId};
 use petgraph::graph::{NodeIndex, UnGraph};
@@ -96,50 +97,6 @@ pub enum RouteError {
         /// y (m).
         y_m: f64,
     },
-}
-
-/// Connected-component labels of a graph's nodes.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Components {
-    /// Per node, its component: components are numbered 0.. in the order of their smallest
-    /// node id.
-    pub label: Vec<u32>,
-    /// Nodes per component.
-    pub sizes: Vec<usize>,
-}
-
-impl Components {
-    /// Number of components.
-    pub fn count(&self) -> usize {
-        self.sizes.len()
-    }
-}
-
-/// The connected components of `graph`; edges with an end out of range are ignored.
-///
-/// # Complexity
-/// O((nodes + edges) · α(nodes)) (union–find).
-pub fn connected_components(graph: &PathGraph) -> Components {
-    let n = graph.nodes.len();
-    let mut uf = petgraph::unionfind::UnionFind::<u32>::new(n);
-    for e in &graph.edges {
-        if e.a.index() < n && e.b.index() < n {
-            uf.union(e.a.0, e.b.0);
-        }
-    }
-    let mut label = vec![u32::MAX; n];
-    let mut root_label = vec![u32::MAX; n];
-    let mut sizes = Vec::new();
-    for (i, l) in label.iter_mut().enumerate() {
-        let root = uf.find_mut(i as u32) as usize;
-        if root_label[root] == u32::MAX {
-            root_label[root] = sizes.len() as u32;
-            sizes.push(0);
-        }
-        *l = root_label[root];
-        sizes[*l as usize] += 1;
-    }
-    Components { label, sizes }
 }
 
 /// A navigation graph prepared for routing.

@@ -7,7 +7,7 @@
 //! - [`objects`] — supporters vs regular objects, support assignment.
 //! - [`relations`] — candidate pairs and the [`RelationLabeler`] hook.
 //! - [`labels`] — the [`RoomLabeler`] hook and its data-driven default.
-//! - [`types`] — the graph's data: rooms, doorways, objects with their supporters, relations.
+//! - [`model`] — the graph's data: rooms, doorways, objects with their supporters, relations.
 //! - [`view`] — the graph on petgraph, with walks room → supporters → objects.
 //!
 //! [`build_scene_graph`] runs it all on a [`MapResult`].
@@ -52,22 +52,22 @@
 pub mod config;
 pub mod grid;
 pub mod labels;
+pub mod model;
 pub mod objects;
 pub mod occupancy;
 pub mod relations;
 pub mod rooms;
-pub mod types;
 pub mod view;
 
 pub use config::{ObjectConfig, RelationConfig, RoomConfig, SceneGraphConfig, SceneGraphError};
 pub use grid::{Cell, DistanceField, GridSpec, OccupancyGrid, squared_edt};
 pub use labels::{PriorRoomLabeler, RoomLabel, RoomLabeler, RoomPriors, RoomPriorsError};
+pub use model::{
+    Doorway, ObjectRole, Relation, RelationLabel, Room, SceneGraph, SceneObject, SupportKind,
+};
 pub use occupancy::{OccupancyConfig, OccupancyError, build_occupancy, estimate_floor_z};
 pub use relations::{GeometricRelationLabeler, RelationLabeler};
 pub use rooms::{RoomSegmentation, find_doorways, interior_mask, segment_rooms};
-pub use types::{
-    Doorway, ObjectRole, Relation, RelationLabel, Room, SceneGraph, SceneObject, SupportKind,
-};
 pub use view::{SceneEdge, SceneGraphView, SceneNode};
 
 use crate::RoomId;

@@ -2,7 +2,6 @@
 //! hook stops its stage with an error naming the hook and what it was asked, a hook's vector
 //! is checked, and the shared query index answers as the borrowed one.
 
-use opg_core::embedding::PhraseTable;
 use opg_core::graph::ObjectPathGraph;
 use opg_core::graph::build::{BuildConfig, BuildError, BuildInput, build_graph, build_graph_with};
 use opg_core::hooks::{
@@ -101,11 +100,7 @@ fn input(map: &MapResult) -> BuildInput<'_> {
 }
 
 fn minilm() -> &'static VocabularyEncoder {
-    static E: OnceLock<VocabularyEncoder> = OnceLock::new();
-    E.get_or_init(|| {
-        let bytes = std::fs::read(repo_file("fixtures/text-embeddings/minilm-vocab.json")).unwrap();
-        VocabularyEncoder::new(PhraseTable::from_json(&bytes).unwrap())
-    })
+    opg_core::query::bundled::minilm_encoder()
 }
 
 /// A Python exception's stand-in: the error a binding puts behind a hook's message.

@@ -4,7 +4,7 @@
 use super::ObjectPathGraph;
 use super::export::kind_name;
 use crate::path_graph::NavNodeKind;
-use crate::route::connected_components;
+use crate::path_graph::connected_components;
 use crate::scene_graph::{Cell, ObjectRole, RelationLabel};
 use serde::Serialize;
 use std::collections::BTreeMap;

@@ -9,8 +9,8 @@ use super::cluster::{ClusterScratch, Kept};
 use super::config::{MapError, MapperConfig, OverlapNorm};
 use super::index::AabbGrid;
 use super::input::{SegmentView, Segments};
+use super::result::{FrameVisibility, FusedObject, MapResult, MapStats};
 use super::structure::{StructureKeys, StructureMap};
-use super::types::{FrameVisibility, FusedObject, MapResult, MapStats};
 use super::voxel::{
     Aabb, AsPoint, DownsampleScratch, Offsets, VoxelCloud, floor_i64, key_of, neighbour_offsets,
 };

@@ -7,7 +7,7 @@
 //! is derived by `cargo run --example derive_room_priors -p opg-eval` from generated apartments
 //! and imported ProcTHOR houses that are not evaluation scenes (see its `source` field).
 
-use super::types::SceneObject;
+use super::model::SceneObject;
 use crate::hooks::HookError;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;

@@ -4,7 +4,7 @@
 //! is next to — and an orphan off the nearest supporter in its room, else the room itself.
 
 use super::config::ObjectConfig;
-use super::types::{ObjectRole, SceneObject, SupportKind};
+use super::model::{ObjectRole, SceneObject, SupportKind};
 use crate::ObjectId;
 
 /// Horizontal gap between two boxes' footprints (m); 0 when they overlap.

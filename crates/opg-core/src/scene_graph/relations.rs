@@ -1,8 +1,8 @@
 //! Object–object relations (paper §III-B: candidate edges between spatially adjacent objects
 //! by 3D proximity, labelled by a hook — an LLM in the paper, geometry by default).
 
+use super::model::{Relation, RelationLabel, SceneObject, SupportKind};
 use super::objects::{box_gap_m, centroid_over, footprint_gap_m};
-use super::types::{Relation, RelationLabel, SceneObject, SupportKind};
 use crate::hooks::{HookError, HookKind};
 
 /// Labels one candidate pair (a hook, see [`crate::hooks`]). The builder offers each pair

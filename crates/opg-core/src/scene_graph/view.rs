@@ -2,7 +2,7 @@
 //! object nodes; `contains` (room → supporter, room → orphan), `supports` (supporter →
 //! regular object), `relation` (subject → object) and `door` (room → room, both ways) edges.
 
-use super::types::{Doorway, Relation, SceneGraph, SceneObject, SupportKind};
+use super::model::{Doorway, Relation, SceneGraph, SceneObject, SupportKind};
 use crate::{ObjectId, RoomId};
 use petgraph::Direction;
 use petgraph::graph::{DiGraph, NodeIndex};
@@ -233,8 +233,8 @@ impl<'a> SceneGraphView<'a> {
 mod tests {
     use super::*;
     use crate::scene_graph::grid::{GridSpec, OccupancyGrid};
+    use crate::scene_graph::model::{ObjectRole, RelationLabel, Room};
     use crate::scene_graph::objects::tests::obj;
-    use crate::scene_graph::types::{ObjectRole, RelationLabel, Room};
 
     fn two_rooms_a_door_a_table_and_a_cup() -> SceneGraph {
         let spec = GridSpec {

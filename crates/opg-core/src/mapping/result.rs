@@ -1,4 +1,4 @@
-//! What the mapper produces.
+//! What the mapper produces: fused objects, per-frame visibility, statistics.
 
 use crate::ObjectId;
 use crate::recording::Pose3;
