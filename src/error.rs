@@ -153,6 +153,7 @@ use crate::core::graph::{GraphError, InvalidGraph};
 use crate::core::mapping::MapError;
 use crate::core::observation::ObservationError;
 use crate::core::path_graph::PathGraphError;
+use crate::core::pipeline::{ConfigFileError, PipelineError};
 use crate::core::query::{EncodeError, ParseError, QueryError};
 use crate::core::recording::RecordingError;
 use crate::core::route::RouteError;
@@ -430,6 +431,34 @@ impl Classify for SimNavError {
     }
 }
 
+impl Classify for ConfigFileError {
+    fn kind(&self) -> ErrorKind {
+        match self {
+            ConfigFileError::Io { .. } => ErrorKind::Io,
+            ConfigFileError::Parse { .. } => ErrorKind::Config,
+        }
+    }
+}
+
+impl Classify for PipelineError {
+    fn kind(&self) -> ErrorKind {
+        match self {
+            PipelineError::Config(e) => e.kind(),
+            PipelineError::Io { .. } => ErrorKind::Io,
+            PipelineError::Recording(e) => e.kind(),
+            PipelineError::Fused(e) => e.kind(),
+            PipelineError::Map { error, .. } => error.kind(),
+            PipelineError::MapperConfigForFused { .. } => ErrorKind::Input,
+        }
+    }
+    fn hook_error(&self) -> Option<&HookError> {
+        match self {
+            PipelineError::Map { error, .. } => error.hook_error(),
+            _ => None,
+        }
+    }
+}
+
 impl Classify for EvalError {
     fn kind(&self) -> ErrorKind {
         match self {
@@ -475,6 +504,8 @@ into_error!(
     NavError,
     SimNavError,
     EvalError,
+    ConfigFileError,
+    PipelineError,
 );
 
 impl From<std::io::Error> for Error {

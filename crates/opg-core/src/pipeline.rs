@@ -27,14 +27,14 @@ pub const MAP_BATCH_FRAMES: usize = 128;
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigFileError {
     /// The file could not be read.
-    #[error("{what} {}: {source}", path.display())]
+    #[error("{what} {}: {error}", path.display())]
     Io {
         /// What the file configures ("mapper configuration").
         what: &'static str,
         /// The file.
         path: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
+        /// The OS error (in the message, so not a `source`: a printed chain says it once).
+        error: std::io::Error,
     },
     /// The file is not a valid document for this configuration (not JSON, a wrong type, an
     /// unknown field).
@@ -64,10 +64,10 @@ pub fn read_config<T: DeserializeOwned + Default>(
     let Some(p) = path else {
         return Ok(T::default());
     };
-    let bytes = std::fs::read(p).map_err(|source| ConfigFileError::Io {
+    let bytes = std::fs::read(p).map_err(|error| ConfigFileError::Io {
         what,
         path: p.to_path_buf(),
-        source,
+        error,
     })?;
     let mut de = serde_json::Deserializer::from_slice(&bytes);
     let value = serde_path_to_error::deserialize(&mut de).map_err(|e| ConfigFileError::Parse {
@@ -93,12 +93,12 @@ pub enum PipelineError {
     #[error(transparent)]
     Config(#[from] ConfigFileError),
     /// The input could not be read at all.
-    #[error("reading {}: {source}", path.display())]
+    #[error("reading {}: {error}", path.display())]
     Io {
         /// The input.
         path: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
+        /// The OS error (in the message, so not a `source`).
+        error: std::io::Error,
     },
     /// The recording is not valid (the error names the file and the record).
     #[error(transparent)]
@@ -107,12 +107,12 @@ pub enum PipelineError {
     #[error(transparent)]
     Fused(#[from] FusedError),
     /// The mapper refused its configuration or a frame, or its caption hook failed.
-    #[error("mapping {}: {source}", path.display())]
+    #[error("mapping {}: {error}", path.display())]
     Map {
         /// The recording.
         path: PathBuf,
-        /// Why.
-        source: MapError,
+        /// Why (in the message, so not a `source`: a printed chain says it once).
+        error: MapError,
     },
     /// A mapper configuration was given for a fused file, which is mapped already.
     #[error(
@@ -178,9 +178,9 @@ pub fn map_frames_to_fused(
     frames: impl Iterator<Item = Result<Frame, RecordingError>>,
     on_batch: &mut dyn FnMut(usize),
 ) -> Result<FusedFile, PipelineError> {
-    let map_err = |source| PipelineError::Map {
+    let map_err = |error| PipelineError::Map {
         path: path.to_path_buf(),
-        source,
+        error,
     };
     let mut mapper = Mapper::new(cfg.clone()).map_err(map_err)?;
     feed_mapper(&mut mapper, frames, on_batch).map_err(|e| match e {
@@ -244,9 +244,9 @@ pub fn map_or_load(
     let mut magic = [0u8; 8];
     let n = std::fs::File::open(input)
         .and_then(|mut f| f.read(&mut magic))
-        .map_err(|source| PipelineError::Io {
+        .map_err(|error| PipelineError::Io {
             path: input.to_path_buf(),
-            source,
+            error,
         })?;
     if n == 8 && &magic == crate::container::Kind::Fused.magic() {
         if mapper_config.is_some() {
