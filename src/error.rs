@@ -134,6 +134,36 @@ macro_rules! into_error {
     };
 }
 
+/// `impl Classify for T` by a `match` on the variants.
+/// With `hooks { … }`: also `hook_error`, `None` for every variant not listed.
+macro_rules! classify {
+    ($ty:ty { $($arm:pat => $kind:expr),* $(,)? }) => {
+        impl Classify for $ty {
+            fn kind(&self) -> ErrorKind {
+                match self {
+                    $($arm => $kind),*
+                }
+            }
+        }
+    };
+    ($ty:ty { $($arm:pat => $kind:expr),* $(,)? } hooks { $($harm:pat => $hook:expr),* $(,)? }) => {
+        impl Classify for $ty {
+            fn kind(&self) -> ErrorKind {
+                match self {
+                    $($arm => $kind),*
+                }
+            }
+            fn hook_error(&self) -> Option<&HookError> {
+                match self {
+                    $($harm => $hook,)*
+                    #[allow(unreachable_patterns)]
+                    _ => None,
+                }
+            }
+        }
+    };
+}
+
 macro_rules! one_kind {
     ($kind:expr => $($ty:ty),* $(,)?) => {
         $(impl Classify for $ty {
@@ -202,164 +232,90 @@ impl Classify for FusedError {
     }
 }
 
-impl Classify for GraphError {
-    fn kind(&self) -> ErrorKind {
-        match self {
-            GraphError::Container(c) => c.kind(),
-            GraphError::InFile { source, .. } => source.kind(),
-            _ => ErrorKind::FileFormat,
-        }
-    }
-}
+classify!(GraphError {
+    GraphError::Container(c) => c.kind(),
+    GraphError::InFile { source, .. } => source.kind(),
+    _ => ErrorKind::FileFormat,
+});
 
-impl Classify for RecordingError {
-    fn kind(&self) -> ErrorKind {
-        match self {
-            RecordingError::Io { .. } | RecordingError::Write { .. } => ErrorKind::Io,
-            _ => ErrorKind::FileFormat,
-        }
-    }
-}
+classify!(RecordingError {
+    RecordingError::Io { .. } | RecordingError::Write { .. } => ErrorKind::Io,
+    _ => ErrorKind::FileFormat,
+});
 
-impl Classify for MapError {
-    fn kind(&self) -> ErrorKind {
-        match self {
-            MapError::Config { .. } => ErrorKind::Config,
-            MapError::Hook(_) => ErrorKind::Hook,
-            _ => ErrorKind::Input,
-        }
-    }
-    fn hook_error(&self) -> Option<&HookError> {
-        match self {
-            MapError::Hook(h) => Some(h),
-            _ => None,
-        }
-    }
-}
+classify!(MapError {
+    MapError::Config { .. } => ErrorKind::Config,
+    MapError::Hook(_) => ErrorKind::Hook,
+    _ => ErrorKind::Input,
+} hooks {
+    MapError::Hook(h) => Some(h),
+});
 
-impl Classify for OccupancyError {
-    fn kind(&self) -> ErrorKind {
-        match self {
-            OccupancyError::Config { .. } => ErrorKind::Config,
-            _ => ErrorKind::Input,
-        }
-    }
-}
+classify!(OccupancyError {
+    OccupancyError::Config { .. } => ErrorKind::Config,
+    _ => ErrorKind::Input,
+});
 
-impl Classify for SceneGraphError {
-    fn kind(&self) -> ErrorKind {
-        match self {
-            SceneGraphError::Occupancy(o) => o.kind(),
-            SceneGraphError::Config { .. } => ErrorKind::Config,
-            SceneGraphError::Hook(_) => ErrorKind::Hook,
-            _ => ErrorKind::Input,
-        }
-    }
-    fn hook_error(&self) -> Option<&HookError> {
-        match self {
-            SceneGraphError::Hook(h) => Some(h),
-            _ => None,
-        }
-    }
-}
+classify!(SceneGraphError {
+    SceneGraphError::Occupancy(o) => o.kind(),
+    SceneGraphError::Config { .. } => ErrorKind::Config,
+    SceneGraphError::Hook(_) => ErrorKind::Hook,
+    _ => ErrorKind::Input,
+} hooks {
+    SceneGraphError::Hook(h) => Some(h),
+});
 
-impl Classify for PathGraphError {
-    fn kind(&self) -> ErrorKind {
-        match self {
-            PathGraphError::Config { .. } => ErrorKind::Config,
-            _ => ErrorKind::Input,
-        }
-    }
-}
+classify!(PathGraphError {
+    PathGraphError::Config { .. } => ErrorKind::Config,
+    _ => ErrorKind::Input,
+});
 
-impl Classify for BuildError {
-    fn kind(&self) -> ErrorKind {
-        match self {
-            BuildError::SceneGraph(e) => e.kind(),
-            BuildError::PathGraph(e) => e.kind(),
-            BuildError::Hook(_) => ErrorKind::Hook,
-            BuildError::Invalid(_) => ErrorKind::Input,
-        }
-    }
-    fn hook_error(&self) -> Option<&HookError> {
-        match self {
-            BuildError::Hook(h) => Some(h),
-            BuildError::SceneGraph(e) => e.hook_error(),
-            _ => None,
-        }
-    }
-}
+classify!(BuildError {
+    BuildError::SceneGraph(e) => e.kind(),
+    BuildError::PathGraph(e) => e.kind(),
+    BuildError::Hook(_) => ErrorKind::Hook,
+    BuildError::Invalid(_) => ErrorKind::Input,
+} hooks {
+    BuildError::Hook(h) => Some(h),
+    BuildError::SceneGraph(e) => e.hook_error(),
+});
 
-impl Classify for QueryError {
-    fn kind(&self) -> ErrorKind {
-        match self {
-            QueryError::Hook(_) => ErrorKind::Hook,
-            _ => ErrorKind::Input,
-        }
-    }
-    fn hook_error(&self) -> Option<&HookError> {
-        match self {
-            QueryError::Hook(h) => Some(h),
-            _ => None,
-        }
-    }
-}
+classify!(QueryError {
+    QueryError::Hook(_) => ErrorKind::Hook,
+    _ => ErrorKind::Input,
+} hooks {
+    QueryError::Hook(h) => Some(h),
+});
 
-impl Classify for RetrieveError {
-    fn kind(&self) -> ErrorKind {
-        match self {
-            RetrieveError::Config { .. } => ErrorKind::Config,
-            _ => ErrorKind::Input,
-        }
-    }
-}
+classify!(RetrieveError {
+    RetrieveError::Config { .. } => ErrorKind::Config,
+    _ => ErrorKind::Input,
+});
 
-impl Classify for ServoError {
-    fn kind(&self) -> ErrorKind {
-        match self {
-            ServoError::Config { .. } => ErrorKind::Config,
-            _ => ErrorKind::Input,
-        }
-    }
-}
+classify!(ServoError {
+    ServoError::Config { .. } => ErrorKind::Config,
+    _ => ErrorKind::Input,
+});
 
-impl Classify for NavigatorError {
-    fn kind(&self) -> ErrorKind {
-        match self {
-            NavigatorError::Servo(e) => e.kind(),
-            NavigatorError::Config { .. } | NavigatorError::PreparedForOtherServo { .. } => {
-                ErrorKind::Config
-            }
-            NavigatorError::Localizer(e) => e.kind(),
-            NavigatorError::Query(e) => e.kind(),
-            _ => ErrorKind::Input,
-        }
-    }
-    fn hook_error(&self) -> Option<&HookError> {
-        match self {
-            NavigatorError::Query(e) => e.hook_error(),
-            _ => None,
-        }
-    }
-}
+classify!(NavigatorError {
+    NavigatorError::Servo(e) => e.kind(),
+    NavigatorError::Config { .. } | NavigatorError::PreparedForOtherServo { .. } => ErrorKind::Config,
+    NavigatorError::Localizer(e) => e.kind(),
+    NavigatorError::Query(e) => e.kind(),
+    _ => ErrorKind::Input,
+} hooks {
+    NavigatorError::Query(e) => e.hook_error(),
+});
 
-impl Classify for RenderError {
-    fn kind(&self) -> ErrorKind {
-        match self {
-            RenderError::Io { .. } => ErrorKind::Io,
-            _ => ErrorKind::Input,
-        }
-    }
-}
+classify!(RenderError {
+    RenderError::Io { .. } => ErrorKind::Io,
+    _ => ErrorKind::Input,
+});
 
-impl Classify for SceneError {
-    fn kind(&self) -> ErrorKind {
-        match self {
-            SceneError::Io { .. } => ErrorKind::Io,
-            _ => ErrorKind::FileFormat,
-        }
-    }
-}
+classify!(SceneError {
+    SceneError::Io { .. } => ErrorKind::Io,
+    _ => ErrorKind::FileFormat,
+});
 
 impl Classify for ImportError {
     fn kind(&self) -> ErrorKind {
@@ -367,107 +323,63 @@ impl Classify for ImportError {
     }
 }
 
-impl Classify for SensorError {
-    fn kind(&self) -> ErrorKind {
-        match self {
-            SensorError::InvalidConfig { .. } => ErrorKind::Config,
-            _ => ErrorKind::Input,
-        }
-    }
-}
+classify!(SensorError {
+    SensorError::InvalidConfig { .. } => ErrorKind::Config,
+    _ => ErrorKind::Input,
+});
 
-impl Classify for RobotError {
-    fn kind(&self) -> ErrorKind {
-        match self {
-            RobotError::InvalidConfig { .. } => ErrorKind::Config,
-            _ => ErrorKind::Input,
-        }
-    }
-}
+classify!(RobotError {
+    RobotError::InvalidConfig { .. } => ErrorKind::Config,
+    _ => ErrorKind::Input,
+});
 
-impl Classify for TrajectoryError {
-    fn kind(&self) -> ErrorKind {
-        match self {
-            TrajectoryError::Config(_) => ErrorKind::Config,
-            _ => ErrorKind::Input,
-        }
-    }
-}
+classify!(TrajectoryError {
+    TrajectoryError::Config(_) => ErrorKind::Config,
+    _ => ErrorKind::Input,
+});
 
-impl Classify for RecordError {
-    fn kind(&self) -> ErrorKind {
-        match self {
-            RecordError::Sensor(e) => e.kind(),
-            RecordError::Trajectory(e) => e.kind(),
-            RecordError::Recording(e) => e.kind(),
-        }
-    }
-}
+classify!(RecordError {
+    RecordError::Sensor(e) => e.kind(),
+    RecordError::Trajectory(e) => e.kind(),
+    RecordError::Recording(e) => e.kind(),
+});
 
-impl Classify for NavError {
-    fn kind(&self) -> ErrorKind {
-        match self {
-            NavError::Sensors(e) => e.kind(),
-            NavError::Robot(e) => e.kind(),
-            NavError::Servo(e) => e.kind(),
-            NavError::Navigator(e) => e.kind(),
-        }
-    }
-    fn hook_error(&self) -> Option<&HookError> {
-        match self {
-            NavError::Navigator(e) => e.hook_error(),
-            _ => None,
-        }
-    }
-}
+classify!(NavError {
+    NavError::Sensors(e) => e.kind(),
+    NavError::Robot(e) => e.kind(),
+    NavError::Servo(e) => e.kind(),
+    NavError::Navigator(e) => e.kind(),
+} hooks {
+    NavError::Navigator(e) => e.hook_error(),
+});
 
-impl Classify for SimNavError {
-    fn kind(&self) -> ErrorKind {
-        match self {
-            SimNavError::Scene(e) => e.kind(),
-            SimNavError::Graph(_) | SimNavError::Recording { .. } => ErrorKind::FileFormat,
-            _ => ErrorKind::Input,
-        }
-    }
-}
+classify!(SimNavError {
+    SimNavError::Scene(e) => e.kind(),
+    SimNavError::Graph(_) | SimNavError::Recording { .. } => ErrorKind::FileFormat,
+    _ => ErrorKind::Input,
+});
 
-impl Classify for ConfigFileError {
-    fn kind(&self) -> ErrorKind {
-        match self {
-            ConfigFileError::Io { .. } => ErrorKind::Io,
-            ConfigFileError::Parse { .. } => ErrorKind::Config,
-        }
-    }
-}
+classify!(ConfigFileError {
+    ConfigFileError::Io { .. } => ErrorKind::Io,
+    ConfigFileError::Parse { .. } => ErrorKind::Config,
+});
 
-impl Classify for PipelineError {
-    fn kind(&self) -> ErrorKind {
-        match self {
-            PipelineError::Config(e) => e.kind(),
-            PipelineError::Io { .. } => ErrorKind::Io,
-            PipelineError::Recording(e) => e.kind(),
-            PipelineError::Fused(e) => e.kind(),
-            PipelineError::Map { error, .. } => error.kind(),
-            PipelineError::MapperConfigForFused { .. } => ErrorKind::Input,
-        }
-    }
-    fn hook_error(&self) -> Option<&HookError> {
-        match self {
-            PipelineError::Map { error, .. } => error.hook_error(),
-            _ => None,
-        }
-    }
-}
+classify!(PipelineError {
+    PipelineError::Config(e) => e.kind(),
+    PipelineError::Io { .. } => ErrorKind::Io,
+    PipelineError::Recording(e) => e.kind(),
+    PipelineError::Fused(e) => e.kind(),
+    PipelineError::Map { error, .. } => error.kind(),
+    PipelineError::MapperConfigForFused { .. } => ErrorKind::Input,
+} hooks {
+    PipelineError::Map { error, .. } => error.hook_error(),
+});
 
-impl Classify for EvalError {
-    fn kind(&self) -> ErrorKind {
-        match self {
-            EvalError::Io { .. } => ErrorKind::Io,
-            EvalError::Scene { .. } => ErrorKind::FileFormat,
-            _ => ErrorKind::Input,
-        }
-    }
-}
+classify!(EvalError {
+    EvalError::Io { .. } => ErrorKind::Io,
+    EvalError::Scene { .. } => ErrorKind::FileFormat,
+    _ => ErrorKind::Input,
+});
 
 into_error!(
     HookError,
