@@ -131,8 +131,8 @@ pub enum PipelineError {
 /// frame), calling `on_batch` with each batch's frame count.
 ///
 /// # Errors
-/// A frame that cannot be read, or one the mapper refuses (named by frame and segment); the
-/// mapper's errors come back as `(None, error)` for the caller to name its input.
+/// A frame that cannot be read ([`FeedError::Recording`]), or one the mapper refuses, named
+/// by frame and segment ([`FeedError::Map`], for the caller to name its input).
 pub fn feed_mapper(
     mapper: &mut Mapper,
     mut frames: impl Iterator<Item = Result<Frame, RecordingError>>,

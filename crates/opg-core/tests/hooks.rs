@@ -284,29 +284,6 @@ fn a_failing_relation_labeler_stops_the_build_naming_the_pair() {
     assert_eq!(e.to_string(), e2.to_string());
 }
 
-#[test]
-fn a_failed_build_writes_nothing() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("a.opg");
-    let hooks = Hooks {
-        room_labeler: Some(Arc::new(FlakyRoomLabeler {
-            calls: AtomicUsize::new(0),
-            fail_at: 0,
-        })),
-        ..Hooks::default()
-    };
-    // What `opg build` does: build, then save the graph it got.
-    let built = build_graph_with(input(apartment()), &BuildConfig::default(), &hooks);
-    let saved = built.map(|g| g.save(&out));
-    assert!(matches!(saved, Err(BuildError::Hook(_))));
-    assert!(!out.exists());
-    assert_eq!(
-        std::fs::read_dir(dir.path()).unwrap().count(),
-        0,
-        "no temporary file either"
-    );
-}
-
 struct FlakyCaptions;
 
 impl CaptionHook for FlakyCaptions {

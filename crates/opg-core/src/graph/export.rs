@@ -7,7 +7,6 @@
 //! `contains`, `supported_by` and `goal`, as in the JSON. Output is deterministic.
 
 use super::ObjectPathGraph;
-use crate::path_graph::NavNodeKind;
 use crate::scene_graph::ObjectRole;
 use std::fmt::Write as _;
 
@@ -39,11 +38,6 @@ fn dot_escape(s: &str) -> String {
         }
     }
     out
-}
-
-/// The snake_case name of a nav node kind.
-pub fn kind_name(k: NavNodeKind) -> &'static str {
-    k.name()
 }
 
 fn role_name(r: ObjectRole) -> &'static str {
@@ -105,8 +99,8 @@ fn items(g: &ObjectPathGraph) -> (Vec<Item>, Vec<Item>) {
     for n in &p.nodes {
         let mut attrs = vec![
             ("type", S("nav".into())),
-            ("label", S(format!("{} {}", kind_name(n.kind), n.id))),
-            ("kind", S(kind_name(n.kind).into())),
+            ("label", S(format!("{} {}", n.kind.name(), n.id))),
+            ("kind", S(n.kind.name().into())),
             ("x", F(n.position_xy_m[0])),
             ("y", F(n.position_xy_m[1])),
             ("snapshot_size", I(n.snapshot.len() as i64)),

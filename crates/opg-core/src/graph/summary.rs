@@ -2,7 +2,6 @@
 //! feature dimension and file version.
 
 use super::ObjectPathGraph;
-use super::export::kind_name;
 use crate::path_graph::NavNodeKind;
 use crate::path_graph::connected_components;
 use crate::scene_graph::{Cell, ObjectRole, RelationLabel};
@@ -119,12 +118,10 @@ pub fn summarize(graph: &ObjectPathGraph, file_version: u32) -> GraphSummary {
         NavNodeKind::Bridge,
     ]
     .iter()
-    .map(|&k| (kind_name(k).to_string(), 0))
+    .map(|&k| (k.name().to_string(), 0))
     .collect();
     for n in &p.nodes {
-        *nav_nodes_by_kind
-            .entry(kind_name(n.kind).into())
-            .or_insert(0) += 1;
+        *nav_nodes_by_kind.entry(n.kind.name().into()).or_insert(0) += 1;
     }
     let components = connected_components(p);
     let mut component_sizes = components.sizes.clone();
