@@ -69,19 +69,25 @@ pub fn read_config<T: DeserializeOwned + Default>(
         path: p.to_path_buf(),
         error,
     })?;
-    let mut de = serde_json::Deserializer::from_slice(&bytes);
-    let value = serde_path_to_error::deserialize(&mut de).map_err(|e| ConfigFileError::Parse {
+    parse_config(&bytes).map_err(|(field, message)| ConfigFileError::Parse {
         what,
         path: p.to_path_buf(),
-        field: e.path().to_string(),
-        message: e.inner().to_string(),
-    })?;
-    de.end().map_err(|e| ConfigFileError::Parse {
-        what,
-        path: p.to_path_buf(),
-        field: ".".into(),
-        message: e.to_string(),
-    })?;
+        field,
+        message,
+    })
+}
+
+/// Parses the configuration `T` from a JSON document (what [`read_config`] does with a file's
+/// bytes; the Python bindings hand in a dict as JSON).
+///
+/// # Errors
+/// `(field, message)`: where in the document (`path_graph.robot_radius_m`, `.` for the whole)
+/// and what is wrong there (not JSON, a wrong type, an unknown field).
+pub fn parse_config<T: DeserializeOwned>(json: &[u8]) -> Result<T, (String, String)> {
+    let mut de = serde_json::Deserializer::from_slice(json);
+    let value = serde_path_to_error::deserialize(&mut de)
+        .map_err(|e| (e.path().to_string(), e.inner().to_string()))?;
+    de.end().map_err(|e| (".".to_string(), e.to_string()))?;
     Ok(value)
 }
 

@@ -1,0 +1,18 @@
+//! The native module `opg._opg`: classes and functions, registered in one place.
+
+mod arrays;
+mod errors;
+mod mapping;
+mod rgbd;
+
+use pyo3::prelude::*;
+
+/// The native module of the `opg` package (re-exported by `opg/__init__.py`).
+#[pymodule]
+fn _opg(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    errors::register(m)?;
+    rgbd::register(m)?;
+    mapping::register(m)?;
+    Ok(())
+}

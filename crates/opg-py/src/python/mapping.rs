@@ -1,0 +1,642 @@
+//! `opg.Segment`, `opg.Mapper`, `opg.Map`, `opg.load_map`: the mapper (paper §III-A) fed from
+//! numpy, and its fused map (the `.fused` file `opg map` writes).
+
+use super::arrays::{
+    REAL, check_shape, contiguous, matrix, points, points_out, shape_text, slice, vector,
+};
+use super::errors::{Error, OrRaise, config, input};
+use crate::pose::{RigidTransform, level_base_from_camera};
+use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
+use opg_core::fused::FusedFile;
+use opg_core::mapping::{FrameInput, MapperConfig, SegmentView, Segments};
+use opg_core::recording::Pose3;
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyList, PyTuple};
+use std::path::PathBuf;
+
+pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Segment>()?;
+    m.add_class::<Mapper>()?;
+    m.add_class::<Map>()?;
+    m.add_function(wrap_pyfunction!(load_map, m)?)?;
+    Ok(())
+}
+
+/// A value serialised by serde, as Python objects (`json.loads` of its JSON).
+fn to_python<'py>(py: Python<'py>, value: &impl serde::Serialize) -> PyResult<Bound<'py, PyAny>> {
+    let text = serde_json::to_string(value)
+        .map_err(|e| pyo3::exceptions::PyValueError::new_err(e.to_string()))?;
+    py.import("json")?.call_method1("loads", (text,))
+}
+
+/// One segment of a frame: a mask's points in the camera optical frame and its feature.
+///
+/// Args:
+///     points: ``(N, 3)`` points (metres, camera optical frame: x right, y down, z forward),
+///         e.g. one array of ``backproject``. Kept as given when C-contiguous ``float32``
+///         (no copy), converted once otherwise.
+///     feature: ``(D,)`` feature (e.g. CLIP), finite and not zero; normalised by the mapper.
+///     label: the detector's label, or None for a class-agnostic segmenter.
+///     caption: a caption of the crop, or None.
+///     confidence: detection confidence in [0, 1] (weight of the label and caption votes).
+///
+/// Raises:
+///     InputError: an array of the wrong shape or dtype.
+#[pyclass(module = "opg", frozen)]
+pub(crate) struct Segment {
+    points: Py<PyArray2<f32>>,
+    feature: Py<PyArray1<f32>>,
+    label: Option<String>,
+    caption: Option<String>,
+    confidence: f32,
+}
+
+#[pymethods]
+impl Segment {
+    #[new]
+    #[pyo3(signature = (points, feature, label=None, caption=None, confidence=1.0))]
+    fn new(
+        points: &Bound<'_, PyAny>,
+        feature: &Bound<'_, PyAny>,
+        label: Option<String>,
+        caption: Option<String>,
+        confidence: f32,
+    ) -> PyResult<Segment> {
+        Ok(Segment {
+            points: super::arrays::points(points, "Segment.points")?.unbind(),
+            feature: vector(feature, "Segment.feature")?.unbind(),
+            label,
+            caption,
+            confidence,
+        })
+    }
+
+    /// The ``(N, 3)`` ``float32`` points (the array given, when it needed no conversion).
+    #[getter]
+    fn points(&self, py: Python<'_>) -> Py<PyArray2<f32>> {
+        self.points.clone_ref(py)
+    }
+
+    /// The ``(D,)`` ``float32`` feature.
+    #[getter]
+    fn feature(&self, py: Python<'_>) -> Py<PyArray1<f32>> {
+        self.feature.clone_ref(py)
+    }
+
+    /// The label, or None.
+    #[getter]
+    fn label(&self) -> Option<String> {
+        self.label.clone()
+    }
+
+    /// The caption, or None.
+    #[getter]
+    fn caption(&self) -> Option<String> {
+        self.caption.clone()
+    }
+
+    /// The confidence.
+    #[getter]
+    fn confidence(&self) -> f32 {
+        self.confidence
+    }
+
+    fn __repr__(&self, py: Python<'_>) -> String {
+        format!(
+            "Segment(points={}, feature={}, label={:?}, caption={:?}, confidence={})",
+            shape_text(self.points.bind(py).shape()),
+            shape_text(self.feature.bind(py).shape()),
+            self.label,
+            self.caption,
+            self.confidence
+        )
+    }
+}
+
+/// A pose argument: a 4 × 4 matrix (checked: rigid), or `(translation (3,), quaternion
+/// [x, y, z, w] (4,))` as a recording stores it (passed to the mapper as given, which checks it).
+fn pose(obj: &Bound<'_, PyAny>, what: &str) -> Result<Pose3, Error> {
+    if let Ok(t) = obj.cast::<PyTuple>()
+        && t.len() == 2
+    {
+        let tr = contiguous::<f64>(&t.get_item(0)?, what, REAL)?;
+        let q = contiguous::<f64>(&t.get_item(1)?, what, REAL)?;
+        check_shape(
+            tr.shape(),
+            &[Some(3)],
+            &format!("{what} translation"),
+            "(3,)",
+        )?;
+        check_shape(
+            q.shape(),
+            &[Some(4)],
+            &format!("{what} quaternion"),
+            "(4,) [x, y, z, w]",
+        )?;
+        let (tr, q) = (tr.readonly(), q.readonly());
+        let (tr, q) = (slice(&tr, what)?, slice(&q, what)?);
+        return Ok(Pose3 {
+            translation: [tr[0], tr[1], tr[2]],
+            rotation_xyzw: [q[0], q[1], q[2], q[3]],
+        });
+    }
+    Ok(RigidTransform::from_matrix(&matrix::<4, 4>(obj, what)?, what)?.to_pose3())
+}
+
+/// One segment's arrays, borrowed read-only for the call.
+struct Held<'py> {
+    points: PyReadonlyArray2<'py, f32>,
+    /// The feature array and the row in it (a `(D,)` array is row 0 of itself).
+    feature: (usize, usize),
+    label: Option<String>,
+    caption: Option<String>,
+    confidence: f32,
+}
+
+/// The segments argument: a list of `Segment`, or `(points list, features (K, D))`.
+fn segments<'py>(
+    obj: &Bound<'py, PyAny>,
+    features: &mut Vec<PyReadonlyArray2<'py, f32>>,
+) -> Result<Vec<Held<'py>>, Error> {
+    let py = obj.py();
+    if let Ok(t) = obj.cast::<PyTuple>()
+        && t.len() == 2
+        && !t.get_item(0)?.is_instance_of::<Segment>()
+    {
+        let pts = t.get_item(0)?;
+        let f = contiguous::<f32>(&t.get_item(1)?, "features", REAL)?;
+        check_shape(f.shape(), &[None, None], "features", "(K, D)")?;
+        let f = f.cast_into::<PyArray2<f32>>()?;
+        let k = f.shape()[0];
+        let list: Vec<Bound<'py, PyAny>> = pts.try_iter()?.collect::<PyResult<_>>()?;
+        if list.len() != k {
+            return Err(input(format!(
+                "segments: {} point arrays but features has {k} rows (one per segment)",
+                list.len()
+            )));
+        }
+        features.push(f.readonly());
+        return list
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                Ok(Held {
+                    points: points(p, &format!("segments[{i}] points"))?.readonly(),
+                    feature: (features.len() - 1, i),
+                    label: None,
+                    caption: None,
+                    confidence: 1.0,
+                })
+            })
+            .collect();
+    }
+    let mut out = Vec::new();
+    for (i, s) in obj.try_iter()?.enumerate() {
+        let s = s?;
+        let s = s.cast::<Segment>().map_err(|_| {
+            input(format!(
+                "segments[{i}]: {} is not an opg.Segment (give a list of opg.Segment, or \
+                 (points list, features (K, D)))",
+                s.get_type()
+                    .name()
+                    .map(|n| n.to_string())
+                    .unwrap_or_default()
+            ))
+        })?;
+        let s = s.get();
+        let p = s.points.bind(py);
+        let f = s.feature.bind(py);
+        features.push(f.reshape([1, f.len()])?.readonly());
+        out.push(Held {
+            points: p.readonly(),
+            feature: (features.len() - 1, 0),
+            label: s.label.clone(),
+            caption: s.caption.clone(),
+            confidence: s.confidence,
+        });
+    }
+    Ok(out)
+}
+
+fn finished() -> Error {
+    input("this Mapper was finished already: make a new one")
+}
+
+/// The online mapper (paper §III-A): segments of each frame are lifted to the world, cleaned,
+/// associated with the objects mapped so far by geometric overlap and feature similarity, and
+/// fused.
+///
+/// Args:
+///     config: mapper settings as a dict of ``MapperConfig`` fields (as in ``opg map --config
+///         mapper.json``); missing keys keep their defaults, unknown keys are an error.
+///
+/// Raises:
+///     ConfigError: an unknown key, a wrong type or a value out of range (named).
+#[pyclass(module = "opg")]
+pub(crate) struct Mapper {
+    inner: Option<opg_core::mapping::Mapper>,
+    next_frame: u32,
+}
+
+#[pymethods]
+impl Mapper {
+    #[new]
+    #[pyo3(signature = (config=None))]
+    fn new(py: Python<'_>, config: Option<&Bound<'_, PyAny>>) -> PyResult<Mapper> {
+        let cfg = match config {
+            None => MapperConfig::default(),
+            Some(c) => {
+                let json: String = py
+                    .import("json")?
+                    .call_method1("dumps", (c,))
+                    .map_err(|e| config_err(format!("mapper config is not JSON data: {e}")))?
+                    .extract()?;
+                opg_core::pipeline::parse_config::<MapperConfig>(json.as_bytes()).map_err(
+                    |(field, message)| config_err(format!("mapper config: {field}: {message}")),
+                )?
+            }
+        };
+        Ok(Mapper {
+            inner: Some(opg_core::mapping::Mapper::new(cfg).or_raise()?),
+            next_frame: 0,
+        })
+    }
+
+    /// The configuration in use, as a dict (every field).
+    #[getter]
+    fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let m = self.inner.as_ref().ok_or_else(finished)?;
+        to_python(py, m.config())
+    }
+
+    /// Frames fed so far (the next frame's index).
+    #[getter]
+    fn frames(&self) -> u32 {
+        self.next_frame
+    }
+
+    /// Feeds one frame.
+    ///
+    /// Args:
+    ///     world_from_camera: the camera pose, a 4 × 4 matrix (checked: finite, bottom row
+    ///         0 0 0 1, rotation orthonormal within 1e-4, determinant +1), or
+    ///         ``(translation, quaternion_xyzw)`` as a recording stores it.
+    ///     segments: a list of ``Segment``, or ``(points, features)`` with ``points`` a list of
+    ///         ``(N_k, 3)`` arrays (e.g. from ``backproject``) and ``features`` ``(K, D)``.
+    ///         C-contiguous ``float32`` arrays are read in place.
+    ///     stamp: time stamp in seconds (rounded to nanoseconds), or
+    ///     stamp_ns: in nanoseconds (not both); default 0.
+    ///     world_from_base: the robot base pose (as ``world_from_camera``); default: the camera
+    ///         pose levelled to the floor (z = 0), yawed along the viewing direction.
+    ///     structure_points: ``(S, 3)`` points of walls and floor in the camera optical frame
+    ///         (for the scene graph's occupancy), default none.
+    ///
+    /// Raises:
+    ///     InputError: a wrong shape or dtype, a bad pose, a feature of the wrong dimension or
+    ///         not finite (named by frame and segment); the mapper is then unchanged.
+    #[pyo3(signature = (world_from_camera, segments, *, stamp=None, stamp_ns=None, world_from_base=None, structure_points=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn add_frame(
+        &mut self,
+        py: Python<'_>,
+        world_from_camera: &Bound<'_, PyAny>,
+        segments: &Bound<'_, PyAny>,
+        stamp: Option<f64>,
+        stamp_ns: Option<u64>,
+        world_from_base: Option<&Bound<'_, PyAny>>,
+        structure_points: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<()> {
+        Ok(self.add(
+            py,
+            world_from_camera,
+            segments,
+            stamp,
+            stamp_ns,
+            world_from_base,
+            structure_points,
+        )?)
+    }
+
+    /// Runs the final post-merge, drops objects seen too rarely, votes labels and captions,
+    /// and returns the map. The mapper cannot be fed afterwards.
+    ///
+    /// Args:
+    ///     source: what was mapped (kept in the map; ``opg map`` writes the recording's scene
+    ///         name).
+    #[pyo3(signature = (source=""))]
+    fn finish(&mut self, py: Python<'_>, source: &str) -> PyResult<Map> {
+        let m = self.inner.take().ok_or_else(finished)?;
+        let cfg = m.config().clone();
+        let result = py.detach(|| m.finish(None)).or_raise()?;
+        Ok(Map {
+            file: FusedFile {
+                source: source.to_string(),
+                mapper_config_json: serde_json::to_string(&cfg)
+                    .map_err(|e| pyo3::exceptions::PyValueError::new_err(e.to_string()))?,
+                result,
+            },
+        })
+    }
+
+    fn __repr__(&self) -> String {
+        match &self.inner {
+            Some(m) => format!(
+                "Mapper(frames={}, live_objects={})",
+                self.next_frame,
+                m.live_objects()
+            ),
+            None => format!("Mapper(frames={}, finished)", self.next_frame),
+        }
+    }
+}
+
+fn config_err(message: String) -> PyErr {
+    config(message).into()
+}
+
+impl Mapper {
+    #[allow(clippy::too_many_arguments)]
+    fn add(
+        &mut self,
+        py: Python<'_>,
+        world_from_camera: &Bound<'_, PyAny>,
+        segments_arg: &Bound<'_, PyAny>,
+        stamp: Option<f64>,
+        stamp_ns: Option<u64>,
+        world_from_base: Option<&Bound<'_, PyAny>>,
+        structure_points: Option<&Bound<'_, PyAny>>,
+    ) -> Result<(), Error> {
+        let index = self.next_frame;
+        let stamp_ns = match (stamp, stamp_ns) {
+            (Some(_), Some(_)) => return Err(input("give stamp (s) or stamp_ns, not both")),
+            (None, ns) => ns.unwrap_or(0),
+            (Some(s), None) => {
+                let ns = (s * 1e9).round();
+                if !(ns.is_finite() && (0.0..=u64::MAX as f64).contains(&ns)) {
+                    return Err(input(format!(
+                        "frame {index}: stamp {s} s is not a time ≥ 0"
+                    )));
+                }
+                ns as u64
+            }
+        };
+        let camera = pose(world_from_camera, "world_from_camera")?;
+        let base = match world_from_base {
+            Some(b) => pose(b, "world_from_base")?,
+            None => level_base_from_camera(&camera),
+        };
+        let mut features = Vec::new();
+        let held = segments(segments_arg, &mut features)?;
+        let structure = structure_points
+            .map(|s| points(s, "structure_points").map(|a| a.readonly()))
+            .transpose()?;
+        let mut feature_rows = Vec::with_capacity(features.len());
+        for f in &features {
+            let d = f.shape()[1];
+            feature_rows.push((slice(f, "features")?, d));
+        }
+        let views = held
+            .iter()
+            .enumerate()
+            .map(|(i, h)| {
+                let (values, d) = feature_rows[h.feature.0];
+                let feature = &values[h.feature.1 * d..(h.feature.1 + 1) * d];
+                let v = SegmentView::from_flat(slice(&h.points, "points")?, feature)
+                    .map_err(|e| input(format!("segments[{i}]: {e}")))?;
+                Ok(SegmentView {
+                    label: h.label.as_deref(),
+                    caption: h.caption.as_deref(),
+                    confidence: h.confidence,
+                    ..v
+                })
+            })
+            .collect::<Result<Vec<_>, Error>>()?;
+        let structure_xyz: &[[f32; 3]] = match &structure {
+            Some(s) => slice(s, "structure_points")?.as_chunks::<3>().0,
+            None => &[],
+        };
+        let frame = FrameInput {
+            index,
+            stamp_ns,
+            world_from_camera: &camera,
+            world_from_base: &base,
+            segments: Segments::Views(&views),
+            structure_points_in_camera: structure_xyz,
+        };
+        let m = self.inner.as_mut().ok_or_else(finished)?;
+        py.detach(|| m.add(frame)).or_raise()?;
+        self.next_frame += 1;
+        Ok(())
+    }
+}
+
+/// A fused map: the mapper's objects (world frame, metres), as ``opg map`` writes them to a
+/// ``.fused`` file. Array properties are new arrays on each access.
+#[pyclass(module = "opg", frozen)]
+pub(crate) struct Map {
+    file: FusedFile,
+}
+
+impl Map {
+    fn per_object<'py, const N: usize>(
+        &self,
+        py: Python<'py>,
+        f: impl Fn(&opg_core::mapping::FusedObject) -> [f64; N],
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let o = &self.file.result.objects;
+        let flat: Vec<f64> = o.iter().flat_map(&f).collect();
+        PyArray1::from_vec(py, flat).reshape([o.len(), N])
+    }
+}
+
+#[pymethods]
+impl Map {
+    /// Reads a ``.fused`` file (as ``opg map`` writes it).
+    ///
+    /// Raises:
+    ///     FileFormatError: the file is not a valid fused file (named).
+    ///     OSError: it cannot be read.
+    #[staticmethod]
+    fn load(py: Python<'_>, path: PathBuf) -> PyResult<Map> {
+        Ok(Map {
+            file: py.detach(|| FusedFile::load(&path)).or_raise()?,
+        })
+    }
+
+    /// Reads a fused file's bytes.
+    ///
+    /// Raises:
+    ///     FileFormatError: the bytes are not a valid fused file.
+    #[staticmethod]
+    fn from_bytes(data: &[u8]) -> PyResult<Map> {
+        Ok(Map {
+            file: FusedFile::from_bytes(data).or_raise()?,
+        })
+    }
+
+    /// Writes the map as a ``.fused`` file, atomically (the format ``opg map`` writes; ``opg
+    /// build`` reads it).
+    ///
+    /// Raises:
+    ///     OSError: the file cannot be written.
+    fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
+        Ok(py.detach(|| self.file.save(&path)).or_raise()?)
+    }
+
+    /// The fused file's bytes (what ``save`` writes).
+    fn to_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyBytes>> {
+        let bytes = self.file.to_bytes().or_raise()?;
+        Ok(PyBytes::new(py, &bytes))
+    }
+
+    fn __len__(&self) -> usize {
+        self.file.result.objects.len()
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Map(objects={}, feature_dim={}, frames={}, source={:?})",
+            self.file.result.objects.len(),
+            self.file.result.feature_dim,
+            self.file.result.frames.len(),
+            self.file.source
+        )
+    }
+
+    /// What was mapped (the recording's scene name for ``opg map``).
+    #[getter]
+    fn source(&self) -> String {
+        self.file.source.clone()
+    }
+
+    /// The mapper configuration used, as a dict.
+    #[getter]
+    fn mapper_config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        py.import("json")?
+            .call_method1("loads", (self.file.mapper_config_json.as_str(),))
+    }
+
+    /// The feature dimension.
+    #[getter]
+    fn feature_dim(&self) -> u32 {
+        self.file.result.feature_dim
+    }
+
+    /// ``(M, 3)`` ``float64`` object centroids.
+    #[getter]
+    fn centroids<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        self.per_object(py, |o| o.centroid)
+    }
+
+    /// ``(M, 2, 3)`` ``float64`` axis-aligned boxes, ``[min corner, max corner]``.
+    #[getter]
+    fn boxes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let m = self.file.result.objects.len();
+        let flat = self.per_object(py, |o| {
+            let (a, b) = (o.bbox_min, o.bbox_max);
+            [a[0], a[1], a[2], b[0], b[1], b[2]]
+        })?;
+        Ok(flat.reshape([m, 2, 3])?.into_any())
+    }
+
+    /// ``(M,)`` ``uint64`` points fused into each object (after downsampling; the fusion
+    /// weights' denominator).
+    #[getter]
+    fn point_counts<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u64>> {
+        PyArray1::from_iter(py, self.file.result.objects.iter().map(|o| o.point_count))
+    }
+
+    /// ``(M,)`` ``uint32`` detections (segments) fused into each object.
+    #[getter]
+    fn detection_counts<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<u32>> {
+        PyArray1::from_iter(
+            py,
+            self.file.result.objects.iter().map(|o| o.detection_count),
+        )
+    }
+
+    /// ``(M, D)`` ``float32`` fused features (L2-normalised).
+    #[getter]
+    fn features<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let o = &self.file.result.objects;
+        let flat: Vec<f32> = o.iter().flat_map(|o| o.feature.iter().copied()).collect();
+        PyArray1::from_vec(py, flat).reshape([o.len(), self.file.result.feature_dim as usize])
+    }
+
+    /// Object labels (by confidence-weighted vote), in id order.
+    #[getter]
+    fn labels(&self) -> Vec<String> {
+        self.file
+            .result
+            .objects
+            .iter()
+            .map(|o| o.label.clone())
+            .collect()
+    }
+
+    /// Object captions, in id order.
+    #[getter]
+    fn captions(&self) -> Vec<String> {
+        self.file
+            .result
+            .objects
+            .iter()
+            .map(|o| o.caption.clone())
+            .collect()
+    }
+
+    /// ``(S, 3)`` ``float32`` structure points (walls, floor), one per occupied voxel.
+    #[getter]
+    fn structure_points<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        points_out(py, self.file.result.structure_points.clone())
+    }
+
+    /// The mapper's counts (frames, segments in, rejected, merges, …) as a dict.
+    #[getter]
+    fn stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        to_python(py, &self.file.result.stats)
+    }
+
+    /// Per frame fed: ``(frame_index, stamp_ns, ids of the objects seen)``.
+    #[getter]
+    fn frames<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+        let rows = self
+            .file
+            .result
+            .frames
+            .iter()
+            .map(|f| {
+                (
+                    f.frame_index,
+                    f.stamp_ns,
+                    f.object_ids.iter().map(|i| i.0).collect::<Vec<_>>(),
+                )
+            })
+            .collect::<Vec<_>>();
+        PyList::new(py, rows)
+    }
+
+    /// Object ``i``'s ``(n, 3)`` ``float32`` points (world frame, downsampled, capped).
+    ///
+    /// Raises:
+    ///     IndexError: ``i`` is not an object.
+    fn object_points<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let o = self.file.result.objects.get(i).ok_or_else(|| {
+            pyo3::exceptions::PyIndexError::new_err(format!(
+                "object {i} out of range ({} objects)",
+                self.file.result.objects.len()
+            ))
+        })?;
+        points_out(py, o.points.clone())
+    }
+}
+
+/// Reads a ``.fused`` map file (``Map.load``).
+///
+/// Raises:
+///     FileFormatError: the file is not a valid fused file (named).
+///     OSError: it cannot be read.
+#[pyfunction]
+fn load_map(py: Python<'_>, path: PathBuf) -> PyResult<Map> {
+    Map::load(py, path)
+}

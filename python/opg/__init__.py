@@ -1,0 +1,41 @@
+"""opg — object–path graphs for open-vocabulary navigation, from Python.
+
+numpy in and out: lift masks of RGB-D frames to points (``backproject``), map segments into
+objects (``Mapper`` → ``Map``, the ``.fused`` file ``opg map`` writes). Units and frames:
+metres; camera optical frame x right, y down, z forward; world frame z up.
+
+Errors derive from ``OpgError`` (``FileFormatError``, ``ConfigError``, ``InputError``,
+``HookError``); a failed read or write raises Python's ``OSError``.
+"""
+
+from ._opg import (
+    ConfigError,
+    FileFormatError,
+    HookError,
+    InputError,
+    Map,
+    Mapper,
+    OpgError,
+    Segment,
+    __version__,
+    backproject,
+    backproject_labels,
+    load_map,
+    transform_points,
+)
+
+__all__ = [
+    "ConfigError",
+    "FileFormatError",
+    "HookError",
+    "InputError",
+    "Map",
+    "Mapper",
+    "OpgError",
+    "Segment",
+    "__version__",
+    "backproject",
+    "backproject_labels",
+    "load_map",
+    "transform_points",
+]
