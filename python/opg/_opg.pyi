@@ -1,0 +1,182 @@
+"""Type stubs of the native module ``opg._opg`` (crates/opg-py), checked against the built
+module by ``python -m mypy.stubtest opg``."""
+
+from os import PathLike
+from typing import Any, Final, Optional, Sequence, Tuple, Union, final
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = [
+    "__version__",
+    "OpgError",
+    "FileFormatError",
+    "ConfigError",
+    "InputError",
+    "HookError",
+    "backproject",
+    "backproject_labels",
+    "transform_points",
+    "Segment",
+    "Mapper",
+    "Map",
+    "load_map",
+]
+
+__version__: Final[str]
+
+_ArrayLike = npt.ArrayLike
+_Path = Union[str, PathLike[str]]
+_Pose = Union[npt.ArrayLike, Tuple[npt.ArrayLike, npt.ArrayLike]]
+_Points = npt.NDArray[np.float32]
+
+class OpgError(Exception):
+    """The root of opg's exceptions (I/O failures are raised as OSError)."""
+
+class FileFormatError(OpgError):
+    """A file is not what its format says (wrong magic, checksum, truncated, invalid)."""
+
+class ConfigError(OpgError):
+    """A configuration value is out of range or does not parse (unknown key, wrong type)."""
+
+class InputError(OpgError):
+    """Data handed in is unusable (shape, dtype, pose, feature dimension)."""
+
+class HookError(OpgError):
+    """A hook failed; the original exception is its ``__cause__``."""
+
+def backproject(
+    depth: _ArrayLike,
+    masks: _ArrayLike,
+    intrinsics: _ArrayLike,
+    depth_scale: Optional[float] = None,
+    depth_trunc: Optional[float] = None,
+    stride: int = 1,
+) -> list[_Points]:
+    """Lifts masks of a depth image to ``(N_k, 3)`` float32 points in the camera optical frame."""
+
+def backproject_labels(
+    depth: _ArrayLike,
+    labels: _ArrayLike,
+    intrinsics: _ArrayLike,
+    depth_scale: Optional[float] = None,
+    depth_trunc: Optional[float] = None,
+    stride: int = 1,
+) -> Tuple[list[_Points], npt.NDArray[np.int64]]:
+    """``backproject`` of an integer label image, with the labels (ascending, 0 = background)."""
+
+def transform_points(points: _ArrayLike, pose: _ArrayLike) -> _Points:
+    """Transforms ``(N, 3)`` points by a checked rigid 4 × 4 pose."""
+
+def load_map(path: _Path) -> Map:
+    """Reads a ``.fused`` map file."""
+
+@final
+class Segment:
+    """One segment of a frame: a mask's points (camera optical frame) and its feature."""
+
+    def __new__(
+        cls,
+        points: _ArrayLike,
+        feature: _ArrayLike,
+        label: Optional[str] = None,
+        caption: Optional[str] = None,
+        confidence: float = 1.0,
+    ) -> Segment: ...
+    @property
+    def points(self) -> _Points:
+        """The ``(N, 3)`` float32 points."""
+    @property
+    def feature(self) -> npt.NDArray[np.float32]:
+        """The ``(D,)`` float32 feature."""
+    @property
+    def label(self) -> Optional[str]:
+        """The label, or None."""
+    @property
+    def caption(self) -> Optional[str]:
+        """The caption, or None."""
+    @property
+    def confidence(self) -> float:
+        """The confidence."""
+
+@final
+class Mapper:
+    """The online mapper (paper §III-A): segments fused into objects frame by frame."""
+
+    def __new__(cls, config: Optional[dict[str, Any]] = None) -> Mapper: ...
+    @property
+    def config(self) -> dict[str, Any]:
+        """The configuration in use (every field)."""
+    @property
+    def frames(self) -> int:
+        """Frames fed so far."""
+    def add_frame(
+        self,
+        world_from_camera: _Pose,
+        segments: Union[Sequence[Segment], Tuple[Sequence[_ArrayLike], _ArrayLike]],
+        *,
+        stamp: Optional[float] = None,
+        stamp_ns: Optional[int] = None,
+        world_from_base: Optional[_Pose] = None,
+        structure_points: Optional[_ArrayLike] = None,
+    ) -> None:
+        """Feeds one frame."""
+    def finish(self, source: str = "") -> Map:
+        """The fused map; the mapper cannot be fed afterwards."""
+
+@final
+class Map:
+    """A fused map (the ``.fused`` file ``opg map`` writes)."""
+
+    @staticmethod
+    def load(path: _Path) -> Map:
+        """Reads a ``.fused`` file."""
+    @staticmethod
+    def from_bytes(data: bytes) -> Map:
+        """Reads a fused file's bytes."""
+    def save(self, path: _Path) -> None:
+        """Writes the ``.fused`` file atomically."""
+    def to_bytes(self) -> bytes:
+        """The fused file's bytes."""
+    def __len__(self) -> int: ...
+    @property
+    def source(self) -> str:
+        """What was mapped."""
+    @property
+    def mapper_config(self) -> dict[str, Any]:
+        """The mapper configuration used."""
+    @property
+    def feature_dim(self) -> int:
+        """The feature dimension."""
+    @property
+    def centroids(self) -> npt.NDArray[np.float64]:
+        """``(M, 3)`` centroids."""
+    @property
+    def boxes(self) -> npt.NDArray[np.float64]:
+        """``(M, 2, 3)`` boxes ``[min, max]``."""
+    @property
+    def point_counts(self) -> npt.NDArray[np.uint64]:
+        """``(M,)`` fused point counts."""
+    @property
+    def detection_counts(self) -> npt.NDArray[np.uint32]:
+        """``(M,)`` detections per object."""
+    @property
+    def features(self) -> npt.NDArray[np.float32]:
+        """``(M, D)`` fused features."""
+    @property
+    def labels(self) -> list[str]:
+        """Labels in id order."""
+    @property
+    def captions(self) -> list[str]:
+        """Captions in id order."""
+    @property
+    def structure_points(self) -> _Points:
+        """``(S, 3)`` structure points."""
+    @property
+    def stats(self) -> dict[str, int]:
+        """The mapper's counts."""
+    @property
+    def frames(self) -> list[Tuple[int, int, list[int]]]:
+        """Per frame: ``(frame_index, stamp_ns, object ids)``."""
+    def object_points(self, i: int) -> _Points:
+        """Object ``i``'s points."""
