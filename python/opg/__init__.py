@@ -1,7 +1,8 @@
 """opg — object–path graphs for open-vocabulary navigation, from Python.
 
 numpy in and out: lift masks of RGB-D frames to points (``backproject``), map segments into
-objects (``Mapper`` → ``Map``, the ``.fused`` file ``opg map`` writes). Units and frames:
+objects (``Mapper`` → ``Map``, the ``.fused`` file ``opg map`` writes), build the object–path
+graph (``build`` → ``Graph``, the ``.opg`` file ``opg build`` writes) and query it in text. Units and frames:
 metres; camera optical frame x right, y down, z forward; world frame z up.
 
 Errors derive from ``OpgError`` (``FileFormatError``, ``ConfigError``, ``InputError``,
@@ -11,6 +12,7 @@ Errors derive from ``OpgError`` (``FileFormatError``, ``ConfigError``, ``InputEr
 from ._opg import (
     ConfigError,
     FileFormatError,
+    Graph,
     HookError,
     InputError,
     Map,
@@ -20,6 +22,8 @@ from ._opg import (
     __version__,
     backproject,
     backproject_labels,
+    build,
+    load_graph,
     load_map,
     transform_points,
 )
@@ -27,6 +31,7 @@ from ._opg import (
 __all__ = [
     "ConfigError",
     "FileFormatError",
+    "Graph",
     "HookError",
     "InputError",
     "Map",
@@ -36,6 +41,8 @@ __all__ = [
     "__version__",
     "backproject",
     "backproject_labels",
+    "build",
+    "load_graph",
     "load_map",
     "transform_points",
 ]

@@ -2,7 +2,7 @@
 module by ``python -m mypy.stubtest opg``."""
 
 from os import PathLike
-from typing import Any, Final, Optional, Sequence, Tuple, Union, final
+from typing import Any, Callable, Final, Optional, Sequence, Tuple, Union, final
 
 import numpy as np
 import numpy.typing as npt
@@ -21,6 +21,9 @@ __all__ = [
     "Mapper",
     "Map",
     "load_map",
+    "Graph",
+    "build",
+    "load_graph",
 ]
 
 __version__: Final[str]
@@ -180,3 +183,40 @@ class Map:
         """Per frame: ``(frame_index, stamp_ns, object ids)``."""
     def object_points(self, i: int) -> _Points:
         """Object ``i``'s points."""
+
+def build(
+    map: Map,
+    config: Optional[dict[str, Any]] = None,
+    *,
+    room_labeler: Optional[Callable[[list[str]], Union[str, Tuple[str, float]]]] = None,
+) -> Graph:
+    """Builds the object–path graph of a fused map (what ``opg build`` does)."""
+
+def load_graph(path: _Path) -> Graph:
+    """Reads a ``.opg`` graph file."""
+
+@final
+class Graph:
+    """An object–path graph (the ``.opg`` file ``opg build`` writes)."""
+
+    @staticmethod
+    def load(path: _Path) -> Graph:
+        """Reads a ``.opg`` file."""
+    @staticmethod
+    def from_bytes(data: bytes) -> Graph:
+        """Reads a graph file's bytes."""
+    def save(self, path: _Path) -> None:
+        """Writes the ``.opg`` file atomically."""
+    def to_bytes(self) -> bytes:
+        """The graph file's bytes."""
+    @property
+    def rooms(self) -> list[str]:
+        """Room labels in id order."""
+    @property
+    def object_labels(self) -> list[str]:
+        """Object labels in id order."""
+    @property
+    def nav_node_count(self) -> int:
+        """Navigation nodes."""
+    def query(self, text: str, top: int = 5) -> list[dict[str, Any]]:
+        """Open-vocabulary object query, best match first."""

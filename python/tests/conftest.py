@@ -57,7 +57,7 @@ def recording_frames(path: Path) -> Iterator[dict[str, Any]]:
         yield {"index": index, **parts[index]}
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def read_frames() -> Callable[[Path], Iterator[dict[str, Any]]]:
     """`recording_frames`, for tests."""
     pytest.importorskip("mcap_ros2.reader", reason="Python package `mcap-ros2-support` is not installed")

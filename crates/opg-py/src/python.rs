@@ -1,7 +1,9 @@
 //! The native module `opg._opg`: classes and functions, registered in one place.
 
 mod arrays;
+mod convert;
 mod errors;
+mod graph;
 mod mapping;
 mod rgbd;
 
@@ -14,5 +16,6 @@ fn _opg(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
     rgbd::register(m)?;
     mapping::register(m)?;
+    graph::register(m)?;
     Ok(())
 }

@@ -175,7 +175,18 @@ impl From<Error> for PyErr {
             ErrorKind::FileFormat => FileFormatError::new_err(text),
             ErrorKind::Config => ConfigError::new_err(text),
             ErrorKind::Input => InputError::new_err(text),
-            ErrorKind::Hook => HookError::new_err(text),
+            ErrorKind::Hook => {
+                let err = HookError::new_err(text);
+                // The hook's own exception (a Python callable's), as the cause.
+                if let Some(cause) = e
+                    .hook()
+                    .and_then(|h| std::error::Error::source(h))
+                    .and_then(|s| s.downcast_ref::<PyErr>())
+                {
+                    Python::attach(|py| err.set_cause(py, Some(cause.clone_ref(py))));
+                }
+                err
+            }
             ErrorKind::Io => os_error(&e, text),
         }
     }

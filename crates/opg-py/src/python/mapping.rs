@@ -4,7 +4,8 @@
 use super::arrays::{
     REAL, check_shape, contiguous, matrix, points, points_out, shape_text, slice, vector,
 };
-use super::errors::{Error, OrRaise, config, input};
+use super::convert::{config_from, to_python};
+use super::errors::{Error, OrRaise, input};
 use crate::pose::{RigidTransform, level_base_from_camera};
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use opg_core::fused::FusedFile;
@@ -20,13 +21,6 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Map>()?;
     m.add_function(wrap_pyfunction!(load_map, m)?)?;
     Ok(())
-}
-
-/// A value serialised by serde, as Python objects (`json.loads` of its JSON).
-fn to_python<'py>(py: Python<'py>, value: &impl serde::Serialize) -> PyResult<Bound<'py, PyAny>> {
-    let text = serde_json::to_string(value)
-        .map_err(|e| pyo3::exceptions::PyValueError::new_err(e.to_string()))?;
-    py.import("json")?.call_method1("loads", (text,))
 }
 
 /// One segment of a frame: a mask's points in the camera optical frame and its feature.
@@ -242,20 +236,8 @@ pub(crate) struct Mapper {
 impl Mapper {
     #[new]
     #[pyo3(signature = (config=None))]
-    fn new(py: Python<'_>, config: Option<&Bound<'_, PyAny>>) -> PyResult<Mapper> {
-        let cfg = match config {
-            None => MapperConfig::default(),
-            Some(c) => {
-                let json: String = py
-                    .import("json")?
-                    .call_method1("dumps", (c,))
-                    .map_err(|e| config_err(format!("mapper config is not JSON data: {e}")))?
-                    .extract()?;
-                opg_core::pipeline::parse_config::<MapperConfig>(json.as_bytes()).map_err(
-                    |(field, message)| config_err(format!("mapper config: {field}: {message}")),
-                )?
-            }
-        };
+    fn new(config: Option<&Bound<'_, PyAny>>) -> PyResult<Mapper> {
+        let cfg: MapperConfig = config_from(config, "mapper config")?;
         Ok(Mapper {
             inner: Some(opg_core::mapping::Mapper::new(cfg).or_raise()?),
             next_frame: 0,
@@ -350,10 +332,6 @@ impl Mapper {
     }
 }
 
-fn config_err(message: String) -> PyErr {
-    config(message).into()
-}
-
 impl Mapper {
     #[allow(clippy::too_many_arguments)]
     fn add(
@@ -446,6 +424,13 @@ impl Map {
         let o = &self.file.result.objects;
         let flat: Vec<f64> = o.iter().flat_map(&f).collect();
         PyArray1::from_vec(py, flat).reshape([o.len(), N])
+    }
+}
+
+impl Map {
+    /// The fused file.
+    pub(crate) fn file(&self) -> &FusedFile {
+        &self.file
     }
 }
 

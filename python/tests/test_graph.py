@@ -1,0 +1,100 @@
+"""opg.build / opg.Graph: the graph built from Python equals `opg build`'s, hooks as Python
+callables, queries, files."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+import pytest
+
+opg = pytest.importorskip("opg")
+
+REPO = Path(__file__).resolve().parents[2]
+FIXTURE = REPO / "fixtures" / "apartment.mcap"
+
+
+@pytest.fixture(scope="module")
+def fixture_map(read_frames: Callable[[Path], Iterator[dict[str, Any]]]) -> Any:
+    """The fixture recording mapped from Python with the default configuration."""
+    mapper = opg.Mapper()
+    for f in read_frames(FIXTURE):
+        mapper.add_frame(
+            f["world_from_camera"],
+            [opg.Segment(s["points"], s["feature"], s["label"], s["caption"], s["confidence"]) for s in f["segments"]],
+            stamp_ns=f["stamp_ns"],
+            world_from_base=f["world_from_base"],
+            structure_points=f["structure_points"],
+        )
+    return mapper.finish(source="apartment-1")
+
+
+def test_the_graph_built_from_python_is_byte_identical_to_opg_build(
+    tmp_path: Path, opg_bin: Path, fixture_map: Any
+) -> None:
+    fused, graph = tmp_path / "cli.fused", tmp_path / "cli.opg"
+    for args in (["map", str(FIXTURE), "-o", str(fused)], ["build", str(fused), "-o", str(graph)]):
+        proc = subprocess.run([str(opg_bin), *args], capture_output=True, text=True, check=False)
+        assert proc.returncode == 0, proc.stderr
+    assert fused.read_bytes() == fixture_map.to_bytes()
+    g = opg.build(fixture_map)
+    assert g.to_bytes() == graph.read_bytes()
+    assert opg.load_graph(graph).to_bytes() == g.to_bytes()
+
+
+def test_a_query_finds_the_vase_on_the_tv_stand(fixture_map: Any) -> None:
+    g = opg.build(fixture_map)
+    assert g.nav_node_count > 5 and "living room" in g.rooms
+    hits = g.query("the vase on the tv stand", top=2)
+    assert len(hits) == 2 and [h["rank"] for h in hits] == [1, 2]
+    best = hits[0]
+    assert best["label"] == "vase" and isinstance(best["goal_node"], int)
+    assert best["score"] >= hits[1]["score"]
+    assert g.query("a spaceship") == [] or all(h["score"] < best["score"] for h in g.query("a spaceship"))
+
+
+def test_a_room_labeler_names_every_room_in_id_order(fixture_map: Any) -> None:
+    seen: list[list[str]] = []
+
+    def labeler(labels: list[str]) -> tuple[str, float]:
+        seen.append(labels)
+        return f"room {len(seen) - 1}", 0.5
+
+    g = opg.build(fixture_map, room_labeler=labeler)
+    assert g.rooms == [f"room {i}" for i in range(len(seen))] and len(seen) > 1
+    assert all(isinstance(x, str) for labels in seen for x in labels)
+    assert opg.build(fixture_map, room_labeler=lambda labels: "room").rooms == ["room"] * len(seen)
+
+
+def test_a_failing_hook_is_a_hook_error_caused_by_the_original(fixture_map: Any) -> None:
+    calls: list[int] = []
+
+    def offline(labels: list[str]) -> str:
+        calls.append(1)
+        raise ValueError("the language model is not reachable")
+
+    with pytest.raises(opg.HookError) as e:
+        opg.build(fixture_map, room_labeler=offline)
+    assert "room labeler failed on room 0" in str(e.value) and "not reachable" in str(e.value)
+    assert isinstance(e.value.__cause__, ValueError) and len(calls) == 1
+    with pytest.raises(opg.HookError) as e:
+        opg.build(fixture_map, room_labeler=lambda labels: 3)
+    assert isinstance(e.value.__cause__, TypeError) and "not a str" in str(e.value)
+
+
+def test_graph_files_and_configs(tmp_path: Path, fixture_map: Any) -> None:
+    g = opg.build(fixture_map, {"path_graph": {}})
+    g.save(tmp_path / "g.opg")
+    assert opg.Graph.load(tmp_path / "g.opg").to_bytes() == g.to_bytes() == opg.build(fixture_map).to_bytes()
+    data = bytearray(g.to_bytes())
+    data[len(data) // 3] ^= 0x55
+    (tmp_path / "bad.opg").write_bytes(bytes(data))
+    with pytest.raises(opg.FileFormatError, match="bad.opg"):
+        opg.load_graph(tmp_path / "bad.opg")
+    with pytest.raises(opg.FileFormatError):
+        opg.Graph.from_bytes(bytes(data))
+    with pytest.raises(opg.ConfigError, match="unknown field `rooms`"):
+        opg.build(fixture_map, {"rooms": 3})
+    with pytest.raises(opg.InputError):
+        g.query("")
