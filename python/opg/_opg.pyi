@@ -124,7 +124,12 @@ class Mapper:
         structure_points: Optional[_ArrayLike] = None,
     ) -> None:
         """Feeds one frame."""
-    def finish(self, source: str = "") -> Map:
+    def finish(
+        self,
+        source: str = "",
+        *,
+        caption_hook: Optional[Callable[[dict[str, Any]], Optional[Tuple[str, str]]]] = None,
+    ) -> Map:
         """The fused map; the mapper cannot be fed afterwards."""
 
 @final
@@ -218,5 +223,11 @@ class Graph:
     @property
     def nav_node_count(self) -> int:
         """Navigation nodes."""
-    def query(self, text: str, top: int = 5) -> list[dict[str, Any]]:
+    def query(
+        self,
+        text: str,
+        top: int = 5,
+        *,
+        encoder: Optional[Callable[[str], Optional[npt.ArrayLike]]] = None,
+    ) -> list[dict[str, Any]]:
         """Open-vocabulary object query, best match first."""

@@ -98,3 +98,58 @@ def test_graph_files_and_configs(tmp_path: Path, fixture_map: Any) -> None:
         opg.build(fixture_map, {"rooms": 3})
     with pytest.raises(opg.InputError):
         g.query("")
+
+
+def test_a_text_encoder_hook_encodes_labels_and_the_query(fixture_map: Any) -> None:
+    import numpy as np
+
+    g = opg.build(fixture_map)
+    feats = fixture_map.features
+    labels = fixture_map.labels
+    asked: list[str] = []
+
+    def encoder(text: str) -> Any:
+        asked.append(text)
+        # The mean fused feature of the objects with this label: a stand-in for CLIP's text tower.
+        rows = [f for f, lab in zip(feats, labels) if lab == text]
+        return np.mean(rows, axis=0) if rows else None
+
+    hits = g.query("the vase", top=3, encoder=encoder)
+    assert hits and hits[0]["label"] == "vase" and "vase" in asked
+    with pytest.raises(opg.HookError) as e:
+        g.query("the vase", encoder=lambda text: np.ones(3, np.float32))
+    assert "(3,)" in str(e.value) and isinstance(e.value.__cause__, opg.InputError)
+    with pytest.raises(opg.HookError) as e:
+        g.query("the vase", encoder=lambda text: 1 / 0)
+    assert isinstance(e.value.__cause__, ZeroDivisionError)
+
+
+def test_a_caption_hook_labels_every_object(read_frames: Callable[[Path], Iterator[dict[str, Any]]]) -> None:
+    seen: list[dict[str, Any]] = []
+
+    def hook(votes: dict[str, Any]) -> tuple[str, str] | None:
+        seen.append(votes)
+        if votes["id"] == 0:
+            return None
+        top = votes["label_votes"][0][0]
+        return top.upper(), f"a {top} seen {votes['detection_count']} times"
+
+    def mapper() -> Any:
+        m = opg.Mapper()
+        for f in read_frames(FIXTURE):
+            m.add_frame(
+                f["world_from_camera"],
+                [opg.Segment(s["points"], s["feature"], s["label"], s["caption"], s["confidence"]) for s in f["segments"]],
+                stamp_ns=f["stamp_ns"],
+                world_from_base=f["world_from_base"],
+            )
+        return m
+
+    plain = mapper().finish()
+    hooked = mapper().finish(caption_hook=hook)
+    assert [v["id"] for v in seen] == list(range(len(plain)))
+    assert hooked.labels[0] == plain.labels[0] and hooked.labels[1] == plain.labels[1].upper()
+    assert hooked.captions[1].endswith("times") and len(seen[1]["centroid"]) == 3
+    with pytest.raises(opg.HookError) as e:
+        mapper().finish(caption_hook=lambda votes: "no tuple")
+    assert "caption hook failed on" in str(e.value) and isinstance(e.value.__cause__, TypeError)

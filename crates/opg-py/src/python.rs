@@ -4,6 +4,7 @@ mod arrays;
 mod convert;
 mod errors;
 mod graph;
+mod hooks;
 mod mapping;
 mod rgbd;
 

@@ -4,12 +4,13 @@
 
 use super::convert::{config_from, to_python};
 use super::errors::OrRaise;
+use super::hooks::{PyRoomLabeler, PyTextEncoder};
 use super::mapping::Map;
 use opg_core::graph::ObjectPathGraph;
 use opg_core::graph::build::{BuildConfig, BuildInput, build_graph_with};
-use opg_core::hooks::{HookError, Hooks};
-use opg_core::query::{EnglishParser, QueryIndex, QueryOptions, VocabularyEncoder};
-use opg_core::scene_graph::{RoomLabel, RoomLabeler, SceneObject};
+use opg_core::hooks::Hooks;
+use opg_core::query::{EnglishParser, QueryIndex, QueryOptions, TextEncoder, VocabularyEncoder};
+use opg_core::scene_graph::RoomLabeler;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 use std::path::PathBuf;
@@ -20,31 +21,6 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(build, m)?)?;
     m.add_function(wrap_pyfunction!(load_graph, m)?)?;
     Ok(())
-}
-
-/// A Python callable naming rooms: called with the labels of a room's objects (supporters and
-/// regular objects, by id), it returns the room's label, or `(label, score)`.
-struct PyRoomLabeler(Py<PyAny>);
-
-impl RoomLabeler for PyRoomLabeler {
-    fn label_room(&self, objects: &[&SceneObject]) -> Result<RoomLabel, HookError> {
-        Python::attach(|py| {
-            let labels: Vec<&str> = objects.iter().map(|o| o.label.as_str()).collect();
-            let out = self.0.bind(py).call1((labels,)).and_then(|r| {
-                if let Ok(label) = r.extract::<String>() {
-                    return Ok(RoomLabel { label, score: 1.0 });
-                }
-                let (label, score) = r.extract::<(String, f32)>().map_err(|_| {
-                    pyo3::exceptions::PyTypeError::new_err(format!(
-                        "room_labeler returned {}, not a str or (str, float)",
-                        r.repr().map(|s| s.to_string()).unwrap_or_default()
-                    ))
-                })?;
-                Ok(RoomLabel { label, score })
-            });
-            out.map_err(|e| HookError::with_source(e.to_string(), e))
-        })
-    }
 }
 
 /// Builds the object–path graph of a fused map (paper §III-B, §III-C): occupancy, rooms,
@@ -171,6 +147,11 @@ impl Graph {
     /// Args:
     ///     text: e.g. ``"the vase on the tv stand in the living room"``.
     ///     top: at most this many matches.
+    ///     encoder: a callable ``f(text: str) -> array (D,) | None`` encoding phrases into the
+    ///         map's feature space (e.g. CLIP's text tower, when the features are CLIP's);
+    ///         default the bundled all-MiniLM-L6-v2 phrase table (the simulator's features).
+    ///         It is called for every object label, caption and room label, then the query's
+    ///         phrases.
     ///
     /// Returns:
     ///     A list of matches, best first, each a dict: ``rank``, ``object``, ``label``,
@@ -178,20 +159,30 @@ impl Graph {
     ///     navigation node to drive to, or None). Empty when nothing matches.
     ///
     /// Raises:
-    ///     InputError: an empty or unparsable query.
-    #[pyo3(signature = (text, top=5))]
+    ///     InputError: an empty or unparsable query. HookError: the encoder raised or returned
+    ///     a vector of another dimension (the original exception is its ``__cause__``).
+    #[pyo3(signature = (text, top=5, *, encoder=None))]
     fn query<'py>(
         &self,
         py: Python<'py>,
         text: &str,
         top: usize,
+        encoder: Option<Py<PyAny>>,
     ) -> PyResult<Vec<Bound<'py, PyAny>>> {
         let g = &self.graph;
+        let encoder: Box<dyn TextEncoder> = match encoder {
+            Some(f) => Box::new(PyTextEncoder {
+                f,
+                dim: g.scene.feature_dim as usize,
+            }),
+            None => Box::new(VocabularyEncoder::new(
+                opg_core::query::bundled::minilm().clone(),
+            )),
+        };
         let answer = py
             .detach(|| -> Result<_, opg::Error> {
-                let encoder = VocabularyEncoder::new(opg_core::query::bundled::minilm().clone());
                 let parser = EnglishParser::with_room_words(g.scene.rooms.iter().map(|r| &r.label));
-                let index = QueryIndex::new(&g.scene, &encoder)?;
+                let index = QueryIndex::new(&g.scene, encoder)?;
                 let opts = QueryOptions {
                     top_k: top,
                     ..QueryOptions::default()

@@ -6,10 +6,11 @@ use super::arrays::{
 };
 use super::convert::{config_from, to_python};
 use super::errors::{Error, OrRaise, input};
+use super::hooks::PyCaptionHook;
 use crate::pose::{RigidTransform, level_base_from_camera};
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use opg_core::fused::FusedFile;
-use opg_core::mapping::{FrameInput, MapperConfig, SegmentView, Segments};
+use opg_core::mapping::{CaptionHook, FrameInput, MapperConfig, SegmentView, Segments};
 use opg_core::recording::Pose3;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyList, PyTuple};
@@ -305,11 +306,28 @@ impl Mapper {
     /// Args:
     ///     source: what was mapped (kept in the map; ``opg map`` writes the recording's scene
     ///         name).
-    #[pyo3(signature = (source=""))]
-    fn finish(&mut self, py: Python<'_>, source: &str) -> PyResult<Map> {
+    ///     caption_hook: a callable ``f(votes: dict) -> None | tuple[str, str]`` giving a final
+    ///         object's ``(label, caption)`` (e.g. a VLM over its crops refined by an LLM), or
+    ///         None to keep the confidence-weighted vote; ``votes`` has ``id``,
+    ///         ``label_votes`` and ``caption_votes`` (``[(text, weight)]``, strongest first),
+    ///         ``detection_count`` and ``centroid``. Called once per object, in id order.
+    ///
+    /// Raises:
+    ///     HookError: the hook raised or returned something else (the original exception is
+    ///         its ``__cause__``); the mapper is spent and no map is returned.
+    #[pyo3(signature = (source="", *, caption_hook=None))]
+    fn finish(
+        &mut self,
+        py: Python<'_>,
+        source: &str,
+        caption_hook: Option<Py<PyAny>>,
+    ) -> PyResult<Map> {
         let m = self.inner.take().ok_or_else(finished)?;
         let cfg = m.config().clone();
-        let result = py.detach(|| m.finish(None)).or_raise()?;
+        let hook = caption_hook.map(PyCaptionHook);
+        let result = py
+            .detach(|| m.finish(hook.as_ref().map(|h| h as &dyn CaptionHook)))
+            .or_raise()?;
         Ok(Map {
             file: FusedFile {
                 source: source.to_string(),

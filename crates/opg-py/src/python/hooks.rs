@@ -1,0 +1,112 @@
+//! Python callables as opg's hooks (`opg_core::hooks`). Each is called with the GIL taken
+//! back for the call (the pipeline runs with it released), one call at a time in the
+//! pipeline's fixed order; an exception it raises becomes the hook's failure, carried as the
+//! failure's source, and reaches Python as `opg.HookError` with the exception as `__cause__`.
+
+use super::arrays::{REAL, check_shape, contiguous, slice};
+use numpy::{PyArrayMethods, PyUntypedArrayMethods};
+use opg_core::hooks::{HookError, TextEncoder};
+use opg_core::mapping::{CaptionHook, HookCaption, ObjectVotes};
+use opg_core::scene_graph::{RoomLabel, RoomLabeler, SceneObject};
+use pyo3::exceptions::PyTypeError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+/// Runs `f` holding the GIL; a Python exception becomes the hook's failure.
+fn call<T>(f: impl FnOnce(Python<'_>) -> PyResult<T>) -> Result<T, HookError> {
+    Python::attach(|py| f(py).map_err(|e| HookError::with_source(e.to_string(), e)))
+}
+
+/// `repr(obj)`, for messages.
+fn repr(obj: &Bound<'_, PyAny>) -> String {
+    obj.repr().map(|s| s.to_string()).unwrap_or_default()
+}
+
+/// Names rooms: `f(labels: list[str]) -> str | (str, float)`, called with the labels of a
+/// room's objects (supporters and regular objects, by id).
+pub(crate) struct PyRoomLabeler(pub(crate) Py<PyAny>);
+
+impl RoomLabeler for PyRoomLabeler {
+    fn label_room(&self, objects: &[&SceneObject]) -> Result<RoomLabel, HookError> {
+        call(|py| {
+            let labels: Vec<&str> = objects.iter().map(|o| o.label.as_str()).collect();
+            let r = self.0.bind(py).call1((labels,))?;
+            if let Ok(label) = r.extract::<String>() {
+                return Ok(RoomLabel { label, score: 1.0 });
+            }
+            let (label, score) = r.extract::<(String, f32)>().map_err(|_| {
+                PyTypeError::new_err(format!(
+                    "room_labeler returned {}, not a str or (str, float)",
+                    repr(&r)
+                ))
+            })?;
+            Ok(RoomLabel { label, score })
+        })
+    }
+}
+
+/// Labels and captions final objects: `f(votes: dict) -> None | (label, caption)`, with
+/// `votes` = `{"id", "label_votes": [(label, weight)], "caption_votes": [(caption, weight)],
+/// "detection_count", "centroid"}` (votes strongest first); None keeps the vote.
+pub(crate) struct PyCaptionHook(pub(crate) Py<PyAny>);
+
+impl CaptionHook for PyCaptionHook {
+    fn caption(&self, votes: &ObjectVotes) -> Result<Option<HookCaption>, HookError> {
+        call(|py| {
+            let d = PyDict::new(py);
+            d.set_item("id", votes.id.0)?;
+            d.set_item("label_votes", votes.label_votes.clone())?;
+            d.set_item("caption_votes", votes.caption_votes.clone())?;
+            d.set_item("detection_count", votes.detection_count)?;
+            d.set_item("centroid", votes.centroid)?;
+            let r = self.0.bind(py).call1((d,))?;
+            if r.is_none() {
+                return Ok(None);
+            }
+            let (label, caption) = r.extract::<(String, String)>().map_err(|_| {
+                PyTypeError::new_err(format!(
+                    "caption_hook returned {}, not None or (label, caption)",
+                    repr(&r)
+                ))
+            })?;
+            Ok(Some(HookCaption { label, caption }))
+        })
+    }
+}
+
+/// Encodes text: `f(text: str) -> array (D,) | None` (e.g. CLIP's text tower, of the map's
+/// feature dimension D); None when it has no vector for the text.
+pub(crate) struct PyTextEncoder {
+    /// The callable.
+    pub(crate) f: Py<PyAny>,
+    /// The dimension it must return (the graph's feature dimension).
+    pub(crate) dim: usize,
+}
+
+impl TextEncoder for PyTextEncoder {
+    fn dim(&self) -> usize {
+        self.dim
+    }
+
+    fn encode(&self, text: &str) -> Result<Option<Vec<f32>>, HookError> {
+        call(|py| {
+            let r = self.f.bind(py).call1((text,))?;
+            if r.is_none() {
+                return Ok(None);
+            }
+            let what = format!("encoder({text:?})");
+            let v = contiguous::<f32>(&r, &what, REAL)
+                .and_then(|a| {
+                    check_shape(
+                        a.shape(),
+                        &[Some(self.dim)],
+                        &what,
+                        &format!("({},), the map's feature dimension", self.dim),
+                    )?;
+                    Ok(slice(&a.readonly(), &what)?.to_vec())
+                })
+                .map_err(PyErr::from)?;
+            Ok(Some(v))
+        })
+    }
+}
