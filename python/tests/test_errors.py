@@ -103,6 +103,10 @@ def test_segment_errors_name_frame_and_segment() -> None:
         m.add_frame(np.eye(4), ([points(), points()], FEATURE[None]))
     with pytest.raises(opg.InputError, match=r"segments\[1\]: int is not an opg.Segment"):
         m.add_frame(np.eye(4), [opg.Segment(points(), FEATURE), 3])
+    with pytest.raises(opg.InputError, match="segments: expected a list"):
+        m.add_frame(np.eye(4), 5)
+    with pytest.raises(opg.InputError, match="must be a list of arrays"):
+        m.add_frame(np.eye(4), (5, FEATURE[None]))
     with pytest.raises(opg.InputError, match="stamp"):
         m.add_frame(np.eye(4), [], stamp=1.0, stamp_ns=5)
     with pytest.raises(opg.InputError, match="structure_points"):

@@ -125,8 +125,8 @@ pub(crate) fn matrix<const R: usize, const C: usize>(
 ) -> Result<[[f64; C]; R], Error> {
     let a = contiguous::<f64>(obj, what, REAL)?;
     check_shape(a.shape(), &[Some(R), Some(C)], what, &format!("({R}, {C})"))?;
-    let r = a.readonly();
-    let values = r.as_slice().map_err(|e| input(format!("{what}: {e}")))?;
+    let r = read(&a, what)?;
+    let values = slice(&r, what)?;
     Ok(std::array::from_fn(|i| {
         std::array::from_fn(|j| values[i * C + j])
     }))
@@ -139,6 +139,15 @@ pub(crate) fn points_out<'py>(
 ) -> PyResult<Bound<'py, PyArray2<f32>>> {
     let n = points.len();
     PyArray1::from_vec(py, points.into_flattened()).reshape([n, 3])
+}
+
+/// `a` borrowed read-only (refused, not a panic, while Rust code elsewhere writes to it).
+pub(crate) fn read<'py, T: Element, D: numpy::ndarray::Dimension>(
+    a: &Bound<'py, numpy::PyArray<T, D>>,
+    what: &str,
+) -> Result<numpy::PyReadonlyArray<'py, T, D>, Error> {
+    a.try_readonly()
+        .map_err(|e| input(format!("{what}: cannot be read: {e}")))
 }
 
 /// A readonly view's values as a slice (C-contiguous by construction).

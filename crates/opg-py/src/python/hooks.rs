@@ -3,8 +3,8 @@
 //! pipeline's fixed order; an exception it raises becomes the hook's failure, carried as the
 //! failure's source, and reaches Python as `opg.HookError` with the exception as `__cause__`.
 
-use super::arrays::{REAL, check_shape, contiguous, slice};
-use numpy::{PyArrayMethods, PyUntypedArrayMethods};
+use super::arrays::{REAL, check_shape, contiguous, read, slice};
+use numpy::PyUntypedArrayMethods;
 use opg_core::hooks::{HookError, TextEncoder};
 use opg_core::mapping::{CaptionHook, HookCaption, ObjectVotes};
 use opg_core::scene_graph::{RoomLabel, RoomLabeler, SceneObject};
@@ -103,7 +103,7 @@ impl TextEncoder for PyTextEncoder {
                         &what,
                         &format!("({},), the map's feature dimension", self.dim),
                     )?;
-                    Ok(slice(&a.readonly(), &what)?.to_vec())
+                    Ok(slice(&read(&a, &what)?, &what)?.to_vec())
                 })
                 .map_err(PyErr::from)?;
             Ok(Some(v))

@@ -2,7 +2,7 @@
 //! numpy, and its fused map (the `.fused` file `opg map` writes).
 
 use super::arrays::{
-    REAL, check_shape, contiguous, matrix, points, points_out, shape_text, slice, vector,
+    REAL, check_shape, contiguous, matrix, points, points_out, read, shape_text, slice, vector,
 };
 use super::convert::{config_from, to_python};
 use super::errors::{Error, OrRaise, input};
@@ -128,7 +128,7 @@ fn pose(obj: &Bound<'_, PyAny>, what: &str) -> Result<Pose3, Error> {
             &format!("{what} quaternion"),
             "(4,) [x, y, z, w]",
         )?;
-        let (tr, q) = (tr.readonly(), q.readonly());
+        let (tr, q) = (read(&tr, what)?, read(&q, what)?);
         let (tr, q) = (slice(&tr, what)?, slice(&q, what)?);
         return Ok(Pose3 {
             translation: [tr[0], tr[1], tr[2]],
@@ -163,20 +163,28 @@ fn segments<'py>(
         check_shape(f.shape(), &[None, None], "features", "(K, D)")?;
         let f = f.cast_into::<PyArray2<f32>>()?;
         let k = f.shape()[0];
-        let list: Vec<Bound<'py, PyAny>> = pts.try_iter()?.collect::<PyResult<_>>()?;
+        let list: Vec<Bound<'py, PyAny>> = pts
+            .try_iter()
+            .map_err(|_| {
+                input("segments: the points of (points, features) must be a list of arrays")
+            })?
+            .collect::<PyResult<_>>()?;
         if list.len() != k {
             return Err(input(format!(
                 "segments: {} point arrays but features has {k} rows (one per segment)",
                 list.len()
             )));
         }
-        features.push(f.readonly());
+        features.push(read(&f, "features")?);
         return list
             .iter()
             .enumerate()
             .map(|(i, p)| {
                 Ok(Held {
-                    points: points(p, &format!("segments[{i}] points"))?.readonly(),
+                    points: {
+                        let what = format!("segments[{i}] points");
+                        read(&points(p, &what)?, &what)?
+                    },
                     feature: (features.len() - 1, i),
                     label: None,
                     caption: None,
@@ -186,7 +194,10 @@ fn segments<'py>(
             .collect();
     }
     let mut out = Vec::new();
-    for (i, s) in obj.try_iter()?.enumerate() {
+    let items = obj.try_iter().map_err(|_| {
+        input("segments: expected a list of opg.Segment, or (points list, features (K, D))")
+    })?;
+    for (i, s) in items.enumerate() {
         let s = s?;
         let s = s.cast::<Segment>().map_err(|_| {
             input(format!(
@@ -201,9 +212,9 @@ fn segments<'py>(
         let s = s.get();
         let p = s.points.bind(py);
         let f = s.feature.bind(py);
-        features.push(f.reshape([1, f.len()])?.readonly());
+        features.push(read(&f.reshape([1, f.len()])?, "Segment.feature")?);
         out.push(Held {
-            points: p.readonly(),
+            points: read(p, "Segment.points")?,
             feature: (features.len() - 1, 0),
             label: s.label.clone(),
             caption: s.caption.clone(),
@@ -266,7 +277,8 @@ impl Mapper {
     ///         ``(translation, quaternion_xyzw)`` as a recording stores it.
     ///     segments: a list of ``Segment``, or ``(points, features)`` with ``points`` a list of
     ///         ``(N_k, 3)`` arrays (e.g. from ``backproject``) and ``features`` ``(K, D)``.
-    ///         C-contiguous ``float32`` arrays are read in place.
+    ///         C-contiguous ``float32`` arrays are read in place, with the GIL released:
+    ///         do not write to them from another thread during the call.
     ///     stamp: time stamp in seconds (rounded to nanoseconds), or
     ///     stamp_ns: in nanoseconds (not both); default 0.
     ///     world_from_base: the robot base pose (as ``world_from_camera``); default: the camera
@@ -384,7 +396,7 @@ impl Mapper {
         let mut features = Vec::new();
         let held = segments(segments_arg, &mut features)?;
         let structure = structure_points
-            .map(|s| points(s, "structure_points").map(|a| a.readonly()))
+            .map(|s| points(s, "structure_points").and_then(|a| read(&a, "structure_points")))
             .transpose()?;
         let mut feature_rows = Vec::with_capacity(features.len());
         for f in &features {

@@ -1,7 +1,7 @@
 //! `opg.backproject`, `opg.backproject_labels`, `opg.transform_points`.
 
 use super::arrays::{
-    REAL, check_shape, contiguous, dtype_name, matrix, points_out, slice, untyped,
+    REAL, check_shape, contiguous, dtype_name, matrix, points_out, read, slice, untyped,
 };
 use super::errors::{Error, input};
 use crate::pose::RigidTransform;
@@ -10,8 +10,7 @@ use crate::rgbd::{
     backproject_masks,
 };
 use numpy::{
-    Element, PyArray1, PyArray2, PyArrayDescrMethods, PyArrayMethods, PyUntypedArray,
-    PyUntypedArrayMethods,
+    Element, PyArray1, PyArray2, PyArrayDescrMethods, PyUntypedArray, PyUntypedArrayMethods,
 };
 use pyo3::prelude::*;
 use pyo3::types::PyList;
@@ -26,7 +25,7 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
 /// `(fx, fy, cx, cy)` or a 3 × 3 camera matrix.
 fn intrinsics(obj: &Bound<'_, PyAny>) -> Result<Intrinsics, Error> {
     let a = contiguous::<f64>(obj, "intrinsics", REAL)?;
-    let r = a.readonly();
+    let r = read(&a, "intrinsics")?;
     let v = slice(&r, "intrinsics")?;
     match a.shape() {
         [4] => Ok(Intrinsics::new(v[0], v[1], v[2], v[3])?),
@@ -89,7 +88,7 @@ fn lift<T: DepthValue + Element>(
 ) -> Result<Lifted, Error> {
     let d = contiguous::<T>(depth, "depth", &[])?;
     let (h, w) = (d.shape()[0], d.shape()[1]);
-    let dr = d.readonly();
+    let dr = read(&d, "depth")?;
     let image = DepthImage::new(slice(&dr, "depth")?, h, w)?;
     match masks {
         MaskArg::Stack(m) => {
@@ -101,7 +100,7 @@ fn lift<T: DepthValue + Element>(
                 &format!("(K, {h}, {w}), the depth image's size"),
             )?;
             let m = contiguous::<bool>(m.as_any(), "masks", &[])?;
-            let mr = m.readonly();
+            let mr = read(&m, "masks")?;
             let values = slice(&mr, "masks")?;
             let pts = py.detach(|| backproject_masks(&image, values, shape[0], k, s))?;
             Ok((pts, None))
@@ -137,7 +136,7 @@ fn labelled<T: DepthValue, L: Label + Element + Into<i128>>(
     s: Sampling,
 ) -> Result<Lifted, Error> {
     let l = contiguous::<L>(labels.as_any(), "masks", &[])?;
-    let lr = l.readonly();
+    let lr = read(&l, "masks")?;
     let values = slice(&lr, "masks")?;
     let (ls, pts) = py.detach(|| lift_labels(image, values, k, s))?;
     let ls = ls
@@ -308,7 +307,7 @@ fn transform_points<'py>(
     let run = || -> Result<_, Error> {
         let t = RigidTransform::from_matrix(&matrix::<4, 4>(pose, "pose")?, "pose")?;
         let p = super::arrays::points(points, "points")?;
-        let r = p.readonly();
+        let r = read(&p, "points")?;
         let values = slice(&r, "points")?;
         let (xyz, _) = values.as_chunks::<3>();
         let out = py.detach(|| t.apply_all(xyz));
