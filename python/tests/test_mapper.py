@@ -156,3 +156,40 @@ def test_the_config_dict_overrides_defaults() -> None:
     m = opg.Mapper({"voxel_size_m": 0.05, "overlap_norm": "max"})
     assert m.config["voxel_size_m"] == 0.05 and m.config["overlap_norm"] == "max"
     assert m.config["min_detections"] == opg.Mapper().config["min_detections"]
+
+
+DETERMINISM_SCRIPT = """
+import hashlib, sys
+import numpy as np
+import opg
+rng = np.random.default_rng(7)
+h = hashlib.sha256()
+depth = (rng.random((120, 160), dtype=np.float32) * 4).astype(np.float32)
+masks = rng.random((12, 120, 160)) > 0.6
+for p in opg.backproject(depth, masks, (150, 150, 80, 60)):
+    h.update(p.tobytes())
+mapper = opg.Mapper({"min_detections": 1})
+centres = rng.uniform(-2, 2, (30, 3)) + [0, 0, 5]
+feats = rng.normal(size=(30, 16)).astype(np.float32)
+for i in range(20):
+    pick = rng.choice(30, 10, replace=False)
+    pts = [(c + rng.normal(0, 0.1, (300, 3))).astype(np.float32) for c in centres[pick]]
+    mapper.add_frame(np.eye(4), (pts, feats[pick] + rng.normal(0, 0.05, (10, 16)).astype(np.float32)), stamp_ns=i)
+h.update(mapper.finish().to_bytes())
+print(h.hexdigest())
+"""
+
+
+def test_output_does_not_depend_on_the_thread_count() -> None:
+    import os
+    import sys
+
+    digests = set()
+    for threads in ("1", "2", "3"):
+        env = {**os.environ, "RAYON_NUM_THREADS": threads}
+        proc = subprocess.run(
+            [sys.executable, "-c", DETERMINISM_SCRIPT], capture_output=True, text=True, env=env, check=False
+        )
+        assert proc.returncode == 0, proc.stderr
+        digests.add(proc.stdout.strip())
+    assert len(digests) == 1, digests
