@@ -10,9 +10,10 @@ mod rgbd;
 
 use pyo3::prelude::*;
 
-/// The native module of the `opg` package (re-exported by `opg/__init__.py`).
+/// The native module of the `opg` package (re-exported by `opg/__init__.py`), `opg._opg`.
 #[pymodule]
-fn _opg(m: &Bound<'_, PyModule>) -> PyResult<()> {
+#[pyo3(name = "_opg")]
+fn native_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     errors::register(m)?;
     rgbd::register(m)?;

@@ -297,13 +297,13 @@ impl<'a, T: DepthValue> Lifter<'a, T> {
 ///
 /// # Example
 /// ```
-/// use _opg::rgbd::{backproject_masks, DepthImage, Intrinsics, Sampling};
+/// use opg_py::rgbd::{backproject_masks, DepthImage, Intrinsics, Sampling};
 /// let depth = DepthImage::new(&[1000u16, 2000, 0, 4000], 2, 2)?;
 /// let k = Intrinsics::new(1.0, 1.0, 0.0, 0.0)?;
 /// let masks = [true, true, true, false];
 /// let pts = backproject_masks(&depth, &masks, 1, &k, Sampling::new(0.001, f64::INFINITY, 1)?)?;
 /// assert_eq!(pts, vec![vec![[0.0, 0.0, 1.0], [2.0, 0.0, 2.0]]]);
-/// # Ok::<(), _opg::rgbd::RgbdError>(())
+/// # Ok::<(), opg_py::rgbd::RgbdError>(())
 /// ```
 pub fn backproject_masks<T: DepthValue>(
     depth: &DepthImage<'_, T>,
