@@ -8,7 +8,8 @@
 //! - [`detect`]: panoramic object detections from the base (bearing, range, label, feature);
 //! - [`camera_segments`]: RGB-D-like segments (points on the visible box faces, pinhole camera);
 //! - [`structure_points`]: a coarse grid of depth rays against walls and floor;
-//! - [`world_from_camera`]: the camera mounted on the base.
+//! - [`world_from_camera`]: the camera mounted on the base;
+//! - [`rgbd`]: rendered RGB-D frames (depth, instance labels, colour) by ray casting.
 //!
 //! Every random draw comes from a caller-supplied `rand_chacha::ChaCha8Rng`; no
 //! function keeps state across calls, so the recorder can derive one generator per frame (from
@@ -18,6 +19,7 @@ mod camera;
 mod detect;
 mod features;
 mod occlusion;
+pub mod rgbd;
 mod structure;
 
 pub use camera::{CameraConfig, camera_segments};
@@ -131,24 +133,32 @@ impl SensorConfig {
         check_finite("mount.height_m", m.height_m)?;
         check_finite("mount.forward_m", m.forward_m)?;
         check_range("mount.pitch_down_rad", m.pitch_down_rad, -1.5, 1.5)?;
-        let k = &self.intrinsics;
-        if k.width == 0 || k.height == 0 || k.width > 16_384 || k.height > 16_384 {
+        check_intrinsics(&self.intrinsics)
+    }
+}
+
+/// Checks pinhole intrinsics: an image of 1–16384 px each way, `fx`, `fy` finite and > 0,
+/// `cx`, `cy` finite.
+///
+/// # Returns
+/// The first value that is out of range, named as `intrinsics.fx`.
+pub fn check_intrinsics(k: &CameraIntrinsics) -> Result<(), SensorError> {
+    if k.width == 0 || k.height == 0 || k.width > 16_384 || k.height > 16_384 {
+        return Err(invalid(
+            "intrinsics",
+            format!("{}×{} px is not a usable image size", k.width, k.height),
+        ));
+    }
+    for (f, v) in [("fx", k.fx), ("fy", k.fy)] {
+        if !(v.is_finite() && v > 0.0) {
             return Err(invalid(
-                "intrinsics",
-                format!("{}×{} px is not a usable image size", k.width, k.height),
+                format!("intrinsics.{f}"),
+                format!("is {v}; must be > 0"),
             ));
         }
-        for (f, v) in [("fx", k.fx), ("fy", k.fy)] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(invalid(
-                    format!("intrinsics.{f}"),
-                    format!("is {v}; must be > 0"),
-                ));
-            }
-        }
-        check_finite("intrinsics.cx", k.cx)?;
-        check_finite("intrinsics.cy", k.cy)
     }
+    check_finite("intrinsics.cx", k.cx)?;
+    check_finite("intrinsics.cy", k.cy)
 }
 
 /// Pinhole intrinsics with square pixels and the principal point at the image centre.
