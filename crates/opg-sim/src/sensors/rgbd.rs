@@ -329,11 +329,7 @@ impl RgbdScene {
             .enumerate();
         rows.for_each(|(v, ((depth, labels), rgb))| {
             for u in 0..w {
-                let ray_c = Vector3::new(
-                    (u as f64 - k.cx) / k.fx,
-                    (v as f64 - k.cy) / k.fy,
-                    1.0,
-                );
+                let ray_c = Vector3::new((u as f64 - k.cx) / k.fx, (v as f64 - k.cy) / k.fy, 1.0);
                 let dir = world_from_camera.rotation * ray_c;
                 let ray = glam::ray(&origin, &dir);
                 let Some((i, t)) = self.cast_ray(&ray, max_t) else {
