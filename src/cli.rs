@@ -403,9 +403,9 @@ pub enum CompressionArg {
 pub struct RecordArgs {
     /// The scene to explore.
     pub scene: PathBuf,
-    /// Output recording (`*.mcap`).
-    #[arg(short, long)]
-    pub output: PathBuf,
+    /// Output recording (`*.mcap`); needed unless --rgbd is given.
+    #[arg(short, long, required_unless_present = "rgbd")]
+    pub output: Option<PathBuf>,
     /// Seed of the sensor and odometry noise.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -422,8 +422,36 @@ pub struct RecordArgs {
     /// condition).
     #[arg(long)]
     pub sensors: Option<PathBuf>,
+    /// Also (or, without -o, only) write rendered RGB-D frames of the same exploration into this
+    /// folder, in the TUM RGB-D layout (docs/rgbd-layout.md); it must be new or empty.
+    #[arg(long, value_name = "DIR")]
+    pub rgbd: Option<PathBuf>,
+    /// RGB-D image size WIDTHxHEIGHT (default: the camera's, 640x480); the camera's intrinsics
+    /// are scaled to it.
+    #[arg(long, value_name = "WxH", value_parser = parse_image_size, requires = "rgbd")]
+    pub rgbd_size: Option<(u32, u32)>,
+    /// RGB-D depth range (m): farther surfaces read 0. At most 13.107, TUM's 16-bit range.
+    #[arg(long, value_name = "M", default_value_t = 10.0, requires = "rgbd")]
+    pub rgbd_max_depth: f64,
+    /// With --rgbd: replace DIR when it holds an earlier --rgbd output.
+    #[arg(long, requires = "rgbd")]
+    pub overwrite: bool,
     #[command(flatten)]
     pub out: Output,
+}
+
+/// `WIDTHxHEIGHT` in pixels, each in 1..=16384.
+fn parse_image_size(s: &str) -> Result<(u32, u32), String> {
+    let bad = || format!("{s:?} is not an image size; write WIDTHxHEIGHT, e.g. 640x480");
+    let (w, h) = s.split_once(['x', 'X', '×']).ok_or_else(bad)?;
+    let (w, h): (u32, u32) = (
+        w.trim().parse().map_err(|_| bad())?,
+        h.trim().parse().map_err(|_| bad())?,
+    );
+    if !(1..=16_384).contains(&w) || !(1..=16_384).contains(&h) {
+        return Err(format!("{w}x{h}: each side must be 1 to 16384 px"));
+    }
+    Ok((w, h))
 }
 
 /// `opg world show`.

@@ -194,8 +194,10 @@ use crate::retrieve::RetrieveError;
 use crate::servo::{NavigatorError, ServoError};
 use crate::sim::nav::{NavError, SimNavError};
 use crate::sim::record::RecordError;
+use crate::sim::record_rgbd::RgbdRecordError;
 use crate::sim::robot::RobotError;
 use crate::sim::sensors::SensorError;
+use crate::sim::sensors::rgbd::RgbdError;
 use crate::sim::trajectory::TrajectoryError;
 use crate::sim::world::SceneError;
 use crate::sim::world::generate::GenerateError;
@@ -344,6 +346,19 @@ classify!(RecordError {
     RecordError::Recording(e) => e.kind(),
 });
 
+classify!(RgbdError {
+    RgbdError::Config(e) => e.kind(),
+    _ => ErrorKind::Input,
+});
+
+classify!(RgbdRecordError {
+    RgbdRecordError::Render(e) => e.kind(),
+    RgbdRecordError::Trajectory(e) => e.kind(),
+    RgbdRecordError::DepthRange { .. } | RgbdRecordError::FramePeriod { .. } => ErrorKind::Config,
+    RgbdRecordError::Io { .. } => ErrorKind::Io,
+    _ => ErrorKind::Input,
+});
+
 classify!(NavError {
     NavError::Sensors(e) => e.kind(),
     NavError::Robot(e) => e.kind(),
@@ -413,6 +428,8 @@ into_error!(
     RobotError,
     TrajectoryError,
     RecordError,
+    RgbdError,
+    RgbdRecordError,
     NavError,
     SimNavError,
     EvalError,

@@ -145,54 +145,133 @@ fn record(a: cli::RecordArgs) -> Result<()> {
     if let Some(p) = &a.sensors {
         cfg.sensors = opg_core::pipeline::read_config(Some(p), "sensor configuration")?;
     }
+    let recording = match &a.output {
+        Some(path) => Some(record_mcap(&scene, &cfg, &a, path)?),
+        None => None,
+    };
+    let rgbd = match &a.rgbd {
+        Some(dir) => Some(record_rgbd(&scene, &cfg, &a, dir)?),
+        None => None,
+    };
+    if a.out.json {
+        #[derive(Serialize)]
+        struct Out {
+            #[serde(flatten)]
+            recording: Option<McapOut>,
+            #[serde(skip_serializing_if = "Option::is_none")]
+            rgbd: Option<RgbdOut>,
+        }
+        return print_json(&Out { recording, rgbd });
+    }
+    if let (Some(r), Some(path)) = (&recording, &a.output) {
+        let s = &r.outcome.summary;
+        println!(
+            "{}: {} frames over {:.1} m ({} of {} rooms), {} segments, {} points, {} structure points, {} detections → {} ({:.1} MB) in {:.2} s",
+            scene.name,
+            s.frames,
+            r.outcome.path_length_m,
+            r.outcome.rooms_visited,
+            r.outcome.rooms,
+            s.segments,
+            s.points,
+            s.structure_points,
+            s.detections,
+            path.display(),
+            r.bytes as f64 / 1e6,
+            r.seconds
+        );
+        for (topic, n) in &s.messages_per_channel {
+            println!("  {topic:<20} {n} messages");
+        }
+    }
+    if let Some(r) = &rgbd {
+        let o = &r.outcome;
+        println!(
+            "{}: {} RGB-D frames of {}×{} px over {:.1} m, {} labels → {} ({:.1} MB) in {:.2} s",
+            scene.name,
+            o.frames,
+            o.width,
+            o.height,
+            o.path_length_m,
+            o.labels,
+            o.dir,
+            o.bytes as f64 / 1e6,
+            r.seconds
+        );
+    }
+    Ok(())
+}
+
+/// What `opg world record -o` reports.
+#[derive(Serialize)]
+struct McapOut {
+    #[serde(flatten)]
+    outcome: opg_sim::record::RecordOutcome,
+    bytes: u64,
+    seconds: f64,
+}
+
+/// What `opg world record --rgbd` reports.
+#[derive(Serialize)]
+struct RgbdOut {
+    #[serde(flatten)]
+    outcome: opg_sim::record_rgbd::RgbdOutcome,
+    seconds: f64,
+}
+
+fn record_mcap(
+    scene: &Scene,
+    cfg: &opg_sim::record::RecordConfig,
+    a: &cli::RecordArgs,
+    path: &Path,
+) -> Result<McapOut> {
     let write = WriteOptions {
         compression: compression(a.compression),
         ..Default::default()
     };
     let pb = progress_bar(a.out.json, "record");
     let t0 = Instant::now();
-    let outcome =
-        opg_sim::record::record_scene(&scene, &cfg, &a.output, &write, &|done, total| {
-            pb.set_length(total);
-            pb.set_position(done);
-        })?;
+    let outcome = opg_sim::record::record_scene(scene, cfg, path, &write, &|done, total| {
+        pb.set_length(total);
+        pb.set_position(done);
+    })?;
     pb.finish_and_clear();
     let seconds = t0.elapsed().as_secs_f64();
-    let bytes = std::fs::metadata(&a.output).map(|m| m.len()).unwrap_or(0);
-    if a.out.json {
-        #[derive(Serialize)]
-        struct Out<'a> {
-            #[serde(flatten)]
-            outcome: &'a opg_sim::record::RecordOutcome,
-            bytes: u64,
-            seconds: f64,
-        }
-        return print_json(&Out {
-            outcome: &outcome,
-            bytes,
-            seconds,
-        });
+    let bytes = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+    Ok(McapOut {
+        outcome,
+        bytes,
+        seconds,
+    })
+}
+
+fn record_rgbd(
+    scene: &Scene,
+    cfg: &opg_sim::record::RecordConfig,
+    a: &cli::RecordArgs,
+    dir: &Path,
+) -> Result<RgbdOut> {
+    use opg_sim::record_rgbd::{RgbdOptions, scaled_intrinsics};
+    let mut opts = RgbdOptions {
+        intrinsics: cfg.sensors.intrinsics,
+        overwrite: a.overwrite,
+        ..Default::default()
+    };
+    opts.render.max_depth_m = a.rgbd_max_depth;
+    if let Some((w, h)) = a.rgbd_size {
+        opts.intrinsics = scaled_intrinsics(&cfg.sensors.intrinsics, w, h);
     }
-    let s = &outcome.summary;
-    println!(
-        "{}: {} frames over {:.1} m ({} of {} rooms), {} segments, {} points, {} structure points, {} detections → {} ({:.1} MB) in {:.2} s",
-        scene.name,
-        s.frames,
-        outcome.path_length_m,
-        outcome.rooms_visited,
-        outcome.rooms,
-        s.segments,
-        s.points,
-        s.structure_points,
-        s.detections,
-        a.output.display(),
-        bytes as f64 / 1e6,
-        seconds
-    );
-    for (topic, n) in &s.messages_per_channel {
-        println!("  {topic:<20} {n} messages");
-    }
-    Ok(())
+    let pb = progress_bar(a.out.json, "rgbd");
+    let t0 = Instant::now();
+    let outcome = opg_sim::record_rgbd::record_rgbd(scene, cfg, &opts, dir, &|done, total| {
+        pb.set_length(total);
+        pb.set_position(done);
+    })?;
+    pb.finish_and_clear();
+    Ok(RgbdOut {
+        outcome,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
 }
 
 fn map(a: cli::MapArgs) -> Result<()> {
