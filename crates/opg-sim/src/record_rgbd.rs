@@ -296,9 +296,17 @@ fn tum_pose_line(stamp: &str, world_from_camera: &Isometry3<f64>) -> String {
     if q.w < 0.0 {
         q = -q;
     }
-    // `+ 0.0` turns a -0.0 into 0.0, so equal poses print equal text.
-    let v = [t.x, t.y, t.z, q.x, q.y, q.z, q.w].map(|x| format!("{:.6}", x + 0.0));
+    let v = [t.x, t.y, t.z, q.x, q.y, q.z, q.w].map(fixed6);
     format!("{stamp} {}\n", v.join(" "))
+}
+
+/// `x` with 6 decimals, never `-0.000000` (a tiny negative rounds to plain zero).
+fn fixed6(x: f64) -> String {
+    let s = format!("{x:.6}");
+    match s.strip_prefix('-') {
+        Some(rest) if rest.bytes().all(|b| b == b'0' || b == b'.') => rest.to_string(),
+        _ => s,
+    }
 }
 
 /// The three PNGs and the two pose lines of one frame.
@@ -650,6 +658,14 @@ mod tests {
         assert_eq!(tum_stamp(0), "0.000000");
         assert_eq!(tum_stamp(100_000_000), "0.100000");
         assert_eq!(tum_stamp(12_345_678_999), "12.345678");
+    }
+
+    #[test]
+    fn no_negative_zeros() {
+        assert_eq!(fixed6(-1e-12), "0.000000");
+        assert_eq!(fixed6(-0.0), "0.000000");
+        assert_eq!(fixed6(-0.5), "-0.500000");
+        assert_eq!(fixed6(2.0), "2.000000");
     }
 
     #[test]
