@@ -348,6 +348,7 @@ classify!(RecordError {
 
 classify!(RgbdError {
     RgbdError::Config(e) => e.kind(),
+    RgbdError::Scene(e) => e.kind(),
     _ => ErrorKind::Input,
 });
 

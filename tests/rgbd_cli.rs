@@ -87,8 +87,14 @@ fn writes_the_tum_layout_whose_pixels_back_project_into_the_boxes() {
     let dir = tmp.path().join("nested").join("apartment-rgbd");
     let v = json(&record_rgbd(&dir, "2"));
     assert_eq!(v["rgbd"]["frames"], 4, "{v}");
-    assert_eq!((v["rgbd"]["width"].clone(), v["rgbd"]["height"].clone()), (80.into(), 60.into()));
-    assert!(v.get("summary").is_none() && v.get("frames").is_none(), "no MCAP without -o: {v}");
+    assert_eq!(
+        (v["rgbd"]["width"].clone(), v["rgbd"]["height"].clone()),
+        (80.into(), 60.into())
+    );
+    assert!(
+        v.get("summary").is_none() && v.get("frames").is_none(),
+        "no MCAP without -o: {v}"
+    );
     let f = files(&dir);
     for name in [
         "rgb.txt",
@@ -121,7 +127,10 @@ fn writes_the_tum_layout_whose_pixels_back_project_into_the_boxes() {
 
     let k: serde_json::Value = serde_json::from_slice(&f["intrinsics.json"]).unwrap();
     assert_eq!(k["format"], "opg.rgbd");
-    assert_eq!((k["width"].clone(), k["height"].clone()), (80.into(), 60.into()));
+    assert_eq!(
+        (k["width"].clone(), k["height"].clone()),
+        (80.into(), 60.into())
+    );
     assert!((k["depth_scale"].as_f64().unwrap() - 1.0 / 5000.0).abs() < 1e-12);
     let [fx, fy, cx, cy] = ["fx", "fy", "cx", "cy"].map(|n| k[n].as_f64().unwrap());
     let scene = Scene::load(&repo(SCENE)).unwrap();
@@ -129,10 +138,17 @@ fn writes_the_tum_layout_whose_pixels_back_project_into_the_boxes() {
     let entries = labels["labels"].as_array().unwrap();
     assert_eq!(entries.len(), scene.objects.len());
     let label_to_object: BTreeMap<u64, u64> = (entries.iter())
-        .map(|e| (e["label"].as_u64().unwrap(), e["object_id"].as_u64().unwrap()))
+        .map(|e| {
+            (
+                e["label"].as_u64().unwrap(),
+                e["object_id"].as_u64().unwrap(),
+            )
+        })
         .collect();
     for e in entries {
-        let o = scene.object(e["object_id"].as_u64().unwrap() as u32).unwrap();
+        let o = scene
+            .object(e["object_id"].as_u64().unwrap() as u32)
+            .unwrap();
         assert_eq!(e["category"], o.category.as_str());
     }
 
@@ -143,7 +159,10 @@ fn writes_the_tum_layout_whose_pixels_back_project_into_the_boxes() {
         let (_, _, label) = read_png16(&f[&format!("label/{stamp}.png")]);
         assert_eq!((w, h), (80, 60));
         let p: Vec<f64> = truth[i][1..].iter().map(|s| s.parse().unwrap()).collect();
-        assert!(depth.iter().filter(|d| **d > 0).count() > 2000, "frame {i} sees its room");
+        assert!(
+            depth.iter().filter(|d| **d > 0).count() > 2000,
+            "frame {i} sees its room"
+        );
         for (idx, (&raw, &l)) in depth.iter().zip(&label).enumerate() {
             if l == 0 {
                 continue;
@@ -218,11 +237,18 @@ fn refuses_a_folder_that_is_not_empty_and_replaces_only_its_own() {
         c
     };
     let e = run_err(&mut run("1", &[]));
-    assert!(e.contains("is not empty") && e.contains("--overwrite"), "{e}");
+    assert!(
+        e.contains("is not empty") && e.contains("--overwrite"),
+        "{e}"
+    );
     let e = run_err(&mut run("1", &["--overwrite"]));
     assert!(e.contains("not an opg RGB-D folder"), "{e}");
     assert_eq!(files(&dir).len(), 1, "the folder is untouched");
-    assert_eq!(std::fs::read_dir(tmp.path()).unwrap().count(), 1, "no staging left");
+    assert_eq!(
+        std::fs::read_dir(tmp.path()).unwrap().count(),
+        1,
+        "no staging left"
+    );
 
     // An empty folder is filled; a second run needs --overwrite, which replaces it.
     std::fs::remove_file(dir.join("notes.txt")).unwrap();
@@ -232,7 +258,11 @@ fn refuses_a_folder_that_is_not_empty_and_replaces_only_its_own() {
     assert!(e.contains("is not empty"), "{e}");
     run_ok(&mut run("2", &["--overwrite"]));
     assert_eq!(rows(&files(&dir)["rgb.txt"]).len(), 2);
-    assert_eq!(std::fs::read_dir(tmp.path()).unwrap().count(), 1, "nothing left aside");
+    assert_eq!(
+        std::fs::read_dir(tmp.path()).unwrap().count(),
+        1,
+        "nothing left aside"
+    );
 
     // A depth range beyond 16-bit TUM depth: a clear error, nothing written.
     let fresh = tmp.path().join("fresh");

@@ -27,7 +27,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let t = Instant::now();
         let frame = renderer.render(&pose, &cfg.intrinsics)?;
         times_ms.push(t.elapsed().as_secs_f64() * 1e3);
-        labelled += frame.labels.iter().filter(|l| **l != BACKGROUND_LABEL).count();
+        labelled += frame
+            .labels
+            .iter()
+            .filter(|l| **l != BACKGROUND_LABEL)
+            .count();
     }
     times_ms.sort_by(f64::total_cmp);
     let k = &cfg.intrinsics;
@@ -39,7 +43,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         k.width,
         k.height,
         rayon::current_num_threads(),
-        times_ms.get(times_ms.len() / 2).copied().unwrap_or(f64::NAN),
+        times_ms
+            .get(times_ms.len() / 2)
+            .copied()
+            .unwrap_or(f64::NAN),
         times_ms.first().copied().unwrap_or(f64::NAN),
         times_ms.last().copied().unwrap_or(f64::NAN),
     );

@@ -324,6 +324,7 @@ fn encode(
         })
         .collect();
     let label: Vec<u8> = (frame.labels.iter())
+        // Every label fits: `record_rgbd` refused ids over 65534 before rendering.
         .flat_map(|l| u16::try_from(*l).unwrap_or(u16::MAX).to_be_bytes())
         .collect();
     let png = |what: &str, color, bits, data: &[u8]| {

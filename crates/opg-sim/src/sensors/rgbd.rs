@@ -78,6 +78,9 @@ pub enum RgbdError {
     /// The intrinsics or the renderer's settings are out of range.
     #[error(transparent)]
     Config(#[from] SensorError),
+    /// The scene breaks a rule of the scene format (a non-finite or empty box, …).
+    #[error(transparent)]
+    Scene(#[from] crate::world::SceneError),
     /// The camera pose has a NaN or infinite entry.
     #[error("world_from_camera has a non-finite entry; give a finite camera pose")]
     NonFinitePose,
@@ -152,13 +155,17 @@ impl Primitive {
         }
     }
 
-    /// The unit surface normal at a hit at `t` (world frame).
+    /// The unit surface normal at a hit at `t` (world frame): for a box, the axis of the face
+    /// the hit point is nearest to relative to its half extent (cheaper than a second ray cast).
     fn normal(&self, ray: &Ray, t: f32) -> Vector3<f64> {
         match &self.geometry {
-            Geometry::Box { cuboid, pose } => cuboid
-                .cast_ray_and_get_normal(pose, ray, t * 1.001 + 1e-4, false)
-                .map(|hit| glam::nalgebra(hit.normal))
-                .unwrap_or_else(Vector3::z),
+            Geometry::Box { cuboid, pose } => {
+                let local = pose.inverse_transform_point(ray.point_at(t)) / cuboid.half_extents;
+                let axis = local.abs().max_position();
+                let mut n = parry3d::math::Vector::ZERO;
+                n[axis] = local[axis].signum();
+                glam::nalgebra(pose.rotation * n)
+            }
             Geometry::Plane { .. } => Vector3::z(),
         }
     }
@@ -190,12 +197,15 @@ impl RgbdScene {
     /// Prepares `scene` for rendering.
     ///
     /// # Returns
-    /// An error when `cfg` is out of range or an object id has no label ([`object_label`]).
+    /// An error when `cfg` is out of range, the scene is not valid ([`Scene::validate`]: no
+    /// non-finite or empty box reaches the BVH) or an object id has no label
+    /// ([`object_label`]).
     ///
     /// # Complexity
     /// O(n log n) for n walls, rooms and objects.
     pub fn new(scene: &Scene, cfg: &RgbdConfig) -> Result<RgbdScene, RgbdError> {
         cfg.validate()?;
+        scene.validate()?;
         let z0 = scene.floor_height_m;
         let z1 = z0 + scene.wall_height_m;
         let mut primitives = Vec::new();

@@ -287,6 +287,12 @@ fn bad_input_is_an_error_not_a_panic() {
     };
     let e = RgbdScene::new(&s, &cfg).unwrap_err().to_string();
     assert!(e.contains("rgbd.max_depth_m"), "{e}");
+    // A scene built in memory with a NaN box is refused before it reaches the BVH.
+    let mut bad = two_rooms();
+    bad.objects = vec![object(0, "vase", [1.0, 1.0, f64::NAN], [0.2, 0.2, 0.2], 0)];
+    let e = RgbdScene::new(&bad, &RgbdConfig::default()).unwrap_err();
+    assert!(matches!(e, RgbdError::Scene(_)), "{e}");
+    assert!(e.to_string().contains("objects[0].center"), "{e}");
 }
 
 #[test]
