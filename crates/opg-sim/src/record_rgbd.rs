@@ -277,7 +277,8 @@ pub fn record_rgbd(
         height: opts.intrinsics.height,
         labels: scene.objects.len(),
         bytes: lists.bytes,
-        path_length_m: traj.length_m(),
+        // `+ 0.0`: an empty sum is -0.0, which would print as "-0.0 m".
+        path_length_m: traj.length_m() + 0.0,
     };
     target.commit(staging)?;
     Ok(outcome)
