@@ -33,8 +33,10 @@ TOPICS = {
     "/opg/segments": "opg_msgs/msg/SegmentFrame",
     "/opg/structure": "sensor_msgs/msg/PointCloud2",
     "/opg/detections": "opg_msgs/msg/PanoramicDetections",
+    # The simulator's ground truth, an extra channel (absent from real recordings).
+    "/opg/sim/truth": "opg_sim_msgs/msg/FrameTruth",
 }
-REQUIRED_TOPICS = set(TOPICS) - {"/opg/pose/truth"}
+REQUIRED_TOPICS = set(TOPICS) - {"/opg/pose/truth", "/opg/sim/truth"}
 METADATA_KEYS = {"format_version", "scene", "seed", "feature_dim", "sensor_config", "generator"}
 
 
@@ -49,7 +51,7 @@ def decode_recording(path: Path) -> dict[str, Any]:
         assert len(metas) == 1, "expected exactly one opg.recording metadata record"
         meta = dict(metas[0].metadata)
         assert METADATA_KEYS <= set(meta), f"missing metadata keys: {METADATA_KEYS - set(meta)}"
-        assert meta["format_version"] == "1"
+        assert meta["format_version"] == "2"
         assert meta["generator"]
         int(meta["seed"])
         json.loads(meta["sensor_config"])
@@ -77,9 +79,24 @@ def decode_recording(path: Path) -> dict[str, Any]:
 
     feature_dim = int(meta["feature_dim"])
     decoded: Counter[str] = Counter()
+    # Per frame: (segments, detections) of the format's messages and of the truth message.
+    shapes: dict[str, dict[int, tuple[int, int]]] = {"format": {}, "truth": {}}
     for m in mcap_ros2_reader.read_ros2_messages(str(path), topics=list(TOPICS)):
         topic, msg = m.channel.topic, m.ros_msg
         decoded[topic] += 1
+        if topic == "/opg/sim/truth":
+            assert msg.frame_index == m.sequence_count
+            for s in msg.segments:
+                assert list(s.object_ids) == sorted(set(s.object_ids))
+            assert all(d >= -1 for d in msg.detection_object_ids)
+            shapes["truth"][msg.frame_index] = (len(msg.segments), len(msg.detection_object_ids))
+            continue
+        if topic == "/opg/segments":
+            n_det = shapes["format"].get(msg.frame_index, (0, 0))[1]
+            shapes["format"][msg.frame_index] = (len(msg.segments), n_det)
+        if topic == "/opg/detections":
+            n_seg = shapes["format"].get(msg.frame_index, (0, 0))[0]
+            shapes["format"][msg.frame_index] = (n_seg, len(msg.detections))
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         assert stamp_ns == m.log_time_ns, f"{topic} {m.sequence_count}: stamp != log time"
         if topic.startswith("/opg/pose/"):
@@ -105,10 +122,12 @@ def decode_recording(path: Path) -> dict[str, Any]:
             for d in msg.detections:
                 assert len(d.feature) == feature_dim
                 assert -math.pi - 1e-6 <= d.bearing_rad <= math.pi + 1e-6
-                assert d.truth_object_id >= -1
                 if not d.has_range:
                     assert d.range_m == 0.0
     assert dict(decoded) == {t: n for t, n in counts.items() if t in TOPICS}
+    # The truth, where present, has one entry per segment and per detection of its frame.
+    for index, shape in shapes["truth"].items():
+        assert shape == shapes["format"][index], f"frame {index}: truth {shape}"
     return {"meta": meta, "counts": dict(counts), "frames": sorted(frames)}
 
 
@@ -143,6 +162,7 @@ def test_opg_world_record_is_readable_by_independent_tools(tmp_path: Path) -> No
     for topic, count in summary["messages_per_channel"].items():
         assert count == n, f"{topic} has {count} messages, expected one per frame ({n})"
     assert result["frames"] == list(range(n))
+    assert result["counts"]["/opg/sim/truth"] == n, "a simulated recording has its truth"
 
 
 def test_given_recording_decodes() -> None:

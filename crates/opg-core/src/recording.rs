@@ -10,7 +10,10 @@
 //!
 //! Writing: [`RecordingWriter`] (any `Write + Seek`) or [`write_recording_file`] (atomic).
 //! Reading: [`read_recording`] / [`Recording::from_bytes`] (whole), or [`RecordingReader`]
-//! (streaming, one frame at a time). Every file is ROS 2 flavoured MCAP (profile `ros2`, schemas
+//! (streaming, one frame at a time). A producer may add channels of its own (an
+//! [`ExtraChannel`]: the simulator writes its ground truth so), written with
+//! [`RecordingWriter::write_frame_with_extras`] and read back with
+//! [`RecordingReader::read_extras`]; their messages are CDR, encoded with [`cdr`]. Every file is ROS 2 flavoured MCAP (profile `ros2`, schemas
 //! `ros2msg`, messages `cdr`) so that independent tools (Python `mcap` + `mcap-ros2-support`,
 //! Foxglove, rosbag2) decode it; the `.msg` files are in `crates/opg-core/msg/`.
 //!
@@ -41,7 +44,7 @@
 // it (frames, segments, detections, poses) are the mapper's and localiser's input and build
 // without it, so the algorithms compile as pure Rust (no zstd/lz4 C libraries).
 #[cfg(feature = "recording")]
-mod cdr;
+pub mod cdr;
 #[cfg(feature = "recording")]
 mod codec;
 #[cfg(feature = "recording")]
@@ -56,16 +59,19 @@ mod write;
 #[cfg(feature = "recording")]
 pub use error::RecordingError;
 #[cfg(feature = "recording")]
-pub use read::{MAX_RECORD_BYTES, Recording, RecordingReader, read_recording};
+pub use read::{
+    FrameExtras, MAX_RECORD_BYTES, Recording, RecordingReader, read_recording,
+    read_recording_with_extras,
+};
 #[cfg(feature = "recording")]
 pub use schema::{
     FORMAT_VERSION, METADATA_NAME, TOPIC_DETECTIONS, TOPIC_POSE_ODOM, TOPIC_POSE_TRUTH,
-    TOPIC_SEGMENTS, TOPIC_STRUCTURE,
+    TOPIC_SEGMENTS, TOPIC_STRUCTURE, ros2msg_schema,
 };
 #[cfg(feature = "recording")]
 pub use write::{
-    Compression, DEFAULT_CHUNK_SIZE, RecordingSummary, RecordingWriter, WriteOptions,
-    write_recording_file,
+    Compression, DEFAULT_CHUNK_SIZE, ExtraChannel, RecordingSummary, RecordingWriter, WriteOptions,
+    write_recording_file, write_recording_file_with,
 };
 
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
@@ -160,10 +166,6 @@ pub struct Segment {
     pub mask_centroid_px: [f32; 2],
     /// Mask area (px).
     pub mask_area_px: u32,
-    /// Simulator ground truth: the scene objects whose surface produced these points (several
-    /// for an under-segmented mask, none for a false segment). Empty in real recordings; the
-    /// mapper never reads it — only the evaluation does.
-    pub truth_object_ids: Vec<u32>,
 }
 
 /// One panoramic object detection (bearing-only or bearing + range) from the base.
@@ -179,8 +181,6 @@ pub struct Detection {
     pub feature: Vec<f32>,
     /// Detection confidence in [0, 1].
     pub confidence: f32,
-    /// Simulator ground truth: the object detected, `None` for a false detection.
-    pub truth_object_id: Option<u32>,
 }
 
 /// Everything the robot recorded at one time step.
@@ -192,7 +192,9 @@ pub struct Frame {
     pub stamp_ns: u64,
     /// The robot's pose from odometry (drifts), `world_from_base`.
     pub world_from_base_odom: Pose3,
-    /// The true pose (simulator ground truth; the mapper never reads it).
+    /// A reference pose of the base, when the producer has one: the simulator's true pose or a
+    /// motion-capture / SLAM reference of a real robot (the mapper never reads it; the
+    /// evaluation aligns maps with it).
     pub world_from_base_truth: Option<Pose3>,
     /// The camera pose from odometry, `world_from_camera` (= odom · base_from_camera).
     pub world_from_camera: Pose3,

@@ -41,7 +41,6 @@ fn seg(points: Vec<[f32; 3]>, feature: Vec<f32>, label: &str, confidence: f32) -
         confidence,
         mask_centroid_px: [0.0, 0.0],
         mask_area_px: 0,
-        truth_object_ids: vec![],
     }
 }
 

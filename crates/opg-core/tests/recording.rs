@@ -78,7 +78,6 @@ fn synthetic_frame(
                 confidence: 0.5,
                 mask_centroid_px: [m.f32() * 300.0, m.f32() * 200.0],
                 mask_area_px: 1234 + s as u32,
-                truth_object_ids: (0..(s % 3) as u32).collect(),
             })
             .collect(),
         structure_points_in_camera: (0..points).map(|_| [m.f32(), m.f32(), m.f32()]).collect(),
@@ -89,7 +88,6 @@ fn synthetic_frame(
                 label: "tv".into(),
                 feature: (0..dim).map(|_| m.f32()).collect(),
                 confidence: 0.75,
-                truth_object_id: (d != 2).then_some(d as u32 * 5),
             })
             .collect(),
         detection_fov_rad: std::f32::consts::TAU,
@@ -158,7 +156,7 @@ fn remux(
 
 fn meta_map(meta: &RecordingMeta) -> BTreeMap<String, String> {
     BTreeMap::from([
-        ("format_version".into(), "1".into()),
+        ("format_version".into(), FORMAT_VERSION.into()),
         ("scene".into(), meta.scene.clone()),
         ("seed".into(), meta.seed.to_string()),
         ("feature_dim".into(), meta.feature_dim.to_string()),
@@ -509,7 +507,6 @@ mod cdr_cross_check {
         confidence: f32,
         centroid: [f32; 2],
         area: u32,
-        truth: Vec<u32>,
     }
     #[derive(Serialize, Deserialize, Debug, PartialEq)]
     struct SegmentFrame {
@@ -527,7 +524,6 @@ mod cdr_cross_check {
         label: String,
         feature: Vec<f32>,
         confidence: f32,
-        truth: i64,
     }
     #[derive(Serialize, Deserialize, Debug, PartialEq)]
     struct Detections {
@@ -606,7 +602,6 @@ mod cdr_cross_check {
                         confidence: s.confidence,
                         centroid: s.mask_centroid_px,
                         area: s.mask_area_px,
-                        truth: s.truth_object_ids.clone(),
                     })
                     .collect(),
             };
@@ -630,7 +625,6 @@ mod cdr_cross_check {
                         label: d.label.clone(),
                         feature: d.feature.clone(),
                         confidence: d.confidence,
-                        truth: d.truth_object_id.map_or(-1, i64::from),
                     })
                     .collect(),
             };
@@ -724,9 +718,8 @@ fn arb_frame(index: u32) -> impl Strategy<Value = Frame> {
         0f32..1.0,
         prop::array::uniform2(0f32..640.0),
         any::<u32>(),
-        prop::collection::vec(any::<u32>(), 0..4),
     )
-        .prop_map(|(p, feat, label, caption, c, uv, area, truth)| Segment {
+        .prop_map(|(p, feat, label, caption, c, uv, area)| Segment {
             points_in_camera: p,
             feature: feat,
             label,
@@ -734,7 +727,6 @@ fn arb_frame(index: u32) -> impl Strategy<Value = Frame> {
             confidence: c,
             mask_centroid_px: uv,
             mask_area_px: area,
-            truth_object_ids: truth,
         });
     let detection = (
         -std::f32::consts::PI..std::f32::consts::PI,
@@ -742,15 +734,13 @@ fn arb_frame(index: u32) -> impl Strategy<Value = Frame> {
         "[a-z]{0,6}",
         prop::collection::vec(f(), DIM as usize),
         0f32..1.0,
-        prop::option::of(any::<u32>()),
     )
-        .prop_map(|(b, r, label, feat, c, t)| Detection {
+        .prop_map(|(b, r, label, feat, c)| Detection {
             bearing_rad: b,
             range_m: r,
             label,
             feature: feat,
             confidence: c,
-            truth_object_id: t,
         });
     (
         0u64..1_000_000_000_000,
@@ -837,6 +827,201 @@ fn known_topic_with_foreign_schema_is_an_error() {
     assert!(matches!(e, RecordingError::UnknownSchema { .. }), "{text}");
     assert!(
         text.contains("foo_msgs/msg/Bar") && text.contains(TOPIC_POSE_ODOM),
+        "{text}"
+    );
+}
+
+fn extra(topic: &str, schema: &str) -> ExtraChannel {
+    ExtraChannel {
+        topic: topic.into(),
+        schema_name: schema.into(),
+        schema_text: ros2msg_schema((schema, "uint32 n\n"), &[]),
+    }
+}
+
+fn cdr_u32(n: u32) -> Vec<u8> {
+    let mut w = cdr::CdrWriter::with_capacity(4);
+    w.u32(n);
+    w.into_bytes()
+}
+
+#[test]
+fn extra_channels_travel_with_their_frames_and_only_when_asked_for() {
+    let frames = small_frames(3, true);
+    let a = extra("/producer/a", "pkg_msgs/msg/A");
+    let b = extra("/producer/b", "pkg_msgs/msg/B");
+    let mut w = RecordingWriter::new(
+        Cursor::new(Vec::new()),
+        &meta(DIM),
+        &WriteOptions::default(),
+    )
+    .unwrap();
+    for f in &frames {
+        let (ma, mb) = (cdr_u32(f.index * 10), cdr_u32(f.index * 100));
+        // Frame 1 carries no message on b.
+        let extras: Vec<(&ExtraChannel, &[u8])> = if f.index == 1 {
+            vec![(&a, &ma)]
+        } else {
+            vec![(&a, &ma), (&b, &mb)]
+        };
+        w.write_frame_with_extras(f, &extras).unwrap();
+    }
+    let (summary, bytes) = w.finish_into_inner().unwrap();
+    assert_eq!(summary.messages_per_channel["/producer/a"], 3);
+    assert_eq!(summary.messages_per_channel["/producer/b"], 2);
+    let bytes = bytes.into_inner();
+
+    // A reader that does not ask sees the plain recording.
+    assert_eq!(Recording::from_bytes(&bytes).unwrap().frames, frames);
+
+    // One that asks for a gets each frame's message on a, and nothing of b.
+    let mut r = RecordingReader::with_file_name(&bytes[..], "<memory>".into()).unwrap();
+    r.read_extras(["/producer/a", "/not/there"]);
+    let mut n = 0;
+    while let Some(next) = r.next_with_extras() {
+        let (f, x) = next.unwrap();
+        assert_eq!(f, frames[n]);
+        assert_eq!(x.keys().collect::<Vec<_>>(), ["/producer/a"]);
+        let mut c = cdr::CdrReader::new(&x["/producer/a"]).unwrap();
+        assert_eq!(c.u32("n").unwrap(), f.index * 10);
+        n += 1;
+    }
+    assert_eq!(n, 3);
+
+    // The schema is a ros2msg schema an independent tool can read back from the file.
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let ch = summary
+        .channels
+        .values()
+        .find(|c| c.topic == "/producer/b")
+        .unwrap();
+    let schema = ch.schema.as_ref().unwrap();
+    assert_eq!(schema.name, "pkg_msgs/msg/B");
+    assert_eq!(schema.encoding, "ros2msg");
+    assert_eq!(ch.message_encoding, "cdr");
+}
+
+#[test]
+fn bad_extra_channels_are_refused_before_anything_of_the_frame_is_written() {
+    let frames = small_frames(2, true);
+    let a = extra("/producer/a", "pkg_msgs/msg/A");
+    let ok = cdr_u32(1);
+    let mut w = RecordingWriter::new(
+        Cursor::new(Vec::new()),
+        &meta(DIM),
+        &WriteOptions::default(),
+    )
+    .unwrap();
+    w.write_frame_with_extras(&frames[0], &[(&a, &ok)]).unwrap();
+    let cases: Vec<(ExtraChannel, Vec<u8>, &str)> = vec![
+        (
+            extra(TOPIC_SEGMENTS, "pkg_msgs/msg/A"),
+            ok.clone(),
+            "is a topic of the format",
+        ),
+        (
+            extra("/producer/a", "pkg_msgs/msg/Other"),
+            ok.clone(),
+            "cannot change",
+        ),
+        (
+            extra("/producer/c", "pkg_msgs/msg/A2"),
+            vec![0, 0, 0, 0, 1, 0, 0, 0],
+            "big-endian",
+        ),
+        (
+            extra("/producer/c", "geometry_msgs/msg/PoseStamped"),
+            ok.clone(),
+            "already used",
+        ),
+        (extra("", "pkg_msgs/msg/A"), ok.clone(), "empty topic"),
+    ];
+    for (ch, data, want) in &cases {
+        let e = w
+            .write_frame_with_extras(&frames[1], &[(ch, data)])
+            .unwrap_err();
+        assert!(
+            matches!(e, RecordingError::InvalidFrame { frame: 1, .. }),
+            "{e}"
+        );
+        assert!(e.to_string().contains(want), "{want}: {e}");
+    }
+    let e = w
+        .write_frame_with_extras(&frames[1], &[(&a, &ok), (&a, &ok)])
+        .unwrap_err();
+    assert!(e.to_string().contains("appears twice"), "{e}");
+    // Nothing of frame 1 was written: it still goes in whole.
+    assert_eq!(w.summary().frames, 1);
+    w.write_frame_with_extras(&frames[1], &[(&a, &ok)]).unwrap();
+    let (_, bytes) = w.finish_into_inner().unwrap();
+    assert_eq!(
+        Recording::from_bytes(bytes.get_ref()).unwrap().frames,
+        frames
+    );
+}
+
+#[test]
+fn an_extra_message_twice_in_a_frame_is_an_error_naming_its_topic() {
+    let frames = small_frames(1, false);
+    let mut w = mcap::Writer::new(Cursor::new(Vec::new())).unwrap();
+    // Write a valid frame through our writer into bytes, then remux it with a doubled extra.
+    let a = extra("/producer/a", "pkg_msgs/msg/A");
+    let mut ours = RecordingWriter::new(
+        Cursor::new(Vec::new()),
+        &meta(DIM),
+        &WriteOptions::default(),
+    )
+    .unwrap();
+    ours.write_frame_with_extras(&frames[0], &[(&a, &cdr_u32(7))])
+        .unwrap();
+    let (_, plain) = ours.finish_into_inner().unwrap();
+    let plain = plain.into_inner();
+    w.write_metadata(&mcap::records::Metadata {
+        name: METADATA_NAME.into(),
+        metadata: meta_map(&meta(DIM)),
+    })
+    .unwrap();
+    for m in mcap::MessageStream::new(&plain).unwrap() {
+        let m = m.unwrap();
+        let times = if m.channel.topic == "/producer/a" {
+            2
+        } else {
+            1
+        };
+        for _ in 0..times {
+            w.write(&m).unwrap();
+        }
+    }
+    w.finish().unwrap();
+    let bytes = w.into_inner().into_inner();
+    // Ignored when not asked for …
+    assert_eq!(Recording::from_bytes(&bytes).unwrap().frames, frames);
+    // … an error naming the topic when it is.
+    let mut r = RecordingReader::with_file_name(&bytes[..], "<memory>".into()).unwrap();
+    r.read_extras(["/producer/a"]);
+    let e = r.next_with_extras().unwrap().unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("more than one message on /producer/a"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_recording_of_another_format_version_is_refused_naming_both() {
+    let mut m = meta_map(&meta(DIM));
+    m.insert("format_version".into(), "1".into());
+    let mut w = mcap::Writer::new(Cursor::new(Vec::new())).unwrap();
+    w.write_metadata(&mcap::records::Metadata {
+        name: METADATA_NAME.into(),
+        metadata: m,
+    })
+    .unwrap();
+    w.finish().unwrap();
+    let e = Recording::from_bytes(w.into_inner().get_ref()).unwrap_err();
+    let text = e.to_string();
+    assert!(
+        text.contains("format_version is `1`") && text.contains(&format!("`{FORMAT_VERSION}`")),
         "{text}"
     );
 }

@@ -382,7 +382,7 @@ fn bench_mapping(
     let (segments, points, seconds, result) = time_mapping(&stream)?;
     let frames = stream.len() as u64;
     drop(stream);
-    let mut apartment = crate::simulate_scene("bench", scene, 0)
+    let (mut apartment, _) = crate::simulate_scene("bench", scene, 0)
         .map_err(|e| BenchError::Workload(e.to_string()))?;
     if quick {
         apartment.truncate(200);
@@ -563,7 +563,7 @@ pub fn bench_build(
             },
         )
         .map_err(|e| BenchError::Workload(e.to_string()))?;
-        let frames = crate::simulate_scene("bench office", &floor, 0)
+        let (frames, _) = crate::simulate_scene("bench office", &floor, 0)
             .map_err(|e| BenchError::Workload(e.to_string()))?;
         let map = opg_core::mapping::map_frames(
             frames.iter(),

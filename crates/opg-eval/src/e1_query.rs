@@ -158,7 +158,7 @@ pub(crate) fn phrase(
 
 /// Truth object id → graph object id, one-to-one by category and centroid (map frame).
 pub(crate) fn match_truth(run: &SceneRun, graph: &ObjectPathGraph) -> BTreeMap<u32, u32> {
-    let centres = centres_in_odom_frame(&run.scene, &run.frames);
+    let centres = centres_in_odom_frame(&run.scene, &run.frames, &run.truth);
     let mut pairs = Vec::new();
     for o in &run.scene.objects {
         let Some(c) = centres.get(&o.id) else {

@@ -29,6 +29,7 @@ pub mod scene_graph_score;
 use mapping_score::{MappingScore, score_mapping};
 use opg_core::recording::Frame;
 use opg_sim::record::{RecordConfig, SensedWorld, plan, simulate_frames};
+use opg_sim::truth::FrameTruth;
 use opg_sim::world::Scene;
 use opg_sim::world::generate::{GenerateConfig, generate_apartment};
 use path_graph_score::PathGraphScore;
@@ -368,8 +369,13 @@ pub fn default_scenes() -> Result<Vec<(String, Scene)>, EvalError> {
     Ok(v)
 }
 
-/// Explores and senses a scene in the standard condition: the frames a recording would hold.
-pub fn simulate_scene(name: &str, scene: &Scene, seed: u64) -> Result<Vec<Frame>, EvalError> {
+/// Explores and senses a scene in the standard condition: the frames a recording would hold,
+/// and their ground truth (same order).
+pub fn simulate_scene(
+    name: &str,
+    scene: &Scene,
+    seed: u64,
+) -> Result<(Vec<Frame>, Vec<FrameTruth>), EvalError> {
     let cfg = RecordConfig {
         seed,
         ..Default::default()
@@ -385,7 +391,9 @@ pub fn simulate_scene(name: &str, scene: &Scene, seed: u64) -> Result<Vec<Frame>
         &traj,
         0..traj.truth.len(),
         cfg.exploration.frame_period_ns,
-    ))
+    )
+    .into_iter()
+    .unzip())
 }
 
 /// One scene explored, sensed and mapped in the standard condition: what every experiment
@@ -398,6 +406,8 @@ pub struct SceneRun {
     pub scene: Scene,
     /// The recorded frames (odometry poses, with truth poses).
     pub frames: Vec<Frame>,
+    /// Per frame (same order): which scene objects produced its segments and detections.
+    pub truth: Vec<FrameTruth>,
     /// The mapper configuration used.
     pub mapper_config: opg_core::mapping::MapperConfig,
     /// The mapper's output on `frames`.
@@ -406,7 +416,7 @@ pub struct SceneRun {
 
 /// Simulates and maps one scene with the default mapper configuration.
 pub fn run_scene(name: &str, scene: &Scene, seed: u64) -> Result<SceneRun, EvalError> {
-    let frames = simulate_scene(name, scene, seed)?;
+    let (frames, truth) = simulate_scene(name, scene, seed)?;
     let mapper_config = opg_core::mapping::MapperConfig::default();
     let map = opg_core::mapping::map_frames(frames.iter(), &mapper_config, None).map_err(|e| {
         EvalError::Simulation {
@@ -418,6 +428,7 @@ pub fn run_scene(name: &str, scene: &Scene, seed: u64) -> Result<SceneRun, EvalE
         name: name.into(),
         scene: scene.clone(),
         frames,
+        truth,
         mapper_config,
         map,
     })
@@ -433,6 +444,7 @@ pub fn evaluate_mapping(runs: &[SceneRun]) -> Result<MappingReport, EvalError> {
         let score = score_mapping(
             scene,
             frames,
+            &run.truth,
             &result.objects,
             run.mapper_config.min_detections as usize,
             0.5,
@@ -465,7 +477,7 @@ pub fn evaluate_scene_graph(runs: &[SceneRun]) -> Result<SceneGraphReport, EvalE
                 message: e.to_string(),
             }
         })?;
-        let score = score_scene_graph(&run.scene, &run.frames, &graph);
+        let score = score_scene_graph(&run.scene, &run.frames, &run.truth, &graph);
         counts.add(&score.counts);
         per_scene.insert(run.name.clone(), score);
     }

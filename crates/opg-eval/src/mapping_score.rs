@@ -2,7 +2,8 @@
 //! measured": fused-object precision and recall).
 //!
 //! - **Truth**: the scene objects that appear in at least `min_segments` camera segments of the
-//!   recording (`truth_object_ids`) — an object the camera never saw cannot be mapped.
+//!   recording (by its ground truth, [`opg_sim::truth`]) — an object the camera never saw
+//!   cannot be mapped.
 //! - **Frame**: the mapper builds its map in the odometry frame, which drifts (σ ≈ 1 % of the
 //!   distance travelled in the standard condition). Each truth object is therefore compared at
 //!   the place a perfect mapper would put it given the odometry: its centre carried through
@@ -18,6 +19,7 @@
 
 use opg_core::mapping::FusedObject;
 use opg_core::recording::Frame;
+use opg_sim::truth::FrameTruth;
 use opg_sim::world::Scene;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -49,12 +51,12 @@ pub struct MappingScore {
     pub spurious: BTreeMap<String, usize>,
 }
 
-/// Counts, per scene object id, the segments that saw it.
-pub fn segment_counts(frames: &[Frame]) -> BTreeMap<u32, usize> {
+/// Counts, per scene object id, the segments that saw it (from the frames' ground truth).
+pub fn segment_counts(truth: &[FrameTruth]) -> BTreeMap<u32, usize> {
     let mut counts = BTreeMap::new();
-    for f in frames {
-        for s in &f.segments {
-            for id in &s.truth_object_ids {
+    for t in truth {
+        for ids in &t.segment_object_ids {
+            for id in ids {
                 *counts.entry(*id).or_insert(0) += 1;
             }
         }
@@ -71,17 +73,23 @@ fn ratio(n: usize, d: usize) -> f64 {
 }
 
 /// Where each seen scene object lies in the odometry (map) frame: its centre carried through
-/// `odom · truth⁻¹` of every frame whose segments include it, averaged.
-pub fn centres_in_odom_frame(scene: &Scene, frames: &[Frame]) -> BTreeMap<u32, [f64; 3]> {
+/// `odom · truth⁻¹` of every frame whose segments include it (`truth`: the frames' ground
+/// truth, same order), averaged.
+pub fn centres_in_odom_frame(
+    scene: &Scene,
+    frames: &[Frame],
+    truth: &[FrameTruth],
+) -> BTreeMap<u32, [f64; 3]> {
     let centre: BTreeMap<u32, [f64; 3]> = scene.objects.iter().map(|o| (o.id, o.center)).collect();
     let mut sums: BTreeMap<u32, ([f64; 3], usize)> = BTreeMap::new();
-    for f in frames {
-        let Some(truth) = f.world_from_base_truth else {
+    for (f, t) in frames.iter().zip(truth) {
+        let Some(true_pose) = f.world_from_base_truth else {
             continue;
         };
-        let odom_from_world = f.world_from_base_odom.to_isometry() * truth.to_isometry().inverse();
-        for s in &f.segments {
-            for id in &s.truth_object_ids {
+        let odom_from_world =
+            f.world_from_base_odom.to_isometry() * true_pose.to_isometry().inverse();
+        for ids in &t.segment_object_ids {
+            for id in ids {
                 let Some(c) = centre.get(id) else { continue };
                 let p = odom_from_world * nalgebra::Point3::new(c[0], c[1], c[2]);
                 let e = sums.entry(*id).or_insert(([0.0; 3], 0));
@@ -129,12 +137,13 @@ fn match_objects(
 pub fn score_mapping(
     scene: &Scene,
     frames: &[Frame],
+    truth: &[FrameTruth],
     fused: &[FusedObject],
     min_segments: usize,
     radius_m: f64,
 ) -> MappingScore {
-    let seen = segment_counts(frames);
-    let in_odom = centres_in_odom_frame(scene, frames);
+    let seen = segment_counts(truth);
+    let in_odom = centres_in_odom_frame(scene, frames, truth);
     let truth_objects: Vec<_> = scene
         .objects
         .iter()

@@ -29,6 +29,7 @@ use super::mapping_score::centres_in_odom_frame;
 use opg_core::geometry::point_in_polygon;
 use opg_core::recording::Frame;
 use opg_core::scene_graph::{RelationLabel, RoomPriors, SceneGraph};
+use opg_sim::truth::FrameTruth;
 use opg_sim::world::{Relation as TruthRelation, Scene};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -243,7 +244,12 @@ fn dist3(a: [f64; 3], b: [f64; 3]) -> f64 {
 ///
 /// # Complexity
 /// O(cells · log rooms + rooms² + objects²).
-pub fn score_scene_graph(scene: &Scene, frames: &[Frame], graph: &SceneGraph) -> SceneGraphScore {
+pub fn score_scene_graph(
+    scene: &Scene,
+    frames: &[Frame],
+    truth: &[FrameTruth],
+    graph: &SceneGraph,
+) -> SceneGraphScore {
     let (fit, rms) = odom_from_world(frames);
     let world_from_odom = fit.inverse();
     let spec = graph.grid.spec;
@@ -327,7 +333,7 @@ pub fn score_scene_graph(scene: &Scene, frames: &[Frame], graph: &SceneGraph) ->
         }
     }
     // Objects: match as the mapping score does.
-    let in_odom = centres_in_odom_frame(scene, frames);
+    let in_odom = centres_in_odom_frame(scene, frames, truth);
     let mut pairs = Vec::new();
     for (ti, t) in scene.objects.iter().enumerate() {
         let Some(&at) = in_odom.get(&t.id) else {

@@ -7,7 +7,6 @@
 use opg_core::NavNodeId;
 use opg_core::geometry::Pose2;
 use opg_core::graph::ObjectPathGraph;
-use opg_core::recording::read_recording;
 use opg_core::route::Goal;
 use opg_eval::e4_servo::{E4Config, FOVS_DEG, PLOT_FILE, SNAPSHOT_SIZES, evaluate_e4};
 use opg_eval::e5_nav::{E5Config, evaluate_e5};
@@ -31,7 +30,10 @@ fn fixture() -> &'static Fixture {
     static F: OnceLock<Fixture> = OnceLock::new();
     F.get_or_init(|| {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/apartment.mcap");
-        let rec = read_recording(&path).expect("the fixture recording reads");
+        let opg_sim::truth::SimRecording {
+            recording: rec,
+            truth,
+        } = opg_sim::truth::read_sim_recording(&path).expect("the fixture recording reads");
         let mapper_config = opg_core::mapping::MapperConfig::default();
         let map = opg_core::mapping::map_frames(rec.frames.iter(), &mapper_config, None)
             .expect("the fixture maps");
@@ -39,6 +41,7 @@ fn fixture() -> &'static Fixture {
             name: "fixture:apartment".into(),
             scene: opg_sim::fixtures::apartment().expect("the fixture scene loads"),
             frames: rec.frames,
+            truth,
             mapper_config,
             map,
         };

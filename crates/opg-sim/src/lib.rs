@@ -17,4 +17,5 @@ pub mod record;
 pub mod robot;
 pub mod sensors;
 pub mod trajectory;
+pub mod truth;
 pub mod world;

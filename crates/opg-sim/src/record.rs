@@ -2,7 +2,8 @@
 //!
 //! The world is sensed from the **true** pose; the frame stores the **odometry** pose (what the
 //! robot believes) as `world_from_base_odom` / `world_from_camera`, and the true pose separately
-//! as simulator ground truth. Each frame draws its noise from its own RNG, seeded from
+//! as simulator ground truth; which objects produced each segment and detection goes to the
+//! truth channel ([`crate::truth`]). Each frame draws its noise from its own RNG, seeded from
 //! (seed, frame index), so frames are simulated in parallel (rayon) and the bytes do not depend
 //! on the thread count.
 
@@ -11,11 +12,11 @@ use crate::sensors::{
     structure_points,
 };
 use crate::trajectory::{ExplorationConfig, Trajectory, TrajectoryError, explore};
+use crate::truth::{FrameTruth, write_sim_recording};
 use crate::world::Scene;
 use opg_core::geometry::Pose2;
 use opg_core::recording::{
     Frame, Pose3, RecordingError, RecordingMeta, RecordingSummary, WriteOptions,
-    write_recording_file,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -133,8 +134,15 @@ impl<'a> SensedWorld<'a> {
         self.cfg
     }
 
-    /// Simulates frame `index`: sensed from `truth`, stamped with the odometry pose `odom`.
-    pub fn frame(&self, index: u32, stamp_ns: u64, truth: Pose2, odom: Pose2) -> Frame {
+    /// Simulates frame `index`: sensed from `truth`, stamped with the odometry pose `odom`;
+    /// with the frame's ground truth (which objects produced its segments and detections).
+    pub fn frame(
+        &self,
+        index: u32,
+        stamp_ns: u64,
+        truth: Pose2,
+        odom: Pose2,
+    ) -> (Frame, FrameTruth) {
         let mut rng = ChaCha8Rng::seed_from_u64(mix(self.seed, u64::from(index)));
         let cfg = self.cfg;
         let true_world_from_camera = sensors::world_from_camera(&truth, &cfg.mount);
@@ -163,7 +171,8 @@ impl<'a> SensedWorld<'a> {
             &cfg.detection,
             &mut rng,
         );
-        Frame {
+        let (segments, detections, frame_truth) = FrameTruth::split(segments, detections);
+        let frame = Frame {
             index,
             stamp_ns,
             world_from_base_odom: Pose3::from_isometry(&odom.world_from_base()),
@@ -174,7 +183,8 @@ impl<'a> SensedWorld<'a> {
             structure_points_in_camera: structure,
             detections,
             detection_fov_rad: cfg.detection.fov_rad as f32,
-        }
+        };
+        (frame, frame_truth)
     }
 }
 
@@ -207,20 +217,21 @@ pub fn plan(scene: &Scene, cfg: &RecordConfig) -> Result<Trajectory, TrajectoryE
 }
 
 /// Simulates the frames `range` of a trajectory (in parallel; order and bytes independent of the
-/// thread count).
+/// thread count), each with its ground truth.
 pub fn simulate_frames(
     world: &SensedWorld<'_>,
     traj: &Trajectory,
     range: std::ops::Range<usize>,
     period_ns: u64,
-) -> Vec<Frame> {
+) -> Vec<(Frame, FrameTruth)> {
     range
         .into_par_iter()
         .map(|i| world.frame(i as u32, i as u64 * period_ns, traj.truth[i], traj.odom[i]))
         .collect()
 }
 
-/// Records a scene to an MCAP file (atomically: on error nothing is left at `path`).
+/// Records a scene to an MCAP file (atomically: on error nothing is left at `path`), with the
+/// simulator's ground truth on its own channel ([`crate::truth`]).
 ///
 /// # Arguments
 /// * `progress` — called with (frames done, frames in all) after each batch.
@@ -250,7 +261,7 @@ pub fn record_scene(
         progress(end as u64, n as u64);
         out
     });
-    let summary = write_recording_file(path, &meta, frames, write)?;
+    let summary = write_sim_recording(path, &meta, frames, write)?;
     Ok(RecordOutcome {
         summary,
         path_length_m: traj.length_m(),

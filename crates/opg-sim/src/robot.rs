@@ -301,7 +301,10 @@ pub fn sense(
     cfg: &DetectionConfig,
     rng: &mut ChaCha8Rng,
 ) -> Observation {
-    let detections = detect(scene, occluders, features, pose, cfg, rng);
+    let detections: Vec<_> = detect(scene, occluders, features, pose, cfg, rng)
+        .into_iter()
+        .map(|d| d.detection)
+        .collect();
     observation_from_detections(&detections, cfg.fov_rad)
 }
 

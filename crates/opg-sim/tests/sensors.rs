@@ -4,12 +4,13 @@ use nalgebra::{Isometry3, Point2, Point3, Vector3};
 use opg_core::feature::cosine;
 use opg_core::geometry::{Pose2, wrap_angle};
 use opg_core::query::bundled::minilm;
-use opg_core::recording::{Detection, Segment};
+use opg_core::recording::Detection;
 use opg_sim::sensors::{
     CameraConfig, DetectionConfig, FeatureConfig, FeatureModel, Occluders, OcclusionConfig,
     SensorConfig, SensorError, StructureConfig, camera_segments, detect, structure_points,
     world_from_camera,
 };
+use opg_sim::truth::{SimDetection, SimSegment};
 use opg_sim::world::{Object, Relation, Room, Scene, Support, Wall};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -137,8 +138,10 @@ fn rng(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)
 }
 
-fn find(dets: &[Detection], id: u32) -> Option<&Detection> {
-    dets.iter().find(|d| d.truth_object_id == Some(id))
+fn find(dets: &[SimDetection], id: u32) -> Option<&Detection> {
+    dets.iter()
+        .find(|d| d.object_id == Some(id))
+        .map(|d| &d.detection)
 }
 
 fn mean_std(xs: &[f64]) -> (f64, f64) {
@@ -191,7 +194,7 @@ fn range_is_optional() {
             &cfg,
             &mut rng(seed),
         );
-        assert!(dets.iter().all(|d| d.range_m.is_none()));
+        assert!(dets.iter().all(|d| d.detection.range_m.is_none()));
     }
 }
 
@@ -231,7 +234,7 @@ fn miss_rate_matches() {
     let missed = (0..trials)
         .filter(|s| {
             let segs = camera_segments(&f.scene, &f.occ, &f.feats, &w, &k, &cam, &mut rng(*s));
-            !segs.iter().any(|g| g.truth_object_ids == [CHAIR])
+            !segs.iter().any(|g| g.object_ids == [CHAIR])
         })
         .count();
     let rate = missed as f64 / trials as f64;
@@ -271,7 +274,7 @@ fn walls_block_and_door_gaps_pass() {
             &mut rng(seed),
         );
         assert!(
-            segs.iter().all(|s| !s.truth_object_ids.contains(&TABLE)),
+            segs.iter().all(|s| !s.object_ids.contains(&TABLE)),
             "camera saw the table through the wall from {facing:?}"
         );
     }
@@ -301,7 +304,7 @@ fn walls_block_and_door_gaps_pass() {
         &cam,
         &mut rng(1),
     );
-    assert!(segs.iter().any(|s| s.truth_object_ids.contains(&TABLE)));
+    assert!(segs.iter().any(|s| s.object_ids.contains(&TABLE)));
 }
 
 #[test]
@@ -385,18 +388,18 @@ fn field_of_view_is_respected() {
             );
         }
         for d in &dets {
-            match d.truth_object_id {
+            match d.object_id {
                 Some(_) => true_dets += 1,
                 None => {
                     false_dets += 1;
-                    assert!(f64::from(d.bearing_rad).abs() <= FRAC_PI_2 / 2.0 + 1e-6);
+                    assert!(f64::from(d.detection.bearing_rad).abs() <= FRAC_PI_2 / 2.0 + 1e-6);
                 }
             }
         }
         // Sorted by bearing.
         assert!(
             dets.windows(2)
-                .all(|w| w[0].bearing_rad <= w[1].bearing_rad)
+                .all(|w| w[0].detection.bearing_rad <= w[1].detection.bearing_rad)
         );
     }
     assert!(
@@ -420,18 +423,15 @@ fn false_detection_rate_matches_poisson_mean() {
             &cfg,
             &mut rng(seed),
         );
-        let fd: Vec<_> = dets
-            .iter()
-            .filter(|d| d.truth_object_id.is_none())
-            .collect();
+        let fd: Vec<_> = dets.iter().filter(|d| d.object_id.is_none()).collect();
         for d in &fd {
-            assert!(d.confidence < cfg.false_confidence_max as f32);
-            assert!(f.feats.candidate_categories().contains(&d.label));
-            let r = d.range_m.unwrap();
+            assert!(d.detection.confidence < cfg.false_confidence_max as f32);
+            assert!(f.feats.candidate_categories().contains(&d.detection.label));
+            let r = d.detection.range_m.unwrap();
             assert!((0.5..=6.0).contains(&r));
-            let e = f.feats.category_embedding(&d.label).unwrap();
+            let e = f.feats.category_embedding(&d.detection.label).unwrap();
             // A hallucinated object of its label: ≈ 0.95·0.875 to the label's embedding.
-            assert!(cosine(&d.feature, e) > 0.7);
+            assert!(cosine(&d.detection.feature, e) > 0.7);
         }
         counts.push(fd.len() as f64);
     }
@@ -512,9 +512,9 @@ fn labels_are_confused_only_to_the_near_category() {
     let mut confused = 0;
     for seed in 0..2000 {
         for d in detect(&f.scene, &f.occ, &f.feats, pose, &cfg, &mut rng(seed)) {
-            let cat = &f.scene.object(d.truth_object_id.unwrap()).unwrap().category;
-            if d.label != *cat {
-                assert_eq!(Some(d.label.as_str()), f.feats.near_category(cat));
+            let cat = &f.scene.object(d.object_id.unwrap()).unwrap().category;
+            if d.detection.label != *cat {
+                assert_eq!(Some(d.detection.label.as_str()), f.feats.near_category(cat));
                 confused += 1;
             }
         }
@@ -556,15 +556,20 @@ fn box_surface_distance(o: &Object, p: Vector3<f64>) -> f64 {
     }
 }
 
-fn check_points_on_boxes(scene: &Scene, w: &Isometry3<f64>, segs: &[Segment], sigma: f64) -> usize {
+fn check_points_on_boxes(
+    scene: &Scene,
+    w: &Isometry3<f64>,
+    segs: &[SimSegment],
+    sigma: f64,
+) -> usize {
     let mut n = 0;
     for s in segs {
-        assert!(s.points_in_camera.len() >= 16);
-        for p in &s.points_in_camera {
+        assert!(s.segment.points_in_camera.len() >= 16);
+        for p in &s.segment.points_in_camera {
             let pc = Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
             let pw = (w * Point3::from(pc)).coords;
             let dist = s
-                .truth_object_ids
+                .object_ids
                 .iter()
                 .map(|id| box_surface_distance(scene.object(*id).unwrap(), pw))
                 .fold(f64::INFINITY, f64::min);
@@ -611,9 +616,9 @@ fn segment_points_lie_on_their_boxes() {
             );
             total += check_points_on_boxes(&f.scene, &w, &segs, sigma);
             for s in &segs {
-                assert!(s.points_in_camera.len() <= cam.max_points_per_segment);
-                assert!(s.mask_area_px > 0);
-                let [u, v] = s.mask_centroid_px;
+                assert!(s.segment.points_in_camera.len() <= cam.max_points_per_segment);
+                assert!(s.segment.mask_area_px > 0);
+                let [u, v] = s.segment.mask_centroid_px;
                 assert!((0.0..640.0).contains(&u) && (0.0..480.0).contains(&v));
             }
         }
@@ -645,8 +650,12 @@ fn segment_size_and_depth_noise() {
             &cam,
             &mut rng(0),
         );
-        let s = segs.iter().find(|s| s.truth_object_ids == [CHAIR]).unwrap();
-        counts.push((dist, s.points_in_camera.len(), s.mask_area_px));
+        let s = segs.iter().find(|s| s.object_ids == [CHAIR]).unwrap();
+        counts.push((
+            dist,
+            s.segment.points_in_camera.len(),
+            s.segment.mask_area_px,
+        ));
     }
     println!("chair at (distance m, points, mask px): {counts:?}");
     // A 10 cm mug stays visible as far as the camera reaches.
@@ -664,11 +673,11 @@ fn segment_size_and_depth_noise() {
             &cam,
             &mut rng(0),
         );
-        let s = segs.iter().find(|s| s.truth_object_ids == [MUG]);
+        let s = segs.iter().find(|s| s.object_ids == [MUG]);
         mug.push((
             dist,
-            s.map_or(0, |s| s.points_in_camera.len()),
-            s.map_or(0, |s| s.mask_area_px),
+            s.map_or(0, |s| s.segment.points_in_camera.len()),
+            s.map_or(0, |s| s.segment.mask_area_px),
         ));
     }
     println!("mug at (distance m, points, mask px): {mug:?}");
@@ -695,8 +704,8 @@ fn segment_size_and_depth_noise() {
             &cam,
             &mut rng(seed),
         );
-        let s = segs.iter().find(|s| s.truth_object_ids == [CHAIR]).unwrap();
-        for p in &s.points_in_camera {
+        let s = segs.iter().find(|s| s.object_ids == [CHAIR]).unwrap();
+        for p in &s.segment.points_in_camera {
             let pc = Vector3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2]));
             let dir_w = w.rotation * pc;
             let origin = w.translation.vector;
@@ -737,7 +746,7 @@ fn over_and_under_segmentation() {
         &base,
         &mut rng(0),
     );
-    let ids: Vec<_> = plain.iter().map(|s| s.truth_object_ids.clone()).collect();
+    let ids: Vec<_> = plain.iter().map(|s| s.object_ids.clone()).collect();
     assert!(
         ids.contains(&vec![TABLE]) && ids.contains(&vec![MUG]),
         "{ids:?}"
@@ -758,10 +767,13 @@ fn over_and_under_segmentation() {
     );
     let merged = segs
         .iter()
-        .find(|s| s.truth_object_ids == [TABLE, MUG])
+        .find(|s| s.object_ids == [TABLE, MUG])
         .expect("merged");
-    assert_eq!(merged.label, "dining table", "the larger segment's label");
-    assert!(segs.iter().all(|s| s.truth_object_ids != [MUG]));
+    assert_eq!(
+        merged.segment.label, "dining table",
+        "the larger segment's label"
+    );
+    assert!(segs.iter().all(|s| s.object_ids != [MUG]));
     check_points_on_boxes(&f.scene, &w, &segs, 0.01);
 
     let over = CameraConfig {
@@ -777,21 +789,15 @@ fn over_and_under_segmentation() {
         &over,
         &mut rng(0),
     );
-    let table: Vec<_> = segs
-        .iter()
-        .filter(|s| s.truth_object_ids == [TABLE])
-        .collect();
+    let table: Vec<_> = segs.iter().filter(|s| s.object_ids == [TABLE]).collect();
     assert_eq!(table.len(), 2, "split in two");
     assert_ne!(
-        table[0].feature, table[1].feature,
+        table[0].segment.feature, table[1].segment.feature,
         "each half its own view feature"
     );
-    let whole = plain
-        .iter()
-        .find(|s| s.truth_object_ids == [TABLE])
-        .unwrap();
-    let n: usize = table.iter().map(|s| s.points_in_camera.len()).sum();
-    assert!(n <= whole.points_in_camera.len() + 500);
+    let whole = plain.iter().find(|s| s.object_ids == [TABLE]).unwrap();
+    let n: usize = table.iter().map(|s| s.segment.points_in_camera.len()).sum();
+    assert!(n <= whole.segment.points_in_camera.len() + 500);
     check_points_on_boxes(&f.scene, &w, &segs, 0.01);
 }
 

@@ -158,7 +158,6 @@ mod tests {
             confidence: 0.7,
             mask_centroid_px: [1.0, 2.0],
             mask_area_px: 9,
-            truth_object_ids: vec![4],
         };
         let recorded = [s.clone()];
         let views = [SegmentView {

@@ -73,7 +73,7 @@ fn unit(v: &mut [f64]) {
     v.iter_mut().for_each(|x| *x /= n);
 }
 
-/// Generates the stream: frames (truth ids filled for evaluation) and the boxes.
+/// Generates the stream: the frames and the boxes they show.
 pub fn synthetic_stream(cfg: &SyntheticConfig) -> (Vec<Frame>, Vec<SyntheticObject>) {
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let d = cfg.feature_dim;
@@ -185,7 +185,6 @@ pub fn synthetic_stream(cfg: &SyntheticConfig) -> (Vec<Frame>, Vec<SyntheticObje
                 confidence: rng.random_range(0.5..1.0),
                 mask_centroid_px: [0.0, 0.0],
                 mask_area_px: 0,
-                truth_object_ids: vec![oi as u32],
             });
         }
         frames.push(Frame {

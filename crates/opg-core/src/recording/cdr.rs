@@ -9,23 +9,23 @@
 //! allocates and name the field that failed. The tests check these bytes against `cdr-encoding`.
 
 /// The encapsulation header of little-endian plain CDR (`CDR_LE`).
-pub(crate) const CDR_LE_HEADER: [u8; 4] = [0x00, 0x01, 0x00, 0x00];
+pub const CDR_LE_HEADER: [u8; 4] = [0x00, 0x01, 0x00, 0x00];
 
 /// Writes one CDR message into a growing buffer.
-pub(crate) struct CdrWriter {
+pub struct CdrWriter {
     buf: Vec<u8>,
 }
 
 impl CdrWriter {
     /// Starts a message with room for `capacity` body bytes.
-    pub(crate) fn with_capacity(capacity: usize) -> Self {
+    pub fn with_capacity(capacity: usize) -> Self {
         let mut buf = Vec::with_capacity(capacity + 4);
         buf.extend_from_slice(&CDR_LE_HEADER);
         CdrWriter { buf }
     }
 
     /// The finished message (header included).
-    pub(crate) fn into_bytes(self) -> Vec<u8> {
+    pub fn into_bytes(self) -> Vec<u8> {
         self.buf
     }
 
@@ -36,35 +36,42 @@ impl CdrWriter {
         self.buf.resize(self.buf.len() + pad, 0);
     }
 
-    pub(crate) fn bool(&mut self, v: bool) {
+    /// A `bool` (one byte, 0 or 1).
+    pub fn bool(&mut self, v: bool) {
         self.buf.push(u8::from(v));
     }
 
-    pub(crate) fn u8(&mut self, v: u8) {
+    /// A `uint8`.
+    pub fn u8(&mut self, v: u8) {
         self.buf.push(v);
     }
 
-    pub(crate) fn u32(&mut self, v: u32) {
+    /// A `uint32`, aligned to 4.
+    pub fn u32(&mut self, v: u32) {
         self.align(4);
         self.buf.extend_from_slice(&v.to_le_bytes());
     }
 
-    pub(crate) fn i32(&mut self, v: i32) {
+    /// An `int32`, aligned to 4.
+    pub fn i32(&mut self, v: i32) {
         self.align(4);
         self.buf.extend_from_slice(&v.to_le_bytes());
     }
 
-    pub(crate) fn f32(&mut self, v: f32) {
+    /// A `float32`, aligned to 4.
+    pub fn f32(&mut self, v: f32) {
         self.align(4);
         self.buf.extend_from_slice(&v.to_le_bytes());
     }
 
-    pub(crate) fn i64(&mut self, v: i64) {
+    /// An `int64`, aligned to 8.
+    pub fn i64(&mut self, v: i64) {
         self.align(8);
         self.buf.extend_from_slice(&v.to_le_bytes());
     }
 
-    pub(crate) fn f64(&mut self, v: f64) {
+    /// A `float64`, aligned to 8.
+    pub fn f64(&mut self, v: f64) {
         self.align(8);
         self.buf.extend_from_slice(&v.to_le_bytes());
     }
@@ -77,7 +84,7 @@ impl CdrWriter {
     }
 
     /// A `string`: length including the terminating NUL, the bytes, NUL.
-    pub(crate) fn string(&mut self, s: &str) -> Result<(), usize> {
+    pub fn string(&mut self, s: &str) -> Result<(), usize> {
         self.len(s.len() + 1)?;
         self.buf.extend_from_slice(s.as_bytes());
         self.buf.push(0);
@@ -92,7 +99,7 @@ impl CdrWriter {
     }
 
     /// A `float32[N]` fixed array (no length prefix).
-    pub(crate) fn f32_array(&mut self, v: &[f32]) {
+    pub fn f32_array(&mut self, v: &[f32]) {
         self.align(4);
         for (dst, x) in self.tail(v.len() * 4).chunks_exact_mut(4).zip(v) {
             dst.copy_from_slice(&x.to_le_bytes());
@@ -100,7 +107,7 @@ impl CdrWriter {
     }
 
     /// A `float32[]` sequence.
-    pub(crate) fn f32_seq(&mut self, v: &[f32]) -> Result<(), usize> {
+    pub fn f32_seq(&mut self, v: &[f32]) -> Result<(), usize> {
         self.len(v.len())?;
         for (dst, x) in self.tail(v.len() * 4).chunks_exact_mut(4).zip(v) {
             dst.copy_from_slice(&x.to_le_bytes());
@@ -109,14 +116,14 @@ impl CdrWriter {
     }
 
     /// A `float32[]` sequence of `3 × points.len()` values `x0 y0 z0 x1 …`.
-    pub(crate) fn f32_seq_xyz(&mut self, points: &[[f32; 3]]) -> Result<(), usize> {
+    pub fn f32_seq_xyz(&mut self, points: &[[f32; 3]]) -> Result<(), usize> {
         self.len(points.len().saturating_mul(3))?;
         self.f32_xyz_raw(points);
         Ok(())
     }
 
     /// Points as packed little-endian `x y z` float32 triples, no prefix, no alignment.
-    pub(crate) fn f32_xyz_raw(&mut self, points: &[[f32; 3]]) {
+    pub fn f32_xyz_raw(&mut self, points: &[[f32; 3]]) {
         for (dst, p) in self
             .tail(points.len() * 12)
             .chunks_exact_mut(12)
@@ -129,7 +136,7 @@ impl CdrWriter {
     }
 
     /// A `uint32[]` sequence.
-    pub(crate) fn u32_seq(&mut self, v: &[u32]) -> Result<(), usize> {
+    pub fn u32_seq(&mut self, v: &[u32]) -> Result<(), usize> {
         self.len(v.len())?;
         for (dst, x) in self.tail(v.len() * 4).chunks_exact_mut(4).zip(v) {
             dst.copy_from_slice(&x.to_le_bytes());
@@ -138,7 +145,7 @@ impl CdrWriter {
     }
 
     /// A sequence length written before the elements of a sequence of structs.
-    pub(crate) fn seq_len(&mut self, n: usize) -> Result<(), usize> {
+    pub fn seq_len(&mut self, n: usize) -> Result<(), usize> {
         self.len(n)
     }
 }
@@ -146,14 +153,24 @@ impl CdrWriter {
 /// Why a CDR message could not be decoded: the byte offset in the message (header included) and
 /// what was wrong.
 #[derive(Debug, Clone, PartialEq)]
-pub(crate) struct CdrError {
-    pub(crate) offset: usize,
-    pub(crate) what: String,
+pub struct CdrError {
+    /// Byte offset in the message (the 4-byte header included).
+    pub offset: usize,
+    /// What was wrong, naming the field.
+    pub what: String,
 }
+
+impl std::fmt::Display for CdrError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "at byte {}: {}", self.offset, self.what)
+    }
+}
+
+impl std::error::Error for CdrError {}
 
 /// Reads one CDR message. Every length is checked against the bytes left before anything is
 /// allocated, so a corrupt length is an error, never a huge allocation.
-pub(crate) struct CdrReader<'a> {
+pub struct CdrReader<'a> {
     data: &'a [u8],
     pos: usize,
 }
@@ -162,7 +179,7 @@ type R<T> = Result<T, CdrError>;
 
 impl<'a> CdrReader<'a> {
     /// Checks the encapsulation header and positions the reader at the body.
-    pub(crate) fn new(data: &'a [u8]) -> R<Self> {
+    pub fn new(data: &'a [u8]) -> R<Self> {
         let Some(header) = data.get(0..4) else {
             return Err(CdrError {
                 offset: 0,
@@ -197,7 +214,7 @@ impl<'a> CdrReader<'a> {
     }
 
     /// Checks that at most 3 bytes are left: some ROS 2 writers pad messages to a multiple of 4.
-    pub(crate) fn finish(&self) -> R<()> {
+    pub fn finish(&self) -> R<()> {
         if self.remaining() > 3 {
             return Err(self.err(format!(
                 "{} unexpected bytes after the end of the message",
@@ -235,7 +252,8 @@ impl<'a> CdrReader<'a> {
         Ok(a)
     }
 
-    pub(crate) fn bool(&mut self, field: &str) -> R<bool> {
+    /// A `bool`; a byte other than 0 or 1 is an error. `field` names it in errors.
+    pub fn bool(&mut self, field: &str) -> R<bool> {
         match self.array::<1>(field)?[0] {
             0 => Ok(false),
             1 => Ok(true),
@@ -246,38 +264,44 @@ impl<'a> CdrReader<'a> {
         }
     }
 
-    pub(crate) fn u8(&mut self, field: &str) -> R<u8> {
+    /// A `uint8`. `field` names it in errors.
+    pub fn u8(&mut self, field: &str) -> R<u8> {
         Ok(self.array::<1>(field)?[0])
     }
 
-    pub(crate) fn u32(&mut self, field: &str) -> R<u32> {
+    /// A `uint32`. `field` names it in errors.
+    pub fn u32(&mut self, field: &str) -> R<u32> {
         self.align(4, field)?;
         Ok(u32::from_le_bytes(self.array(field)?))
     }
 
-    pub(crate) fn i32(&mut self, field: &str) -> R<i32> {
+    /// An `int32`. `field` names it in errors.
+    pub fn i32(&mut self, field: &str) -> R<i32> {
         self.align(4, field)?;
         Ok(i32::from_le_bytes(self.array(field)?))
     }
 
-    pub(crate) fn f32(&mut self, field: &str) -> R<f32> {
+    /// A `float32`. `field` names it in errors.
+    pub fn f32(&mut self, field: &str) -> R<f32> {
         self.align(4, field)?;
         Ok(f32::from_le_bytes(self.array(field)?))
     }
 
-    pub(crate) fn i64(&mut self, field: &str) -> R<i64> {
+    /// An `int64`. `field` names it in errors.
+    pub fn i64(&mut self, field: &str) -> R<i64> {
         self.align(8, field)?;
         Ok(i64::from_le_bytes(self.array(field)?))
     }
 
-    pub(crate) fn f64(&mut self, field: &str) -> R<f64> {
+    /// A `float64`. `field` names it in errors.
+    pub fn f64(&mut self, field: &str) -> R<f64> {
         self.align(8, field)?;
         Ok(f64::from_le_bytes(self.array(field)?))
     }
 
     /// A sequence length whose elements take at least `min_elem_bytes` each; rejected when the
     /// elements cannot fit in the bytes left.
-    pub(crate) fn seq_len(&mut self, min_elem_bytes: usize, field: &str) -> R<usize> {
+    pub fn seq_len(&mut self, min_elem_bytes: usize, field: &str) -> R<usize> {
         let at = self.pos;
         let n = self.u32(field)? as usize;
         if n.saturating_mul(min_elem_bytes.max(1)) > self.remaining() {
@@ -293,7 +317,8 @@ impl<'a> CdrReader<'a> {
         Ok(n)
     }
 
-    pub(crate) fn string(&mut self, field: &str) -> R<String> {
+    /// A `string` (UTF-8, NUL-terminated, the NUL counted in its length). `field` names it in errors.
+    pub fn string(&mut self, field: &str) -> R<String> {
         let n = self.seq_len(1, field)?;
         let at = self.pos;
         let bytes = self.take(n, field)?;
@@ -315,7 +340,7 @@ impl<'a> CdrReader<'a> {
     }
 
     /// A `float32[N]` fixed array.
-    pub(crate) fn f32_array<const N: usize>(&mut self, field: &str) -> R<[f32; N]> {
+    pub fn f32_array<const N: usize>(&mut self, field: &str) -> R<[f32; N]> {
         self.align(4, field)?;
         let bytes = self.take(4 * N, field)?;
         let mut out = [0f32; N];
@@ -326,7 +351,7 @@ impl<'a> CdrReader<'a> {
     }
 
     /// A `float32[]` sequence.
-    pub(crate) fn f32_seq(&mut self, field: &str) -> R<Vec<f32>> {
+    pub fn f32_seq(&mut self, field: &str) -> R<Vec<f32>> {
         let n = self.seq_len(4, field)?;
         let bytes = self.take(4 * n, field)?;
         Ok(bytes
@@ -336,7 +361,7 @@ impl<'a> CdrReader<'a> {
     }
 
     /// A `float32[]` sequence of xyz triples; its length must be a multiple of 3.
-    pub(crate) fn f32_seq_xyz(&mut self, field: &str) -> R<Vec<[f32; 3]>> {
+    pub fn f32_seq_xyz(&mut self, field: &str) -> R<Vec<[f32; 3]>> {
         let at = self.pos;
         let n = self.seq_len(4, field)?;
         if n % 3 != 0 {
@@ -350,7 +375,7 @@ impl<'a> CdrReader<'a> {
     }
 
     /// A `uint32[]` sequence.
-    pub(crate) fn u32_seq(&mut self, field: &str) -> R<Vec<u32>> {
+    pub fn u32_seq(&mut self, field: &str) -> R<Vec<u32>> {
         let n = self.seq_len(4, field)?;
         let bytes = self.take(4 * n, field)?;
         Ok(bytes
@@ -360,7 +385,7 @@ impl<'a> CdrReader<'a> {
     }
 
     /// A `uint8[]` sequence, borrowed.
-    pub(crate) fn u8_seq(&mut self, field: &str) -> R<&'a [u8]> {
+    pub fn u8_seq(&mut self, field: &str) -> R<&'a [u8]> {
         let n = self.seq_len(1, field)?;
         self.take(n, field)
     }

@@ -94,7 +94,6 @@ pub(crate) fn encode_segment_frame(f: &Frame) -> Result<Vec<u8>, String> {
                 + s.feature.len() * 4
                 + s.label.len()
                 + s.caption.len()
-                + s.truth_object_ids.len() * 4
         })
         .sum::<usize>()
         + 160;
@@ -118,8 +117,6 @@ pub(crate) fn encode_segment_frame(f: &Frame) -> Result<Vec<u8>, String> {
         w.f32(s.confidence);
         w.f32_array(&s.mask_centroid_px);
         w.u32(s.mask_area_px);
-        w.u32_seq(&s.truth_object_ids)
-            .map_err(too_long("segment truth_object_ids"))?;
     }
     Ok(w.into_bytes())
 }
@@ -133,10 +130,10 @@ pub(crate) struct SegmentFramePart {
     pub(crate) segments: Vec<Segment>,
 }
 
-/// The fewest bytes one encoded `Segment` takes (5 lengths, 2 strings' NULs, 4 scalars + 2).
-const MIN_SEGMENT_BYTES: usize = 5 * 4 + 2 + 4 * 4;
+/// The fewest bytes one encoded `Segment` takes (4 lengths, 2 strings' NULs, 4 scalars).
+const MIN_SEGMENT_BYTES: usize = 4 * 4 + 2 + 4 * 4;
 /// The fewest bytes one encoded `Detection` takes.
-const MIN_DETECTION_BYTES: usize = 4 + 1 + 4 + 4 + 1 + 4 + 4 + 8;
+const MIN_DETECTION_BYTES: usize = 4 + 1 + 4 + 4 + 1 + 4 + 4;
 
 pub(crate) fn decode_segment_frame(data: &[u8]) -> Result<SegmentFramePart, CdrError> {
     let mut r = CdrReader::new(data)?;
@@ -162,7 +159,6 @@ pub(crate) fn decode_segment_frame(data: &[u8]) -> Result<SegmentFramePart, CdrE
             confidence: r.f32("segments[].confidence")?,
             mask_centroid_px: r.f32_array::<2>("segments[].mask_centroid_px")?,
             mask_area_px: r.u32("segments[].mask_area_px")?,
-            truth_object_ids: r.u32_seq("segments[].truth_object_ids")?,
         });
     }
     r.finish()?;
@@ -299,7 +295,6 @@ pub(crate) fn encode_detections(f: &Frame) -> Result<Vec<u8>, String> {
         w.f32_seq(&d.feature)
             .map_err(too_long("detection feature"))?;
         w.f32(d.confidence);
-        w.i64(d.truth_object_id.map_or(-1, i64::from));
     }
     Ok(w.into_bytes())
 }
@@ -328,21 +323,12 @@ pub(crate) fn decode_detections(data: &[u8]) -> Result<DetectionsPart, CdrError>
         let label = r.string("detections[].label")?;
         let feature = r.f32_seq("detections[].feature")?;
         let confidence = r.f32("detections[].confidence")?;
-        let truth = r.i64("detections[].truth_object_id")?;
-        let truth_object_id = match truth {
-            -1 => None,
-            t => Some(u32::try_from(t).map_err(|_| CdrError {
-                offset: 4,
-                what: format!("detections[].truth_object_id {t} is neither -1 nor a u32 id"),
-            })?),
-        };
         detections.push(Detection {
             bearing_rad,
             range_m: has_range.then_some(range_m),
             label,
             feature,
             confidence,
-            truth_object_id,
         });
     }
     r.finish()?;

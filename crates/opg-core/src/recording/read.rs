@@ -38,6 +38,29 @@ pub fn read_recording(path: &Path) -> Result<Recording, RecordingError> {
     RecordingReader::open(path)?.read_all()
 }
 
+/// The messages of a frame's extra channels (those asked for with
+/// [`RecordingReader::read_extras`]): topic → the CDR message (encapsulation header included).
+pub type FrameExtras = BTreeMap<String, Vec<u8>>;
+
+/// Reads the recording at `path` whole, with the messages of the extra channels `topics`
+/// (see [`RecordingReader::read_extras`]): one [`FrameExtras`] per frame, in frame order.
+pub fn read_recording_with_extras(
+    path: &Path,
+    topics: &[&str],
+) -> Result<(Recording, Vec<FrameExtras>), RecordingError> {
+    let mut r = RecordingReader::open(path)?;
+    r.read_extras(topics.iter().copied());
+    let mut frames = Vec::new();
+    let mut extras = Vec::new();
+    while let Some(next) = r.next_with_extras() {
+        let (f, x) = next?;
+        frames.push(f);
+        extras.push(x);
+    }
+    let meta = r.meta().clone();
+    Ok((Recording { meta, frames }, extras))
+}
+
 /// The part of the recording a topic carries.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Part {
@@ -46,6 +69,17 @@ enum Part {
     Segments,
     Structure,
     Detections,
+    /// An extra channel asked for: its index in `extra_topics`.
+    Extra(usize),
+}
+
+/// What a channel carries.
+#[derive(Clone, Debug)]
+enum Channel {
+    /// A topic of the format.
+    Format(Part),
+    /// Any other topic (ignored unless asked for as an extra).
+    Other(String),
 }
 
 impl Part {
@@ -67,6 +101,7 @@ impl Part {
             Part::Segments => TOPIC_SEGMENTS,
             Part::Structure => TOPIC_STRUCTURE,
             Part::Detections => TOPIC_DETECTIONS,
+            Part::Extra(_) => "an extra channel",
         }
     }
 }
@@ -77,6 +112,7 @@ enum Decoded {
     Segments(SegmentFramePart),
     Structure(u64, Vec<[f32; 3]>),
     Detections(DetectionsPart),
+    Extra(Vec<u8>),
 }
 
 /// The messages of one frame collected so far.
@@ -87,6 +123,7 @@ struct Partial {
     segments: Option<SegmentFramePart>,
     structure: Option<(u64, Vec<[f32; 3]>)>,
     detections: Option<DetectionsPart>,
+    extras: FrameExtras,
 }
 
 /// Streams the frames of a recording in order, holding one frame at a time.
@@ -103,8 +140,10 @@ pub struct RecordingReader<R: Read> {
     meta: Option<RecordingMeta>,
     /// Schema id → (name, encoding).
     schemas: BTreeMap<u16, (String, String)>,
-    /// Channel id → the part it carries (`None`: a topic this reader ignores).
-    channels: BTreeMap<u16, Option<Part>>,
+    /// Channel id → what it carries.
+    channels: BTreeMap<u16, Channel>,
+    /// The extra topics whose messages are kept (see [`RecordingReader::read_extras`]).
+    extra_topics: Vec<String>,
     /// The frame being assembled.
     current: Option<(u32, Partial)>,
     /// The index of the last frame handed out.
@@ -163,6 +202,7 @@ impl<R: Read> RecordingReader<R> {
             meta: None,
             schemas: BTreeMap::new(),
             channels: BTreeMap::new(),
+            extra_topics: Vec::new(),
             current: None,
             last_done: None,
             lookahead: None,
@@ -190,6 +230,33 @@ impl<R: Read> RecordingReader<R> {
     pub fn meta(&self) -> &RecordingMeta {
         // Set by the constructor before it returns.
         self.meta.as_ref().unwrap_or(&EMPTY_META)
+    }
+
+    /// Also keeps the messages of `topics` (extra channels, not the format's: a producer's own,
+    /// such as the simulator's ground truth), one message per frame at most, handed out by
+    /// [`RecordingReader::next_with_extras`]. A topic absent from the file gives no messages.
+    pub fn read_extras<S: Into<String>>(&mut self, topics: impl IntoIterator<Item = S>) {
+        for t in topics {
+            let t = t.into();
+            if !self.extra_topics.contains(&t) {
+                self.extra_topics.push(t);
+            }
+        }
+    }
+
+    /// The next frame with its extra channels' messages (see [`RecordingReader::read_extras`]);
+    /// `None` at the end and after an error.
+    pub fn next_with_extras(&mut self) -> Option<Result<(Frame, FrameExtras), RecordingError>> {
+        if self.failed {
+            return None;
+        }
+        match self.next_frame() {
+            Ok(f) => f.map(Ok),
+            Err(e) => {
+                self.failed = true;
+                Some(Err(e))
+            }
+        }
     }
 
     /// Reads all remaining frames.
@@ -223,6 +290,7 @@ impl<R: Read> RecordingReader<R> {
             meta,
             schemas,
             channels,
+            extra_topics,
             ..
         } = self;
         let mcap_err = |consumed: u64, source: mcap::McapError| RecordingError::Mcap {
@@ -267,7 +335,7 @@ impl<R: Read> RecordingReader<R> {
                 }
                 Record::Channel(ch) => {
                     let Some(part) = Part::of_topic(&ch.topic) else {
-                        channels.insert(ch.id, None);
+                        channels.insert(ch.id, Channel::Other(ch.topic));
                         continue;
                     };
                     let expected = schema_of_topic(&ch.topic).unwrap_or_default();
@@ -292,7 +360,7 @@ impl<R: Read> RecordingReader<R> {
                             expected_schema: expected,
                         });
                     }
-                    channels.insert(ch.id, Some(part));
+                    channels.insert(ch.id, Channel::Format(part));
                 }
                 Record::Metadata(m) if m.name == METADATA_NAME => {
                     if meta.is_some() {
@@ -312,8 +380,19 @@ impl<R: Read> RecordingReader<R> {
                 }
                 Record::Message { header, data } => {
                     let part = match channels.get(&header.channel_id) {
-                        Some(Some(p)) => *p,
-                        Some(None) => continue,
+                        Some(Channel::Format(p)) => *p,
+                        Some(Channel::Other(topic)) => {
+                            match extra_topics.iter().position(|t| t == topic) {
+                                Some(i) if meta.is_some() => {
+                                    return Ok(Step::Message(
+                                        header.sequence,
+                                        Part::Extra(i),
+                                        Decoded::Extra(data.into_owned()),
+                                    ));
+                                }
+                                _ => continue,
+                            }
+                        }
                         None => {
                             return Err(mcap_err(
                                 *consumed,
@@ -349,7 +428,8 @@ impl<R: Read> RecordingReader<R> {
         seq: u32,
         part: Part,
         decoded: Decoded,
-    ) -> Result<Option<Frame>, RecordingError> {
+    ) -> Result<Option<(Frame, FrameExtras)>, RecordingError> {
+        let topic = self.topic_name(part);
         match &self.current {
             Some((index, _)) if seq == *index => {}
             Some((index, _)) if seq > *index => {
@@ -361,8 +441,7 @@ impl<R: Read> RecordingReader<R> {
                 return Err(self.assembly_err(
                     seq,
                     format!(
-                        "a message on {} arrives while frame {index} is being read; frames must be contiguous and in increasing index order",
-                        part.topic()
+                        "a message on {topic} arrives while frame {index} is being read; frames must be contiguous and in increasing index order"
                     ),
                 ));
             }
@@ -371,8 +450,7 @@ impl<R: Read> RecordingReader<R> {
                     return Err(self.assembly_err(
                         seq,
                         format!(
-                            "a message on {} arrives after frame {done}; frames must be contiguous and in increasing index order",
-                            part.topic()
+                            "a message on {topic} arrives after frame {done}; frames must be contiguous and in increasing index order"
                         ),
                     ));
                 }
@@ -386,7 +464,7 @@ impl<R: Read> RecordingReader<R> {
         let dup = || RecordingError::FrameAssembly {
             file: file.clone(),
             frame: seq,
-            what: format!("more than one message on {}", part.topic()),
+            what: format!("more than one message on {topic}"),
         };
         match (part, decoded) {
             (Part::Odom, Decoded::Pose(t, q)) if p.odom.is_none() => p.odom = Some((t, q)),
@@ -398,13 +476,25 @@ impl<R: Read> RecordingReader<R> {
             (Part::Detections, Decoded::Detections(d)) if p.detections.is_none() => {
                 p.detections = Some(d)
             }
+            (Part::Extra(_), Decoded::Extra(bytes)) if !p.extras.contains_key(&topic) => {
+                p.extras.insert(topic, bytes);
+            }
             _ => return Err(dup()),
         }
         Ok(None)
     }
 
-    /// Checks the current frame for completeness and consistency and turns it into a [`Frame`].
-    fn finish_current(&mut self, index: u32) -> Result<Frame, RecordingError> {
+    /// The topic of `part`, for messages.
+    fn topic_name(&self, part: Part) -> String {
+        match part {
+            Part::Extra(i) => self.extra_topics.get(i).cloned().unwrap_or_default(),
+            p => p.topic().to_string(),
+        }
+    }
+
+    /// Checks the current frame for completeness and consistency and turns it into a [`Frame`]
+    /// (with its extras).
+    fn finish_current(&mut self, index: u32) -> Result<(Frame, FrameExtras), RecordingError> {
         let Some((_, p)) = self.current.take() else {
             return Err(self.assembly_err(index, "no messages".into()));
         };
@@ -466,10 +556,10 @@ impl<R: Read> RecordingReader<R> {
             ));
         }
         self.last_done = Some(index);
-        Ok(frame)
+        Ok((frame, p.extras))
     }
 
-    fn next_frame(&mut self) -> Result<Option<Frame>, RecordingError> {
+    fn next_frame(&mut self) -> Result<Option<(Frame, FrameExtras)>, RecordingError> {
         if let Some((seq, part, decoded)) = self.lookahead.take()
             && let Some(f) = self.add(seq, part, decoded)?
         {
@@ -509,16 +599,7 @@ impl<R: Read> Iterator for RecordingReader<R> {
 
     /// The next frame; after an error, `None`.
     fn next(&mut self) -> Option<Self::Item> {
-        if self.failed {
-            return None;
-        }
-        match self.next_frame() {
-            Ok(f) => f.map(Ok),
-            Err(e) => {
-                self.failed = true;
-                Some(Err(e))
-            }
-        }
+        self.next_with_extras().map(|r| r.map(|(f, _)| f))
     }
 }
 
@@ -542,6 +623,7 @@ fn decode(part: Part, data: &[u8]) -> Result<Decoded, CdrError> {
             Decoded::Structure(t, s)
         }
         Part::Detections => Decoded::Detections(codec::decode_detections(data)?),
+        Part::Extra(_) => Decoded::Extra(data.to_vec()),
     })
 }
 

@@ -19,7 +19,7 @@ pub const TOPIC_DETECTIONS: &str = "/opg/detections";
 /// The name of the MCAP metadata record that describes the recording.
 pub const METADATA_NAME: &str = "opg.recording";
 /// The recording format version written into the metadata (`format_version`).
-pub const FORMAT_VERSION: &str = "1";
+pub const FORMAT_VERSION: &str = "2";
 
 /// The MCAP profile of the file (ROS 2 messages).
 pub(crate) const PROFILE: &str = "ros2";
@@ -68,7 +68,14 @@ const PANORAMIC_DETECTIONS_DEF: Def = msg!("opg_msgs", "PanoramicDetections");
 const SEPARATOR: &str =
     "================================================================================\n";
 
-fn compose(main: Def, deps: &[Def]) -> String {
+/// A `ros2msg` schema: the `main` definition `(name, text)`, then each dependency after the
+/// separator line and `MSG: pkg/Name` that rosbag2 and `mcap-ros2-support` expect (names in the
+/// `pkg/Name` form, without `msg/`). For the schema text of an [`super::ExtraChannel`].
+pub fn ros2msg_schema(main: (&str, &str), deps: &[(&str, &str)]) -> String {
+    compose(main, deps)
+}
+
+fn compose(main: (&str, &str), deps: &[(&str, &str)]) -> String {
     let mut s = String::from(main.1);
     for (name, text) in deps {
         if !s.ends_with('\n') {

@@ -7,10 +7,25 @@ use std::path::Path;
 use mcap::records::MessageHeader;
 use serde::{Deserialize, Serialize};
 
+use super::cdr::CdrReader;
 use super::codec;
 use super::error::RecordingError;
 use super::schema::{self, *};
 use super::{Frame, RecordingMeta};
+
+/// A channel that a producer adds to the format's (docs/recording-format.md, "Extra
+/// channels"): one message per frame at most, ROS 2 flavoured like the rest (`ros2msg` schema,
+/// little-endian CDR messages), read back by [`super::RecordingReader::read_extras`].
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ExtraChannel {
+    /// The topic, e.g. `/opg/sim/truth`; not one of the format's.
+    pub topic: String,
+    /// The schema's name, e.g. `opg_sim_msgs/msg/FrameTruth`.
+    pub schema_name: String,
+    /// The `ros2msg` schema text: the definition, then its dependencies (see
+    /// [`super::ros2msg_schema`]).
+    pub schema_text: String,
+}
 
 /// Chunk compression.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -72,8 +87,10 @@ pub struct RecordingWriter<W: Write + Seek> {
     mcap: mcap::Writer<W>,
     file: String,
     feature_dim: u32,
-    schemas: BTreeMap<&'static str, u16>,
-    channels: BTreeMap<&'static str, u16>,
+    /// Schema name → id.
+    schemas: BTreeMap<String, u16>,
+    /// Topic → (channel id, the extra channel it was registered with; `None` for the format's).
+    channels: BTreeMap<String, (u16, Option<ExtraChannel>)>,
     last: Option<(u32, u64)>,
     summary: RecordingSummary,
 }
@@ -157,35 +174,59 @@ impl<W: Write + Seek> RecordingWriter<W> {
         move |source| RecordingError::Write { file, source }
     }
 
-    /// The channel of `topic`, registered (with its schema) on first use so that a recording
-    /// without, say, ground truth has no empty truth channel.
+    /// The id of schema `name`, registered with `text` on first use.
+    fn schema(&mut self, name: &str, text: &str) -> Result<u16, RecordingError> {
+        if let Some(&id) = self.schemas.get(name) {
+            return Ok(id);
+        }
+        let id = self
+            .mcap
+            .add_schema(name, SCHEMA_ENCODING, text.as_bytes())
+            .map_err(self.write_err())?;
+        self.schemas.insert(name.to_string(), id);
+        Ok(id)
+    }
+
+    /// The channel of the format's `topic`, registered (with its schema) on first use so that a
+    /// recording without, say, ground truth has no empty truth channel.
     fn channel(&mut self, topic: &'static str) -> Result<u16, RecordingError> {
-        if let Some(&id) = self.channels.get(topic) {
+        if let Some(&(id, _)) = self.channels.get(topic) {
             return Ok(id);
         }
         let schema_name = schema::schema_of_topic(topic).unwrap_or_default();
-        let schema_id = match self.schemas.get(schema_name) {
-            Some(&id) => id,
-            None => {
-                let text = schema::schema_text(schema_name).unwrap_or_default();
-                let id = self
-                    .mcap
-                    .add_schema(schema_name, SCHEMA_ENCODING, text.as_bytes())
-                    .map_err(self.write_err())?;
-                self.schemas.insert(schema_name, id);
-                id
-            }
-        };
+        let text = schema::schema_text(schema_name).unwrap_or_default();
+        let schema_id = self.schema(schema_name, &text)?;
         let id = self
             .mcap
             .add_channel(schema_id, topic, MESSAGE_ENCODING, &BTreeMap::new())
             .map_err(self.write_err())?;
-        self.channels.insert(topic, id);
+        self.channels.insert(topic.to_string(), (id, None));
         Ok(id)
     }
 
-    fn put(&mut self, topic: &'static str, f: &Frame, data: &[u8]) -> Result<(), RecordingError> {
-        let channel_id = self.channel(topic)?;
+    /// The channel of an extra channel, registered on first use (checked before: its topic is
+    /// not the format's and it keeps one schema).
+    fn extra_channel(&mut self, ch: &ExtraChannel) -> Result<u16, RecordingError> {
+        if let Some(&(id, _)) = self.channels.get(&ch.topic) {
+            return Ok(id);
+        }
+        let schema_id = self.schema(&ch.schema_name, &ch.schema_text)?;
+        let id = self
+            .mcap
+            .add_channel(schema_id, &ch.topic, MESSAGE_ENCODING, &BTreeMap::new())
+            .map_err(self.write_err())?;
+        self.channels
+            .insert(ch.topic.clone(), (id, Some(ch.clone())));
+        Ok(id)
+    }
+
+    fn put(
+        &mut self,
+        channel_id: u16,
+        topic: &str,
+        f: &Frame,
+        data: &[u8],
+    ) -> Result<(), RecordingError> {
         let header = MessageHeader {
             channel_id,
             // The sequence number is the frame index on every channel: it is what ties the
@@ -205,9 +246,80 @@ impl<W: Write + Seek> RecordingWriter<W> {
         Ok(())
     }
 
+    fn put_format(
+        &mut self,
+        topic: &'static str,
+        f: &Frame,
+        data: &[u8],
+    ) -> Result<(), RecordingError> {
+        let id = self.channel(topic)?;
+        self.put(id, topic, f, data)
+    }
+
+    /// Why `extras` cannot go with a frame: a topic of the format, one topic twice, a topic
+    /// registered earlier with another schema, a schema whose name or text differs from an
+    /// earlier one of that name, or a message that is not little-endian CDR.
+    fn check_extras(&self, extras: &[(&ExtraChannel, &[u8])]) -> Result<(), String> {
+        for (i, (ch, data)) in extras.iter().enumerate() {
+            if schema::schema_of_topic(&ch.topic).is_some() {
+                return Err(format!(
+                    "extra channel {} is a topic of the format",
+                    ch.topic
+                ));
+            }
+            if ch.topic.is_empty() || ch.schema_name.is_empty() {
+                return Err("an extra channel has an empty topic or schema name".into());
+            }
+            if extras[..i].iter().any(|(c, _)| c.topic == ch.topic) {
+                return Err(format!(
+                    "extra channel {} appears twice in one frame",
+                    ch.topic
+                ));
+            }
+            if let Some((_, Some(earlier))) = self.channels.get(&ch.topic)
+                && earlier != *ch
+            {
+                return Err(format!(
+                    "extra channel {} was registered with schema {}; it cannot change",
+                    ch.topic, earlier.schema_name
+                ));
+            }
+            let same_name_other_text = self.channels.values().any(|(_, c)| {
+                c.as_ref().is_some_and(|c| {
+                    c.schema_name == ch.schema_name && c.schema_text != ch.schema_text
+                })
+            });
+            if same_name_other_text || schema::schema_text(&ch.schema_name).is_some() {
+                return Err(format!(
+                    "extra channel {}: schema name {} is already used for another definition",
+                    ch.topic, ch.schema_name
+                ));
+            }
+            CdrReader::new(data).map_err(|e| format!("extra channel {}: {}", ch.topic, e.what))?;
+        }
+        Ok(())
+    }
+
     /// Checks and writes one frame: the poses, the segments, the structure points and the
     /// detections, each as one message whose sequence number is `frame.index`.
     pub fn write_frame(&mut self, frame: &Frame) -> Result<(), RecordingError> {
+        self.write_frame_with_extras(frame, &[])
+    }
+
+    /// [`RecordingWriter::write_frame`], followed by one message on each extra channel (a
+    /// producer's own data about the frame, e.g. the simulator's ground truth): `(channel, CDR
+    /// message)`, with the frame's sequence number and stamp. A channel is registered the first
+    /// time it is used. Everything is checked before anything of the frame is written.
+    ///
+    /// # Errors
+    /// [`RecordingError::InvalidFrame`] for an invalid frame, an extra channel on a topic of the
+    /// format, one topic twice, a channel whose schema differs from its earlier messages', or a
+    /// message without the little-endian CDR header; [`RecordingError::Write`] when writing fails.
+    pub fn write_frame_with_extras(
+        &mut self,
+        frame: &Frame,
+        extras: &[(&ExtraChannel, &[u8])],
+    ) -> Result<(), RecordingError> {
         let invalid = |what: String| RecordingError::InvalidFrame {
             file: self.file.clone(),
             frame: frame.index,
@@ -227,6 +339,7 @@ impl<W: Write + Seek> RecordingWriter<W> {
             }
         }
         codec::validate_frame(frame, self.feature_dim).map_err(invalid)?;
+        self.check_extras(extras).map_err(invalid)?;
         // Encode everything first so that an error leaves no partial frame behind.
         let odom =
             codec::encode_pose_stamped(frame.stamp_ns, FRAME_ODOM, &frame.world_from_base_odom)
@@ -241,13 +354,17 @@ impl<W: Write + Seek> RecordingWriter<W> {
         let structure = codec::encode_structure(frame).map_err(invalid)?;
         let detections = codec::encode_detections(frame).map_err(invalid)?;
 
-        self.put(TOPIC_POSE_ODOM, frame, &odom)?;
+        self.put_format(TOPIC_POSE_ODOM, frame, &odom)?;
         if let Some(truth) = &truth {
-            self.put(TOPIC_POSE_TRUTH, frame, truth)?;
+            self.put_format(TOPIC_POSE_TRUTH, frame, truth)?;
         }
-        self.put(TOPIC_SEGMENTS, frame, &segments)?;
-        self.put(TOPIC_STRUCTURE, frame, &structure)?;
-        self.put(TOPIC_DETECTIONS, frame, &detections)?;
+        self.put_format(TOPIC_SEGMENTS, frame, &segments)?;
+        self.put_format(TOPIC_STRUCTURE, frame, &structure)?;
+        self.put_format(TOPIC_DETECTIONS, frame, &detections)?;
+        for (ch, data) in extras {
+            let id = self.extra_channel(ch)?;
+            self.put(id, &ch.topic, frame, data)?;
+        }
 
         let s = &mut self.summary;
         s.frames += 1;
@@ -294,15 +411,32 @@ pub fn write_recording_file(
     frames: impl IntoIterator<Item = Frame>,
     opts: &WriteOptions,
 ) -> Result<RecordingSummary, RecordingError> {
+    write_recording_file_with(path, meta, opts, |writer| {
+        for f in frames {
+            writer.write_frame(&f)?;
+        }
+        Ok(())
+    })
+}
+
+/// Writes a recording to `path` atomically, like [`write_recording_file`], with the frames
+/// written by `fill` (e.g. through [`RecordingWriter::write_frame_with_extras`]); the writer is
+/// finished afterwards. When `fill` or finishing fails, nothing is left at `path`.
+pub fn write_recording_file_with(
+    path: &Path,
+    meta: &RecordingMeta,
+    opts: &WriteOptions,
+    fill: impl FnOnce(
+        &mut RecordingWriter<&mut std::io::BufWriter<&mut std::fs::File>>,
+    ) -> Result<(), RecordingError>,
+) -> Result<RecordingSummary, RecordingError> {
     let file = path.display().to_string();
     let mut failure: Option<RecordingError> = None;
     let mut summary = None;
     let result = crate::atomic::write_atomic_with(path, |w| {
         let run = || -> Result<RecordingSummary, RecordingError> {
             let mut writer = RecordingWriter::with_file_name(w, meta, opts, file.clone())?;
-            for f in frames {
-                writer.write_frame(&f)?;
-            }
+            fill(&mut writer)?;
             writer.finish()
         };
         match run() {

@@ -8,6 +8,7 @@ use super::{
     ConfidenceModel, FeatureModel, Occluders, SensorError, chance, check_positive,
     check_probability, check_range, check_sigma, gaussian,
 };
+use crate::truth::SimSegment;
 use crate::world::{Object, Scene};
 use nalgebra::{Isometry3, Point3, Vector3};
 use opg_core::recording::{CameraIntrinsics, Segment};
@@ -144,8 +145,8 @@ struct Face {
 /// `scene`; `rng` — the frame's generator.
 ///
 /// # Returns
-/// Segments ordered by their smallest truth id, halves of a split in order; points in the
-/// camera frame.
+/// Segments with their truth, ordered by their smallest truth id, halves of a split in order;
+/// points in the camera frame.
 ///
 /// # Complexity
 /// O(n·(w + d) + P) for n objects, w occluders, feature dimension d, P points.
@@ -157,7 +158,7 @@ pub fn camera_segments(
     intrinsics: &CameraIntrinsics,
     cfg: &CameraConfig,
     rng: &mut ChaCha8Rng,
-) -> Vec<Segment> {
+) -> Vec<SimSegment> {
     let mut objects: Vec<&Object> = scene.objects.iter().collect();
     objects.sort_by_key(|o| o.id);
     let mut raws: BTreeMap<u32, Raw> = BTreeMap::new();
@@ -456,14 +457,14 @@ fn over_segment(raw: Raw, features: &FeatureModel, rng: &mut ChaCha8Rng) -> Vec<
 }
 
 /// The output segment: f32 points, mask centroid = mean pixel, area clamped to the image.
-fn finish(r: Raw, k: &CameraIntrinsics) -> Segment {
+fn finish(r: Raw, k: &CameraIntrinsics) -> SimSegment {
     let n = r.pixels.len().max(1) as f64;
     let (su, sv) = r
         .pixels
         .iter()
         .fold((0.0, 0.0), |(a, b), p| (a + p[0], b + p[1]));
     let image_px = f64::from(k.width) * f64::from(k.height);
-    Segment {
+    let segment = Segment {
         points_in_camera: r
             .points
             .iter()
@@ -475,6 +476,9 @@ fn finish(r: Raw, k: &CameraIntrinsics) -> Segment {
         confidence: r.confidence,
         mask_centroid_px: [(su / n) as f32, (sv / n) as f32],
         mask_area_px: r.area_px.round().clamp(0.0, image_px) as u32,
-        truth_object_ids: r.object_ids,
+    };
+    SimSegment {
+        segment,
+        object_ids: r.object_ids,
     }
 }

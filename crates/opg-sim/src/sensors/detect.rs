@@ -5,6 +5,7 @@ use super::{
     ConfidenceModel, FeatureModel, Occluders, SensorError, chance, check_positive,
     check_probability, check_range, check_sigma, gaussian,
 };
+use crate::truth::SimDetection;
 use crate::world::{Object, Scene};
 use nalgebra::Point2;
 use opg_core::geometry::{Pose2, wrap_angle};
@@ -97,7 +98,7 @@ impl DetectionConfig {
 /// Gaussian noise (wrapped to (−π, π]), the range (if reported) `range·(1 + σ·N)`, and the
 /// feature is a fresh view feature. False detections (Poisson count) are added with uniform
 /// bearing in the field of view, uniform range, a random candidate label with a matching
-/// hallucinated feature, low confidence and `truth_object_id = None`.
+/// hallucinated feature, low confidence and no truth object.
 ///
 /// # Arguments
 /// `features` must be built from `scene` (objects it does not know are skipped); `rng` — the
@@ -115,23 +116,20 @@ pub fn detect(
     pose: Pose2,
     cfg: &DetectionConfig,
     rng: &mut ChaCha8Rng,
-) -> Vec<Detection> {
+) -> Vec<SimDetection> {
     let mut objects: Vec<&Object> = scene.objects.iter().collect();
     objects.sort_by_key(|o| o.id);
-    let mut out: Vec<Detection> = objects
+    let mut out: Vec<SimDetection> = objects
         .into_iter()
         .filter_map(|o| detect_object(o, occluders, features, pose, cfg, rng))
         .collect();
     out.extend(false_detections(features, cfg, rng));
     out.sort_by(|a, b| {
-        a.bearing_rad
-            .total_cmp(&b.bearing_rad)
-            .then(
-                a.truth_object_id
-                    .is_none()
-                    .cmp(&b.truth_object_id.is_none()),
-            )
-            .then(a.truth_object_id.cmp(&b.truth_object_id))
+        a.detection
+            .bearing_rad
+            .total_cmp(&b.detection.bearing_rad)
+            .then(a.object_id.is_none().cmp(&b.object_id.is_none()))
+            .then(a.object_id.cmp(&b.object_id))
     });
     out
 }
@@ -144,7 +142,7 @@ fn detect_object(
     pose: Pose2,
     cfg: &DetectionConfig,
     rng: &mut ChaCha8Rng,
-) -> Option<Detection> {
+) -> Option<SimDetection> {
     let centre = [o.center[0], o.center[1]];
     let (bearing, range) = pose.bearing_range_to(Point2::new(centre[0], centre[1]));
     let category = features.object_category(o.id)?;
@@ -162,13 +160,15 @@ fn detect_object(
         .then(|| (range * (1.0 + cfg.range_sigma_fraction * gaussian(rng))).max(0.0) as f32);
     let feature = features.view_feature(o.id, rng)?;
     let confidence = cfg.confidence.sample(range, cfg.max_range_m, rng);
-    Some(Detection {
-        bearing_rad: bearing_rad as f32,
-        range_m,
-        label,
-        feature,
-        confidence,
-        truth_object_id: Some(o.id),
+    Some(SimDetection {
+        detection: Detection {
+            bearing_rad: bearing_rad as f32,
+            range_m,
+            label,
+            feature,
+            confidence,
+        },
+        object_id: Some(o.id),
     })
 }
 
@@ -177,7 +177,7 @@ fn false_detections(
     features: &FeatureModel,
     cfg: &DetectionConfig,
     rng: &mut ChaCha8Rng,
-) -> Vec<Detection> {
+) -> Vec<SimDetection> {
     let cands = features.candidate_categories();
     if cfg.false_per_frame <= 0.0 || cands.is_empty() {
         return Vec::new();
@@ -194,13 +194,15 @@ fn false_detections(
             let label = cands[rng.random_range(0..cands.len())].clone();
             let feature = features.hallucinated_feature(&label, rng)?;
             let confidence = (rng.random::<f64>() * cfg.false_confidence_max) as f32;
-            Some(Detection {
-                bearing_rad: bearing as f32,
-                range_m: cfg.report_range.then_some(range as f32),
-                label,
-                feature,
-                confidence,
-                truth_object_id: None,
+            Some(SimDetection {
+                detection: Detection {
+                    bearing_rad: bearing as f32,
+                    range_m: cfg.report_range.then_some(range as f32),
+                    label,
+                    feature,
+                    confidence,
+                },
+                object_id: None,
             })
         })
         .collect()

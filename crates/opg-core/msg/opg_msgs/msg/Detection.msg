@@ -9,6 +9,3 @@ string label
 float32[] feature
 # Detection confidence in [0, 1].
 float32 confidence
-# Simulator ground truth: the detected scene object, -1 for a false detection or a real
-# recording. The mapper never reads it.
-int64 truth_object_id

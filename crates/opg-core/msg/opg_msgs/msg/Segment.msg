@@ -11,6 +11,3 @@ float32 confidence
 # Mask centroid [u, v] (px) and area (px).
 float32[2] mask_centroid_px
 uint32 mask_area_px
-# Simulator ground truth: scene objects whose surface produced the points. Empty in real
-# recordings; the mapper never reads it, only the evaluation does.
-uint32[] truth_object_ids
