@@ -18,4 +18,5 @@ pub mod record_rgbd;
 pub mod robot;
 pub mod sensors;
 pub mod trajectory;
+pub mod truth;
 pub mod world;
