@@ -277,3 +277,34 @@ fn refuses_a_folder_that_is_not_empty_and_replaces_only_its_own() {
     assert!(e.contains("13.107"), "{e}");
     assert!(!fresh.exists());
 }
+
+#[test]
+fn needs_an_output_and_a_usable_size() {
+    // Neither -o nor --rgbd: clap's usage error (exit 2) names the missing option.
+    let out = opg()
+        .args(["world", "record"])
+        .arg(repo(SCENE))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("--output"), "{stderr}");
+    let tmp = tempfile::tempdir().unwrap();
+    for bad in ["0x480", "640", "640xlots"] {
+        let out = opg()
+            .args(["world", "record"])
+            .arg(repo(SCENE))
+            .arg("--rgbd")
+            .arg(tmp.path().join("never"))
+            .args(["--rgbd-size", bad])
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{bad}: {stderr}");
+        assert!(
+            stderr.contains("WIDTHxHEIGHT") || stderr.contains("1 to 16384"),
+            "{stderr}"
+        );
+    }
+    assert!(!tmp.path().join("never").exists());
+}
