@@ -188,20 +188,8 @@ use crate::core::query::{EncodeError, ParseError, QueryError};
 use crate::core::recording::RecordingError;
 use crate::core::route::RouteError;
 use crate::core::scene_graph::{OccupancyError, RoomPriorsError, SceneGraphError};
-use crate::eval::EvalError;
-use crate::eval::bench::BenchError;
 use crate::retrieve::RetrieveError;
 use crate::servo::{NavigatorError, ServoError};
-use crate::sim::nav::{NavError, SimNavError};
-use crate::sim::record::RecordError;
-use crate::sim::record_rgbd::RgbdRecordError;
-use crate::sim::robot::RobotError;
-use crate::sim::sensors::SensorError;
-use crate::sim::sensors::rgbd::RgbdError;
-use crate::sim::trajectory::TrajectoryError;
-use crate::sim::world::SceneError;
-use crate::sim::world::generate::GenerateError;
-use crate::sim::world::procthor::ImportError;
 use crate::viz::RenderError;
 
 impl Classify for HookError {
@@ -213,8 +201,7 @@ impl Classify for HookError {
     }
 }
 one_kind!(ErrorKind::FileFormat => EmbeddingError, NodeLinkError, RoomPriorsError, InvalidGraph);
-one_kind!(ErrorKind::Input => ObservationError, ParseError, EncodeError, RouteError, BenchError);
-one_kind!(ErrorKind::Config => GenerateError);
+one_kind!(ErrorKind::Input => ObservationError, ParseError, EncodeError, RouteError);
 
 impl Classify for ContainerError {
     fn kind(&self) -> ErrorKind {
@@ -314,67 +301,6 @@ classify!(RenderError {
     _ => ErrorKind::Input,
 });
 
-classify!(SceneError {
-    SceneError::Io { .. } => ErrorKind::Io,
-    _ => ErrorKind::FileFormat,
-});
-
-impl Classify for ImportError {
-    fn kind(&self) -> ErrorKind {
-        ErrorKind::FileFormat
-    }
-}
-
-classify!(SensorError {
-    SensorError::InvalidConfig { .. } => ErrorKind::Config,
-    _ => ErrorKind::Input,
-});
-
-classify!(RobotError {
-    RobotError::InvalidConfig { .. } => ErrorKind::Config,
-    _ => ErrorKind::Input,
-});
-
-classify!(TrajectoryError {
-    TrajectoryError::Config(_) => ErrorKind::Config,
-    _ => ErrorKind::Input,
-});
-
-classify!(RecordError {
-    RecordError::Sensor(e) => e.kind(),
-    RecordError::Trajectory(e) => e.kind(),
-    RecordError::Recording(e) => e.kind(),
-});
-
-classify!(RgbdError {
-    RgbdError::Config(e) => e.kind(),
-    RgbdError::Scene(e) => e.kind(),
-    _ => ErrorKind::Input,
-});
-
-classify!(RgbdRecordError {
-    RgbdRecordError::Render(e) => e.kind(),
-    RgbdRecordError::Trajectory(e) => e.kind(),
-    RgbdRecordError::DepthRange { .. } | RgbdRecordError::FramePeriod { .. } => ErrorKind::Config,
-    RgbdRecordError::Io { .. } => ErrorKind::Io,
-    _ => ErrorKind::Input,
-});
-
-classify!(NavError {
-    NavError::Sensors(e) => e.kind(),
-    NavError::Robot(e) => e.kind(),
-    NavError::Servo(e) => e.kind(),
-    NavError::Navigator(e) => e.kind(),
-} hooks {
-    NavError::Navigator(e) => e.hook_error(),
-});
-
-classify!(SimNavError {
-    SimNavError::Scene(e) => e.kind(),
-    SimNavError::Graph(_) | SimNavError::Recording { .. } => ErrorKind::FileFormat,
-    _ => ErrorKind::Input,
-});
-
 classify!(ConfigFileError {
     ConfigFileError::Io { .. } => ErrorKind::Io,
     ConfigFileError::Parse { .. } => ErrorKind::Config,
@@ -391,12 +317,6 @@ classify!(PipelineError {
     PipelineError::Map { error, .. } => error.hook_error(),
 });
 
-classify!(EvalError {
-    EvalError::Io { .. } => ErrorKind::Io,
-    EvalError::Scene { .. } => ErrorKind::FileFormat,
-    _ => ErrorKind::Input,
-});
-
 into_error!(
     HookError,
     EmbeddingError,
@@ -407,8 +327,6 @@ into_error!(
     ParseError,
     EncodeError,
     RouteError,
-    BenchError,
-    GenerateError,
     ContainerError,
     FusedError,
     GraphError,
@@ -423,17 +341,6 @@ into_error!(
     ServoError,
     NavigatorError,
     RenderError,
-    SceneError,
-    ImportError,
-    SensorError,
-    RobotError,
-    TrajectoryError,
-    RecordError,
-    RgbdError,
-    RgbdRecordError,
-    NavError,
-    SimNavError,
-    EvalError,
     ConfigFileError,
     PipelineError,
 );
@@ -443,6 +350,11 @@ impl From<std::io::Error> for Error {
         Error::new(ErrorKind::Io, e)
     }
 }
+
+// The simulator's and the evaluation's errors: with the command line (feature `cli`), which
+// brings those crates; the bindings use the facade without them.
+#[cfg(feature = "cli")]
+mod sim;
 
 /// `Result` with [`Error`].
 pub type Result<T, E = Error> = std::result::Result<T, E>;
