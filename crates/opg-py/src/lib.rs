@@ -15,11 +15,10 @@
 //! `extension-module`, which implies it): without it nothing links against Python, so the
 //! workspace's `cargo test` needs no Python library.
 //!
-//! Dependencies: the bindings use the root package `opg` for its one error type
-//! ([`opg::Error`], classified by [`opg::ErrorKind`]), so that every crate error reaches Python
-//! through one conversion. The root package depends on opg-sim and opg-eval, which design.md §2
-//! keeps out of the bindings; the linker drops what the bindings do not call, but the build
-//! compiles them. Moving `Error` into a crate below the simulator would remove that.
+//! Dependencies: the library crates and the root package `opg` without its default feature
+//! `cli`, for its one error type ([`opg::Error`], classified by [`opg::ErrorKind`]), so that
+//! every crate error reaches Python through one conversion; never the simulator or the
+//! evaluation (design.md §2).
 #![deny(missing_docs)]
 
 pub mod pose;
