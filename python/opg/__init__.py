@@ -2,7 +2,8 @@
 
 numpy in and out: lift masks of RGB-D frames to points (``backproject``), map segments into
 objects (``Mapper`` → ``Map``, the ``.fused`` file ``opg map`` writes), build the object–path
-graph (``build`` → ``Graph``, the ``.opg`` file ``opg build`` writes) and query it in text.
+graph (``build`` → ``Graph``, the ``.opg`` file ``opg build`` writes) and query it in text;
+read RGB-D datasets (``opg.datasets``: TUM RGB-D, Replica, ScanNet).
 Hooks (room labeler, caption hook, text encoder) are Python callables. Units and frames:
 metres; camera optical frame x right, y down, z forward; world frame z up.
 
@@ -28,6 +29,7 @@ from ._opg import (
     load_map,
     transform_points,
 )
+from . import datasets
 
 __all__ = [
     "ConfigError",
@@ -43,6 +45,7 @@ __all__ = [
     "backproject",
     "backproject_labels",
     "build",
+    "datasets",
     "load_graph",
     "load_map",
     "transform_points",
