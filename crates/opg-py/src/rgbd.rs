@@ -221,6 +221,9 @@ impl Sampling {
     }
 }
 
+/// The run of mask pixels tested for "none set" at once (see `Lifter::lift_mask`).
+const SKIP_RUN: usize = 64;
+
 /// Per-image lifting tables: `(u − cx)/fx` per sampled column and `(v − cy)/fy` per row.
 struct Lifter<'a, T> {
     depth: DepthImage<'a, T>,
@@ -258,6 +261,34 @@ impl<'a, T: DepthValue> Lifter<'a, T> {
                 z as f32,
             ]
         })
+    }
+
+    /// The points of the sampled pixels set in `mask` (one value per pixel), in raster order.
+    /// At stride 1 runs of [`SKIP_RUN`] unset pixels are passed over by one comparison each
+    /// (a slice of `bool`s compares like bytes), so a mask covering a small part of the image
+    /// costs about `h · w / SKIP_RUN` comparisons plus its own pixels.
+    fn lift_mask(&self, mask: &[bool]) -> Vec<[f32; 3]> {
+        if self.sampling.stride != 1 {
+            return self.lift_where(|i| mask[i]);
+        }
+        const NONE: [bool; SKIP_RUN] = [false; SKIP_RUN];
+        let w = self.depth.width;
+        let mut out = Vec::new();
+        for (iv, row) in mask.chunks_exact(w).enumerate() {
+            let mut runs = row.chunks(SKIP_RUN);
+            let mut start = 0;
+            for run in runs.by_ref() {
+                if run != &NONE[..run.len()] {
+                    for (k, &set) in run.iter().enumerate() {
+                        if set && let Some(p) = self.lift(start + k, iv) {
+                            out.push(p);
+                        }
+                    }
+                }
+                start += run.len();
+            }
+        }
+        out
     }
 
     /// The points of the sampled pixels where `keep(pixel index)` holds, in raster order.
@@ -327,7 +358,7 @@ pub fn backproject_masks<T: DepthValue>(
     }
     Ok(masks
         .par_chunks_exact(pixels)
-        .map(|mask| lifter.lift_where(|i| mask[i]))
+        .map(|mask| lifter.lift_mask(mask))
         .collect())
 }
 
@@ -479,6 +510,23 @@ mod tests {
     }
 
     proptest! {
+        #[test]
+        fn sparse_masks_skipping_empty_runs_match_the_pixel_loop(
+            raw in proptest::collection::vec(0u16..3000, 7 * 150),
+            draw in proptest::collection::vec(0u8..40, 7 * 150),
+        ) {
+            // 150 columns: two full runs of 64 and a partial one per row; ~2.5 % of pixels set.
+            let depth = DepthImage::new(&raw, 7, 150).unwrap();
+            let k = Intrinsics::new(100.0, 100.0, 75.0, 3.0).unwrap();
+            let sampling = Sampling::new(1.0 / 5000.0, f64::INFINITY, 1).unwrap();
+            let mask: Vec<bool> = draw.iter().map(|&d| d == 0).collect();
+            let lifter = Lifter::new(depth, &k, sampling);
+            let fast = lifter.lift_mask(&mask);
+            prop_assert_eq!(&fast, &lifter.lift_where(|i| mask[i]));
+            let set_with_depth = mask.iter().zip(&raw).filter(|(m, r)| **m && **r > 0).count();
+            prop_assert_eq!(fast.len(), set_with_depth);
+        }
+
         #[test]
         fn points_reproject_to_their_pixels(
             fx in 50.0f64..900.0, fy in 50.0f64..900.0, cx in -10.0f64..40.0, cy in -10.0f64..40.0,
