@@ -24,6 +24,7 @@ __all__ = [
     "Graph",
     "build",
     "load_graph",
+    "Navigator",
 ]
 
 __version__: Final[str]
@@ -215,7 +216,42 @@ class Graph:
     def to_bytes(self) -> bytes:
         """The graph file's bytes."""
     @property
-    def rooms(self) -> list[str]:
+    def rooms(self) -> list[dict[str, Any]]:
+        """Rooms in id order: ``id``, ``label``, ``label_score``, ``centroid_xy_m``, ``area_m2``."""
+    @property
+    def objects(self) -> list[dict[str, Any]]:
+        """Objects in id order: ``id``, ``label``, ``caption``, ``centroid``, ``bbox_min``,
+        ``bbox_max``, ``volume_m3``, ``role``, ``room``, ``supporters``, ``goal_node``."""
+    @property
+    def nodes(self) -> list[dict[str, Any]]:
+        """Navigation nodes in id order: ``id``, ``kind``, ``position_xy_m``, ``room``,
+        ``snapshot_keypoints``."""
+    @property
+    def edges(self) -> list[dict[str, Any]]:
+        """Navigation edges sorted by ``(a, b)``: ``a``, ``b``, ``length_m``."""
+    @property
+    def node_positions(self) -> npt.NDArray[np.float64]:
+        """``(N, 2)`` node positions (m, world xy)."""
+    @property
+    def edge_index(self) -> npt.NDArray[np.uint32]:
+        """``(E, 2)`` edge end node ids."""
+    @property
+    def edge_lengths(self) -> npt.NDArray[np.float64]:
+        """``(E,)`` edge lengths (m)."""
+    @property
+    def room_centroids(self) -> npt.NDArray[np.float64]:
+        """``(R, 2)`` room centroids (m, world xy)."""
+    @property
+    def object_centroids(self) -> npt.NDArray[np.float64]:
+        """``(M, 3)`` object centroids (m, world)."""
+    @property
+    def object_boxes(self) -> npt.NDArray[np.float64]:
+        """``(M, 2, 3)`` object boxes ``[min corner, max corner]``."""
+    @property
+    def object_features(self) -> npt.NDArray[np.float32]:
+        """``(M, D)`` object features."""
+    @property
+    def room_labels(self) -> list[str]:
         """Room labels in id order."""
     @property
     def object_labels(self) -> list[str]:
@@ -231,3 +267,58 @@ class Graph:
         encoder: Optional[Callable[[str], Optional[npt.ArrayLike]]] = None,
     ) -> list[dict[str, Any]]:
         """Open-vocabulary object query, best match first."""
+    def route(self, start_node: int, goal_node: int, *, algorithm: str = "astar") -> dict[str, Any]:
+        """The shortest route between two nodes, as ``opg route --json``."""
+    def route_to_object(self, start_node: int, object_id: int, *, algorithm: str = "astar") -> dict[str, Any]:
+        """The shortest route from a node to an object's goal node, as ``opg route --json``."""
+    def localize(self, observation: Union[dict[str, Any], str], top: int = 5) -> list[dict[str, Any]]:
+        """Node localisation of an observation: the matches of ``opg localize --json``."""
+    def to_networkx(self) -> Any:
+        """The graph as a ``networkx.Graph`` (node-link JSON of ``opg export``)."""
+    @staticmethod
+    def from_node_link(doc: Union[dict[str, Any], str]) -> Graph:
+        """Reads a node-link document (``to_node_link``, ``opg export --format json``)."""
+    def to_node_link(self) -> dict[str, Any]:
+        """The node-link document ``opg export --format json`` writes."""
+
+@final
+class Navigator:
+    """Drives a robot along the graph by semantic visual servoing: localise, route, servo."""
+
+    def __new__(cls, graph: Graph, config: Optional[dict[str, Any]] = None) -> Navigator: ...
+    def start_at(self, node: int) -> None:
+        """Starts the next run at a node."""
+    def start_unknown(self) -> None:
+        """Starts the next run by localising."""
+    def set_goal_node(self, node: int) -> int:
+        """Sets the goal node; returns it."""
+    def set_goal_object(self, object_id: int) -> int:
+        """Sets the goal to an object's goal node; returns that node."""
+    def step(
+        self,
+        observation: Union[dict[str, Any], str],
+        odom_delta: Optional[Tuple[float, float, float]] = None,
+        dt: float = 0.1,
+    ) -> dict[str, Any]:
+        """One control step: twist, state, current node, route, events."""
+    @property
+    def goal(self) -> Optional[int]:
+        """The goal node."""
+    @property
+    def current_node(self) -> Optional[int]:
+        """The node the robot is at or last passed."""
+    @property
+    def route(self) -> list[int]:
+        """The current route's nodes."""
+    @property
+    def state(self) -> dict[str, Any]:
+        """The state."""
+    @property
+    def done(self) -> bool:
+        """Whether the run is over."""
+    @property
+    def relocalisations(self) -> int:
+        """Re-localisations in this run."""
+    @property
+    def config(self) -> dict[str, Any]:
+        """The configuration."""

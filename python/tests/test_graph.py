@@ -45,7 +45,7 @@ def test_the_graph_built_from_python_is_byte_identical_to_opg_build(
 
 def test_a_query_finds_the_vase_on_the_tv_stand(fixture_map: Any) -> None:
     g = opg.build(fixture_map)
-    assert g.nav_node_count > 5 and "living room" in g.rooms
+    assert g.nav_node_count > 5 and "living room" in g.room_labels
     hits = g.query("the vase on the tv stand", top=2)
     assert len(hits) == 2 and [h["rank"] for h in hits] == [1, 2]
     best = hits[0]
@@ -62,9 +62,9 @@ def test_a_room_labeler_names_every_room_in_id_order(fixture_map: Any) -> None:
         return f"room {len(seen) - 1}", 0.5
 
     g = opg.build(fixture_map, room_labeler=labeler)
-    assert g.rooms == [f"room {i}" for i in range(len(seen))] and len(seen) > 1
+    assert g.room_labels == [f"room {i}" for i in range(len(seen))] and len(seen) > 1
     assert all(isinstance(x, str) for labels in seen for x in labels)
-    assert opg.build(fixture_map, room_labeler=lambda labels: "room").rooms == ["room"] * len(seen)
+    assert opg.build(fixture_map, room_labeler=lambda labels: "room").room_labels == ["room"] * len(seen)
 
 
 def test_a_failing_hook_is_a_hook_error_caused_by_the_original(fixture_map: Any) -> None:

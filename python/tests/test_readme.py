@@ -15,7 +15,8 @@ README = Path(__file__).resolve().parents[2] / "README.md"
 
 def test_the_readme_example_runs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     section = README.read_text().split("\n## Python\n", 1)[1].split("\n## ", 1)[0]
-    (code,) = re.findall(r"```python\n(.*?)```", section, re.S)
+    # The first Python block is the runnable example (the opg.datasets one needs a dataset).
+    code = re.findall(r"```python\n(.*?)```", section, re.S)[0]
     cwd = os.getcwd()
     os.chdir(tmp_path)
     try:

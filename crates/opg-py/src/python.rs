@@ -6,6 +6,7 @@ mod errors;
 mod graph;
 mod hooks;
 mod mapping;
+mod navigator;
 mod rgbd;
 
 use pyo3::prelude::*;
@@ -19,5 +20,6 @@ fn native_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     rgbd::register(m)?;
     mapping::register(m)?;
     graph::register(m)?;
+    navigator::register(m)?;
     Ok(())
 }

@@ -3,18 +3,24 @@
 //! writes, and queried in text (§IV-A) with the bundled phrase table.
 
 use super::convert::{config_from, to_python};
-use super::errors::OrRaise;
+use super::errors::{Error, OrRaise, input};
 use super::hooks::{PyRoomLabeler, PyTextEncoder};
 use super::mapping::Map;
+use numpy::{PyArray1, PyArray2, PyArrayMethods};
+use opg::retrieve::{GraphLocalizer, LocalizeReport};
 use opg_core::graph::ObjectPathGraph;
 use opg_core::graph::build::{BuildConfig, BuildInput, build_graph_with};
 use opg_core::hooks::Hooks;
+use opg_core::observation::Observation;
 use opg_core::query::{EnglishParser, QueryIndex, QueryOptions, TextEncoder, VocabularyEncoder};
+use opg_core::route::{Algorithm, Goal, Router, Start, plan_route};
 use opg_core::scene_graph::RoomLabeler;
+use opg_core::{NavNodeId, ObjectId};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
+use serde::Serialize;
 use std::path::PathBuf;
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Graph>()?;
@@ -57,7 +63,7 @@ fn build(
     let graph = py
         .detach(|| build_graph_with(BuildInput::from(file), &cfg, &hooks))
         .or_raise()?;
-    Ok(Graph { graph })
+    Ok(Graph::new(graph))
 }
 
 /// Reads a ``.opg`` graph file (``Graph.load``).
@@ -74,6 +80,141 @@ fn load_graph(py: Python<'_>, path: PathBuf) -> PyResult<Graph> {
 #[pyclass(module = "opg", frozen)]
 pub(crate) struct Graph {
     graph: ObjectPathGraph,
+    /// The router, prepared on the first route (O(nodes + edges)).
+    router: OnceLock<Router>,
+    /// The localiser (node descriptors), prepared on the first `localize`.
+    localizer: OnceLock<GraphLocalizer>,
+}
+
+/// One room as `Graph.rooms` gives it.
+#[derive(Serialize)]
+struct RoomRow<'a> {
+    id: u32,
+    label: &'a str,
+    label_score: f32,
+    centroid_xy_m: [f64; 2],
+    area_m2: f64,
+}
+
+/// One object as `Graph.objects` gives it (no feature: `Graph.object_features`).
+#[derive(Serialize)]
+struct ObjectRow<'a> {
+    id: u32,
+    label: &'a str,
+    caption: &'a str,
+    centroid: [f64; 3],
+    bbox_min: [f64; 3],
+    bbox_max: [f64; 3],
+    volume_m3: f64,
+    role: opg_core::scene_graph::model::ObjectRole,
+    room: Option<u32>,
+    supporters: Vec<(u32, opg_core::scene_graph::model::SupportKind)>,
+    goal_node: Option<u32>,
+}
+
+/// One navigation node as `Graph.nodes` gives it (no snapshot).
+#[derive(Serialize)]
+struct NodeRow {
+    id: u32,
+    kind: opg_core::path_graph::NavNodeKind,
+    position_xy_m: [f64; 2],
+    room: Option<u32>,
+    snapshot_keypoints: usize,
+}
+
+/// One edge as `Graph.edges` gives it.
+#[derive(Serialize)]
+struct EdgeRow {
+    a: u32,
+    b: u32,
+    length_m: f64,
+}
+
+/// The search named by `algorithm`.
+fn algorithm(name: &str) -> Result<Algorithm, Error> {
+    match name {
+        "astar" => Ok(Algorithm::AStar),
+        "dijkstra" => Ok(Algorithm::Dijkstra),
+        other => Err(input(format!(
+            "algorithm: {other:?} is not \"astar\" or \"dijkstra\""
+        ))),
+    }
+}
+
+/// `rows × N` values as a `(rows, N)` `float64` array.
+fn table<'py, const N: usize>(
+    py: Python<'py>,
+    rows: impl ExactSizeIterator<Item = [f64; N]>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let n = rows.len();
+    let flat: Vec<f64> = rows.flatten().collect();
+    PyArray1::from_vec(py, flat).reshape([n, N])
+}
+
+/// An observation argument (a dict in the observation format, or its JSON text) as JSON text.
+pub(crate) fn observation_from(py: Python<'_>, obj: &Bound<'_, PyAny>) -> PyResult<String> {
+    if let Ok(t) = obj.extract::<String>() {
+        return Ok(t);
+    }
+    py.import("json")?
+        .call_method1("dumps", (obj,))
+        .map_err(|e| input(format!("observation is not JSON data: {e}")))?
+        .extract()
+}
+
+impl Graph {
+    /// The graph.
+    pub(crate) fn graph(&self) -> &ObjectPathGraph {
+        &self.graph
+    }
+
+    fn new(graph: ObjectPathGraph) -> Graph {
+        Graph {
+            graph,
+            router: OnceLock::new(),
+            localizer: OnceLock::new(),
+        }
+    }
+
+    fn router(&self) -> Result<&Router, Error> {
+        if let Some(r) = self.router.get() {
+            return Ok(r);
+        }
+        let r = Router::new(&self.graph.path).or_raise()?;
+        Ok(self.router.get_or_init(|| r))
+    }
+
+    fn localizer(&self) -> Result<&GraphLocalizer, Error> {
+        if let Some(l) = self.localizer.get() {
+            return Ok(l);
+        }
+        let l =
+            GraphLocalizer::with_defaults(&self.graph.path, self.graph.scene.feature_dim as usize)
+                .or_raise()?;
+        Ok(self.localizer.get_or_init(|| l))
+    }
+
+    fn plan<'py>(
+        &self,
+        py: Python<'py>,
+        from: u32,
+        goal: Goal,
+        algo: &str,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let algo = algorithm(algo)?;
+        let plan = py.detach(|| -> Result<_, Error> {
+            let router = self.router()?;
+            plan_route(
+                &self.graph,
+                router,
+                Start::Node(NavNodeId(from)),
+                goal,
+                algo,
+            )
+            .or_raise()
+        })?;
+        to_python(py, &plan)
+    }
 }
 
 #[pymethods]
@@ -84,9 +225,9 @@ impl Graph {
     ///     FileFormatError: the file is not a valid graph (named). OSError: it cannot be read.
     #[staticmethod]
     fn load(py: Python<'_>, path: PathBuf) -> PyResult<Graph> {
-        Ok(Graph {
-            graph: py.detach(|| ObjectPathGraph::load(&path)).or_raise()?,
-        })
+        Ok(Graph::new(
+            py.detach(|| ObjectPathGraph::load(&path)).or_raise()?,
+        ))
     }
 
     /// Reads a graph file's bytes.
@@ -95,9 +236,7 @@ impl Graph {
     ///     FileFormatError: the bytes are not a valid graph.
     #[staticmethod]
     fn from_bytes(data: &[u8]) -> PyResult<Graph> {
-        Ok(Graph {
-            graph: ObjectPathGraph::from_bytes(data).or_raise()?,
-        })
+        Ok(Graph::new(ObjectPathGraph::from_bytes(data).or_raise()?))
     }
 
     /// Writes the ``.opg`` file atomically.
@@ -113,9 +252,293 @@ impl Graph {
         Ok(PyBytes::new(py, &self.graph.to_bytes().or_raise()?))
     }
 
+    /// Rooms, in id order, each a dict: ``id``, ``label`` (the room type, "" when the labeler
+    /// gave none), ``label_score``, ``centroid_xy_m`` ``[x, y]`` (m, world), ``area_m2``.
+    #[getter]
+    fn rooms<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let rows: Vec<RoomRow<'_>> = self
+            .graph
+            .scene
+            .rooms
+            .iter()
+            .map(|r| RoomRow {
+                id: r.id.0,
+                label: &r.label,
+                label_score: r.label_score,
+                centroid_xy_m: r.centroid_xy_m,
+                area_m2: r.area_m2,
+            })
+            .collect();
+        to_python(py, &rows)
+    }
+
+    /// Objects, in id order, each a dict: ``id``, ``label``, ``caption``, ``centroid``
+    /// ``[x, y, z]``, ``bbox_min``, ``bbox_max`` (m, world), ``volume_m3``, ``role``
+    /// (``"supporter"`` or ``"regular"``), ``room`` (id or None), ``supporters`` (``[id, kind]``
+    /// pairs, nearest first; kind ``"on"``, ``"inside"``, ``"next_to"`` or ``"nearest"``) and
+    /// ``goal_node`` (the closest node that sees it, or None). Features: ``object_features``.
+    #[getter]
+    fn objects<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let g = &self.graph;
+        let rows: Vec<ObjectRow<'_>> = g
+            .scene
+            .objects
+            .iter()
+            .map(|o| ObjectRow {
+                id: o.id.0,
+                label: &o.label,
+                caption: &o.caption,
+                centroid: o.centroid,
+                bbox_min: o.bbox_min,
+                bbox_max: o.bbox_max,
+                volume_m3: o.volume_m3,
+                role: o.role,
+                room: o.room.map(|r| r.0),
+                supporters: o.supporters.iter().map(|(s, k)| (s.0, *k)).collect(),
+                goal_node: g.path.goal_of(o.id).map(|n| n.0),
+            })
+            .collect();
+        to_python(py, &rows)
+    }
+
+    /// Navigation nodes, in id order, each a dict: ``id``, ``kind`` (``"trajectory"``,
+    /// ``"doorway"``, ``"free_space"`` or ``"bridge"``), ``position_xy_m`` ``[x, y]`` (m, world),
+    /// ``room`` (id or None) and ``snapshot_keypoints`` (objects in its panoramic snapshot).
+    #[getter]
+    fn nodes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let rows: Vec<NodeRow> = self
+            .graph
+            .path
+            .nodes
+            .iter()
+            .map(|n| NodeRow {
+                id: n.id.0,
+                kind: n.kind,
+                position_xy_m: n.position_xy_m,
+                room: n.room.map(|r| r.0),
+                snapshot_keypoints: n.snapshot.len(),
+            })
+            .collect();
+        to_python(py, &rows)
+    }
+
+    /// Navigation edges (undirected, sorted by ``(a, b)``, ``a < b``), each a dict: ``a``,
+    /// ``b`` (node ids) and ``length_m``. As arrays: ``edge_index`` and ``edge_lengths``.
+    #[getter]
+    fn edges<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let rows: Vec<EdgeRow> = self
+            .graph
+            .path
+            .edges
+            .iter()
+            .map(|e| EdgeRow {
+                a: e.a.0,
+                b: e.b.0,
+                length_m: e.length_m,
+            })
+            .collect();
+        to_python(py, &rows)
+    }
+
+    /// ``(N, 2)`` ``float64`` navigation node positions (m, world xy), row = node id.
+    #[getter]
+    fn node_positions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        table(py, self.graph.path.nodes.iter().map(|n| n.position_xy_m))
+    }
+
+    /// ``(E, 2)`` ``uint32`` edge end node ids, rows as ``edges``.
+    #[getter]
+    fn edge_index<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<u32>>> {
+        let e = &self.graph.path.edges;
+        let flat: Vec<u32> = e.iter().flat_map(|e| [e.a.0, e.b.0]).collect();
+        PyArray1::from_vec(py, flat).reshape([e.len(), 2])
+    }
+
+    /// ``(E,)`` ``float64`` edge lengths (m), rows as ``edges``.
+    #[getter]
+    fn edge_lengths<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        PyArray1::from_iter(py, self.graph.path.edges.iter().map(|e| e.length_m))
+    }
+
+    /// ``(R, 2)`` ``float64`` room centroids (m, world xy), row = room id.
+    #[getter]
+    fn room_centroids<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        table(py, self.graph.scene.rooms.iter().map(|r| r.centroid_xy_m))
+    }
+
+    /// ``(M, 3)`` ``float64`` object centroids (m, world), row = object id.
+    #[getter]
+    fn object_centroids<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        table(py, self.graph.scene.objects.iter().map(|o| o.centroid))
+    }
+
+    /// ``(M, 2, 3)`` ``float64`` object boxes, ``[min corner, max corner]`` (m, world).
+    #[getter]
+    fn object_boxes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let o = &self.graph.scene.objects;
+        let flat = table(
+            py,
+            o.iter().map(|o| {
+                let (a, b) = (o.bbox_min, o.bbox_max);
+                [a[0], a[1], a[2], b[0], b[1], b[2]]
+            }),
+        )?;
+        Ok(flat.reshape([o.len(), 2, 3])?.into_any())
+    }
+
+    /// ``(M, D)`` ``float32`` object features (L2-normalised), row = object id.
+    #[getter]
+    fn object_features<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let o = &self.graph.scene.objects;
+        let flat: Vec<f32> = o.iter().flat_map(|o| o.feature.iter().copied()).collect();
+        PyArray1::from_vec(py, flat).reshape([o.len(), self.graph.scene.feature_dim as usize])
+    }
+
+    /// The shortest route between two navigation nodes, as ``opg route --from N --to N
+    /// --json`` gives it.
+    ///
+    /// Args:
+    ///     start_node, goal_node: node ids.
+    ///     algorithm: ``"astar"`` (default) or ``"dijkstra"``.
+    ///
+    /// Returns:
+    ///     A dict: ``from``, ``to``, ``algorithm`` and ``route`` (``{"nodes": [ids, start
+    ///     first], "length_m": float}``).
+    ///
+    /// Raises:
+    ///     InputError: a node that does not exist (named), or no route (the nodes are in
+    ///     different connected components).
+    #[pyo3(signature = (start_node, goal_node, *, algorithm="astar"))]
+    fn route<'py>(
+        &self,
+        py: Python<'py>,
+        start_node: u32,
+        goal_node: u32,
+        algorithm: &str,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        self.plan(py, start_node, Goal::Node(NavNodeId(goal_node)), algorithm)
+    }
+
+    /// The shortest route from a navigation node to an object's goal node (the closest node
+    /// that sees it), as ``opg route --from N --to-object ID --json`` gives it.
+    ///
+    /// Returns:
+    ///     As ``route``, with ``object`` (the id) added.
+    ///
+    /// Raises:
+    ///     InputError: a node or object that does not exist, an object no node sees, or no
+    ///     route (each named).
+    #[pyo3(signature = (start_node, object_id, *, algorithm="astar"))]
+    fn route_to_object<'py>(
+        &self,
+        py: Python<'py>,
+        start_node: u32,
+        object_id: u32,
+        algorithm: &str,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        self.plan(py, start_node, Goal::Object(ObjectId(object_id)), algorithm)
+    }
+
+    /// Localises a panoramic observation on the navigation nodes (paper §III-D.2), as ``opg
+    /// localize --observation FILE --json`` does (descriptors over all circular shifts, then
+    /// geometric verification of the first candidates).
+    ///
+    /// Args:
+    ///     observation: a dict in the observation format (docs/observation-format.md:
+    ///         ``{"fov_rad": …, "keypoints": [{"bearing_rad", "label", "feature", "range_m"},
+    ///         …]}``, base-frame bearings), or its JSON text.
+    ///     top: at most this many nodes.
+    ///
+    /// Returns:
+    ///     The ``matches`` of ``opg localize --json``, best first, each a dict: ``rank``,
+    ///     ``node``, ``kind``, ``room`` (label or None), ``position_xy_m``, ``score``,
+    ///     ``heading_rad``, ``heading_deg``, ``offset_xy_m`` (the robot's offset from the node,
+    ///     or None) and ``inliers``.
+    ///
+    /// Raises:
+    ///     InputError: an observation that does not parse or is not valid (no keypoints, a
+    ///     feature of another dimension; the field is named). ConfigError: the graph has no
+    ///     node to localise on.
+    #[pyo3(signature = (observation, top=5))]
+    fn localize<'py>(
+        &self,
+        py: Python<'py>,
+        observation: &Bound<'py, PyAny>,
+        top: usize,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let text = observation_from(py, observation)?;
+        let dim = self.graph.scene.feature_dim as usize;
+        let report = py.detach(|| -> Result<_, Error> {
+            let obs: Observation =
+                serde_json::from_str(&text).map_err(|e| input(format!("observation: {e}")))?;
+            obs.validate(dim)
+                .map_err(|e| input(format!("observation: {e}")))?;
+            let loc = self.localizer()?;
+            let found = loc.localize(&obs, top.max(1)).or_raise()?;
+            Ok(LocalizeReport::new(
+                &self.graph,
+                loc,
+                &found,
+                "",
+                "",
+                obs.keypoints.len(),
+                0.0,
+                0.0,
+            ))
+        })?;
+        to_python(py, &report.matches)
+    }
+
+    /// The graph as a ``networkx.Graph`` (``networkx.node_link_graph`` of the node-link JSON
+    /// ``opg export --format json`` writes: room, object and nav nodes with their attributes,
+    /// door/relation/nav/contains/supported_by/goal edges; docs/graph-format.md §6). networkx
+    /// is imported here, not with ``opg``.
+    ///
+    /// Raises:
+    ///     ImportError: networkx is not installed.
+    fn to_networkx<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let nx = py.import("networkx")?;
+        let doc = self.to_node_link(py)?;
+        let kwargs = PyDict::new(py);
+        kwargs.set_item("edges", "edges")?;
+        nx.call_method("node_link_graph", (doc,), Some(&kwargs))
+    }
+
+    /// Reads a node-link document (``to_node_link``, or the JSON ``opg export --format json``
+    /// writes; a dict or its text), checked as a graph file is.
+    ///
+    /// Raises:
+    ///     FileFormatError: the document is not a valid graph (the field is named).
+    #[staticmethod]
+    fn from_node_link(py: Python<'_>, doc: &Bound<'_, PyAny>) -> PyResult<Graph> {
+        let text: String = match doc.extract::<String>() {
+            Ok(t) => t,
+            Err(_) => py
+                .import("json")?
+                .call_method1("dumps", (doc,))
+                .map_err(|e| input(format!("node-link document is not JSON data: {e}")))?
+                .extract()?,
+        };
+        let graph = py
+            .detach(|| opg_core::graph::node_link::from_node_link_str(&text))
+            .or_raise()?;
+        Ok(Graph::new(graph))
+    }
+
+    /// The node-link document ``opg export --format json`` writes, as a dict.
+    fn to_node_link<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let text = py.detach(|| {
+            opg_core::graph::export::export(
+                &self.graph,
+                opg_core::graph::export::ExportFormat::Json,
+            )
+        });
+        py.import("json")?.call_method1("loads", (text,))
+    }
+
     /// Room labels, in room id order.
     #[getter]
-    fn rooms(&self) -> Vec<String> {
+    fn room_labels(&self) -> Vec<String> {
         self.graph
             .scene
             .rooms
