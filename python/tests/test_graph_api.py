@@ -126,6 +126,12 @@ def test_bad_ids_raise_input_error_naming_them(graph: Any) -> None:
         graph.route_to_object(0, m + 5)
     with pytest.raises(opg.InputError, match="algorithm"):
         graph.route(0, 1, algorithm="bfs")
+    with pytest.raises(opg.InputError, match="nav node -1 does not exist"):
+        graph.route(-1, 0)
+    with pytest.raises(opg.InputError, match=f"nav node {2**40} does not exist"):
+        graph.route(0, 2**40)
+    with pytest.raises(opg.InputError, match="object -3 does not exist"):
+        graph.route_to_object(0, -3)
 
 
 def test_no_route_between_components_is_an_input_error(graph: Any) -> None:
@@ -151,6 +157,8 @@ def test_localize_equals_opg_localize(graph: Any, opg_bin: Path) -> None:
     assert [m["rank"] for m in got] == [1, 2, 3]
     assert graph.localize(OBSERVATION.read_text(encoding="utf-8"), top=3) == got
     assert len(graph.localize(obs, top=1)) == 1
+    with pytest.raises(opg.InputError, match="top"):
+        graph.localize(obs, top=0)
 
 
 def test_bad_observations_raise_input_error(graph: Any) -> None:
@@ -232,6 +240,10 @@ def test_navigator_errors_name_the_bad_input(graph: Any) -> None:
         nav.set_goal_node(n + 2)
     with pytest.raises(opg.InputError, match=f"object {m + 1}"):
         nav.set_goal_object(m + 1)
+    with pytest.raises(opg.InputError, match="nav node -2 does not exist"):
+        nav.start_at(-2)
+    with pytest.raises(opg.InputError, match="object -1 does not exist"):
+        nav.set_goal_object(-1)
     with pytest.raises(opg.ConfigError, match="wheels"):
         opg.Navigator(graph, {"wheels": 3})
     with pytest.raises(opg.InputError, match="dt"):

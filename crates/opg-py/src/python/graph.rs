@@ -151,6 +151,16 @@ fn table<'py, const N: usize>(
     PyArray1::from_vec(py, flat).reshape([n, N])
 }
 
+/// A node or object id given from Python (any int): itself, or an `InputError` naming it when
+/// no id can be it (negative, or past `u32`), as the library names an id out of range.
+pub(crate) fn id_of(value: i64, what: &str, count: usize) -> Result<u32, Error> {
+    u32::try_from(value).map_err(|_| {
+        input(format!(
+            "{what} {value} does not exist (the graph has {count} {what}s, ids 0..{count})"
+        ))
+    })
+}
+
 /// An observation argument (a dict in the observation format, or its JSON text) as JSON text.
 pub(crate) fn observation_from(py: Python<'_>, obj: &Bound<'_, PyAny>) -> PyResult<String> {
     if let Ok(t) = obj.extract::<String>() {
@@ -197,11 +207,12 @@ impl Graph {
     fn plan<'py>(
         &self,
         py: Python<'py>,
-        from: u32,
+        from: i64,
         goal: Goal,
         algo: &str,
     ) -> PyResult<Bound<'py, PyAny>> {
         let algo = algorithm(algo)?;
+        let from = id_of(from, "nav node", self.graph.path.nodes.len())?;
         let plan = py.detach(|| -> Result<_, Error> {
             let router = self.router()?;
             plan_route(
@@ -412,11 +423,12 @@ impl Graph {
     fn route<'py>(
         &self,
         py: Python<'py>,
-        start_node: u32,
-        goal_node: u32,
+        start_node: i64,
+        goal_node: i64,
         algorithm: &str,
     ) -> PyResult<Bound<'py, PyAny>> {
-        self.plan(py, start_node, Goal::Node(NavNodeId(goal_node)), algorithm)
+        let goal = id_of(goal_node, "nav node", self.graph.path.nodes.len())?;
+        self.plan(py, start_node, Goal::Node(NavNodeId(goal)), algorithm)
     }
 
     /// The shortest route from a navigation node to an object's goal node (the closest node
@@ -432,11 +444,12 @@ impl Graph {
     fn route_to_object<'py>(
         &self,
         py: Python<'py>,
-        start_node: u32,
-        object_id: u32,
+        start_node: i64,
+        object_id: i64,
         algorithm: &str,
     ) -> PyResult<Bound<'py, PyAny>> {
-        self.plan(py, start_node, Goal::Object(ObjectId(object_id)), algorithm)
+        let object = id_of(object_id, "object", self.graph.scene.objects.len())?;
+        self.plan(py, start_node, Goal::Object(ObjectId(object)), algorithm)
     }
 
     /// Localises a panoramic observation on the navigation nodes (paper §III-D.2), as ``opg
@@ -457,8 +470,8 @@ impl Graph {
     ///
     /// Raises:
     ///     InputError: an observation that does not parse or is not valid (no keypoints, a
-    ///     feature of another dimension; the field is named). ConfigError: the graph has no
-    ///     node to localise on.
+    ///     feature of another dimension; the field is named), ``top`` below 1, or a graph
+    ///     with no node to localise on.
     #[pyo3(signature = (observation, top=5))]
     fn localize<'py>(
         &self,
@@ -467,6 +480,9 @@ impl Graph {
         top: usize,
     ) -> PyResult<Bound<'py, PyAny>> {
         let text = observation_from(py, observation)?;
+        if top == 0 {
+            return Err(input("top: 0; ask for at least one node").into());
+        }
         let dim = self.graph.scene.feature_dim as usize;
         let report = py.detach(|| -> Result<_, Error> {
             let obs: Observation =
@@ -474,7 +490,7 @@ impl Graph {
             obs.validate(dim)
                 .map_err(|e| input(format!("observation: {e}")))?;
             let loc = self.localizer()?;
-            let found = loc.localize(&obs, top.max(1)).or_raise()?;
+            let found = loc.localize(&obs, top).or_raise()?;
             Ok(LocalizeReport::new(
                 &self.graph,
                 loc,

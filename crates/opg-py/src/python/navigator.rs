@@ -3,7 +3,7 @@
 
 use super::convert::{config_from, to_python};
 use super::errors::{Error, OrRaise, input};
-use super::graph::{Graph, observation_from};
+use super::graph::{Graph, id_of, observation_from};
 use opg::servo::{Navigator as Inner, NavigatorConfig};
 use opg_core::route::Goal;
 use opg_core::{NavNodeId, ObjectId};
@@ -32,6 +32,8 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
 pub(crate) struct Navigator {
     inner: Inner,
     feature_dim: usize,
+    nodes: usize,
+    objects: usize,
 }
 
 #[pymethods]
@@ -42,15 +44,22 @@ impl Navigator {
         let cfg: NavigatorConfig = config_from(config, "navigator config")?;
         let g = Arc::new(graph.graph().clone());
         let feature_dim = g.scene.feature_dim as usize;
+        let (nodes, objects) = (g.path.nodes.len(), g.scene.objects.len());
         let inner = py.detach(|| Inner::new(g, cfg)).or_raise()?;
-        Ok(Navigator { inner, feature_dim })
+        Ok(Navigator {
+            inner,
+            feature_dim,
+            nodes,
+            objects,
+        })
     }
 
     /// Starts the next run at navigation node ``node`` (no start localisation).
     ///
     /// Raises:
     ///     InputError: the node does not exist (named).
-    fn start_at(&mut self, node: u32) -> PyResult<()> {
+    fn start_at(&mut self, node: i64) -> PyResult<()> {
+        let node = id_of(node, "nav node", self.nodes)?;
         Ok(self.inner.start_at(NavNodeId(node)).or_raise()?)
     }
 
@@ -64,7 +73,8 @@ impl Navigator {
     /// Raises:
     ///     InputError: the node does not exist, or cannot be servoed to (too few usable
     ///     keypoints in its snapshot).
-    fn set_goal_node(&mut self, node: u32) -> PyResult<u32> {
+    fn set_goal_node(&mut self, node: i64) -> PyResult<u32> {
+        let node = id_of(node, "nav node", self.nodes)?;
         Ok(self
             .inner
             .set_goal(Goal::Node(NavNodeId(node)))
@@ -77,7 +87,8 @@ impl Navigator {
     ///
     /// Raises:
     ///     InputError: the object does not exist, or no node sees it (named).
-    fn set_goal_object(&mut self, object_id: u32) -> PyResult<u32> {
+    fn set_goal_object(&mut self, object_id: i64) -> PyResult<u32> {
+        let object_id = id_of(object_id, "object", self.objects)?;
         Ok(self
             .inner
             .set_goal(Goal::Object(ObjectId(object_id)))
