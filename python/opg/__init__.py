@@ -2,7 +2,8 @@
 
 numpy in and out: lift masks of RGB-D frames to points (``backproject``), map segments into
 objects (``Mapper`` → ``Map``, the ``.fused`` file ``opg map`` writes), build the object–path
-graph (``build`` → ``Graph``, the ``.opg`` file ``opg build`` writes) and query it in text;
+graph (``build`` → ``Graph``, the ``.opg`` file ``opg build`` writes), query it in text, route
+and localise on it, export it to networkx, and drive on it (``Navigator``);
 read RGB-D datasets (``opg.datasets``: TUM RGB-D, Replica, ScanNet).
 Hooks (room labeler, caption hook, text encoder) are Python callables. Units and frames:
 metres; camera optical frame x right, y down, z forward; world frame z up.

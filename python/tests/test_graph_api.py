@@ -252,3 +252,26 @@ def test_navigator_errors_name_the_bad_input(graph: Any) -> None:
         nav.step({"keypoints": []}, odom_delta=(0.0, float("inf"), 0.0))
     with pytest.raises(opg.InputError, match="observation"):
         nav.step({"keypoints": [{"bearing_rad": 0.0}]})
+
+
+def test_the_navigator_arrives_when_it_sees_the_goal_nodes_snapshot(graph: Any) -> None:
+    # Standing at the goal node facing +x (base frame = world frame), the robot sees exactly
+    # that node's snapshot (the node-link export carries it).
+    snapshots = {
+        int(n["id"].split(":")[1]): n["snapshot"] for n in graph.to_node_link()["nodes"] if n["type"] == "nav"
+    }
+    nav = opg.Navigator(graph)
+    goal = servoable_goal(nav, graph, 0)
+    start = graph.route(0, goal)["route"]["nodes"][-2]  # a neighbour: the goal is the next target
+    nav.start_at(start)
+    nav.set_goal_node(goal)
+    events: list[dict[str, Any]] = []
+    for _ in range(50):
+        out = nav.step({"keypoints": snapshots[goal]}, dt=0.1)
+        events += out["events"]
+        if nav.done:
+            break
+    assert out["state"] == {"state": "arrived"} and nav.done, events
+    assert {"event": "arrived", "node": goal} in events
+    assert out["twist"] == {"linear_x_m_s": 0.0, "linear_y_m_s": 0.0, "angular_z_rad_s": 0.0}
+    assert nav.step({"keypoints": []})["events"] == []
