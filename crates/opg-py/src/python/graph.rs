@@ -1,6 +1,8 @@
 //! `opg.build` and `opg.Graph`: the object–path graph (paper §III-B, §III-C) built from a
 //! fused map, with Python callables as hooks, saved and loaded as the `.opg` file `opg build`
-//! writes, and queried in text (§IV-A) with the bundled phrase table.
+//! writes, and queried in text (§IV-A) with the bundled phrase table; its contents as dicts and
+//! numpy arrays, routes (`opg_core::route`), node localisation (`opg_retrieve::GraphLocalizer`)
+//! and the node-link export (`opg_core::graph::node_link`, networkx), each as the CLI gives it.
 
 use super::convert::{config_from, to_python};
 use super::errors::{Error, OrRaise, input};
