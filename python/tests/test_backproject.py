@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-opg = pytest.importorskip("opg")
+import opg  # the installed wheel: a missing one is a failure, not a skip
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-opg = pytest.importorskip("opg")
+import opg  # the installed wheel: a missing one is a failure, not a skip
 from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 

@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-opg = pytest.importorskip("opg")
+import opg  # the installed wheel: a missing one is a failure, not a skip
 
 REPO = Path(__file__).resolve().parents[2]
 GRAPH = REPO / "fixtures" / "example.opg"

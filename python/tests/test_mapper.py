@@ -9,7 +9,7 @@ from typing import Any, Callable, Iterator
 import numpy as np
 import pytest
 
-opg = pytest.importorskip("opg")
+import opg  # the installed wheel: a missing one is a failure, not a skip
 
 REPO = Path(__file__).resolve().parents[2]
 FIXTURE = REPO / "fixtures" / "apartment.mcap"

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-opg = pytest.importorskip("opg")
+import opg  # the installed wheel: a missing one is a failure, not a skip
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-pytest.importorskip("opg")
+import opg  # noqa: F401  (the installed wheel: a missing one is a failure, not a skip)
 
 README = Path(__file__).resolve().parents[2] / "README.md"
 
