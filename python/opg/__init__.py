@@ -22,6 +22,7 @@ from ._opg import (
     Mapper,
     Navigator,
     OpgError,
+    Recording,
     Segment,
     __version__,
     backproject,
@@ -29,6 +30,7 @@ from ._opg import (
     build,
     load_graph,
     load_map,
+    read_recording,
     transform_points,
 )
 from . import datasets
@@ -43,6 +45,7 @@ __all__ = [
     "Mapper",
     "Navigator",
     "OpgError",
+    "Recording",
     "Segment",
     "__version__",
     "backproject",
@@ -51,5 +54,6 @@ __all__ = [
     "datasets",
     "load_graph",
     "load_map",
+    "read_recording",
     "transform_points",
 ]

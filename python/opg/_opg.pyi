@@ -25,6 +25,8 @@ __all__ = [
     "build",
     "load_graph",
     "Navigator",
+    "Recording",
+    "read_recording",
 ]
 
 __version__: Final[str]
@@ -74,6 +76,19 @@ def transform_points(points: _ArrayLike, pose: _ArrayLike) -> _Points:
 
 def load_map(path: _Path) -> Map:
     """Reads a ``.fused`` map file."""
+
+@final
+class Recording:
+    """The frames of an opg recording, in order (``read_recording``): iterate it once."""
+
+    @property
+    def meta(self) -> dict[str, Any]: ...
+    def __iter__(self) -> Recording: ...
+    def __next__(self) -> dict[str, Any]: ...
+
+def read_recording(path: _Path) -> Recording:
+    """Opens an opg recording (``opg world record``'s MCAP file) to iterate its frames, each
+    a dict ready for ``Mapper.add_frame``."""
 
 @final
 class Segment:

@@ -7,6 +7,7 @@ mod graph;
 mod hooks;
 mod mapping;
 mod navigator;
+mod recording;
 mod rgbd;
 
 use pyo3::prelude::*;
@@ -21,5 +22,6 @@ fn native_module(m: &Bound<'_, PyModule>) -> PyResult<()> {
     mapping::register(m)?;
     graph::register(m)?;
     navigator::register(m)?;
+    recording::register(m)?;
     Ok(())
 }

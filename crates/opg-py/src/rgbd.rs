@@ -392,23 +392,34 @@ pub fn backproject_labels<T: DepthValue, L: Label>(
     }
     let lifter = Lifter::new(*depth, k, sampling);
     let (w, s) = (depth.width, sampling.stride);
-    // One map per row (every row, for the label set; points on sampled rows only), merged in
-    // row order: each label's points stay in raster order whatever the thread count.
-    let rows: Vec<BTreeMap<L, Vec<[f32; 3]>>> = (0..depth.height)
+    // One map per band of rows (every row, for the label set; points on sampled rows only),
+    // merged in band order: each label's points stay in raster order whatever the thread
+    // count. A row is read in runs of one label, one map look-up a run.
+    const BAND_ROWS: usize = 16;
+    let bands = depth.height.div_ceil(BAND_ROWS);
+    let rows: Vec<BTreeMap<L, Vec<[f32; 3]>>> = (0..bands)
         .into_par_iter()
-        .map(|v| {
+        .map(|b| {
             let mut found: BTreeMap<L, Vec<[f32; 3]>> = BTreeMap::new();
-            let row = &labels[v * w..(v + 1) * w];
-            for (u, &l) in row.iter().enumerate() {
-                if l == L::default() {
-                    continue;
-                }
-                let points = found.entry(l).or_default();
-                if v % s == 0
-                    && u % s == 0
-                    && let Some(p) = lifter.lift(u / s, v / s)
-                {
-                    points.push(p);
+            for v in b * BAND_ROWS..((b + 1) * BAND_ROWS).min(depth.height) {
+                let row = &labels[v * w..(v + 1) * w];
+                let sampled_row = v % s == 0;
+                let mut u = 0;
+                while u < w {
+                    let l = row[u];
+                    let end = u + row[u..].iter().position(|&x| x != l).unwrap_or(w - u);
+                    if l != L::default() {
+                        let points = found.entry(l).or_default();
+                        if sampled_row {
+                            // The sampled columns of the run [u, end).
+                            for iu in u.div_ceil(s)..end.div_ceil(s) {
+                                if let Some(p) = lifter.lift(iu, v / s) {
+                                    points.push(p);
+                                }
+                            }
+                        }
+                    }
+                    u = end;
                 }
             }
             found
@@ -525,6 +536,35 @@ mod tests {
             prop_assert_eq!(&fast, &lifter.lift_where(|i| mask[i]));
             let set_with_depth = mask.iter().zip(&raw).filter(|(m, r)| **m && **r > 0).count();
             prop_assert_eq!(fast.len(), set_with_depth);
+        }
+
+        #[test]
+        fn label_runs_match_the_masks_of_each_label(
+            raw in proptest::collection::vec(0u16..3000, 37 * 21),
+            // Runs: a label and a length each, laid out in raster order (runs cross rows).
+            runs in proptest::collection::vec((-2i32..4, 1usize..30), 1..80),
+            stride in 1usize..4,
+        ) {
+            // 37 rows: more than two bands of 16 rows.
+            let labels: Vec<i32> = runs
+                .iter()
+                .flat_map(|&(l, n)| std::iter::repeat_n(l, n))
+                .chain(std::iter::repeat(0))
+                .take(raw.len())
+                .collect();
+            let depth = DepthImage::new(&raw, 37, 21).unwrap();
+            let k = Intrinsics::new(30.0, 30.0, 10.0, 18.0).unwrap();
+            let sampling = Sampling::new(1.0 / 5000.0, 0.5, stride).unwrap();
+            let (ls, pts) = backproject_labels(&depth, &labels, &k, sampling).unwrap();
+            let mut present: Vec<i32> = labels.iter().copied().filter(|&l| l != 0).collect();
+            present.sort_unstable();
+            present.dedup();
+            prop_assert_eq!(&ls, &present);
+            let masks: Vec<bool> = ls
+                .iter()
+                .flat_map(|l| labels.iter().map(move |x| x == l))
+                .collect();
+            prop_assert_eq!(pts, backproject_masks(&depth, &masks, ls.len(), &k, sampling).unwrap());
         }
 
         #[test]

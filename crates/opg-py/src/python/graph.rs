@@ -14,7 +14,9 @@ use opg_core::graph::ObjectPathGraph;
 use opg_core::graph::build::{BuildConfig, BuildInput, build_graph_with};
 use opg_core::hooks::Hooks;
 use opg_core::observation::Observation;
-use opg_core::query::{EnglishParser, QueryIndex, QueryOptions, TextEncoder, VocabularyEncoder};
+use opg_core::query::{
+    EnglishParser, QueryIndex, QueryOptions, SharedQueryIndex, TextEncoder, VocabularyEncoder,
+};
 use opg_core::route::{Algorithm, Goal, Router, Start, plan_route};
 use opg_core::scene_graph::RoomLabeler;
 use opg_core::{NavNodeId, ObjectId};
@@ -81,7 +83,10 @@ fn load_graph(py: Python<'_>, path: PathBuf) -> PyResult<Graph> {
 /// ``.opg`` file ``opg build`` writes).
 #[pyclass(module = "opg", frozen)]
 pub(crate) struct Graph {
-    graph: ObjectPathGraph,
+    graph: Arc<ObjectPathGraph>,
+    /// The query index with the bundled phrase table (labels, captions and room labels
+    /// encoded), prepared on the first `query` without an encoder.
+    index: OnceLock<SharedQueryIndex>,
     /// The router, prepared on the first route (O(nodes + edges)).
     router: OnceLock<Router>,
     /// The localiser (node descriptors), prepared on the first `localize`.
@@ -182,10 +187,23 @@ impl Graph {
 
     fn new(graph: ObjectPathGraph) -> Graph {
         Graph {
-            graph,
+            graph: Arc::new(graph),
+            index: OnceLock::new(),
             router: OnceLock::new(),
             localizer: OnceLock::new(),
         }
+    }
+
+    /// The query index of the bundled phrase table, built once.
+    fn bundled_index(&self) -> Result<&SharedQueryIndex, opg::Error> {
+        if let Some(i) = self.index.get() {
+            return Ok(i);
+        }
+        let encoder: Arc<dyn TextEncoder> = Arc::new(VocabularyEncoder::new(
+            opg_core::query::bundled::minilm().clone(),
+        ));
+        let index = QueryIndex::new(self.graph.clone(), encoder)?;
+        Ok(self.index.get_or_init(|| index))
     }
 
     fn router(&self) -> Result<&Router, Error> {
@@ -611,24 +629,26 @@ impl Graph {
         encoder: Option<Py<PyAny>>,
     ) -> PyResult<Vec<Bound<'py, PyAny>>> {
         let g = &self.graph;
-        let encoder: Box<dyn TextEncoder> = match encoder {
-            Some(f) => Box::new(PyTextEncoder {
-                f,
-                dim: g.scene.feature_dim as usize,
-            }),
-            None => Box::new(VocabularyEncoder::new(
-                opg_core::query::bundled::minilm().clone(),
-            )),
+        let opts = QueryOptions {
+            top_k: top,
+            ..QueryOptions::default()
         };
         let answer = py
             .detach(|| -> Result<_, opg::Error> {
                 let parser = EnglishParser::with_room_words(g.scene.rooms.iter().map(|r| &r.label));
-                let index = QueryIndex::new(&g.scene, encoder)?;
-                let opts = QueryOptions {
-                    top_k: top,
-                    ..QueryOptions::default()
-                };
-                Ok(index.query(&parser.parse_english(text)?, &opts)?)
+                let parsed = parser.parse_english(text)?;
+                Ok(match encoder {
+                    // The bundled table: the index is kept for the next query.
+                    None => self.bundled_index()?.query(&parsed, &opts)?,
+                    // A caller's encoder may change between calls: encoded anew.
+                    Some(f) => {
+                        let encoder = PyTextEncoder {
+                            f,
+                            dim: g.scene.feature_dim as usize,
+                        };
+                        QueryIndex::new(&g.scene, &encoder)?.query(&parsed, &opts)?
+                    }
+                })
             })
             .or_raise()?;
         answer

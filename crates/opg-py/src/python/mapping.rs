@@ -46,6 +46,25 @@ pub(crate) struct Segment {
     confidence: f32,
 }
 
+impl Segment {
+    /// A segment of arrays already in shape (from the Rust recording reader).
+    pub(super) fn from_parts(
+        points: Py<PyArray2<f32>>,
+        feature: Py<PyArray1<f32>>,
+        label: Option<String>,
+        caption: Option<String>,
+        confidence: f32,
+    ) -> Segment {
+        Segment {
+            points,
+            feature,
+            label,
+            caption,
+            confidence,
+        }
+    }
+}
+
 #[pymethods]
 impl Segment {
     #[new]
