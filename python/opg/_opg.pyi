@@ -282,8 +282,15 @@ class Graph:
         encoder: Optional[Callable[[str], Optional[npt.ArrayLike]]] = None,
     ) -> list[dict[str, Any]]:
         """Open-vocabulary object query, best match first."""
-    def route(self, start_node: int, goal_node: int, *, algorithm: str = "astar") -> dict[str, Any]:
-        """The shortest route between two nodes, as ``opg route --json``."""
+    def route(
+        self,
+        start: Union[int, Tuple[float, float], Sequence[float]],
+        goal: Union[int, str],
+        *,
+        algorithm: str = "astar",
+    ) -> dict[str, Any]:
+        """The shortest route from a node or an ``(x, y)`` position to a node or the goal node
+        of a text query's best match, as ``opg route --json``."""
     def route_to_object(self, start_node: int, object_id: int, *, algorithm: str = "astar") -> dict[str, Any]:
         """The shortest route from a node to an object's goal node, as ``opg route --json``."""
     def localize(self, observation: Union[dict[str, Any], str], top: int = 5) -> list[dict[str, Any]]:

@@ -116,6 +116,30 @@ def test_routes_equal_opg_route(graph: Any, opg_bin: Path) -> None:
         assert got == want and got["object"] == o["id"] and got["to"] == o["goal_node"]
 
 
+def test_routes_from_a_position_and_to_a_text_equal_opg_route(graph: Any, opg_bin: Path) -> None:
+    n = len(graph.nodes)
+    x, y = graph.node_positions[n // 2].tolist()
+    at = f"{x + 0.3},{y - 0.2}"
+    want = run_json(opg_bin, "route", str(GRAPH), "--at", at, "--to", str(n - 1), "--json")
+    got = graph.route((x + 0.3, y - 0.2), n - 1)
+    assert got == want and "from_position" in got
+    assert graph.route(np.array([x + 0.3, y - 0.2]), n - 1) == got
+    text = "the mug"
+    want = run_json(opg_bin, "route", str(GRAPH), "--from", "0", "--to", text, "--json")
+    got = graph.route(0, text)
+    assert got == want
+    best = graph.query(text, top=1)[0]
+    assert got["query"]["object"] == best["object"] and got["to"] == best["goal_node"]
+    with pytest.raises(opg.InputError, match="spaceship"):
+        graph.route(0, "the spaceship on the moon")
+    with pytest.raises(opg.InputError, match="position"):
+        graph.route((x, float("nan")), 0)
+    with pytest.raises(opg.InputError, match="start"):
+        graph.route("kitchen", 0)
+    with pytest.raises(opg.InputError, match="goal"):
+        graph.route(0, 1.5)
+
+
 def test_bad_ids_raise_input_error_naming_them(graph: Any) -> None:
     n, m = len(graph.nodes), len(graph.objects)
     with pytest.raises(opg.InputError, match=f"nav node {n + 7} does not exist"):

@@ -227,24 +227,33 @@ impl Graph {
     fn plan<'py>(
         &self,
         py: Python<'py>,
-        from: i64,
+        from: Start,
         goal: Goal,
         algo: &str,
     ) -> PyResult<Bound<'py, PyAny>> {
         let algo = algorithm(algo)?;
-        let from = id_of(from, "nav node", self.graph.path.nodes.len())?;
         let plan = py.detach(|| -> Result<_, Error> {
             let router = self.router()?;
-            plan_route(
-                &self.graph,
-                router,
-                Start::Node(NavNodeId(from)),
-                goal,
-                algo,
-            )
-            .or_raise()
+            plan_route(&self.graph, router, from, goal, algo).or_raise()
         })?;
         to_python(py, &plan)
+    }
+
+    /// A route's start: a node id, or an `(x, y)` position (m, world frame).
+    fn start(&self, obj: &Bound<'_, PyAny>) -> Result<Start, Error> {
+        if let Ok(n) = obj.extract::<i64>() {
+            let n = id_of(n, "nav node", self.graph.path.nodes.len())?;
+            return Ok(Start::Node(NavNodeId(n)));
+        }
+        let xy: Vec<f64> = obj.extract().map_err(|_| {
+            input("start: not a node id (int) nor a position (x, y) in metres".to_string())
+        })?;
+        match xy[..] {
+            [x, y] if x.is_finite() && y.is_finite() => Ok(Start::At([x, y])),
+            _ => Err(input(format!(
+                "start: a position is two finite numbers (x, y) in metres, not {xy:?}"
+            ))),
+        }
     }
 }
 
@@ -425,30 +434,62 @@ impl Graph {
         PyArray1::from_vec(py, flat).reshape([o.len(), self.graph.scene.feature_dim as usize])
     }
 
-    /// The shortest route between two navigation nodes, as ``opg route --from N --to N
-    /// --json`` gives it.
+    /// The shortest route on the navigation graph, as ``opg route --json`` gives it.
     ///
     /// Args:
-    ///     start_node, goal_node: node ids.
+    ///     start: a node id (``--from N``), or a position ``(x, y)`` in metres in the map's
+    ///         world frame (``--at X,Y``: the nearest node in line of sight).
+    ///     goal: a node id (``--to N``), or a text query (``--to "the mug on the table"``:
+    ///         the goal node of its best match, with the bundled phrase table).
     ///     algorithm: ``"astar"`` (default) or ``"dijkstra"``.
     ///
     /// Returns:
     ///     A dict: ``from``, ``to``, ``algorithm`` and ``route`` (``{"nodes": [ids, start
-    ///     first], "length_m": float}``).
+    ///     first], "length_m": float}``), ``from_position`` for a position start, and for a
+    ///     text goal ``object`` and ``query`` (the best match, as ``query`` gives it).
     ///
     /// Raises:
-    ///     InputError: a node that does not exist (named), or no route (the nodes are in
-    ///     different connected components).
-    #[pyo3(signature = (start_node, goal_node, *, algorithm="astar"))]
+    ///     InputError: a node that does not exist (named), a bad position, a text no object
+    ///     matches (with the nearest objects), or no route (the ends are in different
+    ///     connected components).
+    #[pyo3(signature = (start, goal, *, algorithm="astar"))]
     fn route<'py>(
         &self,
         py: Python<'py>,
-        start_node: i64,
-        goal_node: i64,
+        start: &Bound<'py, PyAny>,
+        goal: &Bound<'py, PyAny>,
         algorithm: &str,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let goal = id_of(goal_node, "nav node", self.graph.path.nodes.len())?;
-        self.plan(py, start_node, Goal::Node(NavNodeId(goal)), algorithm)
+        let from = self.start(start)?;
+        if let Ok(n) = goal.extract::<i64>() {
+            let n = id_of(n, "nav node", self.graph.path.nodes.len())?;
+            return self.plan(py, from, Goal::Node(NavNodeId(n)), algorithm);
+        }
+        let Ok(text) = goal.extract::<String>() else {
+            return Err(input("goal: not a node id (int) nor a text query (str)").into());
+        };
+        let answer = py
+            .detach(|| -> Result<_, opg::Error> {
+                let parser =
+                    EnglishParser::with_room_words(self.graph.scene.rooms.iter().map(|r| &r.label));
+                let parsed = parser.parse_english(&text)?;
+                Ok(self
+                    .bundled_index()?
+                    .query(&parsed, &QueryOptions::default())?)
+            })
+            .or_raise()?;
+        let Some(best) = answer.best() else {
+            let why = answer.no_match.as_ref().map_or_else(
+                || "no object matches".to_string(),
+                |nm| format!("{}{}", nm.message, nm.nearest_text()),
+            );
+            return Err(input(format!("goal {text:?}: {why}")).into());
+        };
+        let plan = self
+            .plan(py, from, Goal::Object(best.object), algorithm)?
+            .cast_into::<PyDict>()?;
+        plan.set_item("query", to_python(py, best)?)?;
+        Ok(plan.into_any())
     }
 
     /// The shortest route from a navigation node to an object's goal node (the closest node
@@ -469,7 +510,13 @@ impl Graph {
         algorithm: &str,
     ) -> PyResult<Bound<'py, PyAny>> {
         let object = id_of(object_id, "object", self.graph.scene.objects.len())?;
-        self.plan(py, start_node, Goal::Object(ObjectId(object)), algorithm)
+        let from = id_of(start_node, "nav node", self.graph.path.nodes.len())?;
+        self.plan(
+            py,
+            Start::Node(NavNodeId(from)),
+            Goal::Object(ObjectId(object)),
+            algorithm,
+        )
     }
 
     /// Localises a panoramic observation on the navigation nodes (paper §III-D.2), as ``opg
