@@ -4,7 +4,9 @@ numpy in and out: lift masks of RGB-D frames to points (``backproject``), map se
 objects (``Mapper`` → ``Map``, the ``.fused`` file ``opg map`` writes), build the object–path
 graph (``build`` → ``Graph``, the ``.opg`` file ``opg build`` writes), query it in text, route
 and localise on it, export it to networkx, and drive on it (``Navigator``);
-read RGB-D datasets (``opg.datasets``: TUM RGB-D, Replica, ScanNet).
+read RGB-D datasets (``opg.datasets``: TUM RGB-D, Replica, ScanNet); real models behind
+extras (``opg.perception``: SAM masks, CLIP crop and text features, sentence encoders; torch
+is imported only when a model is made).
 Hooks (room labeler, caption hook, text encoder) are Python callables. Units and frames:
 metres; camera optical frame x right, y down, z forward; world frame z up.
 
@@ -31,7 +33,7 @@ from ._opg import (
     load_map,
     transform_points,
 )
-from . import datasets
+from . import datasets, perception
 
 __all__ = [
     "ConfigError",
@@ -51,5 +53,6 @@ __all__ = [
     "datasets",
     "load_graph",
     "load_map",
+    "perception",
     "transform_points",
 ]
