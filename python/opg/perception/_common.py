@@ -117,3 +117,10 @@ def check_text(text: Any, what: str = "text") -> str:
     if not isinstance(text, str):
         raise TypeError(f"{what}: expected str, got {type(text).__name__}")
     return text
+
+
+def has_words(text: str) -> bool:
+    """Whether ``text`` has a letter or digit: an encoder used as ``graph.query``'s ``encoder``
+    answers None for one that has not (an object without a label has the label ``""``, and a
+    vector for it would count as a label that disagrees with every query)."""
+    return any(c.isalnum() for c in text)

@@ -10,11 +10,11 @@ encoder is made, never by ``import opg``.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Sequence, Union
+from typing import Any, Optional, Sequence, Union
 
 import numpy as np
 
-from ._common import TextCache, check_rgb, check_text, regions_to_boxes, require
+from ._common import TextCache, check_rgb, check_text, has_words, regions_to_boxes, require
 
 __all__ = ["ClipEncoder"]
 
@@ -133,10 +133,11 @@ class ClipEncoder:
             return np.zeros((0, self.dim), np.float32)
         return self._encode_texts(texts)
 
-    def __call__(self, text: str) -> np.ndarray:
-        """``encode_text(text)``: the ``(D,)`` float32 vector, so that the encoder is
-        ``graph.query``'s ``encoder``."""
-        return self.encode_text(check_text(text))
+    def __call__(self, text: str) -> Optional[np.ndarray]:
+        """``encode_text(text)``, the ``(D,)`` float32 vector, so that the encoder is
+        ``graph.query``'s ``encoder``; None for a text without a letter or digit (such as the
+        empty label of an unlabelled object: the query then compares the object's feature)."""
+        return self.encode_text(text) if has_words(check_text(text)) else None
 
     def encode_crops(self, rgb: np.ndarray, regions: Any, *, padding: int = 0, batch_size: int = 64) -> np.ndarray:
         """L2-normalised image features of regions of an RGB image, one per region.

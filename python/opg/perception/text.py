@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import importlib
 from pathlib import Path
-from typing import Any, Sequence, Union
+from typing import Any, Optional, Sequence, Union
 
 import numpy as np
 
-from ._common import MissingExtraError, TextCache, check_text, require
+from ._common import MissingExtraError, TextCache, check_text, has_words, require
 
 __all__ = ["MINILM", "SentenceEncoder", "packaged_minilm_path"]
 
@@ -93,7 +93,8 @@ class SentenceEncoder:
         self.device = device
         self.model = model.eval()
         self._cache = TextCache(cache_size)
-        dim = getattr(model, "get_sentence_embedding_dimension", None) or model.get_embedding_dimension
+        # sentence-transformers 6 renamed get_sentence_embedding_dimension (a FutureWarning).
+        dim = getattr(model, "get_embedding_dimension", None) or model.get_sentence_embedding_dimension
         self.dim = int(dim())
 
     #: The dimension D of every vector.
@@ -116,10 +117,13 @@ class SentenceEncoder:
             )
         return np.ascontiguousarray(x, dtype=np.float32)
 
-    def __call__(self, text: str) -> np.ndarray:
+    def __call__(self, text: str) -> Optional[np.ndarray]:
         """The ``(D,)`` float32 vector of one text, so that the encoder is ``graph.query``'s
-        ``encoder``."""
-        return self._cache.get(check_text(text), lambda t: self.encode([t])[0])
+        ``encoder``; None for a text without a letter or digit (such as the empty label of an
+        unlabelled object: the query then compares the object's feature)."""
+        if not has_words(check_text(text)):
+            return None
+        return self._cache.get(text, lambda t: self.encode([t])[0])
 
     def clear_cache(self) -> None:
         """Forgets the cached vectors."""
