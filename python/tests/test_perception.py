@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from functools import partial
@@ -372,3 +373,28 @@ def test_a_missing_model_package_names_its_extra(
     with pytest.raises(MissingExtraError, match=message.replace("[", r"\[").replace("]", r"\]")) as e:
         make()
     assert isinstance(e.value, ImportError) and isinstance(e.value.__cause__, ImportError)
+
+
+def test_the_readme_minilm_example_runs(
+    apartment: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    readme = (REPO / "README.md").read_text()
+    [code] = [b for b in re.findall(r"```python\n(.*?)```", readme, re.S) if "SentenceEncoder.minilm()" in b]
+    apartment.save(tmp_path / "apartment.opg")
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, "README.md", "exec"), {"opg": opg})
+    assert capsys.readouterr().out.splitlines() == ["[]", "bread"]
+
+
+def test_every_public_name_of_perception_has_a_docstring() -> None:
+    import opg.perception as perception
+
+    assert (perception.__doc__ or "").strip()
+    for name in perception.__all__:
+        obj = getattr(perception, name)
+        if isinstance(obj, str):
+            continue
+        assert (obj.__doc__ or "").strip(), name
+        for attr, member in vars(obj).items() if isinstance(obj, type) else ():
+            if not attr.startswith("_") and callable(getattr(member, "__func__", member)):
+                assert (getattr(member, "__doc__", None) or "").strip(), f"{name}.{attr}"
