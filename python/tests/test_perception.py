@@ -102,6 +102,7 @@ def test_clip_text_features_are_normalised_float32_and_deterministic(clip: ClipE
     assert many.shape == (3, 16) and many.dtype == np.float32 and many.flags.c_contiguous
     np.testing.assert_allclose(np.linalg.norm(many, axis=1), 1.0, atol=1e-5)
     np.testing.assert_allclose(many[0], one, atol=1e-6)
+    np.testing.assert_allclose(clip.encode_text(["a red mug", "sofa", "the lamp on the desk"], batch_size=2), many, atol=1e-6)
     assert clip.encode_text([]).shape == (0, 16)
     # The same bytes: twice, uncached, and from a second encoder built from the same checkpoint.
     again = ClipEncoder(TINY_CLIP, clip_checkpoint, cache_size=0)

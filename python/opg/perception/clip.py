@@ -115,6 +115,12 @@ class ClipEncoder:
     dim: int
     #: The torch device the model runs on.
     device: str
+    #: The open_clip model (in evaluation mode).
+    model: Any
+    #: Its image transform (PIL image → tensor).
+    preprocess: Any
+    #: Its tokenizer (list of texts → token tensor).
+    tokenizer: Any
 
     def _encode_texts(self, texts: list[str]) -> np.ndarray:
         torch = self._torch
@@ -123,15 +129,18 @@ class ClipEncoder:
             x = self.model.encode_text(tokens, normalize=True)
         return np.ascontiguousarray(x.float().cpu().numpy(), dtype=np.float32)
 
-    def encode_text(self, text: Union[str, Sequence[str]]) -> np.ndarray:
-        """L2-normalised text features: ``(D,)`` float32 for one text, ``(N, D)`` for a list
-        (``(0, D)`` for an empty one)."""
+    def encode_text(self, text: Union[str, Sequence[str]], *, batch_size: int = 256) -> np.ndarray:
+        """L2-normalised text features: ``(D,)`` float32 for one text (cached), ``(N, D)`` for
+        a list (``(0, D)`` for an empty one), ``batch_size`` texts per forward pass."""
         if isinstance(text, str):
             return self._cache.get(text, lambda t: self._encode_texts([t])[0])
+        if batch_size < 1:
+            raise ValueError(f"batch_size: {batch_size} is not positive")
         texts = [check_text(t, f"text[{i}]") for i, t in enumerate(text)]
         if not texts:
             return np.zeros((0, self.dim), np.float32)
-        return self._encode_texts(texts)
+        parts = [self._encode_texts(texts[i : i + batch_size]) for i in range(0, len(texts), batch_size)]
+        return np.ascontiguousarray(np.concatenate(parts), dtype=np.float32)
 
     def __call__(self, text: str) -> Optional[np.ndarray]:
         """``encode_text(text)``, the ``(D,)`` float32 vector, so that the encoder is

@@ -99,6 +99,10 @@ class MaskGenerator:
     device: str
     #: Masks with fewer pixels are dropped.
     min_area: int
+    #: The segment-anything ``Sam`` model (in evaluation mode).
+    model: Any
+    #: Its ``SamAutomaticMaskGenerator``.
+    generator: Any
 
     def __call__(self, rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The masks of an RGB image.

@@ -101,6 +101,8 @@ class SentenceEncoder:
     dim: int
     #: The torch device the model runs on.
     device: str
+    #: The ``SentenceTransformer`` (in evaluation mode).
+    model: Any
 
     def encode(self, texts: Sequence[str], *, batch_size: int = 32) -> np.ndarray:
         """``(N, D)`` float32, L2-normalised, one row per text (``(0, D)`` for none)."""
