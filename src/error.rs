@@ -180,7 +180,7 @@ use crate::core::fused::FusedError;
 use crate::core::graph::build::BuildError;
 use crate::core::graph::node_link::NodeLinkError;
 use crate::core::graph::{GraphError, InvalidGraph};
-use crate::core::mapping::MapError;
+use crate::core::mapping::{GivenObjectsError, MapError};
 use crate::core::observation::ObservationError;
 use crate::core::path_graph::PathGraphError;
 use crate::core::pipeline::{ConfigFileError, PipelineError};
@@ -202,6 +202,11 @@ impl Classify for HookError {
 }
 one_kind!(ErrorKind::FileFormat => EmbeddingError, NodeLinkError, RoomPriorsError, InvalidGraph);
 one_kind!(ErrorKind::Input => ObservationError, ParseError, EncodeError, RouteError);
+
+classify!(GivenObjectsError {
+    GivenObjectsError::Config(c) => c.kind(),
+    _ => ErrorKind::Input,
+});
 
 impl Classify for ContainerError {
     fn kind(&self) -> ErrorKind {
@@ -332,6 +337,7 @@ into_error!(
     GraphError,
     RecordingError,
     MapError,
+    GivenObjectsError,
     OccupancyError,
     SceneGraphError,
     PathGraphError,

@@ -4,7 +4,11 @@ numpy in and out: lift masks of RGB-D frames to points (``backproject``), map se
 objects (``Mapper`` → ``Map``, the ``.fused`` file ``opg map`` writes), build the object–path
 graph (``build`` → ``Graph``, the ``.opg`` file ``opg build`` writes), query it in text, route
 and localise on it, export it to networkx, and drive on it (``Navigator``);
-read RGB-D datasets (``opg.datasets``: TUM RGB-D, Replica, ScanNet).
+read RGB-D datasets (``opg.datasets``: TUM RGB-D, Replica, ScanNet); run the whole chain from
+images (``map_rgbd``, ``python -m opg map-rgbd``: frames → segments → mapping → graph, with a
+model-free segmenter ``segment_depth`` and the bundled phrase vectors ``phrase_embedding``);
+import a ConceptGraphs map (``import_conceptgraphs``, ``Map.from_objects`` for any objects
+fused elsewhere).
 Hooks (room labeler, caption hook, text encoder) are Python callables. Units and frames:
 metres; camera optical frame x right, y down, z forward; world frame z up.
 
@@ -29,9 +33,13 @@ from ._opg import (
     build,
     load_graph,
     load_map,
+    phrase_embedding,
+    segment_depth,
     transform_points,
 )
 from . import datasets
+from .conceptgraphs import import_conceptgraphs
+from .pipeline import map_rgbd
 
 __all__ = [
     "ConfigError",
@@ -49,7 +57,11 @@ __all__ = [
     "backproject_labels",
     "build",
     "datasets",
+    "import_conceptgraphs",
     "load_graph",
     "load_map",
+    "map_rgbd",
+    "phrase_embedding",
+    "segment_depth",
     "transform_points",
 ]

@@ -17,6 +17,8 @@ __all__ = [
     "backproject",
     "backproject_labels",
     "transform_points",
+    "segment_depth",
+    "phrase_embedding",
     "Segment",
     "Mapper",
     "Map",
@@ -71,6 +73,18 @@ def backproject_labels(
 
 def transform_points(points: _ArrayLike, pose: _ArrayLike) -> _Points:
     """Transforms ``(N, 3)`` points by a checked rigid 4 × 4 pose."""
+
+def segment_depth(
+    depth: _ArrayLike,
+    intrinsics: _ArrayLike,
+    world_from_camera: _ArrayLike,
+    depth_scale: Optional[float] = None,
+    config: Optional[dict[str, Any]] = None,
+) -> Tuple[npt.NDArray[np.int32], npt.NDArray[np.bool_]]:
+    """Model-free segmentation of a depth image: ``(labels (H, W) int32, structure (H, W) bool)``."""
+
+def phrase_embedding(text: str) -> npt.NDArray[np.float32]:
+    """The bundled all-MiniLM-L6-v2 vector of a phrase, ``(384,)`` float32."""
 
 def load_map(path: _Path) -> Map:
     """Reads a ``.fused`` map file."""
@@ -143,6 +157,18 @@ class Map:
     @staticmethod
     def from_bytes(data: bytes) -> Map:
         """Reads a fused file's bytes."""
+    @staticmethod
+    def from_objects(
+        points: Sequence[_ArrayLike],
+        features: _ArrayLike,
+        labels: Optional[Sequence[str]] = None,
+        captions: Optional[Sequence[str]] = None,
+        detection_counts: Optional[Sequence[int]] = None,
+        structure_points: Optional[_ArrayLike] = None,
+        source: str = "",
+        config: Optional[dict[str, Any]] = None,
+    ) -> Map:
+        """A map of objects fused elsewhere (points, features, labels, captions, counts)."""
     def save(self, path: _Path) -> None:
         """Writes the ``.fused`` file atomically."""
     def to_bytes(self) -> bytes:

@@ -10,6 +10,8 @@
 //! - [`FusedObject`], [`FrameVisibility`], [`MapResult`] — what comes out.
 //! - [`MapperConfig`] — every threshold, with its default and the reason for it.
 //! - [`CaptionHook`] — labels and captions from outside (VLM + LLM in Python).
+//! - [`MapResult::from_objects`] ([`GivenObject`]) — a map of objects fused elsewhere (another
+//!   mapper's output, e.g. ConceptGraphs'), checked and shaped as the mapper's own.
 //!
 //! Per segment (in parallel): transform to world with the odometry pose, drop non-finite points
 //! (counted), voxel-downsample, keep the largest cluster of a grid DBSCAN ([`largest_cluster`]:
@@ -50,6 +52,7 @@
 
 mod cluster;
 mod config;
+mod given;
 mod index;
 mod input;
 mod mapper;
@@ -62,6 +65,7 @@ mod voxel;
 
 pub use cluster::largest_cluster;
 pub use config::{MapError, MapperConfig, OverlapNorm};
+pub use given::{GivenObject, GivenObjectsError};
 pub use input::{FlatPointsError, SegmentView, Segments};
 pub use mapper::{
     CaptionHook, FrameInput, HookCaption, Mapper, ObjectVotes, map_frames, overlap_ratio,

@@ -6,8 +6,10 @@
 //! the GIL released during long work; one exception tree (`opg.OpgError` and its families,
 //! from [`opg::ErrorKind`]).
 //!
-//! Two modules are plain Rust, tested by `cargo test` without Python:
+//! Three modules are plain Rust, tested by `cargo test` without Python:
 //! - [`rgbd`] — masks of a depth image lifted to points (design.md §3), behind `opg.backproject`.
+//! - [`segment`] — a deterministic, model-free segmenter of depth images (depth jumps, creases,
+//!   structure removal), behind `opg.segment_depth`.
 //! - [`pose`] — 4 × 4 poses checked once into rigid transforms, behind `opg.transform_points`
 //!   and `opg.Mapper.add_frame`.
 //!
@@ -23,6 +25,7 @@
 
 pub mod pose;
 pub mod rgbd;
+pub mod segment;
 
 #[cfg(feature = "python")]
 mod python;

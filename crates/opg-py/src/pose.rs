@@ -132,6 +132,18 @@ impl RigidTransform {
         [q.x as f32, q.y as f32, q.z as f32]
     }
 
+    /// `R p + t` in f64.
+    pub fn apply_f64(&self, p: [f64; 3]) -> [f64; 3] {
+        let q = self.rotation * Vector3::new(p[0], p[1], p[2]) + self.translation;
+        [q.x, q.y, q.z]
+    }
+
+    /// `R v` (a direction) in f64.
+    pub fn rotate_f64(&self, v: [f64; 3]) -> [f64; 3] {
+        let q = self.rotation * Vector3::new(v[0], v[1], v[2]);
+        [q.x, q.y, q.z]
+    }
+
     /// Every point transformed, in order.
     pub fn apply_all(&self, points: &[[f32; 3]]) -> Vec<[f32; 3]> {
         points.iter().map(|p| self.apply(*p)).collect()

@@ -163,6 +163,11 @@ impl<'a, T: DepthValue> DepthImage<'a, T> {
         })
     }
 
+    /// The raw value of pixel `i` (row-major index), as f64.
+    pub fn raw_at(&self, i: usize) -> f64 {
+        self.data[i].raw()
+    }
+
     /// Rows.
     pub fn height(&self) -> usize {
         self.height

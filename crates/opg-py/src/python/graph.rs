@@ -28,7 +28,32 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Graph>()?;
     m.add_function(wrap_pyfunction!(build, m)?)?;
     m.add_function(wrap_pyfunction!(load_graph, m)?)?;
+    m.add_function(wrap_pyfunction!(phrase_embedding, m)?)?;
     Ok(())
+}
+
+/// The bundled all-MiniLM-L6-v2 vector of a phrase: the vector the default query encoder
+/// gives it and the one the simulator draws its object features around, so that objects given
+/// this feature (e.g. a label image's categories) are found by ``Graph.query`` without a model.
+///
+/// The whole phrase, normalised (lower case, ``_`` and ``-`` as spaces), when the table has it;
+/// otherwise the normalised mean of its longest table phrases, unknown words replaced by the
+/// nearest table phrase by character trigrams (docs/query.md).
+///
+/// Args:
+///     text: the phrase (``"coffee table"``).
+///
+/// Returns:
+///     ``(384,)`` ``float32``, L2-normalised.
+///
+/// Raises:
+///     InputError: the text has no words, or none the table knows or is close to.
+#[pyfunction]
+fn phrase_embedding<'py>(py: Python<'py>, text: &str) -> PyResult<Bound<'py, PyArray1<f32>>> {
+    let e = opg_core::query::bundled::minilm_encoder()
+        .explain(text)
+        .or_raise()?;
+    Ok(PyArray1::from_vec(py, e.vector))
 }
 
 /// Builds the object–path graph of a fused map (paper §III-B, §III-C): occupancy, rooms,

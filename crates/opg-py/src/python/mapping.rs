@@ -10,7 +10,9 @@ use super::hooks::PyCaptionHook;
 use crate::pose::{RigidTransform, level_base_from_camera};
 use numpy::{PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray2, PyUntypedArrayMethods};
 use opg_core::fused::FusedFile;
-use opg_core::mapping::{CaptionHook, FrameInput, MapperConfig, SegmentView, Segments};
+use opg_core::mapping::{
+    CaptionHook, FrameInput, GivenObject, MapResult, MapperConfig, SegmentView, Segments,
+};
 use opg_core::recording::Pose3;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyList, PyTuple};
@@ -466,6 +468,119 @@ impl Map {
 
 #[pymethods]
 impl Map {
+    /// A map of objects fused elsewhere (another mapper's output, e.g. a ConceptGraphs map:
+    /// ``opg.import_conceptgraphs``), checked and shaped as the mapper's own, so that ``build``
+    /// makes a graph of it.
+    ///
+    /// Each object's points are voxel-downsampled (``voxel_size_m`` of ``config``, one point
+    /// per voxel) and, past ``max_object_points``, thinned to every k-th voxel; its centroid,
+    /// box and volume come from those points; its feature is L2-normalised. The map has no
+    /// frames (no trajectory): the navigation graph is built from the structure points' free
+    /// space alone, and without structure points ``build`` has no occupancy grid to build.
+    ///
+    /// Args:
+    ///     points: one ``(N_k, 3)`` array per object (m, world frame), at least one point each,
+    ///         all finite.
+    ///     features: ``(K, D)`` features (e.g. CLIP), one row per object, finite, not zero.
+    ///     labels: K labels (class names), or None for empty labels.
+    ///     captions: K captions, or None for empty captions.
+    ///     detection_counts: K detection counts (≥ 1), or None for 1 each.
+    ///     structure_points: ``(S, 3)`` points of walls and floor (m, world frame), or None.
+    ///     source: what the map came from (kept in the map).
+    ///     config: mapper settings as a dict (``Mapper``'s; only ``voxel_size_m``,
+    ///         ``max_object_points`` and ``structure_voxel_m`` apply).
+    ///
+    /// Raises:
+    ///     InputError: a wrong shape or count, or an object that breaks a rule (named by its
+    ///         position: no points, a non-finite point, a zero feature, a detection count of 0).
+    ///     ConfigError: a bad configuration.
+    #[staticmethod]
+    #[pyo3(signature = (points, features, labels=None, captions=None, detection_counts=None, structure_points=None, source="", config=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn from_objects(
+        py: Python<'_>,
+        points: &Bound<'_, PyAny>,
+        features: &Bound<'_, PyAny>,
+        labels: Option<Vec<String>>,
+        captions: Option<Vec<String>>,
+        detection_counts: Option<Vec<u32>>,
+        structure_points: Option<&Bound<'_, PyAny>>,
+        source: &str,
+        config: Option<&Bound<'_, PyAny>>,
+    ) -> PyResult<Map> {
+        let run = || -> Result<Map, Error> {
+            let cfg: MapperConfig = config_from(config, "mapper config")?;
+            let f = contiguous::<f32>(features, "features", REAL)?;
+            check_shape(f.shape(), &[None, None], "features", "(K, D)")?;
+            let (k, d) = (f.shape()[0], f.shape()[1]);
+            let f = f.cast_into::<PyArray2<f32>>()?;
+            let fr = read(&f, "features")?;
+            let fv = slice(&fr, "features")?;
+            let list: Vec<Bound<'_, PyAny>> = points
+                .try_iter()
+                .map_err(|_| input("points: expected a list of (N, 3) arrays, one per object"))?
+                .collect::<PyResult<_>>()?;
+            if list.len() != k {
+                return Err(input(format!(
+                    "points: {} arrays but features has {k} rows (one per object)",
+                    list.len()
+                )));
+            }
+            let count = |what: &str, n: Option<usize>| match n {
+                Some(n) if n != k => Err(input(format!(
+                    "{what}: {n} given but features has {k} rows (one per object)"
+                ))),
+                _ => Ok(()),
+            };
+            count("labels", labels.as_ref().map(Vec::len))?;
+            count("captions", captions.as_ref().map(Vec::len))?;
+            count("detection_counts", detection_counts.as_ref().map(Vec::len))?;
+            let held = list
+                .iter()
+                .enumerate()
+                .map(|(i, p)| {
+                    let what = format!("points[{i}]");
+                    read(&super::arrays::points(p, &what)?, &what)
+                })
+                .collect::<Result<Vec<_>, Error>>()?;
+            let xyz = held
+                .iter()
+                .map(|h| Ok(slice(h, "points")?.as_chunks::<3>().0))
+                .collect::<Result<Vec<_>, Error>>()?;
+            let structure = structure_points
+                .map(|s| {
+                    super::arrays::points(s, "structure_points")
+                        .and_then(|a| read(&a, "structure_points"))
+                })
+                .transpose()?;
+            let structure_xyz: &[[f32; 3]] = match &structure {
+                Some(s) => slice(s, "structure_points")?.as_chunks::<3>().0,
+                None => &[],
+            };
+            let objects: Vec<GivenObject<'_>> = (0..k)
+                .map(|i| GivenObject {
+                    points: xyz[i],
+                    feature: &fv[i * d..(i + 1) * d],
+                    label: labels.as_ref().map_or("", |l| l[i].as_str()),
+                    caption: captions.as_ref().map_or("", |c| c[i].as_str()),
+                    detection_count: detection_counts.as_ref().map_or(1, |c| c[i]),
+                })
+                .collect();
+            let result = py
+                .detach(|| MapResult::from_objects(&objects, structure_xyz, &cfg))
+                .or_raise()?;
+            Ok(Map {
+                file: FusedFile {
+                    source: source.to_string(),
+                    mapper_config_json: serde_json::to_string(&cfg)
+                        .map_err(|e| pyo3::exceptions::PyValueError::new_err(e.to_string()))?,
+                    result,
+                },
+            })
+        };
+        Ok(run()?)
+    }
+
     /// Reads a ``.fused`` file (as ``opg map`` writes it).
     ///
     /// Raises:

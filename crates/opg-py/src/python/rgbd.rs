@@ -5,12 +5,13 @@ use super::arrays::{
 };
 use super::errors::{Error, input};
 use crate::pose::RigidTransform;
+use crate::segment::{DepthSegmentConfig, DepthSegments, segment_depth as segment};
 use crate::rgbd::{
     DepthImage, DepthValue, Intrinsics, Label, Points, Sampling, backproject_labels as lift_labels,
     backproject_masks,
 };
 use numpy::{
-    Element, PyArray1, PyArray2, PyArrayDescrMethods, PyUntypedArray, PyUntypedArrayMethods,
+    Element, PyArray1, PyArray2, PyArrayDescrMethods, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods,
 };
 use pyo3::prelude::*;
 use pyo3::types::PyList;
@@ -19,6 +20,7 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(backproject, m)?)?;
     m.add_function(wrap_pyfunction!(backproject_labels, m)?)?;
     m.add_function(wrap_pyfunction!(transform_points, m)?)?;
+    m.add_function(wrap_pyfunction!(segment_depth, m)?)?;
     Ok(())
 }
 
@@ -312,6 +314,90 @@ fn transform_points<'py>(
         let (xyz, _) = values.as_chunks::<3>();
         let out = py.detach(|| t.apply_all(xyz));
         Ok(points_out(py, out)?)
+    };
+    Ok(run()?)
+}
+
+/// Segments a depth image into objects and structure without a model (deterministic): regions
+/// between depth jumps and surface creases, minus those that look like floor, walls or ceiling
+/// (crate docs of ``opg_py::segment`` for the method and its limits; world z must be up).
+///
+/// Args:
+///     depth: ``(H, W)`` ``uint16`` (raw units) or ``float32``.
+///     intrinsics: ``(fx, fy, cx, cy)`` or a 3 × 3 camera matrix (pixels).
+///     world_from_camera: the camera pose, 4 × 4 (checked rigid), for heights and the vertical.
+///     depth_scale: metres per raw unit (TUM 1/5000); default 0.001 for ``uint16``, 1.0 for
+///         ``float32``.
+///     config: thresholds as a dict: ``depth_jump_rel`` (0.03), ``depth_jump_abs_m`` (0.02),
+///         ``crease_deg`` (30), ``min_pixels`` (40), ``max_area_fraction`` (0.25),
+///         ``structure_height_m`` (2.0), ``structure_span_m`` (3.0), ``floor_tolerance_m``
+///         (0.05), ``horizontal_deg`` (20).
+///
+/// Returns:
+///     ``(labels, structure)``: ``(H, W)`` ``int32`` object numbers (0 = no object; 1..K in
+///     raster order of each object's first pixel) and the ``(H, W)`` ``bool`` structure mask.
+///
+/// Raises:
+///     InputError: a wrong shape or dtype, bad intrinsics, pose or depth scale.
+///     ConfigError: an unknown key or a value out of range.
+#[pyfunction]
+#[pyo3(signature = (depth, intrinsics, world_from_camera, depth_scale=None, config=None))]
+fn segment_depth<'py>(
+    py: Python<'py>,
+    depth: &Bound<'py, PyAny>,
+    intrinsics: &Bound<'py, PyAny>,
+    world_from_camera: &Bound<'py, PyAny>,
+    depth_scale: Option<f64>,
+    config: Option<&Bound<'py, PyAny>>,
+) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+    let run = || -> Result<_, Error> {
+        let cfg: DepthSegmentConfig = super::convert::config_from(config, "segment_depth config")?;
+        cfg.validate()
+            .map_err(|e| super::errors::config(format!("segment_depth config: {e}")))?;
+        let k = self::intrinsics(intrinsics)?;
+        let pose = RigidTransform::from_matrix(
+            &matrix::<4, 4>(world_from_camera, "world_from_camera")?,
+            "world_from_camera",
+        )?;
+        let d = untyped(depth, "depth")?;
+        if d.ndim() != 2 {
+            return Err(input(format!(
+                "depth: shape {} is not (H, W)",
+                super::arrays::shape_text(d.shape())
+            )));
+        }
+        let (h, w) = (d.shape()[0], d.shape()[1]);
+        #[allow(clippy::too_many_arguments)]
+        fn seg<T: DepthValue + Element>(
+            py: Python<'_>,
+            d: &Bound<'_, PyAny>,
+            h: usize,
+            w: usize,
+            k: &Intrinsics,
+            scale: f64,
+            pose: &RigidTransform,
+            cfg: &DepthSegmentConfig,
+        ) -> Result<DepthSegments, Error> {
+            let a = contiguous::<T>(d, "depth", &[])?;
+            let r = read(&a, "depth")?;
+            let image = DepthImage::new(slice(&r, "depth")?, h, w)?;
+            Ok(py.detach(|| segment(&image, k, scale, pose, cfg))?)
+        }
+        let s = if d.dtype().is_equiv_to(&numpy::dtype::<u16>(py)) {
+            seg::<u16>(py, d.as_any(), h, w, &k, depth_scale.unwrap_or(0.001), &pose, &cfg)?
+        } else if d.dtype().is_equiv_to(&numpy::dtype::<f32>(py)) {
+            seg::<f32>(py, d.as_any(), h, w, &k, depth_scale.unwrap_or(1.0), &pose, &cfg)?
+        } else {
+            return Err(input(format!(
+                "depth: dtype {} is not supported: uint16 (raw units scaled by depth_scale) or \
+                 float32",
+                dtype_name(&d)
+            )));
+        };
+        let labels: Vec<i32> = s.labels.iter().map(|&l| l as i32).collect();
+        let labels = PyArray1::from_vec(py, labels).reshape([h, w])?.into_any();
+        let structure = PyArray1::from_vec(py, s.structure).reshape([h, w])?.into_any();
+        Ok((labels, structure))
     };
     Ok(run()?)
 }
