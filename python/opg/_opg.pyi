@@ -165,6 +165,7 @@ class Map:
         captions: Optional[Sequence[str]] = None,
         detection_counts: Optional[Sequence[int]] = None,
         structure_points: Optional[_ArrayLike] = None,
+        trajectory: Optional[_ArrayLike] = None,
         source: str = "",
         config: Optional[dict[str, Any]] = None,
     ) -> Map:

@@ -34,7 +34,10 @@ ConceptGraphs keeps no separate wall and floor points for occupancy: its backgro
 floor is derived: a plane at the lowest object point under the objects' horizontal extent
 grown by ``floor_margin_m``, so the graph has one room without walls or doorways, and its
 navigation graph covers that rectangle — pass real wall and floor points
-(``structure_points``) for rooms.
+(``structure_points``) for rooms. ConceptGraphs keeps no trajectory either, and the navigation
+graph's free space grows from trajectory poses: pass the camera positions (``trajectory``), or
+one position is derived (the floor point farthest from objects and walls); the graph then has no
+trajectory nodes beyond it, only doorway and free-space nodes.
 
 **Unpickling is dangerous**: a pickle can run any code when loaded. This reader never imports
 what a file names: its ``pickle.Unpickler.find_class`` gives numpy's array, dtype and scalar
@@ -267,10 +270,36 @@ def _derived_floor(points: list[np.ndarray], margin_m: float, step_m: float) -> 
     return np.stack([gx.ravel(), gy.ravel(), np.full(gx.size, lo[2])], axis=1).astype(np.float32)
 
 
+def _seed_position(structure: np.ndarray, objects: list[np.ndarray]) -> np.ndarray:
+    """A free floor position away from objects and walls: among the structure points within
+    10 cm of the lowest (floor), the one farthest (xy) from every object's box and from the
+    wall points 0.2–1.8 m above the floor; deterministic (the first of equals)."""
+    z0 = float(structure[:, 2].min())
+    floor = structure[structure[:, 2] <= z0 + 0.1]
+    floor = floor[:: max(1, len(floor) // 2000)]
+    walls = structure[(structure[:, 2] >= z0 + 0.2) & (structure[:, 2] <= z0 + 1.8)]
+    walls = walls[:: max(1, len(walls) // 2000)]
+    xy = floor[:, :2].astype(np.float64)
+    clear = np.full(len(xy), np.inf)
+    for o in objects:
+        lo, hi = o[:, :2].min(axis=0), o[:, :2].max(axis=0)
+        d = np.maximum(np.maximum(lo - xy, xy - hi), 0.0)
+        clear = np.minimum(clear, np.hypot(d[:, 0], d[:, 1]))
+    if len(walls):
+        w = walls[:, :2].astype(np.float64)
+        for start in range(0, len(xy), 256):
+            chunk = xy[start : start + 256]
+            d = np.sqrt(((chunk[:, None, :] - w[None, :, :]) ** 2).sum(axis=2)).min(axis=1)
+            clear[start : start + 256] = np.minimum(clear[start : start + 256], d)
+    best = int(np.argmax(clear))
+    return np.array([[xy[best, 0], xy[best, 1], z0]])
+
+
 def import_conceptgraphs(
     path: Union[str, Path],
     *,
     structure_points: Any = None,
+    trajectory: Any = None,
     derive_floor: bool = True,
     floor_margin_m: float = 1.0,
     config: Optional[dict[str, Any]] = None,
@@ -281,6 +310,9 @@ def import_conceptgraphs(
         path: the file (gzipped or plain pickle).
         structure_points: ``(S, 3)`` wall and floor points (m, the map's world frame) to add to
             the map's background objects, or None.
+        trajectory: ``(T, 3)`` positions the robot or camera was at (m, world frame; e.g. the
+            dataset's camera positions), where the navigation graph's free space grows from;
+            None for one derived position — the floor point farthest from objects and walls.
         derive_floor: without any structure points, derive a floor plane under the objects
             (module docs); False leaves the map without, and ``opg.build`` then refuses it.
         floor_margin_m: how far the derived floor reaches beyond the objects (m).
@@ -357,6 +389,9 @@ def import_conceptgraphs(
     if not structure and derive_floor:
         step = float((config or {}).get("structure_voxel_m", 0.05))
         structure.append(_derived_floor(points, floor_margin_m, step))
+    all_structure = np.concatenate(structure) if structure else None
+    if trajectory is None and all_structure is not None and len(all_structure):
+        trajectory = _seed_position(all_structure, points)
     try:
         return Map.from_objects(
             points,
@@ -364,7 +399,8 @@ def import_conceptgraphs(
             labels=labels,
             captions=captions,
             detection_counts=counts,
-            structure_points=np.concatenate(structure) if structure else None,
+            structure_points=all_structure,
+            trajectory=trajectory,
             source=p.name,
             config=config,
         )

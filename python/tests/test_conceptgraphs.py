@@ -111,8 +111,8 @@ def test_a_results_dict_becomes_a_graph_that_answers_queries(tmp_path: Path) -> 
     graph = opg.build(m)
     assert len(graph.rooms) == 1
     hit = graph.query("the vase on the tv stand", top=1)[0]
-    assert hit["label"] == "vase" and hit["id"] == 4, hit
-    assert graph.query("mug", top=1)[0]["id"] == 2
+    assert hit["label"] == "vase" and hit["object"] == 4, hit
+    assert graph.query("mug", top=1)[0]["object"] == 2
     # Deterministic: the same file, the same graph bytes.
     assert opg.build(opg.import_conceptgraphs(path)).to_bytes() == graph.to_bytes()
 
@@ -133,7 +133,7 @@ def test_a_plain_list_without_background_gets_a_derived_floor(tmp_path: Path) ->
     assert m.labels[0] == "sofa" and m.captions[0] == "a comfortable grey sofa"
     assert len(m.structure_points) > 0  # the derived floor
     graph = opg.build(m)
-    assert graph.query("the mug on the coffee table", top=1)[0]["id"] == 2
+    assert graph.query("the mug on the coffee table", top=1)[0]["object"] == 2
     m2 = opg.import_conceptgraphs(write(tmp_path / "b.pkl.gz", [*objects, wall]))
     assert len(m2) == 5
     with pytest.raises(opg.InputError, match="structure points"):

@@ -152,7 +152,7 @@ def test_depth_edges_without_labels_find_objects_where_they_are(rgbd: Path, tmp_
     precision, recall = scores(graph, truth, use_category=False)
     print(f"depth-edges segmenter: {len(graph.objects)} objects, precision {precision:.3f}, "
           f"recall {recall:.3f} (by place only)")
-    assert precision >= 0.3 and recall >= 0.3, (precision, recall)
+    assert precision >= 0.5 and recall >= 0.55, (precision, recall)
 
 
 def test_map_rgbd_from_python_returns_the_graph_and_map(rgbd: Path) -> None:

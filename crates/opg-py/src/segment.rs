@@ -7,22 +7,25 @@
 //!    normal estimated from its four neighbours (central differences).
 //! 2. Two 4-neighbours are **separated** when their depths differ by more than
 //!    `depth_jump_rel · min(z) + depth_jump_abs_m` (an occluding edge), or when both have a
-//!    normal and the normals differ by more than `crease_deg` (a fold: a cup on a table, a box's
-//!    edge).
+//!    normal and the normals differ by more than `crease_deg` (a fold: the floor meeting a
+//!    wall or a cabinet's side, a box's edge).
 //! 3. Connected components of valid pixels over the links that are not separated (4-connected,
-//!    union–find), numbered 1, 2, … in raster order of their first pixel.
-//! 4. With the camera pose, each component's world points decide what it is: **structure**
+//!    union–find): the image's smooth surfaces.
+//! 4. With the camera pose, each surface's world points decide whether it is **structure**
 //!    when it spans more than `structure_height_m` vertically (a wall from floor to ceiling) or
 //!    more than `structure_span_m` horizontally (floor, a long wall), when it holds more than
 //!    `max_area_fraction` of the image, when it faces up (mean normal within `horizontal_deg`
 //!    of vertical) within `floor_tolerance_m` above the frame's floor (the 2nd percentile of
-//!    its valid heights), or when it faces down above the camera (a ceiling); **dropped** when
-//!    it has fewer than `min_pixels` pixels; else an **object**.
+//!    its valid heights), or when it faces down above the camera (a ceiling).
+//! 5. The pixels left are joined again, now across creases (only depth jumps separate): the
+//!    faces of one box become one object. Components of at least `min_pixels` pixels are the
+//!    objects, numbered 1, 2, … in raster order of their first pixel.
 //!
 //! The output is a pure function of the inputs (no randomness, no thread-dependent order).
-//! Limits: world z must be up (design.md §3); objects that touch without a crease or a depth
-//! jump (a book lying flat on a desk, two boxes side by side) come out as one; a large object
-//! seen close up may be taken for structure.
+//! Limits: world z must be up (design.md §3); objects that touch without a depth jump (a cup on
+//! its table, a book lying flat on a desk, two boxes side by side) come out as one; a small
+//! piece of wall that passes none of the structure tests joins the object it touches; a large
+//! object seen close up may be taken for structure.
 #![forbid(unsafe_code)]
 
 use crate::pose::RigidTransform;
@@ -39,9 +42,11 @@ pub struct DepthSegmentConfig {
     /// Absolute part of the jump (m). Default 0.02: sensor quantisation (TUM: 0.2 mm per unit)
     /// and noise at close range.
     pub depth_jump_abs_m: f64,
-    /// Normal difference that separates neighbours (degrees); ≥ 180 turns creases off.
-    /// Default 30: box edges and object–support contacts are 90°, a curved surface sampled
-    /// every pixel turns by a few degrees per pixel.
+    /// Normal difference that separates neighbours into different surfaces (degrees); ≥ 180
+    /// turns creases off. Default 15: box edges and object–support contacts are 90°, but the
+    /// normals next to a crease are blended over a pixel or two (central differences), so a
+    /// loose threshold lets a surface leak through a contact line into the next; depth noise
+    /// of real sensors needs a looser one (or smoothing) at the price of such leaks.
     pub crease_deg: f64,
     /// Components with fewer pixels are dropped. Default 40 (at 320 × 240: 0.05 %).
     pub min_pixels: usize,
@@ -66,7 +71,7 @@ impl Default for DepthSegmentConfig {
         DepthSegmentConfig {
             depth_jump_rel: 0.03,
             depth_jump_abs_m: 0.02,
-            crease_deg: 30.0,
+            crease_deg: 15.0,
             min_pixels: 40,
             max_area_fraction: 0.25,
             structure_height_m: 2.0,
@@ -258,9 +263,11 @@ pub fn segment_depth<T: DepthValue>(
         if jump(pa, pb) {
             return false;
         }
+        // A pixel without a normal (at the image's border, next to a depth jump) joins no
+        // surface here: a border row would otherwise chain every surface it touches.
         match (normals[a], normals[b]) {
             (Some(na), Some(nb)) => cfg.crease_deg >= 180.0 || dot(na, nb) >= cos_crease,
-            _ => true,
+            _ => false,
         }
     };
     // 3. Components.
@@ -327,7 +334,7 @@ pub fn segment_depth<T: DepthValue>(
     let floor = percentile(heights, 0.02);
     let camera_z = r.apply_f64([0.0; 3])[2];
     let cos_horizontal = cfg.horizontal_deg.min(90.0).to_radians().cos();
-    // 0 = dropped, 1 = structure, 2 = object.
+    // 1 = structure.
     let kind: Vec<u8> = stats
         .iter()
         .map(|s| {
@@ -343,35 +350,79 @@ pub fn segment_depth<T: DepthValue>(
                 || s.pixels as f64 > cfg.max_area_fraction * n as f64
                 || floor_like
                 || ceiling_like;
-            if structure {
-                1
-            } else if s.pixels < cfg.min_pixels {
-                0
-            } else {
-                2
-            }
+            u8::from(structure)
         })
         .collect();
-    let mut number = vec![0u32; stats.len()];
+    let surface_structure = |i: usize| {
+        root_of[i] != u32::MAX
+            && normals[i].is_some()
+            && kind[comp_index[root_of[i] as usize] as usize] == 1
+    };
+    // A pixel without a normal is structure when a neighbour on its side of every depth jump
+    // is (the border rows and jump edges of walls and floor).
+    let mut structure = vec![false; n];
+    for v in 0..h {
+        for u in 0..w {
+            let i = v * w + u;
+            let Some(p) = pts[i] else { continue };
+            structure[i] = if normals[i].is_some() {
+                surface_structure(i)
+            } else {
+                [
+                    (u > 0).then(|| i - 1),
+                    (u + 1 < w).then_some(i + 1),
+                    (v > 0).then(|| i - w),
+                    (v + 1 < h).then_some(i + w),
+                ]
+                .into_iter()
+                .flatten()
+                .any(|j| surface_structure(j) && pts[j].is_some_and(|q| !jump(p, q)))
+            };
+        }
+    }
+    // 5. Objects: the rest joined across creases (the faces of one box, a cup and its
+    // table: only depth jumps separate), numbered in raster order, small ones dropped.
+    let mut parent: Vec<u32> = (0..n as u32).collect();
+    let free = |i: usize| pts[i].is_some() && !structure[i];
+    for v in 0..h {
+        for u in 0..w {
+            let i = v * w + u;
+            if !free(i) {
+                continue;
+            }
+            let p = pts[i].unwrap_or_default();
+            for j in [(u + 1 < w).then_some(i + 1), (v + 1 < h).then_some(i + w)]
+                .into_iter()
+                .flatten()
+            {
+                if free(j) && !jump(p, pts[j].unwrap_or_default()) {
+                    union(&mut parent, i as u32, j as u32);
+                }
+            }
+        }
+    }
+    let mut size = vec![0usize; n];
+    for i in 0..n {
+        if free(i) {
+            size[find(&mut parent, i as u32) as usize] += 1;
+        }
+    }
+    let mut number = vec![0u32; n];
     let mut objects = 0u32;
     let mut labels = vec![0u32; n];
-    let mut structure = vec![false; n];
     for i in 0..n {
-        if root_of[i] == u32::MAX {
+        if !free(i) {
             continue;
         }
-        let c = comp_index[root_of[i] as usize] as usize;
-        match kind[c] {
-            1 => structure[i] = true,
-            2 => {
-                if number[c] == 0 {
-                    objects += 1;
-                    number[c] = objects;
-                }
-                labels[i] = number[c];
-            }
-            _ => {}
+        let root = find(&mut parent, i as u32) as usize;
+        if size[root] < cfg.min_pixels {
+            continue;
         }
+        if number[root] == 0 {
+            objects += 1;
+            number[root] = objects;
+        }
+        labels[i] = number[root];
     }
     Ok(DepthSegments {
         labels,

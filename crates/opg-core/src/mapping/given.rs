@@ -4,7 +4,8 @@
 //! [`MapResult`] the scene graph (§III-B) and the path graph (§III-C) read.
 
 use super::config::{MapError, MapperConfig};
-use super::result::{FusedObject, MapResult, MapStats};
+use super::result::{FrameVisibility, FusedObject, MapResult, MapStats};
+use crate::recording::Pose3;
 use super::structure::StructureMap;
 use super::voxel::voxel_downsample;
 use crate::ObjectId;
@@ -84,6 +85,14 @@ pub enum GivenObjectsError {
         /// Position in the list.
         index: usize,
     },
+    /// A trajectory position with a NaN or infinity.
+    #[error("trajectory position {index} is not finite ({value:?})")]
+    NonFiniteTrajectory {
+        /// Position in the trajectory.
+        index: usize,
+        /// The position.
+        value: [f64; 3],
+    },
     /// A structure point with a NaN or infinity.
     #[error("structure point {index} is not finite ({value:?})")]
     NonFiniteStructure {
@@ -104,12 +113,15 @@ impl MapResult {
     /// to every k-th voxel in key order; centroid, axis-aligned box and volume from those points;
     /// the feature L2-normalised; ids in input order. Structure points (walls, floor: world
     /// frame) are kept one per `config.structure_voxel_m` voxel, as the mapper keeps them.
-    /// There are no frames: the map has no trajectory, so the path graph has no trajectory
-    /// nodes and the occupancy grid is built from the structure points alone.
+    /// Each trajectory position becomes a frame (index and stamp in order, 0.1 s apart, the base
+    /// at the position with the world's orientation) that saw no object: the path graph's
+    /// navigable region grows from these poses, so a map needs at least one on free floor to
+    /// get a navigation graph.
     ///
     /// # Arguments
     /// - `objects`: the objects, in id order (at least one).
     /// - `structure_points`: points of walls and floor (m, world frame), possibly none.
+    /// - `trajectory_m`: where the robot was (base positions, m, world frame), possibly none.
     /// - `config`: the mapper settings whose voxel sizes and point cap apply (validated).
     ///
     /// # Returns
@@ -130,7 +142,7 @@ impl MapResult {
     /// let table = [[0.0f32, 0.0, 0.7], [1.0, 0.5, 0.7], [1.0, 0.0, 0.0]];
     /// let objects = [GivenObject { points: &table, feature: &[3.0, 4.0], label: "table",
     ///     caption: "a table", detection_count: 5 }];
-    /// let map = MapResult::from_objects(&objects, &[], &MapperConfig::default())?;
+    /// let map = MapResult::from_objects(&objects, &[], &[], &MapperConfig::default())?;
     /// assert_eq!(map.objects[0].feature, vec![0.6, 0.8]);
     /// assert_eq!(map.objects[0].bbox_max[0], 1.0);
     /// # Ok::<(), opg_core::mapping::GivenObjectsError>(())
@@ -138,6 +150,7 @@ impl MapResult {
     pub fn from_objects(
         objects: &[GivenObject<'_>],
         structure_points: &[[f32; 3]],
+        trajectory_m: &[[f64; 3]],
         config: &MapperConfig,
     ) -> Result<MapResult, GivenObjectsError> {
         config.validate()?;
@@ -156,17 +169,38 @@ impl MapResult {
         {
             return Err(GivenObjectsError::NonFiniteStructure { index, value: *p });
         }
+        if let Some((index, p)) = trajectory_m
+            .iter()
+            .enumerate()
+            .find(|(_, p)| !p.iter().all(|v| v.is_finite()))
+        {
+            return Err(GivenObjectsError::NonFiniteTrajectory { index, value: *p });
+        }
+        let frames = trajectory_m
+            .iter()
+            .enumerate()
+            .map(|(i, p)| FrameVisibility {
+                frame_index: i as u32,
+                stamp_ns: i as u64 * 100_000_000,
+                world_from_base: Pose3 {
+                    translation: *p,
+                    ..Pose3::IDENTITY
+                },
+                object_ids: Vec::new(),
+            })
+            .collect();
         let mut structure = StructureMap::new(config.structure_voxel_m);
         let keys = structure.keys(&Matrix3::identity(), &Vector3::zeros(), structure_points);
         structure.insert(&keys);
         let stats = MapStats {
             objects: out.len() as u64,
+            frames: trajectory_m.len() as u64,
             points_out_of_range_dropped: keys.dropped.out_of_range,
             ..MapStats::default()
         };
         Ok(MapResult {
             objects: out,
-            frames: Vec::new(),
+            frames,
             feature_dim: dim as u32,
             structure_points: structure.points(),
             stats,
@@ -316,9 +350,12 @@ mod tests {
         let map = MapResult::from_objects(
             &[object(&a, &fa), object(&b, &fb)],
             &floor,
+            &[[1.0, 1.0, 0.0]],
             &MapperConfig::default(),
         )
         .unwrap();
+        assert_eq!(map.frames.len(), 1);
+        assert_eq!(map.frames[0].world_from_base.translation, [1.0, 1.0, 0.0]);
         assert_eq!(map.objects.len(), 2);
         assert_eq!(map.feature_dim, 3);
         assert_eq!(map.objects[1].id, ObjectId(1));
@@ -350,8 +387,8 @@ mod tests {
             max_object_points: 100,
             ..MapperConfig::default()
         };
-        let one = MapResult::from_objects(&[object(&a, &f)], &[], &cfg).unwrap();
-        let two = MapResult::from_objects(&[object(&a, &f)], &[], &cfg).unwrap();
+        let one = MapResult::from_objects(&[object(&a, &f)], &[], &[], &cfg).unwrap();
+        let two = MapResult::from_objects(&[object(&a, &f)], &[], &[], &cfg).unwrap();
         assert_eq!(one, two);
         assert!(one.objects[0].points.len() <= 100);
         assert_eq!(one.objects[0].point_count, 21 * 21 * 21);
@@ -363,7 +400,7 @@ mod tests {
         let p = [[0.0f32, 0.0, 0.0]];
         let f = [1.0f32, 0.0];
         let err = |objects: &[GivenObject<'_>]| {
-            MapResult::from_objects(objects, &[], &cfg)
+            MapResult::from_objects(objects, &[], &[], &cfg)
                 .unwrap_err()
                 .to_string()
         };
@@ -391,13 +428,16 @@ mod tests {
         assert!(err(&[none]).contains("detection_count is 0"));
         let far = [[1e9f32, 0.0, 0.0]];
         assert!(err(&[object(&far, &f)]).contains("out of range"));
-        let e = MapResult::from_objects(&[object(&p, &f)], &[[f32::NAN, 0.0, 0.0]], &cfg)
+        let e = MapResult::from_objects(&[object(&p, &f)], &[[f32::NAN, 0.0, 0.0]], &[], &cfg)
             .unwrap_err();
         assert!(e.to_string().starts_with("structure point 0 is not finite"));
+        let e = MapResult::from_objects(&[object(&p, &f)], &[], &[[0.0, f64::NAN, 0.0]], &cfg)
+            .unwrap_err();
+        assert!(e.to_string().starts_with("trajectory position 0 is not finite"));
         let bad_cfg = MapperConfig {
             voxel_size_m: 0.0,
             ..MapperConfig::default()
         };
-        assert!(MapResult::from_objects(&[object(&p, &f)], &[], &bad_cfg).is_err());
+        assert!(MapResult::from_objects(&[object(&p, &f)], &[], &[], &bad_cfg).is_err());
     }
 }

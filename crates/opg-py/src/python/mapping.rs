@@ -474,9 +474,9 @@ impl Map {
     ///
     /// Each object's points are voxel-downsampled (``voxel_size_m`` of ``config``, one point
     /// per voxel) and, past ``max_object_points``, thinned to every k-th voxel; its centroid,
-    /// box and volume come from those points; its feature is L2-normalised. The map has no
-    /// frames (no trajectory): the navigation graph is built from the structure points' free
-    /// space alone, and without structure points ``build`` has no occupancy grid to build.
+    /// box and volume come from those points; its feature is L2-normalised. ``build`` needs
+    /// structure points (the occupancy grid) and a trajectory position on free floor (where the
+    /// navigation graph's free space grows from).
     ///
     /// Args:
     ///     points: one ``(N_k, 3)`` array per object (m, world frame), at least one point each,
@@ -486,6 +486,9 @@ impl Map {
     ///     captions: K captions, or None for empty captions.
     ///     detection_counts: K detection counts (≥ 1), or None for 1 each.
     ///     structure_points: ``(S, 3)`` points of walls and floor (m, world frame), or None.
+    ///     trajectory: ``(T, 3)`` robot base positions (m, world frame), one frame each (that
+    ///         saw no object); the navigation graph's free space grows from them, so ``build``
+    ///         needs at least one on free floor. None for none.
     ///     source: what the map came from (kept in the map).
     ///     config: mapper settings as a dict (``Mapper``'s; only ``voxel_size_m``,
     ///         ``max_object_points`` and ``structure_voxel_m`` apply).
@@ -495,7 +498,7 @@ impl Map {
     ///         position: no points, a non-finite point, a zero feature, a detection count of 0).
     ///     ConfigError: a bad configuration.
     #[staticmethod]
-    #[pyo3(signature = (points, features, labels=None, captions=None, detection_counts=None, structure_points=None, source="", config=None))]
+    #[pyo3(signature = (points, features, labels=None, captions=None, detection_counts=None, structure_points=None, trajectory=None, source="", config=None))]
     #[allow(clippy::too_many_arguments)]
     fn from_objects(
         py: Python<'_>,
@@ -505,6 +508,7 @@ impl Map {
         captions: Option<Vec<String>>,
         detection_counts: Option<Vec<u32>>,
         structure_points: Option<&Bound<'_, PyAny>>,
+        trajectory: Option<&Bound<'_, PyAny>>,
         source: &str,
         config: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Map> {
@@ -557,6 +561,15 @@ impl Map {
                 Some(s) => slice(s, "structure_points")?.as_chunks::<3>().0,
                 None => &[],
             };
+            let trajectory_m: Vec<[f64; 3]> = match trajectory {
+                None => Vec::new(),
+                Some(t) => {
+                    let a = contiguous::<f64>(t, "trajectory", REAL)?;
+                    check_shape(a.shape(), &[None, Some(3)], "trajectory", "(T, 3)")?;
+                    let r = read(&a, "trajectory")?;
+                    slice(&r, "trajectory")?.as_chunks::<3>().0.to_vec()
+                }
+            };
             let objects: Vec<GivenObject<'_>> = (0..k)
                 .map(|i| GivenObject {
                     points: xyz[i],
@@ -567,7 +580,7 @@ impl Map {
                 })
                 .collect();
             let result = py
-                .detach(|| MapResult::from_objects(&objects, structure_xyz, &cfg))
+                .detach(|| MapResult::from_objects(&objects, structure_xyz, &trajectory_m, &cfg))
                 .or_raise()?;
             Ok(Map {
                 file: FusedFile {
