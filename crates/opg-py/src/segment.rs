@@ -246,13 +246,8 @@ pub fn segment_depth<T: DepthValue>(
                 continue;
             }
             // Oriented towards the camera (−z of the optical frame).
-            normals[i] = unit_cross(sub(r, l), sub(b, t)).map(|nm| {
-                if dot(nm, c) > 0.0 {
-                    nm.map(|x| -x)
-                } else {
-                    nm
-                }
-            });
+            normals[i] = unit_cross(sub(r, l), sub(b, t))
+                .map(|nm| if dot(nm, c) > 0.0 { nm.map(|x| -x) } else { nm });
         }
     }
     let cos_crease = cfg.crease_deg.min(180.0).to_radians().cos();

@@ -5,10 +5,10 @@
 
 use super::config::{MapError, MapperConfig};
 use super::result::{FrameVisibility, FusedObject, MapResult, MapStats};
-use crate::recording::Pose3;
 use super::structure::StructureMap;
 use super::voxel::voxel_downsample;
 use crate::ObjectId;
+use crate::recording::Pose3;
 use nalgebra::{Matrix3, Vector3};
 
 /// One object handed in whole (world frame, metres), borrowed.
@@ -433,7 +433,10 @@ mod tests {
         assert!(e.to_string().starts_with("structure point 0 is not finite"));
         let e = MapResult::from_objects(&[object(&p, &f)], &[], &[[0.0, f64::NAN, 0.0]], &cfg)
             .unwrap_err();
-        assert!(e.to_string().starts_with("trajectory position 0 is not finite"));
+        assert!(
+            e.to_string()
+                .starts_with("trajectory position 0 is not finite")
+        );
         let bad_cfg = MapperConfig {
             voxel_size_m: 0.0,
             ..MapperConfig::default()

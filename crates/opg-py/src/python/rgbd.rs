@@ -5,13 +5,14 @@ use super::arrays::{
 };
 use super::errors::{Error, input};
 use crate::pose::RigidTransform;
-use crate::segment::{DepthSegmentConfig, DepthSegments, segment_depth as segment};
 use crate::rgbd::{
     DepthImage, DepthValue, Intrinsics, Label, Points, Sampling, backproject_labels as lift_labels,
     backproject_masks,
 };
+use crate::segment::{DepthSegmentConfig, DepthSegments, segment_depth as segment};
 use numpy::{
-    Element, PyArray1, PyArray2, PyArrayDescrMethods, PyArrayMethods, PyUntypedArray, PyUntypedArrayMethods,
+    Element, PyArray1, PyArray2, PyArrayDescrMethods, PyArrayMethods, PyUntypedArray,
+    PyUntypedArrayMethods,
 };
 use pyo3::prelude::*;
 use pyo3::types::PyList;
@@ -384,9 +385,27 @@ fn segment_depth<'py>(
             Ok(py.detach(|| segment(&image, k, scale, pose, cfg))?)
         }
         let s = if d.dtype().is_equiv_to(&numpy::dtype::<u16>(py)) {
-            seg::<u16>(py, d.as_any(), h, w, &k, depth_scale.unwrap_or(0.001), &pose, &cfg)?
+            seg::<u16>(
+                py,
+                d.as_any(),
+                h,
+                w,
+                &k,
+                depth_scale.unwrap_or(0.001),
+                &pose,
+                &cfg,
+            )?
         } else if d.dtype().is_equiv_to(&numpy::dtype::<f32>(py)) {
-            seg::<f32>(py, d.as_any(), h, w, &k, depth_scale.unwrap_or(1.0), &pose, &cfg)?
+            seg::<f32>(
+                py,
+                d.as_any(),
+                h,
+                w,
+                &k,
+                depth_scale.unwrap_or(1.0),
+                &pose,
+                &cfg,
+            )?
         } else {
             return Err(input(format!(
                 "depth: dtype {} is not supported: uint16 (raw units scaled by depth_scale) or \
@@ -396,7 +415,9 @@ fn segment_depth<'py>(
         };
         let labels: Vec<i32> = s.labels.iter().map(|&l| l as i32).collect();
         let labels = PyArray1::from_vec(py, labels).reshape([h, w])?.into_any();
-        let structure = PyArray1::from_vec(py, s.structure).reshape([h, w])?.into_any();
+        let structure = PyArray1::from_vec(py, s.structure)
+            .reshape([h, w])?
+            .into_any();
         Ok((labels, structure))
     };
     Ok(run()?)
