@@ -43,6 +43,16 @@ def _positive(text: str) -> int:
     return v
 
 
+def _intrinsics(text: str) -> tuple[float, float, float, float]:
+    try:
+        v = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not FX,FY,CX,CY") from None
+    if len(v) != 4:
+        raise argparse.ArgumentTypeError(f"{text!r} is not four numbers FX,FY,CX,CY")
+    return (v[0], v[1], v[2], v[3])
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m opg", description="opg from Python.")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -57,6 +67,18 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("dir", metavar="DIR", help="the sequence's folder")
     m.add_argument("--format", choices=FORMATS, default="tum", help="its layout (default tum)")
     m.add_argument("-o", "--output", required=True, metavar="OUT.opg", help="the graph to write")
+    m.add_argument(
+        "--intrinsics",
+        type=_intrinsics,
+        metavar="FX,FY,CX,CY",
+        help="camera intrinsics (px) instead of the layout's default",
+    )
+    m.add_argument(
+        "--depth-scale",
+        type=float,
+        metavar="M",
+        help="metres per raw depth unit instead of the layout's default (TUM 1/5000)",
+    )
     m.add_argument(
         "--segmenter",
         choices=SEGMENTERS,
@@ -104,6 +126,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             args.dir,
             format=args.format,
             output=args.output,
+            intrinsics=args.intrinsics,
+            depth_scale=args.depth_scale,
             segmenter=args.segmenter,
             encoder=args.encoder,
             frame_step=args.frame_step,

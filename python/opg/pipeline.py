@@ -153,13 +153,22 @@ def _labels_table(path: Path) -> Optional[dict[int, tuple[str, str]]]:
         raise FileFormatError(f"{f}: not a label table ({e})") from None
 
 
-def _read(path: Union[str, Path], fmt: str) -> datasets.Sequence:
+def _read(
+    path: Union[str, Path], fmt: str, intrinsics: Any, depth_scale: Optional[float]
+) -> datasets.Sequence:
+    kw: dict[str, Any] = {}
+    if depth_scale is not None:
+        kw["depth_scale"] = depth_scale
     if fmt == "tum":
-        return datasets.tum(path)
+        return datasets.tum(path, intrinsics=intrinsics, **kw)
     if fmt == "replica":
-        return datasets.replica(path)
+        if intrinsics is not None:
+            kw["intrinsics"] = intrinsics
+        return datasets.replica(path, **kw)
     if fmt == "scannet":
-        return datasets.scannet(path)
+        if intrinsics is not None:
+            raise InputError("scannet: the intrinsics come from intrinsic/intrinsic_depth.txt")
+        return datasets.scannet(path, **kw)
     raise InputError(f"format {fmt!r} is not one of {', '.join(FORMATS)}")
 
 
@@ -168,6 +177,8 @@ def map_rgbd(
     *,
     format: str = "tum",
     output: Union[str, Path, None] = None,
+    intrinsics: Any = None,
+    depth_scale: Optional[float] = None,
     segmenter: str = "auto",
     encoder: Union[str, Encoder] = "auto",
     frame_step: int = 1,
@@ -187,6 +198,10 @@ def map_rgbd(
         path: the sequence's folder.
         format: its layout, ``"tum"``, ``"replica"`` or ``"scannet"`` (:mod:`opg.datasets`).
         output: where to write the graph (``.opg``, atomically), or None.
+        intrinsics: ``(fx, fy, cx, cy)`` or 3 × 3 for the reader, None for its default (TUM:
+            ``intrinsics.json`` or the sensor's calibration; Replica: NICE-SLAM's; ScanNet: its
+            ``intrinsic_depth.txt``, not overridable).
+        depth_scale: metres per raw depth unit for the reader, None for its default.
         segmenter: ``"auto"``, ``"labels"`` or ``"depth-edges"`` (module docs).
         encoder: ``"auto"``, ``"category"``, ``"histogram"``, ``"clip"`` or a callable
             ``f(rgb, masks) -> (K, D)`` (module docs).
@@ -225,7 +240,7 @@ def map_rgbd(
         raise InputError(f"segmenter {segmenter!r} is not one of {', '.join(SEGMENTERS)}")
     if isinstance(encoder, str) and encoder not in ENCODERS:
         raise InputError(f"encoder {encoder!r} is not one of {', '.join(ENCODERS)}")
-    seq = _read(path, format)
+    seq = _read(path, format, intrinsics, depth_scale)
     root = Path(path)
     has_labels = len(seq) > 0 and seq._entries[0].label is not None
     if segmenter == "auto":

@@ -238,3 +238,47 @@ def test_phrase_embedding_is_the_query_encoders_vector() -> None:
     assert float(v @ opg.phrase_embedding("Coffee_Table")) > 0.9999
     with pytest.raises(opg.InputError, match="no words"):
         opg.phrase_embedding("  ")
+
+
+def test_scannet_and_replica_layouts_run_through_depth_edges(rgbd: Path, tmp_path: Path) -> None:
+    """The same rendered frames rewritten in ScanNet's export layout (millimetre depth) and
+    NICE-SLAM's Replica layout (6553.5 units per metre) map with the model-free path."""
+    from PIL import Image
+
+    seq = opg.datasets.tum(rgbd)
+    frames = [seq[i] for i in range(0, len(seq), 6)][:20]
+    scannet = tmp_path / "scene0000_00"
+    for sub in ("color", "depth", "pose", "intrinsic"):
+        (scannet / sub).mkdir(parents=True)
+    k4 = np.eye(4)
+    k4[:3, :3] = seq.K
+    (scannet / "intrinsic" / "intrinsic_depth.txt").write_text(
+        "\n".join(" ".join(f"{v:.6f}" for v in row) for row in k4)
+    )
+    replica = tmp_path / "room0"
+    (replica / "results").mkdir(parents=True)
+    traj = []
+    for i, f in enumerate(frames):
+        metres = f.depth.astype(np.float64) * seq.depth_scale
+        Image.fromarray(f.rgb).save(scannet / "color" / f"{i}.png")
+        Image.fromarray(np.round(metres * 1000).astype(np.uint16)).save(scannet / "depth" / f"{i}.png")
+        (scannet / "pose" / f"{i}.txt").write_text(
+            "\n".join(" ".join(f"{v:.9f}" for v in row) for row in f.world_from_camera)
+        )
+        Image.fromarray(f.rgb).save(replica / "results" / f"frame{i:06d}.png")
+        Image.fromarray(np.round(metres * 6553.5).astype(np.uint16)).save(
+            replica / "results" / f"depth{i:06d}.png"
+        )
+        traj.append(" ".join(f"{v:.9f}" for v in f.world_from_camera.ravel()))
+    (replica / "traj.txt").write_text("\n".join(traj) + "\n")
+    fx, fy, cx, cy = seq.K[0, 0], seq.K[1, 1], seq.K[0, 2], seq.K[1, 2]
+    for fmt, folder, extra in (
+        ("scannet", scannet, []),
+        # Replica's reader defaults to NICE-SLAM's 1200 × 680 camera: give this one's.
+        ("replica", replica, ["--intrinsics", f"{fx},{fy},{cx},{cy}"]),
+    ):
+        out = tmp_path / f"{fmt}.opg"
+        proc = map_rgbd(str(folder), "--format", fmt, "-o", str(out), *extra)
+        assert proc.returncode == 0, proc.stderr
+        assert "(depth-edges, histogram)" in proc.stderr
+        assert len(opg.Graph.load(out).objects) >= 3  # 20 frames, 7.2 s apart: 4 objects
