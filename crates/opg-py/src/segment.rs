@@ -16,10 +16,13 @@
 //!    more than `structure_span_m` horizontally (floor, a long wall), when it holds more than
 //!    `max_area_fraction` of the image, when it faces up (mean normal within `horizontal_deg`
 //!    of vertical) within `floor_tolerance_m` above the frame's floor (the 2nd percentile of
-//!    its valid heights), or when it faces down above the camera (a ceiling).
+//!    its valid heights), when it faces down above the camera (a ceiling), or when it is
+//!    vertical, reaches the image's top row and comes within `wall_floor_gap_m` of the floor
+//!    or spans `wall_min_height_m` or reaches the bottom row too (a wall running out of view).
 //! 5. The pixels left are joined again, now across creases (only depth jumps separate): the
-//!    faces of one box become one object. Components of at least `min_pixels` pixels are the
-//!    objects, numbered 1, 2, … in raster order of their first pixel.
+//!    faces of one box become one object. Components of at least `min_pixels` pixels, at least
+//!    `min_normal_fraction` of them with a normal, are the objects, numbered 1, 2, … in raster
+//!    order of their first pixel.
 //!
 //! The output is a pure function of the inputs (no randomness, no thread-dependent order).
 //! Limits: world z must be up (design.md §3); objects that touch without a depth jump (a cup on
@@ -61,9 +64,22 @@ pub struct DepthSegmentConfig {
     /// An upward-facing component at most this far above the frame's floor height (m) is
     /// structure (floor). Default 0.05.
     pub floor_tolerance_m: f64,
-    /// A component whose mean normal is within this of vertical (degrees) is horizontal.
-    /// Default 20.
+    /// A component whose mean normal is within this of vertical (degrees) is horizontal, within
+    /// this of horizontal vertical. Default 20.
     pub horizontal_deg: f64,
+    /// A vertical component that reaches the image's top row and comes within this of the
+    /// frame's floor (m) is structure (a wall). Default 0.15. Negative turns the test off.
+    pub wall_floor_gap_m: f64,
+    /// A vertical component that reaches the image's top row and spans at least this
+    /// vertically (m) is structure too (a wall above furniture that hides its foot).
+    /// Default 1.0.
+    pub wall_min_height_m: f64,
+    /// Objects need at least this fraction of pixels with a normal. Default 0.2: the far
+    /// floor and ceiling, seen at a grazing angle, break into one-row strips between depth
+    /// jumps whose pixels have no normal, while a small object's pixels are mostly edge
+    /// (measured on the fixture apartment's frames: 0 → precision 0.585, recall 0.655; 0.2 →
+    /// 0.597, 0.638; 0.5 → 0.607, 0.586).
+    pub min_normal_fraction: f64,
 }
 
 impl Default for DepthSegmentConfig {
@@ -78,6 +94,9 @@ impl Default for DepthSegmentConfig {
             structure_span_m: 3.0,
             floor_tolerance_m: 0.05,
             horizontal_deg: 20.0,
+            wall_floor_gap_m: 0.15,
+            wall_min_height_m: 1.0,
+            min_normal_fraction: 0.2,
         }
     }
 }
@@ -103,10 +122,19 @@ impl DepthSegmentConfig {
             ("structure_span_m", self.structure_span_m),
             ("floor_tolerance_m", self.floor_tolerance_m),
             ("horizontal_deg", self.horizontal_deg),
+            ("wall_min_height_m", self.wall_min_height_m),
+            ("min_normal_fraction", self.min_normal_fraction),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(name, v, "must be finite and ≥ 0");
             }
+        }
+        if !self.wall_floor_gap_m.is_finite() {
+            return bad(
+                "wall_floor_gap_m",
+                self.wall_floor_gap_m,
+                "must be finite (negative: off)",
+            );
         }
         if !(self.max_area_fraction.is_finite()
             && self.max_area_fraction > 0.0
@@ -288,6 +316,8 @@ pub fn segment_depth<T: DepthValue>(
         lo: [f64; 3],
         hi: [f64; 3],
         z_sum: f64,
+        top_row: bool,
+        bottom_row: bool,
         normal: [f64; 3],
     }
     let empty = Stats {
@@ -295,6 +325,8 @@ pub fn segment_depth<T: DepthValue>(
         lo: [f64::INFINITY; 3],
         hi: [f64::NEG_INFINITY; 3],
         z_sum: 0.0,
+        top_row: false,
+        bottom_row: false,
         normal: [0.0; 3],
     };
     let mut root_of = vec![u32::MAX; n];
@@ -318,6 +350,8 @@ pub fn segment_depth<T: DepthValue>(
             s.hi[a] = s.hi[a].max(q[a]);
         }
         s.z_sum += q[2];
+        s.top_row |= i < w;
+        s.bottom_row |= i >= n - w;
         heights.push(q[2]);
         if let Some(nm) = normals[i] {
             let nw = r.rotate_f64(nm);
@@ -339,12 +373,22 @@ pub fn segment_depth<T: DepthValue>(
             let down = nn > 0.0 && s.normal[2] / nn <= -cos_horizontal;
             let floor_like = up && floor.is_some_and(|f| mean_z - f <= cfg.floor_tolerance_m);
             let ceiling_like = down && mean_z > camera_z;
+            // A vertical surface from the floor up past the top of the view: a wall (a
+            // wardrobe or a fridge seen close up looks the same, and is lost).
+            let vertical =
+                nn > 0.0 && (s.normal[2] / nn).abs() <= cfg.horizontal_deg.to_radians().sin();
+            let wall_like = vertical
+                && s.top_row
+                && (s.bottom_row
+                    || floor.is_some_and(|f| s.lo[2] - f <= cfg.wall_floor_gap_m)
+                    || s.hi[2] - s.lo[2] >= cfg.wall_min_height_m);
             let span = (s.hi[0] - s.lo[0]).max(s.hi[1] - s.lo[1]);
             let structure = s.hi[2] - s.lo[2] > cfg.structure_height_m
                 || span > cfg.structure_span_m
                 || s.pixels as f64 > cfg.max_area_fraction * n as f64
                 || floor_like
-                || ceiling_like;
+                || ceiling_like
+                || wall_like;
             u8::from(structure)
         })
         .collect();
@@ -397,9 +441,12 @@ pub fn segment_depth<T: DepthValue>(
         }
     }
     let mut size = vec![0usize; n];
+    let mut with_normal = vec![0usize; n];
     for i in 0..n {
         if free(i) {
-            size[find(&mut parent, i as u32) as usize] += 1;
+            let r = find(&mut parent, i as u32) as usize;
+            size[r] += 1;
+            with_normal[r] += usize::from(normals[i].is_some());
         }
     }
     let mut number = vec![0u32; n];
@@ -410,7 +457,9 @@ pub fn segment_depth<T: DepthValue>(
             continue;
         }
         let root = find(&mut parent, i as u32) as usize;
-        if size[root] < cfg.min_pixels {
+        if size[root] < cfg.min_pixels
+            || (with_normal[root] as f64) < cfg.min_normal_fraction * size[root] as f64
+        {
             continue;
         }
         if number[root] == 0 {

@@ -345,7 +345,10 @@ mod tests {
         let fa = [1.0, 1.0, 0.0];
         let fb = [0.0, 0.0, 2.0];
         let floor: Vec<[f32; 3]> = (0..40)
-            .flat_map(|i| (0..40).map(move |j| [i as f32 * 0.05, j as f32 * 0.05, 0.0]))
+            // Voxel centres of the 5 cm structure grid: one point per voxel.
+            .flat_map(|i| {
+                (0..40).map(move |j| [(i as f32 + 0.5) * 0.05, (j as f32 + 0.5) * 0.05, 0.025])
+            })
             .collect();
         let map = MapResult::from_objects(
             &[object(&a, &fa), object(&b, &fb)],

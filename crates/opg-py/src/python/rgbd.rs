@@ -330,9 +330,10 @@ fn transform_points<'py>(
 ///     depth_scale: metres per raw unit (TUM 1/5000); default 0.001 for ``uint16``, 1.0 for
 ///         ``float32``.
 ///     config: thresholds as a dict: ``depth_jump_rel`` (0.03), ``depth_jump_abs_m`` (0.02),
-///         ``crease_deg`` (30), ``min_pixels`` (40), ``max_area_fraction`` (0.25),
+///         ``crease_deg`` (15), ``min_pixels`` (40), ``max_area_fraction`` (0.25),
 ///         ``structure_height_m`` (2.0), ``structure_span_m`` (3.0), ``floor_tolerance_m``
-///         (0.05), ``horizontal_deg`` (20).
+///         (0.05), ``horizontal_deg`` (20), ``wall_floor_gap_m`` (0.15),
+///         ``wall_min_height_m`` (1.0), ``min_normal_fraction`` (0.2).
 ///
 /// Returns:
 ///     ``(labels, structure)``: ``(H, W)`` ``int32`` object numbers (0 = no object; 1..K in
