@@ -52,12 +52,16 @@ def rgbd(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-def map_rgbd(*args: str) -> subprocess.CompletedProcess[str]:
+def map_rgbd(*args: str, threads: str | None = None) -> subprocess.CompletedProcess[str]:
+    env = dict(os.environ)
+    if threads is not None:
+        env["RAYON_NUM_THREADS"] = threads
     return subprocess.run(
         [sys.executable, "-m", "opg", "map-rgbd", *args],
         capture_output=True,
         text=True,
         check=False,
+        env=env,
     )
 
 
@@ -132,9 +136,10 @@ def test_label_images_map_into_the_scenes_objects(rgbd: Path, tmp_path: Path) ->
 
 
 def test_the_same_frames_give_the_same_bytes(rgbd: Path, tmp_path: Path) -> None:
+    """Twice, at one and at two threads."""
     a, b = tmp_path / "a.opg", tmp_path / "b.opg"
-    for out in (a, b):
-        proc = map_rgbd(str(rgbd), "-o", str(out), "--quiet", "--frame-step", "3")
+    for out, threads in ((a, "1"), (b, "2")):
+        proc = map_rgbd(str(rgbd), "-o", str(out), "--quiet", "--frame-step", "3", threads=threads)
         assert proc.returncode == 0, proc.stderr
         assert proc.stderr == ""
     assert a.read_bytes() == b.read_bytes()
