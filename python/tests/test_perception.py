@@ -399,3 +399,24 @@ def test_every_public_name_of_perception_has_a_docstring() -> None:
         for attr, member in vars(obj).items() if isinstance(obj, type) else ():
             if not attr.startswith("_") and callable(getattr(member, "__func__", member)):
                 assert (getattr(member, "__doc__", None) or "").strip(), f"{name}.{attr}"
+
+
+def test_map_rgbd_with_the_clip_encoder_runs_the_tiny_clip_on_rendered_frames(
+    tmp_path: Path, clip_checkpoint: Path, opg_bin: Path
+) -> None:
+    """``map_rgbd(encoder="clip")`` loads the checkpoint through ``ClipEncoder`` and gives each
+    label segment its crop's CLIP feature: the map's features are in the tiny CLIP's space."""
+    out = tmp_path / "rgbd"
+    scene = REPO / "crates" / "opg-sim" / "data" / "apartment.scene.json"
+    subprocess.run(
+        [str(opg_bin), "world", "record", str(scene), "--rgbd", str(out), "--stride", "40", "--frames", "6",
+         "--rgbd-size", "160x120"],
+        check=True, capture_output=True,
+    )
+    r = opg.map_rgbd(out, encoder="clip", clip_model=TINY_CLIP, clip_pretrained=str(clip_checkpoint),
+                     mapper_config={"min_detections": 1})
+    assert r.encoder == "clip" and r.segments > 0 and len(r.map) > 0
+    dim = ClipEncoder(TINY_CLIP, clip_checkpoint).encode_text("a mug").shape[0]
+    assert r.map.features.shape == (len(r.map), dim)
+    with pytest.raises(opg.InputError, match="clip_pretrained"):
+        opg.map_rgbd(out, encoder="clip")
