@@ -7,14 +7,17 @@ Two workloads, each timed on both sides on the same input, medians of ``--repeat
 
 - **Mapping** — the mapping benchmark's stream (``opg bench``'s ``mapping.*``: 30 segments of
   500 points a frame, 384-d features; written as a recording by ``api_baseline write-stream``):
-  - ``read+map``: Python ``for f in opg.read_recording(p): mapper.add_frame(...)`` + ``finish``
-    against Rust ``opg_core::pipeline::map_recording`` (what ``opg map`` does before it writes);
+  - ``read+map``: Python ``mapper.add_frames(opg.read_recording(p))`` + ``finish`` against Rust
+    ``opg_core::pipeline::map_recording`` (what ``opg map`` does before it writes);
   - ``map``: the frames already in memory (Python: the dicts ``read_recording`` gave; Rust: the
-    decoded ``Frame`` s) fed to the mapper.
-  The two fused maps must be the same bytes (checked).
+    decoded ``Frame`` s) fed to the mapper with ``add_frames`` (batches of 128, as ``opg map``),
+    and one by one with ``add_frame`` (the mapper cannot overlap frames then).
+  The fused maps must be the same bytes (checked).
 - **Load + query** — ``opg.Graph.load(p).query(text)`` against ``ObjectPathGraph::load`` +
-  ``QueryIndex::new`` + query (what ``opg query`` does), on the fixture graph and on the
-  graph-load benchmark's 1 500-object graph.
+  ``QueryIndex::new`` + query (what ``opg query`` does, the phrase table's encoder made per
+  call), and against the same with the encoder made once (the Python module keeps one per
+  process: the like-for-like figure), on the fixture graph and on the graph-load benchmark's
+  1 500-object graph.
 
 A benchmark, not a test: the machines are shared and noisy, so quote the ratios of one run.
 """
@@ -83,7 +86,7 @@ def main() -> int:
 
         def read_map() -> Any:
             m = opg.Mapper()
-            feed(m, opg.read_recording(stream))
+            m.add_frames(opg.read_recording(stream))
             return m.finish(source="synthetic mapping stream")
 
         py_read_map_s, fused = median_of(a.repeat, read_map)
@@ -92,10 +95,17 @@ def main() -> int:
 
         def map_only() -> Any:
             m = opg.Mapper()
+            m.add_frames(frames)
+            return m.finish(source="synthetic mapping stream")
+
+        def map_frame_by_frame() -> Any:
+            m = opg.Mapper()
             feed(m, frames)
             return m.finish(source="synthetic mapping stream")
 
         py_map_s, _ = median_of(a.repeat, map_only)
+        py_each_s, by_frame = median_of(a.repeat, map_frame_by_frame)
+        same = same and by_frame.to_bytes() == rust_fused.read_bytes()
         del frames
         report["mapping"] = {
             "frames": rust["frames"],
@@ -106,6 +116,8 @@ def main() -> int:
             "rust_map_s": rust["map_s"],
             "python_map_s": py_map_s,
             "map_ratio": py_map_s / rust["map_s"],
+            "python_add_frame_each_s": py_each_s,
+            "add_frame_each_ratio": py_each_s / rust["map_s"],
             "same_bytes": same,
         }
 
@@ -124,6 +136,8 @@ def main() -> int:
                 "rust_load_query_ms": r["load_query_ms"],
                 "python_load_query_ms": py_s * 1e3,
                 "ratio": py_s * 1e3 / r["load_query_ms"],
+                "rust_load_query_shared_encoder_ms": r["load_query_shared_encoder_ms"],
+                "ratio_shared_encoder": py_s * 1e3 / r["load_query_shared_encoder_ms"],
                 "rust_matches": r["matches"],
                 "python_matches": len(hits),
             })
@@ -134,10 +148,14 @@ def main() -> int:
           f"ratio {m['read_map_ratio']:.3f}")
     print(f"  map only   Rust {m['rust_map_s']:.3f} s   Python {m['python_map_s']:.3f} s   "
           f"ratio {m['map_ratio']:.3f}")
+    print(f"  add_frame one by one   Python {m['python_add_frame_each_s']:.3f} s   "
+          f"ratio {m['add_frame_each_ratio']:.3f} (to Rust map only)")
     print(f"  same fused bytes: {m['same_bytes']}")
     for q in report["query"]:
-        print(f"load+query {q['graph']}: Rust {q['rust_load_query_ms']:.2f} ms   "
-              f"Python {q['python_load_query_ms']:.2f} ms   ratio {q['ratio']:.3f}")
+        print(f"load+query {q['graph']}: Rust {q['rust_load_query_ms']:.3f} ms "
+              f"(encoder made once: {q['rust_load_query_shared_encoder_ms']:.3f} ms)   "
+              f"Python {q['python_load_query_ms']:.3f} ms   ratio {q['ratio']:.3f} "
+              f"({q['ratio_shared_encoder']:.3f})")
     if a.json:
         a.json.write_text(json.dumps(report, indent=2) + "\n")
     return 0 if m["same_bytes"] else 1

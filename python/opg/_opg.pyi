@@ -2,7 +2,7 @@
 module by ``python -m mypy.stubtest opg``."""
 
 from os import PathLike
-from typing import Any, Callable, Final, Optional, Sequence, Tuple, Union, final
+from typing import Any, Callable, Final, Iterable, Optional, Sequence, Tuple, Union, final
 
 import numpy as np
 import numpy.typing as npt
@@ -154,6 +154,9 @@ class Mapper:
         structure_points: Optional[_ArrayLike] = None,
     ) -> None:
         """Feeds one frame."""
+    def add_frames(self, frames: Iterable[dict[str, Any]]) -> int:
+        """Feeds many frames (dicts with ``add_frame``'s argument names, e.g. ``read_recording``'s)
+        in batches of 128, as ``opg map`` does; returns how many were fed."""
     def finish(
         self,
         source: str = "",

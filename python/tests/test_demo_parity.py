@@ -106,3 +106,27 @@ def test_read_recording_names_a_file_that_is_not_a_recording(tmp_path: Path) -> 
         list(opg.read_recording(bad))
     with pytest.raises(FileNotFoundError):
         opg.read_recording(tmp_path / "missing.mcap")
+
+
+def test_add_frames_maps_a_recording_like_add_frame_and_names_a_bad_frame(
+    demo: tuple[Path, dict[str, Any]],
+) -> None:
+    out, _ = demo
+    batch = opg.Mapper()
+    assert batch.add_frames(opg.read_recording(out / "run.mcap")) == batch.frames
+    assert batch.finish(source="apartment-1").to_bytes() == (out / "run.fused").read_bytes()
+    # A bad frame: the ones before it are fed, it and the rest are not.
+    frames = list(opg.read_recording(out / "run.mcap"))[:300]
+    frames[200] = {**frames[200], "world_from_camera": np.full((4, 4), np.nan)}
+    m = opg.Mapper()
+    with pytest.raises(opg.InputError, match=r"frames\[200\]"):
+        m.add_frames(frames)
+    assert m.frames == 200
+    frames[200] = {"segments": []}
+    m = opg.Mapper()
+    with pytest.raises(opg.InputError, match=r'frames\[200\]: no "world_from_camera"'):
+        m.add_frames(frames)
+    with pytest.raises(opg.InputError, match="not a dict"):
+        opg.Mapper().add_frames([1])
+    with pytest.raises(opg.InputError, match="not iterable"):
+        opg.Mapper().add_frames(3)

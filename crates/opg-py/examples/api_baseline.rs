@@ -14,7 +14,8 @@
 //!   writes the file); `map_s` — map the frames already in memory; `frames`, `segments`.
 //! - `query`: `load_query_ms` — `ObjectPathGraph::load` + parse + `QueryIndex::new` (bundled
 //!   phrase table) + one query (what `opg query` does); `load_ms`; `query_ms` (index and
-//!   query on the loaded graph).
+//!   query on the loaded graph); `load_query_shared_encoder_ms` — the same with the phrase
+//!   table's encoder made once before the runs (as the Python module keeps it).
 //!
 //! `cargo run --release -p opg-py --example api_baseline -- …`
 
@@ -123,17 +124,33 @@ fn query(args: &[String]) -> Result<()> {
     let text = args.get(1).ok_or("query GRAPH.opg TEXT")?;
     let repeat = number(args, "--repeat", 20)?.max(1);
     let (mut total, mut load, mut query) = (Vec::new(), Vec::new(), Vec::new());
+    let mut shared = Vec::new();
     let mut matches = 0;
+    // As a long-lived process (the Python module) does: the phrase table's encoder made once.
+    let encoder = VocabularyEncoder::new(opg_core::query::bundled::minilm().clone());
     for _ in 0..repeat {
         let t0 = Instant::now();
-        let g = ObjectPathGraph::load(path)?;
-        let t1 = Instant::now();
-        let parser = EnglishParser::with_room_words(g.scene.rooms.iter().map(|r| &r.label));
-        let encoder = VocabularyEncoder::new(opg_core::query::bundled::minilm().clone());
-        let index = QueryIndex::new(&g.scene, &encoder)?;
-        let answer = index.query(&parser.parse_english(text)?, &QueryOptions::default())?;
+        {
+            let g = ObjectPathGraph::load(path)?;
+            let parser = EnglishParser::with_room_words(g.scene.rooms.iter().map(|r| &r.label));
+            let index = QueryIndex::new(&g.scene, &encoder)?;
+            index.query(&parser.parse_english(text)?, &QueryOptions::default())?;
+        } // Freed inside the timing, as the Python call frees its graph.
+        shared.push(t0.elapsed().as_secs_f64() * 1e3);
+    }
+    for _ in 0..repeat {
+        let t0 = Instant::now();
+        let t1;
+        {
+            let g = ObjectPathGraph::load(path)?;
+            t1 = Instant::now();
+            let parser = EnglishParser::with_room_words(g.scene.rooms.iter().map(|r| &r.label));
+            let encoder = VocabularyEncoder::new(opg_core::query::bundled::minilm().clone());
+            let index = QueryIndex::new(&g.scene, &encoder)?;
+            let answer = index.query(&parser.parse_english(text)?, &QueryOptions::default())?;
+            matches = answer.matches.len();
+        }
         let t2 = Instant::now();
-        matches = answer.matches.len();
         total.push((t2 - t0).as_secs_f64() * 1e3);
         load.push((t1 - t0).as_secs_f64() * 1e3);
         query.push((t2 - t1).as_secs_f64() * 1e3);
@@ -142,6 +159,7 @@ fn query(args: &[String]) -> Result<()> {
         "{}",
         serde_json::json!({
             "load_query_ms": median(total),
+            "load_query_shared_encoder_ms": median(shared),
             "load_ms": median(load),
             "query_ms": median(query),
             "matches": matches,

@@ -430,10 +430,22 @@ pub fn backproject_labels<T: DepthValue, L: Label>(
             found
         })
         .collect();
-    let mut merged: BTreeMap<L, Vec<[f32; 3]>> = BTreeMap::new();
-    for row in rows {
-        for (l, mut points) in row {
-            merged.entry(l).or_default().append(&mut points);
+    // Each label's list sized once, then filled band by band (one copy of every point).
+    let mut sizes: BTreeMap<L, usize> = BTreeMap::new();
+    for band in &rows {
+        for (l, points) in band {
+            *sizes.entry(*l).or_default() += points.len();
+        }
+    }
+    let mut merged: BTreeMap<L, Vec<[f32; 3]>> = sizes
+        .into_iter()
+        .map(|(l, n)| (l, Vec::with_capacity(n)))
+        .collect();
+    for band in rows {
+        for (l, points) in band {
+            if let Some(m) = merged.get_mut(&l) {
+                m.extend_from_slice(&points);
+            }
         }
     }
     Ok(merged.into_iter().unzip())

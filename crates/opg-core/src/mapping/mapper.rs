@@ -198,6 +198,11 @@ impl Mapper {
         &self.stats
     }
 
+    /// Frames fed so far (the index the next frame must have, when fed from 0 on).
+    pub fn frames_fed(&self) -> u32 {
+        self.visibility.len() as u32
+    }
+
     /// Objects currently alive (before the final post-merge and min-detections drop).
     pub fn live_objects(&self) -> usize {
         self.objects.iter().filter(|o| o.alive).count()

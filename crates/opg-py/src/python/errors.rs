@@ -96,6 +96,19 @@ impl From<crate::pose::PoseError> for Error {
     }
 }
 
+impl Error {
+    /// The error with `place` (e.g. `frames[3]`) before its message; an input error stays one,
+    /// a Python exception (a wrong type met while reading an argument) is kept as it is.
+    pub(crate) fn context(self, place: &str) -> Error {
+        match self {
+            Error::Opg(e) if e.kind() == ErrorKind::Input => {
+                input(format!("{place}: {}", message(&e)))
+            }
+            other => other,
+        }
+    }
+}
+
 /// An `InputError` with `message` (naming the argument and what is wrong with it).
 pub(crate) fn input(message: impl Into<String>) -> Error {
     Error::Opg(opg::Error::new(ErrorKind::Input, message.into()))
@@ -120,7 +133,7 @@ impl<T, E: Into<opg::Error>> OrRaise<T> for Result<T, E> {
 
 /// The message and its causes, each cause once (a crate error's message often contains its
 /// cause's already).
-fn message(e: &opg::Error) -> String {
+pub(crate) fn message(e: &opg::Error) -> String {
     let mut text = e.to_string();
     let mut source = std::error::Error::source(e);
     while let Some(s) = source {

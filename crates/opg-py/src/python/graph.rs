@@ -95,6 +95,19 @@ fn build(
     Ok(Graph::new(graph))
 }
 
+/// The bundled phrase table's encoder, made once per process and shared by every graph's
+/// index (the CLI, one query a process, makes it per call: a copy of the table).
+fn bundled_encoder() -> Arc<dyn TextEncoder> {
+    static ENCODER: OnceLock<Arc<dyn TextEncoder>> = OnceLock::new();
+    ENCODER
+        .get_or_init(|| {
+            Arc::new(VocabularyEncoder::new(
+                opg_core::query::bundled::minilm().clone(),
+            ))
+        })
+        .clone()
+}
+
 /// Reads a ``.opg`` graph file (``Graph.load``).
 ///
 /// Raises:
@@ -224,10 +237,7 @@ impl Graph {
         if let Some(i) = self.index.get() {
             return Ok(i);
         }
-        let encoder: Arc<dyn TextEncoder> = Arc::new(VocabularyEncoder::new(
-            opg_core::query::bundled::minilm().clone(),
-        ));
-        let index = QueryIndex::new(self.graph.clone(), encoder)?;
+        let index = QueryIndex::new(self.graph.clone(), bundled_encoder())?;
         Ok(self.index.get_or_init(|| index))
     }
 

@@ -15,7 +15,7 @@ use opg_core::mapping::{
 };
 use opg_core::recording::Pose3;
 use pyo3::prelude::*;
-use pyo3::types::{PyBytes, PyList, PyTuple};
+use pyo3::types::{PyBytes, PyDict, PyList, PyTuple};
 use std::path::PathBuf;
 
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -333,6 +333,50 @@ impl Mapper {
         )?)
     }
 
+    /// Feeds many frames, in order: the same map as ``add_frame`` on each in turn, faster —
+    /// frames are fed in batches of 128 (as ``opg map`` does), so the mapper cleans a batch's
+    /// segments in parallel and overlaps it with fusing the previous one.
+    ///
+    /// Args:
+    ///     frames: an iterable of dicts with ``add_frame``'s argument names
+    ///         (``world_from_camera``, ``segments``; optional ``stamp`` or ``stamp_ns``,
+    ///         ``world_from_base``, ``structure_points``; other keys are ignored) — e.g.
+    ///         ``read_recording(path)`` itself, which maps as ``opg map`` does, byte for byte.
+    ///
+    /// Returns:
+    ///     The number of frames fed.
+    ///
+    /// Raises:
+    ///     InputError: as ``add_frame``, the frame named by its position (``frames[i]``); the
+    ///     frames before it have been fed, it and the rest have not.
+    fn add_frames(&mut self, py: Python<'_>, frames: &Bound<'_, PyAny>) -> PyResult<usize> {
+        if self.inner.is_none() {
+            return Err(finished().into());
+        }
+        let start = self.next_frame;
+        let mut batch: Vec<Prepared<'_>> = Vec::with_capacity(BATCH_FRAMES);
+        let items = frames
+            .try_iter()
+            .map_err(|_| input("frames: not iterable (give an iterable of frame dicts)"))?;
+        for (i, item) in items.enumerate() {
+            let item = item?;
+            let index = self.next_frame + batch.len() as u32;
+            match self.prepare(index, i, &item) {
+                Ok(p) => batch.push(p),
+                Err(e) => {
+                    self.feed(py, &batch)?;
+                    return Err(e.into());
+                }
+            }
+            if batch.len() == BATCH_FRAMES {
+                self.feed(py, &batch)?;
+                batch.clear();
+            }
+        }
+        self.feed(py, &batch)?;
+        Ok((self.next_frame - start) as usize)
+    }
+
     /// Runs the final post-merge, drops objects seen too rarely, votes labels and captions,
     /// and returns the map. The mapper cannot be fed afterwards.
     ///
@@ -383,19 +427,28 @@ impl Mapper {
     }
 }
 
-impl Mapper {
+/// One frame's arguments, checked and borrowed read-only, ready for the mapper.
+struct Prepared<'py> {
+    index: u32,
+    stamp_ns: u64,
+    camera: Pose3,
+    base: Pose3,
+    features: Vec<PyReadonlyArray2<'py, f32>>,
+    held: Vec<Held<'py>>,
+    structure: Option<PyReadonlyArray2<'py, f32>>,
+}
+
+impl<'py> Prepared<'py> {
     #[allow(clippy::too_many_arguments)]
-    fn add(
-        &mut self,
-        py: Python<'_>,
-        world_from_camera: &Bound<'_, PyAny>,
-        segments_arg: &Bound<'_, PyAny>,
+    fn new(
+        index: u32,
+        world_from_camera: &Bound<'py, PyAny>,
+        segments_arg: &Bound<'py, PyAny>,
         stamp: Option<f64>,
         stamp_ns: Option<u64>,
-        world_from_base: Option<&Bound<'_, PyAny>>,
-        structure_points: Option<&Bound<'_, PyAny>>,
-    ) -> Result<(), Error> {
-        let index = self.next_frame;
+        world_from_base: Option<&Bound<'py, PyAny>>,
+        structure_points: Option<&Bound<'py, PyAny>>,
+    ) -> Result<Prepared<'py>, Error> {
         let stamp_ns = match (stamp, stamp_ns) {
             (Some(_), Some(_)) => return Err(input("give stamp (s) or stamp_ns, not both")),
             (None, ns) => ns.unwrap_or(0),
@@ -419,12 +472,25 @@ impl Mapper {
         let structure = structure_points
             .map(|s| points(s, "structure_points").and_then(|a| read(&a, "structure_points")))
             .transpose()?;
-        let mut feature_rows = Vec::with_capacity(features.len());
-        for f in &features {
+        Ok(Prepared {
+            index,
+            stamp_ns,
+            camera,
+            base,
+            features,
+            held,
+            structure,
+        })
+    }
+
+    /// The segments as the mapper reads them (slices of the borrowed arrays, no copy).
+    fn views(&self) -> Result<Vec<SegmentView<'_>>, Error> {
+        let mut feature_rows = Vec::with_capacity(self.features.len());
+        for f in &self.features {
             let d = f.shape()[1];
             feature_rows.push((slice(f, "features")?, d));
         }
-        let views = held
+        self.held
             .iter()
             .enumerate()
             .map(|(i, h)| {
@@ -439,23 +505,110 @@ impl Mapper {
                     ..v
                 })
             })
-            .collect::<Result<Vec<_>, Error>>()?;
-        let structure_xyz: &[[f32; 3]] = match &structure {
+            .collect()
+    }
+
+    fn structure(&self) -> Result<&[[f32; 3]], Error> {
+        Ok(match &self.structure {
             Some(s) => slice(s, "structure_points")?.as_chunks::<3>().0,
             None => &[],
-        };
-        let frame = FrameInput {
-            index,
+        })
+    }
+
+    fn input<'a>(&'a self, views: &'a [SegmentView<'a>]) -> Result<FrameInput<'a>, Error> {
+        Ok(FrameInput {
+            index: self.index,
+            stamp_ns: self.stamp_ns,
+            world_from_camera: &self.camera,
+            world_from_base: &self.base,
+            segments: Segments::Views(views),
+            structure_points_in_camera: self.structure()?,
+        })
+    }
+}
+
+/// The frames of one `add_frames` batch fed at once (`opg map`'s batch,
+/// `opg_core::pipeline::MAP_BATCH_FRAMES`).
+const BATCH_FRAMES: usize = opg_core::pipeline::MAP_BATCH_FRAMES;
+
+impl Mapper {
+    #[allow(clippy::too_many_arguments)]
+    fn add(
+        &mut self,
+        py: Python<'_>,
+        world_from_camera: &Bound<'_, PyAny>,
+        segments_arg: &Bound<'_, PyAny>,
+        stamp: Option<f64>,
+        stamp_ns: Option<u64>,
+        world_from_base: Option<&Bound<'_, PyAny>>,
+        structure_points: Option<&Bound<'_, PyAny>>,
+    ) -> Result<(), Error> {
+        if self.inner.is_none() {
+            return Err(finished());
+        }
+        let frame = Prepared::new(
+            self.next_frame,
+            world_from_camera,
+            segments_arg,
+            stamp,
             stamp_ns,
-            world_from_camera: &camera,
-            world_from_base: &base,
-            segments: Segments::Views(&views),
-            structure_points_in_camera: structure_xyz,
-        };
+            world_from_base,
+            structure_points,
+        )?;
+        self.feed(py, std::slice::from_ref(&frame))
+    }
+
+    /// Feeds prepared frames in one call of the mapper (validated first: on an error the
+    /// frames before the failing one are fed, it and the rest are not).
+    fn feed(&mut self, py: Python<'_>, frames: &[Prepared<'_>]) -> Result<(), Error> {
+        let views = frames
+            .iter()
+            .map(Prepared::views)
+            .collect::<Result<Vec<_>, _>>()?;
+        let inputs = frames
+            .iter()
+            .zip(&views)
+            .map(|(f, v)| f.input(v))
+            .collect::<Result<Vec<_>, _>>()?;
         let m = self.inner.as_mut().ok_or_else(finished)?;
-        py.detach(|| m.add(frame)).or_raise()?;
-        self.next_frame += 1;
-        Ok(())
+        let result = py.detach(|| m.add_frames(&inputs));
+        // The frames fed before a refused one count.
+        self.next_frame = m.frames_fed();
+        result.or_raise()
+    }
+
+    /// One frame of `add_frames`: a dict with `add_frame`'s argument names.
+    fn prepare<'py>(
+        &self,
+        index: u32,
+        i: usize,
+        frame: &Bound<'py, PyAny>,
+    ) -> Result<Prepared<'py>, Error> {
+        let d = frame.cast::<PyDict>().map_err(|_| {
+            input(format!(
+                "frames[{i}]: not a dict (give dicts with add_frame's argument names, as \
+                 read_recording yields)"
+            ))
+        })?;
+        let get = |k: &str| d.get_item(k);
+        let need = |k: &str| -> Result<Bound<'py, PyAny>, Error> {
+            get(k)?.ok_or_else(|| input(format!("frames[{i}]: no {k:?}")))
+        };
+        let opt = |k: &str| -> Result<Option<Bound<'py, PyAny>>, Error> {
+            Ok(get(k)?.filter(|v| !v.is_none()))
+        };
+        let stamp = opt("stamp")?.map(|v| v.extract::<f64>()).transpose()?;
+        let stamp_ns = opt("stamp_ns")?.map(|v| v.extract::<u64>()).transpose()?;
+        Prepared::new(
+            index,
+            &need("world_from_camera")?,
+            &need("segments")?,
+            stamp,
+            stamp_ns,
+            opt("world_from_base")?.as_ref(),
+            opt("structure_points")?.as_ref(),
+        )
+        .map_err(|e| e.context(&format!("frames[{i}]")))
     }
 }
 
