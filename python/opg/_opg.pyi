@@ -115,6 +115,7 @@ class Segment:
         label: Optional[str] = None,
         caption: Optional[str] = None,
         confidence: float = 1.0,
+        crop: Any = None,
     ) -> Segment: ...
     @property
     def points(self) -> _Points:
@@ -131,6 +132,9 @@ class Segment:
     @property
     def confidence(self) -> float:
         """The confidence."""
+    @property
+    def crop(self) -> Any:
+        """What stands for the segment's image crop (given by the caller), or None."""
 
 @final
 class Mapper:
@@ -240,6 +244,10 @@ def build(
     config: Optional[dict[str, Any]] = None,
     *,
     room_labeler: Optional[Callable[[list[str]], Union[str, Tuple[str, float]]]] = None,
+    relation_labeler: Optional[
+        Callable[[dict[str, Any], dict[str, Any], float], Union[None, str, Tuple[str, float]]]
+    ] = None,
+    caption_hook: Optional[Callable[[dict[str, Any]], Optional[Tuple[str, str]]]] = None,
 ) -> Graph:
     """Builds the object–path graph of a fused map (what ``opg build`` does)."""
 

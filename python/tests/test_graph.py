@@ -7,6 +7,7 @@ import subprocess
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
+import numpy as np
 import pytest
 
 import opg  # the installed wheel: a missing one is a failure, not a skip
@@ -153,3 +154,64 @@ def test_a_caption_hook_labels_every_object(read_frames: Callable[[Path], Iterat
     with pytest.raises(opg.HookError) as e:
         mapper().finish(caption_hook=lambda votes: "no tuple")
     assert "caption hook failed on" in str(e.value) and isinstance(e.value.__cause__, TypeError)
+
+
+def test_the_mapper_caption_hook_sees_boxes_observations_and_crops(
+    read_frames: Callable[[Path], Iterator[dict[str, Any]]],
+) -> None:
+    frames = list(read_frames(FIXTURE))[:400]
+    m = opg.Mapper()
+    for f in frames:
+        segs = [
+            opg.Segment(s["points"], s["feature"], s["label"], s["caption"], s["confidence"],
+                        crop=f"crops/{f['index']}_{i}.png")
+            for i, s in enumerate(f["segments"])
+        ]
+        m.add_frame(f["world_from_camera"], segs, stamp_ns=f["stamp_ns"], world_from_base=f["world_from_base"])
+    seen: list[dict[str, Any]] = []
+    fused = m.finish(caption_hook=lambda v: seen.append(v))
+    assert len(seen) == len(fused) > 0
+    for v, lo, hi in zip(seen, fused.boxes[:, 0], fused.boxes[:, 1]):
+        assert v["bbox_min"] == pytest.approx(lo.tolist()) and v["bbox_max"] == pytest.approx(hi.tolist())
+        # One observation per fused segment, in feeding order, each with the crop given.
+        assert len(v["observations"]) == v["detection_count"]
+        assert v["observations"] == sorted(v["observations"])
+        assert v["crops"] == [f"crops/{fi}_{si}.png" for fi, si in v["observations"]]
+        for fi, si in v["observations"]:
+            assert frames[fi]["segments"][si]["label"] in {lab for lab, _ in v["label_votes"]} | {None}
+    assert opg.Segment(np.zeros((1, 3), np.float32), np.ones(3, np.float32)).crop is None
+
+
+def test_build_takes_a_relation_labeler_and_a_caption_hook(fixture_map: Any) -> None:
+    plain = opg.build(fixture_map)
+    pairs: list[tuple[int, int]] = []
+
+    def relations(subject: dict[str, Any], obj: dict[str, Any], top_z: float) -> Any:
+        pairs.append((subject["id"], obj["id"]))
+        assert len(subject["bbox_min"]) == 3 and isinstance(top_z, float)
+        return ("next_to", 0.5)
+
+    g = opg.build(fixture_map, relation_labeler=relations)
+    assert pairs and g.to_bytes() != plain.to_bytes()
+    rel = [e for e in g.to_node_link()["edges"] if e["type"] == "relation"]
+    plain_rel = [e for e in plain.to_node_link()["edges"] if e["type"] == "relation"]
+    assert rel and {e["label"] for e in rel} == {"next_to"} and {e["confidence"] for e in rel} == {0.5}
+    assert {e["label"] for e in plain_rel} != {"next_to"}
+    with pytest.raises(opg.HookError) as e:
+        opg.build(fixture_map, relation_labeler=lambda s, o, z: "beside")
+    assert isinstance(e.value.__cause__, TypeError)
+
+    calls: list[dict[str, Any]] = []
+
+    def caption(obj: dict[str, Any]) -> Any:
+        calls.append(obj)
+        return None if obj["id"] else ("statue", "a marble statue")
+
+    h = opg.build(fixture_map, caption_hook=caption)
+    assert [c["id"] for c in calls] == list(range(len(fixture_map)))
+    assert all(c["frames"] == sorted(c["frames"]) and c["frames"] for c in calls)
+    assert h.object_labels[0] == "statue" and h.object_labels[1:] == plain.object_labels[1:]
+    assert opg.build(fixture_map, caption_hook=lambda o: None).to_bytes() == plain.to_bytes()
+    with pytest.raises(opg.HookError) as e:
+        opg.build(fixture_map, caption_hook=lambda o: 1 / 0)
+    assert isinstance(e.value.__cause__, ZeroDivisionError) and "object 0" in str(e.value)

@@ -63,6 +63,13 @@ pub struct ObjectVotes {
     pub detection_count: u32,
     /// Centroid (m, world).
     pub centroid: [f64; 3],
+    /// Axis-aligned box of its points, lower corner (m, world).
+    pub bbox_min: [f64; 3],
+    /// Upper corner (m, world).
+    pub bbox_max: [f64; 3],
+    /// The segments fused into it, `(frame index, segment index in that frame)`, in feeding
+    /// order: where the caller can find its image crops (a VLM captioner's input).
+    pub observations: Vec<(u32, u32)>,
 }
 
 /// A label and caption supplied by a hook.
@@ -110,6 +117,8 @@ struct Obj {
     detections: u32,
     label_votes: BTreeMap<String, f64>,
     caption_votes: BTreeMap<String, f64>,
+    /// `(frame index, segment index)` of each segment fused, in feeding order.
+    observations: Vec<(u32, u32)>,
     alive: bool,
     /// Changed since the last post-merge pass.
     dirty: bool,
@@ -329,6 +338,7 @@ impl Mapper {
                         detections: 0,
                         label_votes: BTreeMap::new(),
                         caption_votes: BTreeMap::new(),
+                        observations: Vec::new(),
                         alive: true,
                         dirty: true,
                     });
@@ -350,6 +360,7 @@ impl Mapper {
             o.point_count += n;
             o.refresh_feature();
             o.detections += 1;
+            o.observations.push((frame.index, si as u32));
             if let Some(seg) = frame.segments.get(si) {
                 let w = f64::from(seg.confidence.clamp(0.0, 1.0));
                 for (text, votes) in [
@@ -672,6 +683,7 @@ impl Mapper {
                 detections: 0,
                 label_votes: BTreeMap::new(),
                 caption_votes: BTreeMap::new(),
+                observations: Vec::new(),
                 alive: false,
                 dirty: false,
             },
@@ -693,6 +705,9 @@ impl Mapper {
         for (k, v) in oj.caption_votes {
             *oi.caption_votes.entry(k).or_insert(0.0) += v;
         }
+        // Feeding order: frames ascend, segments within a frame ascend.
+        oi.observations.extend(oj.observations);
+        oi.observations.sort_unstable();
         oi.dirty = true;
         let aabb = oi.cloud.aabb;
         self.grid.set(i, &aabb);
@@ -801,6 +816,9 @@ fn to_fused(
             caption_votes,
             detection_count: o.detections,
             centroid,
+            bbox_min: lo,
+            bbox_max: hi,
+            observations: o.observations.clone(),
         };
         let hooked = h
             .caption(&votes)

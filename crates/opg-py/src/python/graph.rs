@@ -6,10 +6,11 @@
 
 use super::convert::{config_from, to_python};
 use super::errors::{Error, OrRaise, input};
-use super::hooks::{PyRoomLabeler, PyTextEncoder};
+use super::hooks::{PyRelationLabeler, PyRoomLabeler, PyTextEncoder};
 use super::mapping::Map;
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use opg::retrieve::{GraphLocalizer, LocalizeReport};
+use opg_core::fused::FusedFile;
 use opg_core::graph::ObjectPathGraph;
 use opg_core::graph::build::{BuildConfig, BuildInput, build_graph_with};
 use opg_core::hooks::Hooks;
@@ -18,7 +19,7 @@ use opg_core::query::{
     EnglishParser, QueryIndex, QueryOptions, SharedQueryIndex, TextEncoder, VocabularyEncoder,
 };
 use opg_core::route::{Algorithm, Goal, Router, Start, plan_route};
-use opg_core::scene_graph::RoomLabeler;
+use opg_core::scene_graph::{RelationLabeler, RoomLabeler};
 use opg_core::{NavNodeId, ObjectId};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
@@ -68,31 +69,109 @@ fn phrase_embedding<'py>(py: Python<'py>, text: &str) -> PyResult<Bound<'py, PyA
 ///     room_labeler: a callable ``f(labels: list[str]) -> str | tuple[str, float]`` naming a
 ///         room from its objects' labels (e.g. an LLM); default the bundled category → room
 ///         priors. Called one room at a time, rooms in id order.
+///     relation_labeler: a callable ``f(subject: dict, object: dict, object_top_z_m: float)
+///         -> None | str | tuple[str, float]`` labelling each candidate pair (e.g. a VLM):
+///         ``"on_top_of"``, ``"inside"``, ``"under"`` or ``"next_to"`` with a confidence in
+///         [0, 1], or None for no relation; each object a dict of ``id``, ``label``,
+///         ``caption``, ``centroid``, ``bbox_min``, ``bbox_max`` (m, world). Default the
+///         geometric labeler (boxes and the object's top surface).
+///     caption_hook: a callable ``f(obj: dict) -> None | tuple[str, str]`` relabelling each
+///         map object before the build (e.g. a VLM over its crops): ``obj`` has ``id``,
+///         ``label``, ``caption``, ``centroid``, ``bbox_min``, ``bbox_max``,
+///         ``detection_count``, ``point_count`` and ``frames`` (indices of the frames that saw
+///         it, where its crops are); None keeps the map's. Called once per object, in id
+///         order. (The label and caption votes exist only while mapping: ``Mapper.finish``'s
+///         ``caption_hook`` sees them, with the segments' ``crop`` s.)
 ///
 /// Returns:
-///     The graph; the same map, settings and (deterministic) labeler give the same bytes.
+///     The graph; the same map, settings and (deterministic) hooks give the same bytes.
 ///
 /// Raises:
-///     ConfigError: a bad setting. HookError: the labeler raised (the original exception is
-///     its ``__cause__``); nothing is built. InputError: the map cannot be built on.
+///     ConfigError: a bad setting. HookError: a hook raised or returned something else (the
+///     original exception is its ``__cause__``); nothing is built. InputError: the map
+///     cannot be built on.
 #[pyfunction]
-#[pyo3(signature = (map, config=None, *, room_labeler=None))]
+#[pyo3(signature = (map, config=None, *, room_labeler=None, relation_labeler=None, caption_hook=None))]
 fn build(
     py: Python<'_>,
     map: &Map,
     config: Option<&Bound<'_, PyAny>>,
     room_labeler: Option<Py<PyAny>>,
+    relation_labeler: Option<Py<PyAny>>,
+    caption_hook: Option<Py<PyAny>>,
 ) -> PyResult<Graph> {
     let cfg: BuildConfig = config_from(config, "build config")?;
     let hooks = Hooks {
         room_labeler: room_labeler.map(|f| Arc::new(PyRoomLabeler(f)) as Arc<dyn RoomLabeler>),
+        relation_labeler: relation_labeler
+            .map(|f| Arc::new(PyRelationLabeler(f)) as Arc<dyn RelationLabeler>),
         ..Hooks::default()
     };
-    let file = map.file();
+    let relabelled;
+    let file = match caption_hook {
+        None => map.file(),
+        Some(f) => {
+            relabelled = relabel(py, map.file(), &f)?;
+            &relabelled
+        }
+    };
     let graph = py
         .detach(|| build_graph_with(BuildInput::from(file), &cfg, &hooks))
         .or_raise()?;
     Ok(Graph::new(graph))
+}
+
+/// The map with each object's label and caption as `hook` gives them (`build`'s caption hook).
+fn relabel(py: Python<'_>, file: &FusedFile, hook: &Py<PyAny>) -> Result<FusedFile, Error> {
+    let mut seen_in: Vec<Vec<u32>> = vec![Vec::new(); file.result.objects.len()];
+    for f in &file.result.frames {
+        for id in &f.object_ids {
+            if let Some(v) = seen_in.get_mut(id.index()) {
+                v.push(f.frame_index);
+            }
+        }
+    }
+    let mut out = file.clone();
+    for (o, frames) in out.result.objects.iter_mut().zip(seen_in) {
+        let d = PyDict::new(py);
+        d.set_item("id", o.id.0)?;
+        d.set_item("label", &o.label)?;
+        d.set_item("caption", &o.caption)?;
+        d.set_item("centroid", o.centroid)?;
+        d.set_item("bbox_min", o.bbox_min)?;
+        d.set_item("bbox_max", o.bbox_max)?;
+        d.set_item("detection_count", o.detection_count)?;
+        d.set_item("point_count", o.point_count)?;
+        d.set_item("frames", frames)?;
+        let r = hook
+            .bind(py)
+            .call1((d,))
+            .map_err(|e| hook_failure(e, o.id.0))?;
+        if r.is_none() {
+            continue;
+        }
+        let (label, caption) = r.extract::<(String, String)>().map_err(|_| {
+            hook_failure(
+                pyo3::exceptions::PyTypeError::new_err(format!(
+                    "caption_hook returned {}, not None or (label, caption)",
+                    r.repr().map(|s| s.to_string()).unwrap_or_default()
+                )),
+                o.id.0,
+            )
+        })?;
+        o.label = label;
+        o.caption = caption;
+    }
+    Ok(out)
+}
+
+/// A build caption hook's exception as the `HookError` the other hooks raise.
+fn hook_failure(e: PyErr, object: u32) -> Error {
+    let failure = opg_core::hooks::HookError::with_source(e.to_string(), e).in_call(
+        opg_core::hooks::HookKind::CaptionHook,
+        format!("object {object}"),
+    );
+    Error::Opg(failure.into())
 }
 
 /// The bundled phrase table's encoder, made once per process and shared by every graph's

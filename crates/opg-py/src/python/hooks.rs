@@ -7,10 +7,11 @@ use super::arrays::{REAL, check_shape, contiguous, read, slice};
 use numpy::PyUntypedArrayMethods;
 use opg_core::hooks::{HookError, TextEncoder};
 use opg_core::mapping::{CaptionHook, HookCaption, ObjectVotes};
-use opg_core::scene_graph::{RoomLabel, RoomLabeler, SceneObject};
+use opg_core::scene_graph::{RelationLabel, RelationLabeler, RoomLabel, RoomLabeler, SceneObject};
 use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use std::collections::BTreeMap;
 
 /// Runs `f` holding the GIL; a Python exception becomes the hook's failure.
 fn call<T>(f: impl FnOnce(Python<'_>) -> PyResult<T>) -> Result<T, HookError> {
@@ -47,8 +48,15 @@ impl RoomLabeler for PyRoomLabeler {
 
 /// Labels and captions final objects: `f(votes: dict) -> None | (label, caption)`, with
 /// `votes` = `{"id", "label_votes": [(label, weight)], "caption_votes": [(caption, weight)],
-/// "detection_count", "centroid"}` (votes strongest first); None keeps the vote.
-pub(crate) struct PyCaptionHook(pub(crate) Py<PyAny>);
+/// "detection_count", "centroid", "bbox_min", "bbox_max", "observations": [(frame, segment)],
+/// "crops": [crop]}` (votes strongest first; `crops`: the `crop` of each observed segment that
+/// was given one, in observation order); None keeps the vote.
+pub(crate) struct PyCaptionHook {
+    /// The callable.
+    pub(crate) f: Py<PyAny>,
+    /// `Segment.crop` by `(frame index, segment index)`, for the segments that had one.
+    pub(crate) crops: BTreeMap<(u32, u32), Py<PyAny>>,
+}
 
 impl CaptionHook for PyCaptionHook {
     fn caption(&self, votes: &ObjectVotes) -> Result<Option<HookCaption>, HookError> {
@@ -59,7 +67,16 @@ impl CaptionHook for PyCaptionHook {
             d.set_item("caption_votes", votes.caption_votes.clone())?;
             d.set_item("detection_count", votes.detection_count)?;
             d.set_item("centroid", votes.centroid)?;
-            let r = self.0.bind(py).call1((d,))?;
+            d.set_item("bbox_min", votes.bbox_min)?;
+            d.set_item("bbox_max", votes.bbox_max)?;
+            d.set_item("observations", votes.observations.clone())?;
+            let crops: Vec<Py<PyAny>> = votes
+                .observations
+                .iter()
+                .filter_map(|k| self.crops.get(k).map(|c| c.clone_ref(py)))
+                .collect();
+            d.set_item("crops", crops)?;
+            let r = self.f.bind(py).call1((d,))?;
             if r.is_none() {
                 return Ok(None);
             }
@@ -70,6 +87,67 @@ impl CaptionHook for PyCaptionHook {
                 ))
             })?;
             Ok(Some(HookCaption { label, caption }))
+        })
+    }
+}
+
+/// One object as a relation labeler sees it.
+fn object_dict<'py>(py: Python<'py>, o: &SceneObject) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("id", o.id.0)?;
+    d.set_item("label", &o.label)?;
+    d.set_item("caption", &o.caption)?;
+    d.set_item("centroid", o.centroid)?;
+    d.set_item("bbox_min", o.bbox_min)?;
+    d.set_item("bbox_max", o.bbox_max)?;
+    Ok(d)
+}
+
+/// Labels the relation of a candidate object pair (paper §III-B): `f(subject: dict, object:
+/// dict, object_top_z_m: float) -> None | str | (str, float)`, each object a dict of `id`,
+/// `label`, `caption`, `centroid`, `bbox_min`, `bbox_max` (m, world); the relation one of
+/// `"on_top_of"`, `"inside"`, `"under"`, `"next_to"` (confidence 1 when none is given); None
+/// for no relation.
+pub(crate) struct PyRelationLabeler(pub(crate) Py<PyAny>);
+
+impl RelationLabeler for PyRelationLabeler {
+    fn label(
+        &self,
+        subject: &SceneObject,
+        object: &SceneObject,
+        object_top_z_m: f64,
+    ) -> Result<Option<(RelationLabel, f32)>, HookError> {
+        call(|py| {
+            let r = self.0.bind(py).call1((
+                object_dict(py, subject)?,
+                object_dict(py, object)?,
+                object_top_z_m,
+            ))?;
+            if r.is_none() {
+                return Ok(None);
+            }
+            let bad = || {
+                PyTypeError::new_err(format!(
+                    "relation_labeler returned {}, not None, a relation (\"on_top_of\", \"inside\", \
+                     \"under\", \"next_to\") or (relation, confidence in [0, 1])",
+                    repr(&r)
+                ))
+            };
+            let (name, confidence) = match r.extract::<String>() {
+                Ok(n) => (n, 1.0f32),
+                Err(_) => r.extract::<(String, f32)>().map_err(|_| bad())?,
+            };
+            let label = match name.as_str() {
+                "on_top_of" => RelationLabel::OnTopOf,
+                "inside" => RelationLabel::Inside,
+                "under" => RelationLabel::Under,
+                "next_to" => RelationLabel::NextTo,
+                _ => return Err(bad()),
+            };
+            if !(0.0..=1.0).contains(&confidence) {
+                return Err(bad());
+            }
+            Ok(Some((label, confidence)))
         })
     }
 }

@@ -16,6 +16,7 @@ use opg_core::mapping::{
 use opg_core::recording::Pose3;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict, PyList, PyTuple};
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -36,6 +37,8 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
 ///     label: the detector's label, or None for a class-agnostic segmenter.
 ///     caption: a caption of the crop, or None.
 ///     confidence: detection confidence in [0, 1] (weight of the label and caption votes).
+///     crop: anything that stands for the segment's image crop (a path, an array, an id), kept
+///         and handed to ``Mapper.finish``'s ``caption_hook`` among its object's ``crops``.
 ///
 /// Raises:
 ///     InputError: an array of the wrong shape or dtype.
@@ -46,6 +49,7 @@ pub(crate) struct Segment {
     label: Option<String>,
     caption: Option<String>,
     confidence: f32,
+    crop: Option<Py<PyAny>>,
 }
 
 impl Segment {
@@ -63,6 +67,7 @@ impl Segment {
             label,
             caption,
             confidence,
+            crop: None,
         }
     }
 }
@@ -70,13 +75,14 @@ impl Segment {
 #[pymethods]
 impl Segment {
     #[new]
-    #[pyo3(signature = (points, feature, label=None, caption=None, confidence=1.0))]
+    #[pyo3(signature = (points, feature, label=None, caption=None, confidence=1.0, crop=None))]
     fn new(
         points: &Bound<'_, PyAny>,
         feature: &Bound<'_, PyAny>,
         label: Option<String>,
         caption: Option<String>,
         confidence: f32,
+        crop: Option<Py<PyAny>>,
     ) -> PyResult<Segment> {
         Ok(Segment {
             points: super::arrays::points(points, "Segment.points")?.unbind(),
@@ -84,7 +90,14 @@ impl Segment {
             label,
             caption,
             confidence,
+            crop: crop.filter(|c| !c.is_none(points.py())),
         })
+    }
+
+    /// What stands for the segment's image crop, or None.
+    #[getter]
+    fn crop(&self, py: Python<'_>) -> Option<Py<PyAny>> {
+        self.crop.as_ref().map(|c| c.clone_ref(py))
     }
 
     /// The ``(N, 3)`` ``float32`` points (the array given, when it needed no conversion).
@@ -167,6 +180,7 @@ struct Held<'py> {
     label: Option<String>,
     caption: Option<String>,
     confidence: f32,
+    crop: Option<Py<PyAny>>,
 }
 
 /// The segments argument: a list of `Segment`, or `(points list, features (K, D))`.
@@ -210,6 +224,7 @@ fn segments<'py>(
                     label: None,
                     caption: None,
                     confidence: 1.0,
+                    crop: None,
                 })
             })
             .collect();
@@ -240,6 +255,7 @@ fn segments<'py>(
             label: s.label.clone(),
             caption: s.caption.clone(),
             confidence: s.confidence,
+            crop: s.crop.as_ref().map(|c| c.clone_ref(py)),
         });
     }
     Ok(out)
@@ -263,6 +279,8 @@ fn finished() -> Error {
 pub(crate) struct Mapper {
     inner: Option<opg_core::mapping::Mapper>,
     next_frame: u32,
+    /// `Segment.crop` of the segments fed, by `(frame index, segment index)`.
+    crops: BTreeMap<(u32, u32), Py<PyAny>>,
 }
 
 #[pymethods]
@@ -273,6 +291,7 @@ impl Mapper {
         let cfg: MapperConfig = config_from(config, "mapper config")?;
         Ok(Mapper {
             inner: Some(opg_core::mapping::Mapper::new(cfg).or_raise()?),
+            crops: BTreeMap::new(),
             next_frame: 0,
         })
     }
@@ -387,7 +406,10 @@ impl Mapper {
     ///         object's ``(label, caption)`` (e.g. a VLM over its crops refined by an LLM), or
     ///         None to keep the confidence-weighted vote; ``votes`` has ``id``,
     ///         ``label_votes`` and ``caption_votes`` (``[(text, weight)]``, strongest first),
-    ///         ``detection_count`` and ``centroid``. Called once per object, in id order.
+    ///         ``detection_count``, ``centroid``, ``bbox_min`` and ``bbox_max`` (m, world),
+    ///         ``observations`` (``[(frame index, segment index)]`` of the segments fused into
+    ///         it, in feeding order: where its image crops are) and ``crops`` (the ``crop`` of
+    ///         each of those segments that was given one). Called once per object, in id order.
     ///
     /// Raises:
     ///     HookError: the hook raised or returned something else (the original exception is
@@ -401,7 +423,8 @@ impl Mapper {
     ) -> PyResult<Map> {
         let m = self.inner.take().ok_or_else(finished)?;
         let cfg = m.config().clone();
-        let hook = caption_hook.map(PyCaptionHook);
+        let crops = std::mem::take(&mut self.crops);
+        let hook = caption_hook.map(|f| PyCaptionHook { f, crops });
         let result = py
             .detach(|| m.finish(hook.as_ref().map(|h| h as &dyn CaptionHook)))
             .or_raise()?;
@@ -574,6 +597,13 @@ impl Mapper {
         let result = py.detach(|| m.add_frames(&inputs));
         // The frames fed before a refused one count.
         self.next_frame = m.frames_fed();
+        for f in frames.iter().take_while(|f| f.index < self.next_frame) {
+            for (si, h) in f.held.iter().enumerate() {
+                if let Some(c) = &h.crop {
+                    self.crops.insert((f.index, si as u32), c.clone_ref(py));
+                }
+            }
+        }
         result.or_raise()
     }
 
