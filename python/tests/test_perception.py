@@ -15,7 +15,7 @@ import subprocess
 import sys
 from functools import partial
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any, Callable
 
 # Nothing may reach for the network: the hub clients read these when they are imported.
 os.environ["HF_HUB_OFFLINE"] = "1"
@@ -306,17 +306,10 @@ def minilm() -> SentenceEncoder:
 
 
 @pytest.fixture(scope="module")
-def apartment(read_frames: Callable[[Path], Iterator[dict[str, Any]]]) -> Any:
+def apartment() -> Any:
     """The fixture recording's graph (features: the simulator's MiniLM category embeddings)."""
     mapper = opg.Mapper()
-    for f in read_frames(FIXTURE):
-        mapper.add_frame(
-            f["world_from_camera"],
-            [opg.Segment(s["points"], s["feature"], s["label"], s["caption"], s["confidence"]) for s in f["segments"]],
-            stamp_ns=f["stamp_ns"],
-            world_from_base=f["world_from_base"],
-            structure_points=f["structure_points"],
-        )
+    mapper.add_frames(opg.read_recording(FIXTURE))
     return opg.build(mapper.finish(source="apartment-1"))
 
 

@@ -6,7 +6,7 @@
 
 use super::convert::{config_from, to_python};
 use super::errors::{Error, OrRaise, input};
-use super::hooks::{PyRelationLabeler, PyRoomLabeler, PyTextEncoder};
+use super::hooks::{PyRelationLabeler, PyRoomLabeler, PyTextEncoder, object_dict};
 use super::mapping::Map;
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use opg::retrieve::{GraphLocalizer, LocalizeReport};
@@ -133,13 +133,14 @@ fn relabel(py: Python<'_>, file: &FusedFile, hook: &Py<PyAny>) -> Result<FusedFi
     }
     let mut out = file.clone();
     for (o, frames) in out.result.objects.iter_mut().zip(seen_in) {
-        let d = PyDict::new(py);
-        d.set_item("id", o.id.0)?;
-        d.set_item("label", &o.label)?;
-        d.set_item("caption", &o.caption)?;
-        d.set_item("centroid", o.centroid)?;
-        d.set_item("bbox_min", o.bbox_min)?;
-        d.set_item("bbox_max", o.bbox_max)?;
+        let d = object_dict(
+            py,
+            o.id.0,
+            &o.label,
+            &o.caption,
+            o.centroid,
+            (o.bbox_min, o.bbox_max),
+        )?;
         d.set_item("detection_count", o.detection_count)?;
         d.set_item("point_count", o.point_count)?;
         d.set_item("frames", frames)?;

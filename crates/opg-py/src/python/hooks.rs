@@ -91,16 +91,36 @@ impl CaptionHook for PyCaptionHook {
     }
 }
 
-/// One object as a relation labeler sees it.
-fn object_dict<'py>(py: Python<'py>, o: &SceneObject) -> PyResult<Bound<'py, PyDict>> {
+/// An object's identity and geometry as the hooks see it: `id`, `label`, `caption`,
+/// `centroid`, `bbox_min`, `bbox_max` (m, world).
+pub(crate) fn object_dict<'py>(
+    py: Python<'py>,
+    id: u32,
+    label: &str,
+    caption: &str,
+    centroid: [f64; 3],
+    bbox: ([f64; 3], [f64; 3]),
+) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
-    d.set_item("id", o.id.0)?;
-    d.set_item("label", &o.label)?;
-    d.set_item("caption", &o.caption)?;
-    d.set_item("centroid", o.centroid)?;
-    d.set_item("bbox_min", o.bbox_min)?;
-    d.set_item("bbox_max", o.bbox_max)?;
+    d.set_item("id", id)?;
+    d.set_item("label", label)?;
+    d.set_item("caption", caption)?;
+    d.set_item("centroid", centroid)?;
+    d.set_item("bbox_min", bbox.0)?;
+    d.set_item("bbox_max", bbox.1)?;
     Ok(d)
+}
+
+/// A scene object as a relation labeler sees it.
+fn scene_object<'py>(py: Python<'py>, o: &SceneObject) -> PyResult<Bound<'py, PyDict>> {
+    object_dict(
+        py,
+        o.id.0,
+        &o.label,
+        &o.caption,
+        o.centroid,
+        (o.bbox_min, o.bbox_max),
+    )
 }
 
 /// Labels the relation of a candidate object pair (paper §III-B): `f(subject: dict, object:
@@ -119,8 +139,8 @@ impl RelationLabeler for PyRelationLabeler {
     ) -> Result<Option<(RelationLabel, f32)>, HookError> {
         call(|py| {
             let r = self.0.bind(py).call1((
-                object_dict(py, subject)?,
-                object_dict(py, object)?,
+                scene_object(py, subject)?,
+                scene_object(py, object)?,
                 object_top_z_m,
             ))?;
             if r.is_none() {
