@@ -15,7 +15,9 @@
 //! - `query`: `load_query_ms` — `ObjectPathGraph::load` + parse + `QueryIndex::new` (bundled
 //!   phrase table) + one query (what `opg query` does); `load_ms`; `query_ms` (index and
 //!   query on the loaded graph); `load_query_shared_encoder_ms` — the same with the phrase
-//!   table's encoder made once before the runs (as the Python module keeps it).
+//!   table's encoder made once before the runs (as the Python module keeps it); `index_ms`
+//!   (`QueryIndex::new` on a loaded graph) and `parse_query_ms` (parser + parse + query on a
+//!   built index: Python's `graph.query` after its first call).
 //!
 //! `cargo run --release -p opg-py --example api_baseline -- …`
 
@@ -138,6 +140,23 @@ fn query(args: &[String]) -> Result<()> {
         } // Freed inside the timing, as the Python call frees its graph.
         shared.push(t0.elapsed().as_secs_f64() * 1e3);
     }
+    // The query alone on an index built once (Python: `graph.query` after the first call).
+    let mut cached = Vec::new();
+    let mut first = Vec::new();
+    {
+        let g = ObjectPathGraph::load(path)?;
+        for _ in 0..repeat {
+            let t0 = Instant::now();
+            let index = QueryIndex::new(&g.scene, &encoder)?;
+            first.push(t0.elapsed().as_secs_f64() * 1e3);
+            let parser = EnglishParser::with_room_words(g.scene.rooms.iter().map(|r| &r.label));
+            let t0 = Instant::now();
+            let parser2 = EnglishParser::with_room_words(g.scene.rooms.iter().map(|r| &r.label));
+            index.query(&parser2.parse_english(text)?, &QueryOptions::default())?;
+            cached.push(t0.elapsed().as_secs_f64() * 1e3);
+            drop(parser);
+        }
+    }
     for _ in 0..repeat {
         let t0 = Instant::now();
         let t1;
@@ -160,6 +179,8 @@ fn query(args: &[String]) -> Result<()> {
         serde_json::json!({
             "load_query_ms": median(total),
             "load_query_shared_encoder_ms": median(shared),
+            "index_ms": median(first),
+            "parse_query_ms": median(cached),
             "load_ms": median(load),
             "query_ms": median(query),
             "matches": matches,
