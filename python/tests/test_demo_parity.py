@@ -70,7 +70,7 @@ def test_the_wheel_answers_the_demo_query_like_the_cli(demo: tuple[Path, dict[st
     graph = opg.Graph.load(out / "run.opg")
     hits = graph.query(DEMO_QUERY, top=5)
     cli = cli_query(out, DEMO_QUERY)
-    cli_matches = cli["matches"] if isinstance(cli, dict) else cli
+    cli_matches = cli["matches"]
     assert len(hits) == len(cli_matches) > 0
     for py_hit, cli_hit in zip(hits, cli_matches):
         assert py_hit["object"] == cli_hit["object"]
@@ -79,7 +79,7 @@ def test_the_wheel_answers_the_demo_query_like_the_cli(demo: tuple[Path, dict[st
         assert py_hit["explanation"] == cli_hit["explanation"]
     best = hits[0]
     assert best["label"] == "vase"
-    assert summary["answer"].startswith(f"vase {best['object']}") or str(best["object"]) in summary["answer"]
+    assert summary["answer"].startswith(f"vase {best['object']} ")
     assert best["score"] == pytest.approx(summary["answer_score"], abs=1e-6)
     # The goal node the wheel names is the end of the demo's route.
     assert best["goal_node"] == summary["route"][-1]

@@ -149,12 +149,10 @@ fn query(args: &[String]) -> Result<()> {
             let t0 = Instant::now();
             let index = QueryIndex::new(&g.scene, &encoder)?;
             first.push(t0.elapsed().as_secs_f64() * 1e3);
-            let parser = EnglishParser::with_room_words(g.scene.rooms.iter().map(|r| &r.label));
             let t0 = Instant::now();
-            let parser2 = EnglishParser::with_room_words(g.scene.rooms.iter().map(|r| &r.label));
-            index.query(&parser2.parse_english(text)?, &QueryOptions::default())?;
+            let parser = EnglishParser::with_room_words(g.scene.rooms.iter().map(|r| &r.label));
+            index.query(&parser.parse_english(text)?, &QueryOptions::default())?;
             cached.push(t0.elapsed().as_secs_f64() * 1e3);
-            drop(parser);
         }
     }
     for _ in 0..repeat {

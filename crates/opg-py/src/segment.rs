@@ -33,6 +33,7 @@
 
 use crate::pose::RigidTransform;
 use crate::rgbd::{DepthImage, DepthValue, Intrinsics, RgbdError};
+use petgraph::unionfind::UnionFind;
 
 /// Settings of [`segment_depth`], each with its reason (from a dict in Python: missing keys
 /// keep their defaults, unknown keys are refused).
@@ -162,25 +163,6 @@ pub struct DepthSegments {
     pub objects: u32,
 }
 
-fn find(parent: &mut [u32], mut i: u32) -> u32 {
-    while parent[i as usize] != i {
-        let p = parent[i as usize];
-        parent[i as usize] = parent[p as usize];
-        i = p;
-    }
-    i
-}
-
-fn union(parent: &mut [u32], a: u32, b: u32) {
-    let (ra, rb) = (find(parent, a), find(parent, b));
-    // The smaller index is the root, so roots are each component's first pixel.
-    if ra < rb {
-        parent[rb as usize] = ra;
-    } else if rb < ra {
-        parent[ra as usize] = rb;
-    }
-}
-
 fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
@@ -294,7 +276,7 @@ pub fn segment_depth<T: DepthValue>(
         }
     };
     // 3. Components.
-    let mut parent: Vec<u32> = (0..n as u32).collect();
+    let mut parent = UnionFind::<u32>::new(n);
     for v in 0..h {
         for u in 0..w {
             let i = v * w + u;
@@ -302,10 +284,10 @@ pub fn segment_depth<T: DepthValue>(
                 continue;
             }
             if u + 1 < w && linked(i, i + 1) {
-                union(&mut parent, i as u32, (i + 1) as u32);
+                parent.union(i as u32, (i + 1) as u32);
             }
             if v + 1 < h && linked(i, i + w) {
-                union(&mut parent, i as u32, (i + w) as u32);
+                parent.union(i as u32, (i + w) as u32);
             }
         }
     }
@@ -336,7 +318,7 @@ pub fn segment_depth<T: DepthValue>(
     let r = world_from_camera;
     for i in 0..n {
         let Some(p) = pts[i] else { continue };
-        let root = find(&mut parent, i as u32) as usize;
+        let root = parent.find_mut(i as u32) as usize;
         root_of[i] = root as u32;
         if comp_index[root] == u32::MAX {
             comp_index[root] = stats.len() as u32;
@@ -421,7 +403,7 @@ pub fn segment_depth<T: DepthValue>(
     }
     // 5. Objects: the rest joined across creases (the faces of one box, a cup and its
     // table: only depth jumps separate), numbered in raster order, small ones dropped.
-    let mut parent: Vec<u32> = (0..n as u32).collect();
+    let mut parent = UnionFind::<u32>::new(n);
     let free = |i: usize| pts[i].is_some() && !structure[i];
     for v in 0..h {
         for u in 0..w {
@@ -435,7 +417,7 @@ pub fn segment_depth<T: DepthValue>(
                 .flatten()
             {
                 if free(j) && !jump(p, pts[j].unwrap_or_default()) {
-                    union(&mut parent, i as u32, j as u32);
+                    parent.union(i as u32, j as u32);
                 }
             }
         }
@@ -444,7 +426,7 @@ pub fn segment_depth<T: DepthValue>(
     let mut with_normal = vec![0usize; n];
     for i in 0..n {
         if free(i) {
-            let r = find(&mut parent, i as u32) as usize;
+            let r = parent.find_mut(i as u32) as usize;
             size[r] += 1;
             with_normal[r] += usize::from(normals[i].is_some());
         }
@@ -456,7 +438,7 @@ pub fn segment_depth<T: DepthValue>(
         if !free(i) {
             continue;
         }
-        let root = find(&mut parent, i as u32) as usize;
+        let root = parent.find_mut(i as u32) as usize;
         if size[root] < cfg.min_pixels
             || (with_normal[root] as f64) < cfg.min_normal_fraction * size[root] as f64
         {

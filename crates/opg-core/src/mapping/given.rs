@@ -4,7 +4,7 @@
 //! [`MapResult`] the scene graph (§III-B) and the path graph (§III-C) read.
 
 use super::config::{MapError, MapperConfig};
-use super::result::{FrameVisibility, FusedObject, MapResult, MapStats};
+use super::result::{FrameVisibility, FusedObject, MapResult, MapStats, point_summary};
 use super::structure::StructureMap;
 use super::voxel::voxel_downsample;
 use crate::ObjectId;
@@ -275,24 +275,13 @@ fn given_object(
         let step = pts.len().div_ceil(config.max_object_points);
         pts = pts.into_iter().step_by(step).collect();
     }
-    let mut sum = [0.0f64; 3];
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for p in &pts {
-        for a in 0..3 {
-            let v = f64::from(p[a]);
-            sum[a] += v;
-            lo[a] = lo[a].min(v);
-            hi[a] = hi[a].max(v);
-        }
-    }
-    let n = pts.len() as f64;
+    let (centroid, lo, hi, volume_m3) = point_summary(&pts);
     Ok(FusedObject {
         id: ObjectId(index as u32),
-        centroid: sum.map(|s| s / n),
+        centroid,
         bbox_min: lo,
         bbox_max: hi,
-        volume_m3: (0..3).map(|a| (hi[a] - lo[a]).max(0.0)).product(),
+        volume_m3,
         feature: o
             .feature
             .iter()

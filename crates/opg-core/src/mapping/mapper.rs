@@ -9,7 +9,7 @@ use super::cluster::{ClusterScratch, Kept};
 use super::config::{MapError, MapperConfig, OverlapNorm};
 use super::index::AabbGrid;
 use super::input::{SegmentView, Segments};
-use super::result::{FrameVisibility, FusedObject, MapResult, MapStats};
+use super::result::{FrameVisibility, FusedObject, MapResult, MapStats, point_summary};
 use super::structure::{StructureKeys, StructureMap};
 use super::voxel::{
     Aabb, AsPoint, DownsampleScratch, Offsets, VoxelCloud, floor_i64, key_of, neighbour_offsets,
@@ -789,19 +789,7 @@ fn to_fused(
     hook: Option<&dyn CaptionHook>,
 ) -> Result<FusedObject, HookError> {
     let pts: Vec<[f32; 3]> = o.cloud.points().collect();
-    let mut sum = [0.0f64; 3];
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for p in &pts {
-        for a in 0..3 {
-            let v = f64::from(p[a]);
-            sum[a] += v;
-            lo[a] = lo[a].min(v);
-            hi[a] = hi[a].max(v);
-        }
-    }
-    let n = pts.len().max(1) as f64;
-    let centroid = [sum[0] / n, sum[1] / n, sum[2] / n];
+    let (centroid, lo, hi, volume_m3) = point_summary(&pts);
     let label_votes = ranked(&o.label_votes);
     let caption_votes = ranked(&o.caption_votes);
     let mut label = label_votes.first().map(|v| v.0.clone()).unwrap_or_default();
@@ -833,7 +821,7 @@ fn to_fused(
         centroid,
         bbox_min: lo,
         bbox_max: hi,
-        volume_m3: (0..3).map(|a| (hi[a] - lo[a]).max(0.0)).product(),
+        volume_m3,
         feature: o.feature_unit.clone(),
         label,
         caption,

@@ -85,3 +85,23 @@ pub struct MapResult {
     /// Counts.
     pub stats: MapStats,
 }
+
+/// The centroid (mean), box corners and box volume of an object's points (m, world), as
+/// [`FusedObject`] keeps them: `(centroid, bbox_min, bbox_max, volume_m3)`. No points give a
+/// zero centroid, an empty (inverted) box and volume 0.
+pub(super) fn point_summary(pts: &[[f32; 3]]) -> ([f64; 3], [f64; 3], [f64; 3], f64) {
+    let mut sum = [0.0f64; 3];
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in pts {
+        for a in 0..3 {
+            let v = f64::from(p[a]);
+            sum[a] += v;
+            lo[a] = lo[a].min(v);
+            hi[a] = hi[a].max(v);
+        }
+    }
+    let n = pts.len().max(1) as f64;
+    let volume = (0..3).map(|a| (hi[a] - lo[a]).max(0.0)).product();
+    ([sum[0] / n, sum[1] / n, sum[2] / n], lo, hi, volume)
+}

@@ -157,13 +157,9 @@ impl RelationLabeler for PyRelationLabeler {
                 Ok(n) => (n, 1.0f32),
                 Err(_) => r.extract::<(String, f32)>().map_err(|_| bad())?,
             };
-            let label = match name.as_str() {
-                "on_top_of" => RelationLabel::OnTopOf,
-                "inside" => RelationLabel::Inside,
-                "under" => RelationLabel::Under,
-                "next_to" => RelationLabel::NextTo,
-                _ => return Err(bad()),
-            };
+            // The relation's names in the graph file and the node-link export (serde's).
+            let label: RelationLabel =
+                serde_json::from_value(serde_json::Value::String(name)).map_err(|_| bad())?;
             if !(0.0..=1.0).contains(&confidence) {
                 return Err(bad());
             }

@@ -341,15 +341,19 @@ impl Mapper {
         world_from_base: Option<&Bound<'_, PyAny>>,
         structure_points: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<()> {
-        Ok(self.add(
-            py,
+        if self.inner.is_none() {
+            return Err(finished().into());
+        }
+        let frame = Prepared::new(
+            self.next_frame,
             world_from_camera,
             segments,
             stamp,
             stamp_ns,
             world_from_base,
             structure_points,
-        )?)
+        )?;
+        Ok(self.feed(py, std::slice::from_ref(&frame))?)
     }
 
     /// Feeds many frames, in order: the same map as ``add_frame`` on each in turn, faster —
@@ -555,32 +559,6 @@ impl<'py> Prepared<'py> {
 const BATCH_FRAMES: usize = opg_core::pipeline::MAP_BATCH_FRAMES;
 
 impl Mapper {
-    #[allow(clippy::too_many_arguments)]
-    fn add(
-        &mut self,
-        py: Python<'_>,
-        world_from_camera: &Bound<'_, PyAny>,
-        segments_arg: &Bound<'_, PyAny>,
-        stamp: Option<f64>,
-        stamp_ns: Option<u64>,
-        world_from_base: Option<&Bound<'_, PyAny>>,
-        structure_points: Option<&Bound<'_, PyAny>>,
-    ) -> Result<(), Error> {
-        if self.inner.is_none() {
-            return Err(finished());
-        }
-        let frame = Prepared::new(
-            self.next_frame,
-            world_from_camera,
-            segments_arg,
-            stamp,
-            stamp_ns,
-            world_from_base,
-            structure_points,
-        )?;
-        self.feed(py, std::slice::from_ref(&frame))
-    }
-
     /// Feeds prepared frames in one call of the mapper (validated first: on an error the
     /// frames before the failing one are fed, it and the rest are not).
     fn feed(&mut self, py: Python<'_>, frames: &[Prepared<'_>]) -> Result<(), Error> {

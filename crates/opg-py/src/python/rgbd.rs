@@ -153,6 +153,51 @@ fn labelled<T: DepthValue, L: Label + Element + Into<i128>>(
     Ok((pts, Some(ls)))
 }
 
+/// The dtypes a depth image may have.
+#[derive(Clone, Copy)]
+enum DepthKind {
+    /// Raw sensor units, scaled by `depth_scale` (default 0.001: millimetres).
+    U16,
+    /// Metres, or units scaled by `depth_scale` (default 1.0).
+    F32,
+}
+
+impl DepthKind {
+    /// `depth_scale`'s default for this dtype.
+    fn default_scale(self) -> f64 {
+        match self {
+            DepthKind::U16 => 0.001,
+            DepthKind::F32 => 1.0,
+        }
+    }
+}
+
+/// The depth argument checked: an `(H, W)` array of `uint16` or `float32`.
+fn depth_arg<'py>(
+    py: Python<'py>,
+    depth: &Bound<'py, PyAny>,
+) -> Result<(Bound<'py, PyUntypedArray>, DepthKind), Error> {
+    let d = untyped(depth, "depth")?;
+    if d.ndim() != 2 {
+        return Err(input(format!(
+            "depth: shape {} is not (H, W)",
+            super::arrays::shape_text(d.shape())
+        )));
+    }
+    let kind = if d.dtype().is_equiv_to(&numpy::dtype::<u16>(py)) {
+        DepthKind::U16
+    } else if d.dtype().is_equiv_to(&numpy::dtype::<f32>(py)) {
+        DepthKind::F32
+    } else {
+        return Err(input(format!(
+            "depth: dtype {} is not supported: uint16 (raw units scaled by depth_scale) or \
+             float32 (e.g. depth.astype(numpy.float32))",
+            dtype_name(&d)
+        )));
+    };
+    Ok((d, kind))
+}
+
 fn run(
     py: Python<'_>,
     depth: &Bound<'_, PyAny>,
@@ -163,36 +208,12 @@ fn run(
     stride: usize,
 ) -> Result<Lifted, Error> {
     let k = intrinsics(intrinsics_arg)?;
-    let d = untyped(depth, "depth")?;
-    if d.ndim() != 2 {
-        return Err(input(format!(
-            "depth: shape {} is not (H, W)",
-            super::arrays::shape_text(d.shape())
-        )));
-    }
+    let (d, kind) = depth_arg(py, depth)?;
     let masks = mask_arg(masks)?;
-    if d.dtype().is_equiv_to(&numpy::dtype::<u16>(py)) {
-        lift::<u16>(
-            py,
-            d.as_any(),
-            &masks,
-            &k,
-            sampling(depth_scale, 0.001, depth_trunc, stride)?,
-        )
-    } else if d.dtype().is_equiv_to(&numpy::dtype::<f32>(py)) {
-        lift::<f32>(
-            py,
-            d.as_any(),
-            &masks,
-            &k,
-            sampling(depth_scale, 1.0, depth_trunc, stride)?,
-        )
-    } else {
-        Err(input(format!(
-            "depth: dtype {} is not supported: uint16 (raw units scaled by depth_scale) or \
-             float32 (e.g. depth.astype(numpy.float32))",
-            dtype_name(&d)
-        )))
+    let s = sampling(depth_scale, kind.default_scale(), depth_trunc, stride)?;
+    match kind {
+        DepthKind::U16 => lift::<u16>(py, d.as_any(), &masks, &k, s),
+        DepthKind::F32 => lift::<f32>(py, d.as_any(), &masks, &k, s),
     }
 }
 
@@ -361,13 +382,7 @@ fn segment_depth<'py>(
             &matrix::<4, 4>(world_from_camera, "world_from_camera")?,
             "world_from_camera",
         )?;
-        let d = untyped(depth, "depth")?;
-        if d.ndim() != 2 {
-            return Err(input(format!(
-                "depth: shape {} is not (H, W)",
-                super::arrays::shape_text(d.shape())
-            )));
-        }
+        let (d, kind) = depth_arg(py, depth)?;
         let (h, w) = (d.shape()[0], d.shape()[1]);
         #[allow(clippy::too_many_arguments)]
         fn seg<T: DepthValue + Element>(
@@ -385,34 +400,10 @@ fn segment_depth<'py>(
             let image = DepthImage::new(slice(&r, "depth")?, h, w)?;
             Ok(py.detach(|| segment(&image, k, scale, pose, cfg))?)
         }
-        let s = if d.dtype().is_equiv_to(&numpy::dtype::<u16>(py)) {
-            seg::<u16>(
-                py,
-                d.as_any(),
-                h,
-                w,
-                &k,
-                depth_scale.unwrap_or(0.001),
-                &pose,
-                &cfg,
-            )?
-        } else if d.dtype().is_equiv_to(&numpy::dtype::<f32>(py)) {
-            seg::<f32>(
-                py,
-                d.as_any(),
-                h,
-                w,
-                &k,
-                depth_scale.unwrap_or(1.0),
-                &pose,
-                &cfg,
-            )?
-        } else {
-            return Err(input(format!(
-                "depth: dtype {} is not supported: uint16 (raw units scaled by depth_scale) or \
-                 float32",
-                dtype_name(&d)
-            )));
+        let scale = depth_scale.unwrap_or(kind.default_scale());
+        let s = match kind {
+            DepthKind::U16 => seg::<u16>(py, d.as_any(), h, w, &k, scale, &pose, &cfg)?,
+            DepthKind::F32 => seg::<f32>(py, d.as_any(), h, w, &k, scale, &pose, &cfg)?,
         };
         let labels: Vec<i32> = s.labels.iter().map(|&l| l as i32).collect();
         let labels = PyArray1::from_vec(py, labels).reshape([h, w])?.into_any();
