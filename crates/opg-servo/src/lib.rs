@@ -16,7 +16,8 @@
 //!   router and executor behind one pure `step(observation, odometry delta, dt)` → command +
 //!   events, with the re-localise / re-plan policy and goals by node, object or text;
 //! - [`approach`]: the final approach to a queried object once its goal node is reached (beyond
-//!   the paper; E2);
+//!   the paper; E2): one step ([`approach_step`]) and the state machine around it
+//!   ([`FinalApproach`]: not seen, blocked, no progress, timeout);
 //! - `bench` (hidden): a self-timed servo step for `opg bench` (the only code here that reads a clock).
 //!
 //! Everything outside `bench` (hidden) is pure: a function of (observation, snapshot, configuration,
@@ -44,7 +45,10 @@ pub mod matching;
 pub mod navigator;
 pub mod position;
 
-pub use approach::{ApproachConfig, ApproachStep, ApproachTarget, approach_step};
+pub use approach::{
+    ApproachAction, ApproachConfig, ApproachEnd, ApproachStep, ApproachTarget, FinalApproach,
+    approach_step,
+};
 pub use executor::{
     Drive, ExecutorConfig, ExecutorEvent, ExecutorState, ExecutorStep, RelayMode, RouteExecutor,
     RouteTarget, StopReason, TargetKind,
