@@ -48,6 +48,118 @@ pub enum Command {
     /// Drive the simulated robot on a graph (servoing node to node, paper §III-D.3).
     #[command(subcommand)]
     Sim(SimCommand),
+    /// ROS 2: the navigation node over DDS, and the simulated robot as a DDS participant
+    /// (docs/ros.md).
+    #[command(subcommand)]
+    Ros(RosCommand),
+}
+
+/// `opg ros …`.
+#[derive(Debug, Subcommand)]
+pub enum RosCommand {
+    /// Run the navigation node on a graph: subscribes `detections`, `odom`, `goal_text`,
+    /// `goal_node`, `cancel`; publishes `cmd_vel`, `opg/route`, `opg/graph_markers`,
+    /// `opg/current_node`, `opg/status` (docs/ros.md). Runs until Ctrl-C.
+    Run(RosRunArgs),
+    /// Run the simulated robot of a scene as its own DDS participant: publishes `/clock`,
+    /// `detections` and `odom` from the simulator, applies `cmd_vel` (lock-step with a node
+    /// run with `--sim-time`). Tests run it in a loopback-only network namespace.
+    Sim(RosSimArgs),
+}
+
+/// `opg ros run`.
+#[derive(Debug, Args)]
+pub struct RosRunArgs {
+    /// The graph (`*.opg`).
+    pub graph: PathBuf,
+    /// A ROS 2 parameter file (YAML: `opg_navigator: {ros__parameters: {...}}` or a plain
+    /// mapping; docs/ros.md lists the parameters).
+    #[arg(long)]
+    pub params: Option<PathBuf>,
+    /// Record every topic in and out to this rosbag2 MCAP.
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+    /// Stop after this many seconds (wall clock).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Stop once the goal has ended (arrived, gave up or stopped).
+    #[arg(long)]
+    pub exit_when_done: bool,
+    /// Take time from `/clock` and stamp commands (`use_sim_time: true`, `stamped_cmd_vel:
+    /// true`): what `opg ros sim` expects.
+    #[arg(long)]
+    pub sim_time: bool,
+    /// The DDS domain (default: the parameter file's, else `ROS_DOMAIN_ID`, else 0).
+    #[arg(long)]
+    pub domain_id: Option<u16>,
+    /// Use only 127.0.0.1 (when not inside a loopback-only network namespace).
+    #[arg(long)]
+    pub loopback_only: bool,
+    #[command(flatten)]
+    pub out: Output,
+}
+
+/// `opg ros sim`.
+#[derive(Debug, Args)]
+pub struct RosSimArgs {
+    /// The scene (`*.scene.json`).
+    pub scene: PathBuf,
+    /// The graph of it (`*.opg`): its recording aligns map and world and gives the features.
+    pub graph: PathBuf,
+    /// The recording the graph was built from (default: the graph's source).
+    #[arg(long)]
+    pub recording: Option<PathBuf>,
+    /// Start at this graph node's true position.
+    #[arg(long, conflicts_with = "start")]
+    pub start_node: Option<u32>,
+    /// Start pose in the world frame: `X,Y,YAW` (m, m, rad).
+    #[arg(long, value_parser = parse_pose)]
+    pub start: Option<[f64; 3]>,
+    /// A phrase to send on `goal_text` once the node is heard.
+    #[arg(long)]
+    pub goal: Option<String>,
+    /// The scene object the phrase means: report the distance to it and E2's success (≤ 1 m).
+    #[arg(long)]
+    pub target: Option<u32>,
+    /// Seed of the sensor noise, odometry errors and faults.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Simulated time limit (s).
+    #[arg(long, default_value_t = 180.0)]
+    pub max_time: f64,
+    /// The DDS domain (default: `ROS_DOMAIN_ID`, else 0).
+    #[arg(long)]
+    pub domain_id: Option<u16>,
+    /// Use only 127.0.0.1 (when not inside a loopback-only network namespace).
+    #[arg(long)]
+    pub loopback_only: bool,
+    /// Fault: drop this fraction of the detections.
+    #[arg(long, default_value_t = 0.0)]
+    pub drop: f64,
+    /// Fault: send the detections this late (simulated s).
+    #[arg(long, default_value_t = 0.0)]
+    pub delay: f64,
+    /// Fault: send this fraction of the detections twice.
+    #[arg(long, default_value_t = 0.0)]
+    pub duplicate: f64,
+    /// Fault: swap this fraction of the detections with the next.
+    #[arg(long, default_value_t = 0.0)]
+    pub reorder: f64,
+    #[command(flatten)]
+    pub out: Output,
+}
+
+fn parse_pose(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>().map_err(|e| format!("{p:?}: {e}")))
+        .collect::<Result<_, _>>()?;
+    match v[..] {
+        [x, y, yaw] if v.iter().all(|c| c.is_finite()) => Ok([x, y, yaw]),
+        _ => Err(format!(
+            "expected X,Y,YAW (three finite numbers), got {s:?}"
+        )),
+    }
 }
 
 /// `opg sim …`.

@@ -30,3 +30,6 @@ pub use opg_servo as servo;
 #[cfg(feature = "cli")]
 pub use opg_sim as sim;
 pub use opg_viz as viz;
+
+#[cfg(feature = "cli")]
+pub mod ros_sim;

@@ -40,6 +40,8 @@ fn run(cli: Cli) -> Result<()> {
         Command::Render(a) => render(a),
         Command::Export(a) => export(a),
         Command::Sim(SimCommand::Nav(a)) => sim_nav(a),
+        Command::Ros(cli::RosCommand::Run(a)) => ros_run(a),
+        Command::Ros(cli::RosCommand::Sim(a)) => ros_sim(a),
     }
 }
 
@@ -958,6 +960,156 @@ fn sim_nav(a: cli::SimNavArgs) -> Result<()> {
     );
     if let Some(out) = &a.render {
         println!("map with the driven path → {}", out.display());
+    }
+    Ok(())
+}
+
+fn ros_run(a: cli::RosRunArgs) -> Result<()> {
+    let mut params = match &a.params {
+        Some(p) => opg_ros::NodeParams::load(p)?,
+        None => opg_ros::NodeParams::default(),
+    };
+    if a.sim_time {
+        params.use_sim_time = true;
+        params.stamped_cmd_vel = true;
+    }
+    if a.domain_id.is_some() {
+        params.domain_id = a.domain_id;
+    }
+    let (graph, _) = load_graph(&a.graph)?;
+    let core = opg_ros::NodeCore::new(std::sync::Arc::new(graph), params.clone())
+        .with_context(|| format!("preparing {}", a.graph.display()))?;
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, stop.clone()).context("installing the Ctrl-C handler")?;
+    }
+    let duration = match a.duration {
+        Some(d) if d.is_finite() && d > 0.0 => Some(std::time::Duration::from_secs_f64(d)),
+        Some(d) => bail!("--duration {d}: must be a positive number of seconds"),
+        None => None,
+    };
+    if !a.out.json {
+        eprintln!(
+            "opg ros run: {} on DDS domain {} ({}), topics {} → {}; Ctrl-C stops",
+            a.graph.display(),
+            opg_ros::dds::domain_id(params.domain_id),
+            if params.use_sim_time {
+                "sim time"
+            } else {
+                "system clock"
+            },
+            params.topics.detections,
+            params.topics.cmd_vel,
+        );
+    }
+    let opts = opg_ros::RunOptions {
+        loopback_only: a.loopback_only,
+        record: a.record.clone(),
+        duration,
+        stop: Some(stop),
+        exit_when_done: a.exit_when_done,
+    };
+    let summary = opg_ros::run(core, &opts)?;
+    if a.out.json {
+        return print_json(&summary);
+    }
+    println!(
+        "stopped: state {}, {} messages received ({} dropped as bad), {} commands sent{}",
+        summary.state,
+        summary.received,
+        summary.dropped,
+        summary.commands,
+        summary
+            .record
+            .as_ref()
+            .map(|p| format!(
+                ", {} messages recorded to {}",
+                summary.recorded,
+                p.display()
+            ))
+            .unwrap_or_default()
+    );
+    Ok(())
+}
+
+fn ros_sim(a: cli::RosSimArgs) -> Result<()> {
+    use opg::ros_sim::{Faults, RosSimOptions};
+    let setup = opg_sim::nav::SimNav::load(&a.scene, &a.graph, a.recording.as_deref())?;
+    for n in &setup.notes {
+        eprintln!("note: {n}");
+    }
+    let start = match (a.start, a.start_node) {
+        (Some([x, y, yaw]), _) => opg_core::geometry::Pose2::new(x, y, yaw),
+        (None, node) => {
+            let id = setup.check_node("--start-node", node.unwrap_or(0))?;
+            let p = setup.graph.path.nodes[id.index()].position_xy_m;
+            let w = match &setup.alignment {
+                Some(al) => al.to_world(&opg_core::geometry::Pose2::new(p[0], p[1], 0.0)),
+                None => opg_core::geometry::Pose2::new(p[0], p[1], 0.0),
+            };
+            opg_core::geometry::Pose2::new(w.x_m, w.y_m, 0.0)
+        }
+    };
+    for (name, v) in [
+        ("--drop", a.drop),
+        ("--duplicate", a.duplicate),
+        ("--reorder", a.reorder),
+    ] {
+        if !(0.0..=1.0).contains(&v) {
+            bail!("{name} {v}: must be a fraction in [0, 1]");
+        }
+    }
+    if !(a.delay.is_finite() && a.delay >= 0.0 && a.max_time.is_finite() && a.max_time > 0.0) {
+        bail!("--delay must be ≥ 0 and --max-time > 0 (seconds)");
+    }
+    let opts = RosSimOptions {
+        domain: opg_ros::dds::domain_id(a.domain_id),
+        loopback_only: a.loopback_only,
+        start,
+        seed: a.seed,
+        goal_text: a.goal.clone(),
+        target: a.target,
+        max_time_s: a.max_time,
+        faults: Faults {
+            drop: a.drop,
+            delay_s: a.delay,
+            duplicate: a.duplicate,
+            reorder: a.reorder,
+        },
+        ..RosSimOptions::default()
+    };
+    let report = opg::ros_sim::run(&setup, &opts)?;
+    if a.out.json {
+        return print_json(&report);
+    }
+    println!(
+        "simulated robot: {} steps ({:.1} s), {} commands ({} replies missed), node state {}{}",
+        report.steps,
+        report.time_s,
+        report.commands,
+        report.missed_replies,
+        report.state,
+        if report.reason.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", report.reason)
+        }
+    );
+    println!(
+        "final pose ({:.2}, {:.2}, {:.2} rad), driven {:.2} m",
+        report.final_pose[0], report.final_pose[1], report.final_pose[2], report.driven_length_m
+    );
+    if let (Some(d), Some(ok)) = (report.target_distance_m, report.success) {
+        println!(
+            "target {}: {:.2} m from its centre — {}",
+            a.target.unwrap_or_default(),
+            d,
+            if ok {
+                "success (≤ 1.0 m)"
+            } else {
+                "not within 1.0 m"
+            }
+        );
     }
     Ok(())
 }

@@ -54,6 +54,17 @@ impl Pose2 {
     }
 }
 
+/// The motion from odometry pose `a` to `b` (both in the odometry frame) as the route executor
+/// dead-reckons with it (`opg_servo::RouteExecutor::step_with_motion`): `[dx, dy, dyaw]`, the
+/// translation (m) in the base frame at the mid-motion heading and the heading change (rad,
+/// wrapped).
+pub fn odometry_increment(a: Pose2, b: Pose2) -> [f64; 3] {
+    let dyaw = wrap_angle(b.yaw_rad - a.yaw_rad);
+    let (s, c) = (a.yaw_rad + dyaw / 2.0).sin_cos();
+    let (dx, dy) = (b.x_m - a.x_m, b.y_m - a.y_m);
+    [c * dx + s * dy, -s * dx + c * dy, dyaw]
+}
+
 /// The four floor-footprint corners `[x, y]` (m, counter-clockwise) of a box with centre
 /// `center_xy`, full extents `size_xy` along its own axes and yaw `yaw_rad` about world z.
 pub fn box_footprint(center_xy: [f64; 2], size_xy: [f64; 2], yaw_rad: f64) -> [[f64; 2]; 4] {

@@ -65,7 +65,7 @@ pub use read::{
 };
 #[cfg(feature = "recording")]
 pub use schema::{
-    FORMAT_VERSION, METADATA_NAME, TOPIC_DETECTIONS, TOPIC_POSE_ODOM, TOPIC_POSE_TRUTH,
+    FORMAT_VERSION, METADATA_NAME, OPG_MSGS, TOPIC_DETECTIONS, TOPIC_POSE_ODOM, TOPIC_POSE_TRUTH,
     TOPIC_SEGMENTS, TOPIC_STRUCTURE, ros2msg_schema,
 };
 #[cfg(feature = "recording")]

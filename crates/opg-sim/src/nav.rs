@@ -22,7 +22,7 @@ use crate::sensors::{DetectionConfig, FeatureModel, Occluders, SensorConfig, Sen
 use crate::trajectory::FreeGrid;
 use crate::world::Scene;
 use opg_core::NavNodeId;
-use opg_core::geometry::Pose2;
+use opg_core::geometry::{Pose2, odometry_increment};
 use opg_core::graph::ObjectPathGraph;
 use opg_core::route::{Goal, Router};
 use opg_retrieve::GraphLocalizer;
@@ -634,15 +634,6 @@ pub fn drive_navigator(
         blocked_steps,
         path: robot.path().to_vec(),
     })
-}
-
-/// The motion from odometry pose `a` to `b` as [`RouteExecutor::step_with_motion`] takes it:
-/// the translation in the base frame at the mid-motion heading, and the heading change.
-fn odometry_increment(a: Pose2, b: Pose2) -> [f64; 3] {
-    let dyaw = opg_core::geometry::wrap_angle(b.yaw_rad - a.yaw_rad);
-    let (s, c) = (a.yaw_rad + dyaw / 2.0).sin_cos();
-    let (dx, dy) = (b.x_m - a.x_m, b.y_m - a.y_m);
-    [c * dx + s * dy, -s * dx + c * dy, dyaw]
 }
 
 /// What one servo run to a single snapshot did (E4).

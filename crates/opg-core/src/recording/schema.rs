@@ -64,6 +64,20 @@ const SEGMENT_FRAME_DEF: Def = msg!("opg_msgs", "SegmentFrame");
 const DETECTION: Def = msg!("opg_msgs", "Detection");
 const PANORAMIC_DETECTIONS_DEF: Def = msg!("opg_msgs", "PanoramicDetections");
 
+const NAV_STATUS: Def = msg!("opg_msgs", "NavStatus");
+
+/// Every message of the `opg_msgs` package (`crates/opg-core/msg/opg_msgs/`, a ROS 2 package:
+/// `package.xml`, `CMakeLists.txt`, `msg/`): `(name, .msg text)`. The recordings use all but
+/// `NavStatus`, which the ROS node (`opg-ros`) publishes.
+pub const OPG_MSGS: [(&str, &str); 6] = [
+    ("CameraIntrinsics", INTRINSICS.1),
+    ("Detection", DETECTION.1),
+    ("NavStatus", NAV_STATUS.1),
+    ("PanoramicDetections", PANORAMIC_DETECTIONS_DEF.1),
+    ("Segment", SEGMENT.1),
+    ("SegmentFrame", SEGMENT_FRAME_DEF.1),
+];
+
 /// The separator between definitions in a `ros2msg` schema.
 const SEPARATOR: &str =
     "================================================================================\n";

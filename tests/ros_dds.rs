@@ -1,0 +1,129 @@
+//! The node and the simulated robot over DDS (issue 17, items 3 and 7), each test in its own
+//! loopback-only network namespace (`unshare -rn`; shared/docs/ros.md's network rule): no DDS
+//! traffic leaves the machine.
+
+mod common;
+
+use std::process::Command;
+
+/// Runs `script` (sh) in a fresh user + network namespace with only loopback, up.
+fn in_namespace(script: &str) -> std::process::Output {
+    let probe = Command::new("unshare").args(["-rn", "true"]).status();
+    assert!(
+        probe.is_ok_and(|s| s.success()),
+        "`unshare -rn` is not available: the DDS tests need a loopback-only network namespace \
+         (util-linux unshare and unprivileged user namespaces)"
+    );
+    Command::new("unshare")
+        .args(["-rn", "sh", "-c", &format!("ip link set lo up && {script}")])
+        .output()
+        .unwrap()
+}
+
+fn apartment_graph(dir: &std::path::Path) -> std::path::PathBuf {
+    let g = dir.join("apartment.opg");
+    common::run_ok(
+        common::opg()
+            .arg("build")
+            .arg(common::repo("fixtures/apartment.mcap"))
+            .arg("-o")
+            .arg(&g),
+    );
+    g
+}
+
+/// The node (sim time) and the simulated robot with `sim_args`, in one namespace; returns the
+/// robot's report and the node's summary.
+fn closed_loop(
+    domain: u16,
+    sim_args: &str,
+    node_args: &str,
+) -> (serde_json::Value, serde_json::Value) {
+    let dir = tempfile::tempdir().unwrap();
+    let g = apartment_graph(dir.path());
+    let bin = env!("CARGO_BIN_EXE_opg");
+    let scene = common::repo("crates/opg-sim/data/apartment.scene.json");
+    let node_out = dir.path().join("node.json");
+    let sim_out = dir.path().join("sim.json");
+    let script = format!(
+        "{bin} ros run {g} --sim-time --exit-when-done --domain-id {domain} {node_args} --json > {node_out} & \
+         {bin} ros sim {scene} {g} --recording {rec} --domain-id {domain} --json {sim_args} > {sim_out}; rc=$?; wait; exit $rc",
+        g = g.display(),
+        scene = scene.display(),
+        rec = common::repo("fixtures/apartment.mcap").display(),
+        node_out = node_out.display(),
+        sim_out = sim_out.display(),
+    );
+    let out = in_namespace(&script);
+    assert!(
+        out.status.success(),
+        "closed loop failed: {}\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let read = |p: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    (read(&sim_out), read(&node_out))
+}
+
+const GOAL: &str =
+    "--start-node 0 --goal 'the mug on the coffee table in the living room' --target 7";
+
+#[test]
+fn a_phrase_drives_the_simulated_robot_to_the_object_over_dds() {
+    let (sim, node) = closed_loop(11, GOAL, "--duration 100");
+    assert_eq!(sim["state"], "arrived", "{sim}");
+    assert_eq!(sim["success"], true, "{sim}");
+    assert!(sim["target_distance_m"].as_f64().unwrap() <= 1.0);
+    assert!(sim["driven_length_m"].as_f64().unwrap() > 2.0, "{sim}");
+    assert_eq!(sim["missed_replies"], 0, "{sim}");
+    assert_eq!(node["dropped"], 0, "{node}");
+    assert_eq!(node["state"], "arrived", "{node}");
+}
+
+#[test]
+fn delayed_detections_are_never_driven_on() {
+    // Every detection arrives 0.3 s late (> stale_timeout_s = 0.2): the node must hold still.
+    let (sim, node) = closed_loop(
+        12,
+        &format!("{GOAL} --delay 0.3 --max-time 6"),
+        "--duration 15",
+    );
+    assert_eq!(sim["max_speed_m_s"].as_f64().unwrap(), 0.0, "{sim}");
+    assert!(sim["driven_length_m"].as_f64().unwrap() < 1e-9, "{sim}");
+    assert!(
+        sim["commands"].as_u64().unwrap() > 10,
+        "the node did not answer: {sim}"
+    );
+    assert_ne!(node["state"], "arrived");
+    assert!(sim["reason"].as_str().unwrap().contains("stale"), "{sim}");
+}
+
+#[test]
+fn a_phrase_that_matches_nothing_does_not_move_the_robot() {
+    let (sim, _) = closed_loop(
+        13,
+        "--start-node 0 --goal 'the giraffe in the garage' --max-time 3",
+        "--duration 15",
+    );
+    assert_eq!(sim["state"], "stopped", "{sim}");
+    assert!(sim["reason"].as_str().unwrap().contains("giraffe"), "{sim}");
+    assert_eq!(sim["driven_length_m"].as_f64().unwrap(), 0.0, "{sim}");
+}
+
+#[test]
+fn dropped_duplicated_and_reordered_detections_still_arrive() {
+    let (sim, node) = closed_loop(
+        14,
+        &format!("{GOAL} --drop 0.3 --duplicate 0.1 --reorder 0.1 --seed 3"),
+        "--duration 100",
+    );
+    assert!(sim["dropped"].as_u64().unwrap() > 20, "{sim}");
+    assert!(
+        node["dropped"].as_u64().unwrap() > 0,
+        "duplicates/reordered not dropped: {node}"
+    );
+    assert_eq!(sim["state"], "arrived", "{sim}");
+    assert_eq!(sim["success"], true, "{sim}");
+}
