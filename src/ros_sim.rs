@@ -18,11 +18,10 @@
 //! (design.md §2), and `opg-sim` knows nothing of DDS.
 
 use opg_core::geometry::Pose2;
-use opg_core::observation::Observation;
 use opg_ros::dds::{self, DdsError};
 use opg_ros::msg::{
-    Clock, Detection, Header, NavStatus, Odometry, PanoramicDetections, Pose, PoseWithCovariance,
-    StringMsg, Time, TwistStamped, TwistWithCovariance,
+    Clock, Header, NavStatus, Odometry, PanoramicDetections, Pose, PoseWithCovariance, StringMsg,
+    Time, TwistStamped, TwistWithCovariance,
 };
 use opg_servo::Twist;
 use opg_sim::nav::{NavError, NavWorld, SimNav, mix_seed};
@@ -120,9 +119,6 @@ pub struct RosSimReport {
     pub success: Option<bool>,
     /// Largest command speed received (m/s).
     pub max_speed_m_s: f64,
-    /// Per step: simulated time (s) and the command applied (v_x, v_y, ω).
-    #[serde(skip)]
-    pub commands_applied: Vec<(f64, [f64; 3])>,
 }
 
 /// Why a simulated run could not go on.
@@ -139,32 +135,6 @@ pub enum RosSimError {
         "no opg node answered within {0:?} (is `opg ros run` running on the same domain, with use_sim_time: true and stamped_cmd_vel: true?)"
     )]
     NoNode(Duration),
-}
-
-fn detections_msg(
-    obs: &Observation,
-    stamp_ns: i64,
-    frame: u32,
-    odom: Pose2,
-) -> PanoramicDetections {
-    PanoramicDetections {
-        header: Header::at(stamp_ns, "base_link"),
-        frame_index: frame,
-        world_from_base: Pose::planar(odom.x_m, odom.y_m, odom.yaw_rad),
-        fov_rad: obs.fov_rad as f32,
-        detections: obs
-            .keypoints
-            .iter()
-            .map(|k| Detection {
-                bearing_rad: k.bearing_rad as f32,
-                has_range: k.range_m.is_some(),
-                range_m: k.range_m.unwrap_or(0.0) as f32,
-                label: k.label.clone(),
-                feature: k.feature.clone(),
-                confidence: k.confidence,
-            })
-            .collect(),
-    }
 }
 
 fn odom_msg(p: Pose2, stamp_ns: i64) -> Odometry {
@@ -208,11 +178,7 @@ pub fn run(sim: &SimNav, opts: &RosSimOptions) -> Result<RosSimReport, RosSimErr
     let cmd_sub = dds::subscription::<TwistStamped>(&mut node, &t.cmd_vel, q.clone())?;
     let status_sub = dds::subscription::<NavStatus>(&mut node, &t.status, q.clone())?;
     let ex = smol::LocalExecutor::new();
-    let spinner = node.spinner().map_err(|e| DdsError::Create {
-        context: "spinner".into(),
-        message: format!("{e:?}"),
-    })?;
-    ex.spawn(spinner.spin()).detach();
+    dds::spawn_spinner(&mut node, &ex)?;
 
     let mut report = RosSimReport {
         steps: 0,
@@ -228,7 +194,6 @@ pub fn run(sim: &SimNav, opts: &RosSimOptions) -> Result<RosSimReport, RosSimErr
         target_distance_m: None,
         success: None,
         max_speed_m_s: 0.0,
-        commands_applied: Vec::new(),
     };
     let result: Result<(), RosSimError> = smol::block_on(ex.run(async {
         use futures::StreamExt;
@@ -299,7 +264,12 @@ pub fn run(sim: &SimNav, opts: &RosSimOptions) -> Result<RosSimReport, RosSimErr
             });
             let _ = odom_pub.publish(odom_msg(robot.odometry(), now_ns));
             let obs = world.sense(robot.truth(), &mut sense_rng);
-            let msg = detections_msg(&obs, now_ns, frame, robot.odometry());
+            let odom = robot.odometry();
+            let msg = PanoramicDetections {
+                frame_index: frame,
+                world_from_base: Pose::planar(odom.x_m, odom.y_m, odom.yaw_rad),
+                ..PanoramicDetections::from_observation(&obs, now_ns)
+            };
             frame = frame.wrapping_add(1);
             // The faults, each drawn every step so that the streams do not depend on each other.
             let (u_drop, u_dup, u_re) = (
@@ -381,10 +351,6 @@ pub fn run(sim: &SimNav, opts: &RosSimOptions) -> Result<RosSimReport, RosSimErr
                     break;
                 }
             }
-            report.commands_applied.push((
-                secs(now_ns - 1_000_000_000),
-                [command.linear_x_m_s, command.linear_y_m_s, command.angular_z_rad_s],
-            ));
             robot.step(&command, Some(world.grid()));
             now_ns += dt_ns;
             report.steps += 1;

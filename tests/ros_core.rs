@@ -5,7 +5,8 @@
 mod common;
 
 use opg::core::graph::ObjectPathGraph;
-use opg_ros::msg::{self, Detection, Header, Odometry, PanoramicDetections};
+use opg::core::observation::Observation;
+use opg_ros::msg::{self, Header, Odometry, PanoramicDetections};
 use opg_ros::{NodeCore, NodeParams, Output};
 use std::sync::Arc;
 
@@ -22,23 +23,11 @@ fn graph() -> Arc<ObjectPathGraph> {
 
 /// Node 0's snapshot as detections seen from node 0 (what the robot sees standing there).
 fn detections(g: &ObjectPathGraph, stamp_ns: i64) -> PanoramicDetections {
-    PanoramicDetections {
-        header: Header::at(stamp_ns, "base_link"),
-        fov_rad: std::f32::consts::TAU,
-        detections: g.path.nodes[0]
-            .snapshot
-            .iter()
-            .map(|k| Detection {
-                bearing_rad: k.bearing_rad as f32,
-                has_range: k.range_m.is_some(),
-                range_m: k.range_m.unwrap_or(0.0) as f32,
-                label: k.label.clone(),
-                feature: k.feature.clone(),
-                confidence: 1.0,
-            })
-            .collect(),
-        ..PanoramicDetections::default()
-    }
+    let obs = Observation {
+        fov_rad: std::f64::consts::TAU,
+        keypoints: g.path.nodes[0].snapshot.clone(),
+    };
+    PanoramicDetections::from_observation(&obs, stamp_ns)
 }
 
 fn odom(stamp_ns: i64, x: f64) -> Odometry {
@@ -110,10 +99,24 @@ fn the_watchdog_zeroes_the_command_before_the_deadline() {
         "zero {after:.3} s after the last detections (limit 0.2 s)"
     );
     assert!(after >= 0.15, "zero too early: {after:.3} s");
-    // Stale detections arriving now are not driven on.
-    let late = detections(&graph(), zero - S / 2 + 1);
-    let out = core.on_detections(&late, zero + 1);
-    assert!(cmds(&out).is_empty() || cmds(&out).iter().all(|(t, _)| t.is_zero()));
+    // Detections newer than the last ones but 0.3 s old when they arrive are answered with a
+    // zero, stamped as they are, and not driven on.
+    let g = graph();
+    let (arrive, stamp) = (t_last + S, t_last + S - 3 * S / 10);
+    core.on_odom(&odom(arrive, 0.0), arrive);
+    let dropped = core.dropped();
+    let out = core.on_detections(&detections(&g, stamp), arrive);
+    let c = cmds(&out);
+    assert_eq!(c.len(), 1, "{out:?}");
+    assert!(c[0].0.is_zero(), "drove on stale detections: {c:?}");
+    assert_eq!(c[0].1, stamp);
+    let st = core.status(arrive);
+    assert!(st.reason.contains("stale detections"), "{}", st.reason);
+    assert_eq!(
+        core.dropped(),
+        dropped,
+        "the late detections were dropped, not judged stale"
+    );
 }
 
 #[test]

@@ -112,23 +112,6 @@ impl BagWriter {
         })
     }
 
-    fn live<'a>(
-        w: &'a mut Option<mcap::Writer<BufWriter<File>>>,
-        part: &Path,
-    ) -> Result<&'a mut mcap::Writer<BufWriter<File>>, BagError> {
-        w.as_mut().ok_or_else(|| BagError::Mcap {
-            path: part.display().to_string(),
-            message: "the recording is finished".into(),
-        })
-    }
-
-    fn mcap_err(&self, e: impl std::fmt::Display) -> BagError {
-        BagError::Mcap {
-            path: self.part.display().to_string(),
-            message: e.to_string(),
-        }
-    }
-
     /// Writes `m` on `topic` (an absolute name, `/cmd_vel`) at `log_time_ns` (the time it was
     /// received or sent) with `publish_time_ns` (its stamp, or the log time).
     ///
@@ -141,36 +124,40 @@ impl BagWriter {
         publish_time_ns: i64,
         m: &M,
     ) -> Result<(), BagError> {
-        let data = cdr_bytes(m).map_err(|e| self.mcap_err(e))?;
+        self.write_inner(topic, log_time_ns, publish_time_ns, m)
+            .map_err(|message| BagError::Mcap {
+                path: self.part.display().to_string(),
+                message,
+            })
+    }
+
+    fn write_inner<M: RosMessage>(
+        &mut self,
+        topic: &str,
+        log_time_ns: i64,
+        publish_time_ns: i64,
+        m: &M,
+    ) -> Result<(), String> {
+        let data = cdr_bytes(m)?;
+        let w = self.writer.as_mut().ok_or("the recording is finished")?;
         let channel = match self.channels.get(topic) {
             Some(&c) => c,
             None => {
                 let schema = match self.schemas.get(M::TYPE_NAME) {
                     Some(&s) => s,
                     None => {
-                        let text =
-                            idl::ros2msg_schema(M::TYPE_NAME).map_err(|e| self.mcap_err(e))?;
-                        let w = Self::live(&mut self.writer, &self.part)?;
+                        let text = idl::ros2msg_schema(M::TYPE_NAME).map_err(|e| e.to_string())?;
                         let s = w
                             .add_schema(M::TYPE_NAME, "ros2msg", text.as_bytes())
-                            .map_err(|e| BagError::Mcap {
-                                path: self.part.display().to_string(),
-                                message: e.to_string(),
-                            })?;
+                            .map_err(|e| e.to_string())?;
                         self.schemas.insert(M::TYPE_NAME, s);
                         s
                     }
                 };
-                let mut meta = BTreeMap::new();
-                meta.insert("offered_qos_profiles".to_string(), String::new());
-                let part = self.part.display().to_string();
-                let w = Self::live(&mut self.writer, &self.part)?;
+                let meta = BTreeMap::from([("offered_qos_profiles".to_string(), String::new())]);
                 let c = w
                     .add_channel(schema, topic, "cdr", &meta)
-                    .map_err(|e| BagError::Mcap {
-                        path: part,
-                        message: e.to_string(),
-                    })?;
+                    .map_err(|e| e.to_string())?;
                 self.channels.insert(topic.to_string(), c);
                 c
             }
@@ -182,13 +169,8 @@ impl BagWriter {
             log_time: u64::try_from(log_time_ns).unwrap_or(0),
             publish_time: u64::try_from(publish_time_ns).unwrap_or(0),
         };
-        let part = self.part.display().to_string();
-        let w = Self::live(&mut self.writer, &self.part)?;
         w.write_to_known_channel(&header, &data)
-            .map_err(|e| BagError::Mcap {
-                path: part,
-                message: e.to_string(),
-            })?;
+            .map_err(|e| e.to_string())?;
         self.messages += 1;
         Ok(())
     }
@@ -204,14 +186,15 @@ impl BagWriter {
     /// Writing or renaming fails; the `.part` file is left for inspection.
     pub fn finish(mut self) -> Result<PathBuf, BagError> {
         let part = self.part.display().to_string();
+        let mcap_err = |message: String| BagError::Mcap {
+            path: part.clone(),
+            message,
+        };
         let mut w = self
             .writer
             .take()
-            .ok_or_else(|| self.mcap_err("finished"))?;
-        w.finish().map_err(|e| BagError::Mcap {
-            path: part.clone(),
-            message: e.to_string(),
-        })?;
+            .ok_or_else(|| mcap_err("the recording is finished".into()))?;
+        w.finish().map_err(|e| mcap_err(e.to_string()))?;
         let io = |e: std::io::Error| BagError::Io {
             path: part.clone(),
             message: e.to_string(),

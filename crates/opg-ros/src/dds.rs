@@ -128,6 +128,19 @@ pub fn subscription<M: RosMessage>(
         .map_err(|e| create_err(format!("subscription to {name}"))(format!("{e:?}")))
 }
 
+/// Starts `node`'s spinner (discovery, parameter services) as a task on `ex`: ros2-client
+/// has no callbacks, so it must run beside the node's own work (shared/docs/ros.md).
+///
+/// # Errors
+/// The node has a spinner already.
+pub fn spawn_spinner(node: &mut Node, ex: &smol::LocalExecutor<'_>) -> Result<(), DdsError> {
+    let spinner = node
+        .spinner()
+        .map_err(|e| create_err("spinner")(format!("{e:?}")))?;
+    ex.spawn(spinner.spin()).detach();
+    Ok(())
+}
+
 /// The system clock (ns since the Unix epoch).
 pub fn wall_ns() -> i64 {
     std::time::SystemTime::now()

@@ -587,6 +587,30 @@ pub struct PanoramicDetections {
     /// The detections.
     pub detections: Vec<Detection>,
 }
+impl PanoramicDetections {
+    /// An observation (base frame) as detections stamped `stamp_ns` in `base_link`: what a
+    /// detector (or the simulator) publishes. Bearings and ranges go to `float32`.
+    pub fn from_observation(obs: &opg_core::observation::Observation, stamp_ns: i64) -> Self {
+        PanoramicDetections {
+            header: Header::at(stamp_ns, "base_link"),
+            fov_rad: obs.fov_rad as f32,
+            detections: obs
+                .keypoints
+                .iter()
+                .map(|k| Detection {
+                    bearing_rad: k.bearing_rad as f32,
+                    has_range: k.range_m.is_some(),
+                    range_m: k.range_m.unwrap_or(0.0) as f32,
+                    label: k.label.clone(),
+                    feature: k.feature.clone(),
+                    confidence: k.confidence,
+                })
+                .collect(),
+            ..PanoramicDetections::default()
+        }
+    }
+}
+
 ros_message!(
     PanoramicDetections,
     "opg_msgs/msg/PanoramicDetections",

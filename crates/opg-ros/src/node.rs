@@ -91,7 +91,9 @@ struct Outputs {
     current: Publisher<StringMsg>,
     status: Publisher<NavStatus>,
     base_frame: String,
-    names: [String; 5],
+    /// Absolute topic names for the bag: the outputs (cmd_vel, route, markers, current
+    /// node, status), then the inputs (detections, odom, goal_text, goal_node, cancel).
+    names: [String; 10],
     bag: Option<BagWriter>,
     commands: u64,
     state: String,
@@ -99,10 +101,11 @@ struct Outputs {
 }
 
 impl Outputs {
-    fn record<M: RosMessage>(&mut self, topic: &str, stamp_ns: i64, m: &M) {
+    /// Records `m` on output topic `which` (an index into `names`), when recording.
+    fn record<M: RosMessage>(&mut self, which: usize, stamp_ns: i64, m: &M) {
         if let Some(b) = self.bag.as_mut()
             && self.bag_error.is_none()
-            && let Err(e) = b.write(topic, dds::wall_ns(), stamp_ns, m)
+            && let Err(e) = b.write(&self.names[which], dds::wall_ns(), stamp_ns, m)
         {
             self.bag_error = Some(e);
         }
@@ -111,45 +114,45 @@ impl Outputs {
     fn publish(&mut self, outs: Vec<Output>) {
         for o in outs {
             // A full send window or a vanished peer must not stop the node: the next message
-            // is published anyway (reliable QoS retransmits what it can).
+            // is published anyway (reliable QoS retransmits what it can). Each message is
+            // recorded before it is handed over, so nothing is copied for the bag.
+            let now = dds::wall_ns();
             match o {
                 Output::Cmd { twist, stamp_ns } => {
                     self.commands += 1;
-                    let topic = self.names[0].clone();
-                    if let Some(p) = &self.cmd_stamped {
+                    if self.cmd_stamped.is_some() {
                         let m = TwistStamped {
                             header: Header::at(stamp_ns, &self.base_frame),
                             twist,
                         };
-                        let _ = p.publish(m.clone());
-                        self.record(&topic, stamp_ns, &m);
-                    } else if let Some(p) = &self.cmd {
-                        let _ = p.publish(twist);
-                        self.record(&topic, stamp_ns, &twist);
+                        self.record(0, stamp_ns, &m);
+                        if let Some(p) = &self.cmd_stamped {
+                            let _ = p.publish(m);
+                        }
+                    } else {
+                        self.record(0, stamp_ns, &twist);
+                        if let Some(p) = &self.cmd {
+                            let _ = p.publish(twist);
+                        }
                     }
                 }
                 Output::Route(m) => {
-                    let _ = self.route.publish(m.clone());
-                    let topic = self.names[1].clone();
-                    self.record(&topic, dds::wall_ns(), &m);
+                    self.record(1, now, &m);
+                    let _ = self.route.publish(m);
                 }
                 Output::Markers(m) => {
-                    let _ = self.markers.publish(m.clone());
-                    let topic = self.names[2].clone();
-                    self.record(&topic, dds::wall_ns(), &m);
+                    self.record(2, now, &m);
+                    let _ = self.markers.publish(m);
                 }
                 Output::CurrentNode(s) => {
                     let m = StringMsg { data: s };
-                    let _ = self.current.publish(m.clone());
-                    let topic = self.names[3].clone();
-                    self.record(&topic, dds::wall_ns(), &m);
+                    self.record(3, now, &m);
+                    let _ = self.current.publish(m);
                 }
                 Output::Status(m) => {
-                    let m = *m;
-                    self.state = m.state.clone();
-                    let _ = self.status.publish(m.clone());
-                    let topic = self.names[4].clone();
-                    self.record(&topic, dds::wall_ns(), &m);
+                    self.record(4, now, &*m);
+                    self.state.clone_from(&m.state);
+                    let _ = self.status.publish(*m);
                 }
             }
         }
@@ -213,6 +216,11 @@ pub fn run(mut core: NodeCore, opts: &RunOptions) -> Result<RunSummary, NodeErro
             absolute(ns, &t.graph_markers),
             absolute(ns, &t.current_node),
             absolute(ns, &t.status),
+            absolute(ns, &t.detections),
+            absolute(ns, &t.odom),
+            absolute(ns, &t.goal_text),
+            absolute(ns, &t.goal_node),
+            absolute(ns, &t.cancel),
         ],
         bag: match &opts.record {
             Some(p) => Some(BagWriter::create(p)?),
@@ -222,25 +230,32 @@ pub fn run(mut core: NodeCore, opts: &RunOptions) -> Result<RunSummary, NodeErro
         state: String::new(),
         bag_error: None,
     };
-    let in_names = [
-        absolute(ns, &t.detections),
-        absolute(ns, &t.odom),
-        absolute(ns, &t.goal_text),
-        absolute(ns, &t.goal_node),
-        absolute(ns, &t.cancel),
-    ];
     let ex = smol::LocalExecutor::new();
-    let spinner = node.spinner().map_err(|e| DdsError::Create {
-        context: "spinner".into(),
-        message: format!("{e:?}"),
-    })?;
-    ex.spawn(spinner.spin()).detach();
+    dds::spawn_spinner(&mut node, &ex)?;
     let sim = params.use_sim_time;
     let mut sim_now: i64 = 0;
     let now = |sim_now: i64| if sim { sim_now } else { dds::wall_ns() };
     let period = Duration::from_secs_f64(1.0 / params.watchdog_hz);
     let margin_ns = if sim { 0 } else { period.as_nanos() as i64 };
     let started = Instant::now();
+    // On simulated time the node judges a message by the newest `/clock` sent before it. The
+    // executor may hand over a detection before the clock message that preceded it on the
+    // wire (they are different topics), so the clock samples already received are taken
+    // first, each ticking the watchdog as the clock stream would.
+    let catch_up = |sim_now: &mut i64, core: &mut NodeCore| -> Vec<Output> {
+        let mut out = Vec::new();
+        if let Some(s) = &clock_sub {
+            while let Ok(Some((c, _))) = s.take() {
+                if let Some(t) = c.clock.to_nanos()
+                    && t > *sim_now
+                {
+                    *sim_now = t;
+                    out.extend(core.on_tick(t, 0));
+                }
+            }
+        }
+        out
+    };
     let run = async {
         outs.publish(core.start(now(sim_now)));
         let mut det = std::pin::pin!(det_sub.async_stream());
@@ -260,26 +275,30 @@ pub fn run(mut core: NodeCore, opts: &RunOptions) -> Result<RunSummary, NodeErro
             let out = futures::select! {
                 m = det.select_next_some() => match m {
                     Ok((m, _)) => {
+                        let mut out = catch_up(&mut sim_now, &mut core);
                         let n = now(sim_now);
                         let rec = m.header.stamp.to_nanos().unwrap_or(n);
-                        outs.record(&in_names[0], rec, &m);
-                        core.on_detections(&m, n)
+                        outs.record(5, rec, &m);
+                        out.extend(core.on_detections(&m, n));
+                        out
                     }
                     Err(e) => core.on_malformed(&params.topics.detections, &format!("{e:?}")),
                 },
                 m = odom.select_next_some() => match m {
                     Ok((m, _)) => {
+                        let mut out = catch_up(&mut sim_now, &mut core);
                         let n = now(sim_now);
                         let rec = m.header.stamp.to_nanos().unwrap_or(n);
-                        outs.record(&in_names[1], rec, &m);
-                        core.on_odom(&m, n)
+                        outs.record(6, rec, &m);
+                        out.extend(core.on_odom(&m, n));
+                        out
                     }
                     Err(e) => core.on_malformed(&params.topics.odom, &format!("{e:?}")),
                 },
                 m = text.select_next_some() => match m {
                     Ok((m, _)) => {
                         let n = now(sim_now);
-                        outs.record(&in_names[2], n, &m);
+                        outs.record(7, n, &m);
                         core.on_goal_text(&m.data, n)
                     }
                     Err(e) => core.on_malformed(&params.topics.goal_text, &format!("{e:?}")),
@@ -287,7 +306,7 @@ pub fn run(mut core: NodeCore, opts: &RunOptions) -> Result<RunSummary, NodeErro
                 m = goal_node.select_next_some() => match m {
                     Ok((m, _)) => {
                         let n = now(sim_now);
-                        outs.record(&in_names[3], n, &m);
+                        outs.record(8, n, &m);
                         core.on_goal_node(m.data, n)
                     }
                     Err(e) => core.on_malformed(&params.topics.goal_node, &format!("{e:?}")),
@@ -295,7 +314,7 @@ pub fn run(mut core: NodeCore, opts: &RunOptions) -> Result<RunSummary, NodeErro
                 m = cancel.select_next_some() => match m {
                     Ok((m, _)) => {
                         let n = now(sim_now);
-                        outs.record(&in_names[4], n, &m);
+                        outs.record(9, n, &m);
                         core.on_cancel(n)
                     }
                     Err(e) => core.on_malformed(&params.topics.cancel, &format!("{e:?}")),

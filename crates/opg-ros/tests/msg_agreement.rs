@@ -116,3 +116,71 @@ fn malformed_cdr_is_an_error_not_a_panic() {
     h.extend_from_slice(&[0xff; 64]);
     assert!(from_cdr_bytes::<MarkerArray>(&h).is_err());
 }
+
+#[test]
+fn a_recorded_bag_is_rosbag2_mcap_and_reads_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("run.mcap");
+    let mut w = opg_ros::bag::BagWriter::create(&path).unwrap();
+    let twist = Twist::planar(0.25, 0.0, -0.5);
+    let status = NavStatus {
+        state: "servoing".into(),
+        route: vec![3, 1, 4],
+        ..NavStatus::default()
+    };
+    w.write("/cmd_vel", 10, 9, &twist).unwrap();
+    w.write("/opg/status", 11, 11, &status).unwrap();
+    w.write("/cmd_vel", 12, 12, &twist).unwrap();
+    assert!(!path.exists(), "the bag is visible before it is finished");
+    assert_eq!(w.messages(), 3);
+    w.finish().unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    assert!(!dir.path().join("run.mcap.part").exists());
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let mut topics: Vec<_> = summary
+        .channels
+        .values()
+        .map(|c| {
+            let s = c.schema.as_ref().unwrap();
+            assert_eq!(s.encoding, "ros2msg");
+            assert_eq!(
+                s.data.as_ref(),
+                idl::ros2msg_schema(&s.name).unwrap().as_bytes()
+            );
+            assert_eq!(c.message_encoding, "cdr");
+            (c.topic.clone(), s.name.clone())
+        })
+        .collect();
+    topics.sort();
+    assert_eq!(
+        topics,
+        [
+            (
+                "/cmd_vel".to_string(),
+                "geometry_msgs/msg/Twist".to_string()
+            ),
+            (
+                "/opg/status".to_string(),
+                "opg_msgs/msg/NavStatus".to_string()
+            ),
+        ]
+    );
+    let first = mcap::read::LinearReader::new(&bytes)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap();
+    let mcap::records::Record::Header(h) = first else {
+        panic!("the first record is not the header: {first:?}");
+    };
+    assert_eq!(h.profile, "ros2");
+    let msgs: Vec<_> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .collect();
+    assert_eq!(msgs.len(), 3);
+    assert_eq!(msgs[0].log_time, 10);
+    assert_eq!(msgs[0].publish_time, 9);
+    assert_eq!(from_cdr_bytes::<Twist>(&msgs[0].data).unwrap(), twist);
+    assert_eq!(from_cdr_bytes::<NavStatus>(&msgs[1].data).unwrap(), status);
+}

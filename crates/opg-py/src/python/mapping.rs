@@ -432,14 +432,7 @@ impl Mapper {
         let result = py
             .detach(|| m.finish(hook.as_ref().map(|h| h as &dyn CaptionHook)))
             .or_raise()?;
-        Ok(Map {
-            file: FusedFile {
-                source: source.to_string(),
-                mapper_config_json: serde_json::to_string(&cfg)
-                    .map_err(|e| pyo3::exceptions::PyValueError::new_err(e.to_string()))?,
-                result,
-            },
-        })
+        Map::new(source, &cfg, result)
     }
 
     fn __repr__(&self) -> String {
@@ -640,6 +633,18 @@ impl Map {
 }
 
 impl Map {
+    /// The map of `result`, made with `cfg` from `source`.
+    fn new(source: &str, cfg: &MapperConfig, result: MapResult) -> PyResult<Map> {
+        Ok(Map {
+            file: FusedFile {
+                source: source.to_string(),
+                mapper_config_json: serde_json::to_string(cfg)
+                    .map_err(|e| pyo3::exceptions::PyValueError::new_err(e.to_string()))?,
+                result,
+            },
+        })
+    }
+
     /// The fused file.
     pub(crate) fn file(&self) -> &FusedFile {
         &self.file
@@ -762,14 +767,7 @@ impl Map {
             let result = py
                 .detach(|| MapResult::from_objects(&objects, structure_xyz, &trajectory_m, &cfg))
                 .or_raise()?;
-            Ok(Map {
-                file: FusedFile {
-                    source: source.to_string(),
-                    mapper_config_json: serde_json::to_string(&cfg)
-                        .map_err(|e| pyo3::exceptions::PyValueError::new_err(e.to_string()))?,
-                    result,
-                },
-            })
+            Ok(Map::new(source, &cfg, result)?)
         };
         Ok(run()?)
     }
