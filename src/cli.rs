@@ -82,6 +82,10 @@ pub struct RosRunArgs {
     /// Stop after this many seconds (wall clock).
     #[arg(long)]
     pub duration: Option<f64>,
+    /// On simulated time (`--sim-time` or `use_sim_time`): stop after this many simulated
+    /// seconds (from the first `/clock`).
+    #[arg(long)]
+    pub sim_duration: Option<f64>,
     /// Stop once the goal has ended (arrived, gave up or stopped).
     #[arg(long)]
     pub exit_when_done: bool,
@@ -145,6 +149,13 @@ pub struct RosSimArgs {
     /// Fault: swap this fraction of the detections with the next.
     #[arg(long, default_value_t = 0.0)]
     pub reorder: f64,
+    /// Fault: replace the robot's DDS participant at this simulated time (s); the robot keeps
+    /// its state.
+    #[arg(long)]
+    pub restart_participant_at: Option<f64>,
+    /// When the node shuts down mid-goal, wait for a new node and send it the goal again.
+    #[arg(long)]
+    pub resend_goal: bool,
     #[command(flatten)]
     pub out: Output,
 }

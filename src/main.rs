@@ -988,6 +988,14 @@ fn ros_run(a: cli::RosRunArgs) -> Result<()> {
         Some(d) => bail!("--duration {d}: must be a positive number of seconds"),
         None => None,
     };
+    let sim_duration = match a.sim_duration {
+        Some(d) if d.is_finite() && d > 0.0 => Some(std::time::Duration::from_secs_f64(d)),
+        Some(d) => bail!("--sim-duration {d}: must be a positive number of seconds"),
+        None => None,
+    };
+    if sim_duration.is_some() && !params.use_sim_time {
+        bail!("--sim-duration needs simulated time (--sim-time, or use_sim_time: true)");
+    }
     if !a.out.json {
         eprintln!(
             "opg ros run: {} on DDS domain {} ({}), topics {} → {}; Ctrl-C stops",
@@ -1006,6 +1014,7 @@ fn ros_run(a: cli::RosRunArgs) -> Result<()> {
         loopback_only: a.loopback_only,
         record: a.record.clone(),
         duration,
+        sim_duration,
         stop: Some(stop),
         exit_when_done: a.exit_when_done,
     };
@@ -1062,6 +1071,11 @@ fn ros_sim(a: cli::RosSimArgs) -> Result<()> {
     if !(a.delay.is_finite() && a.delay >= 0.0 && a.max_time.is_finite() && a.max_time > 0.0) {
         bail!("--delay must be ≥ 0 and --max-time > 0 (seconds)");
     }
+    if let Some(t) = a.restart_participant_at
+        && !(t.is_finite() && t > 0.0)
+    {
+        bail!("--restart-participant-at {t}: must be a positive number of simulated seconds");
+    }
     let opts = RosSimOptions {
         domain: opg_ros::dds::domain_id(a.domain_id),
         loopback_only: a.loopback_only,
@@ -1076,6 +1090,8 @@ fn ros_sim(a: cli::RosSimArgs) -> Result<()> {
             duplicate: a.duplicate,
             reorder: a.reorder,
         },
+        restart_participant_at_s: a.restart_participant_at,
+        resend_goal: a.resend_goal,
         ..RosSimOptions::default()
     };
     let report = opg::ros_sim::run(&setup, &opts)?;
@@ -1099,6 +1115,12 @@ fn ros_sim(a: cli::RosSimArgs) -> Result<()> {
         "final pose ({:.2}, {:.2}, {:.2} rad), driven {:.2} m",
         report.final_pose[0], report.final_pose[1], report.final_pose[2], report.driven_length_m
     );
+    if report.participant_restarts + report.node_restarts > 0 {
+        println!(
+            "restarts: participant {}, node {} (driven without a node: {:.2} m)",
+            report.participant_restarts, report.node_restarts, report.driven_without_node_m
+        );
+    }
     if let (Some(d), Some(ok)) = (report.target_distance_m, report.success) {
         println!(
             "target {}: {:.2} m from its centre — {}",

@@ -12,13 +12,16 @@
 //! until its own timeout). Without faults a run is as deterministic as the in-process loop.
 //!
 //! **Faults** (issue 17, item 7): detections dropped, delayed, duplicated or swapped with the
-//! next, each with its own seeded draw.
+//! next, each with its own seeded draw; the robot's participant replaced mid-route
+//! (`restart_participant_at_s`); and, with `resend_goal`, a node that shuts down mid-goal
+//! replaced by a new one that is sent the goal again (the robot stands still meanwhile:
+//! simulated time waits in lock-step, and the base holds the old node's last command, zero).
 //!
 //! This is the one place the simulator meets DDS: `opg-ros` never depends on `opg-sim`
 //! (design.md §2), and `opg-sim` knows nothing of DDS.
 
 use opg_core::geometry::Pose2;
-use opg_ros::dds::{self, DdsError};
+use opg_ros::dds::{self, Context, DdsError, Node, Publisher, Subscription};
 use opg_ros::msg::{
     Clock, Header, NavStatus, Odometry, PanoramicDetections, Pose, PoseWithCovariance, StringMsg,
     Time, TwistStamped, TwistWithCovariance,
@@ -68,6 +71,13 @@ pub struct RosSimOptions {
     pub discovery_timeout: Duration,
     /// Faults on the detections.
     pub faults: Faults,
+    /// Fault: at this simulated time (s) the robot's DDS participant goes away and a new one
+    /// takes its place (a driver restart); the robot itself keeps its state and stands still.
+    pub restart_participant_at_s: Option<f64>,
+    /// When the node shuts down before the goal ends (status reason
+    /// [`opg_ros::core::SHUTDOWN_REASON`]), wait for a new node and send it the goal again (an
+    /// operator re-sending it); without this the run ends there, stopped.
+    pub resend_goal: bool,
     /// Topic names (the node's defaults).
     pub topics: opg_ros::params::Topics,
 }
@@ -85,6 +95,8 @@ impl Default for RosSimOptions {
             reply_timeout: Duration::from_secs(2),
             discovery_timeout: Duration::from_secs(20),
             faults: Faults::default(),
+            restart_participant_at_s: None,
+            resend_goal: false,
             topics: opg_ros::params::Topics::default(),
         }
     }
@@ -119,6 +131,13 @@ pub struct RosSimReport {
     pub success: Option<bool>,
     /// Largest command speed received (m/s).
     pub max_speed_m_s: f64,
+    /// Times the robot's participant was replaced (`restart_participant_at_s`).
+    pub participant_restarts: u32,
+    /// Times the node shut down mid-goal and a new node took the goal up (`resend_goal`).
+    pub node_restarts: u32,
+    /// Distance driven (true, m) from a node's shutdown until a new node took the goal: a
+    /// robot that never drives on stale data keeps it 0.
+    pub driven_without_node_m: f64,
 }
 
 /// Why a simulated run could not go on.
@@ -153,6 +172,62 @@ fn terminal(state: &str) -> bool {
     matches!(state, "arrived" | "gave_up" | "stopped")
 }
 
+/// The robot's DDS side; a new one replaces it on a participant restart.
+struct Link {
+    node: Node,
+    clock_pub: Publisher<Clock>,
+    det_pub: Publisher<PanoramicDetections>,
+    odom_pub: Publisher<Odometry>,
+    goal_pub: Publisher<StringMsg>,
+    cmd_sub: Subscription<TwistStamped>,
+    status_sub: Subscription<NavStatus>,
+    // Last: the participant goes after its entities.
+    _ctx: Context,
+}
+
+fn connect(opts: &RosSimOptions) -> Result<Link, RosSimError> {
+    let ctx = dds::context(opts.domain, opts.loopback_only)?;
+    let mut node = dds::node(&ctx, "/", "opg_sim_robot", &[])?;
+    let q = dds::reliable(10);
+    let t = &opts.topics;
+    Ok(Link {
+        clock_pub: dds::publisher::<Clock>(&mut node, "/clock", q.clone())?,
+        det_pub: dds::publisher::<PanoramicDetections>(&mut node, &t.detections, q.clone())?,
+        odom_pub: dds::publisher::<Odometry>(&mut node, &t.odom, q.clone())?,
+        goal_pub: dds::publisher::<StringMsg>(&mut node, &t.goal_text, q.clone())?,
+        cmd_sub: dds::subscription::<TwistStamped>(&mut node, &t.cmd_vel, q.clone())?,
+        status_sub: dds::subscription::<NavStatus>(&mut node, &t.status, q)?,
+        node,
+        _ctx: ctx,
+    })
+}
+
+/// What the robot keeps across participants: the world, the robot, the seeded draws, time.
+struct RobotSide<'a> {
+    world: NavWorld<'a>,
+    robot: SimRobot,
+    sense_rng: ChaCha8Rng,
+    fault_rng: ChaCha8Rng,
+    dt_ns: i64,
+    now_ns: i64,
+    frame: u32,
+    command: Twist,
+    delayed: VecDeque<(i64, PanoramicDetections)>,
+    held: Option<PanoramicDetections>,
+    max_steps: u64,
+    restart_step: Option<u64>,
+    /// A phrase still to be sent (at the start, and to a new node with `resend_goal`).
+    goal_due: bool,
+    /// Waiting for a new node (the last one shut down mid-goal).
+    node_gone_at_m: Option<f64>,
+}
+
+/// How one participant's session ended.
+enum Ended {
+    Done,
+    Restart,
+}
+
 /// Runs the simulated robot of `sim` on DDS until the node's goal ends or `max_time_s`.
 ///
 /// # Errors
@@ -160,26 +235,28 @@ fn terminal(state: &str) -> bool {
 pub fn run(sim: &SimNav, opts: &RosSimOptions) -> Result<RosSimReport, RosSimError> {
     let world = NavWorld::new(&sim.scene, &sim.sensors, sim.world_seed)?;
     let robot_cfg = RobotConfig::default();
-    let mut robot =
+    let robot =
         SimRobot::new(opts.start, robot_cfg, mix_seed(opts.seed, 2)).map_err(NavError::from)?;
-    let mut sense_rng = ChaCha8Rng::seed_from_u64(mix_seed(opts.seed, 1));
-    let mut fault_rng = ChaCha8Rng::seed_from_u64(mix_seed(opts.seed, 7));
     let dt = robot.dt_s();
-    let dt_ns = (dt * 1e9).round() as i64;
-
-    let ctx = dds::context(opts.domain, opts.loopback_only)?;
-    let mut node = dds::node(&ctx, "/", "opg_sim_robot", &[])?;
-    let q = dds::reliable(10);
-    let t = &opts.topics;
-    let clock_pub = dds::publisher::<Clock>(&mut node, "/clock", q.clone())?;
-    let det_pub = dds::publisher::<PanoramicDetections>(&mut node, &t.detections, q.clone())?;
-    let odom_pub = dds::publisher::<Odometry>(&mut node, &t.odom, q.clone())?;
-    let goal_pub = dds::publisher::<StringMsg>(&mut node, &t.goal_text, q.clone())?;
-    let cmd_sub = dds::subscription::<TwistStamped>(&mut node, &t.cmd_vel, q.clone())?;
-    let status_sub = dds::subscription::<NavStatus>(&mut node, &t.status, q.clone())?;
-    let ex = smol::LocalExecutor::new();
-    dds::spawn_spinner(&mut node, &ex)?;
-
+    let mut side = RobotSide {
+        world,
+        robot,
+        sense_rng: ChaCha8Rng::seed_from_u64(mix_seed(opts.seed, 1)),
+        fault_rng: ChaCha8Rng::seed_from_u64(mix_seed(opts.seed, 7)),
+        dt_ns: (dt * 1e9).round() as i64,
+        // Simulated time starts at 1 s (0 reads as "no clock yet").
+        now_ns: 1_000_000_000,
+        frame: 0,
+        command: Twist::ZERO,
+        delayed: VecDeque::new(),
+        held: None,
+        max_steps: (opts.max_time_s / dt).ceil() as u64,
+        restart_step: opts
+            .restart_participant_at_s
+            .map(|s| (s / dt).round().max(1.0) as u64),
+        goal_due: opts.goal_text.is_some(),
+        node_gone_at_m: None,
+    };
     let mut report = RosSimReport {
         steps: 0,
         time_s: 0.0,
@@ -194,51 +271,108 @@ pub fn run(sim: &SimNav, opts: &RosSimOptions) -> Result<RosSimReport, RosSimErr
         target_distance_m: None,
         success: None,
         max_speed_m_s: 0.0,
+        participant_restarts: 0,
+        node_restarts: 0,
+        driven_without_node_m: 0.0,
     };
-    let result: Result<(), RosSimError> = smol::block_on(ex.run(async {
-        use futures::StreamExt;
-        let mut cmds = std::pin::pin!(cmd_sub.async_stream());
-        let mut statuses = std::pin::pin!(status_sub.async_stream());
-        // Simulated time starts at 1 s (0 reads as "no clock yet").
-        let mut now_ns: i64 = 1_000_000_000;
-        let _ = clock_pub.publish(Clock {
+    loop {
+        let mut link = connect(opts)?;
+        let ex = smol::LocalExecutor::new();
+        dds::spawn_spinner(&mut link.node, &ex)?;
+        let first = report.participant_restarts == 0;
+        let ended = smol::block_on(ex.run(session(&link, &mut side, &mut report, opts, first)))?;
+        match ended {
+            Ended::Done => break,
+            Ended::Restart => {
+                // The old participant goes (its entities, its spinner, then itself) before the
+                // new one comes; a restarted driver starts still.
+                drop(ex);
+                drop(link);
+                side.command = Twist::ZERO;
+                side.restart_step = None;
+                report.participant_restarts += 1;
+                std::thread::sleep(Duration::from_millis(500));
+            }
+        }
+    }
+    report.time_s = secs(side.now_ns - 1_000_000_000);
+    let p = side.robot.truth();
+    report.final_pose = [p.x_m, p.y_m, p.yaw_rad];
+    report.driven_length_m = side.robot.driven_length_m();
+    if let Some(id) = opts.target
+        && let Some(o) = sim.scene.objects.iter().find(|o| o.id == id)
+    {
+        let d = (p.x_m - o.center[0]).hypot(p.y_m - o.center[1]);
+        report.target_distance_m = Some(d);
+        report.success = Some(d <= 1.0);
+    }
+    Ok(report)
+}
+
+/// One participant's life: find the node, send the goal when due, step in lock-step until the
+/// goal ends, the time limit, or a participant restart.
+async fn session(
+    link: &Link,
+    side: &mut RobotSide<'_>,
+    report: &mut RosSimReport,
+    opts: &RosSimOptions,
+    first: bool,
+) -> Result<Ended, RosSimError> {
+    use futures::StreamExt;
+    let mut cmds = std::pin::pin!(link.cmd_sub.async_stream());
+    let mut statuses = std::pin::pin!(link.status_sub.async_stream());
+    let clock = |now_ns: i64| {
+        let _ = link.clock_pub.publish(Clock {
             clock: Time::from_nanos(now_ns),
         });
-        // Discovery: wait for the node's status and for it to read our detections and goals.
+    };
+    'node: loop {
+        // Discovery. A first or new node is waited for by its status (a new one: "idle", the
+        // old one's last word was "stopped"); after a participant restart the node, on the
+        // same simulated instant, has nothing due to say, so its readers are waited for.
+        let fresh_node = side.node_gone_at_m.is_some();
         let deadline = Instant::now() + opts.discovery_timeout;
-        let mut heard = false;
-        while Instant::now() < deadline {
-            let _ = clock_pub.publish(Clock {
-                clock: Time::from_nanos(now_ns),
-            });
+        let mut heard = !(first || fresh_node);
+        loop {
+            clock(side.now_ns);
             let tick = smol::Timer::after(Duration::from_millis(100));
             futures::select! {
-                s = statuses.select_next_some() => if let Ok((s, _)) = s {
+                s = statuses.select_next_some() => if let Ok((s, _)) = s
+                    && (!fresh_node || s.state == "idle")
+                {
                     report.state = s.state;
                     heard = true;
                 },
                 _ = futures::FutureExt::fuse(tick) => {},
             }
+            let n = &link.node;
             if heard
-                && det_pub.get_subscription_count(&node) > 0
-                && odom_pub.get_subscription_count(&node) > 0
-                && (opts.goal_text.is_none() || goal_pub.get_subscription_count(&node) > 0)
+                && link.det_pub.get_subscription_count(n) > 0
+                && link.odom_pub.get_subscription_count(n) > 0
+                && link.clock_pub.get_subscription_count(n) > 0
+                && (!side.goal_due || link.goal_pub.get_subscription_count(n) > 0)
             {
                 break;
             }
+            if Instant::now() > deadline {
+                return Err(RosSimError::NoNode(opts.discovery_timeout));
+            }
         }
-        if !heard {
-            return Err(RosSimError::NoNode(opts.discovery_timeout));
+        if !first && !fresh_node {
+            // The node's writers find the new readers a moment after its readers are found.
+            smol::Timer::after(Duration::from_millis(200)).await;
         }
-        if let Some(text) = &opts.goal_text {
-            let _ = goal_pub.publish(StringMsg { data: text.clone() });
-            // Wait until the node has taken the goal.
+        if side.goal_due
+            && let Some(text) = &opts.goal_text
+        {
+            // Sent until the node has taken it (a new node's reader may not have matched yet).
             let deadline = Instant::now() + opts.discovery_timeout;
+            let _ = link.goal_pub.publish(StringMsg { data: text.clone() });
             loop {
-                let tick = smol::Timer::after(opts.reply_timeout);
+                let tick = smol::Timer::after(opts.reply_timeout.min(Duration::from_millis(500)));
                 futures::select! {
                     s = statuses.select_next_some() => if let Ok((s, _)) = s {
-                        let taken = s.goal.contains(text.as_str());
+                        let taken = s.goal.contains(text.as_str()) && s.state != "idle";
                         report.state = s.state.clone();
                         report.reason = s.reason.clone();
                         if taken {
@@ -246,43 +380,50 @@ pub fn run(sim: &SimNav, opts: &RosSimOptions) -> Result<RosSimReport, RosSimErr
                             break;
                         }
                     },
-                    _ = futures::FutureExt::fuse(tick) => {},
+                    _ = futures::FutureExt::fuse(tick) => {
+                        clock(side.now_ns);
+                        let _ = link.goal_pub.publish(StringMsg { data: text.clone() });
+                    },
                 }
                 if Instant::now() > deadline {
                     return Err(RosSimError::NoNode(opts.discovery_timeout));
                 }
             }
+            side.goal_due = false;
         }
-        let mut command = Twist::ZERO;
-        let mut delayed: VecDeque<(i64, PanoramicDetections)> = VecDeque::new();
-        let mut held: Option<PanoramicDetections> = None;
-        let max_steps = (opts.max_time_s / dt).ceil() as u64;
-        let mut frame = 0u32;
-        while report.steps < max_steps && !terminal(&report.state) {
-            let _ = clock_pub.publish(Clock {
-                clock: Time::from_nanos(now_ns),
-            });
-            let _ = odom_pub.publish(odom_msg(robot.odometry(), now_ns));
-            let obs = world.sense(robot.truth(), &mut sense_rng);
-            let odom = robot.odometry();
+        if let Some(at) = side.node_gone_at_m.take() {
+            report.node_restarts += 1;
+            report.driven_without_node_m += side.robot.driven_length_m() - at;
+        }
+        while report.steps < side.max_steps && !terminal(&report.state) {
+            if side.restart_step.is_some_and(|s| report.steps >= s) {
+                return Ok(Ended::Restart);
+            }
+            clock(side.now_ns);
+            let now_ns = side.now_ns;
+            let _ = link
+                .odom_pub
+                .publish(odom_msg(side.robot.odometry(), now_ns));
+            let obs = side.world.sense(side.robot.truth(), &mut side.sense_rng);
+            let odom = side.robot.odometry();
             let msg = PanoramicDetections {
-                frame_index: frame,
+                frame_index: side.frame,
                 world_from_base: Pose::planar(odom.x_m, odom.y_m, odom.yaw_rad),
                 ..PanoramicDetections::from_observation(&obs, now_ns)
             };
-            frame = frame.wrapping_add(1);
+            side.frame = side.frame.wrapping_add(1);
             // The faults, each drawn every step so that the streams do not depend on each other.
             let (u_drop, u_dup, u_re) = (
-                fault_rng.random::<f64>(),
-                fault_rng.random::<f64>(),
-                fault_rng.random::<f64>(),
+                side.fault_rng.random::<f64>(),
+                side.fault_rng.random::<f64>(),
+                side.fault_rng.random::<f64>(),
             );
-            delayed.push_back((now_ns, msg));
+            side.delayed.push_back((now_ns, msg));
             let delay_ns = (opts.faults.delay_s * 1e9).round() as i64;
             let mut to_send = Vec::new();
-            while let Some((s, _)) = delayed.front() {
+            while let Some((s, _)) = side.delayed.front() {
                 if now_ns - s >= delay_ns {
-                    if let Some((_, m)) = delayed.pop_front() {
+                    if let Some((_, m)) = side.delayed.pop_front() {
                         to_send.push(m);
                     }
                 } else {
@@ -295,17 +436,17 @@ pub fn run(sim: &SimNav, opts: &RosSimOptions) -> Result<RosSimReport, RosSimErr
                     report.dropped += 1;
                     continue;
                 }
-                if u_re < opts.faults.reorder && held.is_none() {
-                    held = Some(m);
+                if u_re < opts.faults.reorder && side.held.is_none() {
+                    side.held = Some(m);
                     continue;
                 }
                 let stamp = m.header.stamp.to_nanos().unwrap_or(now_ns);
-                let _ = det_pub.publish(m.clone());
+                let _ = link.det_pub.publish(m.clone());
                 if u_dup < opts.faults.duplicate {
-                    let _ = det_pub.publish(m.clone());
+                    let _ = link.det_pub.publish(m.clone());
                 }
-                if let Some(h) = held.take() {
-                    let _ = det_pub.publish(h);
+                if let Some(h) = side.held.take() {
+                    let _ = link.det_pub.publish(h);
                 }
                 expect = Some(expect.map_or(stamp, |e: i64| e.max(stamp)));
             }
@@ -316,6 +457,7 @@ pub fn run(sim: &SimNav, opts: &RosSimOptions) -> Result<RosSimReport, RosSimErr
                 } else {
                     Duration::from_millis(2)
                 };
+            let mut node_gone = false;
             loop {
                 let left = deadline.saturating_duration_since(Instant::now());
                 let tick = smol::Timer::after(left);
@@ -328,7 +470,7 @@ pub fn run(sim: &SimNav, opts: &RosSimOptions) -> Result<RosSimReport, RosSimErr
                             linear_y_m_s: c.twist.linear.y,
                             angular_z_rad_s: c.twist.angular.z,
                         };
-                        command = tw;
+                        side.command = tw;
                         report.max_speed_m_s = report.max_speed_m_s.max(tw.linear_x_m_s.hypot(tw.linear_y_m_s));
                         let stamp = c.header.stamp.to_nanos().unwrap_or(0);
                         answered = expect.is_some_and(|e| stamp >= e);
@@ -339,6 +481,9 @@ pub fn run(sim: &SimNav, opts: &RosSimOptions) -> Result<RosSimReport, RosSimErr
                         if s.has_matched_object {
                             report.matched_object = Some(s.matched_object);
                         }
+                        node_gone = opts.resend_goal
+                            && s.state == "stopped"
+                            && s.reason == opg_ros::core::SHUTDOWN_REASON;
                     },
                     _ = futures::FutureExt::fuse(tick) => {
                         if expect.is_some() {
@@ -347,38 +492,49 @@ pub fn run(sim: &SimNav, opts: &RosSimOptions) -> Result<RosSimReport, RosSimErr
                         break;
                     },
                 }
-                if answered || terminal(&report.state) {
+                if answered || node_gone || terminal(&report.state) {
                     break;
                 }
             }
-            robot.step(&command, Some(world.grid()));
-            now_ns += dt_ns;
+            if node_gone {
+                // The node's last command (zero, sent before its last status, on another
+                // topic) may come a moment after the status.
+                let tick = smol::Timer::after(Duration::from_millis(200));
+                futures::select! {
+                    c = cmds.select_next_some() => if let Ok((c, _)) = c {
+                        report.commands += 1;
+                        side.command = Twist {
+                            linear_x_m_s: c.twist.linear.x,
+                            linear_y_m_s: c.twist.linear.y,
+                            angular_z_rad_s: c.twist.angular.z,
+                        };
+                    },
+                    _ = futures::FutureExt::fuse(tick) => {},
+                }
+                side.node_gone_at_m = Some(side.robot.driven_length_m());
+            }
+            side.robot.step(&side.command, Some(side.world.grid()));
+            side.now_ns += side.dt_ns;
             report.steps += 1;
+            if node_gone {
+                // The node left mid-goal: wait for the next one and give it the goal again.
+                report.state.clear();
+                side.goal_due = true;
+                continue 'node;
+            }
         }
-        // Drain the last status.
-        let tick = smol::Timer::after(Duration::from_millis(200));
-        futures::select! {
-            s = statuses.select_next_some() => if let Ok((s, _)) = s {
-                report.state = s.state;
-                report.reason = s.reason;
-            },
-            _ = futures::FutureExt::fuse(tick) => {},
-        }
-        report.time_s = secs(now_ns - 1_000_000_000);
-        Ok(())
-    }));
-    result?;
-    let p = robot.truth();
-    report.final_pose = [p.x_m, p.y_m, p.yaw_rad];
-    report.driven_length_m = robot.driven_length_m();
-    if let Some(id) = opts.target
-        && let Some(o) = sim.scene.objects.iter().find(|o| o.id == id)
-    {
-        let d = (p.x_m - o.center[0]).hypot(p.y_m - o.center[1]);
-        report.target_distance_m = Some(d);
-        report.success = Some(d <= 1.0);
+        break;
     }
-    Ok(report)
+    // Drain the last status.
+    let tick = smol::Timer::after(Duration::from_millis(200));
+    futures::select! {
+        s = statuses.select_next_some() => if let Ok((s, _)) = s {
+            report.state = s.state;
+            report.reason = s.reason;
+        },
+        _ = futures::FutureExt::fuse(tick) => {},
+    }
+    Ok(Ended::Done)
 }
 
 fn secs(ns: i64) -> f64 {

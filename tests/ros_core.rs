@@ -257,3 +257,45 @@ fn speed_turn_rate_and_acceleration_are_limited() {
     }
     assert!(moved, "never moved: the limits were not exercised");
 }
+
+#[test]
+fn a_lost_localisation_it_cannot_recover_stops_the_robot() {
+    // Driving to node 5 from node 0's view, then the view goes blank (a covered camera, a
+    // room the graph has never seen): the navigator loses its matches, re-localises until its
+    // limit and gives up; the node zeroes the command and nothing moves afterwards.
+    let (mut core, sent) = driving(2 * S);
+    assert!(sent.iter().any(|(tw, _)| !tw.is_zero()), "never drove");
+    let blank = |t: i64| PanoramicDetections {
+        detections: vec![],
+        ..detections(&graph(), t)
+    };
+    let mut t = 2 * S + S / 10;
+    let mut gave_up_at = None;
+    let mut after = Vec::new();
+    while t <= 120 * S {
+        core.on_odom(&odom(t, 0.0), t);
+        let out = core.on_detections(&blank(t), t);
+        let c = cmds(&out);
+        match gave_up_at {
+            None => {
+                if let Some(st) = status(&out).filter(|s| s.state == "gave_up") {
+                    gave_up_at = Some(t);
+                    assert!(!st.reason.is_empty(), "gave up without saying why: {st:?}");
+                    // The command of the step that gave up is zero.
+                    assert!(c.last().is_some_and(|(tw, _)| tw.is_zero()), "{c:?}");
+                }
+            }
+            Some(_) => after.extend(c),
+        }
+        t += S / 10;
+    }
+    let at = gave_up_at.unwrap_or_else(|| panic!("never gave up: {:?}", core.status(t)));
+    assert!(at > 2 * S);
+    assert!(
+        after.iter().all(|(tw, _)| tw.is_zero()),
+        "moved after giving up: {after:?}"
+    );
+    let st = core.status(t);
+    assert_eq!(st.state, "gave_up", "{st:?}");
+    assert!(core.has_ended());
+}

@@ -1,4 +1,5 @@
-//! The node and the simulated robot over DDS (issue 17, items 3 and 7), each test in its own
+//! The node and the simulated robot over DDS (issue 17, items 3 and 7: faults on the detections,
+//! a restarted robot participant, a restarted node), each test in its own
 //! loopback-only network namespace (`unshare -rn`; shared/docs/ros.md's network rule): no DDS
 //! traffic leaves the machine.
 
@@ -124,6 +125,76 @@ fn dropped_duplicated_and_reordered_detections_still_arrive() {
         node["dropped"].as_u64().unwrap() > 0,
         "duplicates/reordered not dropped: {node}"
     );
+    assert_eq!(sim["state"], "arrived", "{sim}");
+    assert_eq!(sim["success"], true, "{sim}");
+}
+
+#[test]
+fn a_restarted_robot_participant_is_driven_on_to_the_goal() {
+    // At 8 s (simulated) the robot's participant goes away and a new one comes: the node
+    // keeps its goal and drives the robot on once fresh detections arrive.
+    let (sim, node) = closed_loop(
+        15,
+        &format!("{GOAL} --restart-participant-at 8"),
+        "--duration 100",
+    );
+    assert_eq!(sim["participant_restarts"], 1, "{sim}");
+    assert!(sim["time_s"].as_f64().unwrap() > 8.0, "{sim}");
+    assert_eq!(sim["state"], "arrived", "{sim}");
+    assert_eq!(sim["success"], true, "{sim}");
+    assert_eq!(node["state"], "arrived", "{node}");
+}
+
+#[test]
+fn a_node_restarted_mid_route_stops_the_robot_and_the_next_one_resumes() {
+    // The first node shuts down 8 s (simulated) into the route; a second one starts, is sent
+    // the goal again by the robot's operator (`--resend-goal`), re-localises and drives on.
+    let dir = tempfile::tempdir().unwrap();
+    let g = apartment_graph(dir.path());
+    let bin = env!("CARGO_BIN_EXE_opg");
+    let scene = common::repo("crates/opg-sim/data/apartment.scene.json");
+    let (a, b, sim_out) = (
+        dir.path().join("a.json"),
+        dir.path().join("b.json"),
+        dir.path().join("sim.json"),
+    );
+    let node = |extra: &str, out: &std::path::Path| {
+        format!(
+            "{bin} ros run {g} --sim-time --domain-id 16 --duration 100 {extra} --json > {out}",
+            g = g.display(),
+            out = out.display()
+        )
+    };
+    let script = format!(
+        "({first}; {second}) & \
+         {bin} ros sim {scene} {g} --recording {rec} --domain-id 16 --json {GOAL} --resend-goal > {sim_out}; \
+         rc=$?; wait; exit $rc",
+        first = node("--sim-duration 8", &a),
+        second = node("--exit-when-done", &b),
+        g = g.display(),
+        scene = scene.display(),
+        rec = common::repo("fixtures/apartment.mcap").display(),
+        sim_out = sim_out.display(),
+    );
+    let out = in_namespace(&script);
+    assert!(
+        out.status.success(),
+        "run failed: {}\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let read = |p: &std::path::Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    let (sim, first, second) = (read(&sim_out), read(&a), read(&b));
+    assert_eq!(first["state"], "stopped", "{first}");
+    assert_eq!(sim["node_restarts"], 1, "{sim}");
+    // Nothing moved the robot between the first node's last word and the second's goal.
+    assert!(
+        sim["driven_without_node_m"].as_f64().unwrap() < 1e-9,
+        "{sim}"
+    );
+    assert_eq!(second["state"], "arrived", "{second}");
     assert_eq!(sim["state"], "arrived", "{sim}");
     assert_eq!(sim["success"], true, "{sim}");
 }

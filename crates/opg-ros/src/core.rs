@@ -97,6 +97,10 @@ struct GoalInfo {
     explanation: String,
 }
 
+/// The status reason of a node that stopped because it shut down (Ctrl-C, SIGTERM, the end
+/// of `--duration`): its goal did not end; a new node may take it up.
+pub const SHUTDOWN_REASON: &str = "the node shut down";
+
 /// The node's logic (module docs).
 pub struct NodeCore {
     params: NodeParams,
@@ -272,7 +276,7 @@ impl NodeCore {
         }
         if self.is_active() {
             self.mode = Mode::Stopped;
-            self.reason = "the node shut down".into();
+            self.reason = SHUTDOWN_REASON.into();
         }
         out.push(Output::Status(Box::new(self.status(now_ns))));
         out

@@ -3,9 +3,10 @@
 //! typed topics, publishers and subscriptions of [`RosMessage`] types.
 
 use crate::msg::{RosMessage, split_type_name};
+/// The ros2-client types these functions make, for callers that hold them.
+pub use ros2_client::{Context, Node, Publisher, Subscription};
 use ros2_client::{
-    Context, MessageTypeName, Name, Node, NodeName, NodeOptions, Publisher, QosProfile,
-    Subscription,
+    MessageTypeName, Name, NodeName, NodeOptions, QosProfile,
     qos::{Durability, History, WhenFull},
 };
 use std::net::{IpAddr, Ipv4Addr};

@@ -27,6 +27,9 @@ pub struct RunOptions {
     pub record: Option<PathBuf>,
     /// Stop after this long (wall clock).
     pub duration: Option<Duration>,
+    /// With `use_sim_time`: stop after this much simulated time, counted from the first
+    /// `/clock` sample (a restart mid-route at a simulated instant, for the fault tests).
+    pub sim_duration: Option<Duration>,
     /// Stop when this turns true (a signal handler's flag).
     pub stop: Option<Arc<AtomicBool>>,
     /// Stop once the goal has ended (arrived, gave up, stopped).
@@ -238,6 +241,7 @@ pub fn run(mut core: NodeCore, opts: &RunOptions) -> Result<RunSummary, NodeErro
     let period = Duration::from_secs_f64(1.0 / params.watchdog_hz);
     let margin_ns = if sim { 0 } else { period.as_nanos() as i64 };
     let started = Instant::now();
+    let mut first_clock: Option<i64> = None;
     // On simulated time the node judges a message by the newest `/clock` sent before it. The
     // executor may hand over a detection before the clock message that preceded it on the
     // wire (they are different topics), so the clock samples already received are taken
@@ -339,6 +343,15 @@ pub fn run(mut core: NodeCore, opts: &RunOptions) -> Result<RunSummary, NodeErro
                 }
             };
             outs.publish(out);
+            if sim && sim_now > 0 {
+                let t0 = *first_clock.get_or_insert(sim_now);
+                if opts
+                    .sim_duration
+                    .is_some_and(|d| sim_now - t0 >= d.as_nanos() as i64)
+                {
+                    break;
+                }
+            }
         }
         // Leave the robot still.
         let n = now(sim_now);
