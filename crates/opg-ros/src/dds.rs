@@ -88,12 +88,28 @@ pub fn latched() -> QosProfile {
     reliable(1).durability(Durability::TransientLocal)
 }
 
+/// The absolute name of topic `name` in `namespace` (ROS 2's rule: a relative name is
+/// prefixed with the node's namespace; an absolute one is kept).
+///
+/// The node resolves names itself because ros2-client 0.12.1 puts the namespace *and* a slash
+/// before a relative name: in the root namespace `/`, `cmd_vel` becomes the DDS topic
+/// `rt//cmd_vel`, which rclcpp, rclpy and every other ROS 2 peer call `rt/cmd_vel`, so they
+/// never match. An absolute name maps to `rt/cmd_vel` as it should.
+pub fn resolve(namespace: &str, name: &str) -> String {
+    if name.starts_with('/') {
+        name.to_string()
+    } else {
+        format!("{}/{name}", namespace.trim_end_matches('/'))
+    }
+}
+
 fn topic<M: RosMessage>(
     node: &mut Node,
     name: &str,
     qos: &QosProfile,
 ) -> Result<rustdds::Topic, DdsError> {
     let (pkg, ty) = split_type_name(M::TYPE_NAME).unwrap_or(("", M::TYPE_NAME));
+    let name = &resolve(node.namespace(), name);
     let topic_name = Name::parse(name)
         .map_err(|e| create_err(format!("topic name {name:?}"))(format!("{e:?}")))?;
     node.create_topic(&topic_name, MessageTypeName::new(pkg, ty), qos)
@@ -146,4 +162,28 @@ pub fn wall_ns() -> i64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The DDS topic ros2-client makes of `name` for a node in `namespace`.
+    fn dds_topic(namespace: &str, name: &str) -> String {
+        let node = NodeName::new(namespace, "n").unwrap();
+        Name::parse(&resolve(namespace, name))
+            .unwrap()
+            .to_dds_name("rt", &node, "")
+    }
+
+    #[test]
+    fn topic_names_map_as_ros_2_maps_them() {
+        // rclcpp/rclpy: relative names in the root namespace get one slash (not `rt//cmd_vel`).
+        assert_eq!(dds_topic("/", "cmd_vel"), "rt/cmd_vel");
+        assert_eq!(dds_topic("/", "opg/graph_markers"), "rt/opg/graph_markers");
+        assert_eq!(dds_topic("/", "/clock"), "rt/clock");
+        assert_eq!(dds_topic("/robot1", "cmd_vel"), "rt/robot1/cmd_vel");
+        assert_eq!(dds_topic("/robot1", "opg/status"), "rt/robot1/opg/status");
+        assert_eq!(dds_topic("/robot1", "/clock"), "rt/clock");
+    }
 }

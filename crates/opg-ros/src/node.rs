@@ -74,15 +74,6 @@ fn param_value(v: &serde_json::Value) -> ParameterValue {
     }
 }
 
-/// The absolute topic name of `name` in `namespace` (for the bag's channels).
-fn absolute(namespace: &str, name: &str) -> String {
-    if name.starts_with('/') {
-        name.to_string()
-    } else {
-        format!("{}/{name}", namespace.trim_end_matches('/'))
-    }
-}
-
 struct Outputs {
     cmd: Option<Publisher<Twist>>,
     cmd_stamped: Option<Publisher<TwistStamped>>,
@@ -211,16 +202,16 @@ pub fn run(mut core: NodeCore, opts: &RunOptions) -> Result<RunSummary, NodeErro
         status: dds::publisher(&mut node, &t.status, q.clone())?,
         base_frame: params.base_frame.clone(),
         names: [
-            absolute(ns, &t.cmd_vel),
-            absolute(ns, &t.route),
-            absolute(ns, &t.graph_markers),
-            absolute(ns, &t.current_node),
-            absolute(ns, &t.status),
-            absolute(ns, &t.detections),
-            absolute(ns, &t.odom),
-            absolute(ns, &t.goal_text),
-            absolute(ns, &t.goal_node),
-            absolute(ns, &t.cancel),
+            dds::resolve(ns, &t.cmd_vel),
+            dds::resolve(ns, &t.route),
+            dds::resolve(ns, &t.graph_markers),
+            dds::resolve(ns, &t.current_node),
+            dds::resolve(ns, &t.status),
+            dds::resolve(ns, &t.detections),
+            dds::resolve(ns, &t.odom),
+            dds::resolve(ns, &t.goal_text),
+            dds::resolve(ns, &t.goal_node),
+            dds::resolve(ns, &t.cancel),
         ],
         bag: match &opts.record {
             Some(p) => Some(BagWriter::create(p)?),

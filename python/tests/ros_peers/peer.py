@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -220,17 +220,25 @@ class RclpyBus:
 
     def __init__(self, domain: int) -> None:
         import rclpy
+        import rclpy.executors
         from geometry_msgs.msg import Twist
         from nav_msgs.msg import Odometry
         from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
         from std_msgs.msg import Empty, String
         from visualization_msgs.msg import MarkerArray
 
+        # A loopback-only namespace has no multicast route, and Fast DDS announces itself by
+        # multicast only unless told the range is this host: then it sends its discovery to
+        # 127.0.0.1 by unicast as well (Jazzy's ROS_AUTOMATIC_DISCOVERY_RANGE). Without it,
+        # it is found only when a peer announces to it first (slow, and never by Cyclone).
+        os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         self.rclpy = rclpy
         self.String, self.Empty, self.Odometry = String, Empty, Odometry
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node("opg_peer_rclpy", context=self.context)
+        self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
         q = QoSProfile(
             depth=10,
             reliability=ReliabilityPolicy.RELIABLE,
@@ -282,12 +290,13 @@ class RclpyBus:
         self.det_w.write(detections_msg(self.T, ns, frame, dets))
 
     def poll(self) -> tuple[list[Any], list[Any], list[Any]]:
-        self.rclpy.spin_once(self.node, timeout_sec=0.0)
+        self.executor.spin_once(timeout_sec=0.0)
         cmds, self._cmds = self._cmds, []
         markers, self._markers = self._markers, []
         return cmds, markers, [status_dict(m) for m in self.status_r.take(N=100)]
 
     def close(self) -> None:
+        self.executor.shutdown()
         self.node.destroy_node()
         self.rclpy.shutdown(context=self.context)
 
