@@ -12,10 +12,11 @@ apartment fixture's graph and a peer process (`ros_peers/peer.py`):
 - the `cyclonedds` package alone, every type (standard ones too) made from the `.msg` files the
   repository carries.
 
-The peer streams odometry and detections (the graph's snapshot at its node 0: the robot stands
-there), sends the phrase, reads the markers, the status and `cmd_vel`, and cancels. The tests
-check what it saw: the markers are the graph's, the phrase matched the object `opg query`
-names, the robot was driven within the node's limits, and cancel stopped it.
+The peer moves a robot with the node's commands and streams its odometry and detections (the
+landmarks of the graph's node-0 snapshot, seen from where the robot is), sends the phrase,
+reads the markers, the status and `cmd_vel`, and cancels. The tests check what it saw: the
+markers are the graph's, the phrase matched the object `opg query` names, the node drove the
+robot towards the route within its limits, and cancel stopped it.
 """
 
 from __future__ import annotations
@@ -103,6 +104,7 @@ def snapshot_detections(graph: dict[str, Any], node: int) -> dict[str, Any]:
     (nav,) = [n for n in graph["nodes"] if n["type"] == "nav" and n["nav_id"] == node]
     assert nav["snapshot"], f"node {node} has an empty snapshot"
     return {
+        "node_xy": nav["position_xy_m"],
         "fov_rad": 2 * math.pi,
         "detections": [
             {
@@ -198,16 +200,24 @@ def check_run(apartment: dict[str, Any], seen: dict[str, Any], node: dict[str, A
     assert routes and routes[0][-1] == goal_node, routes[:1]
     assert any(s["state"] in ("servoing", "reacquiring") for s in matched), [s["state"] for s in matched]
 
-    # Driving: moving commands after the goal, all within the limits (unicycle: no v_y).
+    # Driving: the node turns the robot towards the route and drives it, within its limits
+    # (unicycle: no v_y), and the robot the peer moves with those commands nears the route's
+    # next node.
     t_goal, t_cancel = seen["goal_sent_at"][0], seen["cancel_sent_at"]
     driving = [c for c in seen["cmds"] if t_goal <= c["t"] <= t_cancel]
-    moving = [c for c in driving if c["vx"] or c["wz"]]
-    assert len(moving) >= 5, f"{len(moving)} moving commands of {len(driving)}"
+    assert sum(1 for c in driving if c["wz"]) >= 5, driving
+    assert sum(1 for c in driving if c["vx"] > 0.05) >= 5, driving
     for c in seen["cmds"]:
         assert math.hypot(c["vx"], c["vy"]) <= PARAMS["max_linear_m_s"] + 1e-9, c
         assert abs(c["wz"]) <= PARAMS["max_angular_rad_s"] + 1e-9, c
         assert c["vy"] == c["vz"] == c["wx"] == c["wy"] == 0.0, c
-    assert max(abs(c["vx"]) + abs(c["wz"]) for c in moving) > 0.05
+    (next_node,) = [n for n in graph["nodes"] if n["type"] == "nav" and n["nav_id"] == routes[0][1]]
+    poses = [p for p in seen["poses"] if p[0] <= t_cancel]
+
+    def to_next(p: list[float]) -> float:
+        return math.dist(p[1:3], next_node["position_xy_m"])
+
+    assert to_next(poses[-1]) < to_next(poses[0]) - 0.1, (poses[0], poses[-1], next_node["position_xy_m"])
 
     # Cancel: a zero command, then nothing moving; the status says why.
     after = [c for c in seen["cmds"] if c["t"] > t_cancel]
@@ -215,6 +225,8 @@ def check_run(apartment: dict[str, Any], seen: dict[str, Any], node: dict[str, A
     assert after[-1]["vx"] == after[-1]["wz"] == 0.0, after[-1]
     late = [c for c in after if (c["vx"] or c["wz"]) and c["t"] > t_cancel + 0.3]
     assert not late, late
+    still = [p[1:] for p in seen["poses"] if p[0] > t_cancel + 0.3]
+    assert len(still) >= 3 and all(p == still[0] for p in still), still
     stopped = [s for s in seen["statuses"] if s["t"] > t_cancel and s["state"] == "stopped"]
     assert stopped and stopped[-1]["reason"] == "cancelled", seen["statuses"][-1]
 

@@ -6,8 +6,9 @@ Run inside the test's loopback-only network namespace, beside the node:
         --detections DETS.json --out SEEN.json
 
 It waits for the node's graph markers (transient local) and for the node's subscriptions, then
-streams odometry (the base standing still at the odom origin) and the detections of
-`DETS.json` at 10 Hz stamped with the system clock, sends the goal phrase, records the
+streams odometry and detections at 10 Hz stamped with the system clock, from a robot that
+starts at a graph node, sees the landmarks of that node's snapshot (`DETS.json`) and moves as
+the node's commands say (`World`), sends the goal phrase, records the
 commands, markers and status it reads, sends `cancel`, keeps streaming a while and writes what
 it saw to `SEEN.json`. The test judges it; the peer only exits non-zero when it cannot run.
 
@@ -27,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -170,13 +172,15 @@ class CycloneBus:
     def send_cancel(self) -> None:
         self.cancel_w.write(self.T.new("std_msgs/Empty"))
 
-    def send_odom(self, ns: int) -> None:
+    def send_odom(self, ns: int, pose: tuple[float, float, float]) -> None:
         T = self.T
         m = T.new(
             "nav_msgs/Odometry",
             header=T.new("std_msgs/Header", stamp=stamp(T, ns), frame_id="odom"),
             child_frame_id="base_link",
         )
+        m.pose.pose.position.x, m.pose.pose.position.y = pose[0], pose[1]
+        m.pose.pose.orientation.z, m.pose.pose.orientation.w = math.sin(pose[2] / 2), math.cos(pose[2] / 2)
         self.odom_w.write(m)
 
     def send_detections(self, ns: int, frame: int, dets: dict[str, Any]) -> None:
@@ -191,6 +195,45 @@ class CycloneBus:
 
     def close(self) -> None:
         pass
+
+
+class World:
+    """The robot in the map frame, moved by the commands it gets (unicycle: v_x and ω applied
+    for the time between two sensor frames), and what it sees from there: the landmarks of a
+    node's snapshot (`DETS.json`: the node's position and its keypoints, world bearings and
+    ranges), each at a fixed map position (one without a range stays at a fixed world
+    bearing). Odometry is the pose relative to the start, with no drift."""
+
+    def __init__(self, dets: dict[str, Any]) -> None:
+        self.x, self.y = dets["node_xy"]
+        self.start = (self.x, self.y)
+        self.yaw = 0.0
+        self.fov_rad = float(dets["fov_rad"])
+        self.landmarks = []
+        for d in dets["detections"]:
+            r, b = d.get("range_m"), float(d["bearing_rad"])
+            at = None if r is None else (self.x + r * math.cos(b), self.y + r * math.sin(b))
+            self.landmarks.append((d, b, at))
+
+    def step(self, vx: float, wz: float, dt: float) -> None:
+        self.x += vx * math.cos(self.yaw) * dt
+        self.y += vx * math.sin(self.yaw) * dt
+        self.yaw = math.atan2(math.sin(self.yaw + wz * dt), math.cos(self.yaw + wz * dt))
+
+    def odom(self) -> tuple[float, float, float]:
+        return (self.x - self.start[0], self.y - self.start[1], self.yaw)
+
+    def seen(self) -> dict[str, Any]:
+        out = []
+        for d, world_bearing, at in self.landmarks:
+            if at is None:
+                bearing, rng = world_bearing - self.yaw, None
+            else:
+                dx, dy = at[0] - self.x, at[1] - self.y
+                bearing, rng = math.atan2(dy, dx) - self.yaw, math.hypot(dx, dy)
+            bearing = math.atan2(math.sin(bearing), math.cos(bearing))
+            out.append({**d, "bearing_rad": bearing, "range_m": rng})
+        return {"fov_rad": self.fov_rad, "detections": out}
 
 
 def detections_msg(T: MsgTypes, ns: int, frame: int, dets: dict[str, Any]) -> Any:
@@ -279,11 +322,12 @@ class RclpyBus:
     def send_cancel(self) -> None:
         self.cancel_p.publish(self.Empty())
 
-    def send_odom(self, ns: int) -> None:
+    def send_odom(self, ns: int, pose: tuple[float, float, float]) -> None:
         m = self.Odometry()
         m.header.stamp.sec, m.header.stamp.nanosec = ns // 1_000_000_000, ns % 1_000_000_000
         m.header.frame_id, m.child_frame_id = "odom", "base_link"
-        m.pose.pose.orientation.w = 1.0
+        m.pose.pose.position.x, m.pose.pose.position.y = pose[0], pose[1]
+        m.pose.pose.orientation.z, m.pose.pose.orientation.w = math.sin(pose[2] / 2), math.cos(pose[2] / 2)
         self.odom_p.publish(m)
 
     def send_detections(self, ns: int, frame: int, dets: dict[str, Any]) -> None:
@@ -321,21 +365,31 @@ def main() -> int:
 
     bus: Any = RclpyBus(a.domain) if a.stack == "rclpy" else CycloneBus(a.domain)
     seen["setup_s"] = t()
+    world = World(dets)
+    seen["poses"] = []
     frame = 0
     next_sensor = time.monotonic()
+    last_step: float | None = None
 
     def pump(stream: bool) -> None:
         """Read everything waiting; publish odometry and detections when due (10 Hz)."""
-        nonlocal frame, next_sensor
+        nonlocal frame, next_sensor, last_step
         cmds, markers, statuses = bus.poll()
         now = t()
         seen["cmds"] += [{"t": now, **c} for c in cmds]
         seen["markers"] += [{"t": now, "markers": m} for m in markers]
         seen["statuses"] += [{"t": now, **s} for s in statuses]
         if stream and time.monotonic() >= next_sensor:
+            # The newest command drives the robot since the previous frame.
+            mono = time.monotonic()
+            if last_step is not None and seen["cmds"]:
+                c = seen["cmds"][-1]
+                world.step(c["vx"], c["wz"], mono - last_step)
+            last_step = mono
             ns = now_ns()
-            bus.send_odom(ns)
-            bus.send_detections(ns, frame, dets)
+            bus.send_odom(ns, world.odom())
+            bus.send_detections(ns, frame, world.seen())
+            seen["poses"].append([now, world.x, world.y, world.yaw])
             frame += 1
             next_sensor += 0.1
         time.sleep(0.005)
@@ -369,8 +423,9 @@ def main() -> int:
             seen["goal_sent_at"].append(t())
             if until(lambda: any(s["goal"] == quoted for s in seen["statuses"]), 3.0, stream=True):
                 break
-        # 3. Driving: wait for moving commands, then watch them for drive_s.
-        until(lambda: any(c["vx"] or c["vy"] or c["wz"] for c in seen["cmds"]), 5.0, stream=True)
+        # 3. Driving: the node turns the robot towards the route and drives it forward; wait
+        # for a forward command (8 s at most), then let it drive for drive_s.
+        until(lambda: any(c["vx"] > 0 for c in seen["cmds"]), 8.0, stream=True)
         until(lambda: False, a.drive_s, stream=True)
         # 4. Cancel: the node must answer with a zero command and hold still.
         bus.send_cancel()
