@@ -138,10 +138,13 @@ def run_peer(apartment: dict[str, Any], stack: str, domain: int) -> tuple[dict[s
             "--goal", PHRASE, "--detections", str(apartment["detections"]), "--out", str(seen),
         ]
     )
-    # SIGTERM, not SIGINT: a non-interactive sh starts background jobs with SIGINT ignored.
+    # The node is stopped when the peer is done (SIGTERM, not SIGINT: a non-interactive sh
+    # starts background jobs with SIGINT ignored); the run fails if either failed.
+    q = shlex.quote
     script = (
-        f"ip link set lo up && {{ {node} > {node_out} 2> {node_err} & node=$!; "
-        f"{peer}; rc=$?; kill -TERM $node; wait $node; exit $rc; }}"
+        f"ip link set lo up && {{ {node} > {q(str(node_out))} 2> {q(str(node_err))} & node=$!; "
+        f"{peer}; rc=$?; kill -TERM $node; wait $node; nrc=$?; "
+        f'[ $rc -ne 0 ] && exit $rc; [ $nrc -ne 0 ] && echo "node exited with $nrc"; exit $nrc; }}'
     )
     env = {**os.environ, "ROS_LOG_DIR": str(d / "ros_log"), "PYTHONUNBUFFERED": "1"}
     t0 = time.monotonic()
@@ -236,6 +239,7 @@ def check_run(apartment: dict[str, Any], seen: dict[str, Any], node: dict[str, A
     assert node["received"] >= 2 * seen["frames_published"] + 2, (node, seen["frames_published"])
 
 
+@pytest.mark.slow
 @needs_namespace
 def test_rclpy_peer_drives_and_cancels(apartment: dict[str, Any]) -> None:
     """rclpy (Fast DDS) for the standard topics, Cyclone DDS for opg_msgs (module docs)."""
@@ -244,6 +248,7 @@ def test_rclpy_peer_drives_and_cancels(apartment: dict[str, Any]) -> None:
     check_run(apartment, seen, node)
 
 
+@pytest.mark.slow
 @needs_namespace
 def test_cyclonedds_peer_drives_and_cancels(apartment: dict[str, Any]) -> None:
     """Every topic through the `cyclonedds` package, types from the repository's `.msg` files."""
