@@ -11,6 +11,12 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line(
+        "markers", "slow: a test that starts DDS participants or other processes (seconds)"
+    )
+
+
 @pytest.fixture
 def opg_bin() -> Path:
     """The `opg` binary (`OPG_BIN`); the test is skipped without it."""
