@@ -616,6 +616,15 @@ pub struct EvalArgs {
     /// The servo law E2, E5 and E6 drive with (E4 always measures the bearing-only law).
     #[arg(long, value_enum, default_value_t = ServoArg::RangeAided)]
     pub servo: ServoArg,
+    /// Also drive K of E2's episodes (evenly spaced) over DDS — the `opg ros run` node and the
+    /// `opg ros sim` robot, one participant each — beside their in-process drives (runs E2).
+    /// DDS stays on this machine: the command re-runs itself in a loopback-only network
+    /// namespace (`unshare -rn`) unless it is in one or `--loopback-only` is given.
+    #[arg(long, value_name = "K")]
+    pub over_dds: Option<usize>,
+    /// With `--over-dds`: restrict the participants to 127.0.0.1 instead of a namespace.
+    #[arg(long, requires = "over_dds")]
+    pub loopback_only: bool,
     #[command(flatten)]
     pub output: Output,
 }

@@ -385,12 +385,32 @@ fn demo(a: cli::DemoArgs) -> Result<()> {
 }
 
 fn eval(a: cli::EvalArgs) -> Result<()> {
+    let mut only = a.only;
+    let e2_driver = match a.over_dds {
+        None => None,
+        Some(0) => bail!("--over-dds 0: give the number of E2 episodes to drive over DDS (≥ 1)"),
+        Some(k) => {
+            if !a.loopback_only && !in_loopback_namespace() {
+                return rerun_in_loopback_namespace("--over-dds");
+            }
+            if !only.is_empty() && !only.iter().any(|k| k == "E2") {
+                only.push("E2".into());
+            }
+            let driver: std::sync::Arc<dyn opg_eval::e2_loops::EpisodeDriver> =
+                std::sync::Arc::new(opg::ros_sim::DdsEpisodeDriver {
+                    loopback_only: a.loopback_only,
+                    first_domain: 100,
+                });
+            Some((driver, k))
+        }
+    };
     let opts = opg_eval::EvalOptions {
-        only: a.only,
+        only,
         scenes: a.scenes,
         out: a.out,
         seed: a.seed,
         servo: a.servo.into(),
+        e2_driver,
     };
     let report = opg_eval::run(&opts)?;
     if a.output.json {
@@ -1134,4 +1154,40 @@ fn ros_sim(a: cli::RosSimArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// Whether this process's network namespace has no interface but loopback (`/proc/self/net/dev`
+/// is the process's own namespace's list; `/sys/class/net` is the mounting one's).
+fn in_loopback_namespace() -> bool {
+    let Ok(dev) = std::fs::read_to_string("/proc/self/net/dev") else {
+        return false;
+    };
+    dev.lines()
+        .skip(2)
+        .filter_map(|l| l.split(':').next())
+        .all(|name| name.trim() == "lo")
+}
+
+/// DDS never leaves the machine (docs/ros.md, the network rule): runs this same command again
+/// in a fresh user and network namespace with only loopback, up, and exits with its status.
+fn rerun_in_loopback_namespace(why: &str) -> Result<()> {
+    const MARK: &str = "OPG_IN_LOOPBACK_NAMESPACE";
+    if std::env::var_os(MARK).is_some() {
+        bail!("{why}: still not in a loopback-only network namespace after `unshare -rn`");
+    }
+    let exe = std::env::current_exe().context("finding this program to re-run it")?;
+    let status = std::process::Command::new("unshare")
+        .args(["-rn", "sh", "-c", "ip link set lo up && exec \"$0\" \"$@\""])
+        .arg(exe)
+        .args(std::env::args_os().skip(1))
+        .env(MARK, "1")
+        .status()
+        .with_context(|| {
+            format!(
+                "{why} starts DDS participants, which must stay on this machine: running \
+                 `unshare -rn` for a loopback-only network namespace (util-linux) failed; \
+                 give --loopback-only to restrict them to 127.0.0.1 instead"
+            )
+        })?;
+    std::process::exit(status.code().unwrap_or(1));
 }

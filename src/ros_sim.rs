@@ -138,6 +138,25 @@ pub struct RosSimReport {
     /// Distance driven (true, m) from a node's shutdown until a new node took the goal: a
     /// robot that never drives on stale data keeps it 0.
     pub driven_without_node_m: f64,
+    /// How the node's final approach ended (`arrived`, `blocked`, `not_seen`, `timeout`), from
+    /// its status events; `None` when none ended.
+    pub approach_end: Option<String>,
+}
+
+/// Takes what a status says into the report.
+fn absorb(report: &mut RosSimReport, s: &NavStatus) {
+    report.state.clone_from(&s.state);
+    report.reason.clone_from(&s.reason);
+    if s.has_matched_object {
+        report.matched_object = Some(s.matched_object);
+    }
+    for e in &s.events {
+        if let Ok(v) = serde_json::from_str::<serde_json::Value>(e)
+            && v["event"] == "approach_ended"
+        {
+            report.approach_end = v["end"].as_str().map(str::to_owned);
+        }
+    }
 }
 
 /// Why a simulated run could not go on.
@@ -274,6 +293,7 @@ pub fn run(sim: &SimNav, opts: &RosSimOptions) -> Result<RosSimReport, RosSimErr
         participant_restarts: 0,
         node_restarts: 0,
         driven_without_node_m: 0.0,
+        approach_end: None,
     };
     loop {
         let mut link = connect(opts)?;
@@ -476,11 +496,7 @@ async fn session(
                         answered = expect.is_some_and(|e| stamp >= e);
                     },
                     s = statuses.select_next_some() => if let Ok((s, _)) = s {
-                        report.state = s.state.clone();
-                        report.reason = s.reason.clone();
-                        if s.has_matched_object {
-                            report.matched_object = Some(s.matched_object);
-                        }
+                        absorb(report, &s);
                         node_gone = opts.resend_goal
                             && s.state == "stopped"
                             && s.reason == opg_ros::core::SHUTDOWN_REASON;
@@ -529,8 +545,7 @@ async fn session(
     let tick = smol::Timer::after(Duration::from_millis(200));
     futures::select! {
         s = statuses.select_next_some() => if let Ok((s, _)) = s {
-            report.state = s.state;
-            report.reason = s.reason;
+            absorb(report, &s);
         },
         _ = futures::FutureExt::fuse(tick) => {},
     }
@@ -539,4 +554,90 @@ async fn session(
 
 fn secs(ns: i64) -> f64 {
     ns as f64 * 1e-9
+}
+
+/// E2 episodes over DDS (`opg eval --over-dds K`; issue 17, item 3): for each, an `opg ros
+/// run` node (a thread of this process with its own participant, on simulated time) and the
+/// simulated robot (another participant) on a domain of their own, lock-step as `opg ros sim`
+/// runs. The caller keeps DDS on loopback (a loopback-only namespace, or `loopback_only`).
+#[derive(Debug)]
+pub struct DdsEpisodeDriver {
+    /// Restrict both participants to 127.0.0.1.
+    pub loopback_only: bool,
+    /// Episode `i` runs on domain `first_domain + i % 100`.
+    pub first_domain: u16,
+}
+
+impl opg_eval::e2_loops::EpisodeDriver for DdsEpisodeDriver {
+    fn describe(&self) -> String {
+        "DDS (the opg ros run node and the opg ros sim robot, one participant each, loopback)"
+            .into()
+    }
+
+    fn drive(
+        &self,
+        ep: &opg_eval::e2_loops::EpisodeSpec<'_>,
+    ) -> Result<opg_eval::e2_loops::DrivenEpisode, String> {
+        use std::sync::Arc;
+        use std::sync::atomic::{AtomicBool, Ordering};
+        let domain = self.first_domain + (ep.index % 100) as u16;
+        let graph = Arc::new(ep.graph.clone());
+        let sim = SimNav {
+            scene_path: ep.scene_name.into(),
+            scene: ep.scene.clone(),
+            graph_path: std::path::PathBuf::new(),
+            graph: graph.clone(),
+            recording: None,
+            alignment: opg_sim::frames::FrameAlignment::new(ep.frames),
+            world_seed: ep.world_seed,
+            sensors: ep.sensors.clone(),
+            notes: Vec::new(),
+        };
+        let params = opg_ros::NodeParams {
+            use_sim_time: true,
+            stamped_cmd_vel: true,
+            domain_id: Some(domain),
+            servo: match ep.servo {
+                opg_servo::ServoMode::RangeAided => opg_ros::params::ServoKind::RangeAided,
+                opg_servo::ServoMode::BearingOnly => opg_ros::params::ServoKind::BearingOnly,
+            },
+            final_approach: ep.final_approach,
+            ..opg_ros::NodeParams::default()
+        };
+        let core = opg_ros::NodeCore::new(graph, params).map_err(|e| e.to_string())?;
+        let stop = Arc::new(AtomicBool::new(false));
+        let node_opts = opg_ros::RunOptions {
+            loopback_only: self.loopback_only,
+            exit_when_done: true,
+            duration: Some(Duration::from_secs(600)),
+            stop: Some(stop.clone()),
+            ..opg_ros::RunOptions::default()
+        };
+        let node = std::thread::spawn(move || opg_ros::run(core, &node_opts));
+        let opts = RosSimOptions {
+            domain,
+            loopback_only: self.loopback_only,
+            start: ep.start,
+            seed: ep.seed,
+            goal_text: Some(ep.query.to_owned()),
+            target: Some(ep.target),
+            // A guard only: the navigator's route timeout and the approach's end first.
+            max_time_s: 600.0,
+            ..RosSimOptions::default()
+        };
+        let report = run(&sim, &opts);
+        stop.store(true, Ordering::Relaxed);
+        let node = node.join();
+        let report = report.map_err(|e| e.to_string())?;
+        node.map_err(|_| "the node's thread panicked".to_owned())?
+            .map_err(|e| format!("the node: {e}"))?;
+        Ok(opg_eval::e2_loops::DrivenEpisode {
+            state: report.state,
+            reason: report.reason,
+            approach_end: report.approach_end,
+            final_xy_m: [report.final_pose[0], report.final_pose[1]],
+            driven_m: report.driven_length_m,
+            time_s: report.time_s,
+        })
+    }
 }

@@ -171,6 +171,10 @@ pub struct Episode {
     pub query: String,
     /// Start (world, m).
     pub start_xy_m: [f64; 2],
+    /// Start heading (world, rad).
+    pub start_yaw_rad: f64,
+    /// The episode's seed (sensor noise: stream 1; odometry errors: stream 2).
+    pub seed: u64,
     /// Free-space shortest path from the start to success (m).
     pub shortest_m: f64,
     /// The graph object answered, if any.
@@ -275,6 +279,10 @@ pub struct E2Report {
     pub goals_within_radius: f64,
     /// Per scene.
     pub per_scene: BTreeMap<String, ObjectNavScore>,
+    /// Some of these episodes driven again over DDS (`opg eval --over-dds K`), beside their
+    /// in-process outcomes.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub over_dds: Option<super::e2_loops::LoopComparison>,
 }
 
 /// Per-target seeds and draws of one scene.
@@ -710,6 +718,8 @@ pub fn run_object_nav(
                         target: t.0,
                         query: t.2.clone(),
                         start_xy_m: [st.pose.x_m, st.pose.y_m],
+                        start_yaw_rad: st.pose.yaw_rad,
+                        seed: st.seed,
                         shortest_m: l,
                         answer,
                         answer_correct: answer == Some(t.1),
@@ -845,6 +855,7 @@ pub fn e2_report(runs: &ObjectNavRuns) -> E2Report {
             goals.iter().filter(|d| **d <= SUCCESS_RADIUS_M).count() as f64 / goals.len() as f64
         },
         per_scene,
+        over_dds: None,
     }
 }
 
@@ -950,6 +961,9 @@ pub fn e2_text(r: &E2Report) -> String {
         "  targets whose goal node is within 1.0 m of them: {:.3}\n  paper: SPL 0.408 avg (HOV-SG 0.37)\n",
         r.goals_within_radius
     ));
+    if let Some(c) = &r.over_dds {
+        s.push_str(&super::e2_loops::text(c));
+    }
     s
 }
 
@@ -1002,6 +1016,8 @@ mod tests {
             target: 1,
             query: "q".into(),
             start_xy_m: [0.0; 2],
+            start_yaw_rad: 0.0,
+            seed: 0,
             shortest_m: 2.0,
             answer: Some(1),
             answer_correct: end != EpisodeEnd::NoGoal,

@@ -15,6 +15,7 @@
 pub mod bench;
 pub mod demo;
 pub mod e1_query;
+pub mod e2_loops;
 pub mod e2_objnav;
 pub mod e3_retrieval;
 pub mod e4_servo;
@@ -84,6 +85,9 @@ pub struct EvalOptions {
     pub seed: u64,
     /// The servo law E2, E5 and E6 drive with (E4 measures the bearing-only law always).
     pub servo: opg_servo::ServoMode,
+    /// E2's episodes driven again through another control loop (the command line's DDS one),
+    /// this many of them: [`e2_loops`]. Runs E2.
+    pub e2_driver: Option<(std::sync::Arc<dyn e2_loops::EpisodeDriver>, usize)>,
 }
 
 /// An experiment that cannot run yet.
@@ -635,7 +639,20 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
             e2_objnav::write_maps(&nav, &graphs, &runs, dir)?;
         }
         if wanted("E2") {
-            report.e2 = Some(e2_objnav::e2_report(&nav));
+            let mut e2 = e2_objnav::e2_report(&nav);
+            if let Some((driver, count)) = &opts.e2_driver {
+                e2.over_dds = Some(e2_loops::compare(
+                    &runs,
+                    &graphs,
+                    &nav,
+                    driver.as_ref(),
+                    *count,
+                    opts.seed,
+                    opts.servo,
+                    cfg.approach.is_some(),
+                )?);
+            }
+            report.e2 = Some(e2);
             report.ran.push("E2".into());
         }
         if wanted("E6") {
