@@ -52,6 +52,8 @@ mod error;
 #[cfg(feature = "recording")]
 mod read;
 #[cfg(feature = "recording")]
+pub mod rosbag;
+#[cfg(feature = "recording")]
 mod schema;
 #[cfg(feature = "recording")]
 mod write;

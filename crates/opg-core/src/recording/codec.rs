@@ -21,14 +21,14 @@ fn time_of(stamp_ns: u64) -> Result<(i32, u32), String> {
     Ok((sec, (stamp_ns % NS_PER_S) as u32))
 }
 
-fn write_header(w: &mut CdrWriter, stamp_ns: u64, frame_id: &str) -> Result<(), String> {
+pub(crate) fn write_header(w: &mut CdrWriter, stamp_ns: u64, frame_id: &str) -> Result<(), String> {
     let (sec, nanosec) = time_of(stamp_ns)?;
     w.i32(sec);
     w.u32(nanosec);
     w.string(frame_id).map_err(too_long("header.frame_id"))
 }
 
-fn read_header(r: &mut CdrReader<'_>) -> Result<(u64, String), CdrError> {
+pub(crate) fn read_header(r: &mut CdrReader<'_>) -> Result<(u64, String), CdrError> {
     let sec = r.i32("header.stamp.sec")?;
     let nanosec = r.u32("header.stamp.nanosec")?;
     let frame_id = r.string("header.frame_id")?;
@@ -43,7 +43,7 @@ fn read_header(r: &mut CdrReader<'_>) -> Result<(u64, String), CdrError> {
     Ok((sec as u64 * NS_PER_S + u64::from(nanosec), frame_id))
 }
 
-fn write_pose(w: &mut CdrWriter, p: &Pose3) {
+pub(crate) fn write_pose(w: &mut CdrWriter, p: &Pose3) {
     for v in p.translation {
         w.f64(v);
     }
@@ -52,7 +52,7 @@ fn write_pose(w: &mut CdrWriter, p: &Pose3) {
     }
 }
 
-fn read_pose(r: &mut CdrReader<'_>, field: &str) -> Result<Pose3, CdrError> {
+pub(crate) fn read_pose(r: &mut CdrReader<'_>, field: &str) -> Result<Pose3, CdrError> {
     let mut p = Pose3::IDENTITY;
     for (v, n) in p.translation.iter_mut().zip(["x", "y", "z"]) {
         *v = r.f64(&format!("{field}.position.{n}"))?;
@@ -124,6 +124,8 @@ pub(crate) fn encode_segment_frame(f: &Frame) -> Result<Vec<u8>, String> {
 /// The content of a decoded `SegmentFrame`.
 pub(crate) struct SegmentFramePart {
     pub(crate) stamp_ns: u64,
+    /// `header.frame_id` (the camera's frame).
+    pub(crate) frame_id: String,
     pub(crate) frame_index: u32,
     pub(crate) world_from_camera: Pose3,
     pub(crate) intrinsics: CameraIntrinsics,
@@ -137,7 +139,7 @@ const MIN_DETECTION_BYTES: usize = 4 + 1 + 4 + 4 + 1 + 4 + 4;
 
 pub(crate) fn decode_segment_frame(data: &[u8]) -> Result<SegmentFramePart, CdrError> {
     let mut r = CdrReader::new(data)?;
-    let (stamp_ns, _frame_id) = read_header(&mut r)?;
+    let (stamp_ns, frame_id) = read_header(&mut r)?;
     let frame_index = r.u32("frame_index")?;
     let world_from_camera = read_pose(&mut r, "world_from_camera")?;
     let intrinsics = CameraIntrinsics {
@@ -164,6 +166,7 @@ pub(crate) fn decode_segment_frame(data: &[u8]) -> Result<SegmentFramePart, CdrE
     r.finish()?;
     Ok(SegmentFramePart {
         stamp_ns,
+        frame_id,
         frame_index,
         world_from_camera,
         intrinsics,
@@ -204,8 +207,15 @@ pub(crate) fn encode_structure(f: &Frame) -> Result<Vec<u8>, String> {
 /// A decoded structure cloud: stamp (ns) and points. Accepts any PointCloud2 with float32 x, y
 /// and z fields in little-endian order.
 pub(crate) fn decode_structure(data: &[u8]) -> Result<(u64, Vec<[f32; 3]>), CdrError> {
+    decode_structure_with_frame(data).map(|(t, _, p)| (t, p))
+}
+
+/// [`decode_structure`] with the cloud's `header.frame_id`.
+pub(crate) fn decode_structure_with_frame(
+    data: &[u8],
+) -> Result<(u64, String, Vec<[f32; 3]>), CdrError> {
     let mut r = CdrReader::new(data)?;
-    let (stamp_ns, _frame_id) = read_header(&mut r)?;
+    let (stamp_ns, frame_id) = read_header(&mut r)?;
     let height = r.u32("height")? as usize;
     let width = r.u32("width")? as usize;
     let n_fields = r.seq_len(4 + 1 + 4 + 1 + 4, "fields")?;
@@ -269,7 +279,7 @@ pub(crate) fn decode_structure(data: &[u8]) -> Result<(u64, Vec<[f32; 3]>), CdrE
             }
         }
     }
-    Ok((stamp_ns, points))
+    Ok((stamp_ns, frame_id, points))
 }
 
 /// `opg_msgs/msg/PanoramicDetections` of a frame.
@@ -344,7 +354,7 @@ pub(crate) fn decode_detections(data: &[u8]) -> Result<DetectionsPart, CdrError>
 /// Tolerance on `|q| = 1` (relative).
 pub(crate) const UNIT_QUATERNION_TOLERANCE: f64 = 1e-6;
 
-fn check_pose(name: &str, p: &Pose3) -> Result<(), String> {
+pub(crate) fn check_pose(name: &str, p: &Pose3) -> Result<(), String> {
     if p.translation.iter().any(|v| !v.is_finite()) {
         return Err(format!(
             "{name}: translation {:?} is not finite",

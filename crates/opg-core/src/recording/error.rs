@@ -94,4 +94,25 @@ pub enum RecordingError {
         /// What the `mcap` crate reported.
         source: mcap::McapError,
     },
+    /// A rosbag2 MCAP's channels do not make frames: no segment or odometry channel, a topic
+    /// option that names no channel, several candidates for one, no camera extrinsics.
+    #[error("{file}: {what}")]
+    BagChannels {
+        /// The file.
+        file: String,
+        /// What is wrong, and the option that fixes it.
+        what: String,
+    },
+    /// A message of a rosbag2 MCAP does not decode or breaks an invariant.
+    #[error("{file}: topic {topic}, message logged at {log_time_ns} ns: {what}")]
+    BagMessage {
+        /// The file.
+        file: String,
+        /// The topic.
+        topic: String,
+        /// The message's MCAP log time (ns).
+        log_time_ns: u64,
+        /// What is wrong.
+        what: String,
+    },
 }

@@ -66,6 +66,18 @@ const PANORAMIC_DETECTIONS_DEF: Def = msg!("opg_msgs", "PanoramicDetections");
 
 const NAV_STATUS: Def = msg!("opg_msgs", "NavStatus");
 
+// The standard messages of a rosbag2 input (`super::rosbag`): odometry and static transforms.
+pub(crate) const ODOMETRY: &str = "nav_msgs/msg/Odometry";
+pub(crate) const TF_MESSAGE: &str = "tf2_msgs/msg/TFMessage";
+const ODOMETRY_DEF: Def = msg!("nav_msgs", "Odometry");
+const POSE_WITH_COVARIANCE: Def = msg!("geometry_msgs", "PoseWithCovariance");
+const TWIST_WITH_COVARIANCE: Def = msg!("geometry_msgs", "TwistWithCovariance");
+const TWIST: Def = msg!("geometry_msgs", "Twist");
+const VECTOR3: Def = msg!("geometry_msgs", "Vector3");
+const TF_MESSAGE_DEF: Def = msg!("tf2_msgs", "TFMessage");
+const TRANSFORM_STAMPED: Def = msg!("geometry_msgs", "TransformStamped");
+const TRANSFORM: Def = msg!("geometry_msgs", "Transform");
+
 /// Every message of the `opg_msgs` package (`crates/opg-core/msg/opg_msgs/`, a ROS 2 package:
 /// `package.xml`, `CMakeLists.txt`, `msg/`): `(name, .msg text)`. The recordings use all but
 /// `NavStatus`, which the ROS node (`opg-ros`) publishes.
@@ -104,7 +116,8 @@ fn compose(main: (&str, &str), deps: &[(&str, &str)]) -> String {
     s
 }
 
-/// The `ros2msg` schema text of `schema_name` (one of the four schemas a recording uses).
+/// The `ros2msg` schema text of `schema_name` (one of the four schemas a recording uses, or
+/// the odometry and transform messages a rosbag2 export writes).
 pub(crate) fn schema_text(schema_name: &str) -> Option<String> {
     let pose = [HEADER, TIME, POSE, POINT, QUATERNION];
     Some(match schema_name {
@@ -117,6 +130,24 @@ pub(crate) fn schema_text(schema_name: &str) -> Option<String> {
         PANORAMIC_DETECTIONS => compose(
             PANORAMIC_DETECTIONS_DEF,
             &[&pose[..], &[DETECTION]].concat(),
+        ),
+        ODOMETRY => compose(
+            ODOMETRY_DEF,
+            &[
+                HEADER,
+                TIME,
+                POSE_WITH_COVARIANCE,
+                POSE,
+                POINT,
+                QUATERNION,
+                TWIST_WITH_COVARIANCE,
+                TWIST,
+                VECTOR3,
+            ],
+        ),
+        TF_MESSAGE => compose(
+            TF_MESSAGE_DEF,
+            &[TRANSFORM_STAMPED, HEADER, TIME, TRANSFORM, VECTOR3, QUATERNION],
         ),
         _ => return None,
     })
