@@ -65,6 +65,74 @@ pub enum RosCommand {
     /// `detections` and `odom` from the simulator, applies `cmd_vel` (lock-step with a node
     /// run with `--sim-time`). Tests run it in a loopback-only network namespace.
     Sim(RosSimArgs),
+    /// Summarise a rosbag2 MCAP (or an opg recording): its topics and message counts, and for
+    /// every `nav_msgs/msg/Odometry` topic the path length (docs/ros.md, "Bags").
+    BagInfo(RosBagInfoArgs),
+    /// Write an opg recording as a plain rosbag2 MCAP: `/odom` (nav_msgs/Odometry),
+    /// `/tf_static` (base_link → camera_optical), `/segments`, `/structure`, `/detections`.
+    BagExport(RosBagExportArgs),
+}
+
+/// `opg ros bag-info`.
+#[derive(Debug, Args)]
+pub struct RosBagInfoArgs {
+    /// The bag (`*.mcap`).
+    pub bag: PathBuf,
+    #[command(flatten)]
+    pub out: Output,
+}
+
+/// `opg ros bag-export`.
+#[derive(Debug, Args)]
+pub struct RosBagExportArgs {
+    /// The opg recording (`*.mcap`, docs/recording-format.md).
+    pub recording: PathBuf,
+    /// The rosbag2 MCAP to write.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    #[command(flatten)]
+    pub out: Output,
+}
+
+/// How a rosbag2 MCAP input is read (`opg map`, `opg build`; docs/ros.md, "Bags"). An opg
+/// recording ignores these.
+#[derive(Debug, Clone, Args)]
+pub struct BagArgs {
+    /// The `opg_msgs/msg/SegmentFrame` topic (default: the only channel of that schema, else
+    /// `/segments`).
+    #[arg(long)]
+    pub segments_topic: Option<String>,
+    /// The `nav_msgs/msg/Odometry` topic (default: the only one, else `/odom`).
+    #[arg(long)]
+    pub odom_topic: Option<String>,
+    /// The `sensor_msgs/msg/PointCloud2` topic of structure points in the camera frame
+    /// (default: the only one, else `/structure`; none: no structure points).
+    #[arg(long)]
+    pub structure_topic: Option<String>,
+    /// The `opg_msgs/msg/PanoramicDetections` topic (default: the only one, else `/detections`).
+    #[arg(long)]
+    pub detections_topic: Option<String>,
+    /// The camera on the base, `base_from_camera`: `X,Y,Z,QX,QY,QZ,QW` (m, unit quaternion);
+    /// default: the `/tf_static` chain from the odometry's child frame to the segments' frame.
+    #[arg(long, value_parser = parse_pose7)]
+    pub base_from_camera: Option<[f64; 7]>,
+    /// The longest time (s) between a frame's stamp and the odometry its pose comes from.
+    #[arg(long, default_value_t = 0.5)]
+    pub max_odom_gap: f64,
+}
+
+/// Parses `X,Y,Z,QX,QY,QZ,QW`.
+fn parse_pose7(s: &str) -> Result<[f64; 7], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>().map_err(|e| format!("{p:?}: {e}")))
+        .collect::<Result<_, _>>()?;
+    match <[f64; 7]>::try_from(v) {
+        Ok(a) if a.iter().all(|c| c.is_finite()) => Ok(a),
+        _ => Err(format!(
+            "expected X,Y,Z,QX,QY,QZ,QW (seven finite numbers), got {s:?}"
+        )),
+    }
 }
 
 /// `opg ros run`.
@@ -235,8 +303,8 @@ pub struct SimNavArgs {
 /// `opg build`.
 #[derive(Debug, Args)]
 pub struct BuildArgs {
-    /// A recording (`*.mcap`) or a fused segment file (`*.fused`, from `opg map`); told apart by
-    /// their first bytes.
+    /// A recording (`*.mcap`), a rosbag2 MCAP with segments and odometry, or a fused segment
+    /// file (`*.fused`, from `opg map`); told apart by their content.
     pub input: PathBuf,
     /// Output graph file (`*.opg`, docs/graph-format.md).
     #[arg(short, long)]
@@ -248,6 +316,8 @@ pub struct BuildArgs {
     /// Mapper configuration as JSON when the input is a recording (fields of `MapperConfig`).
     #[arg(long)]
     pub mapper_config: Option<PathBuf>,
+    #[command(flatten)]
+    pub bag: BagArgs,
     #[command(flatten)]
     pub out: Output,
 }
@@ -456,7 +526,8 @@ pub struct DemoArgs {
 /// `opg map`.
 #[derive(Debug, Args)]
 pub struct MapArgs {
-    /// The recording (`*.mcap`, docs/recording-format.md).
+    /// The recording (`*.mcap`, docs/recording-format.md), or a rosbag2 MCAP with segments and
+    /// odometry (docs/ros.md, "Bags").
     pub recording: PathBuf,
     /// Output fused segment file (`*.fused`, docs/fused-format.md).
     #[arg(short, long)]
@@ -464,6 +535,8 @@ pub struct MapArgs {
     /// Mapper configuration as JSON (fields of `MapperConfig`; missing fields keep the defaults).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    #[command(flatten)]
+    pub bag: BagArgs,
     #[command(flatten)]
     pub out: Output,
 }

@@ -42,6 +42,8 @@ fn run(cli: Cli) -> Result<()> {
         Command::Sim(SimCommand::Nav(a)) => sim_nav(a),
         Command::Ros(cli::RosCommand::Run(a)) => ros_run(a),
         Command::Ros(cli::RosCommand::Sim(a)) => ros_sim(a),
+        Command::Ros(cli::RosCommand::BagInfo(a)) => ros_bag_info(a),
+        Command::Ros(cli::RosCommand::BagExport(a)) => ros_bag_export(a),
     }
 }
 
@@ -281,17 +283,29 @@ fn map(a: cli::MapArgs) -> Result<()> {
     use opg_core::pipeline::{map_frames_to_fused, map_summary_text, read_config};
     let cfg: MapperConfig = read_config(a.config.as_deref(), "mapper configuration")?;
     let t0 = Instant::now();
-    let reader = opg_core::recording::RecordingReader::open(&a.recording)?;
-    let source = reader.meta().scene.clone();
     let pb = progress_bar(a.out.json, "map");
     // Time spent reading frames, apart from mapping them.
     let mut read_s = 0.0;
+    let (source, frames, bag): (String, Box<dyn Iterator<Item = _>>, _) =
+        if opg_core::recording::rosbag::is_opg_recording(&a.recording)? {
+            let reader = opg_core::recording::RecordingReader::open(&a.recording)?;
+            (reader.meta().scene.clone(), Box::new(reader), None)
+        } else {
+            // A rosbag2 MCAP: read whole (its odometry is needed at every frame's stamp).
+            let rec = opg_core::recording::rosbag::read_rosbag(&a.recording, &bag_input(&a.bag))?;
+            read_s = t0.elapsed().as_secs_f64();
+            (
+                rec.meta.scene,
+                Box::new(rec.frames.into_iter().map(Ok)),
+                Some(rec.sources),
+            )
+        };
     let timed = std::iter::from_fn({
-        let mut reader = reader;
+        let mut frames = frames;
         let read_s = &mut read_s;
         move || {
             let t = Instant::now();
-            let next = reader.next();
+            let next = frames.next();
             *read_s += t.elapsed().as_secs_f64();
             next
         }
@@ -315,8 +329,13 @@ fn map(a: cli::MapArgs) -> Result<()> {
         write_s: f64,
         segments_per_s: f64,
         output: &'a Path,
+        input_kind: &'a str,
+        #[serde(skip_serializing_if = "Option::is_none")]
+        bag: Option<&'a opg_core::recording::rosbag::BagSources>,
     }
     let out = Out {
+        input_kind: if bag.is_some() { "rosbag2" } else { "recording" },
+        bag: bag.as_ref(),
         stats,
         feature_dim: file.result.feature_dim,
         structure_points: file.result.structure_points.len(),
@@ -333,6 +352,53 @@ fn map(a: cli::MapArgs) -> Result<()> {
     println!(
         "  read {read_s:.2} s, map {map_s:.2} s ({:.0} segments/s), write {write_s:.2} s",
         out.segments_per_s
+    );
+    Ok(())
+}
+
+/// The rosbag2 input options of `opg map` / `opg build`.
+fn bag_input(a: &cli::BagArgs) -> opg_core::recording::rosbag::BagInput {
+    opg_core::recording::rosbag::BagInput {
+        segments_topic: a.segments_topic.clone(),
+        odom_topic: a.odom_topic.clone(),
+        structure_topic: a.structure_topic.clone(),
+        detections_topic: a.detections_topic.clone(),
+        base_from_camera: a.base_from_camera.map(|[x, y, z, qx, qy, qz, qw]| {
+            opg_core::recording::Pose3 {
+                translation: [x, y, z],
+                rotation_xyzw: [qx, qy, qz, qw],
+            }
+        }),
+        max_odom_gap_s: a.max_odom_gap,
+    }
+}
+
+fn ros_bag_info(a: cli::RosBagInfoArgs) -> Result<()> {
+    let info = opg_core::recording::rosbag::bag_info(&a.bag)?;
+    if a.out.json {
+        return print_json(&info);
+    }
+    println!("{}", a.bag.display());
+    print!("{}", info.to_text());
+    Ok(())
+}
+
+fn ros_bag_export(a: cli::RosBagExportArgs) -> Result<()> {
+    let rec = opg_core::recording::read_recording(&a.recording)?;
+    let messages = opg_core::recording::rosbag::write_rosbag(&a.output, &rec.frames)?;
+    if a.out.json {
+        return print_json(&serde_json::json!({
+            "recording": a.recording,
+            "output": a.output,
+            "frames": rec.frames.len(),
+            "messages": messages,
+        }));
+    }
+    println!(
+        "{} ({} frames) → {}: {messages} messages",
+        a.recording.display(),
+        rec.frames.len(),
+        a.output.display()
     );
     Ok(())
 }
@@ -423,10 +489,12 @@ fn build(a: cli::BuildArgs) -> Result<()> {
         opg_core::pipeline::read_config(a.config.as_deref(), "build configuration")?;
     let t0 = Instant::now();
     let pb = progress_bar(a.out.json, "map");
-    let (fused, kind) =
-        opg_core::pipeline::map_or_load(&a.input, a.mapper_config.as_deref(), &mut |n| {
-            pb.inc(n as u64)
-        })?;
+    let (fused, kind) = opg_core::pipeline::map_or_load_with(
+        &a.input,
+        a.mapper_config.as_deref(),
+        &bag_input(&a.bag),
+        &mut |n| pb.inc(n as u64),
+    )?;
     pb.finish_and_clear();
     let kind = kind.name();
     let map_s = t0.elapsed().as_secs_f64();

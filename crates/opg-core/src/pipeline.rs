@@ -14,6 +14,8 @@ use crate::fused::FusedFile;
 #[cfg(feature = "recording")]
 use crate::mapping::{FrameInput, MapError, Mapper, MapperConfig};
 #[cfg(feature = "recording")]
+use crate::recording::rosbag::{BagInput, is_opg_recording, read_rosbag};
+#[cfg(feature = "recording")]
 use crate::recording::{Frame, RecordingError, RecordingReader};
 use serde::de::DeserializeOwned;
 use std::path::{Path, PathBuf};
@@ -215,20 +217,49 @@ pub fn map_recording(
     map_frames_to_fused(path, source, cfg, reader, on_batch)
 }
 
+#[cfg(feature = "recording")]
+/// Maps the MCAP file `path`: an opg recording (it has the `opg.recording` metadata record) or
+/// a rosbag2 MCAP read with `bag` ([`read_rosbag`]: segments, odometry, `/tf_static`).
+///
+/// # Errors
+/// As [`map_recording`] and [`read_rosbag`].
+pub fn map_mcap(
+    path: &Path,
+    cfg: &MapperConfig,
+    bag: &BagInput,
+    on_batch: &mut dyn FnMut(usize),
+) -> Result<(FusedFile, InputKind), PipelineError> {
+    if is_opg_recording(path)? {
+        return Ok((map_recording(path, cfg, on_batch)?, InputKind::Recording));
+    }
+    let rec = read_rosbag(path, bag)?;
+    let fused = map_frames_to_fused(
+        path,
+        rec.meta.scene,
+        cfg,
+        rec.frames.into_iter().map(Ok),
+        on_batch,
+    )?;
+    Ok((fused, InputKind::Rosbag))
+}
+
 /// What [`map_or_load`] was given.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum InputKind {
     /// A recording, mapped.
     Recording,
+    /// A rosbag2 MCAP (not an opg recording), read into frames and mapped.
+    Rosbag,
     /// A fused file, loaded.
     Fused,
 }
 
 impl InputKind {
-    /// `recording` or `fused`.
+    /// `recording`, `rosbag2` or `fused`.
     pub fn name(self) -> &'static str {
         match self {
             InputKind::Recording => "recording",
+            InputKind::Rosbag => "rosbag2",
             InputKind::Fused => "fused",
         }
     }
@@ -236,7 +267,8 @@ impl InputKind {
 
 #[cfg(feature = "recording")]
 /// Maps a recording or loads a fused file, told apart by the input's first bytes;
-/// `mapper_config` (a JSON file, [`read_config`]) applies to a recording only.
+/// `mapper_config` (a JSON file, [`read_config`]) applies to a recording only. A rosbag2 MCAP
+/// is read with [`BagInput`]'s defaults ([`map_or_load_with`] takes them).
 ///
 /// # Errors
 /// The input cannot be read; a mapper configuration for a fused file; and as
@@ -244,6 +276,20 @@ impl InputKind {
 pub fn map_or_load(
     input: &Path,
     mapper_config: Option<&Path>,
+    on_batch: &mut dyn FnMut(usize),
+) -> Result<(FusedFile, InputKind), PipelineError> {
+    map_or_load_with(input, mapper_config, &BagInput::default(), on_batch)
+}
+
+#[cfg(feature = "recording")]
+/// [`map_or_load`] with the options of a rosbag2 input ([`map_mcap`]).
+///
+/// # Errors
+/// As [`map_or_load`] and [`read_rosbag`].
+pub fn map_or_load_with(
+    input: &Path,
+    mapper_config: Option<&Path>,
+    bag: &BagInput,
     on_batch: &mut dyn FnMut(usize),
 ) -> Result<(FusedFile, InputKind), PipelineError> {
     use std::io::Read;
@@ -263,7 +309,7 @@ pub fn map_or_load(
         return Ok((FusedFile::load(input)?, InputKind::Fused));
     }
     let cfg: MapperConfig = read_config(mapper_config, "mapper configuration")?;
-    Ok((map_recording(input, &cfg, on_batch)?, InputKind::Recording))
+    map_mcap(input, &cfg, bag, on_batch)
 }
 
 /// The line `opg map` prints about a fused file written to `output`.
