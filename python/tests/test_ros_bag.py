@@ -28,6 +28,11 @@ from typing import Any
 
 import pytest
 
+# Imported at collection: the module warns (DeprecationWarning) when first imported.
+mcap_ros2_reader = pytest.importorskip(
+    "mcap_ros2.reader", reason="Python package `mcap-ros2-support` is not installed"
+)
+
 REPO = Path(__file__).resolve().parents[2]
 
 MSG_DIR = REPO / "crates" / "opg-core" / "msg" / "opg_msgs" / "msg"
@@ -85,10 +90,8 @@ def rosbags_types(path: Path) -> dict[str, str]:
 
 def mcap_read(path: Path) -> dict[str, list[Any]]:
     """topic → [message], decoded by `mcap-ros2-support` from the bag's own schemas."""
-    from mcap_ros2.reader import read_ros2_messages
-
     out: dict[str, list[Any]] = {}
-    for m in read_ros2_messages(str(path)):
+    for m in mcap_ros2_reader.read_ros2_messages(str(path)):
         out.setdefault(m.channel.topic, []).append(m.ros_msg)
     return out
 
@@ -198,7 +201,9 @@ def test_fields_decode_to_sane_values(node_bag: dict[str, Any]) -> None:
     status = [m for _, m in msgs["/opg/status"]]
     assert {s.state for s in status} <= STATES, {s.state for s in status}
     assert status[-1].state == "arrived" == node_bag["node"]["state"]
-    assert any(s.goal == GOAL and s.has_matched_object and s.matched_label for s in status)
+    # The goal as given (quoted), the mug matched.
+    assert status[-1].goal == json.dumps(GOAL)
+    assert status[-1].has_matched_object and status[-1].matched_label == "mug"
     assert all(s.messages_received >= 0 and s.messages_dropped == 0 for s in status)
     # The same last status through mcap-ros2-support.
     last = by_mcap["/opg/status"][-1]
