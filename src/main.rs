@@ -334,7 +334,11 @@ fn map(a: cli::MapArgs) -> Result<()> {
         bag: Option<&'a opg_core::recording::rosbag::BagSources>,
     }
     let out = Out {
-        input_kind: if bag.is_some() { "rosbag2" } else { "recording" },
+        input_kind: if bag.is_some() {
+            "rosbag2"
+        } else {
+            "recording"
+        },
         bag: bag.as_ref(),
         stats,
         feature_dim: file.result.feature_dim,

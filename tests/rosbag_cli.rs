@@ -59,7 +59,10 @@ fn a_bag_of_the_recording_maps_to_the_recordings_map() {
         assert_eq!((&x.label, x.detection_count), (&y.label, y.detection_count));
         assert_eq!(x.points.len(), y.points.len());
         for k in 0..3 {
-            assert!((x.centroid[k] - y.centroid[k]).abs() < 1e-5, "{x:?} vs {y:?}");
+            assert!(
+                (x.centroid[k] - y.centroid[k]).abs() < 1e-5,
+                "{x:?} vs {y:?}"
+            );
         }
         let cos: f32 = x.feature.iter().zip(&y.feature).map(|(p, q)| p * q).sum();
         assert!(cos > 0.99999, "{cos}");
@@ -99,14 +102,20 @@ fn a_bag_that_does_not_fit_gives_a_clear_error_and_writes_nothing() {
         e.contains("apartment.bag.mcap") && e.contains("no topic `/wheel_odom` (--odom-topic)"),
         "{e}"
     );
-    assert!(e.contains("/odom (nav_msgs/msg/Odometry)"), "lists the topics: {e}");
+    assert!(
+        e.contains("/odom (nav_msgs/msg/Odometry)"),
+        "lists the topics: {e}"
+    );
     let e = fail(&["--odom-topic", "/segments"]);
     assert!(
         e.contains("/segments") && e.contains("expected schema `nav_msgs/msg/Odometry`"),
         "{e}"
     );
     let e = fail(&["--base-from-camera", "0,0,0,0,0,0,2"]);
-    assert!(e.contains("base_from_camera") && e.contains("norm 2"), "{e}");
+    assert!(
+        e.contains("base_from_camera") && e.contains("norm 2"),
+        "{e}"
+    );
     let e = fail(&["--base-from-camera", "1,2,3"]);
     assert!(e.contains("X,Y,Z,QX,QY,QZ,QW"), "{e}");
     // A cut bag: the MCAP layer's error, naming the file.

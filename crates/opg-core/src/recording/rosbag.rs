@@ -200,7 +200,12 @@ impl BagInfo {
             self.messages,
             self.last_log_time_ns.saturating_sub(self.first_log_time_ns) as f64 * 1e-9
         );
-        let width = self.channels.iter().map(|c| c.topic.len()).max().unwrap_or(0);
+        let width = self
+            .channels
+            .iter()
+            .map(|c| c.topic.len())
+            .max()
+            .unwrap_or(0);
         for c in &self.channels {
             s.push_str(&format!(
                 "  {:width$}  {:>7}  {}\n",
@@ -835,7 +840,10 @@ pub fn read_rosbag(path: &Path, opts: &BagInput) -> Result<BagRecording, Recordi
     let topic_of = |id: u16| s.channels[&id].topic.clone();
     let odom_samples = odom_by_channel.remove(&odom_id).unwrap_or_default();
     let Some(first_odom) = odom_samples.first() else {
-        return Err(bag_err(format!("odometry topic {} has no messages", topic_of(odom_id))));
+        return Err(bag_err(format!(
+            "odometry topic {} has no messages",
+            topic_of(odom_id)
+        )));
     };
     let base_frame = match first_odom.child_frame_id.as_str() {
         "" => FRAME_BASE.to_string(),
@@ -853,9 +861,7 @@ pub fn read_rosbag(path: &Path, opts: &BagInput) -> Result<BagRecording, Recordi
         let dup = |sc: &Scanner, stamp: u64, other: u64| {
             sc.message_err(
                 &m,
-                format!(
-                    "a second message stamped {stamp} ns (the first was logged at {other} ns)"
-                ),
+                format!("a second message stamped {stamp} ns (the first was logged at {other} ns)"),
             )
         };
         if m.channel_id == seg_id {
@@ -879,7 +885,9 @@ pub fn read_rosbag(path: &Path, opts: &BagInput) -> Result<BagRecording, Recordi
     })?;
     let seg_topic = topic_of(seg_id);
     let Some(first_seg) = segments.first() else {
-        return Err(bag_err(format!("segment topic {seg_topic} has no messages")));
+        return Err(bag_err(format!(
+            "segment topic {seg_topic} has no messages"
+        )));
     };
     let camera_frame = first_seg.1.frame_id.clone();
     let (base_from_camera, base_from_camera_source) = match (&opts.base_from_camera, &camera_frame)
@@ -1063,8 +1071,8 @@ pub fn write_rosbag(path: &Path, frames: &[Frame]) -> Result<u64, RecordingError
     let first = frames
         .first()
         .ok_or_else(|| bad(0, "no frames to write".into()))?;
-    let base_from_camera_iso = first.world_from_base_odom.to_isometry().inverse()
-        * first.world_from_camera.to_isometry();
+    let base_from_camera_iso =
+        first.world_from_base_odom.to_isometry().inverse() * first.world_from_camera.to_isometry();
     for f in frames {
         let e = f.world_from_base_odom.to_isometry().inverse() * f.world_from_camera.to_isometry();
         let d = e.inverse() * base_from_camera_iso;
@@ -1130,8 +1138,7 @@ pub fn write_rosbag(path: &Path, frames: &[Frame]) -> Result<u64, RecordingError
         .unwrap_or(0);
     let feature_dim = u32::try_from(feature_dim).unwrap_or(u32::MAX);
     for f in frames {
-        codec::validate_frame(f, feature_dim)
-            .map_err(|w| bad(f.index, w))?;
+        codec::validate_frame(f, feature_dim).map_err(|w| bad(f.index, w))?;
         let enc = |r: Result<Vec<u8>, String>| r.map_err(|w| bad(f.index, w));
         put(
             &mut w,

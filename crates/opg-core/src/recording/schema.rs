@@ -147,7 +147,14 @@ pub(crate) fn schema_text(schema_name: &str) -> Option<String> {
         ),
         TF_MESSAGE => compose(
             TF_MESSAGE_DEF,
-            &[TRANSFORM_STAMPED, HEADER, TIME, TRANSFORM, VECTOR3, QUATERNION],
+            &[
+                TRANSFORM_STAMPED,
+                HEADER,
+                TIME,
+                TRANSFORM,
+                VECTOR3,
+                QUATERNION,
+            ],
         ),
         _ => return None,
     })

@@ -57,7 +57,14 @@ fn frame(index: u32, stamp_ns: u64, x: f64, yaw: f64) -> Frame {
 
 fn frames() -> Vec<Frame> {
     (0..5)
-        .map(|i| frame(i, u64::from(i) * NS / 10, f64::from(i) * 0.3, f64::from(i) * 0.2))
+        .map(|i| {
+            frame(
+                i,
+                u64::from(i) * NS / 10,
+                f64::from(i) * 0.3,
+                f64::from(i) * 0.2,
+            )
+        })
         .collect()
 }
 
@@ -101,7 +108,13 @@ fn bag_info_counts_topics_and_measures_the_odometry_path() {
     assert_eq!(info.profile, "ros2");
     assert!(!info.opg_recording);
     assert_eq!(info.messages, 1 + 4 * 5);
-    let count = |t: &str| info.channels.iter().find(|c| c.topic == t).unwrap().messages;
+    let count = |t: &str| {
+        info.channels
+            .iter()
+            .find(|c| c.topic == t)
+            .unwrap()
+            .messages
+    };
     assert_eq!(count("/tf_static"), 1);
     assert_eq!(count("/odom"), 5);
     assert_eq!(info.odometry.len(), 1);
@@ -109,7 +122,10 @@ fn bag_info_counts_topics_and_measures_the_odometry_path() {
     // Straight steps of (0.3, 0.15) m.
     let expected = 4.0 * (0.3f64.powi(2) + 0.15f64.powi(2)).sqrt();
     assert!((o.path_length_m - expected).abs() < 1e-12, "{o:?}");
-    assert_eq!((o.frame_id.as_str(), o.child_frame_id.as_str()), ("odom", "base_link"));
+    assert_eq!(
+        (o.frame_id.as_str(), o.child_frame_id.as_str()),
+        ("odom", "base_link")
+    );
     assert!(info.to_text().contains("path length"));
 }
 
@@ -117,7 +133,9 @@ fn bag_info_counts_topics_and_measures_the_odometry_path() {
 fn custom_bag(path: &Path, channels: &[(&str, &str, Vec<(u64, Vec<u8>)>)]) {
     let mut w = mcap::WriteOptions::new()
         .profile("ros2")
-        .create(std::io::BufWriter::new(std::fs::File::create(path).unwrap()))
+        .create(std::io::BufWriter::new(
+            std::fs::File::create(path).unwrap(),
+        ))
         .unwrap();
     let mut seq = 0;
     for (topic, schema, msgs) in channels {
@@ -142,7 +160,10 @@ fn odom_msg(stamp: u64, x: f64, yaw: f64) -> (u64, Vec<u8>) {
         nalgebra::Vector3::new(x, 0.0, 0.0),
         nalgebra::Vector3::z() * yaw,
     );
-    (stamp, encode_odometry(stamp, &Pose3::from_isometry(&iso)).unwrap())
+    (
+        stamp,
+        encode_odometry(stamp, &Pose3::from_isometry(&iso)).unwrap(),
+    )
 }
 
 fn seg_msg(f: &Frame) -> (u64, Vec<u8>) {
@@ -161,14 +182,27 @@ fn poses_between_odometry_samples_are_interpolated_and_extrinsics_can_be_given()
             (
                 "/wheel/odom",
                 ODOMETRY,
-                vec![odom_msg(0, 0.0, 0.0), odom_msg(NS, 1.0, 1.0), odom_msg(2 * NS, 2.0, 1.0)],
+                vec![
+                    odom_msg(0, 0.0, 0.0),
+                    odom_msg(NS, 1.0, 1.0),
+                    odom_msg(2 * NS, 2.0, 1.0),
+                ],
             ),
-            ("/cam/segments", SEGMENT_FRAME, vec![seg_msg(&f), seg_msg(&g)]),
+            (
+                "/cam/segments",
+                SEGMENT_FRAME,
+                vec![seg_msg(&f), seg_msg(&g)],
+            ),
         ],
     );
     // No /tf_static: the extrinsics must be given.
-    let e = read_rosbag(&bag, &BagInput::default()).unwrap_err().to_string();
-    assert!(e.contains("--base-from-camera") && e.contains("no /tf_static"), "{e}");
+    let e = read_rosbag(&bag, &BagInput::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("--base-from-camera") && e.contains("no /tf_static"),
+        "{e}"
+    );
     let opts = BagInput {
         base_from_camera: Some(Pose3::from_isometry(&base_from_camera())),
         max_odom_gap_s: 1.0,
@@ -177,7 +211,10 @@ fn poses_between_odometry_samples_are_interpolated_and_extrinsics_can_be_given()
     let got = read_rosbag(&bag, &opts).unwrap();
     assert_eq!(got.sources.odom_topic, "/wheel/odom");
     assert_eq!(got.sources.base_from_camera_source, "option");
-    assert_eq!((got.sources.frames_interpolated, got.sources.frames_nearest), (1, 1));
+    assert_eq!(
+        (got.sources.frames_interpolated, got.sources.frames_nearest),
+        (1, 1)
+    );
     let p = got.frames[0].world_from_base_odom.to_isometry();
     assert!((p.translation.x - 0.5).abs() < 1e-12);
     assert!((p.rotation.angle() - 0.5).abs() < 1e-12);
@@ -192,7 +229,9 @@ fn poses_between_odometry_samples_are_interpolated_and_extrinsics_can_be_given()
     };
     let e = read_rosbag(&bag, &opts).unwrap_err().to_string();
     assert!(
-        e.contains("/cam/segments") && e.contains("logged at 500000000 ns") && e.contains("no odometry on /wheel/odom"),
+        e.contains("/cam/segments")
+            && e.contains("logged at 500000000 ns")
+            && e.contains("no odometry on /wheel/odom"),
         "{e}"
     );
 }
@@ -232,22 +271,35 @@ fn malformed_bags_give_errors_that_name_the_problem() {
     };
     // No odometry.
     let e = read("a.mcap", &[("/segments", SEGMENT_FRAME, vec![seg_msg(&f)])]);
-    assert!(e.contains("no `nav_msgs/msg/Odometry` channel") && e.contains("/segments"), "{e}");
+    assert!(
+        e.contains("no `nav_msgs/msg/Odometry` channel") && e.contains("/segments"),
+        "{e}"
+    );
     // No segments, detections only.
     let e = read(
         "b.mcap",
         &[
             ("/odom", ODOMETRY, vec![odom_msg(NS, 0.0, 0.0)]),
-            ("/detections", PANORAMIC_DETECTIONS, vec![(NS, codec::encode_detections(&f).unwrap())]),
+            (
+                "/detections",
+                PANORAMIC_DETECTIONS,
+                vec![(NS, codec::encode_detections(&f).unwrap())],
+            ),
         ],
     );
-    assert!(e.contains("no `opg_msgs/msg/SegmentFrame` channel") && e.contains("bearings only"), "{e}");
+    assert!(
+        e.contains("no `opg_msgs/msg/SegmentFrame` channel") && e.contains("bearings only"),
+        "{e}"
+    );
     // A truncated odometry message.
     let mut bad = odom_msg(NS, 0.0, 0.0);
     bad.1.truncate(60);
     let e = read(
         "c.mcap",
-        &[("/odom", ODOMETRY, vec![(7, bad.1)]), ("/segments", SEGMENT_FRAME, vec![seg_msg(&f)])],
+        &[
+            ("/odom", ODOMETRY, vec![(7, bad.1)]),
+            ("/segments", SEGMENT_FRAME, vec![seg_msg(&f)]),
+        ],
     );
     assert!(e.contains("topic /odom, message logged at 7 ns"), "{e}");
     // A non-unit quaternion.
@@ -256,7 +308,11 @@ fn malformed_bags_give_errors_that_name_the_problem() {
     let e = read(
         "d.mcap",
         &[
-            ("/odom", ODOMETRY, vec![(9, encode_odometry(NS, &p).unwrap())]),
+            (
+                "/odom",
+                ODOMETRY,
+                vec![(9, encode_odometry(NS, &p).unwrap())],
+            ),
             ("/segments", SEGMENT_FRAME, vec![seg_msg(&f)]),
         ],
     );
@@ -270,7 +326,10 @@ fn malformed_bags_give_errors_that_name_the_problem() {
             ("/segments", SEGMENT_FRAME, vec![seg_msg(&f)]),
         ],
     );
-    assert!(e.contains("--odom-topic") && e.contains("/a/odom, /b/odom"), "{e}");
+    assert!(
+        e.contains("--odom-topic") && e.contains("/a/odom, /b/odom"),
+        "{e}"
+    );
     // A topic option that names a channel of another schema, or none.
     let bag = dir.path().join("e.mcap");
     let opts = BagInput {
@@ -278,7 +337,10 @@ fn malformed_bags_give_errors_that_name_the_problem() {
         ..BagInput::default()
     };
     let e = read_rosbag(&bag, &opts).unwrap_err().to_string();
-    assert!(e.contains("/segments") && e.contains("nav_msgs/msg/Odometry"), "{e}");
+    assert!(
+        e.contains("/segments") && e.contains("nav_msgs/msg/Odometry"),
+        "{e}"
+    );
     let opts = BagInput {
         odom_topic: Some("/nope".into()),
         ..BagInput::default()
@@ -305,7 +367,9 @@ fn an_opg_recording_is_told_apart() {
     };
     crate::recording::write_recording_file(&rec, &meta, frames(), &Default::default()).unwrap();
     assert!(is_opg_recording(&rec).unwrap());
-    let e = read_rosbag(&rec, &BagInput::default()).unwrap_err().to_string();
+    let e = read_rosbag(&rec, &BagInput::default())
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("opg recording"), "{e}");
     let info = bag_info(&rec).unwrap();
     assert!(info.opg_recording);
