@@ -980,6 +980,13 @@ pub fn read_rosbag(path: &Path, opts: &BagInput) -> Result<BagRecording, Recordi
             Pose3::from_isometry(&(world_from_base.to_isometry() * base_from_camera_iso));
         let structure_points_in_camera = match structure.remove(&part.stamp_ns) {
             None => Vec::new(),
+            // The only cloud channel, picked by schema, is another sensor's (a lidar): not
+            // structure. Named with --structure-topic, a cloud in another frame is an error.
+            Some((_, frame_id, _))
+                if frame_id != camera_frame && opts.structure_topic.is_none() =>
+            {
+                Vec::new()
+            }
             Some((slog, frame_id, points)) => {
                 if frame_id != camera_frame {
                     return Err(RecordingError::BagMessage {

@@ -129,8 +129,11 @@ fn bag_info_counts_topics_and_measures_the_odometry_path() {
     assert!(info.to_text().contains("path length"));
 }
 
-/// A bag with the given (topic, schema, messages (log time, bytes)).
-fn custom_bag(path: &Path, channels: &[(&str, &str, Vec<(u64, Vec<u8>)>)]) {
+/// A channel of a test bag: topic, schema, messages (log time, bytes).
+type TestChannel<'a> = (&'a str, &'a str, Vec<(u64, Vec<u8>)>);
+
+/// A bag with the given channels.
+fn custom_bag(path: &Path, channels: &[TestChannel<'_>]) {
     let mut w = mcap::WriteOptions::new()
         .profile("ros2")
         .create(std::io::BufWriter::new(
@@ -262,7 +265,7 @@ fn static_transforms_chain_to_the_camera() {
 fn malformed_bags_give_errors_that_name_the_problem() {
     let dir = tempfile::tempdir().unwrap();
     let f = frame(0, NS, 0.0, 0.0);
-    let read = |name: &str, channels: &[(&str, &str, Vec<(u64, Vec<u8>)>)]| {
+    let read = |name: &str, channels: &[TestChannel<'_>]| {
         let bag = dir.path().join(name);
         custom_bag(&bag, channels);
         read_rosbag(&bag, &BagInput::default())
@@ -374,4 +377,43 @@ fn an_opg_recording_is_told_apart() {
     let info = bag_info(&rec).unwrap();
     assert!(info.opg_recording);
     assert!(info.odometry.is_empty());
+}
+
+#[test]
+fn a_cloud_of_another_sensor_is_not_structure_unless_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("lidar.mcap");
+    let f = frame(0, NS, 0.0, 0.0);
+    // The same cloud, in a frame whose name has the camera frame's length.
+    let mut cloud = codec::encode_structure(&f).unwrap();
+    let at = cloud
+        .windows(14)
+        .position(|w| w == b"camera_optical")
+        .unwrap();
+    cloud[at..at + 14].copy_from_slice(b"lidar_frame_xx");
+    custom_bag(
+        &bag,
+        &[
+            ("/odom", ODOMETRY, vec![odom_msg(NS, 0.0, 0.0)]),
+            ("/segments", SEGMENT_FRAME, vec![seg_msg(&f)]),
+            ("/points", POINT_CLOUD2, vec![(NS, cloud)]),
+        ],
+    );
+    let opts = BagInput {
+        base_from_camera: Some(Pose3::IDENTITY),
+        ..BagInput::default()
+    };
+    let got = read_rosbag(&bag, &opts).unwrap();
+    assert_eq!(got.sources.structure_topic.as_deref(), Some("/points"));
+    assert_eq!(got.sources.frames_with_structure, 0);
+    assert!(got.frames[0].structure_points_in_camera.is_empty());
+    let named = BagInput {
+        structure_topic: Some("/points".into()),
+        ..opts
+    };
+    let e = read_rosbag(&bag, &named).unwrap_err().to_string();
+    assert!(
+        e.contains("topic /points") && e.contains("`lidar_frame_xx`"),
+        "{e}"
+    );
 }
