@@ -50,7 +50,8 @@ fn a_bag_of_the_recording_maps_to_the_recordings_map() {
     );
     // The camera pose is recomposed as odometry · (base_from_camera from /tf_static), which
     // rounds differently from the simulator's own product in the last bits (≤ 1e-15 m); the
-    // mapper's f32 points and voxel keys absorb that, so the maps agree to float precision.
+    // mapper's f32 points and voxel keys absorb that: on this fixture the maps are equal bit
+    // for bit (docs/ros.md), checked here with tolerances that allow for other rounding.
     assert_eq!(a.stats, b.stats);
     assert_eq!(a.frames, b.frames);
     assert_eq!(a.objects.len(), b.objects.len());
