@@ -207,7 +207,8 @@ def test_fields_decode_to_sane_values(node_bag: dict[str, Any]) -> None:
     assert all(s.messages_received >= 0 and s.messages_dropped == 0 for s in status)
     # The same last status through mcap-ros2-support.
     last = by_mcap["/opg/status"][-1]
-    assert (last.state, last.goal, list(last.route)) == (status[-1].state, status[-1].goal, list(status[-1].route))
+    mine = (status[-1].state, status[-1].goal, list(status[-1].route))
+    assert (last.state, last.goal, list(last.route)) == mine
     # The route is a path of navigation nodes in map, the current node `node N`.
     route = [m for _, m in msgs["/opg/route"]]
     assert route and all(r.header.frame_id == "map" and len(r.poses) >= 1 for r in route)
