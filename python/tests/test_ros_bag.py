@@ -281,3 +281,18 @@ def test_evo_turtlebot_bag_odometry_path_length(opg_bin: Path) -> None:
     assert (odom["frame_id"], odom["child_frame_id"]) == ("odom", "base_link")
     text = ok(run_opg(opg_bin, "ros", "bag-info", bag))
     assert f"path length {odom['path_length_m']:.3f} m" in text
+
+
+def test_opg_map_of_a_bag_without_segments_names_what_is_missing(
+    opg_bin: Path, tmp_path: Path
+) -> None:
+    bag = Path(os.environ.get("OPG_EVO_BAG", EVO_BAG_DEFAULT))
+    if not bag.exists():
+        if os.environ.get("OPG_REQUIRE_EVO") == "1":
+            pytest.fail(f"{bag} is missing")
+        pytest.skip(f"{bag} is missing")
+    p = run_opg(opg_bin, "map", bag, "-o", tmp_path / "x.fused")
+    assert p.returncode != 0
+    assert "no `opg_msgs/msg/SegmentFrame` channel" in p.stderr, p.stderr
+    assert "/odom (nav_msgs/msg/Odometry)" in p.stderr, p.stderr
+    assert not (tmp_path / "x.fused").exists()
