@@ -612,9 +612,18 @@ pub struct EvalArgs {
 /// `opg bench`.
 #[derive(Debug, Args)]
 pub struct BenchArgs {
-    /// Smaller workloads (for a smoke test; figures are not comparable to the targets).
+    /// Smaller workloads (for a smoke test; figures are not comparable to the targets). Leaves
+    /// out `localize` and `ros` unless `--only` names them.
     #[arg(long)]
     pub quick: bool,
+    /// Comma-separated subset: record, mapping, scene_graph, build, route, load, localize,
+    /// servo, ros (the ROS 2 node's latency over loopback DDS, in a loopback-only network
+    /// namespace: `opg bench` runs itself under `unshare -rn` for it).
+    #[arg(long, value_delimiter = ',')]
+    pub only: Vec<String>,
+    /// Detections messages the `ros` case measures (after its warm-up).
+    #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u64).range(1..))]
+    pub ros_messages: u64,
     #[command(flatten)]
     pub output: Output,
 }

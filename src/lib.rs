@@ -32,4 +32,6 @@ pub use opg_sim as sim;
 pub use opg_viz as viz;
 
 #[cfg(feature = "cli")]
+pub mod ros_bench;
+#[cfg(feature = "cli")]
 pub mod ros_sim;

@@ -401,12 +401,33 @@ fn eval(a: cli::EvalArgs) -> Result<()> {
 }
 
 fn bench(a: cli::BenchArgs) -> Result<()> {
+    use opg_eval::bench::{BenchCase, BenchOptions};
+    let opts = BenchOptions {
+        quick: a.quick,
+        only: a
+            .only
+            .iter()
+            .map(|c| BenchCase::parse(c))
+            .collect::<Result<_, _>>()?,
+    };
     let pb = progress_bar(a.output.json, "bench");
-    let report = opg_eval::bench::run(a.quick, &|done, total| {
+    let mut report = opg_eval::bench::run(&opts, &|done, total| {
         pb.set_length(total);
         pb.set_position(done);
     })?;
     pb.finish_and_clear();
+    if opts.wants(BenchCase::Ros) {
+        let exe = std::env::current_exe().context("finding this executable (the node)")?;
+        let ros = opg::ros_bench::RosBenchOptions::new(a.ros_messages, exe);
+        // Figures, not a test: a machine without `unshare -rn` reports why it has none.
+        match opg::ros_bench::run_isolated(&ros) {
+            Ok(r) => report.ros = Some(r),
+            Err(e @ opg::ros_bench::RosBenchError::NoNamespace(_)) => {
+                report.ros_skipped = Some(e.to_string());
+            }
+            Err(e) => return Err(e.into()),
+        }
+    }
     if a.output.json {
         return print_json(&report);
     }

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{json, opg, repo, run_ok};
+use common::{json, opg, repo, run_err, run_ok};
 use std::path::Path;
 
 #[test]
@@ -186,6 +186,13 @@ fn bench_quick_reports_the_record_figure() {
         v["localize"].is_null(),
         "the quick run leaves localisation out"
     );
+}
+
+#[test]
+fn bench_names_the_cases_when_only_names_an_unknown_one() {
+    let err = run_err(opg().args(["bench", "--only", "servo,nosuch"]));
+    assert!(err.contains("\"nosuch\""), "{err}");
+    assert!(err.contains("ros"), "the cases are listed: {err}");
 }
 
 #[test]

@@ -1,4 +1,5 @@
-//! The node and the simulated robot over DDS (issue 17, items 3 and 7), each test in its own
+//! The node and the simulated robot over DDS (issue 17, items 3 and 7), and the node's latency
+//! bench (item 6), each test in its own
 //! loopback-only network namespace (`unshare -rn`; shared/docs/ros.md's network rule): no DDS
 //! traffic leaves the machine.
 
@@ -126,4 +127,50 @@ fn dropped_duplicated_and_reordered_detections_still_arrive() {
     );
     assert_eq!(sim["state"], "arrived", "{sim}");
     assert_eq!(sim["success"], true, "{sim}");
+}
+
+/// Whether `unshare -rn` works here (the DDS tests need it; this one says so and skips).
+fn unshare_works() -> bool {
+    Command::new("unshare")
+        .args(["-rn", "true"])
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+#[test]
+fn the_latency_bench_answers_every_message_over_dds() {
+    if !unshare_works() {
+        eprintln!(
+            "skipped: `unshare -rn` is not available, and the latency bench's DDS participants \
+             run only in a loopback-only network namespace"
+        );
+        return;
+    }
+    let bin = env!("CARGO_BIN_EXE_opg");
+    let out = in_namespace(&format!("{bin} bench --only ros --ros-messages 200 --json"));
+    assert!(
+        out.status.success(),
+        "bench failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let r = &v["ros"];
+    assert_eq!(r["messages"], 200, "{r}");
+    assert_eq!(r["lost"], 0, "{r}");
+    assert_eq!(r["answered"], 200, "{r}");
+    assert_eq!(r["warmup"], 20, "{r}");
+    let (p50, p99, max) = (
+        r["p50_ms"].as_f64().unwrap(),
+        r["p99_ms"].as_f64().unwrap(),
+        r["max_ms"].as_f64().unwrap(),
+    );
+    assert!(
+        p50.is_finite() && p50 > 0.0 && p50 <= p99 && p99 <= max,
+        "{r}"
+    );
+    assert!(r["node_cpu_us_per_step"].as_f64().unwrap() > 0.0, "{r}");
+    assert!(r["core_step_us"].as_f64().unwrap() > 0.0, "{r}");
+    assert!(r["goals"].as_u64().unwrap() >= 1, "{r}");
+    assert_eq!(r["node_dropped"], 0, "{r}");
+    assert!(v["record"].is_null(), "--only ros runs only the ROS case");
 }

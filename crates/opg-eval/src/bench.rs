@@ -1,11 +1,154 @@
 //! `opg bench`: figures on the workloads of docs/evaluation.md ("Performance"). Each issue adds
-//! its part; today: recording a full apartment exploration, and mapping it.
+//! its part: recording, mapping, the scene-graph and graph builds, routing, loading,
+//! localisation, the servo step, and the ROS 2 node's latency ([`RosLatencyBench`], measured
+//! by `opg::ros_bench` over DDS: this crate only carries and prints its figures).
 
 use opg_core::recording::WriteOptions;
 use opg_sim::record::{RecordConfig, record_scene};
 use opg_sim::world::generate::{GenerateConfig, generate_apartment};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::time::Instant;
+
+/// One case of `opg bench` (`--only`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum BenchCase {
+    /// `record.*`.
+    Record,
+    /// `mapping.*`.
+    Mapping,
+    /// `scene_graph.*` (maps the apartment first, reported as `mapping.*` too).
+    SceneGraph,
+    /// `build.*` (maps the apartment first, reported as `mapping.*` too).
+    Build,
+    /// `route.*`.
+    Route,
+    /// `load.*`.
+    Load,
+    /// `localize.*`.
+    Localize,
+    /// `servo.*`.
+    Servo,
+    /// `ros.*`: the ROS 2 node's latency over loopback DDS (run by the `opg` crate, which has
+    /// both the simulator and the node; see [`RosLatencyBench`]).
+    Ros,
+}
+
+impl BenchCase {
+    /// Every case, in the table's order.
+    pub const ALL: [BenchCase; 9] = [
+        BenchCase::Record,
+        BenchCase::Mapping,
+        BenchCase::SceneGraph,
+        BenchCase::Build,
+        BenchCase::Route,
+        BenchCase::Load,
+        BenchCase::Localize,
+        BenchCase::Servo,
+        BenchCase::Ros,
+    ];
+
+    /// The case's name, as `--only` takes it and as the JSON key.
+    pub fn name(self) -> &'static str {
+        match self {
+            BenchCase::Record => "record",
+            BenchCase::Mapping => "mapping",
+            BenchCase::SceneGraph => "scene_graph",
+            BenchCase::Build => "build",
+            BenchCase::Route => "route",
+            BenchCase::Load => "load",
+            BenchCase::Localize => "localize",
+            BenchCase::Servo => "servo",
+            BenchCase::Ros => "ros",
+        }
+    }
+
+    /// The case named `name`.
+    ///
+    /// # Errors
+    /// An unknown name ([`BenchError::UnknownCase`] lists the known ones).
+    pub fn parse(name: &str) -> Result<BenchCase, BenchError> {
+        let name = name.trim();
+        BenchCase::ALL
+            .into_iter()
+            .find(|c| c.name() == name)
+            .ok_or_else(|| BenchError::UnknownCase(name.to_string()))
+    }
+}
+
+/// Which cases `opg bench` runs.
+#[derive(Clone, Debug, Default)]
+pub struct BenchOptions {
+    /// Smaller workloads (figures not comparable to the targets). Leaves out `localize` and
+    /// `ros` unless `only` names them.
+    pub quick: bool,
+    /// Only these cases (empty: all, less what `quick` leaves out).
+    pub only: Vec<BenchCase>,
+}
+
+impl BenchOptions {
+    /// Whether `case` runs.
+    pub fn wants(&self, case: BenchCase) -> bool {
+        if self.only.is_empty() {
+            !(self.quick && matches!(case, BenchCase::Localize | BenchCase::Ros))
+        } else {
+            self.only.contains(&case)
+        }
+    }
+}
+
+/// The ROS 2 node's latency (issue 17, item 6; docs/ros.md, "Latency"): a detections message
+/// published by a driver participant → the `cmd_vel` that answers it (matched by stamp),
+/// received by the driver, over loopback DDS; the node (`opg ros run`) is its own process.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RosLatencyBench {
+    /// Detections messages measured (answered + lost), after the warm-up.
+    pub messages: u64,
+    /// Messages sent first and not measured (discovery, caches, the first localisation).
+    pub warmup: u64,
+    /// Messages answered by their command within the reply timeout.
+    pub answered: u64,
+    /// Messages whose command did not come within `reply_timeout_ms` while the node drove.
+    pub lost: u64,
+    /// Messages sent just as a goal ended (the node does not answer once it has arrived or
+    /// given up): not measured; the driver sent the next goal.
+    pub unanswered_goal_ended: u64,
+    /// Goals sent (graph nodes, one after another as each ends).
+    pub goals: u64,
+    /// Median latency (ms, wall clock).
+    pub p50_ms: f64,
+    /// 99th percentile (ms).
+    pub p99_ms: f64,
+    /// Largest (ms).
+    pub max_ms: f64,
+    /// Mean (ms).
+    pub mean_ms: f64,
+    /// The target on p99 (docs/evaluation.md: ≤ 5 ms on 2 cores).
+    pub target_p99_ms: f64,
+    /// Whether p99 met the target on this machine (a figure, never a test).
+    pub meets_target: bool,
+    /// The node process's CPU time (user + system, all its threads: executor, DDS, watchdog)
+    /// per detections message over the measured window (µs).
+    pub node_cpu_us_per_step: f64,
+    /// The driver process's CPU time per message (simulator, sensing, the in-process core
+    /// below, its DDS participant), µs.
+    pub driver_cpu_us_per_step: f64,
+    /// `NodeCore::on_detections` alone, in-process on the same messages: median (µs).
+    pub core_step_us: f64,
+    /// … its 99th percentile (µs).
+    pub core_step_p99_us: f64,
+    /// … steps timed (those where the in-process core was driving).
+    pub core_steps: u64,
+    /// How long the driver waits for each command (ms).
+    pub reply_timeout_ms: f64,
+    /// Messages the node dropped as bad (its own count; 0 expected).
+    pub node_dropped: u64,
+    /// Wall time of the measured window (s).
+    pub wall_s: f64,
+    /// Cores available to the bench.
+    pub cores: usize,
+    /// How the figure was taken: processes, clock, network.
+    pub setup: String,
+}
 
 /// Figures of `opg world record` on a full apartment exploration.
 #[derive(Clone, Debug, Serialize)]
@@ -117,6 +260,11 @@ pub struct BenchReport {
     pub localize: Option<opg_retrieve::bench::LocalizeFigures>,
     /// One servo-law step (design.md §4.5).
     pub servo: Option<ServoBench>,
+    /// The ROS 2 node's latency over loopback DDS (filled in by `opg::ros_bench`).
+    pub ros: Option<RosLatencyBench>,
+    /// Why `ros` was not measured, when it was asked for and could not be.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ros_skipped: Option<String>,
 }
 
 /// Figures of the servo law.
@@ -139,6 +287,7 @@ impl BenchReport {
             && self.servo.is_none()
             && self.route.is_none()
             && self.load.is_none()
+            && self.ros.is_none()
     }
 
     /// A table.
@@ -256,6 +405,36 @@ impl BenchReport {
                 l.save_ms
             ));
         }
+        if let Some(r) = &self.ros {
+            s.push_str(&format!(
+                "{:<28} {:>12.3}  detections → cmd_vel over loopback DDS: {} messages after {} warm-up, node in its own process ({})\n",
+                "ros.p50_ms", r.p50_ms, r.messages, r.warmup, r.setup
+            ));
+            s.push_str(&format!(
+                "{:<28} {:>12.3}  target ≤ {} ms on 2 cores: {} (measured on {} cores)\n",
+                "ros.p99_ms",
+                r.p99_ms,
+                r.target_p99_ms,
+                if r.meets_target { "pass" } else { "FAIL" },
+                r.cores
+            ));
+            s.push_str(&format!(
+                "{:<28} {:>12.3}  mean {:.3} ms; {} lost (no reply in {:.0} ms), {} unanswered as a goal ended, {} goals\n",
+                "ros.max_ms",
+                r.max_ms,
+                r.mean_ms,
+                r.lost,
+                r.reply_timeout_ms,
+                r.unanswered_goal_ended,
+                r.goals
+            ));
+            s.push_str(&format!(
+                "{:<28} {:>12.1}  node process CPU (all threads) per message; NodeCore::on_detections alone {:.1} µs (p99 {:.1})\n",
+                "ros.node_cpu_us_per_step", r.node_cpu_us_per_step, r.core_step_us, r.core_step_p99_us
+            ));
+        } else if let Some(why) = &self.ros_skipped {
+            s.push_str(&format!("{:<28} {:>12}  {why}\n", "ros", "skipped"));
+        }
         s
     }
 }
@@ -266,59 +445,104 @@ pub enum BenchError {
     /// Making the workload failed.
     #[error("bench: {0}")]
     Workload(String),
+    /// `--only` named a case that does not exist.
+    #[error(
+        "bench: no case {0:?}; the cases are record, mapping, scene_graph, build, route, load, localize, servo, ros"
+    )]
+    UnknownCase(String),
 }
 
 /// The apartment the benchmarks use: 10 rooms, about 2 000 frames of exploration.
 pub const BENCH_SEED: u64 = 4;
 
-/// Runs every benchmark.
-pub fn run(quick: bool, progress: &(dyn Fn(u64, u64) + Sync)) -> Result<BenchReport, BenchError> {
-    let scene = generate_apartment(
-        BENCH_SEED,
-        &GenerateConfig {
-            rooms: Some(10),
-            ..Default::default()
-        },
-    )
-    .map_err(|e| BenchError::Workload(e.to_string()))?;
-    let dir =
-        tempfile::tempdir().map_err(|e| BenchError::Workload(format!("temporary folder: {e}")))?;
-    let path = dir.path().join("bench.mcap");
-    let cfg = RecordConfig {
-        max_frames: quick.then_some(200),
-        ..Default::default()
+/// Runs the cases of `opts` but `ros` (which the `opg` crate runs and adds: it needs the
+/// simulator and the node on DDS).
+///
+/// # Errors
+/// A workload that cannot be made.
+pub fn run(
+    opts: &BenchOptions,
+    progress: &(dyn Fn(u64, u64) + Sync),
+) -> Result<BenchReport, BenchError> {
+    let quick = opts.quick;
+    let want = |c| opts.wants(c);
+    let wants_map =
+        want(BenchCase::Mapping) || want(BenchCase::SceneGraph) || want(BenchCase::Build);
+    let scene = if want(BenchCase::Record) || wants_map {
+        Some(
+            generate_apartment(
+                BENCH_SEED,
+                &GenerateConfig {
+                    rooms: Some(10),
+                    ..Default::default()
+                },
+            )
+            .map_err(|e| BenchError::Workload(e.to_string()))?,
+        )
+    } else {
+        None
     };
-    let t0 = Instant::now();
-    let out = record_scene(&scene, &cfg, &path, &WriteOptions::default(), progress)
-        .map_err(|e| BenchError::Workload(e.to_string()))?;
-    let s = t0.elapsed().as_secs_f64();
-    let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
-    let (mapping, map) = bench_mapping(&scene, quick)?;
-    Ok(BenchReport {
-        cores: std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1),
-        threads: rayon::current_num_threads(),
-        quick,
-        record: Some(RecordBench {
+    let record = if let Some(scene) = scene.as_ref().filter(|_| want(BenchCase::Record)) {
+        let dir = tempfile::tempdir()
+            .map_err(|e| BenchError::Workload(format!("temporary folder: {e}")))?;
+        let path = dir.path().join("bench.mcap");
+        let cfg = RecordConfig {
+            max_frames: quick.then_some(200),
+            ..Default::default()
+        };
+        let t0 = Instant::now();
+        let out = record_scene(scene, &cfg, &path, &WriteOptions::default(), progress)
+            .map_err(|e| BenchError::Workload(e.to_string()))?;
+        let s = t0.elapsed().as_secs_f64();
+        let bytes = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+        Some(RecordBench {
             apartment_s: s,
             frames: out.summary.frames,
             frames_per_s: out.summary.frames as f64 / s,
             segments: out.summary.segments,
             points: out.summary.points,
             file_mb: bytes as f64 / 1e6,
-        }),
-        mapping: Some(mapping),
-        route: Some(bench_route(quick)?),
-        load: Some(bench_load(quick)?),
-        scene_graph: Some(bench_scene_graph(&map)?),
-        build: Some(bench_build(&map, quick)?),
+        })
+    } else {
+        None
+    };
+    // The scene-graph and build figures time the builds on the mapping bench's map.
+    let mapped = match &scene {
+        Some(scene) if wants_map => Some(bench_mapping(scene, quick)?),
+        _ => None,
+    };
+    let map = mapped.as_ref().map(|(_, m)| m);
+    Ok(BenchReport {
+        cores: std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1),
+        threads: rayon::current_num_threads(),
+        quick,
+        record,
+        route: want(BenchCase::Route)
+            .then(|| bench_route(quick))
+            .transpose()?,
+        load: want(BenchCase::Load)
+            .then(|| bench_load(quick))
+            .transpose()?,
+        scene_graph: match map {
+            Some(m) if want(BenchCase::SceneGraph) => Some(bench_scene_graph(m)?),
+            _ => None,
+        },
+        build: match map {
+            Some(m) if want(BenchCase::Build) => Some(bench_build(m, quick)?),
+            _ => None,
+        },
+        mapping: mapped.map(|(f, _)| f),
         // Building 100 000 synthetic descriptors takes seconds: left out of the quick run.
-        localize: (!quick).then(|| opg_retrieve::bench::localize_figures(BENCH_SEED)),
-        servo: Some(ServoBench {
+        localize: want(BenchCase::Localize)
+            .then(|| opg_retrieve::bench::localize_figures(BENCH_SEED)),
+        servo: want(BenchCase::Servo).then(|| ServoBench {
             step_us: opg_servo::bench::step_us(),
             keypoints: opg_servo::bench::KEYPOINTS,
         }),
+        ros: None,
+        ros_skipped: None,
     })
 }
 
