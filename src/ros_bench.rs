@@ -228,6 +228,13 @@ fn cpu_s(pid: &str, ticks_per_s: f64) -> Option<f64> {
     Some(ticks / ticks_per_s)
 }
 
+/// The 1-minute load average (`/proc/loadavg`).
+fn load_average() -> Option<f64> {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse().ok())
+}
+
 /// Clock ticks per second of `/proc/PID/stat` (`getconf CLK_TCK`; Linux's USER_HZ is 100).
 fn clock_ticks() -> f64 {
     Command::new("getconf")
@@ -413,6 +420,7 @@ pub fn run(opts: &RosBenchOptions) -> Result<RosLatencyBench, RosBenchError> {
     let mut core_us: Vec<f64> = Vec::with_capacity(opts.messages as usize);
     let (mut lost, mut ended, mut goals, mut window_steps) = (0u64, 0u64, 0u64, 0u64);
     let mut window: Option<(Instant, f64, f64)> = None;
+    let (mut load_start, mut detections) = (None, 0u64);
     let self_pid = std::process::id().to_string();
 
     let result: Result<(), RosBenchError> = smol::block_on(ex.run(async {
@@ -519,6 +527,7 @@ pub fn run(opts: &RosBenchOptions) -> Result<RosLatencyBench, RosBenchError> {
                 let node_cpu = cpu_s(&pid, ticks).unwrap_or(f64::NAN);
                 let self_cpu = cpu_s(&self_pid, ticks).unwrap_or(f64::NAN);
                 window = Some((Instant::now(), node_cpu, self_cpu));
+                load_start = load_average();
             }
             clock(now_ns);
             let odom = odom_msg(robot.odometry(), now_ns);
@@ -585,6 +594,7 @@ pub fn run(opts: &RosBenchOptions) -> Result<RosLatencyBench, RosBenchError> {
             }
             if measured {
                 window_steps += 1;
+                detections += det.detections.len() as u64;
             }
             // The core alone on the same messages, as the node takes them (the clock first).
             let _ = shadow.on_tick(now_ns, 0);
@@ -643,6 +653,8 @@ pub fn run(opts: &RosBenchOptions) -> Result<RosLatencyBench, RosBenchError> {
             .and_then(|s| s["dropped"].as_u64())
             .unwrap_or(0),
         wall_s: (end - t_start).as_secs_f64(),
+        detections_per_message: detections as f64 / steps,
+        load_average: load_start.zip(load_average()).map(|(a, b)| [a, b]),
         cores: std::thread::available_parallelism()
             .map(|n| n.get())
             .unwrap_or(1),

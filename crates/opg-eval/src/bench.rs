@@ -144,6 +144,11 @@ pub struct RosLatencyBench {
     pub node_dropped: u64,
     /// Wall time of the measured window (s).
     pub wall_s: f64,
+    /// Mean detections per message (each with a feature of the graph's dimension).
+    pub detections_per_message: f64,
+    /// The machine's 1-minute load average when the window began and ended
+    /// (`/proc/loadavg`; `None` where unreadable): other work on the cores shows in the tail.
+    pub load_average: Option<[f64; 2]>,
     /// Cores available to the bench.
     pub cores: usize,
     /// How the figure was taken: processes, clock, network.
@@ -411,12 +416,16 @@ impl BenchReport {
                 "ros.p50_ms", r.p50_ms, r.messages, r.warmup, r.setup
             ));
             s.push_str(&format!(
-                "{:<28} {:>12.3}  target ≤ {} ms on 2 cores: {} (measured on {} cores)\n",
+                "{:<28} {:>12.3}  target ≤ {} ms on 2 cores: {} (measured on {} cores{}; {:.1} detections per message)\n",
                 "ros.p99_ms",
                 r.p99_ms,
                 r.target_p99_ms,
                 if r.meets_target { "pass" } else { "FAIL" },
-                r.cores
+                r.cores,
+                r.load_average
+                    .map(|[a, b]| format!(", load average {a:.1} → {b:.1}"))
+                    .unwrap_or_default(),
+                r.detections_per_message
             ));
             s.push_str(&format!(
                 "{:<28} {:>12.3}  mean {:.3} ms; {} lost (no reply in {:.0} ms), {} unanswered as a goal ended, {} goals\n",
