@@ -174,3 +174,27 @@ fn the_latency_bench_answers_every_message_over_dds() {
     assert_eq!(r["node_dropped"], 0, "{r}");
     assert!(v["record"].is_null(), "--only ros runs only the ROS case");
 }
+
+#[test]
+fn the_latency_bench_runs_itself_in_a_loopback_only_namespace() {
+    // Started outside a namespace: the bench must not start DDS here but run itself again
+    // under `unshare -rn` (or, without it, say why it measured nothing).
+    let v = common::json(&common::run_ok(common::opg().args([
+        "bench",
+        "--only",
+        "ros",
+        "--ros-messages",
+        "50",
+        "--json",
+    ])));
+    if !unshare_works() {
+        assert!(v["ros"].is_null(), "{v}");
+        assert!(
+            v["ros_skipped"].as_str().unwrap().contains("unshare"),
+            "{v}"
+        );
+        return;
+    }
+    assert_eq!(v["ros"]["messages"], 50, "{v}");
+    assert_eq!(v["ros"]["lost"], 0, "{v}");
+}
