@@ -19,13 +19,13 @@
 //! under `unshare -rn` (and never starts a participant out here). Inside, the participants are
 //! restricted to 127.0.0.1 as well.
 
+use crate::ros_sim::{odom_msg, terminal};
 use opg_core::geometry::Pose2;
 use opg_eval::bench::RosLatencyBench;
 use opg_ros::NodeCore;
 use opg_ros::dds::{self, DdsError};
 use opg_ros::msg::{
-    Clock, Header, NavStatus, Odometry, PanoramicDetections, Pose, PoseWithCovariance, Time,
-    TwistStamped, TwistWithCovariance, UInt32,
+    Clock, NavStatus, Odometry, PanoramicDetections, Pose, Time, TwistStamped, UInt32,
 };
 use opg_servo::Twist;
 use opg_sim::nav::{NavError, NavWorld, SimNav, mix_seed};
@@ -301,22 +301,6 @@ impl Drop for NodeProcess {
     }
 }
 
-fn odom_msg(p: Pose2, stamp_ns: i64) -> Odometry {
-    Odometry {
-        header: Header::at(stamp_ns, "odom"),
-        child_frame_id: "base_link".into(),
-        pose: PoseWithCovariance {
-            pose: Pose::planar(p.x_m, p.y_m, p.yaw_rad),
-            covariance: [0.0; 36],
-        },
-        twist: TwistWithCovariance::default(),
-    }
-}
-
-fn terminal(state: &str) -> bool {
-    matches!(state, "arrived" | "gave_up" | "stopped")
-}
-
 /// The `q` quantile (0..=1) of sorted `v` (nearest rank).
 fn quantile(v: &[f64], q: f64) -> f64 {
     if v.is_empty() {
@@ -588,9 +572,16 @@ pub fn run(opts: &RosBenchOptions) -> Result<RosLatencyBench, RosBenchError> {
                     }
                 }
                 Answer::GoalEnded => ended += 1,
-                // Counted in the window only, as the latencies are.
-                Answer::Lost if measured => lost += 1,
-                Answer::Lost => {}
+                Answer::Lost => {
+                    // A node that has died would make every message wait out the timeout.
+                    if let Some(why) = node_proc.exited() {
+                        return Err(RosBenchError::Node(why));
+                    }
+                    // Counted in the window only, as the latencies are.
+                    if measured {
+                        lost += 1;
+                    }
+                }
             }
             if measured {
                 window_steps += 1;

@@ -137,7 +137,8 @@ pub enum RosSimError {
     NoNode(Duration),
 }
 
-fn odom_msg(p: Pose2, stamp_ns: i64) -> Odometry {
+/// Odometry at `p` (odom frame) stamped `stamp_ns` (also the latency bench's).
+pub(crate) fn odom_msg(p: Pose2, stamp_ns: i64) -> Odometry {
     Odometry {
         header: Header::at(stamp_ns, "odom"),
         child_frame_id: "base_link".into(),
@@ -149,7 +150,8 @@ fn odom_msg(p: Pose2, stamp_ns: i64) -> Odometry {
     }
 }
 
-fn terminal(state: &str) -> bool {
+/// Whether the node's `state` ends a goal.
+pub(crate) fn terminal(state: &str) -> bool {
     matches!(state, "arrived" | "gave_up" | "stopped")
 }
 
