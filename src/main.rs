@@ -460,7 +460,7 @@ fn eval(a: cli::EvalArgs) -> Result<()> {
         None => None,
         Some(0) => bail!("--over-dds 0: give the number of E2 episodes to drive over DDS (≥ 1)"),
         Some(k) => {
-            if !a.loopback_only && !in_loopback_namespace() {
+            if !a.loopback_only && !opg_ros::dds::in_loopback_namespace() {
                 return rerun_in_loopback_namespace("--over-dds");
             }
             if !only.is_empty() && !only.iter().any(|k| k == "E2") {
@@ -470,6 +470,7 @@ fn eval(a: cli::EvalArgs) -> Result<()> {
                 std::sync::Arc::new(opg::ros_sim::DdsEpisodeDriver {
                     loopback_only: a.loopback_only,
                     first_domain: 100,
+                    progress: !a.output.json,
                 });
             Some((driver, k))
         }
@@ -1247,18 +1248,6 @@ fn ros_sim(a: cli::RosSimArgs) -> Result<()> {
         );
     }
     Ok(())
-}
-
-/// Whether this process's network namespace has no interface but loopback (`/proc/self/net/dev`
-/// is the process's own namespace's list; `/sys/class/net` is the mounting one's).
-fn in_loopback_namespace() -> bool {
-    let Ok(dev) = std::fs::read_to_string("/proc/self/net/dev") else {
-        return false;
-    };
-    dev.lines()
-        .skip(2)
-        .filter_map(|l| l.split(':').next())
-        .all(|name| name.trim() == "lo")
 }
 
 /// DDS never leaves the machine (docs/ros.md, the network rule): runs this same command again

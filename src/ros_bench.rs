@@ -113,21 +113,6 @@ fn workload<E: std::fmt::Display>(what: &'static str) -> impl FnOnce(E) -> RosBe
     move |e| RosBenchError::Workload(format!("{what}: {e}"))
 }
 
-/// Whether this process's network namespace has only loopback (`/proc/self/net/dev` lists
-/// only `lo`): DDS may run here.
-pub fn in_loopback_namespace() -> bool {
-    std::fs::read_to_string("/proc/self/net/dev").is_ok_and(|s| only_loopback(&s))
-}
-
-/// Whether a `/proc/net/dev` listing names no interface but `lo`.
-fn only_loopback(net_dev: &str) -> bool {
-    let mut names = net_dev
-        .lines()
-        .filter_map(|l| l.split_once(':').map(|(name, _)| name.trim()))
-        .peekable();
-    names.peek().is_some() && names.all(|n| n == "lo")
-}
-
 /// The latency figures, measured in a loopback-only network namespace: here when this process
 /// is in one, else by this executable run again as `opg bench --only ros --json` under
 /// `unshare -rn` (its `ros` figures are returned).
@@ -135,7 +120,7 @@ fn only_loopback(net_dev: &str) -> bool {
 /// # Errors
 /// No namespace can be made, or the bench fails.
 pub fn run_isolated(opts: &RosBenchOptions) -> Result<RosLatencyBench, RosBenchError> {
-    if in_loopback_namespace() {
+    if opg_ros::dds::in_loopback_namespace() {
         return run(opts);
     }
     if std::env::var_os(NAMESPACE_ENV).is_some() {
@@ -327,7 +312,7 @@ enum Answer {
 /// Not in a loopback-only namespace, the workload cannot be made, the node does not start
 /// or answer.
 pub fn run(opts: &RosBenchOptions) -> Result<RosLatencyBench, RosBenchError> {
-    if !in_loopback_namespace() {
+    if !opg_ros::dds::in_loopback_namespace() {
         return Err(RosBenchError::NoNamespace(
             "this process is not in one (use run_isolated)".into(),
         ));
@@ -658,18 +643,6 @@ pub fn run(opts: &RosBenchOptions) -> Result<RosLatencyBench, RosBenchError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn a_namespace_with_only_lo_is_told_from_one_with_more() {
-        let head = "Inter-|   Receive\n face |bytes    packets\n";
-        assert!(only_loopback(&format!(
-            "{head}    lo:       0       0    0    0\n"
-        )));
-        assert!(!only_loopback(&format!(
-            "{head}    lo: 0 0\n  eth0: 10 2\n"
-        )));
-        assert!(!only_loopback(head), "no interface at all is not loopback");
-    }
 
     #[test]
     fn quantiles_are_nearest_rank() {

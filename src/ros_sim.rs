@@ -480,6 +480,7 @@ async fn session(
                     Duration::from_millis(2)
                 };
             let mut node_gone = false;
+            let mut node_left = false;
             loop {
                 let left = deadline.saturating_duration_since(Instant::now());
                 let tick = smol::Timer::after(left);
@@ -506,11 +507,25 @@ async fn session(
                     _ = futures::FutureExt::fuse(tick) => {
                         if expect.is_some() {
                             report.missed_replies += 1;
+                            // No reader of the detections left: the node is gone (its end
+                            // may not have reached us).
+                            node_left = link.det_pub.get_subscription_count(&link.node) == 0;
                         }
                         break;
                     },
                 }
                 if answered || node_gone || terminal(&report.state) {
+                    break;
+                }
+            }
+            if node_left {
+                if opts.resend_goal {
+                    node_gone = true;
+                } else {
+                    if !terminal(&report.state) {
+                        report.state = "node_lost".into();
+                    }
+                    report.reason = "the node left: no reader of the detections".into();
                     break;
                 }
             }
@@ -568,6 +583,8 @@ pub struct DdsEpisodeDriver {
     pub loopback_only: bool,
     /// Episode `i` runs on domain `first_domain + i % 100`.
     pub first_domain: u16,
+    /// A line on stderr per episode.
+    pub progress: bool,
 }
 
 impl opg_eval::e2_loops::EpisodeDriver for DdsEpisodeDriver {
@@ -627,8 +644,23 @@ impl opg_eval::e2_loops::EpisodeDriver for DdsEpisodeDriver {
             max_time_s: 600.0,
             ..RosSimOptions::default()
         };
+        let t0 = Instant::now();
         let report = run(&sim, &opts);
         stop.store(true, Ordering::Relaxed);
+        if self.progress
+            && let Ok(r) = &report
+        {
+            eprintln!(
+                "E2 over DDS, episode {}: {} target {} — {} after {:.1} s simulated ({:.1} s wall, {} replies missed)",
+                ep.index,
+                ep.scene_name,
+                ep.target,
+                r.state,
+                r.time_s,
+                t0.elapsed().as_secs_f64(),
+                r.missed_replies
+            );
+        }
         let node = node.join();
         let report = report.map_err(|e| e.to_string())?;
         node.map_err(|_| "the node's thread panicked".to_owned())?

@@ -1,5 +1,6 @@
 //! `opg eval` end to end (issue 8): E2 object navigation and E6 ablations on the fixture
-//! apartment, the report's files, and the same report.json at one and two threads.
+//! apartment, the report's files, and the same report.json at one and two threads; E2's
+//! episodes over DDS beside their in-process drives (issue 17).
 
 mod common;
 use common::{opg, repo, run_ok};
@@ -76,4 +77,45 @@ fn e2_and_e6_on_the_fixture_give_the_same_report_at_one_and_two_threads() {
         .expect("an E2 map");
     let bytes = std::fs::read(png.path()).unwrap();
     assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+}
+
+#[test]
+fn e2_episodes_over_dds_succeed_as_they_do_in_process() {
+    // Issue 17, item 3: the node and the simulated robot over DDS (the command re-runs itself
+    // in a loopback-only network namespace), on 6 of the fixture's 50 E2 episodes, the same
+    // seeds as in process.
+    let v = common::json(&run_ok(
+        opg()
+            .args([
+                "eval",
+                "--only",
+                "E2",
+                "--over-dds",
+                "6",
+                "--json",
+                "--scenes",
+            ])
+            .arg(repo("crates/opg-sim/data/apartment.scene.json")),
+    ));
+    let c = &v["E2"]["over_dds"];
+    assert_eq!(c["episodes"], 6, "{c}");
+    let eps = c["per_episode"].as_array().unwrap();
+    assert_eq!(eps.len(), 6);
+    // Evenly spaced: every target of the five is driven.
+    let targets: std::collections::BTreeSet<u64> =
+        eps.iter().map(|e| e["target"].as_u64().unwrap()).collect();
+    assert_eq!(targets.len(), 5, "{c}");
+    for e in eps {
+        assert!(
+            e["driven"]["driven_m"].as_f64().unwrap() > 0.5,
+            "never drove: {e}"
+        );
+        assert!(e["driven"]["time_s"].as_f64().unwrap() > 1.0, "{e}");
+    }
+    let diff = c["difference_points"].as_f64().unwrap();
+    assert!(
+        diff.abs() <= 2.0,
+        "over DDS {diff:+} points from in process: {c}"
+    );
+    assert_eq!(c["agree"], 6, "{c}");
 }

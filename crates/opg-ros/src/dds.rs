@@ -165,8 +165,38 @@ pub fn wall_ns() -> i64 {
         .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX))
 }
 
+/// Whether this process's network namespace has only loopback (`/proc/self/net/dev` lists
+/// only `lo`): DDS may run here.
+pub fn in_loopback_namespace() -> bool {
+    std::fs::read_to_string("/proc/self/net/dev").is_ok_and(|s| only_loopback(&s))
+}
+
+/// Whether a `/proc/net/dev` listing names no interface but `lo`.
+fn only_loopback(net_dev: &str) -> bool {
+    let mut names = net_dev
+        .lines()
+        .filter_map(|l| l.split_once(':').map(|(name, _)| name.trim()))
+        .peekable();
+    names.peek().is_some() && names.all(|n| n == "lo")
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_namespace_with_only_lo_is_told_from_one_with_more() {
+        let head = "Inter-|   Receive\n face |bytes    packets\n";
+        assert!(super::only_loopback(&format!(
+            "{head}    lo:       0       0    0    0\n"
+        )));
+        assert!(!super::only_loopback(&format!(
+            "{head}    lo: 0 0\n  eth0: 10 2\n"
+        )));
+        assert!(
+            !super::only_loopback(head),
+            "no interface at all is not loopback"
+        );
+    }
+
     use super::*;
 
     /// The DDS topic ros2-client makes of `name` for a node in `namespace`.

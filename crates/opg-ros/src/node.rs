@@ -271,6 +271,14 @@ pub fn run(mut core: NodeCore, opts: &RunOptions) -> Result<RunSummary, NodeErro
                 m = det.select_next_some() => match m {
                     Ok((m, _)) => {
                         let mut out = catch_up(&mut sim_now, &mut core);
+                        // Odometry sent before these detections may still wait (another
+                        // topic; `select!` picks among ready streams at random): take it
+                        // first, so that the step dead-reckons with it.
+                        while let Ok(Some((o, _))) = odom_sub.take() {
+                            let n = now(sim_now);
+                            outs.record(6, o.header.stamp.to_nanos().unwrap_or(n), &o);
+                            out.extend(core.on_odom(&o, n));
+                        }
                         let n = now(sim_now);
                         let rec = m.header.stamp.to_nanos().unwrap_or(n);
                         outs.record(5, rec, &m);
@@ -348,6 +356,9 @@ pub fn run(mut core: NodeCore, opts: &RunOptions) -> Result<RunSummary, NodeErro
         let n = now(sim_now);
         let last = core.shutdown(n);
         outs.publish(last);
+        // The last command and status are reliable: give DDS a moment to deliver (and
+        // repeat) them before the participant goes, or a peer may never hear the end.
+        smol::Timer::after(Duration::from_millis(200)).await;
     };
     smol::block_on(ex.run(run));
     let mut summary = RunSummary {
