@@ -185,19 +185,51 @@ enum Step {
     End,
 }
 
-impl<R: Read> RecordingReader<R> {
-    /// Starts reading `source` (named `file` in errors) and reads up to the metadata record.
-    pub fn with_file_name(source: R, file: String) -> Result<Self, RecordingError> {
-        let options = LinearReaderOptions::default()
+/// The MCAP reader both opg recordings and rosbag2 files are read with: every CRC checked, no
+/// bytes after the end magic, records at most [`MAX_RECORD_BYTES`].
+pub(super) fn linear_reader() -> LinearReader {
+    LinearReader::new_with_options(
+        LinearReaderOptions::default()
             .with_prevalidate_chunk_crcs(true)
             .with_validate_data_section_crc(true)
             .with_validate_summary_section_crc(true)
             .with_check_finishes_after_end_magic(true)
-            .with_record_length_limit(MAX_RECORD_BYTES);
+            .with_record_length_limit(MAX_RECORD_BYTES),
+    )
+}
+
+/// Answers `linear`'s request for `need` bytes from `source` (named `file` in errors); returns
+/// how many were read (0 at the end of the file).
+pub(super) fn read_into(
+    linear: &mut LinearReader,
+    need: usize,
+    source: &mut impl Read,
+    file: &str,
+) -> Result<usize, RecordingError> {
+    let buf = linear.insert(need);
+    let n = loop {
+        match source.read(buf) {
+            Ok(n) => break n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(source) => {
+                return Err(RecordingError::Io {
+                    path: std::path::PathBuf::from(file),
+                    source,
+                });
+            }
+        }
+    };
+    linear.notify_read(n);
+    Ok(n)
+}
+
+impl<R: Read> RecordingReader<R> {
+    /// Starts reading `source` (named `file` in errors) and reads up to the metadata record.
+    pub fn with_file_name(source: R, file: String) -> Result<Self, RecordingError> {
         let mut r = RecordingReader {
             source,
             file,
-            linear: LinearReader::new_with_options(options),
+            linear: linear_reader(),
             consumed: 0,
             meta: None,
             schemas: BTreeMap::new(),
@@ -306,21 +338,7 @@ impl<R: Read> RecordingReader<R> {
             };
             let (opcode, data) = match event {
                 LinearReadEvent::ReadRequest(need) => {
-                    let buf = linear.insert(need);
-                    let n = loop {
-                        match source.read(buf) {
-                            Ok(n) => break n,
-                            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                            Err(source) => {
-                                return Err(RecordingError::Io {
-                                    path: std::path::PathBuf::from(file.as_str()),
-                                    source,
-                                });
-                            }
-                        }
-                    };
-                    linear.notify_read(n);
-                    *consumed += n as u64;
+                    *consumed += read_into(linear, need, source, file)? as u64;
                     continue;
                 }
                 LinearReadEvent::Record { opcode, data } => (opcode, data),

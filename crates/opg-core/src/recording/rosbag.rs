@@ -27,14 +27,14 @@ use std::io::Read;
 use std::path::Path;
 
 use mcap::records::Record;
-use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use mcap::sans_io::LinearReadEvent;
 use nalgebra::{Isometry3, Translation3};
 use serde::{Deserialize, Serialize};
 
 use super::cdr::{CdrError, CdrReader, CdrWriter};
 use super::codec::{self, DetectionsPart, SegmentFramePart};
 use super::error::RecordingError;
-use super::read::MAX_RECORD_BYTES;
+use super::read::{linear_reader, read_into};
 use super::schema::*;
 use super::{Frame, Pose3, RecordingMeta};
 
@@ -288,13 +288,7 @@ impl Scanner {
         mut source: impl Read,
         on_message: &mut dyn FnMut(&Scanner, Message<'_>) -> Result<bool, RecordingError>,
     ) -> Result<(), RecordingError> {
-        let options = LinearReaderOptions::default()
-            .with_prevalidate_chunk_crcs(true)
-            .with_validate_data_section_crc(true)
-            .with_validate_summary_section_crc(true)
-            .with_check_finishes_after_end_magic(true)
-            .with_record_length_limit(MAX_RECORD_BYTES);
-        let mut linear = LinearReader::new_with_options(options);
+        let mut linear = linear_reader();
         let mut consumed = 0u64;
         let file = self.file.clone();
         let mcap_err = |consumed: u64, source: mcap::McapError| RecordingError::Mcap {
@@ -310,21 +304,7 @@ impl Scanner {
             };
             let (opcode, data) = match event {
                 LinearReadEvent::ReadRequest(need) => {
-                    let buf = linear.insert(need);
-                    let n = loop {
-                        match source.read(buf) {
-                            Ok(n) => break n,
-                            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                            Err(source) => {
-                                return Err(RecordingError::Io {
-                                    path: std::path::PathBuf::from(self.file.as_str()),
-                                    source,
-                                });
-                            }
-                        }
-                    };
-                    linear.notify_read(n);
-                    consumed += n as u64;
+                    consumed += read_into(&mut linear, need, &mut source, &file)? as u64;
                     continue;
                 }
                 LinearReadEvent::Record { opcode, data } => (opcode, data),
