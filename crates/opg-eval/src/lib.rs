@@ -351,6 +351,19 @@ pub enum EvalError {
     },
 }
 
+/// A scene file's name in the report, `file:` and its file name (`file:apartment.scene.json`).
+///
+/// The name seeds the scene's draws (targets, starts: [`graphs::name_seed`]), so it must not
+/// hold the directory: the same file gives the same report from any checkout or working
+/// directory.
+pub fn scene_file_name(path: &std::path::Path) -> String {
+    let file = path.file_name().map_or_else(
+        || path.display().to_string(),
+        |f| f.to_string_lossy().into_owned(),
+    );
+    format!("file:{file}")
+}
+
 /// The default scenes: the fixture, 5 generated apartments and the imported ProcTHOR house.
 pub fn default_scenes() -> Result<Vec<(String, Scene)>, EvalError> {
     let sim = |scene: &str, e: &dyn std::fmt::Display| EvalError::Simulation {
@@ -573,10 +586,20 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
     let scenes: Vec<(String, Scene)> = if opts.scenes.is_empty() {
         default_scenes()?
     } else {
-        let mut v = Vec::new();
+        let mut v: Vec<(String, Scene)> = Vec::new();
         for p in &opts.scenes {
             let s = Scene::load(p)?;
-            v.push((p.display().to_string(), s));
+            let name = scene_file_name(p);
+            if v.iter().any(|(n, _)| *n == name) {
+                return Err(EvalError::Simulation {
+                    scene: name.clone(),
+                    message: format!(
+                        "two scene files are named {name:?} ({}): a scene's draws are seeded by its name, so rename one",
+                        p.display()
+                    ),
+                });
+            }
+            v.push((name, s));
         }
         v
     };
