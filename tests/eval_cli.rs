@@ -32,7 +32,8 @@ fn e2_and_e6_on_the_fixture_give_the_same_report_at_one_and_two_threads() {
     assert_eq!(e2["episodes"], 50);
     let (spl, success) = (e2["spl"].as_f64().unwrap(), e2["success"].as_f64().unwrap());
     // SPL weighs each success by at most 1, so it cannot exceed the success rate. Measured
-    // 0.466 / 0.640 on this scene (seed 0).
+    // 0.572 / 0.740 on this scene (seed 0; its draws are seeded by the name
+    // `file:apartment.scene.json`).
     assert!(spl > 0.2 && spl <= success, "{e2}");
     // The final approach can only help: the same drives stopped at the goal node succeed less.
     assert!(e2["success_at_node"].as_f64().unwrap() <= success, "{e2}");

@@ -15,6 +15,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use opg_core::mapping::{MapperConfig, OverlapNorm};
+use opg_eval::figure::{Covered, f3};
 use opg_eval::mapping_score::score_mapping;
 use opg_sim::truth::read_sim_recording;
 use opg_sim::world::Scene;
@@ -49,7 +50,7 @@ fn main() -> Result<()> {
     if files.is_empty() || files.len() % 2 != 0 {
         bail!("usage: map_quality SCENE.scene.json REC.mcap [SCENE REC ...] [options]");
     }
-    let (mut sum_p, mut sum_r) = (0.0, 0.0);
+    let (mut ps, mut rs) = (Vec::new(), Vec::new());
     for pair in files.chunks(2) {
         let scene = Scene::load(pair[0].as_ref())?;
         let rec = read_sim_recording(pair[1].as_ref())?;
@@ -66,10 +67,10 @@ fn main() -> Result<()> {
             cfg.min_detections as usize,
             0.5,
         );
-        sum_p += score.precision;
-        sum_r += score.recall;
+        ps.push(score.precision);
+        rs.push(score.recall);
         println!(
-            "{}: frames {} segments {} ({:.0} seg/s) | truth {} fused {} matched {} | P {:.3} R {:.3} (world frame P {:.3} R {:.3}) | merges {} post {} rejected {} dropped {}",
+            "{}: frames {} segments {} ({:.0} seg/s) | truth {} fused {} matched {} | P {} R {} (world frame P {} R {}) | merges {} post {} rejected {} dropped {}",
             pair[1],
             frames.len(),
             segments,
@@ -77,10 +78,10 @@ fn main() -> Result<()> {
             score.truth,
             score.predicted,
             score.matched,
-            score.precision,
-            score.recall,
-            score.precision_world,
-            score.recall_world,
+            f3(score.precision),
+            f3(score.recall),
+            f3(score.precision_world),
+            f3(score.recall_world),
             map.stats.merges,
             map.stats.post_merges,
             map.stats.segments_rejected,
@@ -91,7 +92,14 @@ fn main() -> Result<()> {
             println!("  unmatched fused labels: {:?}", score.spurious);
         }
     }
-    let k = (files.len() / 2) as f64;
-    println!("mean P {:.3} mean R {:.3}", sum_p / k, sum_r / k);
+    let (p, r) = (Covered::over(ps), Covered::over(rs));
+    println!(
+        "mean P {} mean R {} (over {} and {} of {} recordings)",
+        f3(p.mean),
+        f3(r.mean),
+        p.scenes,
+        r.scenes,
+        p.of
+    );
     Ok(())
 }

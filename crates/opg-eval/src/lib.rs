@@ -21,6 +21,7 @@ pub mod e3_retrieval;
 pub mod e4_servo;
 pub mod e5_nav;
 pub mod e6_ablation;
+pub mod figure;
 pub mod graphs;
 pub mod mapping_score;
 pub mod path_graph_score;
@@ -103,17 +104,19 @@ pub struct Pending {
 #[derive(Clone, Debug, Serialize)]
 pub struct MappingReport {
     /// Mean precision over scenes.
-    pub precision: f64,
+    pub precision: Option<f64>,
     /// Mean recall over scenes.
-    pub recall: f64,
+    pub recall: Option<f64>,
     /// Mean precision against the world-frame truth (no drift compensation).
-    pub precision_world: f64,
+    pub precision_world: Option<f64>,
     /// Mean recall against the world-frame truth (no drift compensation).
-    pub recall_world: f64,
+    pub recall_world: Option<f64>,
     /// Mean fraction of matched truth objects with a fragment.
-    pub over_segmented: f64,
+    pub over_segmented: Option<f64>,
     /// Mean fraction of fused objects covering two or more truth objects.
-    pub under_segmented: f64,
+    pub under_segmented: Option<f64>,
+    /// How many scenes each mean covers (figure → scenes with it, and scenes in all).
+    pub covers: BTreeMap<String, figure::Covered>,
     /// Segments mapped, all scenes.
     pub segments: u64,
     /// Per scene.
@@ -125,19 +128,22 @@ pub struct MappingReport {
 #[derive(Clone, Debug, Serialize)]
 pub struct SceneGraphReport {
     /// Matched predicted rooms / predicted rooms (cell IoU ≥ 0.5).
-    pub room_precision: f64,
+    pub room_precision: Option<f64>,
     /// Matched truth rooms / observed truth rooms.
-    pub room_recall: f64,
+    pub room_recall: Option<f64>,
     /// Truth doors with a predicted doorway within 0.5 m / truth doors.
-    pub doorway_recall: f64,
+    pub doorway_recall: Option<f64>,
     /// Matched rooms with the right type / matched rooms.
-    pub room_label_accuracy: f64,
+    pub room_label_accuracy: Option<f64>,
     /// Support pairs with the right supporter / support pairs.
-    pub supporter_accuracy: f64,
+    pub supporter_accuracy: Option<f64>,
     /// Support pairs with the right relation label / support pairs.
-    pub relation_accuracy: f64,
+    pub relation_accuracy: Option<f64>,
     /// Matched objects with the right role (supporter or regular) / matched objects.
-    pub role_accuracy: f64,
+    pub role_accuracy: Option<f64>,
+    /// Why each pooled `null` figure is `null` (no scene has its denominator).
+    #[serde(skip_serializing_if = "figure::NullReasons::is_empty")]
+    pub null_reasons: figure::NullReasons,
     /// The pooled counts.
     pub counts: SceneGraphCounts,
     /// Per scene.
@@ -145,21 +151,24 @@ pub struct SceneGraphReport {
 }
 
 /// Navigation-graph quality (evaluation.md keys `path_graph.*`, definitions in
-/// [`path_graph_score`]): means over scenes, the worst scene, and per scene.
+/// [`path_graph_score`]): means over the scenes that have each figure, the worst scene, and
+/// per scene.
 #[derive(Clone, Debug, Serialize)]
 pub struct PathGraphReport {
     /// Mean over scenes of largest component / nodes.
-    pub connected_fraction: f64,
+    pub connected_fraction: Option<f64>,
     /// Mean over scenes of free cells in sight of a node within 3 m / free cells.
-    pub coverage: f64,
+    pub coverage: Option<f64>,
     /// Mean over scenes of the mean graph / free-space shortest-path ratio.
-    pub path_ratio: f64,
+    pub path_ratio: Option<f64>,
     /// The lowest scene's connected fraction.
-    pub connected_fraction_min: f64,
+    pub connected_fraction_min: Option<f64>,
     /// The lowest scene's coverage.
-    pub coverage_min: f64,
+    pub coverage_min: Option<f64>,
     /// The highest scene's path ratio.
-    pub path_ratio_max: f64,
+    pub path_ratio_max: Option<f64>,
+    /// How many scenes each mean covers (figure → scenes with it, and scenes in all).
+    pub covers: BTreeMap<String, figure::Covered>,
     /// Per scene.
     pub per_scene: BTreeMap<String, PathGraphScore>,
 }
@@ -236,8 +245,23 @@ impl EvalReport {
                 "fused",
                 "truth"
             ));
-            let row = |name: &str, p: f64, r: f64, pw: f64, rw: f64, o: f64, u: f64| {
-                format!("{name:<24} {p:>9.3} {r:>7.3} {pw:>7.3} {rw:>7.3} {o:>6.3} {u:>6.3}")
+            let row = |name: &str,
+                       p: Option<f64>,
+                       r: Option<f64>,
+                       pw: Option<f64>,
+                       rw: Option<f64>,
+                       o: Option<f64>,
+                       u: Option<f64>| {
+                use figure::f3;
+                format!(
+                    "{name:<24} {:>9} {:>7} {:>7} {:>7} {:>6} {:>6}",
+                    f3(p),
+                    f3(r),
+                    f3(pw),
+                    f3(rw),
+                    f3(o),
+                    f3(u)
+                )
             };
             for (name, r) in &m.per_scene {
                 s.push_str(&row(
@@ -272,26 +296,52 @@ impl EvalReport {
                 "{:<24} {:>6} {:>6} {:>5} {:>9} {:>8} {:>6} {:>8}\n",
                 "scene", "nodes", "edges", "comp", "connected", "coverage", "ratio", "ratio_mx"
             ));
+            use figure::f3;
             for (name, r) in &g.per_scene {
                 s.push_str(&format!(
-                    "{name:<24} {:>6} {:>6} {:>5} {:>9.3} {:>8.3} {:>6.3} {:>8.3}\n",
+                    "{name:<24} {:>6} {:>6} {:>5} {:>9} {:>8} {:>6} {:>8}\n",
                     r.nodes,
                     r.edges,
                     r.components,
-                    r.connected_fraction,
-                    r.coverage,
-                    r.path_ratio,
-                    r.path_ratio_max
+                    f3(r.connected_fraction),
+                    f3(r.coverage),
+                    f3(r.path_ratio),
+                    f3(r.path_ratio_max)
                 ));
+                for (figure, why) in &r.null_reasons {
+                    s.push_str(&format!("{:<24} {figure} is null: {why}\n", ""));
+                }
             }
             s.push_str(&format!(
-                "{:<24} {:>6} {:>6} {:>5} {:>9.3} {:>8.3} {:>6.3}\n",
-                "mean", "", "", "", g.connected_fraction, g.coverage, g.path_ratio
+                "{:<24} {:>6} {:>6} {:>5} {:>9} {:>8} {:>6}\n",
+                "mean",
+                "",
+                "",
+                "",
+                f3(g.connected_fraction),
+                f3(g.coverage),
+                f3(g.path_ratio)
             ));
             s.push_str(&format!(
-                "{:<24} {:>6} {:>6} {:>5} {:>9.3} {:>8.3} {:>6.3}\n\n",
-                "worst", "", "", "", g.connected_fraction_min, g.coverage_min, g.path_ratio_max
+                "{:<24} {:>6} {:>6} {:>5} {:>9} {:>8} {:>6}\n",
+                "worst",
+                "",
+                "",
+                "",
+                f3(g.connected_fraction_min),
+                f3(g.coverage_min),
+                f3(g.path_ratio_max)
             ));
+            for (figure, c) in &g.covers {
+                if c.scenes != c.of {
+                    s.push_str(&format!(
+                        "{:<24} the {figure} mean covers {}\n",
+                        "",
+                        c.coverage_note()
+                    ));
+                }
+            }
+            s.push('\n');
         }
         if let Some(r) = &self.e1 {
             s.push_str(&e1_query::query_text(r));
@@ -468,15 +518,33 @@ pub fn evaluate_mapping(runs: &[SceneRun]) -> Result<MappingReport, EvalError> {
         );
         per_scene.insert(name.clone(), score);
     }
-    let n = per_scene.len().max(1) as f64;
-    let mean = |f: fn(&MappingScore) -> f64| per_scene.values().map(f).sum::<f64>() / n;
+    type Figure = fn(&MappingScore) -> Option<f64>;
+    let figures: [(&str, Figure); 6] = [
+        ("precision", |s| s.precision),
+        ("recall", |s| s.recall),
+        ("precision_world", |s| s.precision_world),
+        ("recall_world", |s| s.recall_world),
+        ("over_segmented", |s| s.over_segmented),
+        ("under_segmented", |s| s.under_segmented),
+    ];
+    let covers: BTreeMap<String, figure::Covered> = figures
+        .iter()
+        .map(|(k, f)| {
+            (
+                (*k).to_owned(),
+                figure::Covered::over(per_scene.values().map(f)),
+            )
+        })
+        .collect();
+    let mean = |k: &str| covers[k].mean;
     Ok(MappingReport {
-        precision: mean(|s| s.precision),
-        recall: mean(|s| s.recall),
-        precision_world: mean(|s| s.precision_world),
-        recall_world: mean(|s| s.recall_world),
-        over_segmented: mean(|s| s.over_segmented),
-        under_segmented: mean(|s| s.under_segmented),
+        precision: mean("precision"),
+        recall: mean("recall"),
+        precision_world: mean("precision_world"),
+        recall_world: mean("recall_world"),
+        over_segmented: mean("over_segmented"),
+        under_segmented: mean("under_segmented"),
+        covers,
         segments,
         per_scene,
     })
@@ -507,6 +575,7 @@ pub fn evaluate_scene_graph(runs: &[SceneRun]) -> Result<SceneGraphReport, EvalE
         supporter_accuracy: s[4],
         relation_accuracy: s[5],
         role_accuracy: s[6],
+        null_reasons: counts.null_reasons(),
         counts,
         per_scene,
     })
@@ -529,17 +598,25 @@ pub fn evaluate_path_graph(runs: &[SceneRun], seed: u64) -> Result<PathGraphRepo
         })?;
         per_scene.insert(run.name.clone(), score);
     }
-    let n = per_scene.len().max(1) as f64;
-    let mean = |f: fn(&PathGraphScore) -> f64| per_scene.values().map(f).sum::<f64>() / n;
-    let min =
-        |f: fn(&PathGraphScore) -> f64| per_scene.values().map(f).fold(f64::INFINITY, f64::min);
+    let over =
+        |f: fn(&PathGraphScore) -> Option<f64>| figure::Covered::over(per_scene.values().map(f));
+    let (connected, coverage, ratio) = (
+        over(|s| s.connected_fraction),
+        over(|s| s.coverage),
+        over(|s| s.path_ratio),
+    );
     Ok(PathGraphReport {
-        connected_fraction: mean(|s| s.connected_fraction),
-        coverage: mean(|s| s.coverage),
-        path_ratio: mean(|s| s.path_ratio),
-        connected_fraction_min: min(|s| s.connected_fraction),
-        coverage_min: min(|s| s.coverage),
-        path_ratio_max: per_scene.values().map(|s| s.path_ratio).fold(0.0, f64::max),
+        connected_fraction: connected.mean,
+        coverage: coverage.mean,
+        path_ratio: ratio.mean,
+        connected_fraction_min: connected.min,
+        coverage_min: coverage.min,
+        path_ratio_max: ratio.max,
+        covers: BTreeMap::from([
+            ("connected_fraction".to_owned(), connected),
+            ("coverage".to_owned(), coverage),
+            ("path_ratio".to_owned(), ratio),
+        ]),
         per_scene,
     })
 }
@@ -553,9 +630,10 @@ fn scene_graph_text(g: &SceneGraphReport) -> String {
         "{:<24} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>11} {:>9}\n",
         "scene", "room_p", "room_r", "door_r", "label", "supp", "rel", "role", "rooms p/t", "doors"
     ));
-    let row = |name: &str, v: [f64; 7], c: &SceneGraphCounts| {
+    let row = |name: &str, v: [Option<f64>; 7], c: &SceneGraphCounts| {
+        let v = v.map(figure::f3);
         format!(
-            "{name:<24} {:>6.3} {:>6.3} {:>6.3} {:>6.3} {:>6.3} {:>6.3} {:>6.3} {:>11} {:>9}\n",
+            "{name:<24} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6} {:>11} {:>9}\n",
             v[0],
             v[1],
             v[2],

@@ -17,6 +17,7 @@
 //!   objects: each point is given to the smallest truth box (grown by 3 cm) containing it, and
 //!   the object is under-segmented when the second-largest share is at least 20 %.
 
+use crate::figure::{NullReasons, note, ratio};
 use opg_core::mapping::FusedObject;
 use opg_core::recording::Frame;
 use opg_sim::truth::FrameTruth;
@@ -28,17 +29,17 @@ use std::collections::BTreeMap;
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct MappingScore {
     /// matched / fused objects.
-    pub precision: f64,
+    pub precision: Option<f64>,
     /// matched / truth objects.
-    pub recall: f64,
+    pub recall: Option<f64>,
     /// Precision against the truth in the world frame (no drift compensation).
-    pub precision_world: f64,
+    pub precision_world: Option<f64>,
     /// Recall against the truth in the world frame (no drift compensation).
-    pub recall_world: f64,
+    pub recall_world: Option<f64>,
     /// Fraction of matched truth objects with a fragment.
-    pub over_segmented: f64,
+    pub over_segmented: Option<f64>,
     /// Fraction of fused objects covering two or more truth objects.
-    pub under_segmented: f64,
+    pub under_segmented: Option<f64>,
     /// Matches.
     pub matched: usize,
     /// Fused objects.
@@ -49,6 +50,9 @@ pub struct MappingScore {
     pub missed: BTreeMap<String, usize>,
     /// Labels of fused objects left unmatched, with counts.
     pub spurious: BTreeMap<String, usize>,
+    /// Why each `null` figure is `null` (no fused object, no truth object, no match).
+    #[serde(skip_serializing_if = "NullReasons::is_empty")]
+    pub null_reasons: NullReasons,
 }
 
 /// Counts, per scene object id, the segments that saw it (from the frames' ground truth).
@@ -66,10 +70,6 @@ pub fn segment_counts(truth: &[FrameTruth]) -> BTreeMap<u32, usize> {
 
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
-}
-
-fn ratio(n: usize, d: usize) -> f64 {
-    if d == 0 { 0.0 } else { n as f64 / d as f64 }
 }
 
 /// Where each seen scene object lies in the odometry (map) frame: its centre carried through
@@ -187,13 +187,39 @@ pub fn score_mapping(
             *spurious.entry(f.label.clone()).or_insert(0) += 1;
         }
     }
+    let mut r = NullReasons::new();
+    let (no_fused, no_truth) = (
+        "the map has no fused object",
+        "no truth object was seen often enough",
+    );
     MappingScore {
-        precision: ratio(matched, fused.len()),
-        recall: ratio(matched, truth.len()),
-        precision_world: ratio(matched_world, fused.len()),
-        recall_world: ratio(matched_world, truth.len()),
-        over_segmented: ratio(fragmented, matched),
-        under_segmented: ratio(under, fused.len()),
+        precision: note(&mut r, "precision", ratio(matched, fused.len()), no_fused),
+        recall: note(&mut r, "recall", ratio(matched, truth.len()), no_truth),
+        precision_world: note(
+            &mut r,
+            "precision_world",
+            ratio(matched_world, fused.len()),
+            no_fused,
+        ),
+        recall_world: note(
+            &mut r,
+            "recall_world",
+            ratio(matched_world, truth.len()),
+            no_truth,
+        ),
+        over_segmented: note(
+            &mut r,
+            "over_segmented",
+            ratio(fragmented, matched),
+            "no fused object matched a truth object",
+        ),
+        under_segmented: note(
+            &mut r,
+            "under_segmented",
+            ratio(under, fused.len()),
+            no_fused,
+        ),
+        null_reasons: r,
         matched,
         predicted: fused.len(),
         truth: truth.len(),

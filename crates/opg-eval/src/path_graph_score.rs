@@ -17,6 +17,7 @@
 //!   ratio errs low by at most the 16-connected grid's 2.7 %).
 
 use super::SceneRun;
+use crate::figure::{NullReasons, mean_of, note, ratio};
 use opg_core::ordered::OrdF64;
 use opg_core::path_graph::{PathGraph, PathGraphConfig, PathGraphStats, Traversability};
 use opg_core::scene_graph::SceneGraph;
@@ -46,22 +47,26 @@ pub struct PathGraphScore {
     pub edges: usize,
     /// Connected components.
     pub components: usize,
-    /// Largest component / nodes.
-    pub connected_fraction: f64,
-    /// Free cells in sight of a node within 3 m / free cells.
-    pub coverage: f64,
-    /// Mean graph / free-space shortest path over the pairs.
-    pub path_ratio: f64,
-    /// Largest ratio among the pairs.
-    pub path_ratio_max: f64,
+    /// Largest component / nodes; `null` without nodes.
+    pub connected_fraction: Option<f64>,
+    /// Free cells in sight of a node within 3 m / free cells; `null` without free cells.
+    pub coverage: Option<f64>,
+    /// Mean graph / free-space shortest path over the pairs; `null` without a pair (no edge,
+    /// or no two connected nodes 1 m apart).
+    pub path_ratio: Option<f64>,
+    /// Largest ratio among the pairs; `null` without a pair.
+    pub path_ratio_max: Option<f64>,
     /// Pairs measured.
     pub pairs: usize,
     /// Free (navigable) cells.
     pub free_cells: usize,
-    /// Objects with a goal node / objects.
-    pub objects_with_goal: f64,
-    /// Mean snapshot size (keypoints per node).
-    pub mean_snapshot: f64,
+    /// Objects with a goal node / objects; `null` without objects.
+    pub objects_with_goal: Option<f64>,
+    /// Mean snapshot size (keypoints per node); `null` without nodes.
+    pub mean_snapshot: Option<f64>,
+    /// Why each `null` figure is `null`.
+    #[serde(skip_serializing_if = "NullReasons::is_empty")]
+    pub null_reasons: NullReasons,
     /// What the construction reported.
     pub build: PathGraphStats,
 }
@@ -106,7 +111,8 @@ fn graph_distances(g: &PathGraph, source: usize) -> Vec<f64> {
 ///
 /// # Complexity
 /// O(free cells · nodes within radius · radius / resolution).
-pub fn coverage(trav: &Traversability, graph: &PathGraph, radius_m: f64) -> f64 {
+/// `None` when the grid has no free cell.
+pub fn coverage(trav: &Traversability, graph: &PathGraph, radius_m: f64) -> Option<f64> {
     let cell = radius_m;
     let key = |p: [f64; 2]| ((p[0] / cell).floor() as i64, (p[1] / cell).floor() as i64);
     let mut buckets: BTreeMap<(i64, i64), Vec<[f64; 2]>> = BTreeMap::new();
@@ -120,7 +126,7 @@ pub fn coverage(trav: &Traversability, graph: &PathGraph, radius_m: f64) -> f64 
         .filter(|&i| trav.navigable[i])
         .collect();
     if free.is_empty() {
-        return 0.0;
+        return None;
     }
     let seen = free
         .par_iter()
@@ -142,7 +148,7 @@ pub fn coverage(trav: &Traversability, graph: &PathGraph, radius_m: f64) -> f64 
             near.iter().any(|(_, p)| trav.line_of_sight(*p, c))
         })
         .count();
-    seen as f64 / free.len() as f64
+    ratio(seen, free.len())
 }
 
 /// Scores one scene's graph.
@@ -200,37 +206,55 @@ pub fn score_path_graph(
                 .collect::<Vec<_>>()
         })
         .collect();
-    let path_ratio = if ratios.is_empty() {
-        0.0
+    let mut null_reasons = NullReasons::new();
+    let no_pair = if graph.edges.is_empty() {
+        "the graph has no edges"
     } else {
-        ratios.iter().sum::<f64>() / ratios.len() as f64
+        "no two connected nodes 1 m apart with a free-space path"
     };
+    let path_ratio = note(&mut null_reasons, "path_ratio", mean_of(&ratios), no_pair);
+    let path_ratio_max = note(
+        &mut null_reasons,
+        "path_ratio_max",
+        ratios.iter().copied().reduce(f64::max),
+        no_pair,
+    );
     let with_goal = graph.object_goals.iter().filter(|g| g.is_some()).count();
+    let snapshot_sum = graph.nodes.iter().map(|v| v.snapshot.len()).sum::<usize>();
     PathGraphScore {
         nodes: n,
         nodes_by_kind,
         edges: graph.edges.len(),
         components,
-        connected_fraction: if n == 0 {
-            0.0
-        } else {
-            largest as f64 / n as f64
-        },
-        coverage: coverage(trav, graph, COVERAGE_RADIUS_M),
+        connected_fraction: note(
+            &mut null_reasons,
+            "connected_fraction",
+            ratio(largest, n),
+            "the graph has no nodes",
+        ),
+        coverage: note(
+            &mut null_reasons,
+            "coverage",
+            coverage(trav, graph, COVERAGE_RADIUS_M),
+            "the map has no navigable cell",
+        ),
         path_ratio,
-        path_ratio_max: ratios.iter().copied().fold(0.0, f64::max),
+        path_ratio_max,
         pairs: ratios.len(),
         free_cells: trav.navigable_count(),
-        objects_with_goal: if graph.object_goals.is_empty() {
-            0.0
-        } else {
-            with_goal as f64 / graph.object_goals.len() as f64
-        },
-        mean_snapshot: if n == 0 {
-            0.0
-        } else {
-            graph.nodes.iter().map(|v| v.snapshot.len()).sum::<usize>() as f64 / n as f64
-        },
+        objects_with_goal: note(
+            &mut null_reasons,
+            "objects_with_goal",
+            ratio(with_goal, graph.object_goals.len()),
+            "the map has no objects",
+        ),
+        mean_snapshot: note(
+            &mut null_reasons,
+            "mean_snapshot",
+            ratio(snapshot_sum, n),
+            "the graph has no nodes",
+        ),
+        null_reasons,
         build: stats.clone(),
     }
 }

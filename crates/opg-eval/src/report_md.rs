@@ -15,6 +15,30 @@ fn f3(x: f64) -> String {
     }
 }
 
+/// Under a table: each scene's `null` figures with their reasons, and each mean that covers
+/// fewer than all scenes.
+fn null_notes<'a>(
+    s: &mut String,
+    per_scene: impl Iterator<Item = (&'a String, &'a crate::figure::NullReasons)>,
+    covers: &std::collections::BTreeMap<String, crate::figure::Covered>,
+) {
+    for (name, reasons) in per_scene {
+        for (figure, why) in reasons {
+            let _ = writeln!(s, "\n`{name}`: {figure} is null ({why}).");
+        }
+    }
+    for (figure, c) in covers {
+        if c.scenes != c.of {
+            let _ = writeln!(s, "\nThe {figure} mean covers {}.", c.coverage_note());
+        }
+    }
+}
+
+/// A figure that may be `null` (crate::figure): `—` then.
+fn fo(x: Option<f64>) -> String {
+    x.map_or_else(|| "—".into(), f3)
+}
+
 /// The report as Markdown (module docs).
 pub fn markdown(r: &EvalReport) -> String {
     let mut s = String::new();
@@ -266,32 +290,40 @@ pub fn markdown(r: &EvalReport) -> String {
             let _ = writeln!(
                 s,
                 "| `{name}` | {} | {} | {} | {} |",
-                f3(x.precision),
-                f3(x.recall),
-                f3(x.over_segmented),
-                f3(x.under_segmented)
+                fo(x.precision),
+                fo(x.recall),
+                fo(x.over_segmented),
+                fo(x.under_segmented)
             );
         }
         let _ = writeln!(
             s,
             "| **mean** | **{}** | **{}** | {} | {} |",
-            f3(m.precision),
-            f3(m.recall),
-            f3(m.over_segmented),
-            f3(m.under_segmented)
+            fo(m.precision),
+            fo(m.recall),
+            fo(m.over_segmented),
+            fo(m.under_segmented)
+        );
+        null_notes(
+            &mut s,
+            m.per_scene.iter().map(|(n, x)| (n, &x.null_reasons)),
+            &m.covers,
         );
     }
     if let Some(g) = &r.scene_graph {
         let _ = writeln!(
             s,
             "\n## Scene graph\n\nPooled over scenes. HOV-SG reports room precision / recall 84.1 / 83.6 on HM3DSem.\n\n| room precision | room recall | doorway recall | room label accuracy | supporter accuracy | relation accuracy |\n|---|---|---|---|---|---|\n| {} | {} | {} | {} | {} | {} |",
-            f3(g.room_precision),
-            f3(g.room_recall),
-            f3(g.doorway_recall),
-            f3(g.room_label_accuracy),
-            f3(g.supporter_accuracy),
-            f3(g.relation_accuracy)
+            fo(g.room_precision),
+            fo(g.room_recall),
+            fo(g.doorway_recall),
+            fo(g.room_label_accuracy),
+            fo(g.supporter_accuracy),
+            fo(g.relation_accuracy)
         );
+        for (figure, why) in &g.null_reasons {
+            let _ = writeln!(s, "\n{figure} is null: {why} in every scene.");
+        }
     }
     if let Some(g) = &r.path_graph {
         let _ = writeln!(
@@ -304,17 +336,22 @@ pub fn markdown(r: &EvalReport) -> String {
                 "| `{name}` | {} | {} | {} | {} | {} |",
                 x.nodes,
                 x.edges,
-                f3(x.connected_fraction),
-                f3(x.coverage),
-                f3(x.path_ratio)
+                fo(x.connected_fraction),
+                fo(x.coverage),
+                fo(x.path_ratio)
             );
         }
         let _ = writeln!(
             s,
             "| **mean** | | | {} | {} | {} |",
-            f3(g.connected_fraction),
-            f3(g.coverage),
-            f3(g.path_ratio)
+            fo(g.connected_fraction),
+            fo(g.coverage),
+            fo(g.path_ratio)
+        );
+        null_notes(
+            &mut s,
+            g.per_scene.iter().map(|(n, x)| (n, &x.null_reasons)),
+            &g.covers,
         );
     }
     let _ = writeln!(
@@ -331,7 +368,7 @@ fn summary(s: &mut String, r: &EvalReport) {
     if let Some(m) = &r.mapping {
         rows.push([
             "fused objects: precision / recall".into(),
-            format!("{} / {}", f3(m.precision), f3(m.recall)),
+            format!("{} / {}", fo(m.precision), fo(m.recall)),
             "≥ 0.90 / ≥ 0.90".into(),
             "–".into(),
         ]);

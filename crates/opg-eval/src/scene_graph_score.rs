@@ -26,6 +26,7 @@
 //! Totals pool the counts over scenes (micro-averages).
 
 use super::mapping_score::centres_in_odom_frame;
+use crate::figure::{NullReasons, ratio};
 use opg_core::geometry::point_in_polygon;
 use opg_core::recording::Frame;
 use opg_core::scene_graph::{RelationLabel, RoomPriors, SceneGraph};
@@ -78,19 +79,19 @@ pub struct SceneGraphCounts {
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct SceneGraphScore {
     /// Matched predicted rooms / predicted rooms.
-    pub room_precision: f64,
+    pub room_precision: Option<f64>,
     /// Matched truth rooms / observed truth rooms.
-    pub room_recall: f64,
+    pub room_recall: Option<f64>,
     /// Found doors / truth doors between observed rooms.
-    pub doorway_recall: f64,
+    pub doorway_recall: Option<f64>,
     /// Right room types / matched truth rooms.
-    pub room_label_accuracy: f64,
+    pub room_label_accuracy: Option<f64>,
     /// Right support parents / support pairs.
-    pub supporter_accuracy: f64,
+    pub supporter_accuracy: Option<f64>,
     /// Right relations / support pairs.
-    pub relation_accuracy: f64,
+    pub relation_accuracy: Option<f64>,
     /// Right roles / matched objects.
-    pub role_accuracy: f64,
+    pub role_accuracy: Option<f64>,
     /// The counts.
     pub counts: SceneGraphCounts,
     /// Rotation of the best-fit `odom_from_world` (rad).
@@ -104,15 +105,14 @@ pub struct SceneGraphScore {
     /// Wrong relations (for diagnosis): `"child relation parent → labels the graph has"`,
     /// with counts.
     pub relation_errors: BTreeMap<String, usize>,
-}
-
-fn ratio(n: usize, d: usize) -> f64 {
-    if d == 0 { 0.0 } else { n as f64 / d as f64 }
+    /// Why each `null` figure is `null`.
+    #[serde(skip_serializing_if = "NullReasons::is_empty")]
+    pub null_reasons: NullReasons,
 }
 
 impl SceneGraphCounts {
-    /// The scores of these counts.
-    pub fn scores(&self) -> [f64; 7] {
+    /// The scores of these counts (`None`: the denominator is 0; [`Self::null_reasons`]).
+    pub fn scores(&self) -> [Option<f64>; 7] {
         [
             ratio(self.rooms_predicted_matched, self.rooms_predicted),
             ratio(self.rooms_truth_matched, self.rooms_truth),
@@ -122,6 +122,36 @@ impl SceneGraphCounts {
             ratio(self.relation_right, self.support_pairs),
             ratio(self.roles_right, self.objects_matched),
         ]
+    }
+
+    /// The names of [`Self::scores`]' figures, in order.
+    pub const FIGURES: [&'static str; 7] = [
+        "room_precision",
+        "room_recall",
+        "doorway_recall",
+        "room_label_accuracy",
+        "supporter_accuracy",
+        "relation_accuracy",
+        "role_accuracy",
+    ];
+
+    /// Why each `null` figure of [`Self::scores`] is `null` (its denominator is 0).
+    pub fn null_reasons(&self) -> NullReasons {
+        let why = [
+            "the graph has no room",
+            "no truth room was observed",
+            "the scene has no door",
+            "no room matched a truth room",
+            "no truth support pair has both objects matched",
+            "no truth support pair has both objects matched",
+            "no object matched a truth object",
+        ];
+        self.scores()
+            .iter()
+            .zip(Self::FIGURES.iter().zip(why))
+            .filter(|(v, _)| v.is_none())
+            .map(|(_, (f, w))| ((*f).to_owned(), w.to_owned()))
+            .collect()
     }
 
     /// Adds another scene's counts.
@@ -456,6 +486,7 @@ pub fn score_scene_graph(
         supporter_accuracy: s[4],
         relation_accuracy: s[5],
         role_accuracy: s[6],
+        null_reasons: c.null_reasons(),
         counts: c,
         odom_from_world_yaw_rad: fit.yaw_rad,
         odom_fit_rms_m: rms,

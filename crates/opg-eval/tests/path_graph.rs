@@ -2,7 +2,7 @@
 //! free cells in sight of a node within 3 m, mean graph / free-space path ratio ≤ 1.15.
 
 use opg_core::path_graph::{NavNodeKind, PathGraphConfig, build_path_graph};
-use opg_eval::path_graph_score::{evaluate_scene, scene_graph_of};
+use opg_eval::path_graph_score::{evaluate_scene, scene_graph_of, score_path_graph};
 use opg_eval::{default_scenes, run_scene};
 
 #[test]
@@ -14,7 +14,7 @@ fn path_graph_meets_its_targets_on_every_evaluation_scene() {
         let cfg = PathGraphConfig::default();
         let (graph, s) = evaluate_scene(&run, &cfg, 0).unwrap();
         eprintln!(
-            "{name}: nodes {} {:?} edges {} comp {} connected {:.3} coverage {:.4} ratio {:.4} (max {:.3}, {} pairs) goals {:.3} snapshot {:.1} samples {}",
+            "{name}: nodes {} {:?} edges {} comp {} connected {:?} coverage {:?} ratio {:?} (max {:?}, {} pairs) goals {:?} snapshot {:?} samples {}",
             s.nodes,
             s.nodes_by_kind,
             s.edges,
@@ -28,7 +28,14 @@ fn path_graph_meets_its_targets_on_every_evaluation_scene() {
             s.mean_snapshot,
             s.build.free_space_samples,
         );
-        if s.connected_fraction < 1.0 || s.coverage < 0.95 || s.path_ratio > 1.15 {
+        // Every figure exists on these scenes (a null one would name its reason).
+        assert!(s.null_reasons.is_empty(), "{name}: {:?}", s.null_reasons);
+        let (connected, coverage, ratio) = (
+            s.connected_fraction.unwrap(),
+            s.coverage.unwrap(),
+            s.path_ratio.unwrap(),
+        );
+        if connected < 1.0 || coverage < 0.95 || ratio > 1.15 {
             failures.push(format!("{name}: {s:?}"));
         }
         assert!(s.pairs >= 100, "{name}: too few pairs measured");
@@ -43,8 +50,8 @@ fn path_graph_meets_its_targets_on_every_evaluation_scene() {
         assert_eq!(doors, sg.doorways.len(), "{name}");
         // Nearly every fused object is seen from some node, so it has a goal.
         assert!(
-            s.objects_with_goal >= 0.95,
-            "{name}: {}",
+            s.objects_with_goal.unwrap() >= 0.95,
+            "{name}: {:?}",
             s.objects_with_goal
         );
         if name == "fixture:apartment" {
@@ -59,6 +66,18 @@ fn path_graph_meets_its_targets_on_every_evaluation_scene() {
             let one = at(1);
             assert_eq!(one, at(2), "{name}: graph differs between 1 and 2 threads");
             assert_eq!(one, graph);
+            // Issue 18, item 4: the same graph without its edges has no path ratio (null, with
+            // the reason), not 0.000, and a mean over it and the real graph leaves it out.
+            let trav = opg_core::path_graph::build::traversability(&sg, &run.map, &cfg).unwrap();
+            let mut bare = graph.clone();
+            bare.edges.clear();
+            let b = score_path_graph(&trav, &bare, &s.build, 0);
+            assert_eq!((b.path_ratio, b.path_ratio_max, b.pairs), (None, None, 0));
+            assert_eq!(b.null_reasons["path_ratio"], "the graph has no edges");
+            assert!(b.connected_fraction.unwrap() < 0.1, "{b:?}");
+            assert_eq!(b.coverage, s.coverage, "coverage needs no edges");
+            let mean = opg_eval::figure::Covered::over([s.path_ratio, b.path_ratio]);
+            assert_eq!((mean.mean, mean.scenes, mean.of), (s.path_ratio, 1, 2));
         }
     }
     assert!(

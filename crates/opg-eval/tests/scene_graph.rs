@@ -49,22 +49,15 @@ fn eval_scene_graph_meets_the_targets_on_the_fixture_and_a_generated_apartment()
     assert!(report.mapping.is_none());
     let g = report.scene_graph.as_ref().expect("scene_graph ran");
     assert_eq!(g.per_scene.len(), 2);
-    assert!(
-        g.room_precision >= 0.85,
-        "room precision {}",
-        g.room_precision
-    );
-    assert!(g.room_recall >= 0.85, "room recall {}", g.room_recall);
-    assert!(
-        g.doorway_recall >= 0.90,
-        "doorway recall {}",
-        g.doorway_recall
-    );
-    assert!(
-        g.supporter_accuracy >= 0.90,
-        "supporter accuracy {}",
-        g.supporter_accuracy
-    );
+    // Every pooled figure exists here (a null one would come with its reason).
+    assert!(g.null_reasons.is_empty(), "{:?}", g.null_reasons);
+    let at_least = |name: &str, v: Option<f64>, min: f64| {
+        assert!(v.is_some_and(|x| x >= min), "{name} {v:?} (needs ≥ {min})");
+    };
+    at_least("room precision", g.room_precision, 0.85);
+    at_least("room recall", g.room_recall, 0.85);
+    at_least("doorway recall", g.doorway_recall, 0.90);
+    at_least("supporter accuracy", g.supporter_accuracy, 0.90);
     assert!(g.counts.support_pairs >= 30, "{:?}", g.counts);
     for (name, s) in &g.per_scene {
         assert!(s.counts.rooms_truth >= 5, "{name}: {:?}", s.counts);
