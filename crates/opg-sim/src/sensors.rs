@@ -1,5 +1,6 @@
 //! Sensor models with the stated, seeded noise model of `docs/evaluation.md` ("Sensor-noise
-//! model", the *standard* condition is every config's `Default`):
+//! model", the *standard* condition is every config's `Default`; the *realistic* condition is
+//! [`SensorConfig::realistic`], `docs/perception.md`):
 //!
 //! - [`FeatureModel`]: category text embeddings, per-instance and per-observation features at
 //!   configured cosines (so that a CLIP-like joint text/feature space holds), and the
@@ -22,10 +23,11 @@ mod occlusion;
 pub mod rgbd;
 mod structure;
 
-pub use camera::{CameraConfig, camera_segments};
+pub use camera::{CAPTION_COLOURS, CAPTION_MATERIALS, CameraConfig, camera_segments};
 pub use detect::{DetectionConfig, detect};
 pub use features::{
-    FeatureConfig, FeatureModel, HOUSEHOLD_CATEGORIES, category_embedding, feature_at_cosine,
+    ClipLikeFeatures, FeatureConfig, FeatureModel, HOUSEHOLD_CATEGORIES, category_embedding,
+    feature_at_cosine,
 };
 pub use occlusion::{Occluders, OcclusionConfig};
 pub use structure::{StructureConfig, structure_points};
@@ -51,6 +53,15 @@ pub enum SensorError {
         object_id: u32,
         /// The category as written in the scene.
         category: String,
+    },
+    /// A perception condition's name is not one this build knows.
+    #[error(
+        "unknown perception condition {name:?}; use one of {}",
+        CONDITIONS.join(", ")
+    )]
+    UnknownCondition {
+        /// The name as given.
+        name: String,
     },
     /// A configuration value is out of its range.
     #[error("sensor config: `{field}`: {message}")]
@@ -118,7 +129,75 @@ impl Default for SensorConfig {
     }
 }
 
+/// The perception conditions [`SensorConfig::for_condition`] knows, by name.
+pub const CONDITIONS: &[&str] = &["standard", "realistic"];
+
 impl SensorConfig {
+    /// The realistic condition of `docs/evaluation.md` ("Realistic condition"; figures and
+    /// sources in `docs/perception.md`): objects occlude each other (3D ray casts, partial
+    /// segments, detections need half their probe points in sight), CLIP-like image features,
+    /// label confusion 12 % over the 3 nearest categories and 5 % unlabelled, captions generic
+    /// 30 % and wrong in colour or material 15 % of the time, no range on 30 % of panoramic
+    /// detections, depth noise σ = 0.0025·z² m. Everything else is the standard condition's.
+    pub fn realistic() -> Self {
+        let s = Self::default();
+        Self {
+            detection: DetectionConfig {
+                label_confusion_probability: 0.12,
+                unlabelled_probability: 0.05,
+                range_missing_probability: 0.30,
+                ..s.detection
+            },
+            camera: CameraConfig {
+                label_confusion_probability: 0.12,
+                unlabelled_probability: 0.05,
+                depth_sigma_fraction: 0.0,
+                depth_sigma_quadratic_per_m: 0.0025,
+                caption_generic_probability: 0.30,
+                caption_wrong_attribute_probability: 0.15,
+                ..s.camera
+            },
+            structure: StructureConfig {
+                depth_sigma_fraction: 0.0,
+                depth_sigma_quadratic_per_m: 0.0025,
+                ..s.structure
+            },
+            features: FeatureConfig {
+                confusion_neighbours: 3,
+                clip_like: Some(ClipLikeFeatures::default()),
+                ..s.features
+            },
+            occlusion: OcclusionConfig {
+                occlude_by_objects: true,
+                min_visible_fraction: 0.5,
+                ..s.occlusion
+            },
+            ..s
+        }
+    }
+
+    /// The sensor configuration of a perception condition by name: `"standard"`
+    /// ([`Default`]) or `"realistic"` ([`SensorConfig::realistic`]).
+    ///
+    /// # Returns
+    /// [`SensorError::UnknownCondition`] for any other name (the message lists the known ones).
+    ///
+    /// # Example
+    /// ```
+    /// use opg_sim::sensors::SensorConfig;
+    /// assert_eq!(SensorConfig::for_condition("standard").unwrap(), SensorConfig::default());
+    /// assert!(SensorConfig::for_condition("foggy").is_err());
+    /// ```
+    pub fn for_condition(name: &str) -> Result<Self, SensorError> {
+        match name {
+            "standard" => Ok(Self::default()),
+            "realistic" => Ok(Self::realistic()),
+            _ => Err(SensorError::UnknownCondition {
+                name: name.to_string(),
+            }),
+        }
+    }
+
     /// Checks every value against its range (probabilities in [0, 1], σ ≥ 0, …).
     ///
     /// # Returns
@@ -260,6 +339,13 @@ impl ConfidenceModel {
         let mean = self.near + (self.far - self.near) * t;
         (mean + self.sigma * gaussian(rng)).clamp(0.0, 1.0) as f32
     }
+}
+
+/// Whether a value is 0: a field added for the realistic condition is left out of the JSON at
+/// its standard value, so the standard condition's recordings (which embed the sensor config)
+/// keep their bytes.
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 /// One standard-normal draw.

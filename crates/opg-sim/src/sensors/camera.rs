@@ -6,7 +6,7 @@
 
 use super::{
     ConfidenceModel, FeatureModel, Occluders, SensorError, chance, check_positive,
-    check_probability, check_range, check_sigma, gaussian,
+    check_probability, check_range, check_sigma, gaussian, is_zero,
 };
 use crate::truth::SimSegment;
 use crate::world::{Object, Scene};
@@ -46,7 +46,31 @@ pub struct CameraConfig {
     pub under_segmentation_probability: f64,
     /// Confidence of segments against depth.
     pub confidence: ConfidenceModel,
+    /// Depth noise growing with the square of the depth: σ adds `k·z²` (m, `k` in 1/m;
+    /// realistic 0.0025, Kinect-like, `docs/perception.md`). It shares the draw of
+    /// `depth_sigma_fraction`: a point at depth z is scaled by `1 + (σ_f + k·z)·N(0, 1)`.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub depth_sigma_quadratic_per_m: f64,
+    /// Probability that a segment carries no label (an empty string; realistic condition).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub unlabelled_probability: f64,
+    /// Probability that a captioner gives only the generic caption "a <category>".
+    #[serde(skip_serializing_if = "is_zero")]
+    pub caption_generic_probability: f64,
+    /// Probability that a (not generic) caption names a wrong colour or material.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub caption_wrong_attribute_probability: f64,
 }
+
+/// Colour words a captioner may name (the world generator's).
+pub const CAPTION_COLOURS: &[&str] = &[
+    "red", "blue", "green", "yellow", "white", "black", "brown", "gray", "pink", "purple",
+];
+
+/// Material words a captioner may name.
+pub const CAPTION_MATERIALS: &[&str] = &[
+    "wooden", "metal", "marble", "plastic", "leather", "fabric", "glass", "ceramic", "stone",
+];
 
 impl Default for CameraConfig {
     fn default() -> Self {
@@ -63,6 +87,10 @@ impl Default for CameraConfig {
             over_segmentation_probability: 0.05,
             under_segmentation_probability: 0.03,
             confidence: ConfidenceModel::default(),
+            depth_sigma_quadratic_per_m: 0.0,
+            unlabelled_probability: 0.0,
+            caption_generic_probability: 0.0,
+            caption_wrong_attribute_probability: 0.0,
         }
     }
 }
@@ -96,6 +124,21 @@ impl CameraConfig {
         check_probability(
             "camera.under_segmentation_probability",
             self.under_segmentation_probability,
+        )?;
+        check_range(
+            "camera.depth_sigma_quadratic_per_m",
+            self.depth_sigma_quadratic_per_m,
+            0.0,
+            1.0,
+        )?;
+        check_probability("camera.unlabelled_probability", self.unlabelled_probability)?;
+        check_probability(
+            "camera.caption_generic_probability",
+            self.caption_generic_probability,
+        )?;
+        check_probability(
+            "camera.caption_wrong_attribute_probability",
+            self.caption_wrong_attribute_probability,
         )?;
         self.confidence.validate("camera.confidence")
     }
@@ -206,31 +249,91 @@ fn object_segment(
     let camera_from_world = world_from_camera.inverse();
     let cam = world_from_camera.translation.vector;
     let centre_c = camera_from_world * Point3::from(o.center);
+    // With object occlusion every sampled point is tested in 3D instead (a partial segment).
+    let centre_in_sight = occluders.occlude_by_objects()
+        || occluders.line_of_sight_to_object([cam.x, cam.y], [o.center[0], o.center[1]], o.id);
     if centre_c.z < cfg.min_depth_m
         || centre_c.z > cfg.max_depth_m
-        || !occluders.line_of_sight_to_object([cam.x, cam.y], [o.center[0], o.center[1]], o.id)
+        || !centre_in_sight
         || chance(rng, cfg.miss_probability)
     {
         return None;
     }
-    let (points, pixels, area_px) = sample_visible_faces(o, world_from_camera, k, cfg, rng);
+    let (points, pixels, area_px) =
+        sample_visible_faces(o, occluders, world_from_camera, k, cfg, rng);
     if points.len() < cfg.min_points_per_segment {
         return None;
     }
-    let label = features.observed_label(category, cfg.label_confusion_probability, rng);
+    let mut label = features.observed_label(category, cfg.label_confusion_probability, rng);
+    if chance(rng, cfg.unlabelled_probability) {
+        label.clear();
+    }
     let feature = features.view_feature(o.id, rng)?;
     let confidence = cfg.confidence.sample(centre_c.z, cfg.max_depth_m, rng);
+    let caption = caption(o, cfg, rng);
     Some(Raw {
         object_ids: vec![o.id],
         points,
         pixels,
         area_px,
         label,
-        caption: o.caption.clone(),
+        caption,
         feature,
         confidence,
         long_axis: camera_from_world * longest_axis(o),
     })
+}
+
+/// What a captioner says of an object: with `caption_generic_probability` the generic
+/// "a <category>", else with `caption_wrong_attribute_probability` the scene's caption with one
+/// colour or material word swapped for another (or a wrong colour added when it names none),
+/// else the scene's caption. Draws nothing when both probabilities are 0.
+fn caption(o: &Object, cfg: &CameraConfig, rng: &mut ChaCha8Rng) -> String {
+    if chance(rng, cfg.caption_generic_probability) {
+        return with_article(&o.category);
+    }
+    if chance(rng, cfg.caption_wrong_attribute_probability) {
+        return wrong_attribute(&o.caption, rng);
+    }
+    o.caption.clone()
+}
+
+/// "a chair", "an armchair".
+fn with_article(noun: &str) -> String {
+    let vowel = noun.starts_with(['a', 'e', 'i', 'o', 'u']);
+    format!("{} {noun}", if vowel { "an" } else { "a" })
+}
+
+/// The caption with one of its colour or material words (uniformly) replaced by another word of
+/// the same list, or a wrong colour inserted after the article when it has none.
+fn wrong_attribute(caption: &str, rng: &mut ChaCha8Rng) -> String {
+    let mut words: Vec<String> = caption.split(' ').map(str::to_string).collect();
+    let attrs: Vec<(usize, &[&str])> = words
+        .iter()
+        .enumerate()
+        .filter_map(|(i, w)| {
+            [CAPTION_COLOURS, CAPTION_MATERIALS]
+                .into_iter()
+                .find(|list| list.contains(&w.as_str()))
+                .map(|list| (i, list))
+        })
+        .collect();
+    if attrs.is_empty() {
+        let colour = CAPTION_COLOURS[rng.random_range(0..CAPTION_COLOURS.len())];
+        let at = usize::from(matches!(
+            words.first().map(String::as_str),
+            Some("a" | "an")
+        ));
+        if at == 1 {
+            words[0] = "a".into(); // every colour starts with a consonant
+        }
+        words.insert(at, colour.to_string());
+    } else {
+        let (i, list) = attrs[rng.random_range(0..attrs.len())];
+        let others: Vec<&str> = list.iter().copied().filter(|w| *w != words[i]).collect();
+        words[i] = others[rng.random_range(0..others.len())].to_string();
+    }
+    words.join(" ")
 }
 
 /// The six faces of an object's box in the world frame.
@@ -278,12 +381,16 @@ fn longest_axis(o: &Object) -> Vector3<f64> {
 /// Points on the camera-facing faces of a box, with their pixels and the mask's estimated area.
 ///
 /// A face's projected area is estimated as `A·cos θ·fx·fy / d²` (its solid angle in pixels);
-/// the mask area counts each face by the fraction of its samples that land in the image.
+/// the mask area counts each face by the fraction of its samples that land in the image. With
+/// object occlusion the kept points whose sight line is blocked
+/// ([`Occluders::point_visible`]) are dropped and the area shrinks by the same fraction: a
+/// partly hidden object gives a partial segment.
 ///
 /// # Returns
 /// Noisy points in the camera frame, their pixels, the mask area (px).
 fn sample_visible_faces(
     o: &Object,
+    occluders: &Occluders,
     world_from_camera: &Isometry3<f64>,
     k: &CameraIntrinsics,
     cfg: &CameraConfig,
@@ -314,6 +421,7 @@ fn sample_visible_faces(
     let target = wanted.max((cfg.min_sampled_points as f64).min(total_px));
     let scale = target.min(draw_cap) / wanted.max(f64::MIN_POSITIVE);
     let (mut points, mut pixels, mut area) = (Vec::new(), Vec::new(), 0.0);
+    let mut points_world: Vec<[f64; 3]> = Vec::new();
     for (f, area_px) in faces {
         let n = (area_px * per_px * scale).floor() as usize;
         let mut kept = 0usize;
@@ -324,9 +432,12 @@ fn sample_visible_faces(
             let Some(px) = project(&p.coords, k, cfg.min_depth_m) else {
                 continue;
             };
-            let s = 1.0 + cfg.depth_sigma_fraction * gaussian(rng);
+            // With k = 0 the sum is σ_f exactly: the standard condition's bytes do not move.
+            let sigma = cfg.depth_sigma_fraction + cfg.depth_sigma_quadratic_per_m * p.z;
+            let s = 1.0 + sigma * gaussian(rng);
             points.push([p.x * s, p.y * s, p.z * s]);
             pixels.push(px);
+            points_world.push(p_world.into());
             kept += 1;
         }
         if n > 0 {
@@ -337,6 +448,26 @@ fn sample_visible_faces(
     if keep.len() < points.len() {
         points = keep.iter().map(|&i| points[i]).collect();
         pixels = keep.iter().map(|&i| pixels[i]).collect();
+        points_world = keep.iter().map(|&i| points_world[i]).collect();
+    }
+    if occluders.occlude_by_objects() && !points.is_empty() {
+        let eye = [cam.x, cam.y, cam.z];
+        let seen: Vec<bool> = points_world
+            .iter()
+            .map(|p| occluders.point_visible(eye, *p, o.id))
+            .collect();
+        let n = points.len() as f64;
+        let mut i = 0;
+        points.retain(|_| {
+            i += 1;
+            seen[i - 1]
+        });
+        let mut i = 0;
+        pixels.retain(|_| {
+            i += 1;
+            seen[i - 1]
+        });
+        area *= points.len() as f64 / n;
     }
     (points, pixels, area)
 }

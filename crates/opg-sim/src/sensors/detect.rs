@@ -3,7 +3,7 @@
 
 use super::{
     ConfidenceModel, FeatureModel, Occluders, SensorError, chance, check_positive,
-    check_probability, check_range, check_sigma, gaussian,
+    check_probability, check_range, check_sigma, gaussian, is_zero,
 };
 use crate::truth::SimDetection;
 use crate::world::{Object, Scene};
@@ -42,6 +42,24 @@ pub struct DetectionConfig {
     pub false_confidence_max: f64,
     /// Confidence of true detections against range.
     pub confidence: ConfidenceModel,
+    /// Probability that a detection carries no label (an empty string; realistic condition).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub unlabelled_probability: f64,
+    /// Probability that a detection of a ranging detector reports no range anyway (realistic
+    /// condition: a monocular detector's range estimate fails or is withheld).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub range_missing_probability: f64,
+    /// Height of the panoramic detector above the floor (m); only 3D object occlusion
+    /// (`OcclusionConfig::occlude_by_objects`) casts its sight lines from there.
+    #[serde(skip_serializing_if = "is_default_eye_height")]
+    pub eye_height_m: f64,
+}
+
+/// The panoramic detector's standard height: the camera's (m).
+const DEFAULT_EYE_HEIGHT_M: f64 = 1.2;
+
+fn is_default_eye_height(v: &f64) -> bool {
+    *v == DEFAULT_EYE_HEIGHT_M
 }
 
 impl Default for DetectionConfig {
@@ -58,6 +76,9 @@ impl Default for DetectionConfig {
             false_min_range_m: 0.5,
             false_confidence_max: 0.4,
             confidence: ConfidenceModel::default(),
+            unlabelled_probability: 0.0,
+            range_missing_probability: 0.0,
+            eye_height_m: DEFAULT_EYE_HEIGHT_M,
         }
     }
 }
@@ -81,6 +102,15 @@ impl DetectionConfig {
             self.max_range_m,
         )?;
         check_probability("detection.false_confidence_max", self.false_confidence_max)?;
+        check_probability(
+            "detection.unlabelled_probability",
+            self.unlabelled_probability,
+        )?;
+        check_probability(
+            "detection.range_missing_probability",
+            self.range_missing_probability,
+        )?;
+        check_range("detection.eye_height_m", self.eye_height_m, 0.0, 100.0)?;
         self.confidence.validate("detection.confidence")
     }
 
@@ -93,10 +123,13 @@ impl DetectionConfig {
 /// The detections of one frame from the base at `pose`.
 ///
 /// An object is detected when its centre lies inside the field of view and range, the sight
-/// line from the base to the centre is clear ([`Occluders::line_of_sight_to_object`]), and the
-/// miss draw spares it. Then the label may be confused to the near category, the bearing gets
-/// Gaussian noise (wrapped to (−π, π]), the range (if reported) `range·(1 + σ·N)`, and the
-/// feature is a fresh view feature. False detections (Poisson count) are added with uniform
+/// line from the base to the centre is clear ([`Occluders::line_of_sight_to_object`]; with
+/// object occlusion, at least `min_visible_fraction` of its probe points are in sight from
+/// `eye_height_m`, [`Occluders::visible_fraction`]), and the
+/// miss draw spares it. Then the label may be confused to a near category (or dropped, with
+/// `unlabelled_probability`), the bearing gets
+/// Gaussian noise (wrapped to (−π, π]), the range (if reported and not missing) `range·(1 + σ·N)`,
+/// and the feature is a fresh view feature. False detections (Poisson count) are added with uniform
 /// bearing in the field of view, uniform range, a random candidate label with a matching
 /// hallucinated feature, low confidence and no truth object.
 ///
@@ -121,7 +154,10 @@ pub fn detect(
     objects.sort_by_key(|o| o.id);
     let mut out: Vec<SimDetection> = objects
         .into_iter()
-        .filter_map(|o| detect_object(o, occluders, features, pose, cfg, rng))
+        .filter_map(|o| {
+            let eye = [pose.x_m, pose.y_m, scene.floor_height_m + cfg.eye_height_m];
+            detect_object(o, occluders, features, pose, eye, cfg, rng)
+        })
         .collect();
     out.extend(false_detections(features, cfg, rng));
     out.sort_by(|a, b| {
@@ -140,6 +176,7 @@ fn detect_object(
     occluders: &Occluders,
     features: &FeatureModel,
     pose: Pose2,
+    eye: [f64; 3],
     cfg: &DetectionConfig,
     rng: &mut ChaCha8Rng,
 ) -> Option<SimDetection> {
@@ -148,15 +185,17 @@ fn detect_object(
     let category = features.object_category(o.id)?;
     if range > cfg.max_range_m
         || !cfg.in_fov(bearing)
-        || !occluders.line_of_sight_to_object([pose.x_m, pose.y_m], centre, o.id)
+        || !in_sight(occluders, [pose.x_m, pose.y_m], eye, o)
         || chance(rng, cfg.miss_probability)
     {
         return None;
     }
-    let label = features.observed_label(category, cfg.label_confusion_probability, rng);
+    let mut label = features.observed_label(category, cfg.label_confusion_probability, rng);
+    if chance(rng, cfg.unlabelled_probability) {
+        label.clear();
+    }
     let bearing_rad = wrap_angle(bearing + cfg.bearing_sigma_rad * gaussian(rng));
-    let range_m = cfg
-        .report_range
+    let range_m = (cfg.report_range && !chance(rng, cfg.range_missing_probability))
         .then(|| (range * (1.0 + cfg.range_sigma_fraction * gaussian(rng))).max(0.0) as f32);
     let feature = features.view_feature(o.id, rng)?;
     let confidence = cfg.confidence.sample(range, cfg.max_range_m, rng);
@@ -170,6 +209,16 @@ fn detect_object(
         },
         object_id: Some(o.id),
     })
+}
+
+/// Whether the detector at `base` (floor plan) / `eye` (3D) sees object `o`: the 2D sight line
+/// to its centre, or with object occlusion enough of its probe points.
+fn in_sight(occluders: &Occluders, base: [f64; 2], eye: [f64; 3], o: &Object) -> bool {
+    if occluders.occlude_by_objects() {
+        occluders.visible_fraction(eye, o) >= occluders.min_visible_fraction()
+    } else {
+        occluders.line_of_sight_to_object(base, [o.center[0], o.center[1]], o.id)
+    }
 }
 
 /// A Poisson number of false detections.
@@ -191,13 +240,18 @@ fn false_detections(
             let half = cfg.fov_rad.min(TAU) / 2.0;
             let bearing = wrap_angle(rng.random_range(-half..=half));
             let range = rng.random_range(cfg.false_min_range_m..=cfg.max_range_m);
-            let label = cands[rng.random_range(0..cands.len())].clone();
+            let mut label = cands[rng.random_range(0..cands.len())].clone();
             let feature = features.hallucinated_feature(&label, rng)?;
             let confidence = (rng.random::<f64>() * cfg.false_confidence_max) as f32;
+            let range_m = (cfg.report_range && !chance(rng, cfg.range_missing_probability))
+                .then_some(range as f32);
+            if chance(rng, cfg.unlabelled_probability) {
+                label.clear();
+            }
             Some(SimDetection {
                 detection: Detection {
                     bearing_rad: bearing as f32,
-                    range_m: cfg.report_range.then_some(range as f32),
+                    range_m,
                     label,
                     feature,
                     confidence,

@@ -1,12 +1,17 @@
 //! Features in a CLIP-like joint text/feature space (`docs/evaluation.md`, "Worlds" and
 //! "Sensor-noise model"): an object's instance feature lies at a fixed cosine to its category's
 //! text embedding, each observation's feature at a fixed cosine to the instance feature.
+//!
+//! The realistic condition ([`ClipLikeFeatures`]) builds image features the way CLIP-style
+//! models place them instead: low cosine to the own category's text embedding, only slightly
+//! more than to the nearest other category, and high cosine between views of one object, with a
+//! shared "modality gap" direction that carries most of every image feature.
 
-use super::{SensorError, check_range, gaussian};
+use super::{SensorError, check_probability, check_range, gaussian};
 use crate::world::Scene;
 use opg_core::embedding::PhraseTable;
 use opg_core::feature::cosine;
-use rand::RngExt;
+use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
@@ -111,6 +116,105 @@ pub struct FeatureConfig {
     /// Whether [`HOUSEHOLD_CATEGORIES`] join the scene's categories as confusion and
     /// false-detection candidates.
     pub household_candidates: bool,
+    /// A confused label goes to one of this many nearest candidates (by text-embedding cosine,
+    /// synonyms excluded), uniformly; 1 (standard) is the single near category.
+    #[serde(skip_serializing_if = "is_one")]
+    pub confusion_neighbours: usize,
+    /// CLIP-like image features (realistic condition); `None` (standard) keeps the instance and
+    /// view cosines above.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub clip_like: Option<ClipLikeFeatures>,
+}
+
+fn is_one(v: &usize) -> bool {
+    *v == 1
+}
+
+/// Image features placed as a CLIP-style model places them (`docs/perception.md`).
+///
+/// A view's feature is `f = a·t_c + b·t_n + c·g + d·ε_i + e·ε_v`: `t_c` the category's text
+/// embedding, `t_n` its near category's, `g` a fixed unit "modality gap" direction shared by all
+/// image features, `ε_i` a unit direction per instance, `ε_v` a fresh unit direction per view.
+/// `g`, `ε_i` and `ε_v` are orthogonal to every candidate category's text embedding and to each
+/// other, so `|f| = 1` and the text cosines are exact: per instance a target
+/// `cos(f, t_c) = C` and margin `C − cos(f, t_n) = G` are drawn, and `a`, `b` solve
+/// `a + b·s = C`, `a·s + b = C − G` (`s = cos(t_c, t_n)`); then `d² = instance_noise`,
+/// `e² = view_noise` and `c² = 1 − |a·t_c + b·t_n|² − d² − e²`. Two views of one instance meet
+/// at cosine ≈ `1 − e²`, two instances of one category at ≈ `1 − d² − e²`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ClipLikeFeatures {
+    /// Lower end of cos(image feature, own category text), drawn uniformly per instance.
+    pub text_cosine_min: f64,
+    /// Upper end of cos(image feature, own category text).
+    pub text_cosine_max: f64,
+    /// Lower end of cos(own text) − cos(near category text), drawn uniformly per instance.
+    pub margin_min: f64,
+    /// Upper end of the margin.
+    pub margin_max: f64,
+    /// Share of the squared norm given to the instance's own direction `ε_i` (`d²`).
+    pub instance_noise: f64,
+    /// Share of the squared norm given to each view's direction `ε_v` (`e²`): views of one
+    /// instance meet at cosine ≈ `1 − view_noise`.
+    pub view_noise: f64,
+    /// Seed of the modality-gap direction `g` (a property of the model, not of the scene).
+    pub gap_seed: u64,
+}
+
+impl Default for ClipLikeFeatures {
+    fn default() -> Self {
+        Self {
+            text_cosine_min: 0.26,
+            text_cosine_max: 0.31,
+            margin_min: 0.015,
+            margin_max: 0.045,
+            instance_noise: 0.12,
+            view_noise: 0.15,
+            gap_seed: 0x6d6f_6461_6c67_6170,
+        }
+    }
+}
+
+impl ClipLikeFeatures {
+    fn validate(&self) -> Result<(), SensorError> {
+        check_range(
+            "features.clip_like.text_cosine_min",
+            self.text_cosine_min,
+            0.0,
+            0.6,
+        )?;
+        check_range(
+            "features.clip_like.text_cosine_max",
+            self.text_cosine_max,
+            self.text_cosine_min,
+            0.6,
+        )?;
+        check_range(
+            "features.clip_like.margin_min",
+            self.margin_min,
+            0.0,
+            self.text_cosine_min,
+        )?;
+        check_range(
+            "features.clip_like.margin_max",
+            self.margin_max,
+            self.margin_min,
+            self.text_cosine_min,
+        )?;
+        check_probability("features.clip_like.instance_noise", self.instance_noise)?;
+        check_probability("features.clip_like.view_noise", self.view_noise)?;
+        if self.instance_noise + self.view_noise > 0.5 {
+            return Err(super::invalid(
+                "features.clip_like.view_noise",
+                format!(
+                    "instance_noise + view_noise is {}; must be at most 0.5 (the rest carries the \
+                     text and gap directions)",
+                    self.instance_noise + self.view_noise
+                ),
+            ));
+        }
+        Ok(())
+    }
 }
 
 impl Default for FeatureConfig {
@@ -121,6 +225,8 @@ impl Default for FeatureConfig {
             view_cosine: 0.95,
             synonym_cosine: 0.85,
             household_candidates: true,
+            confusion_neighbours: 1,
+            clip_like: None,
         }
     }
 }
@@ -140,7 +246,14 @@ impl FeatureConfig {
             1.0,
         )?;
         check_range("features.view_cosine", self.view_cosine, -1.0, 1.0)?;
-        check_range("features.synonym_cosine", self.synonym_cosine, -1.0, 1.0)
+        check_range("features.synonym_cosine", self.synonym_cosine, -1.0, 1.0)?;
+        if !(1..=32).contains(&self.confusion_neighbours) {
+            return Err(super::invalid(
+                "features.confusion_neighbours",
+                format!("is {}; must be in 1..=32", self.confusion_neighbours),
+            ));
+        }
+        self.clip_like.as_ref().map_or(Ok(()), |c| c.validate())
     }
 }
 
@@ -148,7 +261,18 @@ impl FeatureConfig {
 #[derive(Clone, Debug)]
 struct CategoryEntry {
     embedding: Vec<f32>,
-    near: Option<String>,
+    /// The nearest other candidates, nearest first (at most `confusion_neighbours`).
+    near: Vec<String>,
+}
+
+/// The fixed directions of the CLIP-like model of one scene.
+#[derive(Clone, Debug)]
+struct ClipState {
+    cfg: ClipLikeFeatures,
+    /// An orthonormal basis of the span of the candidate categories' text embeddings.
+    text_basis: Vec<Vec<f64>>,
+    /// The unit modality-gap direction, orthogonal to `text_basis`.
+    gap: Vec<f64>,
 }
 
 /// The features of one scene, built once per scene and seed: category embeddings, one instance
@@ -164,6 +288,8 @@ pub struct FeatureModel {
     /// Object id → (category, instance feature, its cosine to the category embedding).
     instances: BTreeMap<u32, (String, Vec<f32>, f64)>,
     candidates: Vec<String>,
+    /// The CLIP-like model (realistic condition).
+    clip: Option<ClipState>,
 }
 
 impl FeatureModel {
@@ -209,31 +335,53 @@ impl FeatureModel {
                 }
             }
         }
-        let near = near_categories(&categories, cfg.synonym_cosine);
+        let near = near_categories(&categories, cfg.synonym_cosine, cfg.confusion_neighbours);
+        let clip = cfg
+            .clip_like
+            .as_ref()
+            .map(|c| ClipState::new(c, &categories, table.dim()));
         let candidates: Vec<String> = categories.keys().cloned().collect();
         let categories: BTreeMap<String, CategoryEntry> = categories
             .into_iter()
             .map(|(name, embedding)| {
-                let near = near.get(&name).cloned();
+                let near = near.get(&name).cloned().unwrap_or_default();
                 (name, CategoryEntry { embedding, near })
             })
             .collect();
         let instance_cosine = (cfg.instance_cosine_min, cfg.instance_cosine_max);
         let mut instances = BTreeMap::new();
-        for o in objects {
-            let base = &categories[&o.category].embedding;
-            let c = draw_instance_cosine(instance_cosine, rng);
-            let f = feature_at_cosine(base, c, rng);
-            instances.insert(o.id, (o.category.clone(), f, c));
-        }
-        Ok(Self {
+        let mut model = Self {
             dim: table.dim(),
             view_cosine: cfg.view_cosine,
             instance_cosine,
             categories,
-            instances,
+            instances: BTreeMap::new(),
             candidates,
-        })
+            clip,
+        };
+        for o in objects {
+            let (f, c) = model
+                .draw_instance(&o.category, rng)
+                .expect("every scene category has an entry");
+            instances.insert(o.id, (o.category.clone(), f, c));
+        }
+        model.instances = instances;
+        Ok(model)
+    }
+
+    /// A fresh instance feature of `category` and its cosine to the category's text embedding.
+    fn draw_instance(&self, category: &str, rng: &mut ChaCha8Rng) -> Option<(Vec<f32>, f64)> {
+        let entry = self.categories.get(category)?;
+        let Some(clip) = &self.clip else {
+            let c = draw_instance_cosine(self.instance_cosine, rng);
+            return Some((feature_at_cosine(&entry.embedding, c, rng), c));
+        };
+        let near = entry
+            .near
+            .first()
+            .and_then(|n| self.categories.get(n))
+            .map(|e| e.embedding.as_slice());
+        Some(clip.instance(&entry.embedding, near, rng))
     }
 
     /// The feature dimension.
@@ -266,7 +414,19 @@ impl FeatureModel {
     /// The most similar other candidate category (label confusion goes there), `None` when
     /// there is no other candidate below the synonym cosine.
     pub fn near_category(&self, category: &str) -> Option<&str> {
-        self.categories.get(category)?.near.as_deref()
+        self.categories
+            .get(category)?
+            .near
+            .first()
+            .map(String::as_str)
+    }
+
+    /// The nearest other candidates of a category, nearest first, as many as
+    /// `FeatureConfig::confusion_neighbours` (synonyms excluded).
+    pub fn near_categories(&self, category: &str) -> &[String] {
+        self.categories
+            .get(category)
+            .map_or(&[], |e| e.near.as_slice())
     }
 
     /// All candidate categories (scene ∪ household), sorted.
@@ -281,7 +441,15 @@ impl FeatureModel {
     /// O(d).
     pub fn view_feature(&self, object_id: u32, rng: &mut ChaCha8Rng) -> Option<Vec<f32>> {
         let (_, inst, _) = self.instances.get(&object_id)?;
-        Some(feature_at_cosine(inst, self.view_cosine, rng))
+        Some(self.view_of(inst, rng))
+    }
+
+    /// A view of an instance feature.
+    fn view_of(&self, inst: &[f32], rng: &mut ChaCha8Rng) -> Vec<f32> {
+        match &self.clip {
+            None => feature_at_cosine(inst, self.view_cosine, rng),
+            Some(clip) => clip.view(inst, rng),
+        }
     }
 
     /// A feature for a hallucinated object of `category`: a fresh instance of the category
@@ -291,23 +459,161 @@ impl FeatureModel {
         category: &str,
         rng: &mut ChaCha8Rng,
     ) -> Option<Vec<f32>> {
-        let base = self.category_embedding(category)?;
-        let c = draw_instance_cosine(self.instance_cosine, rng);
-        let inst = feature_at_cosine(base, c, rng);
-        Some(feature_at_cosine(&inst, self.view_cosine, rng))
+        let (inst, _) = self.draw_instance(category, rng)?;
+        Some(self.view_of(&inst, rng))
     }
 
     /// The label an observation reports: the object's category, or with probability
-    /// `p_confusion` its near category.
+    /// `p_confusion` one of its near categories (uniformly; the single near category in the
+    /// standard condition, which draws nothing more).
     pub(super) fn observed_label(
         &self,
         category: &str,
         p_confusion: f64,
         rng: &mut ChaCha8Rng,
     ) -> String {
-        match self.near_category(category) {
-            Some(near) if super::chance(rng, p_confusion) => near.to_string(),
-            _ => category.to_string(),
+        let near = self.near_categories(category);
+        match near {
+            [] => category.to_string(),
+            [one] => {
+                if super::chance(rng, p_confusion) {
+                    one.clone()
+                } else {
+                    category.to_string()
+                }
+            }
+            many => {
+                if super::chance(rng, p_confusion) {
+                    many[rng.random_range(0..many.len())].clone()
+                } else {
+                    category.to_string()
+                }
+            }
+        }
+    }
+}
+
+impl ClipState {
+    /// The text basis of the candidate categories and the gap direction orthogonal to it.
+    ///
+    /// # Complexity
+    /// O(k²·d) for k candidates of dimension d (Gram–Schmidt).
+    fn new(cfg: &ClipLikeFeatures, categories: &BTreeMap<String, Vec<f32>>, dim: usize) -> Self {
+        let mut text_basis: Vec<Vec<f64>> = Vec::new();
+        for e in categories.values() {
+            let mut v: Vec<f64> = e.iter().map(|x| f64::from(*x)).collect();
+            // Twice, for numerical orthogonality (classical Gram–Schmidt, reorthogonalised).
+            for _ in 0..2 {
+                project_off(&mut v, &text_basis);
+            }
+            if unit(&mut v) > 1e-6 {
+                text_basis.push(v);
+            }
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(cfg.gap_seed);
+        let gap = orthogonal_direction(dim, &text_basis, &[], &mut rng);
+        Self {
+            cfg: cfg.clone(),
+            text_basis,
+            gap,
+        }
+    }
+
+    /// An instance: its mean direction (`a·t_c + b·t_n + c·g + d·ε_i`, normalised) and that
+    /// direction's cosine to `t_c`.
+    fn instance(&self, t_c: &[f32], t_n: Option<&[f32]>, rng: &mut ChaCha8Rng) -> (Vec<f32>, f64) {
+        let k = &self.cfg;
+        let text = draw_instance_cosine((k.text_cosine_min, k.text_cosine_max), rng);
+        let margin = draw_instance_cosine((k.margin_min, k.margin_max), rng);
+        let t_c: Vec<f64> = t_c.iter().map(|x| f64::from(*x)).collect();
+        let t_n: Option<Vec<f64>> = t_n.map(|t| t.iter().map(|x| f64::from(*x)).collect());
+        let (a, b, s) = match &t_n {
+            Some(t_n) => {
+                let s = dot(&t_c, t_n).clamp(-0.999, 0.999);
+                let near = text - margin;
+                let det = 1.0 - s * s;
+                ((text - s * near) / det, (near - s * text) / det, s)
+            }
+            None => (text, 0.0, 0.0),
+        };
+        let text_sq = a * a + b * b + 2.0 * a * b * s;
+        let d_sq = k.instance_noise;
+        let c_sq = (1.0 - text_sq - d_sq - k.view_noise).max(0.0);
+        let eps = orthogonal_direction(t_c.len(), &self.text_basis, &[&self.gap], rng);
+        let (c, d) = (c_sq.sqrt(), d_sq.sqrt());
+        let mut m: Vec<f64> = (0..t_c.len())
+            .map(|i| {
+                a * t_c[i] + t_n.as_ref().map_or(0.0, |t| b * t[i]) + c * self.gap[i] + d * eps[i]
+            })
+            .collect();
+        let norm = unit(&mut m);
+        let f: Vec<f32> = m.iter().map(|x| *x as f32).collect();
+        (f, text / norm.max(f64::MIN_POSITIVE))
+    }
+
+    /// A view of an instance with mean direction `inst`: `√(1−e²)·inst + e·ε_v`, `ε_v` orthogonal
+    /// to the text basis and to `inst`.
+    fn view(&self, inst: &[f32], rng: &mut ChaCha8Rng) -> Vec<f32> {
+        let m: Vec<f64> = inst.iter().map(|x| f64::from(*x)).collect();
+        // The part of `inst` off the text span: ε_v must be orthogonal to it as well.
+        let mut off = m.clone();
+        project_off(&mut off, &self.text_basis);
+        unit(&mut off);
+        let eps = orthogonal_direction(m.len(), &self.text_basis, &[&off], rng);
+        let e = self.cfg.view_noise.sqrt();
+        let keep = (1.0 - self.cfg.view_noise).sqrt();
+        let mut f: Vec<f32> = m
+            .iter()
+            .zip(&eps)
+            .map(|(x, y)| (keep * x + e * y) as f32)
+            .collect();
+        opg_core::feature::normalize(&mut f);
+        f
+    }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Normalises `v` in place; returns its former norm.
+fn unit(v: &mut [f64]) -> f64 {
+    let n = dot(v, v).sqrt();
+    if n > 0.0 {
+        v.iter_mut().for_each(|x| *x /= n);
+    }
+    n
+}
+
+/// Removes from `v` its components along the orthonormal `basis`.
+fn project_off(v: &mut [f64], basis: &[Vec<f64>]) {
+    for q in basis {
+        let along = dot(v, q);
+        v.iter_mut().zip(q).for_each(|(x, y)| *x -= along * y);
+    }
+}
+
+/// A random unit direction orthogonal to the orthonormal `basis` and to the unit vectors
+/// `extra` (which are orthogonal to `basis`): a Gaussian draw with those components removed.
+fn orthogonal_direction(
+    dim: usize,
+    basis: &[Vec<f64>],
+    extra: &[&[f64]],
+    rng: &mut ChaCha8Rng,
+) -> Vec<f64> {
+    loop {
+        let mut v: Vec<f64> = (0..dim).map(|_| gaussian(rng)).collect();
+        for _ in 0..2 {
+            project_off(&mut v, basis);
+            for e in extra {
+                let along = dot(&v, e);
+                v.iter_mut()
+                    .zip(e.iter())
+                    .for_each(|(x, y)| *x -= along * y);
+            }
+        }
+        if unit(&mut v) > 1e-6 {
+            return v;
         }
     }
 }
@@ -393,30 +699,29 @@ fn draw_instance_cosine((lo, hi): (f64, f64), rng: &mut ChaCha8Rng) -> f64 {
     }
 }
 
-/// The near category of every candidate: the most similar other candidate below the synonym
-/// cosine; ties go to the lexicographically first name (the map's order).
+/// The near categories of every candidate: the `k` most similar other candidates below the
+/// synonym cosine, nearest first; ties go to the lexicographically first name (the map's order).
 fn near_categories(
     categories: &BTreeMap<String, Vec<f32>>,
     synonym_cosine: f64,
-) -> BTreeMap<String, String> {
+    k: usize,
+) -> BTreeMap<String, Vec<String>> {
     let mut out = BTreeMap::new();
     let names: BTreeSet<&String> = categories.keys().collect();
     for (a, ea) in categories {
-        let mut best: Option<(&String, f32)> = None;
-        for b in &names {
-            if *b == a {
-                continue;
-            }
-            let c = cosine(ea, &categories[*b]);
-            if f64::from(c) >= synonym_cosine {
-                continue;
-            }
-            if best.is_none_or(|(_, bc)| c > bc) {
-                best = Some((b, c));
-            }
-        }
-        if let Some((b, _)) = best {
-            out.insert(a.clone(), b.clone());
+        let mut near: Vec<(&String, f32)> = names
+            .iter()
+            .filter(|b| **b != a)
+            .map(|b| (*b, cosine(ea, &categories[*b])))
+            .filter(|(_, c)| f64::from(*c) < synonym_cosine)
+            .collect();
+        // Stable: equal cosines keep the names' order.
+        near.sort_by(|x, y| y.1.total_cmp(&x.1));
+        if !near.is_empty() {
+            out.insert(
+                a.clone(),
+                near.into_iter().take(k).map(|(b, _)| b.clone()).collect(),
+            );
         }
     }
     out
@@ -461,11 +766,11 @@ mod tests {
         for c in ["sofa", "couch", "armchair", "mug"] {
             m.insert(c.to_string(), t.get(c).unwrap().to_vec());
         }
-        let near = near_categories(&m, 0.85);
-        assert_eq!(near["sofa"], "armchair");
-        assert_eq!(near["couch"], "armchair");
-        let near = near_categories(&m, 1.0);
-        assert_eq!(near["sofa"], "couch");
+        let near = near_categories(&m, 0.85, 1);
+        assert_eq!(near["sofa"], ["armchair"]);
+        assert_eq!(near["couch"], ["armchair"]);
+        let near = near_categories(&m, 1.0, 2);
+        assert_eq!(near["sofa"], ["couch", "armchair"]);
     }
 
     #[test]

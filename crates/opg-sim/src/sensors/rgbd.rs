@@ -16,7 +16,7 @@
 //! Pixels are independent and rows are rendered in parallel (rayon); the images are the same
 //! bytes at any thread count.
 
-mod glam;
+pub(super) mod glam;
 
 use super::{SensorError, check_intrinsics, check_range};
 use crate::world::Scene;

@@ -24,6 +24,10 @@ pub struct StructureConfig {
     pub max_depth_m: f64,
     /// Depth noise: each point is scaled along its ray by `1 + N(0, σ)` (σ = 1 %).
     pub depth_sigma_fraction: f64,
+    /// Depth noise growing with the square of the depth: σ adds `k·z²` (m, `k` in 1/m; realistic
+    /// condition 0.0025, Kinect-like). Both terms share one draw: σ(z) = σ_f·z + k·z².
+    #[serde(skip_serializing_if = "super::is_zero")]
+    pub depth_sigma_quadratic_per_m: f64,
 }
 
 impl Default for StructureConfig {
@@ -33,6 +37,7 @@ impl Default for StructureConfig {
             rows: 30,
             max_depth_m: 6.0,
             depth_sigma_fraction: 0.01,
+            depth_sigma_quadratic_per_m: 0.0,
         }
     }
 }
@@ -49,6 +54,12 @@ impl StructureConfig {
         }
         check_positive("structure.max_depth_m", self.max_depth_m)?;
         check_sigma("structure.depth_sigma_fraction", self.depth_sigma_fraction)?;
+        check_range(
+            "structure.depth_sigma_quadratic_per_m",
+            self.depth_sigma_quadratic_per_m,
+            0.0,
+            1.0,
+        )?;
         check_range("structure.max_depth_m", self.max_depth_m, 0.0, 1e4)
     }
 }
@@ -58,7 +69,7 @@ impl StructureConfig {
 /// Casts `columns × rows` rays through the centres of a regular pixel grid, takes the nearest
 /// hit with a wall box or with the floor plane (only where the floor lies inside a room),
 /// keeps it when its depth (optical z) is at most `max_depth_m`, and scales it along the ray by
-/// `1 + N(0, depth_sigma_fraction)`.
+/// `1 + N(0, depth_sigma_fraction + depth_sigma_quadratic_per_m·z)`.
 ///
 /// # Returns
 /// Points in row-major grid order (rays without a hit are skipped).
@@ -85,7 +96,9 @@ pub fn structure_points(
             let Some(depth) = nearest_hit(scene, origin, ray_w, cfg.max_depth_m) else {
                 continue;
             };
-            let s = depth * (1.0 + cfg.depth_sigma_fraction * gaussian(rng));
+            // With k = 0 the sum is σ_f exactly: the standard condition's bytes do not move.
+            let sigma = cfg.depth_sigma_fraction + cfg.depth_sigma_quadratic_per_m * depth;
+            let s = depth * (1.0 + sigma * gaussian(rng));
             out.push([
                 (ray_c.x * s) as f32,
                 (ray_c.y * s) as f32,
