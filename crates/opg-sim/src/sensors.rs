@@ -5,7 +5,8 @@
 //! - [`FeatureModel`]: category text embeddings, per-instance and per-observation features at
 //!   configured cosines (so that a CLIP-like joint text/feature space holds), and the
 //!   semantically near category each label is confused with;
-//! - [`Occluders`]: 2D line-of-sight against wall centre lines (and optionally tall supporters);
+//! - [`Occluders`]: 2D line-of-sight against wall centre lines (and optionally tall supporters),
+//!   or (realistic) 3D ray casts against wall and object boxes, so objects hide each other;
 //! - [`detect`]: panoramic object detections from the base (bearing, range, label, feature);
 //! - [`camera_segments`]: RGB-D-like segments (points on the visible box faces, pinhole camera);
 //! - [`structure_points`]: a coarse grid of depth rays against walls and floor;

@@ -54,7 +54,7 @@ pub struct CameraConfig {
     /// Probability that a segment carries no label (an empty string; realistic condition).
     #[serde(skip_serializing_if = "is_zero")]
     pub unlabelled_probability: f64,
-    /// Probability that a captioner gives only the generic caption "a <category>".
+    /// Probability that a captioner gives only the generic caption `"a <category>"`.
     #[serde(skip_serializing_if = "is_zero")]
     pub caption_generic_probability: f64,
     /// Probability that a (not generic) caption names a wrong colour or material.
@@ -285,7 +285,7 @@ fn object_segment(
 }
 
 /// What a captioner says of an object: with `caption_generic_probability` the generic
-/// "a <category>", else with `caption_wrong_attribute_probability` the scene's caption with one
+/// `"a <category>"`, else with `caption_wrong_attribute_probability` the scene's caption with one
 /// colour or material word swapped for another (or a wrong colour added when it names none),
 /// else the scene's caption. Draws nothing when both probabilities are 0.
 fn caption(o: &Object, cfg: &CameraConfig, rng: &mut ChaCha8Rng) -> String {

@@ -290,6 +290,9 @@ pub struct FeatureModel {
     candidates: Vec<String>,
     /// The CLIP-like model (realistic condition).
     clip: Option<ClipState>,
+    /// CLIP-like model: object id → the unit part of its instance feature off the text span
+    /// (views are drawn orthogonal to it).
+    off_text: BTreeMap<u32, Vec<f64>>,
 }
 
 impl FeatureModel {
@@ -358,23 +361,35 @@ impl FeatureModel {
             instances: BTreeMap::new(),
             candidates,
             clip,
+            off_text: BTreeMap::new(),
         };
+        let mut off_text = BTreeMap::new();
         for o in objects {
-            let (f, c) = model
-                .draw_instance(&o.category, rng)
-                .expect("every scene category has an entry");
+            // Every scene category has an entry (inserted above); this only keeps the build
+            // from panicking if that ever changes.
+            let (f, c, off) = model.draw_instance(&o.category, rng).ok_or_else(|| {
+                SensorError::UnknownCategory {
+                    object_id: o.id,
+                    category: o.category.clone(),
+                }
+            })?;
             instances.insert(o.id, (o.category.clone(), f, c));
+            if let Some(off) = off {
+                off_text.insert(o.id, off);
+            }
         }
         model.instances = instances;
+        model.off_text = off_text;
         Ok(model)
     }
 
-    /// A fresh instance feature of `category` and its cosine to the category's text embedding.
-    fn draw_instance(&self, category: &str, rng: &mut ChaCha8Rng) -> Option<(Vec<f32>, f64)> {
+    /// A fresh instance feature of `category`, its cosine to the category's text embedding and
+    /// (CLIP-like model) its unit part off the text span.
+    fn draw_instance(&self, category: &str, rng: &mut ChaCha8Rng) -> Option<Instance> {
         let entry = self.categories.get(category)?;
         let Some(clip) = &self.clip else {
             let c = draw_instance_cosine(self.instance_cosine, rng);
-            return Some((feature_at_cosine(&entry.embedding, c, rng), c));
+            return Some((feature_at_cosine(&entry.embedding, c, rng), c, None));
         };
         let near = entry
             .near
@@ -441,14 +456,15 @@ impl FeatureModel {
     /// O(d).
     pub fn view_feature(&self, object_id: u32, rng: &mut ChaCha8Rng) -> Option<Vec<f32>> {
         let (_, inst, _) = self.instances.get(&object_id)?;
-        Some(self.view_of(inst, rng))
+        let off = self.off_text.get(&object_id).map(Vec::as_slice);
+        Some(self.view_of(inst, off, rng))
     }
 
-    /// A view of an instance feature.
-    fn view_of(&self, inst: &[f32], rng: &mut ChaCha8Rng) -> Vec<f32> {
-        match &self.clip {
-            None => feature_at_cosine(inst, self.view_cosine, rng),
-            Some(clip) => clip.view(inst, rng),
+    /// A view of an instance feature (`off`: its unit part off the text span, CLIP-like model).
+    fn view_of(&self, inst: &[f32], off: Option<&[f64]>, rng: &mut ChaCha8Rng) -> Vec<f32> {
+        match (&self.clip, off) {
+            (Some(clip), Some(off)) => clip.view(inst, off, rng),
+            _ => feature_at_cosine(inst, self.view_cosine, rng),
         }
     }
 
@@ -459,8 +475,8 @@ impl FeatureModel {
         category: &str,
         rng: &mut ChaCha8Rng,
     ) -> Option<Vec<f32>> {
-        let (inst, _) = self.draw_instance(category, rng)?;
-        Some(self.view_of(&inst, rng))
+        let (inst, _, off) = self.draw_instance(category, rng)?;
+        Some(self.view_of(&inst, off.as_deref(), rng))
     }
 
     /// The label an observation reports: the object's category, or with probability
@@ -519,9 +535,9 @@ impl ClipState {
         }
     }
 
-    /// An instance: its mean direction (`a·t_c + b·t_n + c·g + d·ε_i`, normalised) and that
-    /// direction's cosine to `t_c`.
-    fn instance(&self, t_c: &[f32], t_n: Option<&[f32]>, rng: &mut ChaCha8Rng) -> (Vec<f32>, f64) {
+    /// An instance: its mean direction (`a·t_c + b·t_n + c·g + d·ε_i`, normalised), that
+    /// direction's cosine to `t_c`, and the unit direction of `c·g + d·ε_i`.
+    fn instance(&self, t_c: &[f32], t_n: Option<&[f32]>, rng: &mut ChaCha8Rng) -> Instance {
         let k = &self.cfg;
         let text = draw_instance_cosine((k.text_cosine_min, k.text_cosine_max), rng);
         let margin = draw_instance_cosine((k.margin_min, k.margin_max), rng);
@@ -548,18 +564,23 @@ impl ClipState {
             .collect();
         let norm = unit(&mut m);
         let f: Vec<f32> = m.iter().map(|x| *x as f32).collect();
-        (f, text / norm.max(f64::MIN_POSITIVE))
+        // g ⊥ ε_i, both unit: |c·g + d·ε_i| = √(c² + d²).
+        let off_norm = (c_sq + d_sq).sqrt();
+        let off: Vec<f64> = if off_norm > 0.0 {
+            (0..t_c.len())
+                .map(|i| (c * self.gap[i] + d * eps[i]) / off_norm)
+                .collect()
+        } else {
+            self.gap.clone()
+        };
+        (f, text / norm.max(f64::MIN_POSITIVE), Some(off))
     }
 
     /// A view of an instance with mean direction `inst`: `√(1−e²)·inst + e·ε_v`, `ε_v` orthogonal
-    /// to the text basis and to `inst`.
-    fn view(&self, inst: &[f32], rng: &mut ChaCha8Rng) -> Vec<f32> {
+    /// to the text basis and to `off`, the unit part of `inst` off the text span (so to `inst`).
+    fn view(&self, inst: &[f32], off: &[f64], rng: &mut ChaCha8Rng) -> Vec<f32> {
         let m: Vec<f64> = inst.iter().map(|x| f64::from(*x)).collect();
-        // The part of `inst` off the text span: ε_v must be orthogonal to it as well.
-        let mut off = m.clone();
-        project_off(&mut off, &self.text_basis);
-        unit(&mut off);
-        let eps = orthogonal_direction(m.len(), &self.text_basis, &[&off], rng);
+        let eps = orthogonal_direction(m.len(), &self.text_basis, &[off], rng);
         let e = self.cfg.view_noise.sqrt();
         let keep = (1.0 - self.cfg.view_noise).sqrt();
         let mut f: Vec<f32> = m
@@ -571,6 +592,10 @@ impl ClipState {
         f
     }
 }
+
+/// A drawn instance: its feature, its cosine to the category's text embedding and (CLIP-like
+/// model) the unit part of the feature off the text span.
+type Instance = (Vec<f32>, f64, Option<Vec<f64>>);
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
@@ -603,14 +628,14 @@ fn orthogonal_direction(
 ) -> Vec<f64> {
     loop {
         let mut v: Vec<f64> = (0..dim).map(|_| gaussian(rng)).collect();
-        for _ in 0..2 {
-            project_off(&mut v, basis);
-            for e in extra {
-                let along = dot(&v, e);
-                v.iter_mut()
-                    .zip(e.iter())
-                    .for_each(|(x, y)| *x -= along * y);
-            }
+        // One pass: `basis` is orthonormal to rounding (built with reorthogonalisation), and
+        // `extra` is orthogonal to it.
+        project_off(&mut v, basis);
+        for e in extra {
+            let along = dot(&v, e);
+            v.iter_mut()
+                .zip(e.iter())
+                .for_each(|(x, y)| *x -= along * y);
         }
         if unit(&mut v) > 1e-6 {
             return v;
