@@ -613,3 +613,60 @@ fn finish(r: Raw, k: &CameraIntrinsics) -> SimSegment {
         object_ids: r.object_ids,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn generic_captions_take_the_right_article() {
+        assert_eq!(with_article("chair"), "a chair");
+        assert_eq!(with_article("armchair"), "an armchair");
+        assert_eq!(with_article("oven"), "an oven");
+    }
+
+    #[test]
+    fn a_wrong_attribute_changes_one_colour_or_material_word() {
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        for _ in 0..200 {
+            let c = wrong_attribute("a brown fabric sofa", &mut rng);
+            let changed: Vec<(&str, &str)> = c
+                .split(' ')
+                .zip("a brown fabric sofa".split(' '))
+                .filter(|(a, b)| a != b)
+                .collect();
+            assert_eq!(changed.len(), 1, "{c}");
+            let (new, old) = changed[0];
+            let list = if old == "brown" {
+                CAPTION_COLOURS
+            } else {
+                CAPTION_MATERIALS
+            };
+            assert!(list.contains(&new), "{c}");
+        }
+        // No attribute to swap: a wrong colour is added, and "an" becomes "a".
+        let c = wrong_attribute("an armchair", &mut rng);
+        let words: Vec<&str> = c.split(' ').collect();
+        assert_eq!((words[0], words[2]), ("a", "armchair"), "{c}");
+        assert!(CAPTION_COLOURS.contains(&words[1]), "{c}");
+    }
+
+    #[test]
+    fn standard_captions_draw_nothing() {
+        let o = Object {
+            id: 0,
+            category: "sofa".into(),
+            caption: "a brown fabric sofa".into(),
+            center: [0.0; 3],
+            size: [1.0; 3],
+            yaw_rad: 0.0,
+            room: 0,
+            support: None,
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let before = rng.clone();
+        assert_eq!(caption(&o, &CameraConfig::default(), &mut rng), o.caption);
+        assert_eq!(rng, before, "the standard condition's stream must not move");
+    }
+}
