@@ -81,6 +81,26 @@ fn realistic_recording_is_deterministic_at_any_thread_count() {
 }
 
 #[test]
+fn realistic_frames_of_the_procthor_house() {
+    let scene = opg_sim::fixtures::procthor_746().unwrap();
+    let sensors = SensorConfig::realistic();
+    let world = opg_sim::record::SensedWorld::new(&scene, &sensors, 1).unwrap();
+    let cfg = RecordConfig {
+        sensors: sensors.clone(),
+        frame_stride: 10,
+        max_frames: Some(20),
+        ..RecordConfig::default()
+    };
+    let traj = opg_sim::record::plan(&scene, &cfg).unwrap();
+    let frames = opg_sim::record::simulate_frames(&world, &traj, 0..traj.truth.len(), 1);
+    let segments: usize = frames.iter().map(|(f, _)| f.segments.len()).sum();
+    let detections: usize = frames.iter().map(|(f, _)| f.detections.len()).sum();
+    assert!(segments > 0 && detections > 0, "{segments} {detections}");
+    let again = opg_sim::record::simulate_frames(&world, &traj, 0..traj.truth.len(), 1);
+    assert_eq!(frames, again);
+}
+
+#[test]
 fn conditions_by_name() {
     assert_eq!(
         SensorConfig::for_condition("standard").unwrap(),
@@ -666,4 +686,36 @@ fn depth_noise_grows_with_the_square_of_depth() {
     let growth = figures[3].1 / figures[0].1;
     let expect = (figures[3].0 / figures[0].0).powi(2);
     assert!((growth / expect - 1.0).abs() < 0.15, "{growth} vs {expect}");
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(16))]
+
+    /// The CLIP-like construction is exact for every seed: unit features, the own text cosine
+    /// and the margin to the near category inside their configured ranges (f32 rounding aside).
+    #[test]
+    fn clip_like_features_are_exact(seed in 0u64..1_000_000) {
+        let cfg = SensorConfig::realistic();
+        let k = cfg.features.clip_like.clone().unwrap();
+        let scene = ring();
+        let f = features(&scene, &cfg, seed);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
+        for o in &scene.objects {
+            let v = f.view_feature(o.id, &mut rng).unwrap();
+            let norm: f64 = v.iter().map(|x| f64::from(*x).powi(2)).sum::<f64>().sqrt();
+            proptest::prop_assert!((norm - 1.0).abs() < 1e-5);
+            let t_c = f.category_embedding(&o.category).unwrap();
+            let t_n = f.category_embedding(f.near_category(&o.category).unwrap()).unwrap();
+            let own = f64::from(cosine(&v, t_c));
+            let margin = own - f64::from(cosine(&v, t_n));
+            proptest::prop_assert!(
+                (k.text_cosine_min - 1e-5..=k.text_cosine_max + 1e-5).contains(&own),
+                "{own}"
+            );
+            proptest::prop_assert!(
+                (k.margin_min - 1e-5..=k.margin_max + 1e-5).contains(&margin),
+                "{margin}"
+            );
+        }
+    }
 }

@@ -109,6 +109,8 @@ pub struct FeatureConfig {
     /// Upper end of cos(instance, category embedding).
     pub instance_cosine_max: f64,
     /// cos(observation, instance) of every observation's feature.
+    ///
+    /// These three cosines are not used when `clip_like` is set: it places features itself.
     pub view_cosine: f64,
     /// A candidate at or above this cosine to a category counts as its synonym (`sofa`/`couch`)
     /// and is never its near category: confusing synonyms would be no confusion at all.
