@@ -250,11 +250,13 @@ fn object_segment(
     let cam = world_from_camera.translation.vector;
     let centre_c = camera_from_world * Point3::from(o.center);
     // With object occlusion every sampled point is tested in 3D instead (a partial segment).
-    let centre_in_sight = occluders.occlude_by_objects()
-        || occluders.line_of_sight_to_object([cam.x, cam.y], [o.center[0], o.center[1]], o.id);
+    let centre_in_sight = || {
+        occluders.occlude_by_objects()
+            || occluders.line_of_sight_to_object([cam.x, cam.y], [o.center[0], o.center[1]], o.id)
+    };
     if centre_c.z < cfg.min_depth_m
         || centre_c.z > cfg.max_depth_m
-        || !centre_in_sight
+        || !centre_in_sight()
         || chance(rng, cfg.miss_probability)
     {
         return None;
