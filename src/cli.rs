@@ -689,6 +689,11 @@ pub struct EvalArgs {
     /// The servo law E2, E5 and E6 drive with (E4 always measures the bearing-only law).
     #[arg(long, value_enum, default_value_t = ServoArg::RangeAided)]
     pub servo: ServoArg,
+    /// The sensor condition every scene is sensed in (docs/conditions.md): `standard`, or
+    /// `realistic` (objects occlude, CLIP-like features, a detector's labels and a
+    /// captioner's captions, ranges missing on 30 % of detections, depth noise ∝ z²).
+    #[arg(long, default_value = "standard", value_parser = ["standard", "realistic"])]
+    pub condition: String,
     /// Also drive K of E2's episodes (evenly spaced) over DDS — the `opg ros run` node and the
     /// `opg ros sim` robot, one participant each — beside their in-process drives (runs E2).
     /// DDS stays on this machine: the command re-runs itself in a loopback-only network

@@ -480,6 +480,7 @@ fn eval(a: cli::EvalArgs) -> Result<()> {
         scenes: a.scenes,
         out: a.out,
         seed: a.seed,
+        condition: a.condition,
         servo: a.servo.into(),
         e2_driver,
     };

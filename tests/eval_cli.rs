@@ -128,3 +128,54 @@ fn e2_episodes_over_dds_succeed_as_they_do_in_process() {
     );
     assert_eq!(c["agree"], 6, "{c}");
 }
+
+#[test]
+fn the_realistic_condition_is_deterministic_harder_and_named_in_the_report() {
+    // Issue 18, item 2: `--condition realistic` senses every scene with occluding objects,
+    // CLIP-like features, a detector's labels and missing ranges (docs/conditions.md). Same
+    // bytes at one and two threads; the report names its condition; fewer objects are mapped
+    // than in the standard condition (measured on the fixture: recall 0.532 vs 0.968).
+    let dir = tempfile::tempdir().unwrap();
+    let scene = repo("crates/opg-sim/data/apartment.scene.json");
+    let mut reports = Vec::new();
+    for (condition, threads) in [("realistic", "1"), ("realistic", "2"), ("standard", "2")] {
+        let out = dir.path().join(format!("{condition}{threads}"));
+        run_ok(
+            opg()
+                .env("RAYON_NUM_THREADS", threads)
+                .args(["eval", "--only", "mapping,E1", "--condition", condition])
+                .arg("--scenes")
+                .arg(&scene)
+                .arg("--out")
+                .arg(&out),
+        );
+        reports.push(std::fs::read(out.join("report.json")).expect("report.json written"));
+    }
+    assert!(
+        reports[0] == reports[1],
+        "the realistic report differs between 1 and 2 threads"
+    );
+    let real: serde_json::Value = serde_json::from_slice(&reports[0]).unwrap();
+    let standard: serde_json::Value = serde_json::from_slice(&reports[2]).unwrap();
+    assert_eq!(real["condition"], "realistic");
+    assert_eq!(standard["condition"], "standard");
+    let recall = |v: &serde_json::Value| v["mapping"]["recall"].as_f64().unwrap();
+    assert!(
+        recall(&real) < recall(&standard) - 0.1,
+        "realistic recall {} vs standard {}",
+        recall(&real),
+        recall(&standard)
+    );
+    let md = std::fs::read_to_string(dir.path().join("realistic1/report.md")).unwrap();
+    assert!(
+        md.contains("*realistic*"),
+        "report.md does not name its condition"
+    );
+    // An unknown condition is refused by name.
+    let out = opg()
+        .args(["eval", "--condition", "foggy", "--only", "mapping"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("foggy"));
+}

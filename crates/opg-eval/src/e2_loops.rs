@@ -167,7 +167,6 @@ pub fn compare(
         scene: scene.to_owned(),
         message,
     };
-    let sensors = opg_sim::record::RecordConfig::default().sensors;
     let full = nav.episodes.get(&Variant::Full);
     let all: Vec<(usize, &Episode)> = runs
         .iter()
@@ -201,7 +200,7 @@ pub fn compare(
             graph: &graphs[si],
             frames: &run.frames,
             world_seed: seed,
-            sensors: &sensors,
+            sensors: &run.sensors,
             query: &e.query,
             target: e.target,
             start: Pose2::new(e.start_xy_m[0], e.start_xy_m[1], e.start_yaw_rad),

@@ -430,7 +430,7 @@ fn setup<'a>(
         scene: run.name.clone(),
         message: format!("E2: {e}"),
     };
-    let sensors = opg_sim::record::RecordConfig::default().sensors;
+    let sensors = run.sensors.clone();
     // The recording's instance features: `simulate_scene` draws them with the report seed.
     let world = NavWorld::new(&run.scene, &sensors, seed).map_err(|e| sim(&e))?;
     let nav =

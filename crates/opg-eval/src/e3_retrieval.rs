@@ -28,7 +28,7 @@ use opg_core::graph::ObjectPathGraph;
 use opg_core::route::nearest_node;
 use opg_retrieve::GraphLocalizer;
 use opg_sim::frames::FrameAlignment;
-use opg_sim::record::{RecordConfig, SensedWorld};
+use opg_sim::record::SensedWorld;
 use opg_sim::robot::sense;
 use opg_sim::sensors::DetectionConfig;
 use opg_sim::trajectory::FreeGrid;
@@ -362,15 +362,15 @@ pub fn evaluate_retrieval(
     graphs: &[ObjectPathGraph],
     seed: u64,
 ) -> Result<RetrievalReport, EvalError> {
-    let record = RecordConfig {
-        seed,
-        ..Default::default()
-    };
-    let standard = record.sensors.detection.clone();
+    // The detector of the runs' condition (they share one); the sweep varies it.
+    let base = runs.first().map_or_else(
+        || opg_sim::sensors::SensorConfig::default().detection,
+        |r| r.sensors.detection.clone(),
+    );
     let prepared: Vec<Prepared<'_>> = runs
         .iter()
         .zip(graphs)
-        .map(|(run, graph)| prepare(run, graph, &record.sensors, seed))
+        .map(|(run, graph)| prepare(run, graph, &run.sensors, seed))
         .collect::<Result<_, _>>()?;
     let mut per_scene = BTreeMap::new();
     let mut all_errors = Vec::new();
@@ -381,7 +381,7 @@ pub fn evaluate_retrieval(
             &p.localizer,
             &p.descriptor_only,
             &p.queries,
-            &standard,
+            &base,
             p.seed,
         );
         let errors = heading_errors_deg(&out);
@@ -410,10 +410,10 @@ pub fn evaluate_retrieval(
     }
     let mut points: Vec<(f64, f64)> = SWEEP_BEARING_SIGMA_DEG
         .iter()
-        .map(|&s| (s, standard.miss_probability))
+        .map(|&s| (s, base.miss_probability))
         .collect();
     for &m in SWEEP_MISS_PROBABILITY {
-        let p = (standard.bearing_sigma_rad.to_degrees(), m);
+        let p = (base.bearing_sigma_rad.to_degrees(), m);
         if !points
             .iter()
             .any(|q| (q.0 - p.0).abs() < 1e-9 && (q.1 - p.1).abs() < 1e-9)
@@ -427,7 +427,7 @@ pub fn evaluate_retrieval(
             let det = DetectionConfig {
                 bearing_sigma_rad: sigma_deg.to_radians(),
                 miss_probability: miss,
-                ..standard.clone()
+                ..base.clone()
             };
             let out: Vec<Outcome> = prepared
                 .iter()
@@ -474,7 +474,7 @@ pub fn evaluate_retrieval(
 /// The E3 tables of the text report.
 pub fn retrieval_text(r: &RetrievalReport) -> String {
     let mut s = format!(
-        "\nE3 node retrieval (query within {MAX_OFFSET_M} m of a node, random heading, standard noise;\n truth: nearest node in line of sight; heading error of correct first matches)\n"
+        "\nE3 node retrieval (query within {MAX_OFFSET_M} m of a node, random heading, the report's sensor condition;\n truth: nearest node in line of sight; heading error of correct first matches)\n"
     );
     s.push_str(&format!(
         "{:<24} {:>6} {:>6} {:>6} {:>7} {:>6} {:>7} {:>8} {:>8} {:>18}\n",
@@ -518,7 +518,7 @@ pub fn retrieval_text(r: &RetrievalReport) -> String {
         d(&r.descriptor_only)
     ));
     s.push_str(&format!(
-        "\nE3 sweep ({SWEEP_QUERIES_PER_SCENE} queries per scene; other noise standard)\n"
+        "\nE3 sweep ({SWEEP_QUERIES_PER_SCENE} queries per scene; other noise of the report's condition)\n"
     ));
     s.push_str(&format!(
         "{:>12} {:>6} {:>6} {:>6} {:>6} {:>7} {:>18}\n",

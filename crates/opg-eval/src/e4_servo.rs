@@ -233,7 +233,6 @@ pub fn evaluate_e4(
     cfg: &E4Config,
     seed: u64,
 ) -> Result<E4Report, EvalError> {
-    let sensors = opg_sim::record::RecordConfig::default().sensors;
     let sim = |name: &str, e: &dyn std::fmt::Display| EvalError::Simulation {
         scene: name.into(),
         message: format!("E4: {e}"),
@@ -247,7 +246,7 @@ pub fn evaluate_e4(
     let mut episodes = Vec::new();
     let mut goals_per_scene = BTreeMap::new();
     for (s, ((run, graph), alignment)) in runs.iter().zip(graphs).zip(&alignments).enumerate() {
-        let base = NavWorld::new(&run.scene, &sensors, seed).map_err(|e| sim(&run.name, &e))?;
+        let base = NavWorld::new(&run.scene, &run.sensors, seed).map_err(|e| sim(&run.name, &e))?;
         let nav = NavGraph::new(graph, alignment.as_ref(), &cfg.nav.navigator.executor.servo)
             .map_err(|e| sim(&run.name, &e))?;
         let eps = episodes_of(s, &base, &nav, cfg, seed);
@@ -339,7 +338,7 @@ pub fn evaluate_e4(
 /// The E4 table of the text report.
 pub fn e4_text(r: &E4Report) -> String {
     let mut s = format!(
-        "\nE4 edge navigation: median final error (m) vs snapshot size × field of view ({} goal/start\n pairs, starts 0.5–1.5 m away (median {:.2} m), standard noise; in brackets: share within 0.3 m)\n",
+        "\nE4 edge navigation: median final error (m) vs snapshot size × field of view ({} goal/start\n pairs, starts 0.5–1.5 m away (median {:.2} m), the report's sensor condition; in brackets: share within 0.3 m)\n",
         r.episodes, r.median_start_m
     );
     s.push_str(&format!("{:<8}", "FOV"));

@@ -235,7 +235,6 @@ pub fn evaluate_e5(
     cfg: &E5Config,
     seed: u64,
 ) -> Result<E5Report, EvalError> {
-    let sensors = opg_sim::record::RecordConfig::default().sensors;
     let sim = |name: &str, e: &dyn std::fmt::Display| EvalError::Simulation {
         scene: name.into(),
         message: format!("E5: {e}"),
@@ -248,7 +247,7 @@ pub fn evaluate_e5(
     let mut navs = Vec::new();
     for ((run, graph), alignment) in runs.iter().zip(graphs).zip(&alignments) {
         // The recording's instance features: `simulate_scene` draws them with the report seed.
-        worlds.push(NavWorld::new(&run.scene, &sensors, seed).map_err(|e| sim(&run.name, &e))?);
+        worlds.push(NavWorld::new(&run.scene, &run.sensors, seed).map_err(|e| sim(&run.name, &e))?);
         navs.push(
             NavGraph::new(graph, alignment.as_ref(), &cfg.nav.navigator.executor.servo)
                 .map_err(|e| sim(&run.name, &e))?,
@@ -326,7 +325,7 @@ pub fn evaluate_e5(
 /// The E5 table of the text report.
 pub fn e5_text(r: &E5Report) -> String {
     let mut s = String::from(
-        "\nE5 route navigation (standard noise; NSR: transitions ending within 0.3 m of the node's\n true position; PLR: driven / graph path length over reached routes; pass-through relays\n vs stopping at every node, same routes and seeds; failures of pass-through: reached > 0.3 m /\n lost and re-planned / cut short)\n",
+        "\nE5 route navigation (the report's sensor condition; NSR: transitions ending within 0.3 m of the node's\n true position; PLR: driven / graph path length over reached routes; pass-through relays\n vs stopping at every node, same routes and seeds; failures of pass-through: reached > 0.3 m /\n lost and re-planned / cut short)\n",
     );
     s.push_str(&format!(
         "{:<24} {:>6} {:>6} {:>6} {:>8} {:>7} {:>12} {:>7} {:>7}\n",

@@ -31,6 +31,7 @@ pub mod scene_graph_score;
 use mapping_score::{MappingScore, score_mapping};
 use opg_core::recording::Frame;
 use opg_sim::record::{RecordConfig, SensedWorld, plan, simulate_frames};
+use opg_sim::sensors::SensorConfig;
 use opg_sim::truth::FrameTruth;
 use opg_sim::world::Scene;
 use opg_sim::world::generate::{GenerateConfig, generate_apartment};
@@ -84,6 +85,9 @@ pub struct EvalOptions {
     pub out: Option<PathBuf>,
     /// Seed.
     pub seed: u64,
+    /// The sensor condition (`standard`, `realistic`: [`SensorConfig::for_condition`]); empty
+    /// means `standard`.
+    pub condition: String,
     /// The servo law E2, E5 and E6 drive with (E4 measures the bearing-only law always).
     pub servo: opg_servo::ServoMode,
     /// E2's episodes driven again through another control loop (the command line's DDS one),
@@ -443,8 +447,19 @@ pub fn simulate_scene(
     scene: &Scene,
     seed: u64,
 ) -> Result<(Vec<Frame>, Vec<FrameTruth>), EvalError> {
+    simulate_scene_with(name, scene, seed, &SensorConfig::default())
+}
+
+/// [`simulate_scene`] with the sensors of a condition ([`SensorConfig::for_condition`]).
+pub fn simulate_scene_with(
+    name: &str,
+    scene: &Scene,
+    seed: u64,
+    sensors: &SensorConfig,
+) -> Result<(Vec<Frame>, Vec<FrameTruth>), EvalError> {
     let cfg = RecordConfig {
         seed,
+        sensors: sensors.clone(),
         ..Default::default()
     };
     let sim = |e: &dyn std::fmt::Display| EvalError::Simulation {
@@ -463,8 +478,8 @@ pub fn simulate_scene(
     .unzip())
 }
 
-/// One scene explored, sensed and mapped in the standard condition: what every experiment
-/// starts from (so each scene is simulated and mapped once per `opg eval`).
+/// One scene explored, sensed and mapped in a sensor condition: what every experiment starts
+/// from (so each scene is simulated and mapped once per `opg eval`).
 #[derive(Clone, Debug)]
 pub struct SceneRun {
     /// The scene's name in the report.
@@ -479,11 +494,24 @@ pub struct SceneRun {
     pub mapper_config: opg_core::mapping::MapperConfig,
     /// The mapper's output on `frames`.
     pub map: opg_core::mapping::MapResult,
+    /// The sensors of the run's condition: the experiments sense with them too.
+    pub sensors: SensorConfig,
 }
 
-/// Simulates and maps one scene with the default mapper configuration.
+/// Simulates and maps one scene with the default mapper configuration, in the standard
+/// condition.
 pub fn run_scene(name: &str, scene: &Scene, seed: u64) -> Result<SceneRun, EvalError> {
-    let (frames, truth) = simulate_scene(name, scene, seed)?;
+    run_scene_with(name, scene, seed, &SensorConfig::default())
+}
+
+/// [`run_scene`] in the condition of `sensors`.
+pub fn run_scene_with(
+    name: &str,
+    scene: &Scene,
+    seed: u64,
+    sensors: &SensorConfig,
+) -> Result<SceneRun, EvalError> {
+    let (frames, truth) = simulate_scene_with(name, scene, seed, sensors)?;
     let mapper_config = opg_core::mapping::MapperConfig::default();
     let map = opg_core::mapping::map_frames(frames.iter(), &mapper_config, None).map_err(|e| {
         EvalError::Simulation {
@@ -498,6 +526,7 @@ pub fn run_scene(name: &str, scene: &Scene, seed: u64) -> Result<SceneRun, EvalE
         truth,
         mapper_config,
         map,
+        sensors: sensors.clone(),
     })
 }
 
@@ -659,6 +688,15 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
             return Err(EvalError::UnknownExperiment(k.clone()));
         }
     }
+    let condition = if opts.condition.is_empty() {
+        "standard".to_owned()
+    } else {
+        opts.condition.clone()
+    };
+    let sensors = SensorConfig::for_condition(&condition).map_err(|e| EvalError::Simulation {
+        scene: String::new(),
+        message: format!("--condition: {e}"),
+    })?;
     let wanted =
         |key: &str| opts.only.is_empty() || opts.only.iter().any(|k| k.eq_ignore_ascii_case(key));
     let scenes: Vec<(String, Scene)> = if opts.scenes.is_empty() {
@@ -683,7 +721,7 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
     };
     let mut report = EvalReport {
         seed: opts.seed,
-        condition: "standard".into(),
+        condition: condition.clone(),
         servo: opts.servo,
         scenes: scenes.iter().map(|s| s.0.clone()).collect(),
         ran: Vec::new(),
@@ -709,7 +747,7 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
     let mut runs = Vec::new();
     if needs_runs {
         for (name, scene) in &scenes {
-            runs.push(run_scene(name, scene, opts.seed)?);
+            runs.push(run_scene_with(name, scene, opts.seed, &sensors)?);
         }
     }
     // The navigation experiments share each run's object–path graph (built once, as `opg build`).

@@ -44,6 +44,8 @@ fn fixture() -> &'static Fixture {
             truth,
             mapper_config,
             map,
+            // The fixture recording is in the standard condition.
+            sensors: opg_sim::sensors::SensorConfig::default(),
         };
         let graph = graph_of_run(&run, 0).expect("the graph builds");
         Fixture { run, graph }
