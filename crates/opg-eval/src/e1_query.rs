@@ -18,6 +18,15 @@
 //!   room, …). At least [`QUERIES_PER_TYPE`] queries per type per scene (targets are reused
 //!   with other templates); a scene with no eligible target for a type reports none.
 //! - **success**: the first result of `opg query` (default options) is the target's graph object.
+//!
+//! **The paper's object-only protocol** ([`PaperObjectOnly`], issue 18 item 3), beside ours: one
+//! object-only query ("the chair", same templates and synonyms) per ground-truth object, every
+//! category present, repeated ones included — "the chair" of a scene with three chairs is asked
+//! three times, once per chair, and only that chair is the intended instance (the paper's
+//! object-only SR is low for exactly this reason). Targets the map never produced count as
+//! failures (their number is reported). **Instance success**: the first result is the intended
+//! instance's graph object; **category success**: it is a graph object matched to a truth object
+//! of the target's category.
 
 use super::mapping_score::centres_in_odom_frame;
 use super::{EvalError, SceneRun};
@@ -80,6 +89,38 @@ pub struct QueryScore {
     pub failures: Vec<String>,
 }
 
+/// The paper's object-only protocol on one scene (module docs).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PaperObjectOnlyScore {
+    /// Queries: one per ground-truth object.
+    pub queries: usize,
+    /// Of them, targets whose category appears more than once in the scene.
+    pub repeated_category: usize,
+    /// Targets the map never produced (each a failed query).
+    pub unmapped_targets: usize,
+    /// First result is the intended instance / queries; `null` without queries.
+    pub instance_success: Option<f64>,
+    /// First result is of the target's category / queries; `null` without queries.
+    pub category_success: Option<f64>,
+}
+
+/// The paper's object-only protocol over the scenes.
+#[derive(Clone, Debug, Serialize)]
+pub struct PaperObjectOnly {
+    /// Instance success, mean over scenes with queries.
+    pub instance_success: Option<f64>,
+    /// Category success, mean over scenes with queries.
+    pub category_success: Option<f64>,
+    /// Queries, all scenes.
+    pub queries: usize,
+    /// Targets the map never produced, all scenes (failures).
+    pub unmapped_targets: usize,
+    /// How many scenes the means cover.
+    pub covers: crate::figure::Covered,
+    /// Per scene.
+    pub per_scene: BTreeMap<String, PaperObjectOnlyScore>,
+}
+
 /// E1 (`report.json` key `E1`).
 #[derive(Clone, Debug, Serialize)]
 pub struct QueryReport {
@@ -95,6 +136,8 @@ pub struct QueryReport {
     pub queries: usize,
     /// Per scene.
     pub per_scene: BTreeMap<String, QueryScore>,
+    /// The paper's object-only protocol, beside ours.
+    pub paper_object_only: PaperObjectOnly,
 }
 
 /// One generated query.
@@ -249,6 +292,66 @@ fn generate(scene: &Scene, matched: &BTreeMap<u32, u32>, seed: u64) -> Vec<Gener
     out
 }
 
+/// The paper's object-only protocol on one scene (module docs): one query per truth object.
+fn paper_object_only<G, E>(
+    run: &SceneRun,
+    matched: &BTreeMap<u32, u32>,
+    index: &QueryIndex<G, E>,
+    parser: &EnglishParser,
+    seed: u64,
+) -> PaperObjectOnlyScore
+where
+    G: opg_core::query::SceneSource + Sync,
+    E: std::ops::Deref<Target: opg_core::query::TextEncoder> + Sync,
+{
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x00E1_9A9E);
+    let mut per_category: BTreeMap<&str, usize> = BTreeMap::new();
+    for o in &run.scene.objects {
+        *per_category.entry(o.category.as_str()).or_default() += 1;
+    }
+    // Graph object → the category of the truth object it is matched to.
+    let truth_category: BTreeMap<u32, &str> = run
+        .scene
+        .objects
+        .iter()
+        .filter_map(|o| matched.get(&o.id).map(|g| (*g, o.category.as_str())))
+        .collect();
+    let queries: Vec<(&opg_sim::world::Object, String)> = run
+        .scene
+        .objects
+        .iter()
+        .map(|o| (o, phrase(&mut rng, 0, &o.category, None, "")))
+        .collect();
+    let opts = QueryOptions::default();
+    let answers: Vec<(bool, bool)> = queries
+        .par_iter()
+        .map(|(o, text)| {
+            let best = index
+                .query_text(parser, text, &opts)
+                .ok()
+                .and_then(|a| a.best().map(|m| m.object.0));
+            let instance = best.is_some() && best == matched.get(&o.id).copied();
+            let category =
+                best.is_some_and(|b| truth_category.get(&b).is_some_and(|c| *c == o.category));
+            (instance, category)
+        })
+        .collect();
+    let n = queries.len();
+    PaperObjectOnlyScore {
+        queries: n,
+        repeated_category: queries
+            .iter()
+            .filter(|(o, _)| per_category[o.category.as_str()] > 1)
+            .count(),
+        unmapped_targets: queries
+            .iter()
+            .filter(|(o, _)| !matched.contains_key(&o.id))
+            .count(),
+        instance_success: crate::figure::ratio(answers.iter().filter(|a| a.0).count(), n),
+        category_success: crate::figure::ratio(answers.iter().filter(|a| a.1).count(), n),
+    }
+}
+
 /// E1 over every run (with its graph, `graphs[i]` of `runs[i]`), seeded by `seed`.
 pub fn evaluate_query(
     runs: &[SceneRun],
@@ -257,6 +360,7 @@ pub fn evaluate_query(
 ) -> Result<QueryReport, EvalError> {
     let encoder = VocabularyEncoder::new(opg_core::query::bundled::minilm().clone());
     let mut per_scene = BTreeMap::new();
+    let mut paper = BTreeMap::new();
     let mut total = 0;
     for (run, graph) in runs.iter().zip(graphs) {
         let matched = match_truth(run, graph);
@@ -267,6 +371,10 @@ pub fn evaluate_query(
             scene: run.name.clone(),
             message: format!("E1: {e}"),
         })?;
+        paper.insert(
+            run.name.clone(),
+            paper_object_only(run, &matched, &index, &parser, seed ^ name_seed(&run.name)),
+        );
         let opts = QueryOptions::default();
         let answers: Vec<(bool, String)> = queries
             .par_iter()
@@ -327,6 +435,16 @@ pub fn evaluate_query(
         mean(|s| s.relation),
         mean(|s| s.room_relation),
     );
+    let instance = crate::figure::Covered::over(paper.values().map(|p| p.instance_success));
+    let category = crate::figure::Covered::over(paper.values().map(|p| p.category_success));
+    let paper_object_only = PaperObjectOnly {
+        instance_success: instance.mean,
+        category_success: category.mean,
+        queries: paper.values().map(|p| p.queries).sum(),
+        unmapped_targets: paper.values().map(|p| p.unmapped_targets).sum(),
+        covers: instance,
+        per_scene: paper,
+    };
     Ok(QueryReport {
         object,
         relation,
@@ -334,6 +452,7 @@ pub fn evaluate_query(
         avg: (object + relation + room_relation) / 3.0,
         queries: total,
         per_scene,
+        paper_object_only,
     })
 }
 
@@ -368,6 +487,37 @@ pub fn query_text(r: &QueryReport) -> String {
         for f in &x.failures {
             s.push_str(&format!("  {name}: {f}\n"));
         }
+    }
+    let p = &r.paper_object_only;
+    s.push_str(
+        "\nE1, the paper's object-only protocol (one query per truth object, repeated categories\n included, unmapped targets fail; instance: the intended object first; category: one of\n its category first)\n",
+    );
+    s.push_str(&format!(
+        "{:<24} {:>8} {:>8} {:>8} {:>8} {:>8}\n",
+        "scene", "instance", "category", "queries", "repeated", "unmapped"
+    ));
+    use crate::figure::f3;
+    for (name, x) in &p.per_scene {
+        s.push_str(&format!(
+            "{name:<24} {:>8} {:>8} {:>8} {:>8} {:>8}\n",
+            f3(x.instance_success),
+            f3(x.category_success),
+            x.queries,
+            x.repeated_category,
+            x.unmapped_targets
+        ));
+    }
+    s.push_str(&format!(
+        "{:<24} {:>8} {:>8} {:>8} {:>8} {:>8}\n",
+        "mean",
+        f3(p.instance_success),
+        f3(p.category_success),
+        p.queries,
+        "",
+        p.unmapped_targets
+    ));
+    if p.covers.scenes != p.covers.of {
+        s.push_str(&format!("  the means cover {}\n", p.covers.coverage_note()));
     }
     s
 }

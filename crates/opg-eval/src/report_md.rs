@@ -110,6 +110,33 @@ pub fn markdown(r: &EvalReport) -> String {
             f3(e.room_relation),
             f3(e.avg)
         );
+        let p = &e.paper_object_only;
+        let _ = writeln!(
+            s,
+            "\nThe table's *Object* column asks only for categories unique in the scene, of objects the map found. **The paper's object-only protocol** asks \"the <category>\" once per ground-truth object — every category, repeated ones included, unmapped targets counted as failures — {} queries, {} of their targets never mapped:\n\n| scene | instance success | category success | queries | repeated category | unmapped |\n|---|---|---|---|---|---|",
+            p.queries, p.unmapped_targets
+        );
+        for (name, x) in &p.per_scene {
+            let _ = writeln!(
+                s,
+                "| `{name}` | {} | {} | {} | {} | {} |",
+                fo(x.instance_success),
+                fo(x.category_success),
+                x.queries,
+                x.repeated_category,
+                x.unmapped_targets
+            );
+        }
+        let _ = writeln!(
+            s,
+            "| **mean** ({} of {} scenes) | **{}** | **{}** | {} | | {} |",
+            p.covers.scenes,
+            p.covers.of,
+            fo(p.instance_success),
+            fo(p.category_success),
+            p.queries,
+            p.unmapped_targets
+        );
     }
     if let Some(e) = &r.e2 {
         let _ = writeln!(

@@ -37,4 +37,21 @@ fn query_success_on_the_fixture_apartment() {
     );
     assert_eq!(s.failures, b.per_scene["fixture:apartment"].failures);
     assert_eq!(a.avg, b.avg);
+    // The paper's object-only protocol (issue 18, item 3): one query per truth object, so the
+    // fixture's repeated categories are asked once per instance and only the intended one
+    // counts. Measured instance 0.629, category 0.887, 62 queries, 30 of a repeated category.
+    let p = &a.paper_object_only.per_scene["fixture:apartment"];
+    assert_eq!(p.queries, scene.objects.len());
+    assert!(p.repeated_category >= 10, "{p:?}");
+    let (instance, category) = (p.instance_success.unwrap(), p.category_success.unwrap());
+    assert!(instance <= category, "{p:?}");
+    // Repeated categories cannot all be answered with the intended instance: lower than
+    // today's object-only SR, which asks only for unique categories.
+    assert!(instance < s.object - 0.1, "{p:?} vs {}", s.object);
+    assert!(category >= 0.7, "{p:?}");
+    assert_eq!(
+        a.paper_object_only.unmapped_targets, p.unmapped_targets,
+        "one scene"
+    );
+    assert_eq!(a.paper_object_only.per_scene, b.paper_object_only.per_scene);
 }
