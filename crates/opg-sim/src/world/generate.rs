@@ -6,6 +6,11 @@
 //!
 //! Same seed and configuration → the same scene, byte for byte (the generator is sequential and
 //! every coordinate is rounded to the millimetre).
+//!
+//! Every door stays passable: no object's floor footprint (its oriented box) reaches into the
+//! door's free rectangle, [`DOOR_CLEAR_SIDE_M`] beyond each jamb along the wall and
+//! [`DOOR_CLEAR_DEPTH_M`] deep on each side of the wall's centre line. A placement that would
+//! is drawn again.
 
 use super::scene::{Door, Object, Relation, Room, Scene, Support, Wall};
 use rand::{RngExt, SeedableRng};
@@ -48,6 +53,69 @@ impl Default for GenerateConfig {
 
 /// Largest room count the generator accepts (a 60-room office floor fits).
 pub const MAX_ROOMS: u32 = 128;
+
+/// Free margin (m) kept beyond each jamb of a door, along its wall: one robot radius (0.2 m), so
+/// that a robot lines up with the opening from beside it.
+pub const DOOR_CLEAR_SIDE_M: f64 = 0.2;
+
+/// Free depth (m) kept on each side of a door, from the centre line of its wall: 0.7 m from the
+/// face of a 0.1 m wall, room for a robot of radius 0.2 m to stand square in front of the
+/// opening and turn through it (the free rectangle of a 0.9 m door is 1.3 m × 1.5 m).
+pub const DOOR_CLEAR_DEPTH_M: f64 = 0.75;
+
+/// The free rectangle of a door in the world frame: centre, unit direction along the wall, half
+/// extents along the wall and across it (m).
+#[derive(Clone, Copy, Debug)]
+struct DoorZone {
+    center: [f64; 2],
+    along: [f64; 2],
+    half_along_m: f64,
+    half_depth_m: f64,
+}
+
+impl DoorZone {
+    fn corners(&self) -> [[f64; 2]; 4] {
+        let (u, n) = (self.along, [-self.along[1], self.along[0]]);
+        let (a, b) = (self.half_along_m, self.half_depth_m);
+        [(-a, -b), (a, -b), (a, b), (-a, b)].map(|(s, t)| {
+            [
+                self.center[0] + s * u[0] + t * n[0],
+                self.center[1] + s * u[1] + t * n[1],
+            ]
+        })
+    }
+}
+
+/// Whether a floor footprint (a rectangle, world frame) comes within 2 mm of any door's
+/// free rectangle (separating axes; the 2 mm absorb the rounding of written coordinates).
+fn blocks_door(zones: &[DoorZone], footprint: &[[f64; 2]; 4]) -> bool {
+    const GAP_M: f64 = 0.002;
+    let project = |q: &[[f64; 2]; 4], axis: [f64; 2]| {
+        q.iter()
+            .map(|v| v[0] * axis[0] + v[1] * axis[1])
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+                (lo.min(x), hi.max(x))
+            })
+    };
+    // Two adjacent edges of a rectangle give both of its normals.
+    let edge_normals = |q: [[f64; 2]; 4]| {
+        [(q[0], q[1]), (q[1], q[2])].map(|(p0, p1)| {
+            let (ex, ey) = (p1[0] - p0[0], p1[1] - p0[1]);
+            let len = (ex * ex + ey * ey).sqrt().max(1e-12);
+            [-ey / len, ex / len]
+        })
+    };
+    zones.iter().any(|z| {
+        let zq = z.corners();
+        edge_normals(zq)
+            .into_iter()
+            .chain(edge_normals(*footprint))
+            .all(|axis| {
+                let ((alo, ahi), (blo, bhi)) = (project(&zq, axis), project(footprint, axis));
+                alo < bhi + GAP_M && blo < ahi + GAP_M
+            })
+    })
+}
 
 /// Why a world could not be generated.
 #[derive(Debug, thiserror::Error)]
@@ -117,11 +185,11 @@ pub fn generate_apartment(seed: u64, cfg: &GenerateConfig) -> Result<Scene, Gene
             polygon: vec![[r.x0, r.y0], [r.x1, r.y0], [r.x1, r.y1], [r.x0, r.y1]],
         });
     }
-    let doors = place_doors(&mut rng, &leaves, &types, cfg);
+    let (doors, zones) = place_doors(&mut rng, &leaves, &types, cfg);
     scene.walls = build_walls(&leaves, &doors, cfg);
     scene.doors = doors;
     for (i, (r, t)) in leaves.iter().zip(&types).enumerate() {
-        furnish_room(&mut rng, &mut scene, i as u32, r, t, cfg);
+        furnish_room(&mut rng, &mut scene, i as u32, r, t, cfg, &zones);
     }
     Ok(scene)
 }
@@ -296,13 +364,13 @@ fn shared_boundaries(leaves: &[Rect], min_len: f64) -> Vec<Shared> {
 
 /// Doors: a spanning tree of the adjacency (Kruskal over a seeded order that prefers the living
 /// room as the hub, as in real flats) plus extra doors with `extra_door_probability`. Bathrooms
-/// get a single door.
+/// get a single door. Returns the doors and their free rectangles, in the same order.
 fn place_doors(
     rng: &mut ChaCha8Rng,
     leaves: &[Rect],
     types: &[&str],
     cfg: &GenerateConfig,
-) -> Vec<Door> {
+) -> (Vec<Door>, Vec<DoorZone>) {
     let margin = 0.4;
     let mut shared = shared_boundaries(leaves, cfg.door_width_m + 2.0 * margin);
     let hub = |i: usize| types[i] == "living room";
@@ -323,6 +391,7 @@ fn place_doors(
         i
     }
     let mut doors = Vec::new();
+    let mut zones = Vec::new();
     let mut degree = vec![0usize; leaves.len()];
     let mut chosen = Vec::new();
     // Bathrooms and laundry rooms are leaves of the door tree when possible: take their edges last.
@@ -369,8 +438,14 @@ fn place_doors(
             width_m: cfg.door_width_m,
             rooms: vec![s.a as u32, s.b as u32],
         });
+        zones.push(DoorZone {
+            center: position,
+            along: if s.vertical { [0.0, 1.0] } else { [1.0, 0.0] },
+            half_along_m: cfg.door_width_m / 2.0 + DOOR_CLEAR_SIDE_M,
+            half_depth_m: DOOR_CLEAR_DEPTH_M,
+        });
     }
-    doors
+    (doors, zones)
 }
 
 /// Walls: every room's four sides, merged where two rooms share them, with the door openings cut
@@ -643,7 +718,8 @@ fn push_object(scene: &mut Scene, o: Object) -> u32 {
     id
 }
 
-/// Places 2–6 supporters in a room and 0–4 regular objects around each.
+/// Places 2–6 supporters in a room and 0–4 regular objects around each, none of them in a
+/// door's free rectangle (`zones`, of every door of the scene).
 fn furnish_room(
     rng: &mut ChaCha8Rng,
     scene: &mut Scene,
@@ -651,6 +727,7 @@ fn furnish_room(
     r: &Rect,
     room_type: &str,
     cfg: &GenerateConfig,
+    zones: &[DoorZone],
 ) {
     let kinds = supporter_kinds(room_type);
     let inset = cfg.wall_thickness_m / 2.0 + 0.02;
@@ -781,7 +858,10 @@ fn furnish_room(
                 let dy = (d[1] - d[1].clamp(fp[1], fp[3])).abs();
                 (dx * dx + dy * dy).sqrt() > 1.1
             });
-            if inside && clear && door_clear {
+            // The old test above is a circle around the centres of this room's doors; the free
+            // rectangle of every door (oriented footprint) is the guarantee. Both are kept so
+            // that a world whose furniture kept clear of its doors stays byte for byte the same.
+            if inside && clear && door_clear && !blocks_door(zones, &candidate.footprint()) {
                 spot = Some(candidate);
                 break;
             }
@@ -798,11 +878,12 @@ fn furnish_room(
                 ..sup
             },
         );
-        place_regulars(rng, scene, sid, kind, &inner, &mut placed);
+        place_regulars(rng, scene, sid, kind, &inner, &mut placed, zones);
     }
 }
 
-/// Regular objects on, inside and next to one supporter (0–4 of them, most often 1–3).
+/// Regular objects on, inside and next to one supporter (0–4 of them, most often 1–3), none of
+/// them in a door's free rectangle (`zones`).
 fn place_regulars(
     rng: &mut ChaCha8Rng,
     scene: &mut Scene,
@@ -810,6 +891,7 @@ fn place_regulars(
     kind: &SupporterKind,
     inner: &Rect,
     placed: &mut Vec<[f64; 4]>,
+    zones: &[DoorZone],
 ) {
     let sup = scene.objects[sid as usize].clone();
     let n = [0usize, 1, 1, 2, 2, 2, 3, 3, 4][rng.random_range(0..9)];
@@ -831,8 +913,9 @@ fn place_regulars(
             |u: f64, v: f64| [sup.center[0] + c * u - s * v, sup.center[1] + s * u + c * v];
         let half_sup = [sup.size[0] / 2.0, sup.size[1] / 2.0];
         let r_obj = size[0].max(size[1]) / 2.0;
-        let mut spot = None;
+        let mut found = None;
         for _ in 0..30 {
+            let mut spot = None;
             match relation {
                 Relation::On | Relation::Inside => {
                     let mx = half_sup[0] - r_obj - 0.02;
@@ -862,7 +945,6 @@ fn place_regulars(
                     };
                     if !list.iter().any(|p| overlaps(*p, fp, 0.01)) {
                         spot = Some(([xy[0], xy[1], z], fp));
-                        break;
                     }
                 }
                 Relation::NextTo => {
@@ -899,18 +981,33 @@ fn place_regulars(
                         .all(|p| !overlaps(*p, fp, 0.05));
                     if inside_room && free {
                         spot = Some(([xy[0], xy[1], size[2] / 2.0], fp));
-                        break;
                     }
                 }
             }
+            // The yaw is drawn once a spot fits, then the oriented footprint must keep clear of
+            // the doors; else the next try (the draws are those of a world without the rule
+            // wherever no object came near a door).
+            if let Some((center, fp)) = spot {
+                let yaw = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+                let footprint = opg_core::geometry::box_footprint(
+                    [center[0], center[1]],
+                    [size[0], size[1]],
+                    yaw,
+                );
+                if !blocks_door(zones, &footprint) {
+                    found = Some((center, fp, yaw));
+                    break;
+                }
+            }
         }
-        let Some((center, fp)) = spot else { continue };
+        let Some((center, fp, yaw)) = found else {
+            continue;
+        };
         match relation {
             Relation::On => on_top.push(fp),
             Relation::Inside => inside_level.push(fp),
             Relation::NextTo => placed.push(fp),
         }
-        let yaw = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
         let caption = caption(rng, category, materials);
         let support = Some(Support {
             parent: sid,
