@@ -86,10 +86,12 @@ impl DoorZone {
     }
 }
 
-/// Whether a floor footprint (a rectangle, world frame) comes within 2 mm of any door's
-/// free rectangle (separating axes; the 2 mm absorb the rounding of written coordinates).
-fn blocks_door(zones: &[DoorZone], footprint: &[[f64; 2]; 4]) -> bool {
-    const GAP_M: f64 = 0.002;
+/// Whether the floor footprint of a box as it will be written (centre `[x, y]`, size `[x, y]`,
+/// yaw, each rounded to the millimetre like every written coordinate) overlaps any door's free
+/// rectangle (separating axes; touching is allowed).
+fn blocks_door(zones: &[DoorZone], center: [f64; 2], size: [f64; 2], yaw_rad: f64) -> bool {
+    let footprint =
+        &opg_core::geometry::box_footprint(center.map(round3), size.map(round3), round3(yaw_rad));
     let project = |q: &[[f64; 2]; 4], axis: [f64; 2]| {
         q.iter()
             .map(|v| v[0] * axis[0] + v[1] * axis[1])
@@ -112,7 +114,7 @@ fn blocks_door(zones: &[DoorZone], footprint: &[[f64; 2]; 4]) -> bool {
             .chain(edge_normals(*footprint))
             .all(|axis| {
                 let ((alo, ahi), (blo, bhi)) = (project(&zq, axis), project(footprint, axis));
-                alo < bhi + GAP_M && blo < ahi + GAP_M
+                alo < bhi && blo < ahi
             })
     })
 }
@@ -861,7 +863,12 @@ fn furnish_room(
             // The old test above is a circle around the centres of this room's doors; the free
             // rectangle of every door (oriented footprint) is the guarantee. Both are kept so
             // that a world whose furniture kept clear of its doors stays byte for byte the same.
-            if inside && clear && door_clear && !blocks_door(zones, &candidate.footprint()) {
+            let xy = |v: [f64; 3]| [v[0], v[1]];
+            if inside
+                && clear
+                && door_clear
+                && !blocks_door(zones, xy(candidate.center), xy(candidate.size), yaw)
+            {
                 spot = Some(candidate);
                 break;
             }
@@ -989,12 +996,7 @@ fn place_regulars(
             // wherever no object came near a door).
             if let Some((center, fp)) = spot {
                 let yaw = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
-                let footprint = opg_core::geometry::box_footprint(
-                    [center[0], center[1]],
-                    [size[0], size[1]],
-                    yaw,
-                );
-                if !blocks_door(zones, &footprint) {
+                if !blocks_door(zones, [center[0], center[1]], [size[0], size[1]], yaw) {
                     found = Some((center, fp, yaw));
                     break;
                 }
