@@ -16,7 +16,8 @@ pub fn apartment() -> Result<Scene, SceneError> {
     Scene::from_json(APARTMENT_JSON)
 }
 
-/// The imported ProcTHOR house (`crates/opg-sim/data/procthor_746.scene.json`).
+/// The imported ProcTHOR house (`crates/opg-sim/data/procthor_746.scene.json`), the evaluation's
+/// house.
 pub const PROCTHOR_746_JSON: &[u8] = include_bytes!(concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/data/procthor_746.scene.json"
@@ -25,4 +26,67 @@ pub const PROCTHOR_746_JSON: &[u8] = include_bytes!(concat!(
 /// The imported ProcTHOR house, parsed and validated.
 pub fn procthor_746() -> Result<Scene, SceneError> {
     Scene::from_json(PROCTHOR_746_JSON)
+}
+
+/// Every bundled ProcTHOR house as `(house name, scene JSON)`, in a fixed order (by name): each is
+/// `opg world import-procthor fixtures/procthor/houses/<name>.json` with the bundled asset
+/// database, written to `crates/opg-sim/data/<name>.scene.json` (Apache-2.0, see
+/// `crates/opg-sim/data/procthor/NOTICE.md`).
+pub const PROCTHOR_HOUSES_JSON: [(&str, &[u8]); 5] = [
+    (
+        "house_3703",
+        include_bytes!(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/data/house_3703.scene.json"
+        )),
+    ),
+    (
+        "procthor_143",
+        include_bytes!(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/data/procthor_143.scene.json"
+        )),
+    ),
+    ("procthor_746", PROCTHOR_746_JSON),
+    (
+        "procthor_train_1",
+        include_bytes!(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/data/procthor_train_1.scene.json"
+        )),
+    ),
+    (
+        "train_4",
+        include_bytes!(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/data/train_4.scene.json"
+        )),
+    ),
+];
+
+/// The five bundled ProcTHOR houses, parsed and validated, named `procthor:<house>`
+/// (`procthor:house_3703`, …, `procthor:train_4`) in the order of [`PROCTHOR_HOUSES_JSON`].
+///
+/// Only `procthor_746` is in the evaluation's default scenes; the four others are for tests,
+/// demos and priors (the room-type priors are fitted on them).
+///
+/// # Errors
+/// The first house that fails to load; the error names its file and field.
+pub fn procthor_houses() -> Result<Vec<(&'static str, Scene)>, SceneError> {
+    const NAMES: [&str; 5] = [
+        "procthor:house_3703",
+        "procthor:procthor_143",
+        "procthor:procthor_746",
+        "procthor:procthor_train_1",
+        "procthor:train_4",
+    ];
+    NAMES
+        .iter()
+        .zip(PROCTHOR_HOUSES_JSON)
+        .map(|(name, (house, json))| {
+            let scene = Scene::from_json(json)
+                .map_err(|e| e.with_path(&format!("crates/opg-sim/data/{house}.scene.json")))?;
+            Ok((*name, scene))
+        })
+        .collect()
 }

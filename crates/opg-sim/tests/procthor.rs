@@ -523,3 +523,116 @@ fn asset_database_errors() {
     assert_eq!(db.get("A").unwrap().size_unity_m, [0.1, 0.2, 0.3]);
     assert!(bundled_assets().unwrap().len() > 1000);
 }
+
+#[test]
+fn bundled_houses_are_what_the_importer_makes() {
+    // `crates/opg-sim/data/<house>.scene.json` is `opg world import-procthor` of the house in
+    // `fixtures/procthor/houses/` (scripts/regen-fixtures): a changed importer must regenerate it.
+    for (name, bundled) in opg_sim::fixtures::PROCTHOR_HOUSES_JSON {
+        let (scene, _) = import(name);
+        assert!(
+            scene.to_json() == bundled,
+            "crates/opg-sim/data/{name}.scene.json is stale: run scripts/regen-fixtures"
+        );
+    }
+}
+
+#[test]
+fn bundled_houses_load_with_rooms_doors_and_supports() {
+    let houses = opg_sim::fixtures::procthor_houses().unwrap();
+    let names: Vec<&str> = houses.iter().map(|(n, _)| *n).collect();
+    assert_eq!(
+        names,
+        HOUSES.map(|h| format!("procthor:{h}")),
+        "all five, in a fixed order"
+    );
+    for (name, scene) in &houses {
+        scene.validate().unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(
+            scene.rooms.len() >= 2,
+            "{name}: {} rooms",
+            scene.rooms.len()
+        );
+        assert!(!scene.doors.is_empty(), "{name}: no doors");
+        for d in &scene.doors {
+            assert_eq!(d.rooms.len(), 2, "{name}: door {}", d.id);
+            assert_ne!(d.rooms[0], d.rooms[1], "{name}: door {}", d.id);
+            for r in &d.rooms {
+                assert!(scene.room(*r).is_some(), "{name}: door {} room {r}", d.id);
+            }
+        }
+        let supported: Vec<&Object> = scene
+            .objects
+            .iter()
+            .filter(|o| o.support.is_some())
+            .collect();
+        assert!(!supported.is_empty(), "{name}: no object rests on another");
+        assert!(
+            scene.objects.iter().any(|o| o.support.is_none()),
+            "{name}: no supporters"
+        );
+        for o in supported {
+            let parent = o.support.unwrap().parent;
+            let p = scene
+                .object(parent)
+                .unwrap_or_else(|| panic!("{name}: object {} has no parent {parent}", o.id));
+            assert_eq!(p.room, o.room, "{name}: object {} and its parent", o.id);
+        }
+        // Every room can be reached from every other through doors.
+        let mut seen = vec![false; scene.rooms.len()];
+        let mut stack = vec![0u32];
+        while let Some(r) = stack.pop() {
+            if std::mem::replace(&mut seen[r as usize], true) {
+                continue;
+            }
+            for d in scene.doors.iter().filter(|d| d.rooms.contains(&r)) {
+                stack.extend(d.rooms.iter().filter(|x| **x != r));
+            }
+        }
+        assert!(seen.iter().all(|s| *s), "{name}: rooms not joined by doors");
+    }
+}
+
+#[test]
+fn bundled_houses_can_be_explored_and_recorded() {
+    use opg_sim::record::{RecordConfig, record_scene};
+    let dir = tempfile::tempdir().unwrap();
+    let started = std::time::Instant::now();
+    for (name, scene) in opg_sim::fixtures::procthor_houses().unwrap() {
+        let cfg = RecordConfig {
+            frame_stride: 30,
+            ..Default::default()
+        };
+        let path = dir.path().join(format!("{}.mcap", name.replace(':', "_")));
+        let t = std::time::Instant::now();
+        let out = record_scene(
+            &scene,
+            &cfg,
+            &path,
+            &opg_core::recording::WriteOptions::default(),
+            &|_, _| {},
+        )
+        .unwrap_or_else(|e| panic!("{name}: {e}"));
+        eprintln!(
+            "{name}: {} frames, {:.1} m, {}/{} rooms in {:?}",
+            out.summary.frames,
+            out.path_length_m,
+            out.rooms_visited,
+            out.rooms,
+            t.elapsed()
+        );
+        // At least a turn in each room: 36 poses a turn, every 30th kept.
+        assert!(
+            out.summary.frames >= 2 * out.rooms as u64,
+            "{name}: {} frames",
+            out.summary.frames
+        );
+        assert!(out.summary.detections > 0, "{name}: nothing detected");
+        assert_eq!(
+            out.rooms_visited, out.rooms,
+            "{name}: a room was not entered"
+        );
+        assert!(std::fs::metadata(&path).unwrap().len() > 10_000, "{name}");
+    }
+    eprintln!("five houses recorded in {:?}", started.elapsed());
+}

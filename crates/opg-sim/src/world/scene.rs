@@ -575,7 +575,8 @@ impl Scene {
 }
 
 impl SceneError {
-    fn with_path(self, file: &str) -> SceneError {
+    /// The same error, naming `file` instead of the path it had.
+    pub(crate) fn with_path(self, file: &str) -> SceneError {
         match self {
             SceneError::Parse { field, message, .. } => SceneError::Parse {
                 path: file.into(),
