@@ -166,7 +166,12 @@ impl FreeGrid {
         };
         for room in &scene.rooms {
             let (x0, y0, x1, y1) = bbox(&room.polygon);
-            for (c, r) in g.cells_in(x0, y0, x1, y1) {
+            // One cell more on every side: a cell centre on a room's edge (generated rooms lie on
+            // the 5 cm grid) can compute just inside the polygon but just outside the box's cell
+            // range, and then no room claimed it: the row through a door was lost and the door
+            // closed (seed 4 with 60 rooms, and 9 of seeds 0-199).
+            let pad = resolution_m;
+            for (c, r) in g.cells_in(x0 - pad, y0 - pad, x1 + pad, y1 + pad) {
                 let p = g.center(c, r);
                 if point_in_polygon(p, &room.polygon) {
                     g.free[r * width + c] = true;

@@ -4,7 +4,9 @@
 //! The check is geometric and reads only the written scene: the door's centre and width, the
 //! direction of the wall it is cut into (found from the wall segments that end at its jambs), and
 //! each object's centre, size and yaw. It does not call the generator's own clearance code.
+//! The robot's planning grid must then be free through the middle of every door.
 
+use opg_sim::trajectory::{ExplorationConfig, FreeGrid, explore};
 use opg_sim::world::Scene;
 use opg_sim::world::generate::{GenerateConfig, generate_apartment};
 
@@ -177,4 +179,54 @@ fn the_bundled_apartment_is_still_what_seed_1_generates() {
         made == opg_sim::fixtures::APARTMENT_JSON,
         "seed 1 no longer generates crates/opg-sim/data/apartment.scene.json"
     );
+}
+
+/// Doors whose centre cell is not free on the planning grid of a robot of radius 0.2 m.
+fn closed_doors(scene: &Scene) -> Vec<u32> {
+    let grid = FreeGrid::from_scene(scene, 0.2, 0.05);
+    scene
+        .doors
+        .iter()
+        .filter(|d| {
+            grid.cell_of(d.position)
+                .is_none_or(|(c, r)| !grid.is_free(c, r))
+        })
+        .map(|d| d.id)
+        .collect()
+}
+
+#[test]
+fn every_door_is_open_on_the_planning_grid() {
+    // A cell centre on a room edge used to fall out of both rooms' rasters: the door's row was
+    // lost (seeds 8, 63, 65, 81, 87, 97, 159, 165, 177 and seed 4 with 60 rooms).
+    let mut bad = Vec::new();
+    for seed in 0..200 {
+        let s = generate_apartment(seed, &GenerateConfig::default()).unwrap();
+        let closed = closed_doors(&s);
+        if !closed.is_empty() {
+            bad.push(format!("seed {seed}: doors {closed:?}"));
+        }
+    }
+    assert!(bad.is_empty(), "{}", bad.join("\n"));
+}
+
+#[test]
+fn the_60_room_floor_is_explored_through_every_room() {
+    let cfg = GenerateConfig {
+        rooms: Some(60),
+        ..Default::default()
+    };
+    let s = generate_apartment(4, &cfg).unwrap();
+    assert_eq!(closed_doors(&s), Vec::<u32>::new());
+    let started = std::time::Instant::now();
+    let t = explore(&s, &ExplorationConfig::default(), 0).unwrap();
+    eprintln!(
+        "seed 4, 60 rooms: {}/{} rooms entered, {} viewpoints unreachable, {:.1} m in {:?}",
+        t.rooms_visited.len(),
+        s.rooms.len(),
+        t.unreachable.len(),
+        t.length_m(),
+        started.elapsed()
+    );
+    assert_eq!(t.rooms_visited.len(), s.rooms.len(), "rooms entered");
 }
