@@ -114,17 +114,20 @@ pub fn generate_realistic(seed: u64, cfg: &RealisticConfig) -> Result<Scene, Gen
         groups.push(furnish(&mut rng, &scene, i as u32, r, &keepouts, cfg));
     }
     // Furniture placement keeps gaps a robot fits through, but a chain of pieces can still
-    // close a pocket; drop the last-placed floor piece of a room until the robot reaches it.
-    for _ in 0..64 {
+    // close a pocket: such a room is furnished again from a derived seed, and after a few tries
+    // loses its last-placed pieces until the robot reaches it.
+    let mut tries = vec![0u64; groups.len()];
+    for _ in 0..128 {
         assemble(&mut scene, &groups);
         let bad = poorly_reached_rooms(&scene, cfg.robot_radius_m);
         let Some(&room) = bad.first() else { break };
-        let g = &mut groups[room as usize];
-        if g.len() <= 1 {
-            // Nothing left to remove but the defining piece: empty the room rather than block it.
-            g.clear();
-        } else {
-            g.pop();
+        let i = room as usize;
+        tries[i] += 1;
+        if tries[i] <= 8 {
+            let mut again = ChaCha8Rng::seed_from_u64(seed ^ (room as u64) << 32 ^ tries[i]);
+            groups[i] = furnish(&mut again, &scene, room, &plan.rooms[i], &keepouts, cfg);
+        } else if groups[i].pop().is_none() {
+            break;
         }
     }
     assemble(&mut scene, &groups);
@@ -1410,6 +1413,9 @@ mod tests {
                 let doors = s.doors.iter().filter(|d| d.rooms.contains(&r.id)).count();
                 two_doors += usize::from(doors >= 2);
                 let objects = s.objects.iter().filter(|o| o.room == r.id).count();
+                if objects == 0 {
+                    eprintln!("{name}: room {} ({}, {a:.1} m², {n} corners) is empty", r.id, r.room_type);
+                }
                 counts.push(objects);
             }
             for o in &s.objects {
