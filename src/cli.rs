@@ -497,7 +497,7 @@ pub struct ExportArgs {
 /// `opg world …`.
 #[derive(Debug, Subcommand)]
 pub enum WorldCommand {
-    /// Generate a procedural apartment.
+    /// Generate a procedural apartment or a realistic floor plan (`--style`).
     Generate(GenerateArgs),
     /// Import a ProcTHOR house JSON into the scene format.
     ImportProcthor(ImportArgs),
@@ -558,14 +558,29 @@ pub struct GenerateArgs {
     /// Seed: the same seed gives the same file, byte for byte.
     #[arg(long)]
     pub seed: u64,
-    /// Number of rooms (default: 4–10, drawn from the seed).
+    /// Number of rooms (default: 4–10, drawn from the seed); `--style apartment` only.
     #[arg(long)]
     pub rooms: Option<u32>,
+    /// What kind of world: rectangular rooms from a partition of a rectangle (`apartment`), or
+    /// a floor plan with a corridor, hallway, staircase, open-plan area and L-shaped rooms
+    /// (`realistic`, evaluation.md "Realistic worlds").
+    #[arg(long, value_enum, default_value_t = WorldStyle::Apartment)]
+    pub style: WorldStyle,
     /// Output scene file (`*.scene.json`).
     #[arg(short, long)]
     pub output: PathBuf,
     #[command(flatten)]
     pub out: Output,
+}
+
+/// `opg world generate --style`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum WorldStyle {
+    /// Rectangular rooms (`opg_sim::world::generate`).
+    Apartment,
+    /// Corridor, hallway, staircase, open plan, non-rectangular rooms
+    /// (`opg_sim::world::realistic`).
+    Realistic,
 }
 
 /// `opg world import-procthor`.

@@ -80,11 +80,25 @@ fn compression(c: CompressionArg) -> Compression {
 }
 
 fn generate(a: cli::GenerateArgs) -> Result<()> {
-    let cfg = opg_sim::world::generate::GenerateConfig {
-        rooms: a.rooms,
-        ..Default::default()
+    let scene = match a.style {
+        cli::WorldStyle::Apartment => {
+            let cfg = opg_sim::world::generate::GenerateConfig {
+                rooms: a.rooms,
+                ..Default::default()
+            };
+            opg_sim::world::generate::generate_apartment(a.seed, &cfg)?
+        }
+        cli::WorldStyle::Realistic => {
+            if let Some(n) = a.rooms {
+                bail!(
+                    "--rooms {n} applies to --style apartment only: a realistic floor plan's \
+                     rooms (14–20) follow from its seed; leave --rooms out"
+                );
+            }
+            let cfg = opg_sim::world::realistic::RealisticConfig::default();
+            opg_sim::world::realistic::generate_realistic(a.seed, &cfg)?
+        }
     };
-    let scene = opg_sim::world::generate::generate_apartment(a.seed, &cfg)?;
     scene.save(&a.output)?;
     let c = scene.counts();
     if a.out.json {

@@ -58,7 +58,12 @@ pub const REALISTIC_SEEDS: [u64; 8] = [1, 2, 3, 4, 5, 6, 7, 8];
 pub fn realistic_set() -> Result<Vec<(String, Scene)>, GenerateError> {
     REALISTIC_SEEDS
         .iter()
-        .map(|&s| Ok((format!("realistic:seed={s}"), generate_realistic(s, &RealisticConfig::default())?)))
+        .map(|&s| {
+            Ok((
+                format!("realistic:seed={s}"),
+                generate_realistic(s, &RealisticConfig::default())?,
+            ))
+        })
         .collect()
 }
 
@@ -176,10 +181,7 @@ impl Plan {
         if polygon_signed_area(&polygon) < 0.0 {
             polygon.reverse();
         }
-        self.rooms.push(PlanRoom {
-            room_type,
-            polygon,
-        });
+        self.rooms.push(PlanRoom { room_type, polygon });
         self.rooms.len() - 1
     }
 
@@ -281,7 +283,10 @@ fn floor_plan(rng: &mut ChaCha8Rng) -> Plan {
     lower.push((range(rng, 3.0, 3.8), b2));
     lower.push((range(rng, 3.0, 3.8), Bay::BedroomCloset));
     if rng.random_bool(0.5) {
-        let t = pick(rng, &["laundry room", "bathroom", "home office", "storage room"]);
+        let t = pick(
+            rng,
+            &["laundry room", "bathroom", "home office", "storage room"],
+        );
         lower.push((range(rng, 2.4, 3.2), Bay::Single(t)));
     }
     lower.push((range(rng, 3.0, 3.6), Bay::Single("garage")));
@@ -294,7 +299,15 @@ fn floor_plan(rng: &mut ChaCha8Rng) -> Plan {
     let st_lo = round3(yc0 - 1.4);
     let st_hi = round3(yc1 + 1.9);
     let stairs = plan.room("staircase", rect(-ws, st_lo, 0.0, st_hi));
-    plan.door(rng, corridor, stairs, [0.0, yc0], [0.0, yc1], DOOR_WIDTH_M, 0.15);
+    plan.door(
+        rng,
+        corridor,
+        stairs,
+        [0.0, yc0],
+        [0.0, yc1],
+        DOOR_WIDTH_M,
+        0.15,
+    );
 
     // Lower row.
     let mut x = 0.0;
@@ -314,7 +327,11 @@ fn floor_plan(rng: &mut ChaCha8Rng) -> Plan {
                 hallway = Some((h, x0, x1, yh));
                 // The far room of the bay before the hallway waits for it.
                 for (far, fx0, fx1, ys) in pending_far.drain(..) {
-                    let (hx, _) = if (fx1 - x0).abs() < 1e-6 { (x0, fx0) } else { (x1, fx1) };
+                    let (hx, _) = if (fx1 - x0).abs() < 1e-6 {
+                        (x0, fx0)
+                    } else {
+                        (x1, fx1)
+                    };
                     if !plan.door(rng, far, h, [hx, yh], [hx, ys], DOOR_WIDTH_M, 0.3) {
                         unreachable_far(&mut plan, rng, far);
                     }
@@ -338,7 +355,11 @@ fn floor_plan(rng: &mut ChaCha8Rng) -> Plan {
                 let (near, far, ys_left, ys_right) = if step {
                     let xm = snap((x0 + x1) / 2.0 + rng.random_range(-0.3..0.3));
                     let dy = range(rng, 0.6, 0.9);
-                    let (yl, yr) = if rng.random_bool(0.5) { (ys, ys - dy) } else { (ys - dy, ys) };
+                    let (yl, yr) = if rng.random_bool(0.5) {
+                        (ys, ys - dy)
+                    } else {
+                        (ys - dy, ys)
+                    };
                     let near = plan.room(
                         near_t,
                         vec![[x0, yl], [xm, yl], [xm, yr], [x1, yr], [x1, yc0], [x0, yc0]],
@@ -383,8 +404,24 @@ fn floor_plan(rng: &mut ChaCha8Rng) -> Plan {
     let mut x = 0.0;
     let lobby_w = range(rng, 2.4, 3.0);
     let lobby = plan.room("lobby", rect(0.0, yc1, lobby_w, ytop));
-    plan.door(rng, lobby, corridor, [0.0, yc1], [lobby_w, yc1], DOOR_WIDTH_M, 0.3);
-    plan.door(rng, lobby, stairs, [0.0, yc1], [0.0, st_hi], DOOR_WIDTH_M, 0.15);
+    plan.door(
+        rng,
+        lobby,
+        corridor,
+        [0.0, yc1],
+        [lobby_w, yc1],
+        DOOR_WIDTH_M,
+        0.3,
+    );
+    plan.door(
+        rng,
+        lobby,
+        stairs,
+        [0.0, yc1],
+        [0.0, st_hi],
+        DOOR_WIDTH_M,
+        0.15,
+    );
     x += lobby_w;
     let three = rng.random_bool(0.75);
     let mut parts: Vec<(&'static str, f64)> = vec![("living room", range(rng, 4.0, 5.5))];
@@ -408,7 +445,11 @@ fn floor_plan(rng: &mut ChaCha8Rng) -> Plan {
         Bay::Single("laundry room"),
     ];
     while rest >= 2.6 {
-        let w = if rest <= 4.0 { rest } else { range(rng, 2.6, 4.0).min(rest - 2.6).max(2.6) };
+        let w = if rest <= 4.0 {
+            rest
+        } else {
+            range(rng, 2.6, 4.0).min(rest - 2.6).max(2.6)
+        };
         let w = round3(w);
         upper_bays.push((w, pool[rng.random_range(0..pool.len())]));
         rest = round3(rest - w);
@@ -513,11 +554,29 @@ fn bedroom_closet(
     let cdep = range(rng, 1.6, 1.9);
     let s = if y_out > y_corr { -1.0 } else { 1.0 }; // from the outer wall towards the corridor
     let yc = round3(y_out + s * cdep);
-    let (cx0, cx1) = if west { (x0, round3(x0 + cwid)) } else { (round3(x1 - cwid), x1) };
-    let bed_poly = if west {
-        vec![[x0, y_corr], [x1, y_corr], [x1, y_out], [cx1, y_out], [cx1, yc], [x0, yc]]
+    let (cx0, cx1) = if west {
+        (x0, round3(x0 + cwid))
     } else {
-        vec![[x0, y_corr], [x1, y_corr], [x1, yc], [cx0, yc], [cx0, y_out], [x0, y_out]]
+        (round3(x1 - cwid), x1)
+    };
+    let bed_poly = if west {
+        vec![
+            [x0, y_corr],
+            [x1, y_corr],
+            [x1, y_out],
+            [cx1, y_out],
+            [cx1, yc],
+            [x0, yc],
+        ]
+    } else {
+        vec![
+            [x0, y_corr],
+            [x1, y_corr],
+            [x1, yc],
+            [cx0, yc],
+            [cx0, y_out],
+            [x0, y_out],
+        ]
     };
     let bed = plan.room("bedroom", bed_poly);
     let closet = plan.room("closet", rect(cx0, yc.min(y_out), cx1, yc.max(y_out)));
@@ -537,12 +596,18 @@ fn split_segments(plan: &Plan, a: usize, b: usize) -> Vec<([f64; 2], [f64; 2])> 
             let horizontal = (p[1] - q[1]).abs() < 1e-6 && (r[1] - s[1]).abs() < 1e-6;
             let vertical = (p[0] - q[0]).abs() < 1e-6 && (r[0] - s[0]).abs() < 1e-6;
             if horizontal && (p[1] - r[1]).abs() < 1e-6 {
-                let (lo, hi) = (p[0].min(q[0]).max(r[0].min(s[0])), p[0].max(q[0]).min(r[0].max(s[0])));
+                let (lo, hi) = (
+                    p[0].min(q[0]).max(r[0].min(s[0])),
+                    p[0].max(q[0]).min(r[0].max(s[0])),
+                );
                 if hi > lo + 1e-6 {
                     out.push(([lo, p[1]], [hi, p[1]]));
                 }
             } else if vertical && (p[0] - r[0]).abs() < 1e-6 {
-                let (lo, hi) = (p[1].min(q[1]).max(r[1].min(s[1])), p[1].max(q[1]).min(r[1].max(s[1])));
+                let (lo, hi) = (
+                    p[1].min(q[1]).max(r[1].min(s[1])),
+                    p[1].max(q[1]).min(r[1].max(s[1])),
+                );
                 if hi > lo + 1e-6 {
                     out.push(([p[0], lo], [p[0], hi]));
                 }
@@ -722,10 +787,11 @@ fn convex_overlap(a: &[[f64; 2]], b: &[[f64; 2]]) -> bool {
             let (p, q) = (poly[i], poly[(i + 1) % poly.len()]);
             let axis = [-(q[1] - p[1]), q[0] - p[0]];
             let proj = |s: &[[f64; 2]]| {
-                s.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-                    let d = axis[0] * v[0] + axis[1] * v[1];
-                    (lo.min(d), hi.max(d))
-                })
+                s.iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                        let d = axis[0] * v[0] + axis[1] * v[1];
+                        (lo.min(d), hi.max(d))
+                    })
             };
             let (a0, a1) = proj(a);
             let (b0, b1) = proj(b);
@@ -878,18 +944,35 @@ fn furnish(
                     let u = [(b[0] - a[0]) / len, (b[1] - a[1]) / len];
                     let nrm = [-u[1], u[0]]; // inward: polygons are counter-clockwise
                     let off = cfg.wall_thickness_m / 2.0 + 0.03 + size[1] / 2.0;
-                    let c = [a[0] + u[0] * t + nrm[0] * off, a[1] + u[1] * t + nrm[1] * off];
-                    blank(kind.category, [c[0], c[1], size[2] / 2.0], size, u[1].atan2(u[0]), room)
+                    let c = [
+                        a[0] + u[0] * t + nrm[0] * off,
+                        a[1] + u[1] * t + nrm[1] * off,
+                    ];
+                    blank(
+                        kind.category,
+                        [c[0], c[1], size[2] / 2.0],
+                        size,
+                        u[1].atan2(u[0]),
+                        room,
+                    )
                 }
                 Place::Center | Place::Any => {
                     let (x0, y0, x1, y1) = poly.iter().fold(
-                        (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY),
+                        (
+                            f64::INFINITY,
+                            f64::INFINITY,
+                            f64::NEG_INFINITY,
+                            f64::NEG_INFINITY,
+                        ),
                         |b, p| (b.0.min(p[0]), b.1.min(p[1]), b.2.max(p[0]), b.3.max(p[1])),
                     );
                     let (cx, cy) = if kind.place == Place::Center {
                         let (mx, my) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
                         let (jx, jy) = ((x1 - x0) / 4.0, (y1 - y0) / 4.0);
-                        (mx + rng.random_range(-jx..=jx), my + rng.random_range(-jy..=jy))
+                        (
+                            mx + rng.random_range(-jx..=jx),
+                            my + rng.random_range(-jy..=jy),
+                        )
                     } else {
                         (rng.random_range(x0..x1), rng.random_range(y0..y1))
                     };
@@ -907,9 +990,15 @@ fn furnish(
             } else {
                 free_wall_gap
             };
-            let placed: Vec<&Object> = groups.iter().map(|g| &g.supporter).chain(
-                groups.iter().flat_map(|g| g.regulars.iter().filter(|r| r.support.is_some_and(|s| s.relation == Relation::NextTo))),
-            ).collect();
+            let placed: Vec<&Object> = groups
+                .iter()
+                .map(|g| &g.supporter)
+                .chain(groups.iter().flat_map(|g| {
+                    g.regulars
+                        .iter()
+                        .filter(|r| r.support.is_some_and(|s| s.relation == Relation::NextTo))
+                }))
+                .collect();
             if site.fits(&cand, wall_gap, &placed, piece_gap) {
                 spot = Some(cand);
                 break;
@@ -995,9 +1084,15 @@ fn place_regulars(
                     let gap = rng.random_range(0.1..0.3);
                     let (u, v) = match rng.random_range(0..4) {
                         0 => (half[0] + gap + r_obj, rng.random_range(-half[1]..half[1])),
-                        1 => (-(half[0] + gap + r_obj), rng.random_range(-half[1]..half[1])),
+                        1 => (
+                            -(half[0] + gap + r_obj),
+                            rng.random_range(-half[1]..half[1]),
+                        ),
                         2 => (rng.random_range(-half[0]..half[0]), half[1] + gap + r_obj),
-                        _ => (rng.random_range(-half[0]..half[0]), -(half[1] + gap + r_obj)),
+                        _ => (
+                            rng.random_range(-half[0]..half[0]),
+                            -(half[1] + gap + r_obj),
+                        ),
                     };
                     let xy = to_world(u, v);
                     let cand = blank(category, [xy[0], xy[1], size[2] / 2.0], size, yaw, sup.room);
@@ -1057,9 +1152,22 @@ pub(crate) fn poorly_reached_rooms(scene: &Scene, radius_m: f64) -> Vec<u32> {
     let mut bad = Vec::new();
     for r in &scene.rooms {
         let (mut free, mut got) = (0usize, 0usize);
-        let b = r.polygon.iter().fold([f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY], |b, p| {
-            [b[0].min(p[0]), b[1].min(p[1]), b[2].max(p[0]), b[3].max(p[1])]
-        });
+        let b = r.polygon.iter().fold(
+            [
+                f64::INFINITY,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::NEG_INFINITY,
+            ],
+            |b, p| {
+                [
+                    b[0].min(p[0]),
+                    b[1].min(p[1]),
+                    b[2].max(p[0]),
+                    b[3].max(p[1]),
+                ]
+            },
+        );
         let (Some(lo), Some(hi)) = (grid.cell_of([b[0], b[1]]), grid.cell_of([b[2], b[3]])) else {
             bad.push(r.id);
             continue;
@@ -1083,14 +1191,24 @@ pub(crate) fn poorly_reached_rooms(scene: &Scene, radius_m: f64) -> Vec<u32> {
 fn flood(grid: &FreeGrid, scene: &Scene) -> Vec<bool> {
     let mut seen = vec![false; grid.free.len()];
     let poly = &scene.rooms[0].polygon;
-    let start = (0..grid.free.len())
-        .find(|&i| grid.free[i] && point_in_polygon(grid.center(i % grid.width, i / grid.width), poly));
+    let start = (0..grid.free.len()).find(|&i| {
+        grid.free[i] && point_in_polygon(grid.center(i % grid.width, i / grid.width), poly)
+    });
     let Some(start) = start else { return seen };
     let mut queue = VecDeque::from([start]);
     seen[start] = true;
     while let Some(i) = queue.pop_front() {
         let (c, r) = ((i % grid.width) as i64, (i / grid.width) as i64);
-        for (dc, dr) in [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)] {
+        for (dc, dr) in [
+            (1, 0),
+            (-1, 0),
+            (0, 1),
+            (0, -1),
+            (1, 1),
+            (1, -1),
+            (-1, 1),
+            (-1, -1),
+        ] {
             let (nc, nr) = (c + dc, r + dr);
             if nc < 0 || nr < 0 || nc >= grid.width as i64 || nr >= grid.height as i64 {
                 continue;
@@ -1148,8 +1266,6 @@ macro_rules! sk {
         }
     };
 }
-
-
 
 /// Typical size `[x, y, z]` (m) of a regular object and its plausible materials.
 fn regular_kind(category: &str) -> ([f64; 3], &'static [&'static str]) {
@@ -1344,7 +1460,10 @@ mod tests {
                     "{name}: {} rooms, {} doors ({} openings), {} walls, {} objects",
                     c.rooms,
                     c.doors,
-                    sc.doors.iter().filter(|d| d.width_m >= OPENING_WIDTH_M.0).count(),
+                    sc.doors
+                        .iter()
+                        .filter(|d| d.width_m >= OPENING_WIDTH_M.0)
+                        .count(),
                     c.walls,
                     c.objects
                 );
@@ -1385,7 +1504,10 @@ mod tests {
     fn the_set_validates_and_round_trips() {
         assert!(set().len() >= 8);
         for (name, s) in set() {
-            assert_eq!(*name, format!("realistic:seed={}", &s.name["realistic-".len()..]));
+            assert_eq!(
+                *name,
+                format!("realistic:seed={}", &s.name["realistic-".len()..])
+            );
             s.validate().unwrap_or_else(|e| panic!("{name}: {e}"));
             let back = Scene::from_json(&s.to_json()).unwrap_or_else(|e| panic!("{name}: {e}"));
             assert_eq!(&back, s, "{name}");
@@ -1401,9 +1523,18 @@ mod tests {
         for (name, s) in set() {
             for r in &s.rooms {
                 types.insert(r.room_type.clone());
-                assert!(table.get(&r.room_type).is_some(), "{name}: {} not in the table", r.room_type);
+                assert!(
+                    table.get(&r.room_type).is_some(),
+                    "{name}: {} not in the table",
+                    r.room_type
+                );
                 let a = area(r);
-                assert!((2.0..=40.0).contains(&a), "{name}: room {} ({}) has {a:.2} m²", r.id, r.room_type);
+                assert!(
+                    (2.0..=40.0).contains(&a),
+                    "{name}: room {} ({}) has {a:.2} m²",
+                    r.id,
+                    r.room_type
+                );
                 let n = r.polygon.len();
                 let askew = (0..n).any(|i| {
                     let (p, q) = (r.polygon[i], r.polygon[(i + 1) % n]);
@@ -1414,13 +1545,24 @@ mod tests {
                 two_doors += usize::from(doors >= 2);
                 let objects = s.objects.iter().filter(|o| o.room == r.id).count();
                 if objects == 0 {
-                    eprintln!("{name}: room {} ({}, {a:.1} m², {n} corners) is empty", r.id, r.room_type);
+                    eprintln!(
+                        "{name}: room {} ({}, {a:.1} m², {n} corners) is empty",
+                        r.id, r.room_type
+                    );
                 }
                 counts.push(objects);
             }
             for o in &s.objects {
-                assert!(table.get(&o.category).is_some(), "{name}: {} not in the table", o.category);
-                assert!(o.caption.ends_with(&o.category) && o.caption.starts_with("a "), "{}", o.caption);
+                assert!(
+                    table.get(&o.category).is_some(),
+                    "{name}: {} not in the table",
+                    o.category
+                );
+                assert!(
+                    o.caption.ends_with(&o.category) && o.caption.starts_with("a "),
+                    "{}",
+                    o.caption
+                );
             }
             for d in &s.doors {
                 let w = d.width_m;
@@ -1440,14 +1582,21 @@ mod tests {
                 .flat_map(|d| d.rooms.iter().copied())
                 .filter(|r| *r != corridor.id)
                 .collect();
-            assert!(next.len() >= 4, "{name}: corridor joins {} rooms", next.len());
+            assert!(
+                next.len() >= 4,
+                "{name}: corridor joins {} rooms",
+                next.len()
+            );
         }
         eprintln!("room types ({}): {types:?}", types.len());
         eprintln!(
             "{non_rect} non-rectangular rooms, {two_doors} rooms with ≥ 2 doors, {loops} loops, {openings} openings"
         );
         assert!(types.len() >= 14, "{} room types: {types:?}", types.len());
-        assert!(non_rect >= set().len() * 2, "{non_rect} non-rectangular rooms");
+        assert!(
+            non_rect >= set().len() * 2,
+            "{non_rect} non-rectangular rooms"
+        );
         assert!(two_doors >= 1 && loops >= 1 && openings >= set().len());
         let (lo, hi) = (counts.iter().min().unwrap(), counts.iter().max().unwrap());
         eprintln!("objects per room: {lo}..={hi}");
@@ -1494,9 +1643,14 @@ mod tests {
             let reached = flood(&grid, s);
             for r in &s.rooms {
                 let any = (0..grid.free.len()).any(|i| {
-                    reached[i] && point_in_polygon(grid.center(i % grid.width, i / grid.width), &r.polygon)
+                    reached[i]
+                        && point_in_polygon(grid.center(i % grid.width, i / grid.width), &r.polygon)
                 });
-                assert!(any, "{name}: room {} ({}) is unreachable", r.id, r.room_type);
+                assert!(
+                    any,
+                    "{name}: room {} ({}) is unreachable",
+                    r.id, r.room_type
+                );
             }
         }
     }
