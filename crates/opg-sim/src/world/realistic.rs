@@ -1656,6 +1656,30 @@ mod tests {
     }
 
     #[test]
+    fn exploration_visits_every_room_and_reaches_every_target() {
+        // The simulator's exploration (depth-first over doors and openings, A* between
+        // viewpoints) on these plans: every room entered, no viewpoint or door side unreachable.
+        let cfg = crate::trajectory::ExplorationConfig::default();
+        for (name, s) in set() {
+            let t = crate::trajectory::explore(s, &cfg, 0).unwrap();
+            let entered: BTreeSet<u32> = (t.truth.iter())
+                .filter_map(|p| s.room_at([p.x_m, p.y_m]).map(|r| r.id))
+                .collect();
+            eprintln!(
+                "{name}: {} poses, {:.0} m, {}/{} rooms entered, {} unreachable targets",
+                t.truth.len(),
+                t.length_m(),
+                entered.len(),
+                s.rooms.len(),
+                t.unreachable.len()
+            );
+            assert_eq!(t.rooms_visited.len(), s.rooms.len(), "{name}: door graph tour");
+            assert_eq!(entered.len(), s.rooms.len(), "{name}: rooms entered");
+            assert!(t.unreachable.is_empty(), "{name}: unreachable {:?}", t.unreachable);
+        }
+    }
+
+    #[test]
     fn rejects_bad_settings() {
         let bad = RealisticConfig {
             robot_radius_m: 0.5,
