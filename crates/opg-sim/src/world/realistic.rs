@@ -658,7 +658,9 @@ fn door_keepout(d: &PlanDoor) -> [[f64; 2]; 4] {
 fn build_walls(rooms: &[Room], doors: &[Door], thickness_m: f64) -> Vec<Wall> {
     // Line key: unit direction (canonical sign) and offset, in integer micro-units.
     type Key = (i64, i64, i64);
-    let mut lines: BTreeMap<Key, ([f64; 2], [f64; 2], Vec<(f64, f64)>)> = BTreeMap::new();
+    /// A line's direction, normal and the intervals `[lo, hi]` along it that room edges cover.
+    type Line = ([f64; 2], [f64; 2], Vec<(f64, f64)>);
+    let mut lines: BTreeMap<Key, Line> = BTreeMap::new();
     for r in rooms {
         let n = r.polygon.len();
         for i in 0..n {
@@ -681,7 +683,6 @@ fn build_walls(rooms: &[Room], doors: &[Door], thickness_m: f64) -> Vec<Wall> {
             let (ta, tb) = (d[0] * a[0] + d[1] * a[1], d[0] * b[0] + d[1] * b[1]);
             let e = lines.entry(key).or_insert((d, nrm, Vec::new()));
             e.2.push((ta.min(tb), ta.max(tb)));
-            let _ = off;
         }
     }
     let mut walls = Vec::new();
@@ -1673,9 +1674,17 @@ mod tests {
                 s.rooms.len(),
                 t.unreachable.len()
             );
-            assert_eq!(t.rooms_visited.len(), s.rooms.len(), "{name}: door graph tour");
+            assert_eq!(
+                t.rooms_visited.len(),
+                s.rooms.len(),
+                "{name}: door graph tour"
+            );
             assert_eq!(entered.len(), s.rooms.len(), "{name}: rooms entered");
-            assert!(t.unreachable.is_empty(), "{name}: unreachable {:?}", t.unreachable);
+            assert!(
+                t.unreachable.is_empty(),
+                "{name}: unreachable {:?}",
+                t.unreachable
+            );
         }
     }
 
