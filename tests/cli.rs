@@ -302,3 +302,66 @@ fn mapping_quality_holds_on_the_fixture_scenes() {
         );
     }
 }
+
+#[test]
+fn generate_realistic_style_and_its_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("r.scene.json");
+    let v = json(&run_ok(
+        opg()
+            .args([
+                "world",
+                "generate",
+                "--style",
+                "realistic",
+                "--seed",
+                "1",
+                "--json",
+                "-o",
+            ])
+            .arg(&scene),
+    ));
+    assert!(v["rooms"].as_u64().unwrap() >= 14, "{v}");
+    assert_eq!(v["name"], "realistic-1");
+    let again = dir.path().join("r2.scene.json");
+    run_ok(
+        opg()
+            .args([
+                "world",
+                "generate",
+                "--style",
+                "realistic",
+                "--seed",
+                "1",
+                "-o",
+            ])
+            .arg(&again),
+    );
+    assert_eq!(
+        std::fs::read(&scene).unwrap(),
+        std::fs::read(&again).unwrap()
+    );
+
+    // --rooms does not apply to a floor plan: refused, nothing written.
+    let refused = dir.path().join("x.scene.json");
+    let err = run_err(
+        opg()
+            .args([
+                "world",
+                "generate",
+                "--style",
+                "realistic",
+                "--seed",
+                "1",
+                "--rooms",
+                "5",
+                "-o",
+            ])
+            .arg(&refused),
+    );
+    assert!(
+        err.contains("--rooms 5 applies to --style apartment only"),
+        "{err}"
+    );
+    assert!(!refused.exists());
+}

@@ -1606,6 +1606,23 @@ mod tests {
     }
 
     #[test]
+    fn every_door_and_opening_is_a_gap_in_the_walls() {
+        for (name, s) in set() {
+            for d in &s.doors {
+                let near = (s.walls.iter())
+                    .map(|w| point_segment_distance(d.position, w.start, w.end))
+                    .fold(f64::INFINITY, f64::min);
+                assert!(
+                    (near - d.width_m / 2.0).abs() < 1e-3,
+                    "{name}: door {} ({} m): nearest wall {near:.3} m away",
+                    d.id,
+                    d.width_m
+                );
+            }
+        }
+    }
+
+    #[test]
     fn no_object_stands_in_front_of_a_door_or_opening() {
         for (name, s) in set() {
             for d in &s.doors {
