@@ -11,6 +11,14 @@
 //! openings"); they are 1.5–3 m wide where doors are 0.7–1.0 m.
 //!
 //! Same seed and configuration → the same scene, byte for byte (sequential, millimetre rounding).
+//!
+//! Known limits of the pipeline on these worlds (measured 2026-12-23, seeds 1 and 2, `opg world
+//! record` then `opg build`): the simulator's exploration enters every room, but the built
+//! object–path graph splits at the narrowest doors (3 and 4 components; the garage, a bedroom
+//! and the hallway cut off behind 0.70–0.75 m doors): the mapped walls narrow a door by
+//! 0.1–0.2 m, which leaves a 0.2 m robot no navigable cell. The room labeller knows only the
+//! seven room types of `opg-core/data/room-priors.json`, so a corridor, staircase or garage gets
+//! one of those labels.
 //! The supporter and regular-object tables are copied from [`super::generate`] (private there,
 //! and that file is being changed elsewhere) and extended with the new room types.
 
