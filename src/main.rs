@@ -92,7 +92,7 @@ fn generate(a: cli::GenerateArgs) -> Result<()> {
             if let Some(n) = a.rooms {
                 bail!(
                     "--rooms {n} applies to --style apartment only: a realistic floor plan's \
-                     rooms (14–20) follow from its seed; leave --rooms out"
+                     rooms follow from its seed; leave --rooms out"
                 );
             }
             let cfg = opg_sim::world::realistic::RealisticConfig::default();

@@ -82,7 +82,8 @@ pub fn realistic_set() -> Result<Vec<(String, Scene)>, GenerateError> {
 /// * `cfg` — wall sizes and the robot radius that must reach every room.
 ///
 /// # Returns
-/// A valid [`Scene`] named `realistic-<seed>` with 14–20 rooms.
+/// A valid [`Scene`] named `realistic-<seed>` with at least 14 rooms (15–18 over the
+/// evaluation seeds).
 ///
 /// # Complexity
 /// O(R·W + K·C) for R rooms, W walls, K furniture removals (rarely any) and C grid cells of
