@@ -16,7 +16,9 @@
 //! record` then `opg build`): the simulator's exploration enters every room, but the built
 //! object–path graph splits at the narrowest doors (3 and 4 components; the garage, a bedroom
 //! and the hallway cut off behind 0.70–0.75 m doors): the mapped walls narrow a door by
-//! 0.1–0.2 m, which leaves a 0.2 m robot no navigable cell. The room labeller knows only the
+//! 0.1–0.2 m, which leaves a 0.2 m robot no navigable cell (built again from the same
+//! recordings with `path_graph.robot_radius_m` 0.15, both graphs are one component). The room
+//! labeller knows only the
 //! seven room types of `opg-core/data/room-priors.json`, so a corridor, staircase or garage gets
 //! one of those labels.
 //! The supporter and regular-object tables are copied from [`super::generate`] (private there,
