@@ -18,9 +18,9 @@
 //! and the hallway cut off behind 0.70–0.75 m doors): the mapped walls narrow a door by
 //! 0.1–0.2 m, which leaves a 0.2 m robot no navigable cell (built again from the same
 //! recordings with `path_graph.robot_radius_m` 0.15, both graphs are one component). The room
-//! labeller knows only the
-//! seven room types of `opg-core/data/room-priors.json`, so a corridor, staircase or garage gets
-//! one of those labels.
+//! labeller knows only the seven room types of `opg-core/data/room-priors.json`, so a corridor,
+//! staircase or garage gets one of those labels.
+//!
 //! The supporter and regular-object tables are copied from [`super::generate`] (private there,
 //! and that file is being changed elsewhere) and extended with the new room types.
 
