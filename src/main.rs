@@ -80,11 +80,25 @@ fn compression(c: CompressionArg) -> Compression {
 }
 
 fn generate(a: cli::GenerateArgs) -> Result<()> {
-    let cfg = opg_sim::world::generate::GenerateConfig {
-        rooms: a.rooms,
-        ..Default::default()
+    let scene = match a.style {
+        cli::WorldStyle::Apartment => {
+            let cfg = opg_sim::world::generate::GenerateConfig {
+                rooms: a.rooms,
+                ..Default::default()
+            };
+            opg_sim::world::generate::generate_apartment(a.seed, &cfg)?
+        }
+        cli::WorldStyle::Realistic => {
+            if let Some(n) = a.rooms {
+                bail!(
+                    "--rooms {n} applies to --style apartment only: a realistic floor plan's \
+                     rooms follow from its seed; leave --rooms out"
+                );
+            }
+            let cfg = opg_sim::world::realistic::RealisticConfig::default();
+            opg_sim::world::realistic::generate_realistic(a.seed, &cfg)?
+        }
     };
-    let scene = opg_sim::world::generate::generate_apartment(a.seed, &cfg)?;
     scene.save(&a.output)?;
     let c = scene.counts();
     if a.out.json {
@@ -478,6 +492,7 @@ fn eval(a: cli::EvalArgs) -> Result<()> {
     let opts = opg_eval::EvalOptions {
         only,
         scenes: a.scenes,
+        set: a.set.unwrap_or_default(),
         out: a.out,
         seed: a.seed,
         condition: a.condition,

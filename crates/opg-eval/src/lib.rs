@@ -79,8 +79,11 @@ pub const NEEDS_GRAPH: &[&str] = &["E1", "E2", "E3", "E4", "E5", "E6"];
 pub struct EvalOptions {
     /// Subset of [`EXPERIMENTS`] keys (empty = all).
     pub only: Vec<String>,
-    /// Scene files (empty = the default set).
+    /// Scene files (empty = the scenes of [`EvalOptions::set`]).
     pub scenes: Vec<PathBuf>,
+    /// The evaluation set when no scene file is given ([`scene_set`]: `standard`, `realistic`,
+    /// `all`); empty means `standard`.
+    pub set: String,
     /// Folder for `report.json` and `report.md`.
     pub out: Option<PathBuf>,
     /// Seed.
@@ -182,6 +185,8 @@ pub struct PathGraphReport {
 pub struct EvalReport {
     /// Seed.
     pub seed: u64,
+    /// The scene set (`standard`, `realistic`, `all`; `files` for `--scenes`).
+    pub set: String,
     /// Sensor condition.
     pub condition: String,
     /// The servo law E2, E5 and E6 drove with.
@@ -225,8 +230,9 @@ impl EvalReport {
     /// Plain text (also the body of `report.md`).
     pub fn to_text(&self) -> String {
         let mut s = format!(
-            "opg eval — seed {}, condition {}, servo {}, scenes: {}\n",
+            "opg eval — seed {}, set {}, condition {}, servo {}, scenes: {}\n",
             self.seed,
+            self.set,
             self.condition,
             self.servo,
             self.scenes.join(", ")
@@ -416,6 +422,47 @@ pub fn scene_file_name(path: &std::path::Path) -> String {
         |f| f.to_string_lossy().into_owned(),
     );
     format!("file:{file}")
+}
+
+/// The evaluation sets (evaluation.md "Worlds"):
+/// - `standard`: [`default_scenes`] — the fixture, 5 generated apartments, ProcTHOR house 746;
+/// - `realistic`: the 8 realistic floor plans of [`opg_sim::world::realistic::realistic_set`]
+///   and all five bundled ProcTHOR houses ([`opg_sim::fixtures::procthor_houses`]). Four of the
+///   houses also went into the bundled room priors (`PRIOR_PROCTHOR_HOUSES`), so room labels
+///   on them are not held out;
+/// - `all`: both, each scene once.
+///
+/// # Errors
+/// An unknown set name (the message lists the known ones), or a scene that cannot be made.
+pub fn scene_set(name: &str) -> Result<Vec<(String, Scene)>, EvalError> {
+    let sim = |scene: &str, e: &dyn std::fmt::Display| EvalError::Simulation {
+        scene: scene.into(),
+        message: e.to_string(),
+    };
+    let realistic = || -> Result<Vec<(String, Scene)>, EvalError> {
+        let mut v = opg_sim::world::realistic::realistic_set().map_err(|e| sim("realistic", &e))?;
+        for (n, s) in opg_sim::fixtures::procthor_houses()? {
+            v.push((n.to_owned(), s));
+        }
+        Ok(v)
+    };
+    match name {
+        "" | "standard" => default_scenes(),
+        "realistic" => realistic(),
+        "all" => {
+            let mut v = default_scenes()?;
+            for (n, s) in realistic()? {
+                if !v.iter().any(|(m, _)| *m == n) {
+                    v.push((n, s));
+                }
+            }
+            Ok(v)
+        }
+        other => Err(EvalError::Simulation {
+            scene: String::new(),
+            message: format!("--set {other:?}: not an evaluation set (standard, realistic, all)"),
+        }),
+    }
 }
 
 /// The default scenes: the fixture, 5 generated apartments and the imported ProcTHOR house.
@@ -699,8 +746,15 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
     })?;
     let wanted =
         |key: &str| opts.only.is_empty() || opts.only.iter().any(|k| k.eq_ignore_ascii_case(key));
+    let set = if !opts.scenes.is_empty() {
+        "files".to_owned()
+    } else if opts.set.is_empty() {
+        "standard".to_owned()
+    } else {
+        opts.set.clone()
+    };
     let scenes: Vec<(String, Scene)> = if opts.scenes.is_empty() {
-        default_scenes()?
+        scene_set(&set)?
     } else {
         let mut v: Vec<(String, Scene)> = Vec::new();
         for p in &opts.scenes {
@@ -721,6 +775,7 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
     };
     let mut report = EvalReport {
         seed: opts.seed,
+        set,
         condition: condition.clone(),
         servo: opts.servo,
         scenes: scenes.iter().map(|s| s.0.clone()).collect(),

@@ -45,9 +45,10 @@ pub fn markdown(r: &EvalReport) -> String {
     let _ = writeln!(s, "# opg evaluation\n");
     let _ = writeln!(
         s,
-        "Seed {}, sensor condition *{}* (evaluation.md's noise model), servo *{}* (E2, E5, E6; \
+        "Seed {}, scene set *{}*, sensor condition *{}* (evaluation.md's noise model), servo *{}* (E2, E5, E6; \
          E4 measures the bearing-only law). Scenes: {}.\n",
         r.seed,
+        r.set,
         r.condition,
         r.servo,
         r.scenes
@@ -460,6 +461,7 @@ mod tests {
     fn an_empty_report_still_names_its_scenes_and_has_no_tables() {
         let r = EvalReport {
             seed: 3,
+            set: "files".into(),
             condition: "standard".into(),
             servo: opg_servo::ServoMode::RangeAided,
             scenes: vec!["fixture:apartment".into()],
