@@ -20,12 +20,18 @@ fn the_sets_hold_their_scenes_once_each() {
     assert_eq!(names(""), standard, "empty is standard");
     let realistic = names("realistic");
     assert_eq!(
-        realistic.iter().filter(|n| n.starts_with("realistic:")).count(),
+        realistic
+            .iter()
+            .filter(|n| n.starts_with("realistic:"))
+            .count(),
         8,
         "{realistic:?}"
     );
     assert_eq!(
-        realistic.iter().filter(|n| n.starts_with("procthor:")).count(),
+        realistic
+            .iter()
+            .filter(|n| n.starts_with("procthor:"))
+            .count(),
         5,
         "{realistic:?}"
     );
@@ -35,5 +41,8 @@ fn the_sets_hold_their_scenes_once_each() {
     let unique: std::collections::BTreeSet<&String> = all.iter().collect();
     assert_eq!(unique.len(), all.len(), "a scene twice in `all`");
     let err = scene_set("hard").unwrap_err().to_string();
-    assert!(err.contains("\"hard\"") && err.contains("realistic"), "{err}");
+    assert!(
+        err.contains("\"hard\"") && err.contains("realistic"),
+        "{err}"
+    );
 }
