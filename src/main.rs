@@ -1,6 +1,27 @@
 //! The `opg` command: parses arguments (`cli`), calls the library, prints the result as text or
 //! JSON (`--json`). Progress bars appear only on a terminal and never with `--json`.
 
+/// `print!` to stdout that ends the process quietly when stdout is closed (`opg … | head`): the
+/// reader closing the pipe is its choice, not an error, and a plain `print!` panics on it.
+macro_rules! out {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        if let Err(e) = write!(std::io::stdout().lock(), $($t)*) {
+            crate::stdout_failed(&e);
+        }
+    }};
+}
+
+/// [`out!`] with a newline.
+macro_rules! outln {
+    ($($t:tt)*) => {{
+        use std::io::Write as _;
+        if let Err(e) = writeln!(std::io::stdout().lock(), $($t)*) {
+            crate::stdout_failed(&e);
+        }
+    }};
+}
+
 mod cli;
 
 use anyhow::{Context, Result, bail};
@@ -20,6 +41,16 @@ fn main() {
         eprintln!("error: {e:#}");
         std::process::exit(1);
     }
+}
+
+/// Stdout could not be written: a closed pipe ends the process quietly (status 0, as the
+/// reader asked for no more), anything else is an error.
+fn stdout_failed(e: &std::io::Error) -> ! {
+    if e.kind() == std::io::ErrorKind::BrokenPipe {
+        std::process::exit(0);
+    }
+    eprintln!("error: writing to stdout: {e}");
+    std::process::exit(1);
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -63,7 +94,7 @@ fn progress_bar(json: bool, what: &str) -> ProgressBar {
 }
 
 fn print_json<T: Serialize>(v: &T) -> Result<()> {
-    println!("{}", serde_json::to_string_pretty(v)?);
+    outln!("{}", serde_json::to_string_pretty(v)?);
     Ok(())
 }
 
@@ -104,7 +135,7 @@ fn generate(a: cli::GenerateArgs) -> Result<()> {
     if a.out.json {
         print_json(&c)
     } else {
-        println!("{}", c.to_text(&a.output));
+        outln!("{}", c.to_text(&a.output));
         Ok(())
     }
 }
@@ -145,7 +176,7 @@ fn import(a: cli::ImportArgs) -> Result<()> {
     if a.out.json {
         return print_json(&out);
     }
-    println!("{}", out.counts.to_text(&a.output));
+    outln!("{}", out.counts.to_text(&a.output));
     for w in &report.warnings {
         eprintln!("warning: {w}");
     }
@@ -183,7 +214,7 @@ fn record(a: cli::RecordArgs) -> Result<()> {
     }
     if let (Some(r), Some(path)) = (&recording, &a.output) {
         let s = &r.outcome.summary;
-        println!(
+        outln!(
             "{}: {} frames over {:.1} m ({} of {} rooms), {} segments, {} points, {} structure points, {} detections → {} ({:.1} MB) in {:.2} s",
             scene.name,
             s.frames,
@@ -199,12 +230,12 @@ fn record(a: cli::RecordArgs) -> Result<()> {
             r.seconds
         );
         for (topic, n) in &s.messages_per_channel {
-            println!("  {topic:<20} {n} messages");
+            outln!("  {topic:<20} {n} messages");
         }
     }
     if let Some(r) = &rgbd {
         let o = &r.outcome;
-        println!(
+        outln!(
             "{}: {} RGB-D frames of {}×{} px over {:.1} m, {} labels → {} ({:.1} MB) in {:.2} s",
             scene.name,
             o.frames,
@@ -366,8 +397,8 @@ fn map(a: cli::MapArgs) -> Result<()> {
     if a.out.json {
         return print_json(&out);
     }
-    println!("{}", map_summary_text(&file, &a.output));
-    println!(
+    outln!("{}", map_summary_text(&file, &a.output));
+    outln!(
         "  read {read_s:.2} s, map {map_s:.2} s ({:.0} segments/s), write {write_s:.2} s",
         out.segments_per_s
     );
@@ -396,8 +427,8 @@ fn ros_bag_info(a: cli::RosBagInfoArgs) -> Result<()> {
     if a.out.json {
         return print_json(&info);
     }
-    println!("{}", a.bag.display());
-    print!("{}", info.to_text());
+    outln!("{}", a.bag.display());
+    out!("{}", info.to_text());
     Ok(())
 }
 
@@ -412,7 +443,7 @@ fn ros_bag_export(a: cli::RosBagExportArgs) -> Result<()> {
             "messages": messages,
         }));
     }
-    println!(
+    outln!(
         "{} ({} frames) → {}: {messages} messages",
         a.recording.display(),
         rec.frames.len(),
@@ -444,7 +475,7 @@ fn show(a: cli::ShowArgs) -> Result<()> {
             &serde_json::json!({"scene": scene.name, "output": a.output, "trajectory": a.trajectory}),
         );
     }
-    println!("{} → {}", scene.name, a.output.display());
+    outln!("{} → {}", scene.name, a.output.display());
     Ok(())
 }
 
@@ -464,7 +495,7 @@ fn demo(a: cli::DemoArgs) -> Result<()> {
     if a.output.json {
         return print_json(&summary);
     }
-    print!("{}", summary.to_text());
+    out!("{}", summary.to_text());
     Ok(())
 }
 
@@ -503,7 +534,7 @@ fn eval(a: cli::EvalArgs) -> Result<()> {
     if a.output.json {
         return print_json(&report);
     }
-    print!("{}", report.to_text());
+    out!("{}", report.to_text());
     Ok(())
 }
 
@@ -538,7 +569,7 @@ fn bench(a: cli::BenchArgs) -> Result<()> {
     if a.output.json {
         return print_json(&report);
     }
-    print!("{}", report.to_text());
+    out!("{}", report.to_text());
     if report.is_empty() {
         bail!("no benchmark ran");
     }
@@ -603,13 +634,13 @@ fn build(a: cli::BuildArgs) -> Result<()> {
     if a.out.json {
         return print_json(&out);
     }
-    println!(
+    outln!(
         "{} ({kind}) → {}: {} in {map_s:.2} s, graphs in {build_s:.2} s",
         a.input.display(),
         a.output.display(),
         if kind == "fused" { "loaded" } else { "mapped" },
     );
-    print!("{}", summary.to_text());
+    out!("{}", summary.to_text());
     Ok(())
 }
 
@@ -629,8 +660,8 @@ fn inspect(a: cli::InspectArgs) -> Result<()> {
     if a.output.json {
         return print_json(&summary);
     }
-    println!("{}", a.graph.display());
-    print!("{}", summary.to_text());
+    outln!("{}", a.graph.display());
+    out!("{}", summary.to_text());
     Ok(())
 }
 
@@ -678,7 +709,7 @@ fn localize(a: cli::LocalizeArgs) -> Result<()> {
     if a.output.json {
         return print_json(&report);
     }
-    print!("{}", report.to_text());
+    out!("{}", report.to_text());
     Ok(())
 }
 
@@ -731,7 +762,7 @@ fn route(a: cli::RouteArgs) -> Result<()> {
         });
     }
     if let Some(m) = answer.as_ref().and_then(|a| a.best()) {
-        println!(
+        outln!(
             "query: object {} ({}) — {}",
             m.object,
             m.label,
@@ -739,7 +770,7 @@ fn route(a: cli::RouteArgs) -> Result<()> {
         );
     }
     if let Some(c) = &plan.from_position {
-        println!(
+        outln!(
             "start: nav node {} at {:.2} m{}",
             c.node,
             c.distance_m,
@@ -756,10 +787,10 @@ fn route(a: cli::RouteArgs) -> Result<()> {
             .objects
             .get(o.index())
             .map_or("", |o| o.label.as_str());
-        println!("goal: object {o} ({label}) seen from nav node {}", plan.to);
+        outln!("goal: object {o} ({label}) seen from nav node {}", plan.to);
     }
     let nodes: Vec<String> = plan.route.nodes.iter().map(|n| n.to_string()).collect();
-    println!(
+    outln!(
         "route {} → {}: {} nodes, {:.2} m\n  {}",
         plan.from,
         plan.to,
@@ -844,23 +875,23 @@ fn query(a: cli::QueryArgs) -> Result<()> {
     if let Some(r) = &q.room {
         parsed.push_str(&format!(", room {r:?}"));
     }
-    println!("query {:?} → {parsed}", a.text);
+    outln!("query {:?} → {parsed}", a.text);
     let l = &answer.levels;
-    println!(
+    outln!(
         "levels: room {}, supporter {}, relation {}",
         l.room.name(),
         l.supporter.name(),
         l.relation.name()
     );
     for n in &answer.notes {
-        println!("note: {n}");
+        outln!("note: {n}");
     }
     if let Some(nm) = &answer.no_match {
-        println!("{}{}", nm.message, nm.nearest_text());
+        outln!("{}{}", nm.message, nm.nearest_text());
         return Ok(());
     }
     for (m, goal) in answer.matches.iter().zip(&goals) {
-        println!(
+        outln!(
             "{:>2}. object {} {} ({:?}) score {:.3}, goal node {}",
             m.rank,
             m.object,
@@ -869,7 +900,7 @@ fn query(a: cli::QueryArgs) -> Result<()> {
             m.score,
             goal.map_or("none".to_string(), |g| g.to_string())
         );
-        println!("    {}", m.explain_line());
+        outln!("    {}", m.explain_line());
     }
     Ok(())
 }
@@ -905,14 +936,14 @@ fn render(a: cli::RenderArgs) -> Result<()> {
         }));
     }
     match &route {
-        Some(r) => println!(
+        Some(r) => outln!(
             "{} → {} (route of {} nodes, {:.2} m)",
             a.graph.display(),
             a.output.display(),
             r.nodes.len(),
             r.length_m
         ),
-        None => println!("{} → {}", a.graph.display(), a.output.display()),
+        None => outln!("{} → {}", a.graph.display(), a.output.display()),
     }
     Ok(())
 }
@@ -927,7 +958,7 @@ fn export(a: cli::ExportArgs) -> Result<()> {
     };
     let doc = opg_core::graph::export::export(&graph, format);
     let Some(out) = &a.output else {
-        print!("{doc}");
+        out!("{doc}");
         return Ok(());
     };
     opg_core::atomic::write_atomic(out, doc.as_bytes())
@@ -940,7 +971,7 @@ fn export(a: cli::ExportArgs) -> Result<()> {
             "bytes": doc.len(),
         }));
     }
-    println!(
+    outln!(
         "{} → {} ({name}, {} bytes)",
         a.graph.display(),
         out.display(),
@@ -1018,7 +1049,7 @@ fn sim_nav(a: cli::SimNavArgs) -> Result<()> {
         eprintln!("note: {n}");
     }
     let ids: Vec<String> = route.nodes.iter().map(|n| n.to_string()).collect();
-    println!(
+    outln!(
         "route {} → {}: {} nodes, {:.2} m on the graph\n  {}",
         a.from,
         a.to,
@@ -1027,24 +1058,25 @@ fn sim_nav(a: cli::SimNavArgs) -> Result<()> {
         ids.join(" → ")
     );
     match outcome.stop {
-        NavStop::Arrived => println!(
+        NavStop::Arrived => outln!(
             "outcome: reached node {} ({:.2} m from its true position)",
-            a.to, outcome.final_error_m
+            a.to,
+            outcome.final_error_m
         ),
-        NavStop::Timeout { detail } => println!(
+        NavStop::Timeout { detail } => outln!(
             "outcome: stopped by a timeout ({detail:?}), {:.2} m from the goal",
             outcome.final_error_m
         ),
-        NavStop::RelocalisationLimit { relocalisations } => println!(
+        NavStop::RelocalisationLimit { relocalisations } => outln!(
             "outcome: gave up after {relocalisations} re-localisations, {:.2} m from the goal",
             outcome.final_error_m
         ),
         NavStop::NotLocalised { attempts } => {
-            println!("outcome: the start was not localised ({attempts} attempts)")
+            outln!("outcome: the start was not localised ({attempts} attempts)")
         }
-        NavStop::NoRoute { from, to } => println!("outcome: no route from node {from} to {to}"),
+        NavStop::NoRoute { from, to } => outln!("outcome: no route from node {from} to {to}"),
     }
-    println!("transitions (end error to the node's true position; ✓ within 0.3 m):");
+    outln!("transitions (end error to the node's true position; ✓ within 0.3 m):");
     for (i, t) in outcome.transitions.iter().enumerate() {
         let end = match t.end {
             TransitionEnd::Reached => "reached",
@@ -1054,7 +1086,7 @@ fn sim_nav(a: cli::SimNavArgs) -> Result<()> {
         let err = t
             .end_error_m
             .map_or("—".to_string(), |e| format!("{e:.2} m"));
-        println!(
+        outln!(
             "  {:>2}. node {:>4} {:<6} {:<16} {:>8} {:>6.1} s {}",
             i + 1,
             t.node,
@@ -1071,12 +1103,12 @@ fn sim_nav(a: cli::SimNavArgs) -> Result<()> {
             .iter()
             .map(|n| n.to_string())
             .collect();
-        println!(
+        outln!(
             "  skipped relays (too few usable snapshot keypoints): {}",
             s.join(", ")
         );
     }
-    println!(
+    outln!(
         "driven {:.2} m vs {:.2} m on the graph (ratio {}), {:.1} s simulated in {} steps, {} re-localisations, {} blocked steps ({wall_s:.2} s)",
         outcome.driven_length_m,
         outcome.graph_path_length_m,
@@ -1089,7 +1121,7 @@ fn sim_nav(a: cli::SimNavArgs) -> Result<()> {
         outcome.blocked_steps
     );
     if let Some(out) = &a.render {
-        println!("map with the driven path → {}", out.display());
+        outln!("map with the driven path → {}", out.display());
     }
     Ok(())
 }
@@ -1152,7 +1184,7 @@ fn ros_run(a: cli::RosRunArgs) -> Result<()> {
     if a.out.json {
         return print_json(&summary);
     }
-    println!(
+    outln!(
         "stopped: state {}, {} messages received ({} dropped as bad), {} commands sent{}",
         summary.state,
         summary.received,
@@ -1228,7 +1260,7 @@ fn ros_sim(a: cli::RosSimArgs) -> Result<()> {
     if a.out.json {
         return print_json(&report);
     }
-    println!(
+    outln!(
         "simulated robot: {} steps ({:.1} s), {} commands ({} replies missed), node state {}{}",
         report.steps,
         report.time_s,
@@ -1241,18 +1273,23 @@ fn ros_sim(a: cli::RosSimArgs) -> Result<()> {
             format!(" ({})", report.reason)
         }
     );
-    println!(
+    outln!(
         "final pose ({:.2}, {:.2}, {:.2} rad), driven {:.2} m",
-        report.final_pose[0], report.final_pose[1], report.final_pose[2], report.driven_length_m
+        report.final_pose[0],
+        report.final_pose[1],
+        report.final_pose[2],
+        report.driven_length_m
     );
     if report.participant_restarts + report.node_restarts > 0 {
-        println!(
+        outln!(
             "restarts: participant {}, node {} (driven without a node: {:.2} m)",
-            report.participant_restarts, report.node_restarts, report.driven_without_node_m
+            report.participant_restarts,
+            report.node_restarts,
+            report.driven_without_node_m
         );
     }
     if let (Some(d), Some(ok)) = (report.target_distance_m, report.success) {
-        println!(
+        outln!(
             "target {}: {:.2} m from its centre — {}",
             a.target.unwrap_or_default(),
             d,

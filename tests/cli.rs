@@ -365,3 +365,22 @@ fn generate_realistic_style_and_its_errors() {
     );
     assert!(!refused.exists());
 }
+
+#[test]
+fn a_closed_stdout_ends_the_command_quietly() {
+    // `opg inspect G --json | head -c 10`: the reader closes the pipe before opg writes. A plain
+    // `println!` panics there ("failed printing to stdout: Broken pipe"); opg stops quietly.
+    let mut child = opg()
+        .args(["inspect"])
+        .arg(repo("fixtures/example.opg"))
+        .arg("--json")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(out.status.success(), "{:?}: {stderr}", out.status);
+}

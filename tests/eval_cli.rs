@@ -37,6 +37,15 @@ fn e2_and_e6_on_the_fixture_give_the_same_report_at_one_and_two_threads() {
     assert!(spl > 0.2 && spl <= success, "{e2}");
     // The final approach can only help: the same drives stopped at the goal node succeed less.
     assert!(e2["success_at_node"].as_f64().unwrap() <= success, "{e2}");
+    // Every failed episode is counted once, at the first stage that failed (issue 18, item 3).
+    let stages = e2["failure_stages"].as_object().unwrap();
+    assert_eq!(stages.len(), 6, "{stages:?}");
+    let failed: u64 = stages.values().map(|v| v.as_u64().unwrap()).sum();
+    assert_eq!(
+        failed,
+        (50.0 * (1.0 - success)).round() as u64,
+        "{stages:?}"
+    );
     let scene = e2["per_scene"]
         .as_object()
         .unwrap()

@@ -240,6 +240,37 @@ pub struct ObjectNavScore {
     /// How the final approaches ended (`arrived`, `blocked`, `not_seen`, `timeout`), with the
     /// failures among them.
     pub approach_ends: BTreeMap<String, [usize; 2]>,
+    /// Every failed episode at the first stage that failed ([`failure_stage`]): stage →
+    /// episodes; the counts sum to the failures.
+    pub failure_stages: BTreeMap<String, usize>,
+}
+
+/// The stages of an episode, in order (issue 18, item 3): the query matched nothing, it
+/// answered another object, the start was not localised, there was no route (or no goal node
+/// to route to, or one that cannot be servoed to), the robot was lost on an edge (timeout or
+/// the re-localisation limit), or it arrived and stopped too far from the target.
+pub const FAILURE_STAGES: [&str; 6] = [
+    "no_match",
+    "wrong_object",
+    "not_localised",
+    "no_route",
+    "lost_on_edge",
+    "stopped_too_far",
+];
+
+/// The first stage a failed episode failed at ([`FAILURE_STAGES`]); `None` for a success.
+pub fn failure_stage(e: &Episode) -> Option<&'static str> {
+    if e.success {
+        return None;
+    }
+    Some(match e.end {
+        EpisodeEnd::NoMatch => "no_match",
+        _ if !e.answer_correct => "wrong_object",
+        EpisodeEnd::NotLocalised => "not_localised",
+        EpisodeEnd::NoRoute | EpisodeEnd::NoGoal | EpisodeEnd::GoalNotServoable => "no_route",
+        EpisodeEnd::NotArrived => "lost_on_edge",
+        EpisodeEnd::Arrived => "stopped_too_far",
+    })
 }
 
 /// A driven path (true poses in the map frame, m) and whether its episode succeeded.
@@ -277,6 +308,8 @@ pub struct E2Report {
     /// Targets whose own goal node is within the success radius (a robot stopping exactly at
     /// the goal node succeeds), all scenes.
     pub goals_within_radius: f64,
+    /// Failed episodes per stage ([`failure_stage`]), all scenes.
+    pub failure_stages: BTreeMap<String, usize>,
     /// Per scene.
     pub per_scene: BTreeMap<String, ObjectNavScore>,
     /// Some of these episodes driven again over DDS (`opg eval --over-dds K`), beside their
@@ -819,7 +852,22 @@ pub fn score(episodes: &[Episode]) -> ObjectNavScore {
             }
             m
         }),
+        failure_stages: stage_counts(episodes.iter()),
     }
+}
+
+/// Failed episodes per stage, every stage present (0 when none failed there).
+fn stage_counts<'a>(episodes: impl Iterator<Item = &'a Episode>) -> BTreeMap<String, usize> {
+    let mut m: BTreeMap<String, usize> = FAILURE_STAGES
+        .iter()
+        .map(|s| ((*s).to_owned(), 0))
+        .collect();
+    for e in episodes {
+        if let Some(stage) = failure_stage(e) {
+            *m.entry(stage.to_owned()).or_default() += 1;
+        }
+    }
+    m
 }
 
 /// Mean of `f` over scenes with a finite figure (`NaN` when none).
@@ -854,6 +902,12 @@ pub fn e2_report(runs: &ObjectNavRuns) -> E2Report {
         } else {
             goals.iter().filter(|d| **d <= SUCCESS_RADIUS_M).count() as f64 / goals.len() as f64
         },
+        failure_stages: stage_counts(
+            runs.episodes
+                .get(&Variant::Full)
+                .into_iter()
+                .flat_map(|m| m.values().flatten()),
+        ),
         per_scene,
         over_dds: None,
     }
@@ -961,6 +1015,15 @@ pub fn e2_text(r: &E2Report) -> String {
         "  targets whose goal node is within 1.0 m of them: {:.3}\n  paper: SPL 0.408 avg (HOV-SG 0.37)\n",
         r.goals_within_radius
     ));
+    let failed: usize = r.failure_stages.values().sum();
+    s.push_str(&format!(
+        "  failed episodes by first failing stage ({failed} in all): {}\n",
+        FAILURE_STAGES
+            .iter()
+            .map(|k| format!("{k} {}", r.failure_stages.get(*k).copied().unwrap_or(0)))
+            .collect::<Vec<_>>()
+            .join(", ")
+    ));
     if let Some(c) = &r.over_dds {
         s.push_str(&super::e2_loops::text(c));
     }
@@ -1045,6 +1108,29 @@ mod tests {
         assert_eq!(s.success, 0.25);
         assert_eq!((s.arrived_far, s.not_arrived, s.not_started), (1, 1, 1));
         assert_eq!(s.nsr, 0.75);
+        // Each failure at its first failing stage; the stages sum to the failures.
+        let stage = |k: &str| s.failure_stages[k];
+        assert_eq!(
+            (
+                stage("stopped_too_far"),
+                stage("lost_on_edge"),
+                stage("not_localised")
+            ),
+            (1, 1, 1)
+        );
+        assert_eq!(s.failure_stages.values().sum::<usize>(), 3);
+        let mut wrong = ep(false, EpisodeEnd::Arrived, 0.0);
+        wrong.answer_correct = false;
+        assert_eq!(failure_stage(&wrong), Some("wrong_object"));
+        let mut none = ep(false, EpisodeEnd::NoMatch, 0.0);
+        none.answer = None;
+        none.answer_correct = false;
+        assert_eq!(failure_stage(&none), Some("no_match"));
+        assert_eq!(
+            failure_stage(&ep(false, EpisodeEnd::NoRoute, 0.0)),
+            Some("no_route")
+        );
+        assert_eq!(failure_stage(&ep(true, EpisodeEnd::Arrived, 1.0)), None);
     }
 
     #[test]

@@ -183,6 +183,19 @@ pub fn markdown(r: &EvalReport) -> String {
             f3(e.success),
             f3(e.spl_at_node)
         );
+        let _ = writeln!(
+            s,
+            "\nThe paper's protocol is the *SPL at node* column: the robot stops at the retrieved graph node (success {}, SPL {}); ours adds the final approach (success {}, SPL {}). Failed episodes by the first stage that failed:\n\n| no match | wrong object | not localised | no route | lost on an edge | stopped too far |\n|---|---|---|---|---|---|\n| {} |",
+            f3(e.success_at_node),
+            f3(e.spl_at_node),
+            f3(e.success),
+            f3(e.spl),
+            super::e2_objnav::FAILURE_STAGES
+                .iter()
+                .map(|k| e.failure_stages.get(*k).copied().unwrap_or(0).to_string())
+                .collect::<Vec<_>>()
+                .join(" | ")
+        );
         let _ = writeln!(s);
         for name in e.per_scene.keys() {
             let _ = writeln!(s, "- `{name}`: [{f}]({f})", f = map_file(name));
