@@ -87,6 +87,10 @@ pub struct QueryScore {
     pub unmapped_targets: usize,
     /// Up to 5 failed queries with what came first, for reading.
     pub failures: Vec<String>,
+    /// Why each `null` figure is `null` (a type with no query: no mapped target is unique in
+    /// the ground truth at that level).
+    #[serde(skip_serializing_if = "crate::figure::NullReasons::is_empty")]
+    pub null_reasons: crate::figure::NullReasons,
 }
 
 /// The paper's object-only protocol on one scene (module docs).
@@ -132,6 +136,8 @@ pub struct QueryReport {
     pub room_relation: f64,
     /// Mean of the three.
     pub avg: f64,
+    /// How many scenes each type's mean covers (scenes with queries of the type).
+    pub covers: BTreeMap<String, crate::figure::Covered>,
     /// Queries, all scenes and types.
     pub queries: usize,
     /// Per scene.
@@ -413,6 +419,15 @@ pub fn evaluate_query(
             }
         };
         let have: Vec<f64> = (0..3).map(sr).filter(|v| !v.is_nan()).collect();
+        let mut null_reasons = crate::figure::NullReasons::new();
+        for (k, name) in ["object", "relation", "room_relation"].iter().enumerate() {
+            if n[k] == 0 {
+                null_reasons.insert(
+                    (*name).to_owned(),
+                    format!("no mapped target is unique in the ground truth as a {name} query"),
+                );
+            }
+        }
         per_scene.insert(
             run.name.clone(),
             QueryScore {
@@ -423,6 +438,7 @@ pub fn evaluate_query(
                 queries_by_type: n,
                 unmapped_targets: truth_with_room - matched.len(),
                 failures,
+                null_reasons,
             },
         );
     }
@@ -445,11 +461,29 @@ pub fn evaluate_query(
         covers: instance,
         per_scene: paper,
     };
+    let finite = |v: f64| v.is_finite().then_some(v);
+    let covers: BTreeMap<String, crate::figure::Covered> = [
+        (
+            "object",
+            (|s: &QueryScore| s.object) as fn(&QueryScore) -> f64,
+        ),
+        ("relation", |s| s.relation),
+        ("room_relation", |s| s.room_relation),
+    ]
+    .into_iter()
+    .map(|(k, f)| {
+        (
+            k.to_owned(),
+            crate::figure::Covered::over(per_scene.values().map(|s| finite(f(s)))),
+        )
+    })
+    .collect();
     Ok(QueryReport {
         object,
         relation,
         room_relation,
         avg: (object + relation + room_relation) / 3.0,
+        covers,
         queries: total,
         per_scene,
         paper_object_only,
@@ -465,13 +499,15 @@ pub fn query_text(r: &QueryReport) -> String {
         "{:<24} {:>7} {:>8} {:>9} {:>6} {:>12} {:>9}\n",
         "scene", "object", "relation", "room+rel", "avg", "queries", "unmapped"
     ));
+    // A type without queries is `null` in report.json (NaN there), `—` here.
+    let g = |v: f64| crate::figure::f3(v.is_finite().then_some(v));
     for (name, x) in &r.per_scene {
         s.push_str(&format!(
-            "{name:<24} {:>7.3} {:>8.3} {:>9.3} {:>6.3} {:>12} {:>9}\n",
-            x.object,
-            x.relation,
-            x.room_relation,
-            x.avg,
+            "{name:<24} {:>7} {:>8} {:>9} {:>6} {:>12} {:>9}\n",
+            g(x.object),
+            g(x.relation),
+            g(x.room_relation),
+            g(x.avg),
             format!(
                 "{}/{}/{}",
                 x.queries_by_type[0], x.queries_by_type[1], x.queries_by_type[2]
@@ -480,12 +516,28 @@ pub fn query_text(r: &QueryReport) -> String {
         ));
     }
     s.push_str(&format!(
-        "{:<24} {:>7.3} {:>8.3} {:>9.3} {:>6.3} {:>12}\n",
-        "mean", r.object, r.relation, r.room_relation, r.avg, r.queries
+        "{:<24} {:>7} {:>8} {:>9} {:>6} {:>12}\n",
+        "mean",
+        g(r.object),
+        g(r.relation),
+        g(r.room_relation),
+        g(r.avg),
+        r.queries
     ));
     for (name, x) in &r.per_scene {
         for f in &x.failures {
             s.push_str(&format!("  {name}: {f}\n"));
+        }
+        for (figure, why) in &x.null_reasons {
+            s.push_str(&format!("  {name}: {figure} is null: {why}\n"));
+        }
+    }
+    for (figure, c) in &r.covers {
+        if c.scenes != c.of {
+            s.push_str(&format!(
+                "  the {figure} mean covers {}\n",
+                c.coverage_note()
+            ));
         }
     }
     let p = &r.paper_object_only;
@@ -520,4 +572,69 @@ pub fn query_text(r: &QueryReport) -> String {
         s.push_str(&format!("  the means cover {}\n", p.covers.coverage_note()));
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::figure::Covered;
+
+    #[test]
+    fn a_type_without_queries_is_null_with_its_reason_and_left_out_of_the_mean() {
+        let score = |relation: f64, n: usize| QueryScore {
+            object: 1.0,
+            relation,
+            room_relation: 0.5,
+            avg: 0.75,
+            queries_by_type: [30, n, 30],
+            unmapped_targets: 0,
+            failures: vec![],
+            null_reasons: if n == 0 {
+                [("relation".to_owned(), "no query".to_owned())].into()
+            } else {
+                Default::default()
+            },
+        };
+        let per_scene: BTreeMap<String, QueryScore> = [
+            ("a".to_owned(), score(f64::NAN, 0)),
+            ("b".to_owned(), score(0.8, 30)),
+        ]
+        .into();
+        let covers = [(
+            "relation".to_owned(),
+            Covered::over(
+                per_scene
+                    .values()
+                    .map(|s| s.relation.is_finite().then_some(s.relation)),
+            ),
+        )]
+        .into();
+        let r = QueryReport {
+            object: 1.0,
+            relation: 0.8,
+            room_relation: 0.5,
+            avg: 0.766,
+            covers,
+            queries: 150,
+            per_scene,
+            paper_object_only: PaperObjectOnly {
+                instance_success: None,
+                category_success: None,
+                queries: 0,
+                unmapped_targets: 0,
+                covers: Covered::over([]),
+                per_scene: BTreeMap::new(),
+            },
+        };
+        let text = query_text(&r);
+        assert!(text.contains("a: relation is null: no query"), "{text}");
+        assert!(
+            text.contains("the relation mean covers 1 of 2 scenes"),
+            "{text}"
+        );
+        assert!(!text.contains("NaN"), "{text}");
+        let json = serde_json::to_value(&r).unwrap();
+        assert!(json["per_scene"]["a"]["relation"].is_null());
+        assert_eq!(json["covers"]["relation"]["scenes"], 1);
+    }
 }
