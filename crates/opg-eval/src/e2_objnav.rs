@@ -310,6 +310,9 @@ pub struct E2Report {
     pub goals_within_radius: f64,
     /// Failed episodes per stage ([`failure_stage`]), all scenes.
     pub failure_stages: BTreeMap<String, usize>,
+    /// How many scenes the SPL and success means cover: a scene without episodes (no target
+    /// could be drawn) has neither and is left out (`null` in its row).
+    pub covers: crate::figure::Covered,
     /// Per scene.
     pub per_scene: BTreeMap<String, ObjectNavScore>,
     /// Some of these episodes driven again over DDS (`opg eval --over-dds K`), beside their
@@ -902,6 +905,11 @@ pub fn e2_report(runs: &ObjectNavRuns) -> E2Report {
         } else {
             goals.iter().filter(|d| **d <= SUCCESS_RADIUS_M).count() as f64 / goals.len() as f64
         },
+        covers: crate::figure::Covered::over(
+            per_scene
+                .values()
+                .map(|s| s.spl.is_finite().then_some(s.spl)),
+        ),
         failure_stages: stage_counts(
             runs.episodes
                 .get(&Variant::Full)
@@ -992,15 +1000,17 @@ pub fn e2_text(r: &E2Report) -> String {
         "{:<24} {:>8} {:>7} {:>6} {:>9} {:>8} {:>6} {:>15}\n",
         "scene", "episodes", "success", "SPL", "succ@node", "SPL@node", "NSR", "wrong/far/na/ns"
     ));
+    // A scene without episodes or transitions has no figure: `null` in report.json, `—` here.
+    let g = |v: f64| crate::figure::f3(v.is_finite().then_some(v));
     for (name, e) in &r.per_scene {
         s.push_str(&format!(
-            "{name:<24} {:>8} {:>7.3} {:>6.3} {:>9.3} {:>8.3} {:>6.3} {:>15}\n",
+            "{name:<24} {:>8} {:>7} {:>6} {:>9} {:>8} {:>6} {:>15}\n",
             e.episodes,
-            e.success,
-            e.spl,
-            e.success_at_node,
-            e.spl_at_node,
-            e.nsr,
+            g(e.success),
+            g(e.spl),
+            g(e.success_at_node),
+            g(e.spl_at_node),
+            g(e.nsr),
             format!(
                 "{}/{}/{}/{}",
                 e.wrong_object, e.arrived_far, e.not_arrived, e.not_started
@@ -1008,13 +1018,24 @@ pub fn e2_text(r: &E2Report) -> String {
         ));
     }
     s.push_str(&format!(
-        "{:<24} {:>8} {:>7.3} {:>6.3} {:>9.3} {:>8.3}\n",
-        "mean", r.episodes, r.success, r.spl, r.success_at_node, r.spl_at_node
+        "{:<24} {:>8} {:>7} {:>6} {:>9} {:>8}\n",
+        "mean",
+        r.episodes,
+        g(r.success),
+        g(r.spl),
+        g(r.success_at_node),
+        g(r.spl_at_node)
     ));
     s.push_str(&format!(
         "  targets whose goal node is within 1.0 m of them: {:.3}\n  paper: SPL 0.408 avg (HOV-SG 0.37)\n",
         r.goals_within_radius
     ));
+    if r.covers.scenes != r.covers.of {
+        s.push_str(&format!(
+            "  the means cover {} (a scene without episodes has no SPL)\n",
+            r.covers.coverage_note()
+        ));
+    }
     let failed: usize = r.failure_stages.values().sum();
     s.push_str(&format!(
         "  failed episodes by first failing stage ({failed} in all): {}\n",
