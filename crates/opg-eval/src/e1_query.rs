@@ -461,7 +461,7 @@ pub fn evaluate_query(
         covers: instance,
         per_scene: paper,
     };
-    let finite = |v: f64| v.is_finite().then_some(v);
+    use crate::figure::finite;
     let covers: BTreeMap<String, crate::figure::Covered> = [
         (
             "object",
@@ -500,7 +500,7 @@ pub fn query_text(r: &QueryReport) -> String {
         "scene", "object", "relation", "room+rel", "avg", "queries", "unmapped"
     ));
     // A type without queries is `null` in report.json (NaN there), `—` here.
-    let g = |v: f64| crate::figure::f3(v.is_finite().then_some(v));
+    let g = |v: f64| crate::figure::f3(crate::figure::finite(v));
     for (name, x) in &r.per_scene {
         s.push_str(&format!(
             "{name:<24} {:>7} {:>8} {:>9} {:>6} {:>12} {:>9}\n",
@@ -605,7 +605,7 @@ mod tests {
             Covered::over(
                 per_scene
                     .values()
-                    .map(|s| s.relation.is_finite().then_some(s.relation)),
+                    .map(|s| crate::figure::finite(s.relation)),
             ),
         )]
         .into();

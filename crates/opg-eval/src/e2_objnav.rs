@@ -906,9 +906,7 @@ pub fn e2_report(runs: &ObjectNavRuns) -> E2Report {
             goals.iter().filter(|d| **d <= SUCCESS_RADIUS_M).count() as f64 / goals.len() as f64
         },
         covers: crate::figure::Covered::over(
-            per_scene
-                .values()
-                .map(|s| s.spl.is_finite().then_some(s.spl)),
+            per_scene.values().map(|s| crate::figure::finite(s.spl)),
         ),
         failure_stages: stage_counts(
             runs.episodes
@@ -1001,7 +999,7 @@ pub fn e2_text(r: &E2Report) -> String {
         "scene", "episodes", "success", "SPL", "succ@node", "SPL@node", "NSR", "wrong/far/na/ns"
     ));
     // A scene without episodes or transitions has no figure: `null` in report.json, `—` here.
-    let g = |v: f64| crate::figure::f3(v.is_finite().then_some(v));
+    let g = |v: f64| crate::figure::f3(crate::figure::finite(v));
     for (name, e) in &r.per_scene {
         s.push_str(&format!(
             "{name:<24} {:>8} {:>7} {:>6} {:>9} {:>8} {:>6} {:>15}\n",

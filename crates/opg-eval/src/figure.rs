@@ -79,6 +79,12 @@ impl Covered {
     }
 }
 
+/// A figure kept as `f64` with NaN for "none" (serde_json writes NaN as `null`) as an
+/// `Option`.
+pub fn finite(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
 /// A figure for a text table: three decimals, or `—` when it is `null`.
 pub fn f3(v: Option<f64>) -> String {
     v.map_or_else(|| "—".to_owned(), |x| format!("{x:.3}"))

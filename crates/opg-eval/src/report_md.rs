@@ -5,6 +5,7 @@
 
 use super::EvalReport;
 use super::e2_objnav::map_file;
+use crate::figure::f3 as fo;
 use std::fmt::Write;
 
 fn f3(x: f64) -> String {
@@ -32,11 +33,6 @@ fn null_notes<'a>(
             let _ = writeln!(s, "\nThe {figure} mean covers {}.", c.coverage_note());
         }
     }
-}
-
-/// A figure that may be `null` (crate::figure): `—` then.
-fn fo(x: Option<f64>) -> String {
-    x.map_or_else(|| "—".into(), f3)
 }
 
 /// The report as Markdown (module docs).

@@ -619,7 +619,7 @@ fn supporter_kinds(room_type: &str) -> &'static [SupporterKind] {
 }
 
 /// Typical size `[x, y, z]` (m) of a regular object and its plausible materials.
-fn regular_kind(category: &str) -> ([f64; 3], &'static [&'static str]) {
+pub(crate) fn regular_kind(category: &str) -> ([f64; 3], &'static [&'static str]) {
     match category {
         "remote control" => ([0.05, 0.18, 0.03], &["plastic"]),
         "book" => ([0.16, 0.24, 0.04], &[]),
@@ -679,7 +679,7 @@ const COLOURS: &[&str] = &[
 ];
 
 /// "a red ceramic mug": a colour, sometimes a material, then the category.
-fn caption(rng: &mut ChaCha8Rng, category: &str, materials: &[&str]) -> String {
+pub(crate) fn caption(rng: &mut ChaCha8Rng, category: &str, materials: &[&str]) -> String {
     let colour = COLOURS[rng.random_range(0..COLOURS.len())];
     let material = if !materials.is_empty() && rng.random_bool(0.7) {
         let m = materials[rng.random_range(0..materials.len())];

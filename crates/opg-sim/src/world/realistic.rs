@@ -24,7 +24,7 @@
 //! The supporter and regular-object tables are copied from [`super::generate`] (private there,
 //! and that file is being changed elsewhere) and extended with the new room types.
 
-use super::generate::GenerateError;
+use super::generate::{GenerateError, caption};
 use super::scene::{Door, Object, Relation, Room, Scene, Support, Wall};
 use crate::trajectory::FreeGrid;
 use opg_core::geometry::{point_in_polygon, point_segment_distance, polygon_signed_area};
@@ -1279,58 +1279,11 @@ macro_rules! sk {
     };
 }
 
-/// Typical size `[x, y, z]` (m) of a regular object and its plausible materials.
+/// Typical size `[x, y, z]` (m) of a regular object and its plausible materials: the
+/// apartment generator's table ([`super::generate`]) and the objects only these plans hold
+/// (garage, closet and hallway things).
 fn regular_kind(category: &str) -> ([f64; 3], &'static [&'static str]) {
     match category {
-        "remote control" => ([0.05, 0.18, 0.03], &["plastic"]),
-        "book" => ([0.16, 0.24, 0.04], &[]),
-        "mug" | "cup" => (
-            [0.09, 0.09, 0.1],
-            &["ceramic", "glass material", "plastic", "metal"],
-        ),
-        "vase" => ([0.15, 0.15, 0.3], &["ceramic", "glass material"]),
-        "laptop" => ([0.33, 0.23, 0.03], &["metal", "plastic"]),
-        "newspaper" => ([0.3, 0.4, 0.01], &[]),
-        "candle" => ([0.07, 0.07, 0.12], &[]),
-        "bowl" => (
-            [0.16, 0.16, 0.08],
-            &["ceramic", "glass material", "wooden", "plastic"],
-        ),
-        "pillow" => ([0.5, 0.35, 0.15], &["fabric", "leather"]),
-        "house plant" => ([0.35, 0.35, 0.6], &["ceramic", "plastic"]),
-        "garbage can" => ([0.3, 0.3, 0.45], &["metal", "plastic"]),
-        "television" => ([1.0, 0.1, 0.6], &["plastic", "metal"]),
-        "box" => ([0.3, 0.25, 0.2], &["plastic", "wooden"]),
-        "statue" => ([0.12, 0.12, 0.3], &["stone", "metal", "ceramic", "marble"]),
-        "coffee machine" => ([0.25, 0.35, 0.35], &["metal", "plastic"]),
-        "toaster" => ([0.28, 0.18, 0.2], &["metal", "plastic"]),
-        "kettle" => ([0.2, 0.16, 0.25], &["metal", "plastic", "glass material"]),
-        "microwave" => ([0.5, 0.35, 0.3], &["metal", "plastic"]),
-        "plate" => ([0.25, 0.25, 0.02], &["ceramic", "plastic"]),
-        "bottle" | "wine bottle" => ([0.08, 0.08, 0.3], &["glass material", "plastic"]),
-        "sink" => ([0.55, 0.45, 0.2], &["metal", "ceramic"]),
-        "knife" | "fork" | "spoon" => ([0.03, 0.2, 0.02], &["metal", "plastic", "wooden"]),
-        "bread" => ([0.25, 0.12, 0.1], &[]),
-        "apple" | "tomato" => ([0.08, 0.08, 0.08], &[]),
-        "egg" => ([0.05, 0.05, 0.06], &[]),
-        "lettuce" => ([0.18, 0.18, 0.15], &[]),
-        "pan" => ([0.3, 0.45, 0.06], &["metal"]),
-        "pot" => ([0.25, 0.25, 0.18], &["metal", "ceramic"]),
-        "cell phone" => ([0.08, 0.15, 0.01], &["plastic", "metal"]),
-        "teddy bear" => ([0.25, 0.2, 0.35], &["fabric"]),
-        "alarm clock" => ([0.15, 0.08, 0.12], &["plastic", "metal"]),
-        "desk lamp" => ([0.2, 0.2, 0.45], &["metal", "plastic"]),
-        "pen" => ([0.015, 0.15, 0.015], &["plastic", "metal"]),
-        "monitor" => ([0.6, 0.2, 0.45], &["plastic", "metal"]),
-        "keyboard" => ([0.45, 0.15, 0.03], &["plastic"]),
-        "mouse" => ([0.07, 0.11, 0.04], &["plastic"]),
-        "cloth" | "towel" => ([0.4, 0.3, 0.06], &["fabric"]),
-        "soap bottle" | "spray bottle" => ([0.08, 0.08, 0.22], &["plastic"]),
-        "tissue box" => ([0.24, 0.12, 0.1], &[]),
-        "toothbrush" => ([0.02, 0.19, 0.02], &["plastic"]),
-        "toilet paper" => ([0.11, 0.11, 0.1], &[]),
-        "plunger" | "scrub brush" => ([0.15, 0.15, 0.45], &["plastic", "wooden"]),
-        "basket" => ([0.45, 0.35, 0.3], &["plastic", "fabric", "wooden"]),
         "backpack" => ([0.3, 0.2, 0.45], &["fabric", "leather"]),
         "umbrella" => ([0.1, 0.1, 0.9], &["fabric"]),
         "suitcase" => ([0.45, 0.25, 0.6], &["plastic", "leather"]),
@@ -1338,24 +1291,8 @@ fn regular_kind(category: &str) -> ([f64; 3], &'static [&'static str]) {
         "tennis racket" => ([0.3, 0.05, 0.68], &[]),
         "baseball bat" => ([0.07, 0.07, 0.85], &["wooden", "metal"]),
         "skateboard" => ([0.2, 0.8, 0.1], &["wooden", "plastic"]),
-        _ => ([0.15, 0.15, 0.15], &[]),
+        _ => super::generate::regular_kind(category),
     }
-}
-
-const COLOURS: &[&str] = &[
-    "red", "blue", "green", "yellow", "white", "black", "brown", "gray", "pink", "purple",
-];
-
-/// "a red ceramic mug": a colour, sometimes a material, then the category.
-fn caption(rng: &mut ChaCha8Rng, category: &str, materials: &[&str]) -> String {
-    let colour = COLOURS[rng.random_range(0..COLOURS.len())];
-    let material = if !materials.is_empty() && rng.random_bool(0.7) {
-        let m = materials[rng.random_range(0..materials.len())];
-        format!("{} ", m.trim_end_matches(" material"))
-    } else {
-        String::new()
-    };
-    format!("a {colour} {material}{category}")
 }
 
 /// Supporters per room type; the first entry always appears (the room's defining furniture).
