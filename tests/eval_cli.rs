@@ -53,20 +53,27 @@ fn e2_and_e6_on_the_fixture_give_the_same_report_at_one_and_two_threads() {
         .next()
         .unwrap();
     assert_eq!(scene["spl_by_target"].as_array().unwrap().len(), 5);
-    // E6: every variant of evaluation.md, with its NSR and SPL; the full system is E2.
-    for key in [
-        "full",
-        "without_room",
-        "without_supporter",
-        "without_relation",
-        "without_weighting",
-    ] {
-        let a = &v["E6"][key];
-        assert!(
-            a["nsr"].as_f64().is_some_and(|x| (0.0..=1.0).contains(&x)),
-            "{key}: {a}"
-        );
-        assert!(a["spl"].as_f64().is_some(), "{key}: {a}");
+    // E6: every variant of evaluation.md (query switches and graph ablations), with its NSR
+    // and SPL, under both laws; the range-aided full system is E2 (issue 18, item 3).
+    for law in [&v["E6"], &v["E6"]["bearing_only"]] {
+        for key in [
+            "full",
+            "without_room",
+            "without_supporter",
+            "without_relation",
+            "graph_without_rooms",
+            "graph_without_supporters",
+            "graph_without_relations",
+            "without_weighting",
+        ] {
+            let a = &law[key];
+            assert!(
+                a["nsr"].as_f64().is_some_and(|x| (0.0..=1.0).contains(&x)),
+                "{key}: {a}"
+            );
+            assert!(a["spl"].as_f64().is_some(), "{key}: {a}");
+            assert_eq!(a["covers"]["spl"]["scenes"], 1, "{key}: {a}");
+        }
     }
     assert_eq!(v["E6"]["full"]["spl"], e2["spl"]);
     // report.md holds the paper-shaped tables, and the map of the scene's episodes is written.
@@ -75,7 +82,8 @@ fn e2_and_e6_on_the_fixture_give_the_same_report_at_one_and_two_threads() {
     for needle in [
         "## Summary",
         "| method / scene | Obj-1 | Obj-2 | Obj-3 | Obj-4 | Obj-5 | Avg. SPL |",
-        "| component | setting | NSR | SPL |",
+        "| variant | what is removed | NSR | SPL |",
+        "**Bearing-only law (the paper's)**",
         "HOV-SG (paper)",
     ] {
         assert!(md.contains(needle), "report.md lacks {needle:?}");

@@ -39,6 +39,7 @@ use opg_core::geometry::Pose2;
 use opg_core::graph::ObjectPathGraph;
 use opg_core::query::{EnglishParser, QueryIndex, QueryOptions, VocabularyEncoder};
 use opg_core::route::Goal;
+use opg_core::scene_graph::SceneGraph;
 use opg_core::{NavNodeId, ObjectId};
 use opg_servo::{ApproachConfig, NavigatorError};
 use opg_sim::frames::FrameAlignment;
@@ -88,6 +89,11 @@ impl Default for E2Config {
 }
 
 /// A version of the system: the full one (E2) or one of E6's ablations.
+///
+/// Two kinds of ablation (issue 18, item 3): a *query switch* keeps the graph and makes the
+/// retrieval ignore a level ([`QueryOptions`]); a *graph* ablation removes the part from the
+/// object scene graph ([`ablated_scene`]) and queries it with the full retrieval, as a system
+/// built without that part would. The navigation graph is the same in both.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Variant {
@@ -99,17 +105,26 @@ pub enum Variant {
     WithoutSupporter,
     /// The relation's kind is ignored ([`QueryOptions::use_relation`] off).
     WithoutRelation,
+    /// The graph without its room level: no rooms, no doorways, no object in a room.
+    GraphWithoutRooms,
+    /// The graph without supporter links: no object is linked to the furniture it stands on.
+    GraphWithoutSupporters,
+    /// The graph without relation edges (on, inside, under, next to between objects).
+    GraphWithoutRelations,
     /// The servo law weighs every match alike (`ServoConfig::weighting` off).
     WithoutWeighting,
 }
 
 impl Variant {
     /// All, in report order.
-    pub const ALL: [Variant; 5] = [
+    pub const ALL: [Variant; 8] = [
         Variant::Full,
         Variant::WithoutRoom,
         Variant::WithoutSupporter,
         Variant::WithoutRelation,
+        Variant::GraphWithoutRooms,
+        Variant::GraphWithoutSupporters,
+        Variant::GraphWithoutRelations,
         Variant::WithoutWeighting,
     ];
 
@@ -120,6 +135,9 @@ impl Variant {
             Variant::WithoutRoom => "without_room",
             Variant::WithoutSupporter => "without_supporter",
             Variant::WithoutRelation => "without_relation",
+            Variant::GraphWithoutRooms => "graph_without_rooms",
+            Variant::GraphWithoutSupporters => "graph_without_supporters",
+            Variant::GraphWithoutRelations => "graph_without_relations",
             Variant::WithoutWeighting => "without_weighting",
         }
     }
@@ -131,15 +149,54 @@ impl Variant {
             Variant::WithoutRoom => o.use_room = false,
             Variant::WithoutSupporter => o.use_supporter = false,
             Variant::WithoutRelation => o.use_relation = false,
-            Variant::Full | Variant::WithoutWeighting => {}
+            _ => {}
         }
         o
+    }
+
+    /// Whether the variant removes a part of the scene graph (and which).
+    pub fn graph_ablation(self) -> Option<GraphAblation> {
+        match self {
+            Variant::GraphWithoutRooms => Some(GraphAblation::Rooms),
+            Variant::GraphWithoutSupporters => Some(GraphAblation::Supporters),
+            Variant::GraphWithoutRelations => Some(GraphAblation::Relations),
+            _ => None,
+        }
     }
 
     /// Whether the servo law weighs matches by similarity.
     pub fn weighting(self) -> bool {
         self != Variant::WithoutWeighting
     }
+}
+
+/// A part of the object scene graph that an E6 ablation removes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GraphAblation {
+    /// The room level (§III-B's room segmentation): rooms, their cells, doorways, and every
+    /// object's room.
+    Rooms,
+    /// The supporter level: every object's links to the furniture that supports it.
+    Supporters,
+    /// The semantic relations between objects.
+    Relations,
+}
+
+/// `scene` without the part `what` (E6's graph ablations); objects keep their ids, so an
+/// answer on the ablated graph names the same object (and goal node) as on the full one.
+pub fn ablated_scene(scene: &SceneGraph, what: GraphAblation) -> SceneGraph {
+    let mut s = scene.clone();
+    match what {
+        GraphAblation::Rooms => {
+            s.rooms.clear();
+            s.doorways.clear();
+            s.room_of_cell.iter_mut().for_each(|c| *c = None);
+            s.objects.iter_mut().for_each(|o| o.room = None);
+        }
+        GraphAblation::Supporters => s.objects.iter_mut().for_each(|o| o.supporters.clear()),
+        GraphAblation::Relations => s.relations.clear(),
+    }
+    s
 }
 
 /// How an episode ended.
@@ -575,16 +632,30 @@ pub fn run_object_nav(
     let mut answers: BTreeMap<(Variant, usize, usize), Option<u32>> = BTreeMap::new();
     for (si, (s, (run, graph))) in setups.iter().zip(runs.iter().zip(graphs)).enumerate() {
         let parser = EnglishParser::with_room_words(graph.scene.rooms.iter().map(|r| &r.label));
-        let index = QueryIndex::new(&graph.scene, &encoder).map_err(|e| EvalError::Simulation {
+        let index_err = |e: opg_core::query::QueryError| EvalError::Simulation {
             scene: run.name.clone(),
             message: format!("E2: {e}"),
-        })?;
+        };
+        let index = QueryIndex::new(&graph.scene, &encoder).map_err(index_err)?;
         for &v in variants {
+            let ablated = match v.graph_ablation() {
+                Some(what) => Some(
+                    QueryIndex::new(
+                        std::sync::Arc::new(ablated_scene(&graph.scene, what)),
+                        &encoder,
+                    )
+                    .map_err(index_err)?,
+                ),
+                None => None,
+            };
             for (ti, t) in s.targets.iter().enumerate() {
-                let a = index
-                    .query_text(&parser, &t.2, &v.query_options())
-                    .ok()
-                    .and_then(|a| a.best().map(|m| m.object.0));
+                let opts = v.query_options();
+                let a = match &ablated {
+                    Some(ix) => ix.query_text(&parser, &t.2, &opts),
+                    None => index.query_text(&parser, &t.2, &opts),
+                }
+                .ok()
+                .and_then(|a| a.best().map(|m| m.object.0));
                 answers.insert((v, si, ti), a);
             }
         }

@@ -20,7 +20,7 @@
 use super::{EvalError, SceneRun};
 use opg_core::NavNodeId;
 use opg_core::graph::ObjectPathGraph;
-use opg_servo::RelayMode;
+use opg_servo::{RelayMode, ServoMode};
 use opg_sim::frames::FrameAlignment;
 use opg_sim::nav::{
     NavConfig, NavGraph, NavOutcome, NavWorld, TransitionEnd, drive_route, mix_seed,
@@ -93,6 +93,9 @@ pub struct E5Scene {
     pub skipped_relays: usize,
     /// Whether node positions were carried into the world by the recording's frames.
     pub aligned: bool,
+    /// Why a `null` figure is `null` (`nsr`, `plr`, `stop_at_every_node.nsr`, ...).
+    #[serde(skip_serializing_if = "crate::figure::NullReasons::is_empty")]
+    pub null_reasons: crate::figure::NullReasons,
 }
 
 /// The stop-at-every-node figures of the report (mean over scenes).
@@ -106,19 +109,44 @@ pub struct E5Baseline {
     pub transitions: usize,
 }
 
-/// E5 (evaluation.md keys `E5.{nsr, plr, transitions, stop_at_every_node}`).
+/// One servo law's E5: means over the scenes that have each figure, and per scene.
 #[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct E5Report {
-    /// Mean over scenes of the pass-through NSR.
+pub struct E5Law {
+    /// Mean over scenes of the pass-through NSR (`null` when no scene has a transition).
     pub nsr: f64,
-    /// Mean over scenes of the pass-through PLR.
+    /// Mean over scenes of the pass-through PLR (`null` when no route reached its goal).
     pub plr: f64,
     /// Transitions, all scenes.
     pub transitions: usize,
     /// The paper's behaviour on the same routes.
     pub stop_at_every_node: E5Baseline,
+    /// How many scenes each mean covers (`nsr`, `plr`, `stop_at_every_node.nsr`,
+    /// `stop_at_every_node.plr`).
+    pub covers: BTreeMap<String, crate::figure::Covered>,
     /// Per scene.
     pub per_scene: BTreeMap<String, E5Scene>,
+}
+
+/// E5 (evaluation.md keys `E5.{nsr, plr, transitions, stop_at_every_node, bearing_only}`): the
+/// range-aided executor (ours, the top-level figures) and the paper's bearing-only law
+/// (`bearing_only`), on the same routes with the same seeds.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct E5Report {
+    /// The range-aided executor ([`opg_servo::ServoMode::RangeAided`]).
+    #[serde(flatten)]
+    pub range_aided: E5Law,
+    /// The paper's bearing-only law ([`opg_servo::ServoMode::BearingOnly`]).
+    pub bearing_only: E5Law,
+}
+
+impl E5Report {
+    /// The laws with their figures, in report order.
+    pub fn laws(&self) -> [(opg_servo::ServoMode, &E5Law); 2] {
+        [
+            (opg_servo::ServoMode::RangeAided, &self.range_aided),
+            (opg_servo::ServoMode::BearingOnly, &self.bearing_only),
+        ]
+    }
 }
 
 /// Seeded routes on `nav`'s graph until `cfg.min_transitions` transitions (scene `scene_index`).
@@ -225,10 +253,85 @@ pub fn score_mode(outcomes: &[NavOutcome]) -> E5Mode {
     }
 }
 
-/// Runs E5 on every scene's run and graph (`graphs[i]` of `runs[i]`).
+/// The two laws of the report, in order: the range-aided executor, the paper's bearing-only law.
+pub const LAWS: [ServoMode; 2] = [ServoMode::RangeAided, ServoMode::BearingOnly];
+
+fn scene_score(pass: &[NavOutcome], stop: &[NavOutcome], nav: &NavGraph) -> E5Scene {
+    let pass_through = score_mode(pass);
+    let stop_at_every_node = score_mode(stop);
+    let mut null_reasons = crate::figure::NullReasons::new();
+    let no_transition =
+        "no transition: the scene has no route between two servoable nodes joined in the graph";
+    let no_reached = "no route reached its goal, so no driven length compares with a graph length";
+    for (key, m) in [
+        ("", &pass_through),
+        ("stop_at_every_node.", &stop_at_every_node),
+    ] {
+        if !m.nsr.is_finite() {
+            null_reasons.insert(format!("{key}nsr"), no_transition.into());
+        }
+        if !m.plr.is_finite() {
+            let why = if m.transitions == 0 {
+                no_transition
+            } else {
+                no_reached
+            };
+            null_reasons.insert(format!("{key}plr"), why.into());
+        }
+    }
+    E5Scene {
+        skipped_relays: pass.iter().map(|o| o.skipped_relays.len()).sum(),
+        aligned: nav.aligned(),
+        pass_through,
+        stop_at_every_node,
+        null_reasons,
+    }
+}
+
+fn law_score(per_scene: BTreeMap<String, E5Scene>) -> E5Law {
+    use crate::figure::{Covered, finite};
+    let cover =
+        |f: &dyn Fn(&E5Scene) -> f64| Covered::over(per_scene.values().map(|s| finite(f(s))));
+    let covers: BTreeMap<String, Covered> = [
+        ("nsr", cover(&|s| s.pass_through.nsr)),
+        ("plr", cover(&|s| s.pass_through.plr)),
+        (
+            "stop_at_every_node.nsr",
+            cover(&|s| s.stop_at_every_node.nsr),
+        ),
+        (
+            "stop_at_every_node.plr",
+            cover(&|s| s.stop_at_every_node.plr),
+        ),
+    ]
+    .into_iter()
+    .map(|(k, c)| (k.to_owned(), c))
+    .collect();
+    let mean = |k: &str| covers[k].mean.unwrap_or(f64::NAN);
+    E5Law {
+        nsr: mean("nsr"),
+        plr: mean("plr"),
+        transitions: per_scene.values().map(|s| s.pass_through.transitions).sum(),
+        stop_at_every_node: E5Baseline {
+            nsr: mean("stop_at_every_node.nsr"),
+            plr: mean("stop_at_every_node.plr"),
+            transitions: per_scene
+                .values()
+                .map(|s| s.stop_at_every_node.transitions)
+                .sum(),
+        },
+        covers,
+        per_scene,
+    }
+}
+
+/// Runs E5 on every scene's run and graph (`graphs[i]` of `runs[i]`), under both laws of
+/// [`LAWS`] (`cfg.nav`'s own servo mode is replaced by each in turn): the same routes, the
+/// same seeds.
 ///
 /// # Complexity
-/// O(routes · steps · sensing); routes and modes run in parallel, reduced in a fixed order.
+/// O(laws · routes · steps · sensing); routes, modes and laws run in parallel, reduced in a
+/// fixed order.
 pub fn evaluate_e5(
     runs: &[SceneRun],
     graphs: &[ObjectPathGraph],
@@ -258,106 +361,101 @@ pub fn evaluate_e5(
         .enumerate()
         .map(|(i, nav)| routes_of(nav, cfg, seed, i as u64))
         .collect();
-    let jobs: Vec<(usize, usize, RelayMode)> = routes
-        .iter()
-        .enumerate()
-        .flat_map(|(s, r)| {
-            (0..r.len()).flat_map(move |k| {
-                [RelayMode::PassThrough, RelayMode::StopAtEveryNode].map(|m| (s, k, m))
+    let jobs: Vec<(usize, usize, usize, RelayMode)> = (0..LAWS.len())
+        .flat_map(|l| {
+            routes.iter().enumerate().flat_map(move |(s, r)| {
+                (0..r.len()).flat_map(move |k| {
+                    [RelayMode::PassThrough, RelayMode::StopAtEveryNode].map(|m| (l, s, k, m))
+                })
             })
         })
         .collect();
     let outcomes: Vec<Result<NavOutcome, EvalError>> = jobs
         .par_iter()
-        .map(|&(s, k, mode)| {
+        .map(|&(l, s, k, mode)| {
             let mut nav_cfg = cfg.nav.clone();
+            nav_cfg.navigator.set_servo_mode(LAWS[l]);
             nav_cfg.navigator.executor.relay_mode = mode;
+            // The law is not in the seed: both laws meet the same noise streams.
             let episode_seed = mix_seed(mix_seed(seed, 0xE5 + s as u64), k as u64);
             drive_route(&worlds[s], &navs[s], &routes[s][k], &nav_cfg, episode_seed)
                 .map_err(|e| sim(&runs[s].name, &e))
         })
         .collect();
-    let mut by_scene: Vec<[Vec<NavOutcome>; 2]> =
-        (0..runs.len()).map(|_| [vec![], vec![]]).collect();
-    for (&(s, _, mode), o) in jobs.iter().zip(outcomes) {
-        by_scene[s][usize::from(mode == RelayMode::StopAtEveryNode)].push(o?);
+    let mut by_law: Vec<Vec<[Vec<NavOutcome>; 2]>> = (0..LAWS.len())
+        .map(|_| (0..runs.len()).map(|_| [vec![], vec![]]).collect())
+        .collect();
+    for (&(l, s, _, mode), o) in jobs.iter().zip(outcomes) {
+        by_law[l][s][usize::from(mode == RelayMode::StopAtEveryNode)].push(o?);
     }
-    let mut per_scene = BTreeMap::new();
-    for ((run, [pass, stop]), nav) in runs.iter().zip(by_scene).zip(&navs) {
-        per_scene.insert(
-            run.name.clone(),
-            E5Scene {
-                pass_through: score_mode(&pass),
-                stop_at_every_node: score_mode(&stop),
-                skipped_relays: pass.iter().map(|o| o.skipped_relays.len()).sum(),
-                aligned: nav.aligned(),
-            },
-        );
-    }
-    let mean = |f: &dyn Fn(&E5Scene) -> f64| {
-        let v: Vec<f64> = per_scene
-            .values()
-            .map(f)
-            .filter(|x| x.is_finite())
+    let mut laws = by_law.into_iter().map(|by_scene| {
+        let per_scene: BTreeMap<String, E5Scene> = runs
+            .iter()
+            .zip(by_scene)
+            .zip(&navs)
+            .map(|((run, [pass, stop]), nav)| (run.name.clone(), scene_score(&pass, &stop, nav)))
             .collect();
-        if v.is_empty() {
-            f64::NAN
-        } else {
-            v.iter().sum::<f64>() / v.len() as f64
-        }
-    };
+        law_score(per_scene)
+    });
+    let range_aided = laws.next().expect("two laws");
+    let bearing_only = laws.next().expect("two laws");
     Ok(E5Report {
-        nsr: mean(&|s| s.pass_through.nsr),
-        plr: mean(&|s| s.pass_through.plr),
-        transitions: per_scene.values().map(|s| s.pass_through.transitions).sum(),
-        stop_at_every_node: E5Baseline {
-            nsr: mean(&|s| s.stop_at_every_node.nsr),
-            plr: mean(&|s| s.stop_at_every_node.plr),
-            transitions: per_scene
-                .values()
-                .map(|s| s.stop_at_every_node.transitions)
-                .sum(),
-        },
-        per_scene,
+        range_aided,
+        bearing_only,
     })
 }
 
-/// The E5 table of the text report.
+/// The E5 table of the text report: both laws.
 pub fn e5_text(r: &E5Report) -> String {
+    use crate::figure::{f3, finite};
+    let g = |v: f64| f3(finite(v));
     let mut s = String::from(
-        "\nE5 route navigation (the report's sensor condition; NSR: transitions ending within 0.3 m of the node's\n true position; PLR: driven / graph path length over reached routes; pass-through relays\n vs stopping at every node, same routes and seeds; failures of pass-through: reached > 0.3 m /\n lost and re-planned / cut short)\n",
+        "\nE5 route navigation (the report's sensor condition; NSR: transitions ending within 0.3 m of the node's\n true position; PLR: driven / graph path length over reached routes; pass-through relays\n vs stopping at every node, same routes and seeds; failures of pass-through: reached > 0.3 m /\n lost and re-planned / cut short; both laws on the same routes and seeds)\n",
     );
-    s.push_str(&format!(
-        "{:<24} {:>6} {:>6} {:>6} {:>8} {:>7} {:>12} {:>7} {:>7}\n",
-        "scene", "trans", "NSR", "PLR", "reached", "reloc", "far/lost/cut", "NSR_st", "PLR_st"
-    ));
-    for (name, e) in &r.per_scene {
-        let p = &e.pass_through;
-        let q = &e.stop_at_every_node;
+    for (law, e) in r.laws() {
+        let name = match law {
+            ServoMode::RangeAided => "range-aided executor (ours)",
+            ServoMode::BearingOnly => "bearing-only law (the paper's)",
+        };
+        s.push_str(&format!("{name}\n"));
         s.push_str(&format!(
-            "{name:<24} {:>6} {:>6.3} {:>6.3} {:>8} {:>7} {:>12} {:>7.3} {:>7.3}\n",
-            p.transitions,
-            p.nsr,
-            p.plr,
-            format!("{}/{}", p.reached, p.routes),
-            p.relocalisations,
-            format!("{}/{}/{}", p.reached_far, p.abandoned, p.not_reached),
-            q.nsr,
-            q.plr
+            "{:<24} {:>6} {:>6} {:>6} {:>8} {:>7} {:>12} {:>7} {:>7}\n",
+            "scene", "trans", "NSR", "PLR", "reached", "reloc", "far/lost/cut", "NSR_st", "PLR_st"
+        ));
+        for (name, e) in &e.per_scene {
+            let p = &e.pass_through;
+            let q = &e.stop_at_every_node;
+            s.push_str(&format!(
+                "{name:<24} {:>6} {:>6} {:>6} {:>8} {:>7} {:>12} {:>7} {:>7}\n",
+                p.transitions,
+                g(p.nsr),
+                g(p.plr),
+                format!("{}/{}", p.reached, p.routes),
+                p.relocalisations,
+                format!("{}/{}/{}", p.reached_far, p.abandoned, p.not_reached),
+                g(q.nsr),
+                g(q.plr)
+            ));
+        }
+        let note = e.covers["nsr"].coverage_note();
+        s.push_str(&format!(
+            "{:<24} {:>6} {:>6} {:>6} {:>8} {:>7} {:>12} {:>7} {:>7}{}\n",
+            "mean",
+            e.transitions,
+            g(e.nsr),
+            g(e.plr),
+            "",
+            "",
+            "",
+            g(e.stop_at_every_node.nsr),
+            g(e.stop_at_every_node.plr),
+            if note.is_empty() {
+                String::new()
+            } else {
+                format!("  (NSR over {note})")
+            }
         ));
     }
-    s.push_str(&format!(
-        "{:<24} {:>6} {:>6.3} {:>6.3} {:>8} {:>7} {:>12} {:>7.3} {:>7.3}\n",
-        "mean",
-        r.transitions,
-        r.nsr,
-        r.plr,
-        "",
-        "",
-        "",
-        r.stop_at_every_node.nsr,
-        r.stop_at_every_node.plr
-    ));
-    s.push_str("  targets NSR ≥ 0.97, PLR ≤ 1.10 (paper: 0.91 / 1.23)\n");
+    s.push_str("  targets NSR ≥ 0.97, PLR ≤ 1.10 (paper: 0.91 / 1.23, bearing-only, stopping at every node)\n");
     s
 }

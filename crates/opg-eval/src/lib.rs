@@ -91,7 +91,9 @@ pub struct EvalOptions {
     /// The sensor condition (`standard`, `realistic`: [`SensorConfig::for_condition`]); empty
     /// means `standard`.
     pub condition: String,
-    /// The servo law E2, E5 and E6 drive with (E4 measures the bearing-only law always).
+    /// The servo law E2 drives with (and its `--over-dds` run); E4, E5 and E6 measure both laws
+    /// (the range-aided executor at the top level of their reports, the paper's bearing-only
+    /// law under `bearing_only`).
     pub servo: opg_servo::ServoMode,
     /// E2's episodes driven again through another control loop (the command line's DDS one),
     /// this many of them: [`e2_loops`]. Runs E2.
@@ -189,7 +191,7 @@ pub struct EvalReport {
     pub set: String,
     /// Sensor condition.
     pub condition: String,
-    /// The servo law E2, E5 and E6 drove with.
+    /// The servo law E2 drove with (E4, E5 and E6 report both).
     pub servo: opg_servo::ServoMode,
     /// Scenes.
     pub scenes: Vec<String>,
@@ -850,7 +852,19 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
             report.ran.push("E2".into());
         }
         if wanted("E6") {
-            report.e6 = Some(e6_ablation::e6_report(&nav));
+            // E6 measures both laws: E2's drives are one of them, the other law's are made here.
+            let other_law = match opts.servo {
+                opg_servo::ServoMode::RangeAided => opg_servo::ServoMode::BearingOnly,
+                opg_servo::ServoMode::BearingOnly => opg_servo::ServoMode::RangeAided,
+            };
+            let mut other_cfg = cfg.clone();
+            other_cfg.nav.navigator.set_servo_mode(other_law);
+            let other = e2_objnav::run_object_nav(&runs, &graphs, &other_cfg, opts.seed, variants)?;
+            let (range_aided, bearing_only) = match opts.servo {
+                opg_servo::ServoMode::RangeAided => (&nav, &other),
+                opg_servo::ServoMode::BearingOnly => (&other, &nav),
+            };
+            report.e6 = Some(e6_ablation::e6_report(range_aided, bearing_only));
             report.ran.push("E6".into());
         }
     }
@@ -879,8 +893,8 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
         report.ran.push("E4".into());
     }
     if wanted("E5") {
-        let mut cfg = e5_nav::E5Config::default();
-        cfg.nav.navigator.set_servo_mode(opts.servo);
+        // Both laws, whatever `--servo` says (evaluation.md: E5 gains `bearing_only`).
+        let cfg = e5_nav::E5Config::default();
         report.e5 = Some(e5_nav::evaluate_e5(&runs, &graphs, &cfg, opts.seed)?);
         report.ran.push("E5".into());
     }

@@ -261,61 +261,94 @@ pub fn markdown(r: &EvalReport) -> String {
             );
         }
     }
-    if let Some(e) = &r.e5 {
+    if let Some(e5) = &r.e5 {
         let _ = writeln!(
             s,
-            "\n## Route navigation (E5)\n\nNSR: node transitions ending within 0.3 m of the node; PLR: driven / graph path length. Paper: NSR 0.91, PLR 1.23 (stopping at every node).\n"
+            "\n## Route navigation (E5)\n\nNSR: node transitions ending within 0.3 m of the node; PLR: driven / graph path length. Paper: NSR 0.91, PLR 1.23 (its bearing-only law, stopping at every node). Both laws drive the same routes with the same seeds.\n"
         );
-        let _ = writeln!(
-            s,
-            "| scene | transitions | NSR | PLR | NSR, stop at every node | PLR, stop at every node |\n|---|---|---|---|---|---|"
-        );
-        for (name, x) in &e.per_scene {
+        for (law, e) in e5.laws() {
+            let name = match law {
+                opg_servo::ServoMode::RangeAided => "Range-aided executor (ours)",
+                opg_servo::ServoMode::BearingOnly => "Bearing-only law (the paper's)",
+            };
             let _ = writeln!(
                 s,
-                "| `{name}` | {} | {} | {} | {} | {} |",
-                x.pass_through.transitions,
-                f3(x.pass_through.nsr),
-                f3(x.pass_through.plr),
-                f3(x.stop_at_every_node.nsr),
-                f3(x.stop_at_every_node.plr)
+                "**{name}**\n\n| scene | transitions | NSR | PLR | NSR, stop at every node | PLR, stop at every node |\n|---|---|---|---|---|---|"
             );
+            for (name, x) in &e.per_scene {
+                let _ = writeln!(
+                    s,
+                    "| `{name}` | {} | {} | {} | {} | {} |",
+                    x.pass_through.transitions,
+                    f3(x.pass_through.nsr),
+                    f3(x.pass_through.plr),
+                    f3(x.stop_at_every_node.nsr),
+                    f3(x.stop_at_every_node.plr)
+                );
+            }
+            let _ = writeln!(
+                s,
+                "| **mean** | {} | **{}** | **{}** | {} | {} |",
+                e.transitions,
+                f3(e.nsr),
+                f3(e.plr),
+                f3(e.stop_at_every_node.nsr),
+                f3(e.stop_at_every_node.plr)
+            );
+            null_notes(
+                &mut s,
+                e.per_scene.iter().map(|(n, x)| (n, &x.null_reasons)),
+                &e.covers,
+            );
+            s.push('\n');
         }
-        let _ = writeln!(
-            s,
-            "| **mean** | {} | **{}** | **{}** | {} | {} |",
-            e.transitions,
-            f3(e.nsr),
-            f3(e.plr),
-            f3(e.stop_at_every_node.nsr),
-            f3(e.stop_at_every_node.plr)
-        );
     }
-    if let Some(e) = &r.e6 {
+    if let Some(e6) = &r.e6 {
         let _ = writeln!(
             s,
-            "\n## Ablations (E6) — the paper's ablation table\n\nE2's episodes with one part switched off; NSR over their node transitions. Paper's figures in brackets.\n"
+            "\n## Ablations (E6) — the paper's ablation table\n\nE2's episodes with one part removed; NSR over their node transitions. A *query switch* keeps the graph and makes the retrieval ignore a level; a *graph* ablation removes the part from the object scene graph and queries what is left. Paper's figures (its bearing-only law) in brackets.\n"
         );
-        let _ = writeln!(
-            s,
-            "| component | setting | NSR | SPL | success | wrong object |\n|---|---|---|---|---|---|"
-        );
-        let paper = [
-            ("Full model", "with weighting", "0.88", "0.42"),
-            ("Graph", "w/o room", "0.83", "0.38"),
-            ("Graph", "w/o supporter", "0.77", "0.32"),
-            ("Graph", "w/o semantic relation", "0.81", "0.36"),
-            ("Weighting", "no weighting", "0.82", "0.36"),
-        ];
-        for ((_, a), (c, set, pn, ps)) in e.rows().iter().zip(paper) {
+        let paper = |v: crate::e2_objnav::Variant| {
+            use crate::e2_objnav::Variant as V;
+            match v {
+                V::Full => ("0.88", "0.42"),
+                V::WithoutRoom | V::GraphWithoutRooms => ("0.83", "0.38"),
+                V::WithoutSupporter | V::GraphWithoutSupporters => ("0.77", "0.32"),
+                V::WithoutRelation | V::GraphWithoutRelations => ("0.81", "0.36"),
+                V::WithoutWeighting => ("0.82", "0.36"),
+            }
+        };
+        for (law, t) in e6.laws() {
+            let name = match law {
+                opg_servo::ServoMode::RangeAided => "Range-aided executor (ours)",
+                opg_servo::ServoMode::BearingOnly => "Bearing-only law (the paper's)",
+            };
             let _ = writeln!(
                 s,
-                "| {c} | {set} | {} ({pn}) | {} ({ps}) | {} | {} |",
-                f3(a.nsr),
-                f3(a.spl),
-                f3(a.success),
-                a.wrong_object
+                "**{name}**\n\n| variant | what is removed | NSR | SPL | success | wrong object |\n|---|---|---|---|---|---|"
             );
+            for (v, a) in t.rows() {
+                let (pn, ps) = paper(v);
+                let _ = writeln!(
+                    s,
+                    "| `{}` | {} | {} ({pn}) | {} ({ps}) | {} | {} |",
+                    v.key(),
+                    crate::e6_ablation::variant_note(v),
+                    fo(a.nsr),
+                    fo(a.spl),
+                    fo(a.success),
+                    a.wrong_object
+                );
+            }
+            let c = &t.full.covers["spl"];
+            if c.scenes < c.of {
+                let _ = writeln!(
+                    s,
+                    "\nMeans over the scenes with episodes: {}.",
+                    c.coverage_note()
+                );
+            }
+            s.push('\n');
         }
     }
     if let Some(m) = &r.mapping {
@@ -436,16 +469,41 @@ fn summary(s: &mut String, r: &EvalReport) {
     }
     if let Some(e) = &r.e5 {
         rows.push([
-            "E5 route navigation NSR / PLR".into(),
-            format!("{} / {}", f3(e.nsr), f3(e.plr)),
+            "E5 route navigation NSR / PLR, range-aided (ours)".into(),
+            format!("{} / {}", f3(e.range_aided.nsr), f3(e.range_aided.plr)),
             "≥ 0.97 / ≤ 1.10".into(),
+            "–".into(),
+        ]);
+        rows.push([
+            "E5 route navigation NSR / PLR, bearing-only (the paper's law), stop at every node"
+                .into(),
+            format!(
+                "{} / {}",
+                f3(e.bearing_only.stop_at_every_node.nsr),
+                f3(e.bearing_only.stop_at_every_node.plr)
+            ),
+            "–".into(),
             "0.91 / 1.23".into(),
         ]);
     }
     if let Some(e) = &r.e6 {
         rows.push([
-            "E6 full system NSR / SPL".into(),
-            format!("{} / {}", f3(e.full.nsr), f3(e.full.spl)),
+            "E6 full system NSR / SPL, range-aided (ours)".into(),
+            format!(
+                "{} / {}",
+                fo(e.range_aided.full.nsr),
+                fo(e.range_aided.full.spl)
+            ),
+            "–".into(),
+            "–".into(),
+        ]);
+        rows.push([
+            "E6 full system NSR / SPL, bearing-only (the paper's law)".into(),
+            format!(
+                "{} / {}",
+                fo(e.bearing_only.full.nsr),
+                fo(e.bearing_only.full.spl)
+            ),
             "–".into(),
             "0.88 / 0.42".into(),
         ]);

@@ -202,22 +202,44 @@ fn e5_on_the_fixture() {
     )
     .unwrap();
     eprintln!("{}", opg_eval::e5_nav::e5_text(&r));
-    let s = &r.per_scene["fixture:apartment"];
+    let ra = &r.range_aided;
+    let bo = &r.bearing_only;
+    let s = &ra.per_scene["fixture:apartment"];
     assert!(s.aligned);
-    assert!(r.transitions >= 12);
+    assert!(ra.transitions >= 12);
     assert_eq!(s.pass_through.routes, s.stop_at_every_node.routes);
-    assert!((0.0..=1.0).contains(&r.nsr) && (0.0..=1.0).contains(&r.stop_at_every_node.nsr));
+    assert!((0.0..=1.0).contains(&ra.nsr) && (0.0..=1.0).contains(&ra.stop_at_every_node.nsr));
     // The committed recording is sparse (every 30th frame), its map and snapshots thin; with
     // range-aided dead reckoning through the doors every transition succeeds here (measured
     // 1.00 over 13; 0.53 over 15 before it). Reached routes are driven about as long as the
     // graph says.
-    assert!(r.nsr >= 0.85, "{}", r.nsr);
-    assert!((0.9..1.4).contains(&r.plr), "{}", r.plr);
+    assert!(ra.nsr >= 0.85, "{}", ra.nsr);
+    assert!((0.9..1.4).contains(&ra.plr), "{}", ra.plr);
+    // The paper's bearing-only law drives the same routes (same route count and plan) and
+    // does worse on them: it has no range to fix a node's position.
+    let b = &bo.per_scene["fixture:apartment"];
+    assert_eq!(b.pass_through.routes, s.pass_through.routes);
+    assert!(
+        bo.nsr < ra.nsr,
+        "bearing-only {} vs range-aided {}",
+        bo.nsr,
+        ra.nsr
+    );
     let json = serde_json::to_value(&r).unwrap();
     for key in ["nsr", "plr", "transitions"] {
         assert!(json[key].is_number(), "{key}");
         assert!(json["stop_at_every_node"][key].is_number(), "{key}");
     }
+    // A bearing-only figure without data is null with its reason, never 0 (issue 18, item 4):
+    // measured here, stopping at every node, no route reaches its goal, so there is no PLR.
+    let bscene = &json["bearing_only"]["per_scene"]["fixture:apartment"];
+    for key in ["nsr", "plr"] {
+        let v = &bscene["stop_at_every_node"][key];
+        let why = &bscene["null_reasons"][format!("stop_at_every_node.{key}")];
+        assert!(v.is_number() != why.is_string(), "{key}: {v} / {why}");
+    }
+    assert_eq!(json["covers"]["nsr"]["scenes"], 1);
+    assert_eq!(json["bearing_only"]["covers"]["nsr"]["of"], 1);
     // Same seed, same figures.
     let again = evaluate_e5(
         std::slice::from_ref(&f.run),
@@ -226,7 +248,11 @@ fn e5_on_the_fixture() {
         0,
     )
     .unwrap();
-    assert_eq!(r, again);
+    // Same seed, same figures (compared as JSON: a null figure is NaN, unequal to itself).
+    assert_eq!(
+        serde_json::to_string(&r).unwrap(),
+        serde_json::to_string(&again).unwrap()
+    );
 }
 
 #[test]
@@ -268,4 +294,61 @@ fn e4_on_the_fixture_fills_every_cell_and_plots() {
     e4_servo::write_plot(&r, dir.path()).unwrap();
     let png = std::fs::read(dir.path().join(PLOT_FILE)).unwrap();
     assert!(png.starts_with(b"\x89PNG"));
+}
+
+#[test]
+fn e6_graph_ablations_remove_the_part_and_the_query_runs_without_it() {
+    // Issue 18, item 3: E6's graph ablations take the part out of the scene graph (not only a
+    // query switch); the objects keep their ids, so answers still name goal nodes.
+    use opg_core::query::{
+        EnglishParser, LevelStatus, QueryIndex, QueryOptions, VocabularyEncoder,
+    };
+    use opg_eval::e2_objnav::{GraphAblation, ablated_scene};
+    let full = &fixture().graph.scene;
+    assert!(!full.rooms.is_empty() && !full.relations.is_empty());
+    assert!(full.objects.iter().any(|o| !o.supporters.is_empty()));
+    let rooms = ablated_scene(full, GraphAblation::Rooms);
+    assert!(rooms.rooms.is_empty() && rooms.doorways.is_empty());
+    assert!(rooms.objects.iter().all(|o| o.room.is_none()));
+    assert!(rooms.room_of_cell.iter().all(Option::is_none));
+    let sup = ablated_scene(full, GraphAblation::Supporters);
+    assert!(sup.objects.iter().all(|o| o.supporters.is_empty()));
+    assert_eq!(sup.relations, full.relations);
+    let rel = ablated_scene(full, GraphAblation::Relations);
+    assert!(rel.relations.is_empty());
+    for g in [&rooms, &sup, &rel] {
+        assert_eq!(g.objects.len(), full.objects.len());
+        assert!(
+            g.objects
+                .iter()
+                .zip(&full.objects)
+                .all(|(a, b)| a.id == b.id)
+        );
+    }
+    // A query naming a room uses the room level on the full graph and cannot on the graph
+    // without rooms (object-level search, said in a note).
+    let encoder = VocabularyEncoder::new(opg_core::query::bundled::minilm().clone());
+    let parser = EnglishParser::with_room_words(full.rooms.iter().map(|r| &r.label));
+    let room = &full
+        .rooms
+        .iter()
+        .find(|r| !r.label.is_empty())
+        .unwrap()
+        .label;
+    let text = format!("the chair in the {room}");
+    let opts = QueryOptions::default();
+    let a = QueryIndex::new(full, &encoder)
+        .unwrap()
+        .query_text(&parser, &text, &opts)
+        .unwrap();
+    assert_eq!(a.levels.room, LevelStatus::Used, "{text}");
+    let b = QueryIndex::new(&rooms, &encoder)
+        .unwrap()
+        .query_text(&parser, &text, &opts)
+        .unwrap();
+    assert_ne!(b.levels.room, LevelStatus::Used, "{text}");
+    assert!(
+        b.best().is_some(),
+        "object-level search still answers {text}"
+    );
 }
