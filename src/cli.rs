@@ -705,7 +705,7 @@ pub struct EvalArgs {
     /// Seed.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// The servo law E2, E5 and E6 drive with (E4 always measures the bearing-only law).
+    /// The servo law E2, E5 and E6 drive with (E4 always measures both laws).
     #[arg(long, value_enum, default_value_t = ServoArg::RangeAided)]
     pub servo: ServoArg,
     /// The sensor condition every scene is sensed in (docs/conditions.md): `standard`, or

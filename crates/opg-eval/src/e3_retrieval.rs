@@ -20,8 +20,14 @@
 //!
 //! A sweep over bearing noise and miss rate (the other noise sources at their standard values)
 //! runs the same protocol with fewer queries per scene.
+//!
+//! A scene with no query (its graph has no node, or no standable position in sight of a node
+//! could be drawn) reports `null` recalls with the reason in its `null_reasons` and is left out
+//! of the means; `covers` says how many scenes each mean covers. A heading error is `null` where
+//! no first match is correct.
 
 use super::{EvalError, SceneRun};
+use crate::figure::{Covered, NullReasons, f3, mean_of, note, ratio};
 use crate::graphs::name_seed;
 use opg_core::geometry::{Pose2, wrap_angle};
 use opg_core::graph::ObjectPathGraph;
@@ -54,40 +60,43 @@ pub const SWEEP_BEARING_SIGMA_DEG: &[f64] = &[0.0, 1.5, 5.0, 10.0];
 /// Miss rates of the sweep, at the standard bearing noise.
 pub const SWEEP_MISS_PROBABILITY: &[f64] = &[0.0, 0.1, 0.3, 0.5];
 
-/// Recall at 1, 3 and 5.
+/// Recall at 1, 3 and 5 (`null` without a query).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Recalls {
     /// Recall@1.
-    pub r1: f64,
+    pub r1: Option<f64>,
     /// Recall@3.
-    pub r3: f64,
+    pub r3: Option<f64>,
     /// Recall@5.
-    pub r5: f64,
+    pub r5: Option<f64>,
 }
 
-/// E3 figures of one scene (or pooled).
+/// E3 figures of one scene; `null` where the scene has no data for one (`null_reasons`).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct RetrievalScore {
     /// Recall@1.
-    pub r1: f64,
+    pub r1: Option<f64>,
     /// Recall@3.
-    pub r3: f64,
+    pub r3: Option<f64>,
     /// Recall@5.
-    pub r5: f64,
+    pub r5: Option<f64>,
     /// Queries.
     pub queries: usize,
     /// Median heading error of the correct first matches (degrees).
-    pub heading_error_deg_median: f64,
+    pub heading_error_deg_median: Option<f64>,
     /// Mean heading error of the correct first matches (degrees).
-    pub heading_error_deg_mean: f64,
+    pub heading_error_deg_mean: Option<f64>,
     /// Mean detections per observation.
-    pub mean_detections: f64,
+    pub mean_detections: Option<f64>,
     /// Nodes in the graph.
     pub nodes: usize,
     /// Nodes with a snapshot (retrievable).
     pub nodes_indexed: usize,
     /// The same queries ranked by descriptor alone (no verification).
     pub descriptor_only: Recalls,
+    /// Why each `null` figure is `null` (figure → reason).
+    #[serde(skip_serializing_if = "NullReasons::is_empty")]
+    pub null_reasons: NullReasons,
 }
 
 /// One point of the noise sweep (pooled over scenes).
@@ -97,33 +106,35 @@ pub struct SweepPoint {
     pub bearing_sigma_deg: f64,
     /// Probability that a visible object is not detected.
     pub miss_probability: f64,
-    /// Recall@1.
-    pub r1: f64,
+    /// Recall@1 (`null` without a query).
+    pub r1: Option<f64>,
     /// Recall@3.
-    pub r3: f64,
+    pub r3: Option<f64>,
     /// Recall@5.
-    pub r5: f64,
+    pub r5: Option<f64>,
     /// Queries.
     pub queries: usize,
     /// The same queries ranked by descriptor alone.
     pub descriptor_only: Recalls,
 }
 
-/// E3 (`report.json` key `E3`): means over scenes, per scene, and the sweep.
+/// E3 (`report.json` key `E3`): means over the scenes with queries, per scene, and the sweep.
 #[derive(Clone, Debug, Serialize)]
 pub struct RetrievalReport {
     /// Recall@1, mean over scenes.
-    pub r1: f64,
+    pub r1: Option<f64>,
     /// Recall@3, mean over scenes.
-    pub r3: f64,
+    pub r3: Option<f64>,
     /// Recall@5, mean over scenes.
-    pub r5: f64,
+    pub r5: Option<f64>,
     /// Queries, all scenes.
     pub queries: usize,
     /// Median heading error of the correct first matches, all scenes (degrees).
-    pub heading_error_deg_median: f64,
+    pub heading_error_deg_median: Option<f64>,
     /// The same queries ranked by descriptor alone, mean over scenes.
     pub descriptor_only: Recalls,
+    /// How many scenes each mean covers (`r1`, `r3`, `r5`, `descriptor_only.r1`, …).
+    pub covers: BTreeMap<String, Covered>,
     /// Per scene.
     pub per_scene: BTreeMap<String, RetrievalScore>,
     /// Bearing-noise and miss-rate sweep.
@@ -158,7 +169,9 @@ fn mix(a: u64, b: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-/// Draws `n` queries on `graph` (see the module docs).
+/// Draws `n` queries on `graph` (see the module docs). No query at all, with the reason, when
+/// the graph has no node or the first query finds no position after [`MAX_DRAWS`] draws (the
+/// scene's figures are then `null`); a later query that finds none is an error.
 fn draw_queries(
     run: &SceneRun,
     graph: &ObjectPathGraph,
@@ -166,14 +179,14 @@ fn draw_queries(
     free: &FreeGrid,
     n: usize,
     seed: u64,
-) -> Result<Vec<Query>, EvalError> {
+) -> Result<(Vec<Query>, Option<String>), EvalError> {
     let nodes = &graph.path.nodes;
     let fail = |message: String| EvalError::Simulation {
         scene: run.name.clone(),
         message,
     };
     if nodes.is_empty() {
-        return Err(fail("E3: the graph has no nodes".into()));
+        return Ok((Vec::new(), Some("the graph has no nodes".into())));
     }
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let standable = |p: [f64; 2]| free.cell_of(p).is_some_and(|(c, r)| free.is_free(c, r));
@@ -205,13 +218,24 @@ fn draw_queries(
                 break;
             }
         }
-        out.push(drawn.ok_or_else(|| {
-            fail(format!(
-                "E3: query {i}: no standable position in sight of a node after {MAX_DRAWS} draws"
-            ))
-        })?);
+        match drawn {
+            Some(q) => out.push(q),
+            None if i == 0 => {
+                return Ok((
+                    out,
+                    Some(format!(
+                        "no standable position in sight of a node after {MAX_DRAWS} draws"
+                    )),
+                ));
+            }
+            None => {
+                return Err(fail(format!(
+                    "E3: query {i}: no standable position in sight of a node after {MAX_DRAWS} draws"
+                )));
+            }
+        }
     }
-    Ok(out)
+    Ok((out, None))
 }
 
 /// Runs `queries` with detection settings `det`: sensing and retrieval in parallel, each query
@@ -261,19 +285,19 @@ fn run_queries(
         .collect()
 }
 
-fn recall(outcomes: &[Outcome], k: usize) -> f64 {
+fn recall(outcomes: &[Outcome], k: usize) -> Option<f64> {
     recall_by(outcomes, k, |o| o.rank)
 }
 
-fn recall_by(outcomes: &[Outcome], k: usize, rank: fn(&Outcome) -> Option<usize>) -> f64 {
-    if outcomes.is_empty() {
-        return 0.0;
-    }
-    outcomes
-        .iter()
-        .filter(|o| rank(o).is_some_and(|r| r < k))
-        .count() as f64
-        / outcomes.len() as f64
+/// Queries whose truth ranks below `k` / queries; `None` without a query.
+fn recall_by(outcomes: &[Outcome], k: usize, rank: fn(&Outcome) -> Option<usize>) -> Option<f64> {
+    ratio(
+        outcomes
+            .iter()
+            .filter(|o| rank(o).is_some_and(|r| r < k))
+            .count(),
+        outcomes.len(),
+    )
 }
 
 fn recalls_descriptor(outcomes: &[Outcome]) -> Recalls {
@@ -285,17 +309,17 @@ fn recalls_descriptor(outcomes: &[Outcome]) -> Recalls {
     }
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
+fn median(mut v: Vec<f64>) -> Option<f64> {
     if v.is_empty() {
-        return f64::NAN;
+        return None;
     }
     v.sort_by(f64::total_cmp);
     let m = v.len() / 2;
-    if v.len() % 2 == 1 {
+    Some(if v.len() % 2 == 1 {
         v[m]
     } else {
         0.5 * (v[m - 1] + v[m])
-    }
+    })
 }
 
 fn heading_errors_deg(outcomes: &[Outcome]) -> Vec<f64> {
@@ -311,6 +335,8 @@ struct Prepared<'a> {
     localizer: GraphLocalizer,
     descriptor_only: GraphLocalizer,
     queries: Vec<Query>,
+    /// Why the scene has no query, when it has none.
+    no_query: Option<String>,
     sweep_queries: Vec<Query>,
     seed: u64,
 }
@@ -337,8 +363,9 @@ fn prepare<'a>(
     let mut descriptor_only = localizer.clone();
     descriptor_only.set_verification(None);
     let scene_seed = mix(seed, name_seed(&run.name));
-    let queries = draw_queries(run, graph, &alignment, &free, QUERIES_PER_SCENE, scene_seed)?;
-    let sweep_queries = draw_queries(
+    let (queries, no_query) =
+        draw_queries(run, graph, &alignment, &free, QUERIES_PER_SCENE, scene_seed)?;
+    let (sweep_queries, _) = draw_queries(
         run,
         graph,
         &alignment,
@@ -351,6 +378,7 @@ fn prepare<'a>(
         localizer,
         descriptor_only,
         queries,
+        no_query,
         sweep_queries,
         seed: scene_seed,
     })
@@ -387,24 +415,47 @@ pub fn evaluate_retrieval(
         let errors = heading_errors_deg(&out);
         queries += out.len();
         all_errors.extend(errors.iter().copied());
-        let n = out.len().max(1) as f64;
+        let mut null_reasons = NullReasons::new();
+        let no_query = p.no_query.as_deref().unwrap_or("no query");
+        let mut noted =
+            |name: &str, v: Option<f64>, why: &str| note(&mut null_reasons, name, v, why);
+        let (r1, r3, r5) = (
+            noted("r1", recall(&out, 1), no_query),
+            noted("r3", recall(&out, 3), no_query),
+            noted("r5", recall(&out, 5), no_query),
+        );
+        let descriptor_only = recalls_descriptor(&out);
+        for (k, v) in [
+            ("descriptor_only.r1", descriptor_only.r1),
+            ("descriptor_only.r3", descriptor_only.r3),
+            ("descriptor_only.r5", descriptor_only.r5),
+        ] {
+            noted(k, v, no_query);
+        }
+        let detections: Vec<f64> = out.iter().map(|o| o.detections as f64).collect();
+        let mean_detections = noted("mean_detections", mean_of(&detections), no_query);
+        let no_heading = if out.is_empty() {
+            no_query
+        } else {
+            "no first match is the truth"
+        };
+        let heading_error_deg_mean = noted("heading_error_deg_mean", mean_of(&errors), no_heading);
+        let heading_error_deg_median =
+            noted("heading_error_deg_median", median(errors), no_heading);
         per_scene.insert(
             run.name.clone(),
             RetrievalScore {
-                r1: recall(&out, 1),
-                r3: recall(&out, 3),
-                r5: recall(&out, 5),
+                r1,
+                r3,
+                r5,
                 queries: out.len(),
-                heading_error_deg_mean: if errors.is_empty() {
-                    f64::NAN
-                } else {
-                    errors.iter().sum::<f64>() / errors.len() as f64
-                },
-                heading_error_deg_median: median(errors),
-                mean_detections: out.iter().map(|o| o.detections as f64).sum::<f64>() / n,
+                heading_error_deg_median,
+                heading_error_deg_mean,
+                mean_detections,
                 nodes: graph.path.nodes.len(),
                 nodes_indexed: p.localizer.len(),
-                descriptor_only: recalls_descriptor(&out),
+                descriptor_only,
+                null_reasons,
             },
         );
     }
@@ -453,22 +504,40 @@ pub fn evaluate_retrieval(
             }
         })
         .collect();
-    let n = per_scene.len().max(1) as f64;
-    let mean = |f: fn(&RetrievalScore) -> f64| per_scene.values().map(f).sum::<f64>() / n;
+    type Figure = fn(&RetrievalScore) -> Option<f64>;
+    let figures: [(&str, Figure); 6] = [
+        ("r1", |s| s.r1),
+        ("r3", |s| s.r3),
+        ("r5", |s| s.r5),
+        ("descriptor_only.r1", |s| s.descriptor_only.r1),
+        ("descriptor_only.r3", |s| s.descriptor_only.r3),
+        ("descriptor_only.r5", |s| s.descriptor_only.r5),
+    ];
+    let covers: BTreeMap<String, Covered> = figures
+        .iter()
+        .map(|(k, f)| ((*k).to_owned(), Covered::over(per_scene.values().map(f))))
+        .collect();
+    let mean = |k: &str| covers[k].mean;
     Ok(RetrievalReport {
-        r1: mean(|s| s.r1),
-        r3: mean(|s| s.r3),
-        r5: mean(|s| s.r5),
+        r1: mean("r1"),
+        r3: mean("r3"),
+        r5: mean("r5"),
         queries,
         heading_error_deg_median: median(all_errors),
         descriptor_only: Recalls {
-            r1: mean(|s| s.descriptor_only.r1),
-            r3: mean(|s| s.descriptor_only.r3),
-            r5: mean(|s| s.descriptor_only.r5),
+            r1: mean("descriptor_only.r1"),
+            r3: mean("descriptor_only.r3"),
+            r5: mean("descriptor_only.r5"),
         },
+        covers,
         per_scene,
         sweep,
     })
+}
+
+/// A figure with `d` decimals, or `—` when it is `null`.
+fn fd(v: Option<f64>, d: usize) -> String {
+    v.map_or_else(|| "—".to_owned(), |x| format!("{x:.d$}"))
 }
 
 /// The E3 tables of the text report.
@@ -489,34 +558,46 @@ pub fn retrieval_text(r: &RetrievalReport) -> String {
         "head°med",
         "descriptor R@1/3/5"
     ));
-    let d = |x: &Recalls| format!("{:.3}/{:.3}/{:.3}", x.r1, x.r3, x.r5);
+    let d = |x: &Recalls| format!("{}/{}/{}", f3(x.r1), f3(x.r3), f3(x.r5));
     for (name, x) in &r.per_scene {
         s.push_str(&format!(
-            "{name:<24} {:>6.3} {:>6.3} {:>6.3} {:>7} {:>6} {:>7} {:>8.1} {:>8.2} {:>18}\n",
-            x.r1,
-            x.r3,
-            x.r5,
+            "{name:<24} {:>6} {:>6} {:>6} {:>7} {:>6} {:>7} {:>8} {:>8} {:>18}\n",
+            f3(x.r1),
+            f3(x.r3),
+            f3(x.r5),
             x.queries,
             x.nodes,
             x.nodes_indexed,
-            x.mean_detections,
-            x.heading_error_deg_median,
+            fd(x.mean_detections, 1),
+            fd(x.heading_error_deg_median, 2),
             d(&x.descriptor_only)
         ));
+        for (figure, why) in &x.null_reasons {
+            s.push_str(&format!("{:<24} {figure} is null: {why}\n", ""));
+        }
     }
     s.push_str(&format!(
-        "{:<24} {:>6.3} {:>6.3} {:>6.3} {:>7} {:>6} {:>7} {:>8} {:>8.2} {:>18}\n",
+        "{:<24} {:>6} {:>6} {:>6} {:>7} {:>6} {:>7} {:>8} {:>8} {:>18}\n",
         "mean",
-        r.r1,
-        r.r3,
-        r.r5,
+        f3(r.r1),
+        f3(r.r3),
+        f3(r.r5),
         r.queries,
         "",
         "",
         "",
-        r.heading_error_deg_median,
+        fd(r.heading_error_deg_median, 2),
         d(&r.descriptor_only)
     ));
+    for (figure, c) in &r.covers {
+        if c.scenes != c.of {
+            s.push_str(&format!(
+                "{:<24} the {figure} mean covers {}\n",
+                "",
+                c.coverage_note()
+            ));
+        }
+    }
     s.push_str(&format!(
         "\nE3 sweep ({SWEEP_QUERIES_PER_SCENE} queries per scene; other noise of the report's condition)\n"
     ));
@@ -526,12 +607,12 @@ pub fn retrieval_text(r: &RetrievalReport) -> String {
     ));
     for p in &r.sweep {
         s.push_str(&format!(
-            "{:>12.1} {:>6.2} {:>6.3} {:>6.3} {:>6.3} {:>7} {:>18}\n",
+            "{:>12.1} {:>6.2} {:>6} {:>6} {:>6} {:>7} {:>18}\n",
             p.bearing_sigma_deg,
             p.miss_probability,
-            p.r1,
-            p.r3,
-            p.r5,
+            f3(p.r1),
+            f3(p.r3),
+            f3(p.r5),
             p.queries,
             d(&p.descriptor_only)
         ));
@@ -552,16 +633,18 @@ mod tests {
             detections: 3,
         };
         let v = [o(Some(0)), o(Some(2)), o(None), o(Some(4))];
-        assert_eq!(recall(&v, 1), 0.25);
-        assert_eq!(recall(&v, 3), 0.5);
-        assert_eq!(recall(&v, 5), 0.75);
+        assert_eq!(recall(&v, 1), Some(0.25));
+        assert_eq!(recall(&v, 3), Some(0.5));
+        assert_eq!(recall(&v, 5), Some(0.75));
+        // No query: no recall (not 0).
+        assert_eq!(recall(&[], 1), None);
     }
 
     #[test]
     fn median_of_even_and_odd() {
-        assert_eq!(median(vec![3.0, 1.0, 2.0]), 2.0);
-        assert_eq!(median(vec![4.0, 1.0, 2.0, 3.0]), 2.5);
-        assert!(median(vec![]).is_nan());
+        assert_eq!(median(vec![3.0, 1.0, 2.0]), Some(2.0));
+        assert_eq!(median(vec![4.0, 1.0, 2.0, 3.0]), Some(2.5));
+        assert_eq!(median(vec![]), None);
     }
 
     #[test]

@@ -91,7 +91,7 @@ pub struct EvalOptions {
     /// The sensor condition (`standard`, `realistic`: [`SensorConfig::for_condition`]); empty
     /// means `standard`.
     pub condition: String,
-    /// The servo law E2, E5 and E6 drive with (E4 measures the bearing-only law always).
+    /// The servo law E2, E5 and E6 drive with (E4 measures both laws always).
     pub servo: opg_servo::ServoMode,
     /// E2's episodes driven again through another control loop (the command line's DDS one),
     /// this many of them: [`e2_loops`]. Runs E2.

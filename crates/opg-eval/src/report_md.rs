@@ -42,7 +42,7 @@ pub fn markdown(r: &EvalReport) -> String {
     let _ = writeln!(
         s,
         "Seed {}, scene set *{}*, sensor condition *{}* (evaluation.md's noise model), servo *{}* (E2, E5, E6; \
-         E4 measures the bearing-only law). Scenes: {}.\n",
+         E4 measures both laws). Scenes: {}.\n",
         r.seed,
         r.set,
         r.condition,
@@ -205,60 +205,89 @@ pub fn markdown(r: &EvalReport) -> String {
         );
         let _ = writeln!(
             s,
-            "| scene | R@1 | R@3 | R@5 | R@1 descriptor only |\n|---|---|---|---|---|"
+            "| scene | R@1 | R@3 | R@5 | R@1 descriptor only | queries |\n|---|---|---|---|---|---|"
         );
         for (name, x) in &e.per_scene {
             let _ = writeln!(
                 s,
-                "| `{name}` | {} | {} | {} | {} |",
-                f3(x.r1),
-                f3(x.r3),
-                f3(x.r5),
-                f3(x.descriptor_only.r1)
+                "| `{name}` | {} | {} | {} | {} | {} |",
+                fo(x.r1),
+                fo(x.r3),
+                fo(x.r5),
+                fo(x.descriptor_only.r1),
+                x.queries
             );
         }
-        let _ = writeln!(
-            s,
-            "| **mean** | **{}** | **{}** | **{}** | {} |",
-            f3(e.r1),
-            f3(e.r3),
-            f3(e.r5),
-            f3(e.descriptor_only.r1)
+        let _ =
+            writeln!(
+                s,
+                "| **mean**{} | **{}** | **{}** | **{}** | {} | {} |",
+                e.covers.get("r1").filter(|c| c.scenes != c.of).map_or_else(
+                    String::new,
+                    |c| format!(" ({} of {} scenes)", c.scenes, c.of)
+                ),
+                fo(e.r1),
+                fo(e.r3),
+                fo(e.r5),
+                fo(e.descriptor_only.r1),
+                e.queries
+            );
+        null_notes(
+            &mut s,
+            e.per_scene.iter().map(|(n, x)| (n, &x.null_reasons)),
+            &e.covers,
         );
     }
     if let Some(e) = &r.e4 {
+        use super::e4_servo::{FOVS_DEG, SNAPSHOT_SIZES, law_name, size_key};
         let _ = writeln!(
             s,
-            "\n## Edge navigation (E4)\n\nMedian translation error ‖p_r − p_n‖ (m) versus snapshot size and field of view; {} episodes.\n\n![E4 error plot]({})\n",
+            "\n## Edge navigation (E4)\n\nMedian translation error ‖p_r − p_n‖ (m) versus snapshot size and field of view; {} episodes, each run under both servo laws from the same start with the same seed: *range-aided (ours)* is the top-level `median_error_m`, *bearing-only (paper's law)* is `bearing_only`. The paper shows this as a plot (its navigation-error figure), with no numbers to set beside ours.\n\n![E4 error plot]({})\n",
             e.episodes,
             super::e4_servo::PLOT_FILE
         );
-        let sizes: Vec<&String> = e
-            .median_error_m
-            .values()
-            .next()
-            .map(|m| m.keys().collect())
-            .unwrap_or_default();
         let _ = writeln!(
             s,
-            "| FOV | {} |",
-            sizes
+            "| FOV | law | {} |",
+            SNAPSHOT_SIZES
                 .iter()
-                .map(|k| k.as_str())
+                .map(|k| size_key(*k))
                 .collect::<Vec<_>>()
                 .join(" | ")
         );
-        let _ = writeln!(s, "|---|{}", "---|".repeat(sizes.len()));
-        for (fov, m) in &e.median_error_m {
+        let _ = writeln!(s, "|---|---|{}", "---|".repeat(SNAPSHOT_SIZES.len()));
+        for fov in FOVS_DEG {
+            for law in opg_servo::ServoMode::ALL {
+                let m = e.law(law).median_error_m.get(&fov.to_string());
+                let _ = writeln!(
+                    s,
+                    "| {fov}° | {} | {} |",
+                    law_name(law),
+                    SNAPSHOT_SIZES
+                        .iter()
+                        .map(|k| fo(m.and_then(|m| m.get(&size_key(*k))).copied().flatten()))
+                        .collect::<Vec<_>>()
+                        .join(" | ")
+                );
+            }
+        }
+        for (name, why) in &e.scenes_without_goals {
+            let _ = writeln!(s, "\n`{name}`: no goal, no E4 run ({why}).");
+        }
+        if e.covers.scenes != e.covers.of {
             let _ = writeln!(
                 s,
-                "| {fov}° | {} |",
-                sizes
-                    .iter()
-                    .map(|k| m.get(*k).map_or("–".into(), |v| f3(*v)))
-                    .collect::<Vec<_>>()
-                    .join(" | ")
+                "\nThe figures pool the pairs of {}.",
+                e.covers.coverage_note()
             );
+        }
+        if e.range_aided
+            .cells
+            .values()
+            .flat_map(|c| c.values())
+            .any(|c| c.runs == 0)
+        {
+            let _ = writeln!(s, "\nA cell with no run is null (—).");
         }
     }
     if let Some(e) = &r.e5 {
@@ -429,7 +458,7 @@ fn summary(s: &mut String, r: &EvalReport) {
     if let Some(e) = &r.e3 {
         rows.push([
             "E3 node retrieval R@1 / R@5".into(),
-            format!("{} / {}", f3(e.r1), f3(e.r5)),
+            format!("{} / {}", fo(e.r1), fo(e.r5)),
             "–".into(),
             "0.72–0.88 / 0.92–0.97".into(),
         ]);
@@ -490,6 +519,96 @@ mod tests {
         assert!(md.starts_with("# opg evaluation"));
         assert!(md.contains("Seed 3") && md.contains("`fixture:apartment`"));
         assert!(!md.contains("## Summary") && !md.contains("Table I"));
+    }
+
+    #[test]
+    fn e3_and_e4_tables_show_null_figures_as_a_dash_and_name_both_laws() {
+        use crate::e3_retrieval::{Recalls, RetrievalReport, RetrievalScore};
+        use crate::e4_servo::{E4Law, E4Report};
+        use crate::figure::Covered;
+        use std::collections::BTreeMap;
+        let none = Recalls {
+            r1: None,
+            r3: None,
+            r5: None,
+        };
+        let empty = RetrievalScore {
+            r1: None,
+            r3: None,
+            r5: None,
+            queries: 0,
+            heading_error_deg_median: None,
+            heading_error_deg_mean: None,
+            mean_detections: None,
+            nodes: 0,
+            nodes_indexed: 0,
+            descriptor_only: none,
+            null_reasons: BTreeMap::from([("r1".to_owned(), "the graph has no nodes".to_owned())]),
+        };
+        let law = E4Law {
+            median_error_m: BTreeMap::new(),
+            cells: BTreeMap::new(),
+            null_reasons: BTreeMap::new(),
+        };
+        let r = EvalReport {
+            seed: 0,
+            set: "files".into(),
+            condition: "standard".into(),
+            servo: opg_servo::ServoMode::RangeAided,
+            scenes: vec!["bare".into()],
+            ran: vec!["E3".into(), "E4".into()],
+            pending: vec![],
+            mapping: None,
+            scene_graph: None,
+            path_graph: None,
+            e1: None,
+            e2: None,
+            e3: Some(RetrievalReport {
+                r1: None,
+                r3: None,
+                r5: None,
+                queries: 0,
+                heading_error_deg_median: None,
+                descriptor_only: none,
+                covers: BTreeMap::from([("r1".to_owned(), Covered::over([None]))]),
+                per_scene: BTreeMap::from([("bare".to_owned(), empty)]),
+                sweep: vec![],
+            }),
+            e4: Some(E4Report {
+                range_aided: law.clone(),
+                bearing_only: law,
+                episodes: 0,
+                goals_per_scene: BTreeMap::from([("bare".to_owned(), 0)]),
+                scenes_without_goals: BTreeMap::from([(
+                    "bare".to_owned(),
+                    "the graph has no nodes".to_owned(),
+                )]),
+                covers: Covered::over([None]),
+                median_start_m: None,
+            }),
+            e5: None,
+            e6: None,
+        };
+        let md = markdown(&r);
+        assert!(md.contains("| `bare` | — | — | — | — | 0 |"), "{md}");
+        assert!(
+            md.contains("`bare`: r1 is null (the graph has no nodes)."),
+            "{md}"
+        );
+        assert!(md.contains("The r1 mean covers 0 of 1 scenes."), "{md}");
+        assert!(
+            md.contains("| 90° | range-aided (ours) | — | — | — | — | — | — |"),
+            "{md}"
+        );
+        assert!(
+            md.contains("| 90° | bearing-only (paper's law) | — |"),
+            "{md}"
+        );
+        assert!(
+            md.contains("`bare`: no goal, no E4 run (the graph has no nodes)."),
+            "{md}"
+        );
+        assert!(!md.contains("NaN"), "{md}");
     }
 
     #[test]

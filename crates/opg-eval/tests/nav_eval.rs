@@ -230,7 +230,7 @@ fn e5_on_the_fixture() {
 }
 
 #[test]
-fn e4_on_the_fixture_fills_every_cell_and_plots() {
+fn e4_on_the_fixture_runs_both_laws_on_the_same_pairs_and_plots() {
     let f = fixture();
     let cfg = E4Config {
         goals_per_scene: 2,
@@ -238,32 +238,75 @@ fn e4_on_the_fixture_fills_every_cell_and_plots() {
         timeout_s: 25.0,
         ..E4Config::default()
     };
+    // A second scene whose nodes have no snapshot: no usable goal, so no run.
+    let mut bare = f.graph.clone();
+    for n in &mut bare.path.nodes {
+        n.snapshot.clear();
+    }
+    let mut bare_run = f.run.clone();
+    bare_run.name = "fixture:no-snapshots".into();
     let r = evaluate_e4(
-        std::slice::from_ref(&f.run),
-        std::slice::from_ref(&f.graph),
+        &[f.run.clone(), bare_run],
+        &[f.graph.clone(), bare],
         &cfg,
         0,
     )
     .unwrap();
     eprintln!("{}", e4_servo::e4_text(&r));
     assert_eq!(r.episodes, 2);
+    assert_eq!(r.goals_per_scene["fixture:apartment"], 2);
+    assert_eq!(r.goals_per_scene["fixture:no-snapshots"], 0);
+    assert!(
+        r.scenes_without_goals["fixture:no-snapshots"].contains("usable keypoints"),
+        "{:?}",
+        r.scenes_without_goals
+    );
+    assert!(!r.scenes_without_goals.contains_key("fixture:apartment"));
+    assert_eq!((r.covers.scenes, r.covers.of), (1, 2));
+    let mut differ = 0;
     for fov in FOVS_DEG {
         for size in SNAPSHOT_SIZES {
-            let c = &r.cells[&fov.to_string()][&e4_servo::size_key(size)];
-            assert_eq!(c.runs, 2);
-            assert!(c.median_error_m.is_finite() && c.median_error_m >= 0.0);
-            assert_eq!(
-                r.median_error_m[&fov.to_string()][&e4_servo::size_key(size)],
-                c.median_error_m
-            );
+            let (fk, sk) = (fov.to_string(), e4_servo::size_key(size));
+            for law in [&r.range_aided, &r.bearing_only] {
+                let c = &law.cells[&fk][&sk];
+                // Every pair runs in every cell under both laws.
+                assert_eq!(c.runs, 2);
+                let m = c.median_error_m.expect("a cell with runs has a median");
+                assert!(m.is_finite() && m >= 0.0);
+                assert_eq!(law.median_error_m[&fk][&sk], c.median_error_m);
+                assert!(c.within_0_3_m.is_some() && c.converged.is_some());
+            }
+            if r.range_aided.cells[&fk][&sk] != r.bearing_only.cells[&fk][&sk] {
+                differ += 1;
+            }
         }
     }
-    // Starts are 0.5–1.5 m out.
-    assert!(
-        (0.5..=1.5).contains(&r.median_start_m),
-        "{}",
-        r.median_start_m
+    // The laws differ (range aid decides arrival), so the two sets of figures are not one.
+    assert!(differ > 0, "both laws gave the same figures in every cell");
+    assert!(r.range_aided.null_reasons.is_empty() && r.bearing_only.null_reasons.is_empty());
+    // report.json: the range-aided figures at the top level, the paper's law beside them.
+    let json = serde_json::to_value(&r).unwrap();
+    assert_eq!(
+        json["median_error_m"],
+        serde_json::to_value(&r.range_aided.median_error_m).unwrap()
     );
+    assert_eq!(
+        json["bearing_only"]["median_error_m"],
+        serde_json::to_value(&r.bearing_only.median_error_m).unwrap()
+    );
+    assert_eq!(json["cells"]["360"]["all"]["runs"], 2);
+    assert_eq!(json["bearing_only"]["cells"]["360"]["all"]["runs"], 2);
+    assert!(json.get("range_aided").is_none(), "flattened");
+    assert_eq!(json["covers"]["scenes"], 1);
+    let text = e4_servo::e4_text(&r);
+    assert!(text.contains("range-aided (ours)") && text.contains("bearing-only (paper's law)"));
+    assert!(text.contains("fixture:no-snapshots: no goal"), "{text}");
+    assert!(!text.contains("NaN"), "{text}");
+    // Starts are 0.5–1.5 m out.
+    let start = r.median_start_m.expect("pairs have starts");
+    assert!((0.5..=1.5).contains(&start), "{start}");
+    let svg = e4_servo::plot_svg(&r);
+    assert!(svg.contains("bearing-only (paper") && svg.contains("range-aided (ours)"));
     let dir = tempfile::tempdir().unwrap();
     e4_servo::write_plot(&r, dir.path()).unwrap();
     let png = std::fs::read(dir.path().join(PLOT_FILE)).unwrap();

@@ -11,23 +11,50 @@ fn retrieval_on_the_fixture_apartment() {
     let scene = fixtures::apartment().expect("fixture loads");
     let run = run_scene("fixture:apartment", &scene, 0).expect("simulated and mapped");
     let graph = graph_of_run(&run, 0).expect("graph builds");
-    let r = evaluate_retrieval(std::slice::from_ref(&run), std::slice::from_ref(&graph), 0)
-        .expect("E3 runs");
+    // A second scene whose graph has no node: no query, so null figures, left out of the means.
+    let mut empty = graph.clone();
+    empty.path.nodes.clear();
+    empty.path.edges.clear();
+    let mut empty_run = run.clone();
+    empty_run.name = "fixture:no-nodes".into();
+    let r =
+        evaluate_retrieval(&[run.clone(), empty_run], &[graph.clone(), empty], 0).expect("E3 runs");
+    let e = &r.per_scene["fixture:no-nodes"];
+    assert_eq!(e.queries, 0);
+    assert_eq!((e.r1, e.r3, e.r5), (None, None, None));
+    assert_eq!(e.null_reasons["r1"], "the graph has no nodes");
+    assert!(e.heading_error_deg_median.is_none() && e.descriptor_only.r1.is_none());
+    assert_eq!((r.covers["r1"].scenes, r.covers["r1"].of), (1, 2));
+    let json = serde_json::to_value(&r).unwrap();
+    assert!(json["per_scene"]["fixture:no-nodes"]["r1"].is_null());
+    assert_eq!(
+        json["per_scene"]["fixture:no-nodes"]["null_reasons"]["r5"],
+        "the graph has no nodes"
+    );
+    assert!(
+        json["per_scene"]["fixture:apartment"]
+            .get("null_reasons")
+            .is_none()
+    );
+    let text = opg_eval::e3_retrieval::retrieval_text(&r);
+    assert!(text.contains("the r1 mean covers 1 of 2 scenes"), "{text}");
+    assert!(!text.contains("NaN"), "{text}");
     let s = &r.per_scene["fixture:apartment"];
     eprintln!("{s:?}");
+    // The empty scene does not pull the mean: it is the fixture's.
+    assert_eq!(r.r1, s.r1);
+    assert_eq!(r.descriptor_only.r5, s.descriptor_only.r5);
+    assert_eq!(r.queries, s.queries);
+    let (r1, r3, r5) = (s.r1.unwrap(), s.r3.unwrap(), s.r5.unwrap());
+    let d1 = s.descriptor_only.r1.unwrap();
     assert_eq!(s.queries, opg_eval::e3_retrieval::QUERIES_PER_SCENE);
-    assert!(s.r1 <= s.r3 && s.r3 <= s.r5, "{s:?}");
+    assert!(r1 <= r3 && r3 <= r5, "{s:?}");
     // Measured 0.885 / 0.985 with verification, 0.640 by descriptor alone (seed 0).
-    assert!(s.r1 >= 0.8, "R@1 {}", s.r1);
-    assert!(s.r5 >= 0.95, "R@5 {}", s.r5);
-    assert!(
-        s.descriptor_only.r1 + 0.1 < s.r1,
-        "verification should help: {} vs {}",
-        s.descriptor_only.r1,
-        s.r1
-    );
+    assert!(r1 >= 0.8, "R@1 {r1}");
+    assert!(r5 >= 0.95, "R@5 {r5}");
+    assert!(d1 + 0.1 < r1, "verification should help: {d1} vs {r1}");
     // The heading of correct matches is within a few degrees.
-    assert!(s.heading_error_deg_median < 3.0, "{s:?}");
+    assert!(s.heading_error_deg_median.unwrap() < 3.0, "{s:?}");
     // More bearing noise costs the descriptor recall.
     let at = |sigma: f64| {
         r.sweep
@@ -36,7 +63,7 @@ fn retrieval_on_the_fixture_apartment() {
             .expect("sweep point")
     };
     assert!(
-        at(10.0).descriptor_only.r1 < at(0.0).descriptor_only.r1,
+        at(10.0).descriptor_only.r1.unwrap() < at(0.0).descriptor_only.r1.unwrap(),
         "{:?} vs {:?}",
         at(10.0),
         at(0.0)
