@@ -196,3 +196,56 @@ fn the_realistic_condition_is_deterministic_harder_and_named_in_the_report() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("foggy"));
 }
+
+#[test]
+fn every_experiment_on_realistic_worlds_in_the_realistic_condition_is_identical_at_one_and_two_threads()
+ {
+    // Issue 18, item 7: `opg eval --set realistic --condition realistic` is deterministic at one
+    // and two threads. The whole set takes minutes (docs/eval.md gives its time), so this test
+    // takes one scene of each of the set's families — a realistic floor plan (corridor, open
+    // plan, narrow doors) and a ProcTHOR house — and runs every experiment on them in the
+    // realistic condition, both servo laws included.
+    let dir = tempfile::tempdir().unwrap();
+    let plan = dir.path().join("plan.scene.json");
+    run_ok(
+        opg()
+            .args(["world", "generate", "--style", "realistic", "--seed", "1", "-o"])
+            .arg(&plan),
+    );
+    let house = dir.path().join("house.scene.json");
+    run_ok(
+        opg()
+            .args(["world", "import-procthor"])
+            .arg(repo("fixtures/procthor/houses/procthor_746.json"))
+            .arg("-o")
+            .arg(&house),
+    );
+    let mut reports = Vec::new();
+    for threads in ["1", "2"] {
+        let out = dir.path().join(format!("t{threads}"));
+        run_ok(
+            opg()
+                .env("RAYON_NUM_THREADS", threads)
+                .args(["eval", "--condition", "realistic", "--scenes"])
+                .arg(&plan)
+                .arg(&house)
+                .arg("--out")
+                .arg(&out),
+        );
+        reports.push(std::fs::read(out.join("report.json")).expect("report.json written"));
+    }
+    assert!(
+        reports[0] == reports[1],
+        "report.json differs between 1 and 2 threads"
+    );
+    let v: serde_json::Value = serde_json::from_slice(&reports[0]).unwrap();
+    assert_eq!(v["condition"], "realistic");
+    assert_eq!(
+        v["ran"],
+        serde_json::json!(["mapping", "scene_graph", "path_graph", "E1", "E2", "E3", "E4", "E5", "E6"])
+    );
+    // Both laws in E4, E5 and E6 (issue 18, item 3).
+    for e in ["E4", "E5", "E6"] {
+        assert!(v[e]["bearing_only"].is_object(), "{e} has no bearing_only block");
+    }
+}

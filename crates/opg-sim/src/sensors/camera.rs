@@ -454,9 +454,10 @@ fn sample_visible_faces(
     }
     if occluders.occlude_by_objects() && !points.is_empty() {
         let eye = [cam.x, cam.y, cam.z];
+        let own = occluders.own(o.id);
         let seen: Vec<bool> = points_world
             .iter()
-            .map(|p| occluders.point_visible(eye, *p, o.id))
+            .map(|p| occluders.point_visible_except(eye, *p, &own))
             .collect();
         let n = points.len() as f64;
         let mut i = 0;

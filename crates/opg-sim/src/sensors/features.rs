@@ -599,8 +599,26 @@ impl ClipState {
 /// model) the unit part of the feature off the text span.
 type Instance = (Vec<f32>, f64, Option<Vec<f64>>);
 
+/// The dot product of `a` and `b` (over the shorter length).
+///
+/// Four partial sums over interleaved elements, added at the end: the products do not wait on
+/// one running sum, which makes the CLIP-like views' Gram–Schmidt (about a hundred of these
+/// per view, the simulator's hottest loop in the realistic condition) about three times
+/// faster. The order is fixed, so the result does not depend on the thread count.
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut s = [0.0f64; 4];
+    let (ac, bc) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ar, br) = (ac.remainder(), bc.remainder());
+    for (x, y) in ac.zip(bc) {
+        s[0] += x[0] * y[0];
+        s[1] += x[1] * y[1];
+        s[2] += x[2] * y[2];
+        s[3] += x[3] * y[3];
+    }
+    let tail: f64 = ar.iter().zip(br).map(|(x, y)| x * y).sum();
+    (s[0] + s[1]) + (s[2] + s[3]) + tail
 }
 
 /// Normalises `v` in place; returns its former norm.

@@ -200,10 +200,18 @@ impl Occluders {
     /// # Complexity
     /// O(log n) for n boxes (a BVH ray cast), plus the support depth.
     pub fn point_visible(&self, from: [f64; 3], to: [f64; 3], object_id: u32) -> bool {
-        let Some(solids) = &self.solids else {
+        if self.solids.is_none() {
             return self.line_of_sight_to_object([from[0], from[1]], [to[0], to[1]], object_id);
+        }
+        self.point_visible_except(from, to, &self.own(object_id))
+    }
+
+    /// [`point_visible`](Self::point_visible) with the boxes of `own` (an object and its
+    /// support ancestors) excepted; needs object occlusion.
+    pub(crate) fn point_visible_except(&self, from: [f64; 3], to: [f64; 3], own: &[u32]) -> bool {
+        let Some(solids) = &self.solids else {
+            return true;
         };
-        let own = self.own(object_id);
         let (a, b) = (Vector3::from(from), Vector3::from(to));
         let len = (b - a).norm();
         if len <= SIGHT_MARGIN_M {
@@ -241,6 +249,7 @@ impl Occluders {
         ];
         let half = object.size.map(|x| x / 2.0);
         let centre = Vector3::from(object.center);
+        let own = self.own(object.id);
         let mut seen = 0usize;
         let mut all = 0usize;
         for fx in PROBE_FRACTIONS {
@@ -251,7 +260,12 @@ impl Occluders {
                         + axes[1] * (fy * half[1])
                         + axes[2] * (fz * half[2]);
                     all += 1;
-                    seen += usize::from(self.point_visible(from, p.into(), object.id));
+                    let visible = if self.solids.is_some() {
+                        self.point_visible_except(from, p.into(), &own)
+                    } else {
+                        self.point_visible(from, p.into(), object.id)
+                    };
+                    seen += usize::from(visible);
                 }
             }
         }
@@ -259,7 +273,7 @@ impl Occluders {
     }
 
     /// The object and its support ancestors.
-    fn own(&self, object_id: u32) -> Vec<u32> {
+    pub(crate) fn own(&self, object_id: u32) -> Vec<u32> {
         let mut own = vec![object_id];
         let mut cur = object_id;
         while let Some(&p) = self.parent.get(&cur) {

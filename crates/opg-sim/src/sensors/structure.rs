@@ -85,15 +85,35 @@ pub fn structure_points(
 ) -> Vec<[f32; 3]> {
     let k = intrinsics;
     let origin = world_from_camera.translation.vector;
+    let ray_of = |col: u32, row: u32| {
+        let u = (f64::from(col) + 0.5) * f64::from(k.width) / f64::from(cfg.columns);
+        let v = (f64::from(row) + 0.5) * f64::from(k.height) / f64::from(cfg.rows);
+        // Ray with unit optical z: the hit parameter is the depth.
+        Vector3::new((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0)
+    };
+    // Broad phase: a hit at depth t ≤ max_depth lies t·|ray| ≤ max_depth·max|ray| from the
+    // camera, and every point of a wall's box lies within half its thickness of its centre line,
+    // so a wall whose centre line is farther than that (plus half the thickness) from the camera
+    // cannot be hit. The rays' norm is largest at the grid's corners. The narrow phase below is
+    // unchanged, so the points are exactly those of testing every wall.
+    let max_norm = [(0, 0), (cfg.columns - 1, 0), (0, cfg.rows - 1), (cfg.columns - 1, cfg.rows - 1)]
+        .into_iter()
+        .map(|(c, r)| ray_of(c, r).norm())
+        .fold(0.0, f64::max);
+    let reach = cfg.max_depth_m * max_norm * (1.0 + 1e-9) + 1e-9;
+    let walls: Vec<&Wall> = scene
+        .walls
+        .iter()
+        .filter(|w| {
+            segment_distance([origin.x, origin.y], w.start, w.end) <= reach + w.thickness_m / 2.0
+        })
+        .collect();
     let mut out = Vec::new();
     for row in 0..cfg.rows {
         for col in 0..cfg.columns {
-            let u = (f64::from(col) + 0.5) * f64::from(k.width) / f64::from(cfg.columns);
-            let v = (f64::from(row) + 0.5) * f64::from(k.height) / f64::from(cfg.rows);
-            // Ray with unit optical z: the hit parameter is the depth.
-            let ray_c = Vector3::new((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0);
+            let ray_c = ray_of(col, row);
             let ray_w = world_from_camera.rotation * ray_c;
-            let Some(depth) = nearest_hit(scene, origin, ray_w, cfg.max_depth_m) else {
+            let Some(depth) = nearest_hit(scene, &walls, origin, ray_w, cfg.max_depth_m) else {
                 continue;
             };
             // With k = 0 the sum is σ_f exactly: the standard condition's bytes do not move.
@@ -110,12 +130,17 @@ pub fn structure_points(
 }
 
 /// The smallest ray parameter in `(0, max_t]` at which `origin + t·dir` hits a wall or the
-/// floor inside a room.
-fn nearest_hit(scene: &Scene, origin: Vector3<f64>, dir: Vector3<f64>, max_t: f64) -> Option<f64> {
+/// floor inside a room (`walls`: the scene's walls that can be hit).
+fn nearest_hit(
+    scene: &Scene,
+    walls: &[&Wall],
+    origin: Vector3<f64>,
+    dir: Vector3<f64>,
+    max_t: f64,
+) -> Option<f64> {
     let z0 = scene.floor_height_m;
     let z1 = z0 + scene.wall_height_m;
-    let mut best = scene
-        .walls
+    let mut best = walls
         .iter()
         .filter_map(|w| ray_wall(w, z0, z1, origin, dir))
         .filter(|t| *t > 0.0 && *t <= max_t)
@@ -168,4 +193,16 @@ fn ray_wall(w: &Wall, z0: f64, z1: f64, origin: Vector3<f64>, dir: Vector3<f64>)
         t_out = t_out.min(a.max(b));
     }
     (t_in <= t_out && t_in > 0.0).then_some(t_in)
+}
+
+/// Distance (m) from `p` to the segment `a`–`b` on the floor plan.
+fn segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let len2 = dx * dx + dy * dy;
+    let t = if len2 > 0.0 {
+        (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (p[0] - a[0] - t * dx).hypot(p[1] - a[1] - t * dy)
 }
