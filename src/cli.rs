@@ -629,8 +629,13 @@ pub struct RecordArgs {
     /// Chunk compression.
     #[arg(long, value_enum, default_value_t = CompressionArg::Lz4)]
     pub compression: CompressionArg,
-    /// Sensor configuration as JSON (fields of `SensorConfig`; missing fields keep the standard
-    /// condition).
+    /// The sensor condition (docs/conditions.md): `standard`, or `realistic` (objects occlude,
+    /// CLIP-like features, a detector's labels and a captioner's captions, ranges missing on 30 %
+    /// of detections, depth noise ∝ z², also on the --rgbd depth images).
+    #[arg(long, value_name = "NAME", default_value = "standard", value_parser = parse_condition)]
+    pub condition: String,
+    /// Sensor configuration as JSON (fields of `SensorConfig`): the fields it gives override
+    /// the --condition's, missing fields keep the condition's values.
     #[arg(long)]
     pub sensors: Option<PathBuf>,
     /// Also (or, without -o, only) write rendered RGB-D frames of the same exploration into this
@@ -649,6 +654,14 @@ pub struct RecordArgs {
     pub overwrite: bool,
     #[command(flatten)]
     pub out: Output,
+}
+
+/// A sensor condition's name, as `SensorConfig::for_condition` knows it (its error names the
+/// name and lists the known ones).
+fn parse_condition(s: &str) -> Result<String, String> {
+    opg_sim::sensors::SensorConfig::for_condition(s)
+        .map(|_| s.to_string())
+        .map_err(|e| e.to_string())
 }
 
 /// `WIDTHxHEIGHT` in pixels, each in 1..=16384.

@@ -191,9 +191,7 @@ fn record(a: cli::RecordArgs) -> Result<()> {
         frame_stride: a.stride as usize,
         ..Default::default()
     };
-    if let Some(p) = &a.sensors {
-        cfg.sensors = opg_core::pipeline::read_config(Some(p), "sensor configuration")?;
-    }
+    cfg.sensors = sensor_config(&a.condition, a.sensors.as_deref())?;
     let recording = match &a.output {
         Some(path) => Some(record_mcap(&scene, &cfg, &a, path)?),
         None => None,
@@ -251,6 +249,49 @@ fn record(a: cli::RecordArgs) -> Result<()> {
     Ok(())
 }
 
+/// The sensors of `opg world record`: the `condition`'s (`SensorConfig::for_condition`), with
+/// the fields a `--sensors` file gives in place of the condition's (a nested object overrides
+/// field by field, anything else replaces the value).
+fn sensor_config(condition: &str, file: Option<&Path>) -> Result<opg_sim::sensors::SensorConfig> {
+    use opg_sim::sensors::SensorConfig;
+    let base = SensorConfig::for_condition(condition)?;
+    let Some(p) = file else {
+        return Ok(base);
+    };
+    // Parsed on its own first: a bad file is refused with the field and the file named.
+    let alone: SensorConfig = opg_core::pipeline::read_config(Some(p), "sensor configuration")?;
+    if base == SensorConfig::default() {
+        return Ok(alone); // over the standard condition: the file as it is parsed on its own
+    }
+    let bytes = std::fs::read(p).with_context(|| p.display().to_string())?;
+    let given: serde_json::Value = serde_json::from_slice(&bytes)?;
+    let mut merged = serde_json::to_value(&base)?;
+    merge_json(&mut merged, given);
+    serde_json::from_value(merged).with_context(|| {
+        format!(
+            "{}: the sensor configuration over the {condition} condition",
+            p.display()
+        )
+    })
+}
+
+/// Puts `over`'s fields into `base`: objects merge key by key, any other value replaces.
+fn merge_json(base: &mut serde_json::Value, over: serde_json::Value) {
+    match (base, over) {
+        (serde_json::Value::Object(b), serde_json::Value::Object(o)) => {
+            for (k, v) in o {
+                match b.get_mut(&k) {
+                    Some(slot) => merge_json(slot, v),
+                    None => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (b, o) => *b = o,
+    }
+}
+
 /// What `opg world record -o` reports.
 #[derive(Serialize)]
 struct McapOut {
@@ -304,6 +345,7 @@ fn record_rgbd(
     let mut opts = RgbdOptions {
         intrinsics: cfg.sensors.intrinsics,
         overwrite: a.overwrite,
+        condition: a.condition.clone(),
         ..Default::default()
     };
     opts.render.max_depth_m = a.rgbd_max_depth;

@@ -308,3 +308,140 @@ fn needs_an_output_and_a_usable_size() {
     }
     assert!(!tmp.path().join("never").exists());
 }
+
+/// `opg world record SCENE --rgbd DIR --condition NAME` with a few small frames, and `extra`.
+fn record_condition(
+    dir: &Path,
+    threads: &str,
+    condition: &str,
+    extra: &[&str],
+) -> serde_json::Value {
+    json(&run_ok(
+        opg()
+            .env("RAYON_NUM_THREADS", threads)
+            .args(["world", "record"])
+            .arg(repo(SCENE))
+            .arg("--rgbd")
+            .arg(dir)
+            .args(["--frames", "4", "--stride", "60", "--rgbd-size", "80x60"])
+            .args(["--condition", condition])
+            .args(extra)
+            .arg("--json"),
+    ))
+}
+
+#[test]
+fn realistic_depth_is_noisy_and_the_same_bytes_at_one_and_two_threads() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (a, b, s) = (
+        tmp.path().join("one"),
+        tmp.path().join("two"),
+        tmp.path().join("standard"),
+    );
+    record_condition(&a, "1", "realistic", &[]);
+    record_condition(&b, "2", "realistic", &[]);
+    record_condition(&s, "2", "standard", &[]);
+    let (fa, fb, fs) = (files(&a), files(&b), files(&s));
+    assert_eq!(fa.keys().collect::<Vec<_>>(), fb.keys().collect::<Vec<_>>());
+    for (name, bytes) in &fa {
+        assert!(bytes == &fb[name], "{name} differs between 1 and 2 threads");
+    }
+    // Against the standard condition: only the depth images and the metadata differ.
+    assert_eq!(fa.keys().collect::<Vec<_>>(), fs.keys().collect::<Vec<_>>());
+    let mut depth_differs = 0;
+    for (name, bytes) in &fa {
+        let same = bytes == &fs[name];
+        if name.starts_with("depth/") {
+            depth_differs += usize::from(!same);
+        } else if name == "intrinsics.json" || name == "README.md" {
+            assert!(!same, "{name}");
+        } else {
+            assert!(same, "{name} differs between the conditions");
+        }
+    }
+    assert_eq!(depth_differs, 4, "every depth image is noisy");
+    let k: serde_json::Value = serde_json::from_slice(&fa["intrinsics.json"]).unwrap();
+    assert_eq!(k["condition"], "realistic", "{k}");
+    assert_eq!(k["depth_noise"]["sigma_quadratic_per_m"], 0.0025, "{k}");
+    let ks: serde_json::Value = serde_json::from_slice(&fs["intrinsics.json"]).unwrap();
+    assert!(
+        ks.get("condition").is_none() && ks.get("depth_noise").is_none(),
+        "{ks}"
+    );
+    // Without --condition: the standard condition's bytes.
+    let d = tmp.path().join("default");
+    json(&record_rgbd(&d, "2"));
+    assert!(files(&d) == fs, "no --condition is --condition standard");
+}
+
+#[test]
+fn a_sensors_file_overrides_the_conditions_fields() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sensors = tmp.path().join("sensors.json");
+    std::fs::write(
+        &sensors,
+        r#"{"camera": {"depth_sigma_quadratic_per_m": 0.01}}"#,
+    )
+    .unwrap();
+    let dir = tmp.path().join("k");
+    let sensors_arg = sensors.to_str().unwrap();
+    record_condition(&dir, "2", "realistic", &["--sensors", sensors_arg]);
+    let k: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("intrinsics.json")).unwrap()).unwrap();
+    assert_eq!(k["depth_noise"]["sigma_quadratic_per_m"], 0.01, "{k}");
+    assert_eq!(
+        k["depth_noise"]["sigma_fraction"], 0.0,
+        "the realistic σ_f stays: {k}"
+    );
+
+    // Switched off by the file: noise-free depth, the standard condition's depth images.
+    std::fs::write(&sensors, r#"{"camera": {"rgbd_depth_noise": false}}"#).unwrap();
+    let (off, standard) = (tmp.path().join("off"), tmp.path().join("standard"));
+    record_condition(&off, "2", "realistic", &["--sensors", sensors_arg]);
+    record_condition(&standard, "2", "standard", &[]);
+    let (fo, fs) = (files(&off), files(&standard));
+    let k: serde_json::Value = serde_json::from_slice(&fo["intrinsics.json"]).unwrap();
+    assert!(k.get("depth_noise").is_none(), "{k}");
+    assert_eq!(k["condition"], "realistic");
+    for (name, bytes) in &fo {
+        if name.starts_with("depth/") {
+            assert!(bytes == &fs[name], "{name}");
+        }
+    }
+
+    // A bad field is refused with the file and the field named.
+    std::fs::write(&sensors, r#"{"camera": {"depth_sigma": 0.01}}"#).unwrap();
+    let e = run_err(
+        opg()
+            .args(["world", "record"])
+            .arg(repo(SCENE))
+            .arg("--rgbd")
+            .arg(tmp.path().join("never"))
+            .args(["--condition", "realistic", "--sensors", sensors_arg]),
+    );
+    assert!(
+        e.contains("depth_sigma") && e.contains("sensors.json"),
+        "{e}"
+    );
+    assert!(!tmp.path().join("never").exists());
+}
+
+#[test]
+fn refuses_an_unknown_condition_by_name() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = opg()
+        .args(["world", "record"])
+        .arg(repo(SCENE))
+        .arg("--rgbd")
+        .arg(tmp.path().join("never"))
+        .args(["--condition", "foggy"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("foggy") && stderr.contains("standard, realistic"),
+        "{stderr}"
+    );
+    assert!(!tmp.path().join("never").exists());
+}

@@ -5,11 +5,14 @@
 //!
 //! The frames follow the same exploration as [`crate::record::record_scene`] (same
 //! [`RecordConfig`]: seed, stride, frame count; same time stamps), rendered from the **true**
-//! camera pose with [`crate::sensors::rgbd`]. Everything is written into a staging folder
-//! beside `dir` and renamed to `dir` at the end, so an error leaves nothing behind.
+//! camera pose with [`crate::sensors::rgbd`]. With `sensors.camera.rgbd_depth_noise` (the
+//! realistic condition) the depth images get the camera's depth noise ([`DepthNoise`], seeded
+//! from the recording's seed, the frame and the row); labels, colour and poses stay exact.
+//! Everything is written into a staging folder beside `dir` and renamed to `dir` at the end, so
+//! an error leaves nothing behind.
 
-use crate::record::{RecordConfig, plan};
-use crate::sensors::rgbd::{RgbdConfig, RgbdError, RgbdFrame, RgbdScene, object_label};
+use crate::record::{RecordConfig, mix, plan};
+use crate::sensors::rgbd::{DepthNoise, RgbdConfig, RgbdError, RgbdFrame, RgbdScene, object_label};
 use crate::sensors::{SensorConfig, SensorError, check_intrinsics, world_from_camera};
 use crate::trajectory::TrajectoryError;
 use crate::world::Scene;
@@ -31,6 +34,9 @@ pub const RGBD_FORMAT: &str = "opg.rgbd";
 pub const LABELS_FORMAT: &str = "opg.rgbd.labels";
 /// The version of both files.
 pub const RGBD_VERSION: u32 = 1;
+/// The stream of the record seed the rendered depth noise draws from (each frame `i` then seeds
+/// with `mix(mix(seed, RGBD_NOISE_STREAM), i)`, each row its own ChaCha8 stream).
+const RGBD_NOISE_STREAM: u64 = 0x5247_4244_6e6f_6973; // "RGBDnois"
 
 /// How the RGB-D frames are rendered and written.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -44,6 +50,10 @@ pub struct RgbdOptions {
     pub overwrite: bool,
     /// Frames rendered together in one parallel batch (memory ∝ batch).
     pub batch_frames: usize,
+    /// The name of the sensor condition `RecordConfig::sensors` came from (`standard`,
+    /// `realistic`), written into `intrinsics.json` unless it is `standard`. The noise itself
+    /// follows the sensors (`camera.rgbd_depth_noise`), not this name.
+    pub condition: String,
 }
 
 impl Default for RgbdOptions {
@@ -53,6 +63,7 @@ impl Default for RgbdOptions {
             render: RgbdConfig::default(),
             overwrite: false,
             batch_frames: 16,
+            condition: "standard".into(),
         }
     }
 }
@@ -253,6 +264,8 @@ pub fn record_rgbd(
     let mut lists = Lists::new(scene);
     let batch = opts.batch_frames.max(1);
     let mount = &cfg.sensors.mount;
+    let noise = DepthNoise::of(&cfg.sensors.camera);
+    let noise_seed = mix(cfg.seed, RGBD_NOISE_STREAM);
     for start in (0..n).step_by(batch) {
         let end = (start + batch).min(n);
         let frames: Vec<Encoded> = (start..end)
@@ -260,7 +273,11 @@ pub fn record_rgbd(
             .map(|i| {
                 let stamp = tum_stamp(i as u64 * period_ns);
                 let truth = world_from_camera(&traj.truth[i], mount);
-                let frame = renderer.render(&truth, &opts.intrinsics)?;
+                let mut frame = renderer.render(&truth, &opts.intrinsics)?;
+                if let Some(noise) = &noise {
+                    let (min, max) = (DEPTH_SCALE_M, opts.render.max_depth_m);
+                    noise.apply(&mut frame, mix(noise_seed, i as u64), min, max);
+                }
                 encode(stamp, &frame, &truth, &traj.odom[i], cfg)
             })
             .collect::<Result<_, RgbdRecordError>>()?;
@@ -269,7 +286,7 @@ pub fn record_rgbd(
         }
         progress(end as u64, n as u64);
     }
-    lists.finish(root, scene, cfg, opts, n)?;
+    lists.finish(root, scene, cfg, opts, noise, n)?;
     let outcome = RgbdOutcome {
         dir: dir.display().to_string(),
         frames: n,
@@ -415,6 +432,7 @@ impl Lists {
         scene: &Scene,
         cfg: &RecordConfig,
         opts: &RgbdOptions,
+        noise: Option<DepthNoise>,
         frames: usize,
     ) -> Result<(), RgbdRecordError> {
         let k = &opts.intrinsics;
@@ -433,6 +451,11 @@ impl Lists {
             scene: scene.name.clone(),
             seed: cfg.seed,
             frames,
+            condition: (opts.condition != "standard").then(|| opts.condition.clone()),
+            depth_noise: noise.map(|noise| DepthNoiseFile {
+                model: DEPTH_NOISE_MODEL.into(),
+                noise,
+            }),
         };
         let mut objects: Vec<_> = scene.objects.iter().collect();
         objects.sort_by_key(|o| o.id);
@@ -463,7 +486,7 @@ impl Lists {
             ("odometry.txt", std::mem::take(&mut self.odom).into_bytes()),
             ("intrinsics.json", pretty_json(&intrinsics)),
             ("labels.json", pretty_json(&labels)),
-            ("README.md", README.as_bytes().to_vec()),
+            ("README.md", readme(noise).into_bytes()),
         ];
         for (name, bytes) in files {
             self.bytes += write_file(&root.join(name), &bytes)?;
@@ -503,7 +526,26 @@ struct IntrinsicsFile {
     scene: String,
     seed: u64,
     frames: usize,
+    /// The sensor condition, when not `standard` (a standard folder keeps its earlier bytes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    condition: Option<String>,
+    /// The depth images' noise; absent when they are noise-free (the standard condition).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    depth_noise: Option<DepthNoiseFile>,
 }
+
+/// `intrinsics.json`'s `depth_noise`: the model in words and its two σ terms.
+#[derive(Serialize, Deserialize)]
+struct DepthNoiseFile {
+    model: String,
+    #[serde(flatten)]
+    noise: DepthNoise,
+}
+
+const DEPTH_NOISE_MODEL: &str = "depth_m = z * (1 + (sigma_fraction + sigma_quadratic_per_m * z) \
+    * N(0, 1)) for the true z-depth z, i.e. sigma(z) = sigma_fraction * z + sigma_quadratic_per_m \
+    * z^2 (m); seeded per frame and row; a reading at or beyond max_depth_m is 0 (not seen); \
+    labels, rgb, groundtruth and odometry are not affected";
 
 /// What `labels.json` holds.
 #[derive(Serialize)]
@@ -528,7 +570,23 @@ const CONVENTIONS: &str = "camera optical frame x right, y down, z forward; pixe
     axis, depth_m = raw * depth_scale, 0 = no reading; back-projection x = (u - cx) * z / fx, \
     y = (v - cy) * z / fy; poses are world_from_camera in the scene's world frame (z up, m)";
 
-/// The README written into every output folder.
+/// The README written into every output folder: [`README`], and a paragraph on the depth noise
+/// when there is some.
+fn readme(noise: Option<DepthNoise>) -> String {
+    let mut s = README.to_string();
+    if let Some(n) = noise {
+        s.push_str(&format!(
+            "\nThe depth images are **noisy** (the sensor condition's depth noise, `depth_noise` in\n\
+             `intrinsics.json`): a pixel at true depth z reads z·(1 + ({} + {}·z)·N(0, 1)), i.e.\n\
+             σ(z) = {}·z + {}·z² m; a reading pushed to `max_depth_m` or beyond is 0. Labels, colour\n\
+             and poses are exact.\n",
+            n.sigma_fraction, n.sigma_quadratic_per_m, n.sigma_fraction, n.sigma_quadratic_per_m
+        ));
+    }
+    s
+}
+
+/// The README's text (all of it for noise-free depth).
 const README: &str = "# Simulated RGB-D frames (opg world record --rgbd)
 
 TUM RGB-D layout (https://cvg.cit.tum.de/data/datasets/rgbd-dataset/file_formats), rendered

@@ -139,7 +139,9 @@ impl SensorConfig {
     /// segments, detections need half their probe points in sight), CLIP-like image features,
     /// label confusion 12 % over the 3 nearest categories and 5 % unlabelled, captions generic
     /// 30 % and wrong in colour or material 15 % of the time, no range on 30 % of panoramic
-    /// detections, depth noise σ = 0.0025·z² m. Everything else is the standard condition's.
+    /// detections, depth noise σ = 0.0025·z² m (on the segments, the structure points and the
+    /// rendered RGB-D depth, `camera.rgbd_depth_noise`). Everything else is the standard
+    /// condition's.
     pub fn realistic() -> Self {
         let s = Self::default();
         Self {
@@ -156,6 +158,7 @@ impl SensorConfig {
                 depth_sigma_quadratic_per_m: 0.0025,
                 caption_generic_probability: 0.30,
                 caption_wrong_attribute_probability: 0.15,
+                rgbd_depth_noise: true,
                 ..s.camera
             },
             structure: StructureConfig {
@@ -347,6 +350,12 @@ impl ConfidenceModel {
 /// keep their bytes.
 fn is_zero(v: &f64) -> bool {
     *v == 0.0
+}
+
+/// Whether a flag is off: a flag added for the realistic condition is left out of the JSON at
+/// its standard value (`false`), as [`is_zero`] does for numbers.
+fn is_false(v: &bool) -> bool {
+    !*v
 }
 
 /// One standard-normal draw.

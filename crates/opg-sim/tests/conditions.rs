@@ -128,6 +128,7 @@ fn conditions_by_name() {
         "depth_sigma_quadratic_per_m",
         "caption_",
         "occlude_by_objects",
+        "rgbd_depth_noise",
     ] {
         assert!(json.contains(key), "{key}");
         assert!(!std_json.contains(key), "{key}");

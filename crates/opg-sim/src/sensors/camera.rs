@@ -6,7 +6,7 @@
 
 use super::{
     ConfidenceModel, FeatureModel, Occluders, SensorError, chance, check_positive,
-    check_probability, check_range, check_sigma, gaussian, is_zero,
+    check_probability, check_range, check_sigma, gaussian, is_false, is_zero,
 };
 use crate::truth::SimSegment;
 use crate::world::{Object, Scene};
@@ -60,6 +60,13 @@ pub struct CameraConfig {
     /// Probability that a (not generic) caption names a wrong colour or material.
     #[serde(skip_serializing_if = "is_zero")]
     pub caption_wrong_attribute_probability: f64,
+    /// Whether rendered RGB-D frames (`opg world record --rgbd`, [`crate::record_rgbd`]) get
+    /// this camera's depth noise too: each depth pixel z scaled by
+    /// `1 + (depth_sigma_fraction + depth_sigma_quadratic_per_m·z)·N(0, 1)`
+    /// ([`super::rgbd::DepthNoise`]). Off in the standard condition (its rendered depth is
+    /// ground truth, as before), on in the realistic one.
+    #[serde(skip_serializing_if = "is_false")]
+    pub rgbd_depth_noise: bool,
 }
 
 /// Colour words a captioner may name (the world generator's).
@@ -91,6 +98,7 @@ impl Default for CameraConfig {
             unlabelled_probability: 0.0,
             caption_generic_probability: 0.0,
             caption_wrong_attribute_probability: 0.0,
+            rgbd_depth_noise: false,
         }
     }
 }

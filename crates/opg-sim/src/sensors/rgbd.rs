@@ -14,11 +14,12 @@
 //! not the ray length, so back-projection is `x = (u − cx)·z/fx`, `y = (v − cy)·z/fy`.
 //!
 //! Pixels are independent and rows are rendered in parallel (rayon); the images are the same
-//! bytes at any thread count.
+//! bytes at any thread count. A rendered frame is noise-free; [`DepthNoise`] adds a camera's
+//! depth noise to it afterwards (seeded per frame and row, so also the same at any thread count).
 
 pub(super) mod glam;
 
-use super::{SensorError, check_intrinsics, check_range};
+use super::{CameraConfig, SensorError, check_intrinsics, check_range, gaussian};
 use crate::world::Scene;
 use nalgebra::{Isometry3, Vector3};
 use opg_core::geometry::point_in_polygon;
@@ -28,6 +29,8 @@ use parry3d::math::Pose;
 use parry3d::partitioning::{Bvh, BvhBuildStrategy};
 use parry3d::query::{Ray, RayCast};
 use parry3d::shape::Cuboid;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -408,6 +411,75 @@ impl RgbdFrame {
             *counts.entry(*l).or_insert(0) += 1;
         }
         counts
+    }
+}
+
+/// Depth noise of a rendered frame, the camera segments' model: a pixel at depth z reads
+/// `z·(1 + (σ_f + k·z)·N(0, 1))`, i.e. σ(z) = σ_f·z + k·z² (m).
+///
+/// Only the depth image is touched: labels and colour stay those of the noise-free render.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DepthNoise {
+    /// σ_f, the part of σ proportional to the depth (`camera.depth_sigma_fraction`).
+    pub sigma_fraction: f64,
+    /// k (1/m), the part of σ growing with the square of the depth
+    /// (`camera.depth_sigma_quadratic_per_m`).
+    pub sigma_quadratic_per_m: f64,
+}
+
+impl DepthNoise {
+    /// The rendered-depth noise of a camera: its depth σ terms when `rgbd_depth_noise` is set
+    /// (the realistic condition), `None` otherwise (the standard condition: noise-free depth).
+    pub fn of(camera: &CameraConfig) -> Option<DepthNoise> {
+        camera.rgbd_depth_noise.then_some(DepthNoise {
+            sigma_fraction: camera.depth_sigma_fraction,
+            sigma_quadratic_per_m: camera.depth_sigma_quadratic_per_m,
+        })
+    }
+
+    /// σ of the depth reading at a true depth of `z_m` (m): `σ_f·z + k·z²`.
+    pub fn sigma_m(&self, z_m: f64) -> f64 {
+        (self.sigma_fraction + self.sigma_quadratic_per_m * z_m) * z_m
+    }
+
+    /// Adds the noise to `frame`'s depth image, in place.
+    ///
+    /// Every pixel of row `v` draws one standard normal from a ChaCha8 generator seeded with
+    /// `frame_seed` on stream `v` (whether or not it sees anything), so the result depends only
+    /// on the frame's seed and its noise-free depths, not on the order rows are processed in
+    /// (rows run in parallel). A pixel that sees nothing (0) stays 0; a noisy depth at or beyond
+    /// `max_depth_m` becomes 0 (not seen, as a surface there would be); one below
+    /// `min_depth_m` is raised to it (a seen pixel stays seen).
+    ///
+    /// # Complexity
+    /// O(width · height); rows in parallel.
+    pub fn apply(
+        &self,
+        frame: &mut RgbdFrame,
+        frame_seed: u64,
+        min_depth_m: f64,
+        max_depth_m: f64,
+    ) {
+        let w = (frame.width as usize).max(1);
+        (frame.depth_m.par_chunks_mut(w).enumerate()).for_each(|(v, row)| {
+            let mut rng = ChaCha8Rng::seed_from_u64(frame_seed);
+            rng.set_stream(v as u64);
+            for z in row {
+                let n = gaussian(&mut rng);
+                if *z <= 0.0 {
+                    continue;
+                }
+                let z0 = f64::from(*z);
+                let noisy =
+                    z0 * (1.0 + (self.sigma_fraction + self.sigma_quadratic_per_m * z0) * n);
+                *z = if noisy >= max_depth_m {
+                    0.0
+                } else {
+                    noisy.max(min_depth_m) as f32
+                };
+            }
+        });
     }
 }
 
