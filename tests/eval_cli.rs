@@ -209,7 +209,15 @@ fn every_experiment_on_realistic_worlds_in_the_realistic_condition_is_identical_
     let plan = dir.path().join("plan.scene.json");
     run_ok(
         opg()
-            .args(["world", "generate", "--style", "realistic", "--seed", "1", "-o"])
+            .args([
+                "world",
+                "generate",
+                "--style",
+                "realistic",
+                "--seed",
+                "1",
+                "-o",
+            ])
             .arg(&plan),
     );
     let house = dir.path().join("house.scene.json");
@@ -242,10 +250,23 @@ fn every_experiment_on_realistic_worlds_in_the_realistic_condition_is_identical_
     assert_eq!(v["condition"], "realistic");
     assert_eq!(
         v["ran"],
-        serde_json::json!(["mapping", "scene_graph", "path_graph", "E1", "E2", "E3", "E4", "E5", "E6"])
+        serde_json::json!([
+            "mapping",
+            "scene_graph",
+            "path_graph",
+            "E1",
+            "E2",
+            "E3",
+            "E4",
+            "E5",
+            "E6"
+        ])
     );
     // Both laws in E4, E5 and E6 (issue 18, item 3).
     for e in ["E4", "E5", "E6"] {
-        assert!(v[e]["bearing_only"].is_object(), "{e} has no bearing_only block");
+        assert!(
+            v[e]["bearing_only"].is_object(),
+            "{e} has no bearing_only block"
+        );
     }
 }

@@ -239,6 +239,24 @@ fn objects_hide_objects_from_the_detector() {
     let open = Occluders::from_scene(&without, &cfg.occlusion);
     assert_eq!(open.visible_fraction(eye, hidden), 1.0);
     assert_eq!(open.visible_fraction(eye, target), 1.0);
+    // The detector's early-stopping test gives the same answer as the fraction, at every
+    // threshold and from eyes all around the wardrobe.
+    for k in 0..=28 {
+        let min = f64::from(k) / 27.0;
+        for ex in 0..6 {
+            for ey in 0..6 {
+                let e = [0.5 + f64::from(ex), 2.5 + f64::from(ey), eye[2]];
+                for o in [hidden, target] {
+                    assert_eq!(
+                        occ.sees_at_least(e, o, min),
+                        occ.visible_fraction(e, o) >= min,
+                        "object {} from {e:?} at {min}",
+                        o.id
+                    );
+                }
+            }
+        }
+    }
     // The standard condition's 2D sight line does not see objects as occluders.
     let flat = Occluders::from_scene(&with, &OcclusionConfig::default());
     assert!(!flat.occlude_by_objects());

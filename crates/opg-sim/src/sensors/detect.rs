@@ -215,7 +215,7 @@ fn detect_object(
 /// to its centre, or with object occlusion enough of its probe points.
 fn in_sight(occluders: &Occluders, base: [f64; 2], eye: [f64; 3], o: &Object) -> bool {
     if occluders.occlude_by_objects() {
-        occluders.visible_fraction(eye, o) >= occluders.min_visible_fraction()
+        occluders.sees_at_least(eye, o, occluders.min_visible_fraction())
     } else {
         occluders.line_of_sight_to_object(base, [o.center[0], o.center[1]], o.id)
     }

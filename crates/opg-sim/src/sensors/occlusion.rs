@@ -272,6 +272,59 @@ impl Occluders {
         seen as f64 / all as f64
     }
 
+    /// Whether at least `min_fraction` of the object's probe points are in sight from `from`:
+    /// the same answer as `visible_fraction(from, object) >= min_fraction`, with the casts
+    /// stopped as soon as the answer is known (about half of them for an object in full view
+    /// or fully hidden at ½).
+    ///
+    /// # Complexity
+    /// At most 27 ray casts, O(log n) each.
+    pub fn sees_at_least(&self, from: [f64; 3], object: &Object, min_fraction: f64) -> bool {
+        let all = PROBE_FRACTIONS.len().pow(3);
+        // The fewest points in sight that make the fraction reach `min_fraction`, computed as
+        // `visible_fraction` computes it (`seen as f64 / all as f64`).
+        let Some(need) = (0..=all).find(|&k| k as f64 / all as f64 >= min_fraction) else {
+            return false;
+        };
+        if need == 0 {
+            return true;
+        }
+        let (s, c) = object.yaw_rad.sin_cos();
+        let axes = [
+            Vector3::new(c, s, 0.0),
+            Vector3::new(-s, c, 0.0),
+            Vector3::z(),
+        ];
+        let half = object.size.map(|x| x / 2.0);
+        let centre = Vector3::from(object.center);
+        let own = self.own(object.id);
+        let (mut seen, mut tried) = (0usize, 0usize);
+        for fx in PROBE_FRACTIONS {
+            for fy in PROBE_FRACTIONS {
+                for fz in PROBE_FRACTIONS {
+                    let p = centre
+                        + axes[0] * (fx * half[0])
+                        + axes[1] * (fy * half[1])
+                        + axes[2] * (fz * half[2]);
+                    tried += 1;
+                    let visible = if self.solids.is_some() {
+                        self.point_visible_except(from, p.into(), &own)
+                    } else {
+                        self.point_visible(from, p.into(), object.id)
+                    };
+                    seen += usize::from(visible);
+                    if seen >= need {
+                        return true;
+                    }
+                    if seen + (all - tried) < need {
+                        return false;
+                    }
+                }
+            }
+        }
+        false
+    }
+
     /// The object and its support ancestors.
     pub(crate) fn own(&self, object_id: u32) -> Vec<u32> {
         let mut own = vec![object_id];

@@ -96,10 +96,15 @@ pub fn structure_points(
     // so a wall whose centre line is farther than that (plus half the thickness) from the camera
     // cannot be hit. The rays' norm is largest at the grid's corners. The narrow phase below is
     // unchanged, so the points are exactly those of testing every wall.
-    let max_norm = [(0, 0), (cfg.columns - 1, 0), (0, cfg.rows - 1), (cfg.columns - 1, cfg.rows - 1)]
-        .into_iter()
-        .map(|(c, r)| ray_of(c, r).norm())
-        .fold(0.0, f64::max);
+    let max_norm = [
+        (0, 0),
+        (cfg.columns - 1, 0),
+        (0, cfg.rows - 1),
+        (cfg.columns - 1, cfg.rows - 1),
+    ]
+    .into_iter()
+    .map(|(c, r)| ray_of(c, r).norm())
+    .fold(0.0, f64::max);
     let reach = cfg.max_depth_m * max_norm * (1.0 + 1e-9) + 1e-9;
     let walls: Vec<&Wall> = scene
         .walls
