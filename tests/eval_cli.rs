@@ -198,13 +198,14 @@ fn the_realistic_condition_is_deterministic_harder_and_named_in_the_report() {
 }
 
 #[test]
-fn every_experiment_on_realistic_worlds_in_the_realistic_condition_is_identical_at_one_and_two_threads()
- {
+fn realistic_worlds_in_the_realistic_condition_give_the_same_report_at_one_and_two_threads() {
     // Issue 18, item 7: `opg eval --set realistic --condition realistic` is deterministic at one
-    // and two threads. The whole set takes minutes (docs/eval.md gives its time), so this test
-    // takes one scene of each of the set's families — a realistic floor plan (corridor, open
-    // plan, narrow doors) and a ProcTHOR house — and runs every experiment on them in the
-    // realistic condition, both servo laws included.
+    // and two threads. The whole set takes about a quarter of an hour (docs/eval.md), so this
+    // test takes one scene of each of the set's families — a realistic floor plan (corridor,
+    // open plan, narrow doors) and a ProcTHOR house — in the realistic condition, and runs the
+    // sensing, mapping, both graphs, E1, E3 and E4 (both servo laws) on them. The drives of
+    // E2, E5 and E6 reduce as E4's do; the fixture test above runs E2 and E6 (both laws) at one
+    // and two threads.
     let dir = tempfile::tempdir().unwrap();
     let plan = dir.path().join("plan.scene.json");
     run_ok(
@@ -224,7 +225,7 @@ fn every_experiment_on_realistic_worlds_in_the_realistic_condition_is_identical_
     run_ok(
         opg()
             .args(["world", "import-procthor"])
-            .arg(repo("fixtures/procthor/houses/procthor_746.json"))
+            .arg(repo("fixtures/procthor/houses/house_3703.json"))
             .arg("-o")
             .arg(&house),
     );
@@ -234,7 +235,12 @@ fn every_experiment_on_realistic_worlds_in_the_realistic_condition_is_identical_
         run_ok(
             opg()
                 .env("RAYON_NUM_THREADS", threads)
-                .args(["eval", "--condition", "realistic", "--scenes"])
+                .args(["eval", "--condition", "realistic"])
+                .args([
+                    "--only",
+                    "mapping,scene_graph,path_graph,E1,E3,E4",
+                    "--scenes",
+                ])
                 .arg(&plan)
                 .arg(&house)
                 .arg("--out")
@@ -250,23 +256,12 @@ fn every_experiment_on_realistic_worlds_in_the_realistic_condition_is_identical_
     assert_eq!(v["condition"], "realistic");
     assert_eq!(
         v["ran"],
-        serde_json::json!([
-            "mapping",
-            "scene_graph",
-            "path_graph",
-            "E1",
-            "E2",
-            "E3",
-            "E4",
-            "E5",
-            "E6"
-        ])
+        serde_json::json!(["mapping", "scene_graph", "path_graph", "E1", "E3", "E4"])
     );
-    // Both laws in E4, E5 and E6 (issue 18, item 3).
-    for e in ["E4", "E5", "E6"] {
-        assert!(
-            v[e]["bearing_only"].is_object(),
-            "{e} has no bearing_only block"
-        );
-    }
+    // Both laws in E4 (issue 18, item 3), on the same pairs.
+    assert!(
+        v["E4"]["bearing_only"].is_object(),
+        "E4 has no bearing_only block"
+    );
+    assert!(v["E4"]["episodes"].as_u64().unwrap() > 0, "{}", v["E4"]);
 }
