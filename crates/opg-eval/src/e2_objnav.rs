@@ -300,6 +300,9 @@ pub struct ObjectNavScore {
     /// Every failed episode at the first stage that failed ([`failure_stage`]): stage →
     /// episodes; the counts sum to the failures.
     pub failure_stages: BTreeMap<String, usize>,
+    /// Why a `null` figure is `null` (`spl`, `success`, `nsr`, ...).
+    #[serde(skip_serializing_if = "crate::figure::NullReasons::is_empty")]
+    pub null_reasons: crate::figure::NullReasons,
 }
 
 /// The stages of an episode, in order (issue 18, item 3): the query matched nothing, it
@@ -927,6 +930,24 @@ pub fn score(episodes: &[Episode]) -> ObjectNavScore {
             m
         }),
         failure_stages: stage_counts(episodes.iter()),
+        null_reasons: {
+            let mut r = crate::figure::NullReasons::new();
+            if n == 0 {
+                for k in ["spl", "success", "spl_at_node", "success_at_node"] {
+                    r.insert(
+                        k.to_owned(),
+                        "no episode: no target with a unique phrase was drawn in this scene".into(),
+                    );
+                }
+            }
+            if transitions == 0 {
+                r.insert(
+                    "nsr".to_owned(),
+                    "no transition: no episode drove a graph edge".into(),
+                );
+            }
+            r
+        },
     }
 }
 
@@ -1198,6 +1219,14 @@ mod tests {
         assert_eq!(s.success, 0.25);
         assert_eq!((s.arrived_far, s.not_arrived, s.not_started), (1, 1, 1));
         assert_eq!(s.nsr, 0.75);
+        assert!(s.null_reasons.is_empty(), "{:?}", s.null_reasons);
+        // No episode: the figures are null with their reasons, not 0 (issue 18, item 4).
+        let none = score(&[]);
+        assert!(none.spl.is_nan() && none.nsr.is_nan());
+        assert!(none.null_reasons["spl"].contains("no episode"));
+        assert!(none.null_reasons["nsr"].contains("no transition"));
+        let json = serde_json::to_value(&none).unwrap();
+        assert!(json["spl"].is_null() && json["null_reasons"]["success"].is_string());
         // Each failure at its first failing stage; the stages sum to the failures.
         let stage = |k: &str| s.failure_stages[k];
         assert_eq!(

@@ -335,7 +335,7 @@ pub fn markdown(r: &EvalReport) -> String {
     if let Some(e6) = &r.e6 {
         let _ = writeln!(
             s,
-            "\n## Ablations (E6) — the paper's ablation table\n\nE2's episodes with one part removed; NSR over their node transitions. A *query switch* keeps the graph and makes the retrieval ignore a level; a *graph* ablation removes the part from the object scene graph and queries what is left. Paper's figures (its bearing-only law) in brackets.\n"
+            "\n## Ablations (E6) — the paper's ablation table\n\nE2's episodes with one part removed; NSR over their node transitions. A *query switch* keeps the graph and makes the retrieval ignore a level; a *graph* ablation removes the part from the object scene graph and queries what is left. The paper's figures (its bearing-only law) in brackets beside that law's rows.\n"
         );
         let paper = |v: crate::e2_objnav::Variant| {
             use crate::e2_objnav::Variant as V;
@@ -357,10 +357,17 @@ pub fn markdown(r: &EvalReport) -> String {
                 "**{name}**\n\n| variant | what is removed | NSR | SPL | success | wrong object |\n|---|---|---|---|---|---|"
             );
             for (v, a) in t.rows() {
-                let (pn, ps) = paper(v);
+                // The paper's figures are its bearing-only law's: beside that law's rows only.
+                let (pn, ps) = match law {
+                    opg_servo::ServoMode::BearingOnly => {
+                        let (n, p) = paper(v);
+                        (format!(" ({n})"), format!(" ({p})"))
+                    }
+                    opg_servo::ServoMode::RangeAided => (String::new(), String::new()),
+                };
                 let _ = writeln!(
                     s,
-                    "| `{}` | {} | {} ({pn}) | {} ({ps}) | {} | {} |",
+                    "| `{}` | {} | {}{pn} | {}{ps} | {} | {} |",
                     v.key(),
                     crate::e6_ablation::variant_note(v),
                     fo(a.nsr),
