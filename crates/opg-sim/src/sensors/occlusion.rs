@@ -241,35 +241,22 @@ impl Occluders {
     /// # Complexity
     /// 27 ray casts, O(log n) each.
     pub fn visible_fraction(&self, from: [f64; 3], object: &Object) -> f64 {
-        let (s, c) = object.yaw_rad.sin_cos();
-        let axes = [
-            Vector3::new(c, s, 0.0),
-            Vector3::new(-s, c, 0.0),
-            Vector3::z(),
-        ];
-        let half = object.size.map(|x| x / 2.0);
-        let centre = Vector3::from(object.center);
+        let points = probe_points(object);
         let own = self.own(object.id);
-        let mut seen = 0usize;
-        let mut all = 0usize;
-        for fx in PROBE_FRACTIONS {
-            for fy in PROBE_FRACTIONS {
-                for fz in PROBE_FRACTIONS {
-                    let p = centre
-                        + axes[0] * (fx * half[0])
-                        + axes[1] * (fy * half[1])
-                        + axes[2] * (fz * half[2]);
-                    all += 1;
-                    let visible = if self.solids.is_some() {
-                        self.point_visible_except(from, p.into(), &own)
-                    } else {
-                        self.point_visible(from, p.into(), object.id)
-                    };
-                    seen += usize::from(visible);
-                }
-            }
+        let seen = points
+            .iter()
+            .filter(|p| self.probe_visible(from, **p, object.id, &own))
+            .count();
+        seen as f64 / points.len() as f64
+    }
+
+    /// Whether one probe point of `object` is in sight (`own`: its own and ancestors' boxes).
+    fn probe_visible(&self, from: [f64; 3], p: [f64; 3], object_id: u32, own: &[u32]) -> bool {
+        if self.solids.is_some() {
+            self.point_visible_except(from, p, own)
+        } else {
+            self.point_visible(from, p, object_id)
         }
-        seen as f64 / all as f64
     }
 
     /// Whether at least `min_fraction` of the object's probe points are in sight from `from`:
@@ -280,49 +267,25 @@ impl Occluders {
     /// # Complexity
     /// At most 27 ray casts, O(log n) each.
     pub fn sees_at_least(&self, from: [f64; 3], object: &Object, min_fraction: f64) -> bool {
-        let all = PROBE_FRACTIONS.len().pow(3);
+        let points = probe_points(object);
+        let all = points.len();
         // The fewest points in sight that make the fraction reach `min_fraction`, computed as
         // `visible_fraction` computes it (`seen as f64 / all as f64`).
         let Some(need) = (0..=all).find(|&k| k as f64 / all as f64 >= min_fraction) else {
             return false;
         };
-        if need == 0 {
-            return true;
-        }
-        let (s, c) = object.yaw_rad.sin_cos();
-        let axes = [
-            Vector3::new(c, s, 0.0),
-            Vector3::new(-s, c, 0.0),
-            Vector3::z(),
-        ];
-        let half = object.size.map(|x| x / 2.0);
-        let centre = Vector3::from(object.center);
         let own = self.own(object.id);
-        let (mut seen, mut tried) = (0usize, 0usize);
-        for fx in PROBE_FRACTIONS {
-            for fy in PROBE_FRACTIONS {
-                for fz in PROBE_FRACTIONS {
-                    let p = centre
-                        + axes[0] * (fx * half[0])
-                        + axes[1] * (fy * half[1])
-                        + axes[2] * (fz * half[2]);
-                    tried += 1;
-                    let visible = if self.solids.is_some() {
-                        self.point_visible_except(from, p.into(), &own)
-                    } else {
-                        self.point_visible(from, p.into(), object.id)
-                    };
-                    seen += usize::from(visible);
-                    if seen >= need {
-                        return true;
-                    }
-                    if seen + (all - tried) < need {
-                        return false;
-                    }
-                }
+        let mut seen = 0usize;
+        for (tried, p) in points.iter().enumerate() {
+            if seen >= need {
+                return true;
             }
+            if seen + (all - tried) < need {
+                return false;
+            }
+            seen += usize::from(self.probe_visible(from, *p, object.id, &own));
         }
-        false
+        seen >= need
     }
 
     /// The object and its support ancestors.
@@ -412,4 +375,30 @@ fn solids(scene: &Scene) -> Solids {
     let aabbs: Vec<Aabb> = solids.iter().map(|s| s.cuboid.aabb(&s.pose)).collect();
     let bvh = Bvh::from_leaves(BvhBuildStrategy::Binned, &aabbs);
     Solids { solids, bvh }
+}
+
+/// An object's 27 probe points (world frame, m): the 3 × 3 × 3 grid at 0 and ±0.8 of its half
+/// extents along its box axes, in a fixed order.
+fn probe_points(object: &Object) -> Vec<[f64; 3]> {
+    let (s, c) = object.yaw_rad.sin_cos();
+    let axes = [
+        Vector3::new(c, s, 0.0),
+        Vector3::new(-s, c, 0.0),
+        Vector3::z(),
+    ];
+    let half = object.size.map(|x| x / 2.0);
+    let centre = Vector3::from(object.center);
+    let mut out = Vec::with_capacity(27);
+    for fx in PROBE_FRACTIONS {
+        for fy in PROBE_FRACTIONS {
+            for fz in PROBE_FRACTIONS {
+                let p = centre
+                    + axes[0] * (fx * half[0])
+                    + axes[1] * (fy * half[1])
+                    + axes[2] * (fz * half[2]);
+                out.push(p.into());
+            }
+        }
+    }
+    out
 }

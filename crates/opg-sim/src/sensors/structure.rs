@@ -8,6 +8,7 @@
 use super::{SensorError, check_positive, check_range, check_sigma, gaussian};
 use crate::world::{Scene, Wall};
 use nalgebra::{Isometry3, Vector3};
+use opg_core::geometry::point_segment_distance;
 use opg_core::recording::CameraIntrinsics;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -110,7 +111,8 @@ pub fn structure_points(
         .walls
         .iter()
         .filter(|w| {
-            segment_distance([origin.x, origin.y], w.start, w.end) <= reach + w.thickness_m / 2.0
+            point_segment_distance([origin.x, origin.y], w.start, w.end)
+                <= reach + w.thickness_m / 2.0
         })
         .collect();
     let mut out = Vec::new();
@@ -198,16 +200,4 @@ fn ray_wall(w: &Wall, z0: f64, z1: f64, origin: Vector3<f64>, dir: Vector3<f64>)
         t_out = t_out.min(a.max(b));
     }
     (t_in <= t_out && t_in > 0.0).then_some(t_in)
-}
-
-/// Distance (m) from `p` to the segment `a`–`b` on the floor plan.
-fn segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
-    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
-    let len2 = dx * dx + dy * dy;
-    let t = if len2 > 0.0 {
-        (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    (p[0] - a[0] - t * dx).hypot(p[1] - a[1] - t * dy)
 }
