@@ -602,9 +602,9 @@ type Instance = (Vec<f32>, f64, Option<Vec<f64>>);
 /// The dot product of `a` and `b` (over the shorter length).
 ///
 /// Four partial sums over interleaved elements, added at the end: the products do not wait on
-/// one running sum, which makes the CLIP-like views' Gram–Schmidt (about a hundred of these
-/// per view, the simulator's hottest loop in the realistic condition) about three times
-/// faster. The order is fixed, so the result does not depend on the thread count.
+/// one running sum in the CLIP-like views' Gram–Schmidt (about a hundred of these per view,
+/// the simulator's hottest loop in the realistic condition). The order is fixed, so the result
+/// does not depend on the thread count.
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);

@@ -379,7 +379,7 @@ fn solids(scene: &Scene) -> Solids {
 
 /// An object's 27 probe points (world frame, m): the 3 × 3 × 3 grid at 0 and ±0.8 of its half
 /// extents along its box axes, in a fixed order.
-fn probe_points(object: &Object) -> Vec<[f64; 3]> {
+fn probe_points(object: &Object) -> [[f64; 3]; 27] {
     let (s, c) = object.yaw_rad.sin_cos();
     let axes = [
         Vector3::new(c, s, 0.0),
@@ -388,7 +388,8 @@ fn probe_points(object: &Object) -> Vec<[f64; 3]> {
     ];
     let half = object.size.map(|x| x / 2.0);
     let centre = Vector3::from(object.center);
-    let mut out = Vec::with_capacity(27);
+    let mut out = [[0.0; 3]; 27];
+    let mut i = 0;
     for fx in PROBE_FRACTIONS {
         for fy in PROBE_FRACTIONS {
             for fz in PROBE_FRACTIONS {
@@ -396,7 +397,8 @@ fn probe_points(object: &Object) -> Vec<[f64; 3]> {
                     + axes[0] * (fx * half[0])
                     + axes[1] * (fy * half[1])
                     + axes[2] * (fz * half[2]);
-                out.push(p.into());
+                out[i] = p.into();
+                i += 1;
             }
         }
     }
