@@ -12,8 +12,7 @@ use std::path::Path;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let priors =
-        opg_eval::scene_graph_score::derive_room_priors(&root.join("fixtures/procthor/houses"))?;
+    let priors = opg_eval::scene_graph_score::derive_room_priors()?;
     let out = root.join("crates/opg-core/data/room-priors.json");
     opg_core::atomic::write_atomic(&out, priors.to_json().as_bytes())?;
     println!(

@@ -495,15 +495,15 @@ pub fn score_scene_graph(
     }
 }
 
-/// The ProcTHOR houses the room priors are derived from: all bundled ones except the
-/// evaluation scene `procthor_746`.
-pub const PRIOR_PROCTHOR_HOUSES: &[&str] =
-    &["house_3703", "procthor_143", "procthor_train_1", "train_4"];
-/// The generated apartments the room priors are derived from: seeds 1–100 (the evaluation
+/// The generated apartments the room priors are counted over: seeds 1–100 (the evaluation
 /// uses 101–105).
 pub const PRIOR_GENERATED_SEEDS: std::ops::RangeInclusive<u64> = 1..=100;
+/// The realistic floor plans the room priors are counted over: seeds 1001–1100 (the
+/// evaluation uses 1–8).
+pub const PRIOR_REALISTIC_SEEDS: std::ops::RangeInclusive<u64> = 1001..=1100;
 
-/// Counts object categories per room type over `scenes`.
+/// Counts object categories per room type over `scenes`; the phrases a labeler may answer
+/// are [`opg_core::scene_graph::labels::ROOM_PHRASES`] and the types counted.
 pub fn count_room_priors(scenes: &[Scene], source: &str) -> RoomPriors {
     let mut rooms: BTreeMap<String, u64> = BTreeMap::new();
     let mut counts: BTreeMap<String, BTreeMap<String, u64>> = BTreeMap::new();
@@ -526,20 +526,30 @@ pub fn count_room_priors(scenes: &[Scene], source: &str) -> RoomPriors {
             }
         }
     }
+    let mut phrases: Vec<String> = opg_core::scene_graph::labels::ROOM_PHRASES
+        .iter()
+        .map(|p| (*p).to_string())
+        .chain(rooms.keys().cloned())
+        .collect();
+    phrases.sort();
+    phrases.dedup();
     RoomPriors {
         format: opg_core::scene_graph::labels::ROOM_PRIORS_FORMAT.into(),
-        version: 1,
+        version: 2,
         source: source.into(),
+        phrases,
         rooms,
         counts,
     }
 }
 
-/// Derives the bundled room priors (`crates/opg-core/data/room-priors.json`): the generated apartments of
-/// [`PRIOR_GENERATED_SEEDS`] and the ProcTHOR houses of [`PRIOR_PROCTHOR_HOUSES`] (read from
-/// `houses_dir`), none of them an evaluation scene.
-pub fn derive_room_priors(houses_dir: &std::path::Path) -> Result<RoomPriors, String> {
+/// The training worlds of the bundled room priors: the generated apartments of
+/// [`PRIOR_GENERATED_SEEDS`] and the realistic floor plans of [`PRIOR_REALISTIC_SEEDS`], none
+/// of them an evaluation scene. No ProcTHOR house: all five are evaluation scenes (the
+/// realistic set), so they test the priors on homes they were not counted from.
+pub fn room_prior_training_scenes() -> Result<Vec<Scene>, String> {
     use opg_sim::world::generate::{GenerateConfig, generate_apartment};
+    use opg_sim::world::realistic::{RealisticConfig, generate_realistic};
     let mut scenes = Vec::new();
     for seed in PRIOR_GENERATED_SEEDS {
         scenes.push(
@@ -547,21 +557,27 @@ pub fn derive_room_priors(houses_dir: &std::path::Path) -> Result<RoomPriors, St
                 .map_err(|e| format!("generated seed {seed}: {e}"))?,
         );
     }
-    let assets = opg_sim::world::procthor::bundled_assets().map_err(|e| e.to_string())?;
-    for name in PRIOR_PROCTHOR_HOUSES {
-        let path = houses_dir.join(format!("{name}.json"));
-        let bytes = std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-        let (scene, _) = opg_sim::world::procthor::import_procthor(&bytes, assets, name)
-            .map_err(|e| format!("{}: {e}", path.display()))?;
-        scenes.push(scene);
+    for seed in PRIOR_REALISTIC_SEEDS {
+        scenes.push(
+            generate_realistic(seed, &RealisticConfig::default())
+                .map_err(|e| format!("realistic seed {seed}: {e}"))?,
+        );
     }
+    Ok(scenes)
+}
+
+/// Derives the bundled room priors (`crates/opg-core/data/room-priors.json`) from
+/// [`room_prior_training_scenes`].
+pub fn derive_room_priors() -> Result<RoomPriors, String> {
+    let scenes = room_prior_training_scenes()?;
     Ok(count_room_priors(
         &scenes,
         &format!(
-            "object categories per room type, counted over opg_sim::world::generate apartments seeds {}-{} (default config) and the ProcTHOR houses {} (fixtures/procthor/houses); derived by `cargo run --example derive_room_priors -p opg-eval`",
+            "object categories per room type, counted over opg_sim::world::generate apartments seeds {}-{} (default config) and opg_sim::world::realistic floor plans seeds {}-{} (default config); no evaluation scene; derived by `cargo run --example derive_room_priors -p opg-eval`",
             PRIOR_GENERATED_SEEDS.start(),
             PRIOR_GENERATED_SEEDS.end(),
-            PRIOR_PROCTHOR_HOUSES.join(", ")
+            PRIOR_REALISTIC_SEEDS.start(),
+            PRIOR_REALISTIC_SEEDS.end(),
         ),
     ))
 }

@@ -11,16 +11,18 @@ fn root() -> &'static Path {
 
 #[test]
 fn committed_room_priors_are_up_to_date() {
-    let derived =
-        opg_eval::scene_graph_score::derive_room_priors(&root().join("fixtures/procthor/houses"))
-            .unwrap();
+    let derived = opg_eval::scene_graph_score::derive_room_priors().unwrap();
     assert!(
         derived.to_json() == BUNDLED_ROOM_PRIORS,
         "crates/opg-core/data/room-priors.json is stale: run `cargo run --example derive_room_priors -p opg-eval`"
     );
     // No evaluation scene went into it.
-    assert!(!derived.source.contains("procthor_746"));
-    assert!(!derived.source.contains("101"));
+    assert!(!derived.source.contains("procthor"), "{}", derived.source);
+    assert!(!derived.source.contains("101-"), "{}", derived.source);
+    assert!(
+        opg_eval::scene_graph_score::PRIOR_REALISTIC_SEEDS.start() > &8,
+        "the realistic evaluation seeds 1-8 are held apart"
+    );
 }
 
 /// The fixture apartment and one generated apartment through `opg eval --only scene_graph`'s

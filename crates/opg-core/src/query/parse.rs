@@ -84,8 +84,9 @@ pub trait QueryParser: Send + Sync {
     fn parse(&self, query: &str) -> Result<ParsedQuery, HookError>;
 }
 
-/// Room types the default grammar knows (a phrase ending in one of them, or in "room", names a
-/// room): the bundled room labeler's types plus the room phrases of the MiniLM table.
+/// Room types the default grammar knows besides the room labeler's open list
+/// ([`crate::scene_graph::labels::ROOM_PHRASES`], all known too): a phrase ending in one of
+/// them, or in "room", names a room.
 pub const ROOM_WORDS: &[&str] = &[
     "attic",
     "balcony",
@@ -115,9 +116,16 @@ pub const ROOM_WORDS: &[&str] = &[
     "pantry",
     "playroom",
     "restroom",
+    "staircase",
+    "stairwell",
     "study",
+    "toilet",
     "washroom",
 ];
+
+/// Room words that also name an object ("the brush next to the toilet"): a room only after
+/// "in", "inside", "within" or "into" ("the towel in the toilet").
+pub const OBJECT_ROOM_WORDS: &[&str] = &["toilet"];
 
 /// Prepositions and the relation each stands for, as token sequences. Proximity words without a
 /// scene-graph label of their own ("near", "behind", "in front of", "at") map to
@@ -299,15 +307,21 @@ pub struct EnglishParser {
 
 impl Default for EnglishParser {
     fn default() -> Self {
-        Self {
-            room_words: ROOM_WORDS.iter().map(|s| (*s).to_string()).collect(),
-        }
+        let mut room_words: Vec<String> = ROOM_WORDS
+            .iter()
+            .chain(crate::scene_graph::labels::ROOM_PHRASES)
+            .map(|s| (*s).to_string())
+            .collect();
+        room_words.sort();
+        room_words.dedup();
+        Self { room_words }
     }
 }
 
 impl EnglishParser {
-    /// The grammar with [`ROOM_WORDS`] and `extra` room types (e.g. a graph's room labels),
-    /// lower-cased.
+    /// The grammar with [`ROOM_WORDS`], the room labeler's phrases and `extra` room types
+    /// (e.g. a graph's room labels), lower-cased; the label of a room without evidence
+    /// ([`crate::scene_graph::labels::UNKNOWN_ROOM`]) is not a room word.
     pub fn with_room_words<I, S>(extra: I) -> EnglishParser
     where
         I: IntoIterator<Item = S>,
@@ -316,21 +330,27 @@ impl EnglishParser {
         let mut p = EnglishParser::default();
         for w in extra {
             let w = normalise_words(w.as_ref()).join(" ");
-            if !w.is_empty() && !p.room_words.contains(&w) {
+            if !w.is_empty()
+                && w != crate::scene_graph::labels::UNKNOWN_ROOM
+                && !p.room_words.contains(&w)
+            {
                 p.room_words.push(w);
             }
         }
         p
     }
 
-    /// Whether a phrase names a room: it ends in a room word, or its last word is "room".
-    fn is_room(&self, words: &[&str]) -> bool {
+    /// Whether a phrase after a preposition meaning `label` names a room: it ends in a room
+    /// word, or its last word is "room"; a word of [`OBJECT_ROOM_WORDS`] only after an "in".
+    fn is_room(&self, words: &[&str], label: RelationLabel) -> bool {
         if words.len() >= 2 && words.last() == Some(&"room") {
             return true;
         }
         self.room_words.iter().any(|r| {
             let r: Vec<&str> = r.split(' ').collect();
-            words.len() >= r.len() && words[words.len() - r.len()..] == r[..]
+            words.len() >= r.len()
+                && words[words.len() - r.len()..] == r[..]
+                && (label == RelationLabel::Inside || !OBJECT_ROOM_WORDS.contains(&r.join(" ").as_str()))
         })
     }
 }
@@ -496,7 +516,8 @@ fn content<'a>(words: &[&'a str]) -> Vec<&'a str> {
     while w.last().is_some_and(|x| FILLERS.contains(x)) {
         w.pop();
     }
-    while w.first().is_some_and(|x| FILLERS.contains(x)) {
+    // A leading filler goes, except where it names a room with the next word ("sitting room").
+    while w.first().is_some_and(|x| FILLERS.contains(x)) && w.get(1) != Some(&"room") {
         w.remove(0);
     }
     w
@@ -560,7 +581,7 @@ impl EnglishParser {
             if first_clause.is_none() {
                 first_clause = Some(format!("{preposition} the {}", words.join(" ")));
             }
-            if self.is_room(&words) {
+            if self.is_room(&words, label) {
                 if room.is_none() {
                     room = Some(words.join(" "));
                 } else {
@@ -627,6 +648,22 @@ mod tests {
             room: room.map(Into::into),
             ignored: Vec::new(),
         }
+    }
+
+    #[test]
+    fn every_room_phrase_of_the_labeler_is_a_room_word() {
+        let p = EnglishParser::default();
+        for room in crate::scene_graph::labels::ROOM_PHRASES {
+            let q = p.parse_english(&format!("the cup in the {room}")).unwrap();
+            assert_eq!(q.room.as_deref(), Some(*room), "{room}");
+            assert_eq!(q.target, "cup", "{room}");
+        }
+        // A graph's `unknown` room is no room word.
+        let p = EnglishParser::with_room_words(["unknown", "wine cellar"]);
+        let q = p.parse_english("the cup in the unknown").unwrap();
+        assert_eq!(q.room, None);
+        let q = p.parse_english("the bottle in the wine cellar").unwrap();
+        assert_eq!(q.room.as_deref(), Some("wine cellar"));
     }
 
     #[test]
@@ -754,6 +791,18 @@ mod tests {
             (
                 "the bed in the master bedroom",
                 q("bed", None, Some("master bedroom")),
+            ),
+            (
+                "the towel in the toilet",
+                q("towel", None, Some("toilet")),
+            ),
+            (
+                "the brush next to the toilet",
+                q("brush", Some((NextTo, "next to", "toilet")), None),
+            ),
+            (
+                "the box on the staircase",
+                q("box", None, Some("staircase")),
             ),
             (
                 "a towel in the bathroom",
