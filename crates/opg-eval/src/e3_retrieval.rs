@@ -15,6 +15,14 @@
 //!   `opg localize` does). R@k = queries whose truth is among the first k. An observation with no
 //!   detection at all counts as a miss at every k. The same observations ranked by descriptor
 //!   alone (the paper's `v* = argmax cos`) are reported beside, as `descriptor_only`.
+//! - **structure channel** (`opg_retrieve::structure`): with each observation the robot makes a
+//!   panoramic scan of the walls from the same pose ([`opg_sim::sensors::structure_scan`],
+//!   [`SCAN_RAYS`] rays, the condition's structure depth noise, its own seed), and the headline
+//!   figures use the joint objects + walls descriptor, every node indexed by the walls around
+//!   it on the map's occupancy grid. The same observations without the scan (objects alone,
+//!   what E3 reported before the channel) are reported beside as `without_structure` and
+//!   `descriptor_only_without_structure`, and `by_truth_objects` splits R@1/R@5 by how many
+//!   objects the truth node's snapshot holds (`0`, `1-3`, `4+`), pooled over scenes.
 //! - **heading error**: `|wrap(ψ̂ − ψ)|` of the best shift's heading ψ̂ against the query's
 //!   map-frame heading ψ, over the queries whose first node is the truth.
 //!
@@ -32,11 +40,11 @@ use crate::graphs::name_seed;
 use opg_core::geometry::{Pose2, wrap_angle};
 use opg_core::graph::ObjectPathGraph;
 use opg_core::route::nearest_node;
-use opg_retrieve::GraphLocalizer;
+use opg_retrieve::{GraphLocalizer, StructureRay, StructureScan};
 use opg_sim::frames::FrameAlignment;
 use opg_sim::record::SensedWorld;
 use opg_sim::robot::sense;
-use opg_sim::sensors::DetectionConfig;
+use opg_sim::sensors::{DetectionConfig, StructureConfig, structure_scan};
 use opg_sim::trajectory::FreeGrid;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -45,6 +53,8 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 use std::f64::consts::PI;
 
+/// Rays of the query's panoramic structure scan (1°: a 2D scanner's resolution).
+pub const SCAN_RAYS: usize = 360;
 /// Queries per scene in the standard condition.
 pub const QUERIES_PER_SCENE: usize = 200;
 /// Queries per scene at each sweep point.
@@ -94,6 +104,12 @@ pub struct RetrievalScore {
     pub nodes_indexed: usize,
     /// The same queries ranked by descriptor alone (no verification).
     pub descriptor_only: Recalls,
+    /// The same queries without the structure channel (objects alone, verified).
+    pub without_structure: Recalls,
+    /// The same queries by the object descriptor alone (no structure, no verification).
+    pub descriptor_only_without_structure: Recalls,
+    /// Nodes retrievable without the structure channel (those with objects in sight).
+    pub nodes_indexed_without_structure: usize,
     /// Why each `null` figure is `null` (figure → reason).
     #[serde(skip_serializing_if = "NullReasons::is_empty")]
     pub null_reasons: NullReasons,
@@ -116,6 +132,24 @@ pub struct SweepPoint {
     pub queries: usize,
     /// The same queries ranked by descriptor alone.
     pub descriptor_only: Recalls,
+    /// The same queries without the structure channel (objects alone, verified).
+    pub without_structure: Recalls,
+}
+
+/// R@1 and R@5 of the queries whose truth node's snapshot holds a given number of objects,
+/// pooled over scenes, with and without the structure channel.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ObjectCountRecalls {
+    /// Queries in the bucket.
+    pub queries: usize,
+    /// Recall@1 with the structure channel (verified).
+    pub r1: Option<f64>,
+    /// Recall@5 with the structure channel.
+    pub r5: Option<f64>,
+    /// Recall@1 without it.
+    pub r1_without_structure: Option<f64>,
+    /// Recall@5 without it.
+    pub r5_without_structure: Option<f64>,
 }
 
 /// E3 (`report.json` key `E3`): means over the scenes with queries, per scene, and the sweep.
@@ -133,13 +167,40 @@ pub struct RetrievalReport {
     pub heading_error_deg_median: Option<f64>,
     /// The same queries ranked by descriptor alone, mean over scenes.
     pub descriptor_only: Recalls,
+    /// The same queries without the structure channel (objects alone, verified), mean over
+    /// scenes.
+    pub without_structure: Recalls,
+    /// The same queries by the object descriptor alone, mean over scenes.
+    pub descriptor_only_without_structure: Recalls,
+    /// R@1/R@5 by the truth node's object count (`0`, `1-3`, `4+`), pooled over scenes.
+    pub by_truth_objects: BTreeMap<String, ObjectCountRecalls>,
     /// How many scenes each mean covers (`r1`, `r3`, `r5`, `descriptor_only.r1`, …).
     pub covers: BTreeMap<String, Covered>,
     /// Per scene.
     pub per_scene: BTreeMap<String, RetrievalScore>,
     /// Bearing-noise and miss-rate sweep.
     pub sweep: Vec<SweepPoint>,
+    /// The structure channel's weight `w` swept on the sweep's queries at the report's
+    /// condition (verified R@1/R@5, pooled over scenes): the measurement behind
+    /// `opg_retrieve::StructureConfig::weight`'s default.
+    pub structure_weight_sweep: Vec<WeightPoint>,
 }
+
+/// One point of the structure-weight sweep.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct WeightPoint {
+    /// The structure channel's share `w` of the joint score.
+    pub weight: f64,
+    /// Recall@1 (verified), pooled.
+    pub r1: Option<f64>,
+    /// Recall@5 (verified), pooled.
+    pub r5: Option<f64>,
+    /// Queries.
+    pub queries: usize,
+}
+
+/// Structure weights of [`WeightPoint`]s.
+pub const SWEEP_STRUCTURE_WEIGHTS: &[f64] = &[0.25, 0.5, 0.75];
 
 /// One query's outcome.
 #[derive(Clone, Copy, Debug)]
@@ -148,6 +209,12 @@ struct Outcome {
     rank: Option<usize>,
     /// The same by descriptor alone.
     rank_descriptor: Option<usize>,
+    /// The same without the structure channel.
+    rank_without: Option<usize>,
+    /// The same by the object descriptor alone.
+    rank_descriptor_without: Option<usize>,
+    /// Objects in the truth node's snapshot.
+    truth_objects: usize,
     /// Heading error of the first result when it is the truth (rad).
     heading_error_rad: Option<f64>,
     detections: usize,
@@ -238,12 +305,23 @@ fn draw_queries(
     Ok((out, None))
 }
 
+/// The four localisers a query is ranked by: with the structure channel and without, each
+/// verified and by descriptor alone.
+struct Localizers {
+    joint: GraphLocalizer,
+    joint_descriptor: GraphLocalizer,
+    objects: GraphLocalizer,
+    objects_descriptor: GraphLocalizer,
+}
+
 /// Runs `queries` with detection settings `det`: sensing and retrieval in parallel, each query
-/// seeded by its index (the outcome does not depend on the thread count).
+/// seeded by its index (the outcome does not depend on the thread count). The structure scan
+/// has its own stream, so the detections are those E3 drew before the structure channel.
 fn run_queries(
     world: &SensedWorld<'_>,
-    localizer: &GraphLocalizer,
-    descriptor_only: &GraphLocalizer,
+    graph: &ObjectPathGraph,
+    localizers: &Localizers,
+    structure: &StructureConfig,
     queries: &[Query],
     det: &DetectionConfig,
     seed: u64,
@@ -252,38 +330,74 @@ fn run_queries(
         .par_iter()
         .enumerate()
         .map(|(i, q)| {
-            let mut rng = ChaCha8Rng::seed_from_u64(mix(seed, i as u64));
-            let obs = sense(
-                world.scene(),
-                world.occluders(),
-                world.features(),
-                q.world,
-                det,
-                &mut rng,
-            );
+            let (obs, scan) = sense_query(world, structure, q, det, mix(seed, i as u64));
             let detections = obs.keypoints.len();
-            let (Ok(found), Ok(plain)) = (
-                localizer.localize(&obs, 5),
-                descriptor_only.localize(&obs, 5),
-            ) else {
-                return Outcome {
-                    rank: None,
-                    rank_descriptor: None,
-                    heading_error_rad: None,
-                    detections,
-                };
+            let rank_of = |l: &GraphLocalizer| {
+                l.localize_with_structure(&obs, Some(&scan), 5)
+                    .ok()
+                    .map(|found| {
+                        (
+                            found.iter().position(|m| m.node == q.truth),
+                            found.first().map(|m| m.heading_rad),
+                        )
+                    })
             };
-            let rank = found.iter().position(|m| m.node == q.truth);
+            let found = rank_of(&localizers.joint);
+            let rank = found.and_then(|f| f.0);
+            let rank1 = |l| rank_of(l).and_then(|f| f.0);
             Outcome {
                 rank,
-                rank_descriptor: plain.iter().position(|m| m.node == q.truth),
+                rank_descriptor: rank1(&localizers.joint_descriptor),
+                rank_without: rank1(&localizers.objects),
+                rank_descriptor_without: rank1(&localizers.objects_descriptor),
+                truth_objects: graph
+                    .path
+                    .nodes
+                    .iter()
+                    .find(|n| n.id == q.truth)
+                    .map_or(0, |n| n.snapshot.len()),
                 heading_error_rad: (rank == Some(0))
-                    .then(|| wrap_angle(found[0].heading_rad - q.map_yaw_rad).abs()),
+                    .then(|| found.and_then(|f| f.1))
+                    .flatten()
+                    .map(|h| wrap_angle(h - q.map_yaw_rad).abs()),
                 detections,
             }
         })
         .collect()
 }
+
+/// Query `q`'s observation and structure scan, seeded by `seed` (the scan on its own stream).
+fn sense_query(
+    world: &SensedWorld<'_>,
+    structure: &StructureConfig,
+    q: &Query,
+    det: &DetectionConfig,
+    seed: u64,
+) -> (opg_core::observation::Observation, StructureScan) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let obs = sense(
+        world.scene(),
+        world.occluders(),
+        world.features(),
+        q.world,
+        det,
+        &mut rng,
+    );
+    let mut scan_rng = ChaCha8Rng::seed_from_u64(mix(seed, SCAN_SALT));
+    let scan = StructureScan {
+        rays: structure_scan(world.scene(), q.world, SCAN_RAYS, structure, &mut scan_rng)
+            .into_iter()
+            .map(|(bearing_rad, range_m)| StructureRay {
+                bearing_rad,
+                range_m,
+            })
+            .collect(),
+    };
+    (obs, scan)
+}
+
+/// Salt of the structure scan's random stream (apart from the detections').
+const SCAN_SALT: u64 = 0x5354_5255_4354;
 
 fn recall(outcomes: &[Outcome], k: usize) -> Option<f64> {
     recall_by(outcomes, k, |o| o.rank)
@@ -300,13 +414,46 @@ fn recall_by(outcomes: &[Outcome], k: usize, rank: fn(&Outcome) -> Option<usize>
     )
 }
 
-fn recalls_descriptor(outcomes: &[Outcome]) -> Recalls {
-    let r = |k| recall_by(outcomes, k, |o| o.rank_descriptor);
+fn recalls_of(outcomes: &[Outcome], rank: fn(&Outcome) -> Option<usize>) -> Recalls {
+    let r = |k| recall_by(outcomes, k, rank);
     Recalls {
         r1: r(1),
         r3: r(3),
         r5: r(5),
     }
+}
+
+fn recalls_descriptor(outcomes: &[Outcome]) -> Recalls {
+    recalls_of(outcomes, |o| o.rank_descriptor)
+}
+
+/// [`ObjectCountRecalls`] per bucket of the truth node's object count.
+fn by_truth_objects(outcomes: &[Outcome]) -> BTreeMap<String, ObjectCountRecalls> {
+    let buckets: [(&str, fn(usize) -> bool); 3] = [
+        ("0", |n| n == 0),
+        ("1-3", |n| (1..=3).contains(&n)),
+        ("4+", |n| n >= 4),
+    ];
+    buckets
+        .iter()
+        .map(|(name, within)| {
+            let o: Vec<Outcome> = outcomes
+                .iter()
+                .filter(|o| within(o.truth_objects))
+                .copied()
+                .collect();
+            (
+                (*name).to_owned(),
+                ObjectCountRecalls {
+                    queries: o.len(),
+                    r1: recall(&o, 1),
+                    r5: recall(&o, 5),
+                    r1_without_structure: recall_by(&o, 1, |x| x.rank_without),
+                    r5_without_structure: recall_by(&o, 5, |x| x.rank_without),
+                },
+            )
+        })
+        .collect()
 }
 
 fn median(mut v: Vec<f64>) -> Option<f64> {
@@ -329,15 +476,17 @@ fn heading_errors_deg(outcomes: &[Outcome]) -> Vec<f64> {
         .collect()
 }
 
-/// One scene's prepared pieces: the sensed world, the localiser and the drawn queries.
+/// One scene's prepared pieces: the sensed world, the localisers and the drawn queries.
 struct Prepared<'a> {
     world: SensedWorld<'a>,
-    localizer: GraphLocalizer,
-    descriptor_only: GraphLocalizer,
+    localizers: Localizers,
+    structure: StructureConfig,
     queries: Vec<Query>,
     /// Why the scene has no query, when it has none.
     no_query: Option<String>,
     sweep_queries: Vec<Query>,
+    /// Verified localisers with the structure channel at each of [`SWEEP_STRUCTURE_WEIGHTS`].
+    weighted: Vec<GraphLocalizer>,
     seed: u64,
 }
 
@@ -358,10 +507,20 @@ fn prepare<'a>(
         .ok_or_else(|| sim("E3: the recording has no truth poses".into()))?;
     let free = FreeGrid::from_scene(&run.scene, ROBOT_RADIUS_M, 0.05);
     let dim = graph.scene.feature_dim as usize;
-    let localizer =
-        GraphLocalizer::with_defaults(&graph.path, dim).map_err(|e| sim(format!("E3: {e}")))?;
-    let mut descriptor_only = localizer.clone();
-    descriptor_only.set_verification(None);
+    let joint = GraphLocalizer::with_defaults_and_structure(graph, dim)
+        .map_err(|e| sim(format!("E3: {e}")))?;
+    let descriptor = |l: &GraphLocalizer| {
+        let mut d = l.clone();
+        d.set_verification(None);
+        d
+    };
+    let objects = joint.clone().without_structure();
+    let localizers = Localizers {
+        joint_descriptor: descriptor(&joint),
+        objects_descriptor: descriptor(&objects),
+        joint,
+        objects,
+    };
     let scene_seed = mix(seed, name_seed(&run.name));
     let (queries, no_query) =
         draw_queries(run, graph, &alignment, &free, QUERIES_PER_SCENE, scene_seed)?;
@@ -373,10 +532,28 @@ fn prepare<'a>(
         SWEEP_QUERIES_PER_SCENE,
         mix(scene_seed, 1),
     )?;
+    let weighted = SWEEP_STRUCTURE_WEIGHTS
+        .iter()
+        .map(|&weight| {
+            GraphLocalizer::with_defaults(&graph.path, dim)
+                .and_then(|l| {
+                    l.with_structure(
+                        &graph.path,
+                        &graph.scene.grid,
+                        opg_retrieve::StructureConfig {
+                            weight,
+                            ..opg_retrieve::StructureConfig::default()
+                        },
+                    )
+                })
+                .map_err(|e| sim(format!("E3: {e}")))
+        })
+        .collect::<Result<Vec<_>, _>>()?;
     Ok(Prepared {
+        weighted,
         world,
-        localizer,
-        descriptor_only,
+        localizers,
+        structure: sensors.structure,
         queries,
         no_query,
         sweep_queries,
@@ -403,15 +580,18 @@ pub fn evaluate_retrieval(
     let mut per_scene = BTreeMap::new();
     let mut all_errors = Vec::new();
     let mut queries = 0;
+    let mut all_outcomes = Vec::new();
     for (run, (p, graph)) in runs.iter().zip(prepared.iter().zip(graphs)) {
         let out = run_queries(
             &p.world,
-            &p.localizer,
-            &p.descriptor_only,
+            graph,
+            &p.localizers,
+            &p.structure,
             &p.queries,
             &base,
             p.seed,
         );
+        all_outcomes.extend(out.iter().copied());
         let errors = heading_errors_deg(&out);
         queries += out.len();
         all_errors.extend(errors.iter().copied());
@@ -425,10 +605,27 @@ pub fn evaluate_retrieval(
             noted("r5", recall(&out, 5), no_query),
         );
         let descriptor_only = recalls_descriptor(&out);
+        let without_structure = recalls_of(&out, |o| o.rank_without);
+        let descriptor_only_without_structure = recalls_of(&out, |o| o.rank_descriptor_without);
         for (k, v) in [
             ("descriptor_only.r1", descriptor_only.r1),
             ("descriptor_only.r3", descriptor_only.r3),
             ("descriptor_only.r5", descriptor_only.r5),
+            ("without_structure.r1", without_structure.r1),
+            ("without_structure.r3", without_structure.r3),
+            ("without_structure.r5", without_structure.r5),
+            (
+                "descriptor_only_without_structure.r1",
+                descriptor_only_without_structure.r1,
+            ),
+            (
+                "descriptor_only_without_structure.r3",
+                descriptor_only_without_structure.r3,
+            ),
+            (
+                "descriptor_only_without_structure.r5",
+                descriptor_only_without_structure.r5,
+            ),
         ] {
             noted(k, v, no_query);
         }
@@ -453,8 +650,11 @@ pub fn evaluate_retrieval(
                 heading_error_deg_mean,
                 mean_detections,
                 nodes: graph.path.nodes.len(),
-                nodes_indexed: p.localizer.len(),
+                nodes_indexed: p.localizers.joint.len(),
                 descriptor_only,
+                without_structure,
+                descriptor_only_without_structure,
+                nodes_indexed_without_structure: p.localizers.objects.len(),
                 null_reasons,
             },
         );
@@ -482,11 +682,13 @@ pub fn evaluate_retrieval(
             };
             let out: Vec<Outcome> = prepared
                 .iter()
-                .flat_map(|p| {
+                .zip(graphs)
+                .flat_map(|(p, graph)| {
                     run_queries(
                         &p.world,
-                        &p.localizer,
-                        &p.descriptor_only,
+                        graph,
+                        &p.localizers,
+                        &p.structure,
                         &p.sweep_queries,
                         &det,
                         mix(p.seed, 2),
@@ -501,17 +703,70 @@ pub fn evaluate_retrieval(
                 r5: recall(&out, 5),
                 queries: out.len(),
                 descriptor_only: recalls_descriptor(&out),
+                without_structure: recalls_of(&out, |o| o.rank_without),
+            }
+        })
+        .collect();
+    let structure_weight_sweep = SWEEP_STRUCTURE_WEIGHTS
+        .iter()
+        .enumerate()
+        .map(|(w, &weight)| {
+            let ranks: Vec<Option<usize>> = prepared
+                .iter()
+                .flat_map(|p| {
+                    p.sweep_queries
+                        .par_iter()
+                        .enumerate()
+                        .map(|(i, q)| {
+                            let (obs, scan) = sense_query(
+                                &p.world,
+                                &p.structure,
+                                q,
+                                &base,
+                                mix(mix(p.seed, 2), i as u64),
+                            );
+                            p.weighted[w]
+                                .localize_with_structure(&obs, Some(&scan), 5)
+                                .ok()
+                                .and_then(|f| f.iter().position(|m| m.node == q.truth))
+                        })
+                        .collect::<Vec<_>>()
+                })
+                .collect();
+            let r = |k| {
+                ratio(
+                    ranks.iter().filter(|x| x.is_some_and(|r| r < k)).count(),
+                    ranks.len(),
+                )
+            };
+            WeightPoint {
+                weight,
+                r1: r(1),
+                r5: r(5),
+                queries: ranks.len(),
             }
         })
         .collect();
     type Figure = fn(&RetrievalScore) -> Option<f64>;
-    let figures: [(&str, Figure); 6] = [
+    let figures: [(&str, Figure); 12] = [
         ("r1", |s| s.r1),
         ("r3", |s| s.r3),
         ("r5", |s| s.r5),
         ("descriptor_only.r1", |s| s.descriptor_only.r1),
         ("descriptor_only.r3", |s| s.descriptor_only.r3),
         ("descriptor_only.r5", |s| s.descriptor_only.r5),
+        ("without_structure.r1", |s| s.without_structure.r1),
+        ("without_structure.r3", |s| s.without_structure.r3),
+        ("without_structure.r5", |s| s.without_structure.r5),
+        ("descriptor_only_without_structure.r1", |s| {
+            s.descriptor_only_without_structure.r1
+        }),
+        ("descriptor_only_without_structure.r3", |s| {
+            s.descriptor_only_without_structure.r3
+        }),
+        ("descriptor_only_without_structure.r5", |s| {
+            s.descriptor_only_without_structure.r5
+        }),
     ];
     let covers: BTreeMap<String, Covered> = figures
         .iter()
@@ -529,9 +784,21 @@ pub fn evaluate_retrieval(
             r3: mean("descriptor_only.r3"),
             r5: mean("descriptor_only.r5"),
         },
+        without_structure: Recalls {
+            r1: mean("without_structure.r1"),
+            r3: mean("without_structure.r3"),
+            r5: mean("without_structure.r5"),
+        },
+        descriptor_only_without_structure: Recalls {
+            r1: mean("descriptor_only_without_structure.r1"),
+            r3: mean("descriptor_only_without_structure.r3"),
+            r5: mean("descriptor_only_without_structure.r5"),
+        },
+        by_truth_objects: by_truth_objects(&all_outcomes),
         covers,
         per_scene,
         sweep,
+        structure_weight_sweep,
     })
 }
 
@@ -617,6 +884,34 @@ pub fn retrieval_text(r: &RetrievalReport) -> String {
             d(&p.descriptor_only)
         ));
     }
+    s.push_str(&format!(
+        "\nE3 structure weight ({SWEEP_QUERIES_PER_SCENE} queries per scene, the report's condition)\n{:>8} {:>6} {:>6} {:>7}\n",
+        "weight", "R@1", "R@5", "queries"
+    ));
+    for p in &r.structure_weight_sweep {
+        s.push_str(&format!(
+            "{:>8.2} {:>6} {:>6} {:>7}\n",
+            p.weight,
+            f3(p.r1),
+            f3(p.r5),
+            p.queries
+        ));
+    }
+    s.push_str(&format!(
+        "\nE3 without the structure channel (objects alone): R@1/3/5 {}, descriptor R@1/3/5 {}\n",
+        d(&r.without_structure),
+        d(&r.descriptor_only_without_structure)
+    ));
+    for (bucket, b) in &r.by_truth_objects {
+        s.push_str(&format!(
+            "  truth node with {bucket:>3} objects: {:>5} queries, R@1 {} (without structure {}), R@5 {} ({})\n",
+            b.queries,
+            f3(b.r1),
+            f3(b.r1_without_structure),
+            f3(b.r5),
+            f3(b.r5_without_structure)
+        ));
+    }
     s
 }
 
@@ -629,6 +924,9 @@ mod tests {
         let o = |rank| Outcome {
             rank,
             rank_descriptor: None,
+            rank_without: None,
+            rank_descriptor_without: None,
+            truth_objects: 0,
             heading_error_rad: None,
             detections: 3,
         };

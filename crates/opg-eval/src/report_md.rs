@@ -200,28 +200,34 @@ pub fn markdown(r: &EvalReport) -> String {
     if let Some(e) = &r.e3 {
         let _ = writeln!(
             s,
-            "\n## Node retrieval (E3)\n\nPanoramic observation within 0.5 m of a node, random heading; {} queries. Paper: R@1 0.72–0.88, R@5 0.92–0.97.\n",
+            "\n## Node retrieval (E3)\n\nPanoramic observation within 0.5 m of a node, random heading; {} queries. Paper: R@1 0.72–0.88, R@5 0.92–0.97. R@1/3/5 use the structure channel (objects + the walls around the node, every node indexed); *without structure* ranks the same observations by their objects alone.\n",
             e.queries
         );
         let _ = writeln!(
             s,
-            "| scene | R@1 | R@3 | R@5 | R@1 descriptor only | queries |\n|---|---|---|---|---|---|"
+            "| scene | R@1 | R@3 | R@5 | R@1 descriptor only | R@1 / R@5 without structure | R@1 descriptor only without structure | indexed (without structure) / nodes | queries |\n|---|---|---|---|---|---|---|---|---|"
         );
         for (name, x) in &e.per_scene {
             let _ = writeln!(
                 s,
-                "| `{name}` | {} | {} | {} | {} | {} |",
+                "| `{name}` | {} | {} | {} | {} | {} / {} | {} | {} ({}) / {} | {} |",
                 fo(x.r1),
                 fo(x.r3),
                 fo(x.r5),
                 fo(x.descriptor_only.r1),
+                fo(x.without_structure.r1),
+                fo(x.without_structure.r5),
+                fo(x.descriptor_only_without_structure.r1),
+                x.nodes_indexed,
+                x.nodes_indexed_without_structure,
+                x.nodes,
                 x.queries
             );
         }
         let _ =
             writeln!(
                 s,
-                "| **mean**{} | **{}** | **{}** | **{}** | {} | {} |",
+                "| **mean**{} | **{}** | **{}** | **{}** | {} | {} / {} | {} | | {} |",
                 e.covers.get("r1").filter(|c| c.scenes != c.of).map_or_else(
                     String::new,
                     |c| format!(" ({} of {} scenes)", c.scenes, c.of)
@@ -230,8 +236,39 @@ pub fn markdown(r: &EvalReport) -> String {
                 fo(e.r3),
                 fo(e.r5),
                 fo(e.descriptor_only.r1),
+                fo(e.without_structure.r1),
+                fo(e.without_structure.r5),
+                fo(e.descriptor_only_without_structure.r1),
                 e.queries
             );
+        if !e.by_truth_objects.is_empty() {
+            let _ = writeln!(
+                s,
+                "\nBy the truth node's object count (pooled over scenes):\n\n| objects at the truth node | queries | R@1 / R@5 | R@1 / R@5 without structure |\n|---|---|---|---|"
+            );
+            for (bucket, b) in &e.by_truth_objects {
+                let _ = writeln!(
+                    s,
+                    "| {bucket} | {} | {} / {} | {} / {} |",
+                    b.queries,
+                    fo(b.r1),
+                    fo(b.r5),
+                    fo(b.r1_without_structure),
+                    fo(b.r5_without_structure)
+                );
+            }
+        }
+        if !e.structure_weight_sweep.is_empty() {
+            let _ = writeln!(
+                s,
+                "\nThe structure channel's weight w (the joint score is (1 − w)·objects + w·walls; sweep queries, pooled): {}.",
+                e.structure_weight_sweep
+                    .iter()
+                    .map(|p| format!("w = {:.2}: R@1 {} / R@5 {}", p.weight, fo(p.r1), fo(p.r5)))
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            );
+        }
         null_notes(
             &mut s,
             e.per_scene.iter().map(|(n, x)| (n, &x.null_reasons)),
@@ -498,7 +535,13 @@ fn summary(s: &mut String, r: &EvalReport) {
     if let Some(e) = &r.e3 {
         rows.push([
             "E3 node retrieval R@1 / R@5".into(),
-            format!("{} / {}", fo(e.r1), fo(e.r5)),
+            format!(
+                "{} / {} (without structure {} / {})",
+                fo(e.r1),
+                fo(e.r5),
+                fo(e.without_structure.r1),
+                fo(e.without_structure.r5)
+            ),
             "–".into(),
             "0.72–0.88 / 0.92–0.97".into(),
         ]);
@@ -608,6 +651,9 @@ mod tests {
             nodes: 0,
             nodes_indexed: 0,
             descriptor_only: none,
+            without_structure: none,
+            descriptor_only_without_structure: none,
+            nodes_indexed_without_structure: 0,
             null_reasons: BTreeMap::from([("r1".to_owned(), "the graph has no nodes".to_owned())]),
         };
         let law = E4Law {
@@ -635,6 +681,10 @@ mod tests {
                 queries: 0,
                 heading_error_deg_median: None,
                 descriptor_only: none,
+                without_structure: none,
+                descriptor_only_without_structure: none,
+                by_truth_objects: BTreeMap::new(),
+                structure_weight_sweep: vec![],
                 covers: BTreeMap::from([("r1".to_owned(), Covered::over([None]))]),
                 per_scene: BTreeMap::from([("bare".to_owned(), empty)]),
                 sweep: vec![],
@@ -655,7 +705,10 @@ mod tests {
             e6: None,
         };
         let md = markdown(&r);
-        assert!(md.contains("| `bare` | — | — | — | — | 0 |"), "{md}");
+        assert!(
+            md.contains("| `bare` | — | — | — | — | — / — | — | 0 (0) / 0 | 0 |"),
+            "{md}"
+        );
         assert!(
             md.contains("`bare`: r1 is null (the graph has no nodes)."),
             "{md}"

@@ -135,6 +135,13 @@ impl Descriptor {
         Ok(Self { bins, dim, values })
     }
 
+    /// A descriptor of any norm from values already checked by the crate (the joint descriptor
+    /// of the structure channel, whose norm is below 1 when a channel is absent).
+    pub(crate) fn from_raw_unnormalised(bins: usize, dim: usize, values: Vec<f32>) -> Self {
+        debug_assert_eq!(values.len(), bins * dim);
+        Self { bins, dim, values }
+    }
+
     /// Angular bins `N`.
     pub fn bins(&self) -> usize {
         self.bins

@@ -81,6 +81,14 @@ pub enum RetrieveError {
         /// Why.
         source: Box<RetrieveError>,
     },
+    /// A structure scan ray that is not valid.
+    #[error("structure scan ray {ray}: {problem}")]
+    Scan {
+        /// Position in the scan's ray list.
+        ray: usize,
+        /// What is wrong.
+        problem: String,
+    },
     /// The graph has no node with a snapshot, so there is nothing to localise against.
     #[error(
         "the graph has no node with a snapshot (no distinctive object in sight of any node); \

@@ -6,11 +6,14 @@
 //! takes milliseconds (`opg bench`), so a stored copy would only add a way for the two to
 //! disagree.
 
+use crate::structure::{self, StructureConfig, StructureScan};
 use crate::verify::{VerifyConfig, verify};
-use crate::{DescriptorConfig, IndexConfig, Localizer, RetrieveError};
+use crate::{Descriptor, DescriptorConfig, DescriptorIndex, IndexConfig, Localizer, RetrieveError};
+use opg_core::graph::ObjectPathGraph;
 use opg_core::ids::NavNodeId;
-use opg_core::observation::{Keypoint, Observation};
-use opg_core::path_graph::PathGraph;
+use opg_core::observation::{Keypoint, Observation, ObservationError, validate_keypoints};
+use opg_core::path_graph::{NavNode, PathGraph};
+use opg_core::scene_graph::OccupancyGrid;
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -19,7 +22,8 @@ use serde::Serialize;
 pub struct NodeMatch {
     /// The node.
     pub node: NavNodeId,
-    /// Cosine of the observation's descriptor and the node's at the best circular shift.
+    /// Cosine of the observation's descriptor and the node's at the best circular shift (with
+    /// the structure channel: the joint score `(1 − w)·cos_objects + w·corr_walls`).
     pub score: f32,
     /// The robot's heading in the graph's (world) frame (rad, (−π, π]): the best shift's,
     /// refined by verification when it succeeded.
@@ -43,11 +47,53 @@ pub const VERIFY_CANDIDATES: usize = 10;
 /// map centroid error), below the node spacing (0.5 m) that a wrong placement is off by.
 pub const CONSENSUS_M: f64 = 0.3;
 
+/// One index space's nodes: `nodes[i]` is the node of descriptor `i`, `snapshots[i]` its
+/// snapshot keypoints without features (verification needs only labels, bearings and ranges),
+/// `positions[i]` its position (m, world xy).
+#[derive(Clone, Debug, Default)]
+struct Tables {
+    nodes: Vec<NavNodeId>,
+    snapshots: Vec<Vec<Keypoint>>,
+    positions: Vec<[f64; 2]>,
+}
+
+impl Tables {
+    fn of<'a>(nodes: impl Iterator<Item = &'a NavNode>) -> Tables {
+        let mut t = Tables::default();
+        for n in nodes {
+            t.nodes.push(n.id);
+            t.snapshots.push(
+                n.snapshot
+                    .iter()
+                    .map(|k| Keypoint {
+                        feature: Vec::new(),
+                        ..k.clone()
+                    })
+                    .collect(),
+            );
+            t.positions.push(n.position_xy_m);
+        }
+        t
+    }
+}
+
+/// The structure channel ([`crate::structure`]): the joint (objects + walls) descriptors of
+/// every node that has either, and their nodes.
+#[derive(Clone, Debug)]
+struct StructureChannel {
+    cfg: StructureConfig,
+    index: DescriptorIndex,
+    tables: Tables,
+    skipped: usize,
+}
+
 /// A [`Localizer`] over the nodes of a navigation graph that have a snapshot; nodes whose
 /// snapshot is empty (nothing distinctive in sight) cannot be told apart by their view and are
-/// left out (counted in [`GraphLocalizer::skipped`]).
+/// left out (counted in [`GraphLocalizer::skipped`]) — unless the structure channel is on
+/// ([`GraphLocalizer::with_structure`]), which indexes every node by its walls as well.
 ///
-/// Queries rank by descriptor (the paper's `v* = argmax cos`); then, unless turned off with
+/// Queries rank by descriptor (the paper's `v* = argmax cos`; with the structure channel and a
+/// scan, by the joint objects + walls score); then, unless turned off with
 /// [`GraphLocalizer::set_verification`], the first [`VERIFY_CANDIDATES`] are verified
 /// geometrically ([`crate::verify`]). The candidate with the most paired detections places the
 /// robot (its position plus the verified offset, with the refined heading), and the result is
@@ -58,13 +104,9 @@ pub const CONSENSUS_M: f64 = 0.3;
 #[derive(Clone, Debug)]
 pub struct GraphLocalizer {
     localizer: Localizer,
-    /// `nodes[i]` = the node of descriptor `i`.
-    nodes: Vec<NavNodeId>,
-    /// `snapshots[i]`: node `nodes[i]`'s snapshot keypoints without features (verification
-    /// needs only labels, bearings and ranges).
-    snapshots: Vec<Vec<Keypoint>>,
-    /// `positions[i]`: node `nodes[i]`'s position (m, world xy).
-    positions: Vec<[f64; 2]>,
+    /// The object descriptors' nodes (index `i` of `localizer`'s index).
+    objects: Tables,
+    structure: Option<StructureChannel>,
     verification: Option<VerifyConfig>,
     skipped: usize,
 }
@@ -123,23 +165,95 @@ impl GraphLocalizer {
             Localizer::from_descriptors(feature_dim, config, index_config, &descriptors)?;
         Ok(GraphLocalizer {
             localizer,
-            nodes: with_view.iter().map(|n| n.id).collect(),
-            snapshots: with_view
-                .iter()
-                .map(|n| {
-                    n.snapshot
-                        .iter()
-                        .map(|k| Keypoint {
-                            feature: Vec::new(),
-                            ..k.clone()
-                        })
-                        .collect()
-                })
-                .collect(),
-            positions: with_view.iter().map(|n| n.position_xy_m).collect(),
+            objects: Tables::of(with_view.iter().copied()),
+            structure: None,
             verification: Some(VerifyConfig::default()),
             skipped: graph.nodes.len() - with_view.len(),
         })
+    }
+
+    /// Turns the structure channel on ([`crate::structure`]): every node of `graph` (the graph
+    /// this localiser was built from) gets a joint descriptor from its snapshot's objects and
+    /// the walls around it on `grid` (the scene graph's occupancy grid, world frame), in
+    /// parallel. A node is left out only when it has neither an object in sight nor a wall
+    /// profile (nothing within `cfg.max_range_m`). Queries with a scan
+    /// ([`GraphLocalizer::localize_with_structure`]) then use the joint descriptors; queries
+    /// without one are answered by the objects alone, as before.
+    ///
+    /// # Errors
+    /// An invalid `cfg`, or a snapshot that is not valid (named by node id).
+    ///
+    /// # Complexity
+    /// O(nodes · (K · D · d + grid_rays · max_range / resolution)).
+    pub fn with_structure(
+        mut self,
+        graph: &PathGraph,
+        grid: &OccupancyGrid,
+        cfg: StructureConfig,
+    ) -> Result<GraphLocalizer, RetrieveError> {
+        cfg.validate()?;
+        let (bins, dim) = (self.localizer.config().bins, self.localizer.config().dim);
+        let joint = graph
+            .nodes
+            .par_iter()
+            .map(|n| {
+                let objects =
+                    if n.snapshot.is_empty() {
+                        None
+                    } else {
+                        Some(self.localizer.describe(&n.snapshot).map_err(|e| {
+                            RetrieveError::Node {
+                                node: n.id.0,
+                                source: Box::new(e),
+                            }
+                        })?)
+                    };
+                let walls = structure::signature(
+                    &structure::grid_scan(grid, n.position_xy_m, &cfg),
+                    bins,
+                    &cfg,
+                );
+                Ok(structure::joint(
+                    objects.as_ref().map(Descriptor::as_raw),
+                    walls.as_deref(),
+                    bins,
+                    dim,
+                    cfg.weight,
+                )
+                .map(|v| (n, Descriptor::from_raw_unnormalised(bins, dim + 1, v))))
+            })
+            .collect::<Result<Vec<_>, RetrieveError>>()?;
+        let kept: Vec<_> = joint.into_iter().flatten().collect();
+        let index_config = self.localizer.index().config().clone();
+        let index = if kept.is_empty() {
+            DescriptorIndex::new(bins, dim + 1, index_config)?
+        } else {
+            let ds: Vec<Descriptor> = kept.iter().map(|(_, d)| d.clone()).collect();
+            DescriptorIndex::from_descriptors(&ds, index_config)?
+        };
+        self.structure = Some(StructureChannel {
+            cfg,
+            index,
+            tables: Tables::of(kept.iter().map(|(n, _)| *n)),
+            skipped: graph.nodes.len() - kept.len(),
+        });
+        Ok(self)
+    }
+
+    /// The default localiser with the default structure channel over `graph`'s occupancy grid
+    /// (what E3 and the navigator use; see [`GraphLocalizer::with_structure`]).
+    ///
+    /// # Errors
+    /// As [`GraphLocalizer::new`].
+    pub fn with_defaults_and_structure(
+        graph: &ObjectPathGraph,
+        feature_dim: usize,
+    ) -> Result<GraphLocalizer, RetrieveError> {
+        GraphLocalizer::with_defaults(&graph.path, feature_dim)?.with_structure(
+            &graph.path,
+            &graph.scene.grid,
+            StructureConfig::default(),
+        )
     }
 
     /// Turns geometric verification on (with `cfg`) or off (`None`: descriptor ranking only,
@@ -148,7 +262,20 @@ impl GraphLocalizer {
         self.verification = cfg;
     }
 
-    /// The `top_k` nodes for a live observation (base-frame bearings), best first.
+    /// Turns the structure channel off (queries answered by objects alone, whatever scan they
+    /// bring): the measurement "without structure".
+    pub fn without_structure(mut self) -> GraphLocalizer {
+        self.structure = None;
+        self
+    }
+
+    /// Whether the structure channel is on.
+    pub fn has_structure(&self) -> bool {
+        self.structure.is_some()
+    }
+
+    /// The `top_k` nodes for a live observation (base-frame bearings), best first, by its
+    /// objects alone.
     ///
     /// # Errors
     /// As [`Localizer::localize`]: no keypoints, a feature of the wrong dimension, a bad field.
@@ -157,31 +284,97 @@ impl GraphLocalizer {
         observation: &Observation,
         top_k: usize,
     ) -> Result<Vec<NodeMatch>, RetrieveError> {
-        if self.nodes.is_empty() {
+        self.localize_with_structure(observation, None, top_k)
+    }
+
+    /// The `top_k` nodes for a live observation and, when given, a structure scan of the same
+    /// moment (both in the base frame), best first. With the structure channel on and a scan,
+    /// the joint descriptor ranks (an observation without any detection is then allowed: the
+    /// walls alone localise); otherwise as [`GraphLocalizer::localize`].
+    ///
+    /// # Errors
+    /// As [`Localizer::localize`] (without a scan, or the channel off); a scan ray that is not
+    /// finite; neither a detection that counts nor a wall profile.
+    pub fn localize_with_structure(
+        &self,
+        observation: &Observation,
+        scan: Option<&StructureScan>,
+        top_k: usize,
+    ) -> Result<Vec<NodeMatch>, RetrieveError> {
+        let feature_dim = self.localizer.projection().feature_dim();
+        if let (Some(ch), Some(scan)) = (&self.structure, scan) {
+            if ch.tables.nodes.is_empty() {
+                return Err(RetrieveError::NoNodes);
+            }
+            if !(observation.fov_rad > 0.0 && observation.fov_rad <= std::f64::consts::TAU + 1e-9) {
+                return Err(ObservationError::Fov(observation.fov_rad).into());
+            }
+            validate_keypoints(&observation.keypoints, feature_dim)?;
+            structure::validate_scan(scan)?;
+            let objects = if observation.keypoints.is_empty() {
+                None
+            } else {
+                match self.localizer.describe(&observation.keypoints) {
+                    Ok(d) => Some(d),
+                    Err(RetrieveError::Degenerate { .. }) => None,
+                    Err(e) => return Err(e),
+                }
+            };
+            let (bins, dim) = (self.localizer.config().bins, self.localizer.config().dim);
+            let walls = structure::signature(scan, bins, &ch.cfg);
+            let Some(values) = structure::joint(
+                objects.as_ref().map(Descriptor::as_raw),
+                walls.as_deref(),
+                bins,
+                dim,
+                ch.cfg.weight,
+            ) else {
+                return Err(ObservationError::Empty.into());
+            };
+            let query = Descriptor::from_raw_unnormalised(bins, dim + 1, values);
+            return self.rank(&ch.index, &ch.tables, &query, observation, top_k);
+        }
+        if self.objects.nodes.is_empty() {
             return Err(RetrieveError::NoNodes);
         }
-        let Some(vcfg) = &self.verification else {
-            return Ok(self
-                .localizer
-                .localize(observation, top_k)?
+        observation.validate(feature_dim)?;
+        let query = self.localizer.describe(&observation.keypoints)?;
+        self.rank(
+            self.localizer.index(),
+            &self.objects,
+            &query,
+            observation,
+            top_k,
+        )
+    }
+
+    /// Ranks `index` (whose descriptor `i` is node `tables.nodes[i]`) for `query`, then
+    /// verifies (see the type's docs).
+    fn rank(
+        &self,
+        index: &DescriptorIndex,
+        tables: &Tables,
+        query: &Descriptor,
+        observation: &Observation,
+        top_k: usize,
+    ) -> Result<Vec<NodeMatch>, RetrieveError> {
+        let descriptor_order = |candidates: Vec<crate::Match>| {
+            candidates
                 .into_iter()
+                .take(top_k)
                 .map(|m| NodeMatch {
-                    node: self.nodes[m.node],
+                    node: tables.nodes[m.node],
                     score: m.score,
                     heading_rad: m.heading_rad,
                     offset_xy_m: None,
                     inliers: 0,
                 })
-                .collect());
+                .collect()
         };
-        // Described once: the candidates' search and the scores of the nearest nodes below
-        // share it.
-        observation.validate(self.localizer.projection().feature_dim())?;
-        let query = self.localizer.describe(&observation.keypoints)?;
-        let candidates = self
-            .localizer
-            .index()
-            .query(&query, top_k.max(VERIFY_CANDIDATES))?;
+        let Some(vcfg) = &self.verification else {
+            return Ok(descriptor_order(index.query(query, top_k)?));
+        };
+        let candidates = index.query(query, top_k.max(VERIFY_CANDIDATES))?;
         // Verify every candidate; the anchor is the one with the most pairs (ties: descriptor
         // order), and its offset places the robot: p̂ = node + offset.
         let mut anchor: Option<(usize, crate::verify::Verified, f64)> = None;
@@ -190,12 +383,12 @@ impl GraphLocalizer {
             let Some(v) = verify(
                 &observation.keypoints,
                 m.heading_rad,
-                &self.snapshots[m.node],
+                &tables.snapshots[m.node],
                 vcfg,
             ) else {
                 continue;
             };
-            let q = self.positions[m.node];
+            let q = tables.positions[m.node];
             placed.push((
                 [q[0] + v.offset_xy_m[0], q[1] + v.offset_xy_m[1]],
                 v.inliers,
@@ -211,24 +404,14 @@ impl GraphLocalizer {
         }
         let Some((a, v, heading_rad)) = anchor else {
             // Nothing verified (no ranges, too few objects): descriptor order.
-            return Ok(candidates
-                .into_iter()
-                .take(top_k)
-                .map(|m| NodeMatch {
-                    node: self.nodes[m.node],
-                    score: m.score,
-                    heading_rad: m.heading_rad,
-                    offset_xy_m: None,
-                    inliers: 0,
-                })
-                .collect());
+            return Ok(descriptor_order(candidates));
         };
         // Every verified candidate placed the robot from its own snapshot (other objects, other
         // map errors): the estimate is the inlier-weighted mean of the placements that agree
         // with the anchor's within CONSENSUS_M.
         let pa = [
-            self.positions[a][0] + v.offset_xy_m[0],
-            self.positions[a][1] + v.offset_xy_m[1],
+            tables.positions[a][0] + v.offset_xy_m[0],
+            tables.positions[a][1] + v.offset_xy_m[1],
         ];
         let (mut sx, mut sy, mut sw) = (0.0, 0.0, 0.0);
         for (q, w) in &placed {
@@ -243,7 +426,7 @@ impl GraphLocalizer {
         // The nodes nearest the estimated position (ties: lower index), each with the offset
         // of the estimate from it and its descriptor score.
         let d2 = |q: &[f64; 2]| (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2);
-        let mut near: Vec<(f64, usize)> = self
+        let mut near: Vec<(f64, usize)> = tables
             .positions
             .iter()
             .enumerate()
@@ -262,36 +445,42 @@ impl GraphLocalizer {
             .map(|(_, i)| {
                 // The node's score at its own best shift (the index holds every descriptor in
                 // the query's shape).
-                let raw = self.localizer.index().descriptor(i).unwrap_or_default();
+                let raw = index.descriptor(i).unwrap_or_default();
                 crate::kernels::shift_scores(query.as_raw(), raw, bins, dim, &mut shift_scores);
                 let (_, score, _) = crate::kernels::best_shift(&shift_scores);
                 Ok(NodeMatch {
-                    node: self.nodes[i],
+                    node: tables.nodes[i],
                     score,
                     heading_rad,
-                    offset_xy_m: Some([p[0] - self.positions[i][0], p[1] - self.positions[i][1]]),
+                    offset_xy_m: Some([
+                        p[0] - tables.positions[i][0],
+                        p[1] - tables.positions[i][1],
+                    ]),
                     inliers: if i == a { v.inliers } else { 0 },
                 })
             })
             .collect()
     }
 
-    /// Nodes that can be retrieved.
+    /// Nodes that can be retrieved (by the structure channel's joint descriptors when it is on).
     pub fn len(&self) -> usize {
-        self.nodes.len()
+        self.structure
+            .as_ref()
+            .map_or(self.objects.nodes.len(), |c| c.tables.nodes.len())
     }
 
     /// Whether no node can be retrieved.
     pub fn is_empty(&self) -> bool {
-        self.nodes.is_empty()
+        self.len() == 0
     }
 
-    /// Nodes left out for an empty snapshot.
+    /// Nodes left out: for an empty snapshot, or with the structure channel, for having
+    /// neither objects nor walls in sight.
     pub fn skipped(&self) -> usize {
-        self.skipped
+        self.structure.as_ref().map_or(self.skipped, |c| c.skipped)
     }
 
-    /// The underlying localiser.
+    /// The underlying (objects-only) localiser.
     pub fn localizer(&self) -> &Localizer {
         &self.localizer
     }
@@ -301,7 +490,7 @@ impl GraphLocalizer {
 mod tests {
     use super::*;
     use opg_core::observation::Keypoint;
-    use opg_core::path_graph::{NavNode, NavNodeKind};
+    use opg_core::path_graph::NavNodeKind;
 
     fn unit(i: usize, dim: usize) -> Vec<f32> {
         let mut v = vec![0.0; dim];
@@ -407,5 +596,222 @@ mod tests {
             keypoints: vec![kp(0.0, "mug", unit(0, 32))],
         };
         assert!(matches!(loc.localize(&obs, 1), Err(RetrieveError::NoNodes)));
+    }
+
+    /// Rectangular rooms `[x0, x1] × [y0, y1]` walled on a 0.05 m grid over [−1, 11] × [−1, 7].
+    fn rooms(rects: &[[f64; 4]]) -> OccupancyGrid {
+        use opg_core::scene_graph::{Cell, GridSpec};
+        let spec = GridSpec {
+            origin_xy_m: [-1.0, -1.0],
+            resolution_m: 0.05,
+            width: 240,
+            height: 160,
+        };
+        let mut g = OccupancyGrid::unknown(spec);
+        for iy in 0..spec.height {
+            for ix in 0..spec.width {
+                let [x, y] = spec.center_m(ix, iy);
+                for &[x0, y0, x1, y1] in rects {
+                    let near = |v: f64, a: f64| (v - a).abs() < 0.05;
+                    let within = |v: f64, a: f64, b: f64| v > a - 0.05 && v < b + 0.05;
+                    let i = spec.index(ix, iy);
+                    if (near(x, x0) || near(x, x1)) && within(y, y0, y1)
+                        || (near(y, y0) || near(y, y1)) && within(x, x0, x1)
+                    {
+                        g.cells[i] = Cell::Occupied;
+                    } else if x > x0 && x < x1 && y > y0 && y < y1 && g.cells[i] == Cell::Unknown {
+                        g.cells[i] = Cell::Free;
+                    }
+                }
+            }
+        }
+        g
+    }
+
+    /// Node 0 in a long room, node 1 in a square-ish one, both seeing the same object at the
+    /// same world bearing and range; node 2 in a corner of the second room sees no object.
+    fn walled(dim: usize) -> (PathGraph, OccupancyGrid) {
+        let chair = || vec![kp(0.7, "chair", unit(1, dim))];
+        let node = |i: u32, p: [f64; 2], snapshot| NavNode {
+            id: NavNodeId(i),
+            kind: NavNodeKind::Trajectory,
+            position_xy_m: p,
+            room: None,
+            snapshot,
+        };
+        let g = PathGraph {
+            nodes: vec![
+                node(0, [1.0, 1.0], chair()),
+                node(1, [7.5, 2.0], chair()),
+                node(2, [6.4, 4.6], Vec::new()),
+            ],
+            edges: Vec::new(),
+            object_goals: Vec::new(),
+        };
+        (g, rooms(&[[0.0, 0.0, 5.0, 2.0], [6.0, 0.0, 9.5, 5.0]]))
+    }
+
+    /// The grid's scan from `p` seen by a robot facing `yaw` (base-frame bearings).
+    fn scan_at(grid: &OccupancyGrid, p: [f64; 2], yaw: f64) -> StructureScan {
+        let s = structure::grid_scan(grid, p, &StructureConfig::default());
+        StructureScan {
+            rays: s
+                .rays
+                .into_iter()
+                .map(|r| crate::StructureRay {
+                    bearing_rad: opg_core::geometry::wrap_angle(r.bearing_rad - yaw),
+                    ..r
+                })
+                .collect(),
+        }
+    }
+
+    fn view_of(g: &PathGraph, node: usize, yaw: f64) -> Observation {
+        Observation {
+            fov_rad: std::f64::consts::TAU,
+            keypoints: g.nodes[node]
+                .snapshot
+                .iter()
+                .map(|k| Keypoint {
+                    bearing_rad: opg_core::geometry::wrap_angle(k.bearing_rad - yaw),
+                    ..k.clone()
+                })
+                .collect(),
+        }
+    }
+
+    fn structured(dim: usize) -> (PathGraph, OccupancyGrid, GraphLocalizer) {
+        let (g, grid) = walled(dim);
+        let loc = GraphLocalizer::new(&g, dim, DescriptorConfig::default(), IndexConfig::default())
+            .unwrap()
+            .with_structure(&g, &grid, StructureConfig::default())
+            .unwrap();
+        (g, grid, loc)
+    }
+
+    #[test]
+    fn walls_tell_apart_nodes_that_see_the_same_objects() {
+        let dim = 16;
+        let (g, grid, loc) = structured(dim);
+        let yaw = 0.0;
+        // From 0.2 m off node 1, facing along world x.
+        let obs = view_of(&g, 1, yaw);
+        let scan = scan_at(&grid, [7.7, 1.9], yaw);
+        // Objects alone: nodes 0 and 1 look the same, the tie goes to node 0.
+        let plain = loc.localize(&obs, 2).unwrap();
+        assert_eq!(plain[0].node, NavNodeId(0));
+        assert_eq!(plain[0].score, plain[1].score);
+        let without = loc.clone().without_structure();
+        let m = without
+            .localize_with_structure(&obs, Some(&scan), 2)
+            .unwrap();
+        assert_eq!(
+            m[0].node,
+            NavNodeId(0),
+            "the scan is ignored without the channel"
+        );
+        // With the walls: node 1.
+        let m = loc.localize_with_structure(&obs, Some(&scan), 3).unwrap();
+        assert_eq!(m[0].node, NavNodeId(1), "{m:?}");
+        assert!(m[0].score > m[1].score);
+        // And from node 0's room, node 0.
+        let m = loc
+            .localize_with_structure(
+                &view_of(&g, 0, yaw),
+                Some(&scan_at(&grid, [1.1, 0.9], yaw)),
+                3,
+            )
+            .unwrap();
+        assert_eq!(m[0].node, NavNodeId(0), "{m:?}");
+    }
+
+    #[test]
+    fn a_node_without_objects_is_indexed_and_found_by_its_walls() {
+        let dim = 16;
+        let (g, grid, loc) = structured(dim);
+        let objects_only = loc.clone().without_structure();
+        assert_eq!((objects_only.len(), objects_only.skipped()), (2, 1));
+        assert_eq!((loc.len(), loc.skipped()), (3, 0));
+        // No detection at all, only the walls, robot turned by −2 rad.
+        let empty = Observation {
+            fov_rad: std::f64::consts::TAU,
+            keypoints: Vec::new(),
+        };
+        let m = loc
+            .localize_with_structure(&empty, Some(&scan_at(&grid, [6.5, 4.5], -2.0)), 3)
+            .unwrap();
+        assert_eq!(m[0].node, NavNodeId(2), "{m:?}");
+        // Objects alone cannot answer an empty observation.
+        assert!(objects_only.localize(&empty, 1).is_err());
+        // A scan with a non-finite range is named.
+        let mut bad = scan_at(&grid, [6.5, 4.5], 0.0);
+        bad.rays[7].range_m = Some(f64::INFINITY);
+        let e = loc
+            .localize_with_structure(&empty, Some(&bad), 1)
+            .unwrap_err();
+        assert!(e.to_string().contains("ray 7"), "{e}");
+    }
+
+    #[test]
+    fn a_turned_query_finds_its_node_and_heading_with_both_channels() {
+        let dim = 16;
+        let (g, grid, loc) = structured(dim);
+        for yaw in [1.0f64, -2.3, 3.0] {
+            let m = loc
+                .localize_with_structure(
+                    &view_of(&g, 1, yaw),
+                    Some(&scan_at(&grid, [7.5, 2.0], yaw)),
+                    3,
+                )
+                .unwrap();
+            assert_eq!(m[0].node, NavNodeId(1), "yaw {yaw}: {m:?}");
+            let err = opg_core::geometry::wrap_angle(m[0].heading_rad - yaw).abs();
+            assert!(
+                err < 4f64.to_radians(),
+                "yaw {yaw}: heading {}",
+                m[0].heading_rad
+            );
+            // The score at the best shift is the full joint score (both channels agree).
+            assert!(m[0].score > 0.75, "{m:?}");
+        }
+    }
+
+    #[test]
+    fn the_structure_channel_is_deterministic_at_any_thread_count() {
+        let dim = 16;
+        let (g, grid) = walled(dim);
+        let run = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| {
+                    let loc = GraphLocalizer::new(
+                        &g,
+                        dim,
+                        DescriptorConfig::default(),
+                        IndexConfig::default(),
+                    )
+                    .unwrap()
+                    .with_structure(&g, &grid, StructureConfig::default())
+                    .unwrap();
+                    [
+                        ([7.7, 1.9], 0.4, 1),
+                        ([1.2, 1.1], -1.0, 0),
+                        ([6.5, 4.4], 2.0, 2),
+                    ]
+                    .map(|(p, yaw, n)| {
+                        loc.localize_with_structure(
+                            &view_of(&g, n, yaw),
+                            Some(&scan_at(&grid, p, yaw)),
+                            3,
+                        )
+                        .unwrap()
+                    })
+                })
+        };
+        let a = run(1);
+        assert_eq!(a, run(4));
+        assert_eq!(a, run(1));
     }
 }

@@ -15,6 +15,10 @@
 //! - [`GraphLocalizer`]: a localiser over a navigation graph's node snapshots, answering in
 //!   node ids (what `opg localize` and the E3 experiment use), re-ranked by geometric
 //!   verification ([`verify`](mod@verify)).
+//! - [`structure`](mod@structure): the structure channel (wall ranges per angular bin, from
+//!   the map's occupancy grid for nodes and a panoramic scan for the robot), joined to the
+//!   object descriptor so that places with few objects can be told apart
+//!   ([`GraphLocalizer::with_structure`], [`GraphLocalizer::localize_with_structure`]).
 //! - [`LocalizeReport`]: what `opg localize` prints (JSON or a table).
 //! - [`kernels`]: the shift score, the heading convention and the prefilter bound.
 //! - `bench` (hidden): synthetic workloads and timed figures for `opg bench`.
@@ -41,6 +45,7 @@ pub mod kernels;
 mod localizer;
 mod projection;
 mod report;
+pub mod structure;
 pub mod verify;
 
 pub use config::{DescriptorConfig, IndexConfig, MAX_BINS, MAX_DIM};
@@ -51,3 +56,4 @@ pub use index::{DescriptorIndex, Match};
 pub use localizer::Localizer;
 pub use projection::Projection;
 pub use report::{LocalizeReport, LocalizedNode};
+pub use structure::{StructureConfig, StructureRay, StructureScan};

@@ -31,7 +31,7 @@ pub use features::{
     feature_at_cosine,
 };
 pub use occlusion::{Occluders, OcclusionConfig};
-pub use structure::{StructureConfig, structure_points};
+pub use structure::{StructureConfig, structure_points, structure_scan};
 
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion};
 use opg_core::geometry::Pose2;

@@ -136,6 +136,61 @@ pub fn structure_points(
     out
 }
 
+/// A panoramic horizontal scan of the walls from `pose` (world frame): `rays` rays at base-frame
+/// bearings `(i + ½) · 2π / rays` wrapped to (−π, π], cast at mid wall height, each the range (m) to
+/// the nearest wall box, `None` beyond `max_depth_m`, with the depth noise of `cfg` applied to
+/// the range (`r · (1 + (σ_f + k·r)·N(0, 1))`, one draw per hit). What a 2D scanner, or the
+/// depth camera turned about, gives the structure channel of node retrieval (opg-retrieve's
+/// `structure`); objects do not stop the rays, as with [`structure_points`].
+///
+/// # Returns
+/// `(bearing_rad, range_m)` per ray, in ray order.
+///
+/// # Complexity
+/// O(rays · walls).
+pub fn structure_scan(
+    scene: &Scene,
+    pose: opg_core::geometry::Pose2,
+    rays: usize,
+    cfg: &StructureConfig,
+    rng: &mut ChaCha8Rng,
+) -> Vec<(f64, Option<f64>)> {
+    let origin = Vector3::new(
+        pose.x_m,
+        pose.y_m,
+        scene.floor_height_m + 0.5 * scene.wall_height_m,
+    );
+    let walls: Vec<&Wall> = scene
+        .walls
+        .iter()
+        .filter(|w| {
+            point_segment_distance([origin.x, origin.y], w.start, w.end)
+                <= cfg.max_depth_m * (1.0 + 1e-9) + 1e-9 + w.thickness_m / 2.0
+        })
+        .collect();
+    let z0 = scene.floor_height_m;
+    let z1 = z0 + scene.wall_height_m;
+    (0..rays)
+        .map(|i| {
+            let bearing = opg_core::geometry::wrap_angle(
+                (i as f64 + 0.5) * std::f64::consts::TAU / rays as f64,
+            );
+            let (s, c) = (pose.yaw_rad + bearing).sin_cos();
+            let dir = Vector3::new(c, s, 0.0);
+            let hit = walls
+                .iter()
+                .filter_map(|w| ray_wall(w, z0, z1, origin, dir))
+                .filter(|t| *t > 0.0 && *t <= cfg.max_depth_m)
+                .fold(f64::INFINITY, f64::min);
+            let range = hit.is_finite().then(|| {
+                let sigma = cfg.depth_sigma_fraction + cfg.depth_sigma_quadratic_per_m * hit;
+                hit * (1.0 + sigma * gaussian(rng))
+            });
+            (bearing, range)
+        })
+        .collect()
+}
+
 /// The smallest ray parameter in `(0, max_t]` at which `origin + t·dir` hits a wall or the
 /// floor inside a room (`walls`: the scene's walls that can be hit).
 fn nearest_hit(
