@@ -429,7 +429,8 @@ fn recalls_descriptor(outcomes: &[Outcome]) -> Recalls {
 
 /// [`ObjectCountRecalls`] per bucket of the truth node's object count.
 fn by_truth_objects(outcomes: &[Outcome]) -> BTreeMap<String, ObjectCountRecalls> {
-    let buckets: [(&str, fn(usize) -> bool); 3] = [
+    type Within = fn(usize) -> bool;
+    let buckets: [(&str, Within); 3] = [
         ("0", |n| n == 0),
         ("1-3", |n| (1..=3).contains(&n)),
         ("4+", |n| n >= 4),

@@ -728,7 +728,7 @@ mod tests {
     #[test]
     fn a_node_without_objects_is_indexed_and_found_by_its_walls() {
         let dim = 16;
-        let (g, grid, loc) = structured(dim);
+        let (_, grid, loc) = structured(dim);
         let objects_only = loc.clone().without_structure();
         assert_eq!((objects_only.len(), objects_only.skipped()), (2, 1));
         assert_eq!((loc.len(), loc.skipped()), (3, 0));

@@ -58,10 +58,12 @@ pub struct StructureScan {
 /// node scans follow from the graph's occupancy grid).
 ///
 /// Defaults, and why:
-/// - `weight = 0.5`: the structure channel's share `w` of the joint score. Measured on E3
-///   (`opg eval --only E3`, 200 queries per scene, see docs/eval.md): see the figures there; a
-///   larger share lets walls override objects where both are informative, a smaller one leaves
-///   few-object places to chance.
+/// - `weight = 0.5`: the structure channel's share `w` of the joint score. E3's weight sweep
+///   (`opg eval --only E3`, 60 queries per scene, verified R@1, docs/eval.md): standard set
+///   0.912 / 0.914 / 0.900 at w = 0.25 / 0.5 / 0.75; realistic set, standard condition
+///   0.819 / 0.823 / 0.786; realistic condition 0.653 / 0.695 / 0.674. A larger share lets walls
+///   override objects where both are informative, a smaller one leaves few-object places to
+///   chance.
 /// - `max_range_m = 6.0`: the structure sensor's reach (the simulator's `structure.max_depth_m`,
 ///   a depth camera's useful range); node rays on the grid stop there too, so both sides clamp
 ///   alike.

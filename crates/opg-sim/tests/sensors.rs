@@ -8,7 +8,7 @@ use opg_core::recording::Detection;
 use opg_sim::sensors::{
     CameraConfig, DetectionConfig, FeatureConfig, FeatureModel, Occluders, OcclusionConfig,
     SensorConfig, SensorError, StructureConfig, camera_segments, detect, structure_points,
-    world_from_camera,
+    structure_scan, world_from_camera,
 };
 use opg_sim::truth::{SimDetection, SimSegment};
 use opg_sim::world::{Object, Relation, Room, Scene, Support, Wall};
@@ -866,6 +866,70 @@ fn structure_points_hit_walls_and_floor() {
     };
     let pts = structure_points(&f.scene, &w, &sc.intrinsics, &far, &mut rng(0));
     assert!(pts.iter().all(|p| p[2] <= 1.0));
+}
+
+#[test]
+fn structure_scan_ranges_the_walls_around_the_robot() {
+    let f = fixture();
+    let exact = StructureConfig {
+        depth_sigma_fraction: 0.0,
+        ..StructureConfig::default()
+    };
+    // At (2, 2) facing world −x: the left wall's inner face (x = 0.05) is ahead, the side walls'
+    // (y = 0.05, 3.95) to either side, 1.95 m away each.
+    let pose = Pose2::new(2.0, 2.0, PI);
+    let scan = structure_scan(&f.scene, pose, 360, &exact, &mut rng(0));
+    assert_eq!(scan.len(), 360);
+    let at = |deg: f64| {
+        scan.iter()
+            .min_by(|a, b| {
+                wrap_angle(a.0 - deg.to_radians())
+                    .abs()
+                    .total_cmp(&wrap_angle(b.0 - deg.to_radians()).abs())
+            })
+            .unwrap()
+    };
+    for deg in [0.0, 90.0, -90.0] {
+        let (b, r) = *at(deg);
+        let want = 1.95 / wrap_angle(b - deg.to_radians()).cos();
+        assert!((r.unwrap() - want).abs() < 1e-6, "{deg}°: {r:?} vs {want}");
+    }
+    assert!(scan.iter().flat_map(|s| s.1).all(|r| r > 0.0 && r <= 6.0));
+    // Depth noise scales the range (σ 1 % by default), and the same seed gives the same scan.
+    let noisy = structure_scan(
+        &f.scene,
+        pose,
+        360,
+        &StructureConfig::default(),
+        &mut rng(3),
+    );
+    let rel: Vec<f64> = noisy
+        .iter()
+        .zip(&scan)
+        .filter_map(|(a, b)| Some(a.1? / b.1? - 1.0))
+        .collect();
+    let (_, s) = mean_std(&rel);
+    assert!((s - 0.01).abs() < 0.003, "{s}");
+    assert_eq!(
+        noisy,
+        structure_scan(
+            &f.scene,
+            pose,
+            360,
+            &StructureConfig::default(),
+            &mut rng(3)
+        )
+    );
+    // Nothing beyond the reach.
+    let near = StructureConfig {
+        max_depth_m: 1.0,
+        ..exact
+    };
+    assert!(
+        structure_scan(&f.scene, pose, 90, &near, &mut rng(0))
+            .iter()
+            .all(|s| s.1.is_none())
+    );
 }
 
 #[test]
