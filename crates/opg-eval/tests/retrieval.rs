@@ -53,6 +53,27 @@ fn retrieval_on_the_fixture_apartment() {
     assert!(r1 >= 0.8, "R@1 {r1}");
     assert!(r5 >= 0.95, "R@5 {r5}");
     assert!(d1 + 0.1 < r1, "verification should help: {d1} vs {r1}");
+    // The structure channel indexes every node; the objects-alone figures are reported beside,
+    // and the walls lift the descriptor's recall.
+    assert_eq!(s.nodes_indexed, s.nodes, "{s:?}");
+    assert!(s.nodes_indexed >= s.nodes_indexed_without_structure);
+    let (w1, wd1) = (
+        s.without_structure.r1.unwrap(),
+        s.descriptor_only_without_structure.r1.unwrap(),
+    );
+    assert!(r1 + 0.02 >= w1, "with {r1} vs without {w1}");
+    assert!(
+        d1 > wd1,
+        "descriptor with walls {d1} vs objects alone {wd1}"
+    );
+    assert_eq!(
+        r.by_truth_objects
+            .values()
+            .map(|b| b.queries)
+            .sum::<usize>(),
+        r.queries
+    );
+    assert_eq!(r.structure_weight_sweep.len(), 3);
     // The heading of correct matches is within a few degrees.
     assert!(s.heading_error_deg_median.unwrap() < 3.0, "{s:?}");
     // More bearing noise costs the descriptor recall.
