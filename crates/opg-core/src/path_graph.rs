@@ -16,7 +16,7 @@ mod tests;
 
 pub use build::{PathGraphStats, build_path_graph, build_path_graph_with_stats};
 pub use config::{PathGraphConfig, PathGraphError};
-pub use traversability::{FloorBox, Traversability};
+pub use traversability::{FloorBox, Passages, Traversability};
 pub use visibility::{ObjectIndex, snapshot, view_similarity};
 
 use crate::observation::Keypoint;

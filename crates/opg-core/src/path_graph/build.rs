@@ -1,7 +1,7 @@
 //! Building the traversability navigation graph `G_P(V_P, E_P)` (paper §III-C, design.md §4.3).
 
 use super::config::{PathGraphConfig, PathGraphError};
-use super::traversability::{FloorBox, Traversability, norm_xy};
+use super::traversability::{FloorBox, Passages, Traversability, norm_xy};
 use super::visibility::{ObjectIndex, snapshot, view_similarity};
 use super::{NavEdge, NavNode, NavNodeKind, PathGraph};
 use crate::NavNodeId;
@@ -34,9 +34,14 @@ pub struct PathGraphStats {
     pub merged_nodes: usize,
     /// Edges.
     pub edges: usize,
-    /// Connected components after bridging (1 when the graph is connected; more only when parts
-    /// of the navigable floor are not joined by any free-space path).
+    /// Connected components of the finished graph (1 when the graph is connected; more only
+    /// when parts of the navigable floor are not joined by any free-space path, passages
+    /// included).
     pub components: usize,
+    /// Narrow passages opened to join regions of the free space (`passage_clearance_m`).
+    pub passages: usize,
+    /// Navigable cells below the robot's clearance (the passages' cells).
+    pub passage_cells: usize,
     /// Navigable cells of the grid.
     pub navigable_cells: usize,
     /// Navigable cells in sight of a node within `coverage_radius_m` (by the construction's ray
@@ -127,12 +132,16 @@ pub fn traversability(
     cfg.validate()?;
     check_scene(scene)?;
     let traj = trajectory_xy(map);
-    Ok(Traversability::new(
+    Ok(Traversability::with_passages(
         scene,
         &blocking_boxes(scene, map, cfg),
         &traj,
         cfg.robot_radius_m,
         cfg.trajectory_snap_m,
+        &Passages {
+            clearance_m: cfg.passage_clearance_m,
+            min_region_m2: cfg.passage_min_region_m2,
+        },
     ))
 }
 
@@ -294,6 +303,12 @@ pub fn build_path_graph_with_stats(
     // Step 7b: thin near-duplicate nodes.
     let (nodes, edges) = thin_nodes(&trav, nodes, edges, cfg, &mut stats);
     stats.edges = edges.len();
+    stats.components = components(nodes.cell.len(), &edges)
+        .into_iter()
+        .max()
+        .map_or(0, |m| m + 1);
+    stats.passages = trav.passage_count;
+    stats.passage_cells = trav.passage.iter().filter(|&&p| p).count();
     stats.covered_cells = (0..trav.spec.len())
         .filter(|&i| trav.navigable[i] && covered[i])
         .count();

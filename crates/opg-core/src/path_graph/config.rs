@@ -33,6 +33,21 @@ pub struct PathGraphConfig {
     /// instances of one category are at ≈ 0.75–0.8; above 0.9 two keypoints cannot be told
     /// apart by feature under observation noise.
     pub distinct_cosine: f64,
+    /// The least clearance a bridge may use where no path of full clearance joins two regions
+    /// of the free space (m; `Passages::clearance_m`, design.md §4.3 step 5): the cells of the
+    /// cheapest path between the regions with at least this clearance become navigable
+    /// (`Traversability::passage`). At or above `robot_radius_m` no passage is opened.
+    /// Default 0.1 = the robot radius less two 5 cm cells: the mapped walls narrow a door by
+    /// 0.1–0.2 m (one to two cells each side; `opg_sim::world::realistic`), so a passage at
+    /// 0.1 m of grid clearance is a real gap of about the robot's diameter — what a real robot
+    /// passes only slowly and with its local obstacle avoidance, not on the graph's word.
+    /// Measured in docs/path-graph.md ("Narrow passages").
+    pub passage_clearance_m: f64,
+    /// Regions of clear cells the robot never drove in are joined through a passage too when at
+    /// least this large (m²; `Passages::min_region_m2`): the floor behind a gap between pieces
+    /// of furniture in a large furnished room. Default 1.0 (a 1 m × 1 m floor patch, the area
+    /// a node's snapshot can tell apart); smaller pockets are left out of the navigable floor.
+    pub passage_min_region_m2: f64,
     /// Floor-standing objects (box bottom within `furniture_base_height_m` of the floor) block
     /// traversal, except where the robot drove. Default true: the occupancy grid holds only
     /// walls (objects do not stop structure rays), but the robot cannot drive through a sofa.
@@ -100,6 +115,8 @@ impl Default for PathGraphConfig {
     fn default() -> Self {
         PathGraphConfig {
             robot_radius_m: 0.2,
+            passage_clearance_m: 0.1,
+            passage_min_region_m2: 1.0,
             view_similarity_threshold: 0.6,
             revisit_radius_m: 1.0,
             snapshot_range_m: 6.0,
@@ -157,6 +174,7 @@ impl PathGraphConfig {
             ("trajectory_snap_m", self.trajectory_snap_m),
             ("shortcut_merge_m", self.shortcut_merge_m),
             ("min_node_spacing_m", self.min_node_spacing_m),
+            ("passage_clearance_m", self.passage_clearance_m),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(field, v, "must be finite and ≥ 0");
@@ -172,6 +190,14 @@ impl PathGraphConfig {
             if !(0.0..=1.0).contains(&v) {
                 return bad(field, v, "must be in [0, 1]");
             }
+        }
+        // Infinity means "only the regions the robot drove in".
+        if self.passage_min_region_m2.is_nan() || self.passage_min_region_m2 < 0.0 {
+            return bad(
+                "passage_min_region_m2",
+                self.passage_min_region_m2,
+                "must be ≥ 0 (inf: join only the regions the trajectory seeds)",
+            );
         }
         if !(self.shortcut_ratio.is_finite() && self.shortcut_ratio >= 1.0) {
             return bad(

@@ -531,3 +531,251 @@ fn floor_estimate_agrees_with_the_occupancy_module() {
     }
     assert_eq!(build::floor_z(&[]), None);
 }
+
+/// Densely samples every edge: no sample in a cell that is not free or under `boxes`, and every
+/// sample at least `min_clear_m` from a wall cell centre.
+fn assert_edges_avoid(s: &SceneGraph, g: &PathGraph, boxes: &[FloorBox], min_clear_m: f64) {
+    let field = crate::scene_graph::DistanceField::compute(&s.grid, |c| c != Cell::Free);
+    for e in &g.edges {
+        let (p, q) = (
+            g.nodes[e.a.index()].position_xy_m,
+            g.nodes[e.b.index()].position_xy_m,
+        );
+        for k in 0..=200 {
+            let t = k as f64 / 200.0;
+            let x = [p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1])];
+            assert_eq!(s.grid.at_m(x[0], x[1]), Cell::Free, "edge {e:?} leaves free space");
+            assert!(
+                f64::from(field.at_m(x[0], x[1])) >= min_clear_m - 1e-6,
+                "edge {e:?} passes within {} m of a wall at {x:?}",
+                field.at_m(x[0], x[1])
+            );
+            for b in boxes {
+                assert!(
+                    !((b.min_xy_m[0]..=b.max_xy_m[0]).contains(&x[0])
+                        && (b.min_xy_m[1]..=b.max_xy_m[1]).contains(&x[1])),
+                    "edge {e:?} crosses furniture at {x:?}"
+                );
+            }
+        }
+    }
+}
+
+/// A floor-standing box (bottom on the floor) over `min`–`max` (m, xy).
+fn furniture(id: u32, label: &str, min: [f64; 2], max: [f64; 2]) -> SceneObject {
+    let mut o = object(
+        id,
+        label,
+        [(min[0] + max[0]) / 2.0, (min[1] + max[1]) / 2.0],
+        one_hot(4, id as usize % 4),
+    );
+    o.bbox_min = [min[0], min[1], 0.0];
+    o.bbox_max = [max[0], max[1], 0.8];
+    o.centroid[2] = 0.4;
+    o
+}
+
+/// Two 4 m × 4 m rooms, a 0.1 m wall at x ∈ [4, 4.1] with a door that the grid shows 0.3 m
+/// wide (y ∈ [1.85, 2.15]: a 0.5 m door whose mapped jambs are a cell thicker each side), so
+/// its best cell is 0.15 m from the jambs — below the 0.2 m robot radius. A wardrobe stands in
+/// room 1 right in front of the door, blocking the straight line through it. The robot drives
+/// through the door and around the wardrobe (its poses in the door, where no cell is clear, snap
+/// to the nearest clear cell, as a recorded robot's do).
+fn narrow_door() -> (SceneGraph, MapResult, FloorBox) {
+    let g = grid(8.1, 4.0, |x, y| {
+        if (4.0..4.1).contains(&x) && !(1.85..2.15).contains(&y) {
+            Cell::Occupied
+        } else {
+            Cell::Free
+        }
+    });
+    let wardrobe = FloorBox {
+        min_xy_m: [4.6, 1.4],
+        max_xy_m: [5.2, 2.6],
+    };
+    let s = scene(
+        g,
+        vec![
+            object(0, "tv", [0.5, 3.5], one_hot(4, 0)),
+            furniture(1, "wardrobe", wardrobe.min_xy_m, wardrobe.max_xy_m),
+            object(2, "bed", [7.5, 3.5], one_hot(4, 2)),
+        ],
+    );
+    let m = map(&[
+        [1.0, 1.0],
+        [2.0, 2.0],
+        [3.5, 2.0],
+        [4.05, 2.0],
+        [4.35, 2.0],
+        [4.35, 0.8],
+        [6.0, 0.8],
+        [7.0, 3.0],
+    ]);
+    (s, m, wardrobe)
+}
+
+#[test]
+fn a_narrow_door_with_furniture_behind_it_is_bridged_along_free_space() {
+    let (s, m, wardrobe) = narrow_door();
+    // At full clearance the door keeps no navigable cell: the rooms are two components.
+    let strict = PathGraphConfig {
+        passage_clearance_m: 0.2,
+        ..Default::default()
+    };
+    let (g, stats) = build_path_graph_with_stats(&s, &m, &strict).unwrap();
+    assert_eq!(stats.passages, 0);
+    assert_eq!(g.component_count(), 2, "{stats:?}");
+    // With passages (0.1 m): one component, through the door, around the wardrobe.
+    let cfg = PathGraphConfig::default();
+    let (g, stats) = build_path_graph_with_stats(&s, &m, &cfg).unwrap();
+    assert_eq!(g.component_count(), 1, "{stats:?}");
+    assert_eq!(stats.components, 1);
+    assert!(stats.passages >= 1 && stats.passage_cells > 0, "{stats:?}");
+    assert_edges_avoid(&s, &g, &[wardrobe], cfg.passage_clearance_m);
+    // Every edge between the rooms passes the door's gap.
+    let mut crossing = 0;
+    for e in &g.edges {
+        let (p, q) = (
+            g.nodes[e.a.index()].position_xy_m,
+            g.nodes[e.b.index()].position_xy_m,
+        );
+        if (p[0] < 4.05) != (q[0] < 4.05) {
+            crossing += 1;
+            let t = (4.05 - p[0]) / (q[0] - p[0]);
+            let y = p[1] + t * (q[1] - p[1]);
+            assert!((1.85..2.15).contains(&y), "{p:?}–{q:?} crosses the wall at y = {y}");
+        }
+    }
+    assert!(crossing >= 1);
+    // The straight line from the door on into room 1 is blocked by the wardrobe, so a route
+    // from room 0's far side to room 1's far side bends around it: longer than the straight
+    // line, but within the free-space path's length ×1.3.
+    let t = build::traversability(&s, &m, &cfg).unwrap();
+    assert!(!t.segment_clear([4.05, 2.0], [6.0, 2.0]));
+    let nearest = |p: [f64; 2]| {
+        (0..g.nodes.len())
+            .min_by(|&a, &b| {
+                let (u, v) = (g.nodes[a].position_xy_m, g.nodes[b].position_xy_m);
+                (u[0] - p[0])
+                    .hypot(u[1] - p[1])
+                    .total_cmp(&(v[0] - p[0]).hypot(v[1] - p[1]))
+            })
+            .unwrap()
+    };
+    let (a, b) = (nearest([1.0, 2.0]), nearest([7.0, 2.0]));
+    let router = crate::route::Router::new(&g).unwrap();
+    let route = router.astar(NavNodeId(a as u32), NavNodeId(b as u32)).unwrap();
+    let (pa, pb) = (g.nodes[a].position_xy_m, g.nodes[b].position_xy_m);
+    let free = t.free_space_distance(pa, pb).expect("a free-space path");
+    assert!(free > (pa[0] - pb[0]).hypot(pa[1] - pb[1]) + 0.05);
+    assert!(route.length_m <= 1.3 * free, "{} vs {free}", route.length_m);
+    // Built twice, and at one and two threads: the same graph.
+    let run = |threads: usize| {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap()
+            .install(|| build_path_graph_with_stats(&s, &m, &cfg).unwrap())
+    };
+    assert_eq!(run(1), run(2));
+    assert_eq!(run(2), (g, stats));
+}
+
+#[test]
+fn a_slit_narrower_than_the_passage_clearance_stays_two_components() {
+    // Two rooms joined only by a 0.1 m slit (2 cells: 0.05 m of clearance), with a pose in each:
+    // no passage of 0.1 m clearance exists, so the free space is disconnected for the robot and
+    // the graph says so.
+    let g = grid(8.1, 4.0, |x, y| {
+        if (4.0..4.1).contains(&x) && !(1.9..2.0).contains(&y) {
+            Cell::Occupied
+        } else {
+            Cell::Free
+        }
+    });
+    let s = scene(g, vec![]);
+    let mut m = map(&[[1.0, 1.0], [2.0, 2.0]]);
+    m.frames.extend(map(&[[6.0, 2.0], [7.0, 3.0]]).frames);
+    let (g, stats) = build_path_graph_with_stats(&s, &m, &PathGraphConfig::default()).unwrap();
+    assert_eq!(stats.passages, 0, "{stats:?}");
+    assert_eq!(stats.components, 2);
+    assert_eq!(g.component_count(), 2);
+    // Widened to 0.3 m, the same rooms join.
+    let g = grid(8.1, 4.0, |x, y| {
+        if (4.0..4.1).contains(&x) && !(1.85..2.15).contains(&y) {
+            Cell::Occupied
+        } else {
+            Cell::Free
+        }
+    });
+    let s = scene(g, vec![]);
+    let (g, stats) = build_path_graph_with_stats(&s, &m, &PathGraphConfig::default()).unwrap();
+    assert_eq!(stats.passages, 1, "{stats:?}");
+    assert_eq!(g.component_count(), 1);
+}
+
+#[test]
+fn a_large_furnished_room_is_covered_behind_its_furniture() {
+    // A 10 m × 8 m room; the robot drives only along its bottom wall. A row of sofas across the
+    // room at y ∈ [3, 4] leaves 0.3 m gaps on the grid (0.15 m of clearance), and tables stand
+    // beyond it: the far 4 m of the room is reachable only through a gap.
+    let g = grid(10.0, 8.0, |_, _| Cell::Free);
+    let mut objects = Vec::new();
+    let mut boxes = Vec::new();
+    let mut x = 0.0;
+    while x < 10.0 {
+        let b = FloorBox {
+            min_xy_m: [x, 3.0],
+            max_xy_m: [(x + 1.7).min(10.0), 4.0],
+        };
+        objects.push(furniture(objects.len() as u32, "sofa", b.min_xy_m, b.max_xy_m));
+        boxes.push(b);
+        x += 2.0;
+    }
+    for (cx, cy) in [(2.0, 6.0), (5.0, 6.5), (8.0, 5.8)] {
+        let b = FloorBox {
+            min_xy_m: [cx - 0.6, cy - 0.4],
+            max_xy_m: [cx + 0.6, cy + 0.4],
+        };
+        objects.push(furniture(objects.len() as u32, "table", b.min_xy_m, b.max_xy_m));
+        boxes.push(b);
+    }
+    let s = scene(g, objects);
+    let m = map(&[[0.5, 0.5], [9.5, 0.5], [9.5, 1.5], [0.5, 1.5]]);
+    // Without joining the unvisited part, the far side is not navigable floor at all.
+    let seeded_only = PathGraphConfig {
+        passage_min_region_m2: f64::INFINITY,
+        ..Default::default()
+    };
+    let t = build::traversability(&s, &m, &seeded_only).unwrap();
+    let far = |t: &Traversability| {
+        (0..t.spec.len())
+            .filter(|&i| t.navigable[i] && t.center_of(i)[1] > 4.5)
+            .count()
+    };
+    assert_eq!(far(&t), 0);
+    let cfg = PathGraphConfig::default();
+    let t = build::traversability(&s, &m, &cfg).unwrap();
+    assert!(far(&t) as f64 * RES * RES > 20.0, "{} far cells", far(&t));
+    let (g, stats) = build_path_graph_with_stats(&s, &m, &cfg).unwrap();
+    assert_eq!(g.component_count(), 1, "{stats:?}");
+    assert!(g.nodes.iter().any(|n| n.position_xy_m[1] > 5.0));
+    assert_edges_avoid(&s, &g, &boxes, cfg.passage_clearance_m);
+    // Coverage as the evaluation defines it: a node within 3 m in line of sight of each
+    // navigable cell's centre.
+    let (mut free, mut seen) = (0usize, 0usize);
+    for i in 0..t.spec.len() {
+        if !t.navigable[i] {
+            continue;
+        }
+        free += 1;
+        let c = t.center_of(i);
+        if g.nodes.iter().any(|n| {
+            let p = n.position_xy_m;
+            (p[0] - c[0]).hypot(p[1] - c[1]) <= 3.0 && t.line_of_sight(p, c)
+        }) {
+            seen += 1;
+        }
+    }
+    assert!(seen as f64 >= 0.95 * free as f64, "{seen} of {free}");
+}

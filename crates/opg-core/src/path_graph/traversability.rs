@@ -32,7 +32,9 @@ const NEIGHBOURS: [(i64, i64); 8] = [
 ///   through the grid's unknown margin).
 /// - **clear**: traversable with clearance ≥ the robot radius.
 /// - **navigable**: clear and 8-connected (no corner cutting) through clear cells to a
-///   trajectory pose. These are the free cells of the evaluation's `coverage`.
+///   trajectory pose, or joined to such cells through a narrow passage ([`Passages`]: cells of
+///   clearance ≥ `Passages::clearance_m` on the cheapest path between two regions, and the
+///   regions they join). These are the free cells of the evaluation's `coverage`.
 #[derive(Clone, Debug)]
 pub struct Traversability {
     /// The grid.
@@ -45,11 +47,54 @@ pub struct Traversability {
     pub sight_blocked: Vec<bool>,
     /// The robot radius used (m).
     pub robot_radius_m: f64,
+    /// Per cell, whether it is navigable only as part of a narrow passage ([`Passages`]): its
+    /// clearance is below the robot radius (but at least [`Passages::clearance_m`]).
+    pub passage: Vec<bool>,
+    /// Passages opened (each joins one more region to the navigable floor).
+    pub passage_count: usize,
     clear: Vec<bool>,
     /// Per cell, bit k set when the move `NEIGHBOURS[k]` to a navigable cell is allowed (see
     /// [`neighbours`]); 0 for cells that are not navigable.
     moves: Vec<u8>,
 }
+
+/// How the navigable regions may be joined through places narrower than the robot's clearance
+/// (design.md §4.3 step 5, "bridging of disconnected components"; paper §III-C, "additional
+/// nodes are inserted between neighbouring components").
+///
+/// The occupancy grid's walls come out thicker than the building's: the mapped structure
+/// points of a wall face spread over a cell or two, so a 0.7–1.0 m door of the realistic
+/// floor plans is a 0.5–0.6 m gap on the grid (`opg_sim::world::realistic`, measured on seeds 1
+/// and 2), and with a 0.2 m robot radius some of them keep no cell of full clearance. Regions
+/// of clear cells are therefore joined, where no clear path joins them, by the cheapest path
+/// through cells of clearance ≥ `clearance_m` (Dijkstra; a step through a cell below the robot
+/// radius costs up to `1 + NARROW_PENALTY` times its length, so the path crosses the narrow part
+/// where it is widest and by its shortest way). The cells of that path become navigable
+/// ([`Traversability::passage`] marks those below the radius).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Passages {
+    /// The least clearance a passage cell may have (m); at or above the robot radius no passage
+    /// is opened.
+    pub clearance_m: f64,
+    /// Regions of clear cells that no trajectory pose seeds are joined too when at least this
+    /// large (m²); `INFINITY`: only the regions the robot drove in are joined.
+    pub min_region_m2: f64,
+}
+
+impl Passages {
+    /// No passages: the navigable floor is the clear cells connected to the trajectory.
+    pub fn none() -> Passages {
+        Passages {
+            clearance_m: f64::INFINITY,
+            min_region_m2: f64::INFINITY,
+        }
+    }
+}
+
+/// A step through a passage cell of clearance `c` below the robot radius `r` costs
+/// `1 + NARROW_PENALTY · (r − c) / r` times its length: with 4, a cell at half the radius costs
+/// 3 ×, so a detour of a few cells to the widest part of a gap is cheaper than its narrow edge.
+const NARROW_PENALTY: f64 = 4.0;
 
 /// An axis-aligned xy box (m, world) that blocks traversal.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -80,6 +125,28 @@ impl Traversability {
         trajectory_xy_m: &[[f64; 2]],
         robot_radius_m: f64,
         trajectory_snap_m: f64,
+    ) -> Traversability {
+        Self::with_passages(
+            scene,
+            blocking_boxes,
+            trajectory_xy_m,
+            robot_radius_m,
+            trajectory_snap_m,
+            &Passages::none(),
+        )
+    }
+
+    /// [`Self::new`], then the navigable regions joined through narrow passages ([`Passages`]).
+    ///
+    /// # Complexity
+    /// O(cells) for the layers, plus O(cells log cells) per passage.
+    pub fn with_passages(
+        scene: &SceneGraph,
+        blocking_boxes: &[FloorBox],
+        trajectory_xy_m: &[[f64; 2]],
+        robot_radius_m: f64,
+        trajectory_snap_m: f64,
+        passages: &Passages,
     ) -> Traversability {
         let spec = scene.grid.spec;
         let n = spec.len();
@@ -165,6 +232,8 @@ impl Traversability {
             clearance_m,
             sight_blocked,
             robot_radius_m,
+            passage: vec![false; n],
+            passage_count: 0,
             clear,
             moves: Vec::new(),
         };
@@ -193,6 +262,11 @@ impl Traversability {
                 }
             }
         }
+        if passages.clearance_m < robot_radius_m {
+            let p2 = (passages.clearance_m / spec.resolution_m).powi(2) - 1e-9;
+            let relaxed: Vec<bool> = (0..n).map(|i| traversable[i] && sq[i] >= p2).collect();
+            t.join_through_passages(&relaxed, passages);
+        }
         t.moves = (0..n)
             .map(|i| {
                 if !t.navigable[i] {
@@ -211,6 +285,175 @@ impl Traversability {
             })
             .collect();
         t
+    }
+
+    /// Joins the regions of clear cells through passages of `relaxed` cells (traversable with
+    /// at least [`Passages::clearance_m`]); see [`Passages`]. Starting from the largest region
+    /// of the navigable floor, the cheapest path to a cell of another region (one the
+    /// trajectory seeds, or one of at least `min_region_m2`) is opened and that region joins;
+    /// a floor group from which no passage leads on is left as it is (free space that is truly
+    /// disconnected stays so).
+    ///
+    /// # Complexity
+    /// O(cells log cells) per passage opened, O(cells) per group that leads nowhere.
+    fn join_through_passages(&mut self, relaxed: &[bool], p: &Passages) {
+        let spec = self.spec;
+        let n = spec.len();
+        // Regions of clear cells (8-connected, no corner cutting), labelled in cell order.
+        let mut comp = vec![u32::MAX; n];
+        let mut sizes: Vec<usize> = Vec::new();
+        let mut stack = Vec::new();
+        for s in 0..n {
+            if !self.clear[s] || comp[s] != u32::MAX {
+                continue;
+            }
+            let id = sizes.len() as u32;
+            comp[s] = id;
+            stack.push(s);
+            let mut size = 0;
+            while let Some(i) = stack.pop() {
+                size += 1;
+                for j in neighbours(&spec, i, &self.clear) {
+                    if comp[j] == u32::MAX {
+                        comp[j] = id;
+                        stack.push(j);
+                    }
+                }
+            }
+            sizes.push(size);
+        }
+        let k = sizes.len();
+        if k < 2 {
+            return;
+        }
+        let mut seeded = vec![false; k];
+        for i in 0..n {
+            if self.navigable[i] {
+                seeded[comp[i] as usize] = true;
+            }
+        }
+        let min_cells = p.min_region_m2 / (spec.resolution_m * spec.resolution_m);
+        let eligible: Vec<bool> = (0..k)
+            .map(|c| seeded[c] || sizes[c] as f64 >= min_cells)
+            .collect();
+        // Union-find over regions; a root keeps its own index.
+        let mut parent: Vec<usize> = (0..k).collect();
+        fn find(p: &mut [usize], mut x: usize) -> usize {
+            while p[x] != x {
+                p[x] = p[p[x]];
+                x = p[x];
+            }
+            x
+        }
+        let mut failed = vec![false; k];
+        let r = self.robot_radius_m;
+        loop {
+            // The largest group in the navigable floor that has not failed (ties: lowest root).
+            let mut gsize = vec![0usize; k];
+            let mut floor = vec![false; k];
+            for c in 0..k {
+                let root = find(&mut parent, c);
+                gsize[root] += sizes[c];
+                floor[root] |= seeded[c];
+            }
+            let Some(main) = (0..k)
+                .filter(|&c| parent[c] == c && floor[c] && !failed[c])
+                .max_by(|&a, &b| gsize[a].cmp(&gsize[b]).then(b.cmp(&a)))
+            else {
+                break;
+            };
+            // Dijkstra from the group's navigable cells over `relaxed` cells.
+            let mut dist = vec![f64::INFINITY; n];
+            let mut prev = vec![u32::MAX; n];
+            let mut heap = BinaryHeap::new();
+            for i in 0..n {
+                if self.navigable[i] && comp[i] != u32::MAX && find(&mut parent, comp[i] as usize) == main
+                {
+                    dist[i] = 0.0;
+                    heap.push(Reverse((OrdF64(0.0), i)));
+                }
+            }
+            let mut target = None;
+            while let Some(Reverse((OrdF64(d), i))) = heap.pop() {
+                if d > dist[i] {
+                    continue;
+                }
+                if comp[i] != u32::MAX {
+                    let c = comp[i] as usize;
+                    if eligible[c] && find(&mut parent, c) != main {
+                        target = Some(i);
+                        break;
+                    }
+                }
+                let (x, y) = spec.coords(i);
+                for j in neighbours(&spec, i, relaxed) {
+                    let (u, v) = spec.coords(j);
+                    let step = if u != x && v != y {
+                        std::f64::consts::SQRT_2
+                    } else {
+                        1.0
+                    };
+                    let narrow = if self.clear[j] {
+                        0.0
+                    } else {
+                        ((r - f64::from(self.clearance_m[j])) / r).clamp(0.0, 1.0)
+                    };
+                    let nd = d + step * (1.0 + NARROW_PENALTY * narrow);
+                    if nd < dist[j] {
+                        dist[j] = nd;
+                        prev[j] = i as u32;
+                        heap.push(Reverse((OrdF64(nd), j)));
+                    }
+                }
+            }
+            let Some(t) = target else {
+                failed[main] = true;
+                continue;
+            };
+            // Open the path: its cells, and both side cells of each diagonal step (in `relaxed`
+            // by the no-corner-cutting rule), so that consecutive cells stay joinable.
+            let mut path = vec![t];
+            while let Some(&c) = path.last() {
+                if prev[c] == u32::MAX {
+                    break;
+                }
+                path.push(prev[c] as usize);
+            }
+            let mut open = path.clone();
+            for w in path.windows(2) {
+                let ((x0, y0), (x1, y1)) = (spec.coords(w[0]), spec.coords(w[1]));
+                if x0 != x1 && y0 != y1 {
+                    open.push(spec.index(x1, y0));
+                    open.push(spec.index(x0, y1));
+                }
+            }
+            let mut joined: Vec<usize> = Vec::new();
+            for &c in &open {
+                if comp[c] == u32::MAX {
+                    if !self.navigable[c] {
+                        self.navigable[c] = true;
+                        self.passage[c] = true;
+                    }
+                } else {
+                    joined.push(comp[c] as usize);
+                }
+            }
+            joined.sort_unstable();
+            joined.dedup();
+            for c in joined {
+                let root = find(&mut parent, c);
+                if root != main {
+                    parent[root] = main;
+                }
+            }
+            // Every region of the group is navigable floor now.
+            for i in 0..n {
+                if !self.navigable[i] && comp[i] != u32::MAX && find(&mut parent, comp[i] as usize) == main {
+                    self.navigable[i] = true;
+                }
+            }
+            self.passage_count += 1;
+        }
     }
 
     /// Whether cell `i` is clear (traversable with the robot's clearance), connected or not.
