@@ -41,12 +41,16 @@ pub struct PathGraphConfig {
     /// 0.1–0.2 m (one to two cells each side; `opg_sim::world::realistic`), so a passage at
     /// 0.1 m of grid clearance is a real gap of about the robot's diameter — what a real robot
     /// passes only slowly and with its local obstacle avoidance, not on the graph's word.
-    /// Measured in docs/path-graph.md ("Narrow passages").
+    /// Measured (`opg-eval` example `path_graph_debug`, seed 0, docs/path-graph.md): with it
+    /// every scene of both sets in both conditions is one component (realistic set 7 → 13 of
+    /// 13 in the standard condition, 6 → 13 in the realistic one), mean path ratio unchanged
+    /// (1.062, 1.060), coverage ≥ 0.993 per scene. Other values were not measured.
     pub passage_clearance_m: f64,
     /// Regions of clear cells the robot never drove in are joined through a passage too when at
     /// least this large (m²; `Passages::min_region_m2`): the floor behind a gap between pieces
     /// of furniture in a large furnished room. Default 1.0 (a 1 m × 1 m floor patch, the area
-    /// a node's snapshot can tell apart); smaller pockets are left out of the navigable floor.
+    /// a node's snapshot can tell apart; not tuned); smaller pockets are left out of the
+    /// navigable floor. `inf` joins only the regions the robot drove in.
     pub passage_min_region_m2: f64,
     /// Floor-standing objects (box bottom within `furniture_base_height_m` of the floor) block
     /// traversal, except where the robot drove. Default true: the occupancy grid holds only

@@ -544,7 +544,11 @@ fn assert_edges_avoid(s: &SceneGraph, g: &PathGraph, boxes: &[FloorBox], min_cle
         for k in 0..=200 {
             let t = k as f64 / 200.0;
             let x = [p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1])];
-            assert_eq!(s.grid.at_m(x[0], x[1]), Cell::Free, "edge {e:?} leaves free space");
+            assert_eq!(
+                s.grid.at_m(x[0], x[1]),
+                Cell::Free,
+                "edge {e:?} leaves free space"
+            );
             assert!(
                 f64::from(field.at_m(x[0], x[1])) >= min_clear_m - 1e-6,
                 "edge {e:?} passes within {} m of a wall at {x:?}",
@@ -643,7 +647,10 @@ fn a_narrow_door_with_furniture_behind_it_is_bridged_along_free_space() {
             crossing += 1;
             let t = (4.05 - p[0]) / (q[0] - p[0]);
             let y = p[1] + t * (q[1] - p[1]);
-            assert!((1.85..2.15).contains(&y), "{p:?}–{q:?} crosses the wall at y = {y}");
+            assert!(
+                (1.85..2.15).contains(&y),
+                "{p:?}–{q:?} crosses the wall at y = {y}"
+            );
         }
     }
     assert!(crossing >= 1);
@@ -664,7 +671,9 @@ fn a_narrow_door_with_furniture_behind_it_is_bridged_along_free_space() {
     };
     let (a, b) = (nearest([1.0, 2.0]), nearest([7.0, 2.0]));
     let router = crate::route::Router::new(&g).unwrap();
-    let route = router.astar(NavNodeId(a as u32), NavNodeId(b as u32)).unwrap();
+    let route = router
+        .astar(NavNodeId(a as u32), NavNodeId(b as u32))
+        .unwrap();
     let (pa, pb) = (g.nodes[a].position_xy_m, g.nodes[b].position_xy_m);
     let free = t.free_space_distance(pa, pb).expect("a free-space path");
     assert!(free > (pa[0] - pb[0]).hypot(pa[1] - pb[1]) + 0.05);
@@ -728,7 +737,12 @@ fn a_large_furnished_room_is_covered_behind_its_furniture() {
             min_xy_m: [x, 3.0],
             max_xy_m: [(x + 1.7).min(10.0), 4.0],
         };
-        objects.push(furniture(objects.len() as u32, "sofa", b.min_xy_m, b.max_xy_m));
+        objects.push(furniture(
+            objects.len() as u32,
+            "sofa",
+            b.min_xy_m,
+            b.max_xy_m,
+        ));
         boxes.push(b);
         x += 2.0;
     }
@@ -737,7 +751,12 @@ fn a_large_furnished_room_is_covered_behind_its_furniture() {
             min_xy_m: [cx - 0.6, cy - 0.4],
             max_xy_m: [cx + 0.6, cy + 0.4],
         };
-        objects.push(furniture(objects.len() as u32, "table", b.min_xy_m, b.max_xy_m));
+        objects.push(furniture(
+            objects.len() as u32,
+            "table",
+            b.min_xy_m,
+            b.max_xy_m,
+        ));
         boxes.push(b);
     }
     let s = scene(g, objects);

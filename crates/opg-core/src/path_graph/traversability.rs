@@ -367,7 +367,9 @@ impl Traversability {
             let mut prev = vec![u32::MAX; n];
             let mut heap = BinaryHeap::new();
             for i in 0..n {
-                if self.navigable[i] && comp[i] != u32::MAX && find(&mut parent, comp[i] as usize) == main
+                if self.navigable[i]
+                    && comp[i] != u32::MAX
+                    && find(&mut parent, comp[i] as usize) == main
                 {
                     dist[i] = 0.0;
                     heap.push(Reverse((OrdF64(0.0), i)));
@@ -448,7 +450,10 @@ impl Traversability {
             }
             // Every region of the group is navigable floor now.
             for i in 0..n {
-                if !self.navigable[i] && comp[i] != u32::MAX && find(&mut parent, comp[i] as usize) == main {
+                if !self.navigable[i]
+                    && comp[i] != u32::MAX
+                    && find(&mut parent, comp[i] as usize) == main
+                {
                     self.navigable[i] = true;
                 }
             }
