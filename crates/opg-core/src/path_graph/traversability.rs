@@ -449,12 +449,9 @@ impl Traversability {
                 }
             }
             // Every region of the group is navigable floor now.
-            for i in 0..n {
-                if !self.navigable[i]
-                    && comp[i] != u32::MAX
-                    && find(&mut parent, comp[i] as usize) == main
-                {
-                    self.navigable[i] = true;
+            for (nav, &c) in self.navigable.iter_mut().zip(&comp) {
+                if !*nav && c != u32::MAX && find(&mut parent, c as usize) == main {
+                    *nav = true;
                 }
             }
             self.passage_count += 1;
