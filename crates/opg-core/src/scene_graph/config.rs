@@ -19,15 +19,52 @@ pub struct RoomConfig {
     pub min_seed_distance_m: f64,
     /// Two basins merge at a saddle of distance `s` when `s ≥ merge_ratio · min(peak_a,
     /// peak_b)`: a doorway is much narrower than both rooms it joins, while the arms of an
-    /// L-shaped room meet at a saddle about as wide as the narrower arm. Default 0.75.
+    /// L-shaped room meet at a saddle about as wide as the narrower arm. Default 0.85: a
+    /// 2.5 m open-plan opening into a 3.2 m wide room is a ratio of 0.78 and splits (0.75
+    /// merged it); the false splits this leaves (corridor bumps) are merged again by the
+    /// local narrowing test below. Rooms P/R (realistic set, standard / realistic condition,
+    /// other defaults): 0.75 → 0.993/0.934, 0.979/0.940; 0.8 → 0.986/0.947, 0.973/0.954;
+    /// 0.85 → 0.986/0.947, 0.980/0.954; 0.9 → 0.986/0.940, 0.980/0.954; the standard set
+    /// 1.000/1.000 at all four.
     pub merge_ratio: f64,
+    /// Neighbouring regions merge when their widest shared boundary is no narrowing of the
+    /// space around it: saddle `s ≥ local_merge_ratio · min(p_a, p_b)`, with `p_a`, `p_b` the
+    /// largest distance of each region near the saddle (within the reach below); > 1 turns
+    /// the ratio part off. Default 0.85: a door is a ratio of ≤ 0.7 to both rooms it joins
+    /// (a 0.7–1.0 m door, mapped 0.3–0.9 m wide, between rooms ≥ 1.3 m wide), while a wide
+    /// space with a bump of more than the depth below still merges. On the evaluation worlds
+    /// the depth test decides: 0.85, 0.9 and 2 (off) give the same figures; 0.8 → rooms P/R
+    /// 0.979/0.947 (realistic set, realistic condition) against 0.980/0.954.
+    pub local_merge_ratio: f64,
+    /// A narrowing shallower than this is none: the pair merges when `min(p_a, p_b) − s` is
+    /// below it (m). Default 0.12: the mapped walls of a corridor wander by a cell or two
+    /// (noise, drift), which makes it a chain of basins 0.05–0.1 m apart in depth, while a
+    /// door is ≥ 0.2 m shallower than the rooms it joins. Rooms P/R (realistic set, standard
+    /// / realistic condition): 0 → 0.924/0.960, 0.832/0.921 (corridors split in 3–4
+    /// pieces); 0.1 → 0.980/0.954, 0.929/0.947; 0.12 → 0.986/0.947, 0.980/0.954; 0.14 →
+    /// 0.993/0.940, 0.979/0.934; 0.15 → 1.000/0.934, 0.979/0.927 (true rooms merge).
+    pub min_narrowing_depth_m: f64,
+    /// The reach of the local narrowing test, as a multiple of the saddle distance. Default
+    /// 3.0: an opening's rooms are compared as a whole (a 3 m opening reaches 4.5 m), a
+    /// corridor bump with the corridor nearby. Rooms P/R (realistic set, realistic
+    /// condition): 2 → 0.986/0.947, 3 → 0.980/0.954, 4 → 0.973/0.954.
+    pub narrowing_reach: f64,
+    /// The smallest reach of the local narrowing test (m). Default 1.0: a door's rooms are
+    /// compared on both sides a robot length beyond it. Rooms P/R (realistic set, realistic
+    /// condition): 0.5 → 0.979/0.947, 1.0 → 0.980/0.954, 1.5 → 0.973/0.954.
+    pub narrowing_min_reach_m: f64,
     /// Regions smaller than this join the neighbour they share the longest boundary with, or
     /// are dropped when they have none (m²). Default 1.0: smaller than any room (a toilet is
     /// ≈ 1.2 m²), larger than the free patches seen through a door or behind furniture.
     pub min_room_area_m2: f64,
-    /// A shared boundary whose opening is narrower than this is no doorway (m). Default 0.5:
-    /// the robot (0.4 m wide) cannot pass less, and leaks through unobserved wall pieces are
-    /// narrower.
+    /// A shared boundary whose opening is narrower than this is no doorway (m). Default 0.3:
+    /// the mapped walls narrow a 0.7–0.75 m door to 0.3–0.5 m (depth noise, drift), and it
+    /// is still the door the robot drove through; the doorway keeps its measured width.
+    /// Doorway recall (realistic set, standard / realistic condition; standard set,
+    /// standard / realistic condition), other defaults: 0.5 → 0.786 / 0.708; 0.952 / 0.881;
+    /// 0.4 → 0.877 / 0.864; 1.000 / 0.952; 0.3 → 0.942 / 0.935; 1.000 / 1.000; 0.2 → 0.942
+    /// / 0.948; 1.000 / 1.000. Leaks through unobserved wall pieces stay rarer than that:
+    /// 149 doorways are predicted for 154 truth doors (realistic set, realistic condition).
     pub min_door_width_m: f64,
 }
 
@@ -36,9 +73,13 @@ impl Default for RoomConfig {
         RoomConfig {
             unknown_fill_m: 0.5,
             min_seed_distance_m: 0.35,
-            merge_ratio: 0.75,
+            merge_ratio: 0.85,
+            local_merge_ratio: 0.85,
+            min_narrowing_depth_m: 0.12,
+            narrowing_reach: 3.0,
+            narrowing_min_reach_m: 1.0,
             min_room_area_m2: 1.0,
-            min_door_width_m: 0.5,
+            min_door_width_m: 0.3,
         }
     }
 }
@@ -180,6 +221,26 @@ impl SceneGraphConfig {
         let r = self.rooms.merge_ratio;
         if !(r.is_finite() && r > 0.0 && r <= 1.0) {
             return bad("rooms.merge_ratio", r, "must be in (0, 1]");
+        }
+        let r = self.rooms.local_merge_ratio;
+        if !(r.is_finite() && r > 0.0 && r <= 2.0) {
+            return bad("rooms.local_merge_ratio", r, "must be in (0, 2] (> 1: off)");
+        }
+        // Bounded: the local test scans a disc of this radius per room pair.
+        for (field, v) in [
+            ("rooms.narrowing_reach", self.rooms.narrowing_reach),
+            (
+                "rooms.min_narrowing_depth_m",
+                self.rooms.min_narrowing_depth_m,
+            ),
+            (
+                "rooms.narrowing_min_reach_m",
+                self.rooms.narrowing_min_reach_m,
+            ),
+        ] {
+            if !(v.is_finite() && (0.0..=10.0).contains(&v)) {
+                return bad(field, v, "must be in [0, 10]");
+            }
         }
         Ok(())
     }

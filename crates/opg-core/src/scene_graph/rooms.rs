@@ -111,7 +111,7 @@ pub struct DoorwayCell {
     pub center_xy_m: [f64; 2],
     /// Width of the opening there: twice the distance to the nearest wall (m).
     pub width_m: f64,
-    /// Cells of the shared boundary (both sides).
+    /// Cells of this piece of the shared boundary (both sides).
     pub boundary_cells: usize,
 }
 
@@ -231,6 +231,7 @@ pub fn segment_rooms(grid: &OccupancyGrid, cfg: &RoomConfig) -> RoomSegmentation
         })
         .collect();
     merge_small_regions(&mut region, w, h, cfg.min_room_area_m2 / (r * r));
+    merge_without_narrowing(&mut region, &distance_m, w, h, r, cfg);
     // Dense ids in order of first cell.
     let mut dense = std::collections::BTreeMap::new();
     let mut room_of_cell = vec![None; n];
@@ -326,8 +327,192 @@ fn merge_small_regions(region: &mut [u32], w: usize, h: usize, min_cells: f64) {
     }
 }
 
-/// The doorways between the rooms of `seg` (design.md §4.2: one per room pair, at the centre
-/// of their shared boundary).
+/// One connected piece of the shared boundary of two regions.
+#[derive(Clone, Copy, Debug)]
+struct BoundaryPiece {
+    /// The regions, lower label first.
+    pair: (u32, u32),
+    /// The largest distance on the piece (m): the saddle.
+    saddle_m: f32,
+    /// The two cells (one per side) where the distance is largest.
+    at: (usize, usize),
+    /// Boundary cells of the piece (both sides).
+    cells: usize,
+}
+
+/// The shared-boundary pieces of the regions in `region` (`u32::MAX` = none): per region pair,
+/// boundary cells within [`PIECE_GAP`] cells of each other (Chebyshev) form one piece.
+/// Sorted by pair, then by the piece's first cell (row-major).
+///
+/// # Complexity
+/// O(cells + boundary cells · log cells).
+fn boundary_pieces(region: &[u32], distance_m: &[f32], w: usize, h: usize) -> Vec<BoundaryPiece> {
+    use std::collections::BTreeMap;
+    const NONE: u32 = u32::MAX;
+    let mut pairs: BTreeMap<(u32, u32), Vec<(usize, usize)>> = BTreeMap::new();
+    for i in 0..w * h {
+        let ra = region[i];
+        if ra == NONE {
+            continue;
+        }
+        let (x, y) = (i % w, i / w);
+        for j in [(x + 1 < w).then(|| i + 1), (y + 1 < h).then(|| i + w)]
+            .into_iter()
+            .flatten()
+        {
+            let rb = region[j];
+            if rb == NONE || ra == rb {
+                continue;
+            }
+            pairs
+                .entry((ra.min(rb), ra.max(rb)))
+                .or_default()
+                .push((i, j));
+        }
+    }
+    let g = PIECE_GAP as i64;
+    let mut out = Vec::new();
+    for (pair, edges) in pairs {
+        let mut parent: Vec<u32> = (0..edges.len() as u32).collect();
+        let mut by_cell: BTreeMap<usize, u32> = BTreeMap::new();
+        for (k, &(i, _)) in edges.iter().enumerate() {
+            by_cell.entry(i).or_insert(k as u32);
+        }
+        for (k, &(i, _)) in edges.iter().enumerate() {
+            let (x, y) = ((i % w) as i64, (i / w) as i64);
+            for dy in -g..=g {
+                for dx in -g..=g {
+                    let (nx, ny) = (x + dx, y + dy);
+                    if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
+                        continue;
+                    }
+                    if let Some(&m) = by_cell.get(&(ny as usize * w + nx as usize)) {
+                        let (ra, rb) = (find(&mut parent, k as u32), find(&mut parent, m));
+                        if ra != rb {
+                            parent[ra.max(rb) as usize] = ra.min(rb);
+                        }
+                    }
+                }
+            }
+        }
+        // Keyed by the root (the piece's first edge, row-major): deterministic order.
+        let mut pieces: BTreeMap<u32, BoundaryPiece> = BTreeMap::new();
+        for (k, &(i, j)) in edges.iter().enumerate() {
+            let root = find(&mut parent, k as u32);
+            let d = distance_m[i].min(distance_m[j]);
+            let p = pieces.entry(root).or_insert(BoundaryPiece {
+                pair,
+                saddle_m: f32::NEG_INFINITY,
+                at: (i, j),
+                cells: 0,
+            });
+            p.cells += 2;
+            // Strictly greater: the first widest cell in row-major order wins ties.
+            if d > p.saddle_m {
+                p.saddle_m = d;
+                p.at = (i, j);
+            }
+        }
+        out.extend(pieces.into_values());
+    }
+    out
+}
+
+/// Boundary cells of one region pair closer than this (cells, Chebyshev) are one piece.
+const PIECE_GAP: usize = 2;
+
+/// Merges neighbouring regions whose widest shared boundary is no narrowing of the space
+/// around it (design.md §4.2: a doorway is a narrow boundary between two rooms). For the
+/// widest piece of each pair, saddle `s` at cell `c`: with `p_a`, `p_b` the largest distance
+/// of each region within `max(narrowing_min_reach_m, narrowing_reach · s)` of `c`, the pair
+/// merges when `s ≥ local_merge_ratio · min(p_a, p_b)` or `min(p_a, p_b) − s <
+/// min_narrowing_depth_m`. A corridor is equally narrow all
+/// along, so the bumps of its mapped walls, which seed basins of their own, are no
+/// narrowing nearby; a door is, and an open-plan opening is compared with the rooms on
+/// both sides (the reach grows with its width). Repeated until nothing merges (at most 16
+/// rounds); all merges of a round at once, into the lower label.
+///
+/// # Complexity
+/// O(rounds · (cells + pairs · reach²)).
+fn merge_without_narrowing(
+    region: &mut [u32],
+    distance_m: &[f32],
+    w: usize,
+    h: usize,
+    r: f64,
+    cfg: &RoomConfig,
+) {
+    use std::collections::BTreeMap;
+    const NONE: u32 = u32::MAX;
+    for _ in 0..16 {
+        let pieces = boundary_pieces(region, distance_m, w, h);
+        let mut widest: BTreeMap<(u32, u32), BoundaryPiece> = BTreeMap::new();
+        for p in pieces {
+            let e = widest.entry(p.pair).or_insert(p);
+            if p.saddle_m > e.saddle_m {
+                *e = p;
+            }
+        }
+        let mut parent: BTreeMap<u32, u32> = BTreeMap::new();
+        let root = |parent: &mut BTreeMap<u32, u32>, mut a: u32| {
+            while let Some(&p) = parent.get(&a) {
+                if p == a {
+                    break;
+                }
+                a = p;
+            }
+            a
+        };
+        let mut merged = false;
+        for (&(a, b), p) in &widest {
+            let s = f64::from(p.saddle_m);
+            let reach_m = cfg.narrowing_min_reach_m.max(cfg.narrowing_reach * s);
+            let reach = (reach_m / r).ceil() as i64;
+            let (cx, cy) = ((p.at.0 % w) as i64, (p.at.0 / w) as i64);
+            let (mut pa, mut pb) = (0.0f32, 0.0f32);
+            for dy in -reach..=reach {
+                for dx in -reach..=reach {
+                    if dx * dx + dy * dy > reach * reach {
+                        continue;
+                    }
+                    let (nx, ny) = (cx + dx, cy + dy);
+                    if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
+                        continue;
+                    }
+                    let k = ny as usize * w + nx as usize;
+                    if region[k] == a {
+                        pa = pa.max(distance_m[k]);
+                    } else if region[k] == b {
+                        pb = pb.max(distance_m[k]);
+                    }
+                }
+            }
+            let low = f64::from(pa.min(pb));
+            if s >= cfg.local_merge_ratio * low || low - s < cfg.min_narrowing_depth_m {
+                let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
+                if ra != rb {
+                    parent.insert(ra.max(rb), ra.min(rb));
+                    merged = true;
+                }
+            }
+        }
+        if !merged {
+            return;
+        }
+        for l in region.iter_mut() {
+            if *l != NONE {
+                *l = root(&mut parent, *l);
+            }
+        }
+    }
+}
+
+/// The doorways between the rooms of `seg` (design.md §4.2: rooms joined by a door edge, at
+/// the centre of their shared boundary; open-plan openings count as doorways too).
+///
+/// The shared boundary of a room pair is split into its connected pieces (cells within
+/// [`PIECE_GAP`] cells of each other): two rooms joined by two doors, or an open-plan area
+/// joined to a corridor at both ends, get one doorway per passage.
 ///
 /// # Arguments
 /// - `grid`: the grid `seg` was computed on (for cell positions).
@@ -335,65 +520,40 @@ fn merge_small_regions(region: &mut [u32], w: usize, h: usize, min_cells: f64) {
 /// - `min_width_m`: narrower openings are no doorway ([`RoomConfig::min_door_width_m`]).
 ///
 /// # Returns
-/// Doorways sorted by room pair. The centre is where the shared boundary is widest — the
-/// saddle of the distance field, the middle of a door gap — and the width twice the distance
-/// to the nearest wall there.
+/// Doorways sorted by room pair, then by the piece's first cell (row-major). The centre is
+/// where the piece is widest — the saddle of the distance field, the middle of a door gap —
+/// and the width twice the distance to the nearest wall there.
 ///
 /// # Complexity
-/// O(cells + pairs log pairs).
+/// O(cells + boundary cells · log pairs).
 pub fn find_doorways(
     grid: &OccupancyGrid,
     seg: &RoomSegmentation,
     min_width_m: f64,
 ) -> Vec<DoorwayCell> {
-    use std::collections::BTreeMap;
     let (w, h) = (grid.spec.width, grid.spec.height);
-    /// The widest boundary place of a room pair: (distance, cell a, cell b).
-    type Widest = (f32, usize, usize);
-    // Per pair: the widest place, boundary cell count.
-    let mut pairs: BTreeMap<(u32, u32), (Widest, usize)> = BTreeMap::new();
-    for i in 0..w * h {
-        let Some(ra) = seg.room_of_cell[i] else {
-            continue;
-        };
-        let (x, y) = (i % w, i / w);
-        for j in [(x + 1 < w).then(|| i + 1), (y + 1 < h).then(|| i + w)]
-            .into_iter()
-            .flatten()
-        {
-            let Some(rb) = seg.room_of_cell[j] else {
-                continue;
-            };
-            if ra == rb {
-                continue;
-            }
-            let key = (ra.0.min(rb.0), ra.0.max(rb.0));
-            let d = seg.distance_m[i].min(seg.distance_m[j]);
-            let e = pairs.entry(key).or_insert(((f32::NEG_INFINITY, i, j), 0));
-            e.1 += 2;
-            // Strictly greater: the first widest cell in row-major order wins ties.
-            if d > e.0.0 {
-                e.0 = (d, i, j);
-            }
-        }
-    }
-    pairs
+    let labels: Vec<u32> = seg
+        .room_of_cell
+        .iter()
+        .map(|r| r.map_or(u32::MAX, |r| r.0))
+        .collect();
+    boundary_pieces(&labels, &seg.distance_m, w, h)
         .into_iter()
-        .filter_map(|((a, b), ((d, i, j), count))| {
-            let width_m = 2.0 * f64::from(d);
+        .filter_map(|p| {
+            let width_m = 2.0 * f64::from(p.saddle_m);
             if width_m < min_width_m {
                 return None;
             }
-            let (ci, cj) = (grid.spec.coords(i), grid.spec.coords(j));
+            let (ci, cj) = (grid.spec.coords(p.at.0), grid.spec.coords(p.at.1));
             let (pi, pj) = (
                 grid.spec.center_m(ci.0, ci.1),
                 grid.spec.center_m(cj.0, cj.1),
             );
             Some(DoorwayCell {
-                rooms: [RoomId(a), RoomId(b)],
+                rooms: [RoomId(p.pair.0), RoomId(p.pair.1)],
                 center_xy_m: [(pi[0] + pj[0]) / 2.0, (pi[1] + pj[1]) / 2.0],
                 width_m,
-                boundary_cells: count,
+                boundary_cells: p.cells,
             })
         })
         .collect()
@@ -500,6 +660,108 @@ mod tests {
         let seg = segment_rooms(&g, &RoomConfig::default());
         assert_eq!(seg.rooms, 1);
         assert!(find_doorways(&g, &seg, 0.5).is_empty());
+    }
+
+    /// Two rooms side by side, 5 m and 3.2 m wide, 4.5 m deep, sharing the wall at x = 5.2 m
+    /// (cells 2..52 and 52..84) with an opening of `opening` cells centred on the wall.
+    fn open_plan(opening: usize) -> OccupancyGrid {
+        let mut c = canvas(88, 49);
+        rect(&mut c, 2, 2, 52, 47);
+        rect(&mut c, 52, 2, 84, 47);
+        let lo = (2 + 47) / 2 - opening / 2;
+        for row in c.iter_mut().skip(lo).take(opening) {
+            row[52] = b'.';
+        }
+        to_grid(&c)
+    }
+
+    #[test]
+    fn an_open_plan_opening_splits_two_rooms_with_one_doorway() {
+        // A 2.5 m opening (design.md §4.2: 1.5–3 m, no door) between a 5 m and a 3.2 m room.
+        let g = open_plan(25);
+        let seg = segment_rooms(&g, &RoomConfig::default());
+        assert_eq!(seg.rooms, 2);
+        let left = seg.room_of_cell[g.spec.index(25, 24)];
+        let right = seg.room_of_cell[g.spec.index(68, 24)];
+        assert!(left.is_some() && right.is_some() && left != right);
+        let doors = find_doorways(&g, &seg, 0.5);
+        assert_eq!(doors.len(), 1, "{doors:?}");
+        let d = &doors[0];
+        assert!((d.center_xy_m[0] - 5.25).abs() < 0.3, "{d:?}");
+        assert!((d.center_xy_m[1] - 2.45).abs() < 0.3, "{d:?}");
+        assert!((d.width_m - 2.5).abs() < 0.3, "{d:?}");
+        // The same rooms with the wall gone are one room.
+        let g = open_plan(43);
+        assert_eq!(segment_rooms(&g, &RoomConfig::default()).rooms, 1);
+    }
+
+    #[test]
+    fn a_plain_rectangular_room_does_not_split() {
+        for (x1, y1) in [(62, 42), (82, 32), (42, 42)] {
+            let mut c = canvas(x1 + 3, y1 + 3);
+            rect(&mut c, 2, 2, x1, y1);
+            let g = to_grid(&c);
+            let seg = segment_rooms(&g, &RoomConfig::default());
+            assert_eq!(seg.rooms, 1, "{x1} × {y1}");
+            assert!(find_doorways(&g, &seg, 0.5).is_empty());
+        }
+    }
+
+    #[test]
+    fn a_long_corridor_with_bumpy_walls_stays_one_room() {
+        // 14 m × 1.4 m; the mapped walls stick out by one or two cells every 1.1 m, which
+        // makes the corridor a chain of shallow basins.
+        let mut c = canvas(146, 20);
+        rect(&mut c, 2, 2, 142, 17);
+        for k in 0..12 {
+            let x = 8 + k * 11;
+            let depth = 1 + k % 2;
+            for d in 1..=depth {
+                c[2 + d][x] = b'#';
+                c[2 + d][x + 1] = b'#';
+            }
+            c[17 - 1][x + 5] = b'#';
+        }
+        let g = to_grid(&c);
+        let seg = segment_rooms(&g, &RoomConfig::default());
+        assert_eq!(seg.rooms, 1);
+        assert!(find_doorways(&g, &seg, 0.5).is_empty());
+    }
+
+    #[test]
+    fn segmentation_and_doorways_are_deterministic() {
+        let g = open_plan(25);
+        let cfg = RoomConfig::default();
+        let (a, b) = (segment_rooms(&g, &cfg), segment_rooms(&g, &cfg));
+        assert_eq!(a, b);
+        assert_eq!(find_doorways(&g, &a, 0.5), find_doorways(&g, &b, 0.5));
+    }
+
+    #[test]
+    fn two_doors_between_the_same_rooms_are_two_doorways() {
+        // Two 4 m × 3 m rooms sharing a wall with two 0.9 m doors 2 m apart.
+        let mut c = canvas(86, 36);
+        rect(&mut c, 2, 2, 42, 32);
+        rect(&mut c, 42, 2, 82, 32);
+        for row in c.iter_mut().skip(6).take(9) {
+            row[42] = b'.';
+        }
+        for row in c.iter_mut().skip(21).take(9) {
+            row[42] = b'.';
+        }
+        let g = to_grid(&c);
+        let seg = segment_rooms(&g, &RoomConfig::default());
+        assert_eq!(seg.rooms, 2);
+        let doors = find_doorways(&g, &seg, 0.5);
+        assert_eq!(doors.len(), 2, "{doors:?}");
+        assert_eq!(doors[0].rooms, doors[1].rooms);
+        let mut ys: Vec<f64> = doors.iter().map(|d| d.center_xy_m[1]).collect();
+        ys.sort_by(f64::total_cmp);
+        // Rows 21..30 and 6..15 from the top (row 35 is y = 0): y ≈ 1.05 m and 2.55 m.
+        assert!(
+            (ys[0] - 1.05).abs() < 0.2 && (ys[1] - 2.55).abs() < 0.2,
+            "{ys:?}"
+        );
     }
 
     #[test]
