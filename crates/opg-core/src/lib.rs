@@ -7,7 +7,9 @@
 //!
 //! Cargo features (both on by default): `recording`, the MCAP recording format
 //! ([`recording`]'s reader and writer; without it the crate is pure Rust), and
-//! `bundled-phrases`, the bundled all-MiniLM-L6-v2 phrase table (`query::bundled`).
+//! `bundled-phrases`, the bundled all-MiniLM-L6-v2 phrase table (`query::bundled`). Off by
+//! default: `text-model`, a real BERT sentence encoder run by candle from a local model folder
+//! (`query::model`, pure Rust).
 //!
 //! This crate does no I/O beyond its file formats, reads no clock and holds no global state.
 //!

@@ -16,6 +16,8 @@
 pub mod bundled;
 pub mod encode;
 mod explain;
+#[cfg(feature = "text-model")]
+pub mod model;
 pub mod parse;
 pub mod retrieve;
 
