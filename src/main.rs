@@ -571,6 +571,7 @@ fn eval(a: cli::EvalArgs) -> Result<()> {
         condition: a.condition,
         servo: a.servo.into(),
         e2_driver,
+        text_encoder: text_model(a.text_model.text_model.as_deref())?,
     };
     let report = opg_eval::run(&opts)?;
     if a.output.json {
@@ -770,8 +771,14 @@ fn route(a: cli::RouteArgs) -> Result<()> {
     let goal = match (a.to.as_deref().map(str::trim), a.to_object) {
         (Some(t), _) if t.parse::<u32>().is_ok() => Goal::Node(NavNodeId(t.parse()?)),
         (Some(t), _) => {
-            let (ans, _, _) = answer_query(&graph, t, &opg_core::query::QueryOptions::default())
-                .with_context(|| format!("--to {t:?} on {}", a.graph.display()))?;
+            let encoder = text_encoder(a.text_model.text_model.as_deref())?;
+            let (ans, _, _) = answer_query(
+                &graph,
+                t,
+                &opg_core::query::QueryOptions::default(),
+                &*encoder.encoder,
+            )
+            .with_context(|| format!("--to {t:?} on {}", a.graph.display()))?;
             let best = match (ans.best(), &ans.no_match) {
                 (Some(m), _) => m.object,
                 (None, Some(nm)) => bail!("--to {t:?}: {}{}", nm.message, nm.nearest_text()),
@@ -843,19 +850,53 @@ fn route(a: cli::RouteArgs) -> Result<()> {
     Ok(())
 }
 
+/// The model folder of `--text-model` (else `$OPG_TEXT_MODEL`) loaded as a text encoder, with
+/// its description; `None` when neither names one (the bundled table).
+fn text_model(flag: Option<&Path>) -> Result<Option<opg_eval::NamedEncoder>> {
+    use opg_core::query::model::{BertEncoder, TEXT_MODEL_ENV, model_folder};
+    let Some(dir) = model_folder(flag) else {
+        return Ok(None);
+    };
+    let encoder = BertEncoder::load(&dir).with_context(|| {
+        if flag.is_some() {
+            "--text-model".to_string()
+        } else {
+            format!("${TEXT_MODEL_ENV}")
+        }
+    })?;
+    Ok(Some(opg_eval::NamedEncoder {
+        name: encoder.describe(),
+        encoder: std::sync::Arc::new(encoder),
+    }))
+}
+
+/// [`text_model`], or the bundled MiniLM table when no model folder is named.
+fn text_encoder(flag: Option<&Path>) -> Result<opg_eval::NamedEncoder> {
+    use opg_core::query::VocabularyEncoder;
+    Ok(match text_model(flag)? {
+        Some(e) => e,
+        None => opg_eval::NamedEncoder {
+            encoder: std::sync::Arc::new(VocabularyEncoder::new(
+                opg_core::query::bundled::minilm().clone(),
+            )),
+            name: opg_eval::e1_query::bundled_table_name(),
+        },
+    })
+}
+
 /// Answers a text query on a graph with the default English parser (plus the graph's room
-/// labels) and the bundled MiniLM table; returns the answer, the setup time (encoder and
-/// index: every label, caption and room label encoded once) and the query time (s).
+/// labels) and `encoder`; returns the answer, the setup time (the index: every label, caption
+/// and room label encoded once; not the encoder's loading) and the query time (s).
 fn answer_query(
     graph: &opg_core::graph::ObjectPathGraph,
     text: &str,
     opts: &opg_core::query::QueryOptions,
+    encoder: &dyn opg_core::query::TextEncoder,
 ) -> Result<(opg_core::query::QueryAnswer, f64, f64)> {
-    use opg_core::query::{EnglishParser, QueryIndex, VocabularyEncoder};
+    use opg_core::query::{EnglishParser, QueryIndex};
     let t_setup = Instant::now();
-    let encoder = VocabularyEncoder::new(opg_core::query::bundled::minilm().clone());
     let parser = EnglishParser::with_room_words(graph.scene.rooms.iter().map(|r| &r.label));
-    let index = QueryIndex::new(&graph.scene, &encoder)?;
+    let index = QueryIndex::new(&graph.scene, encoder)?;
     let setup_s = t_setup.elapsed().as_secs_f64();
     let t0 = Instant::now();
     // The grammar's own error (not wrapped as a hook's): the CLI's message stays the grammar's.
@@ -872,7 +913,8 @@ fn query(a: cli::QueryArgs) -> Result<()> {
         top_k: usize::try_from(a.top).unwrap_or(usize::MAX),
         min_similarity: a.min_similarity,
     };
-    let (answer, setup_s, query_s) = answer_query(&graph, &a.text, &opts)
+    let encoder = text_encoder(a.text_model.text_model.as_deref())?;
+    let (answer, setup_s, query_s) = answer_query(&graph, &a.text, &opts, &*encoder.encoder)
         .with_context(|| format!("query {:?} on {}", a.text, a.graph.display()))?;
     let goals: Vec<Option<u32>> = answer
         .matches
@@ -897,7 +939,7 @@ fn query(a: cli::QueryArgs) -> Result<()> {
         return print_json(&Out {
             graph: &a.graph,
             text: &a.text,
-            encoder: opg_core::query::bundled::minilm().model(),
+            encoder: &encoder.name,
             answer: &answer,
             goal_nodes: &goals,
             setup_s,

@@ -32,7 +32,7 @@ use super::mapping_score::centres_in_odom_frame;
 use super::{EvalError, SceneRun};
 use crate::graphs::name_seed;
 use opg_core::graph::ObjectPathGraph;
-use opg_core::query::{EnglishParser, QueryIndex, QueryOptions, VocabularyEncoder};
+use opg_core::query::{EnglishParser, QueryIndex, QueryOptions, TextEncoder, VocabularyEncoder};
 use opg_sim::world::{Relation, Scene};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -144,6 +144,15 @@ pub struct QueryReport {
     pub per_scene: BTreeMap<String, QueryScore>,
     /// The paper's object-only protocol, beside ours.
     pub paper_object_only: PaperObjectOnly,
+    /// The text encoder the queries (and the graphs' labels and captions) were encoded with:
+    /// the bundled phrase table, or a model folder (`opg eval --text-model DIR`).
+    pub text_encoder: String,
+}
+
+/// The name [`evaluate_query`] reports for the bundled phrase table.
+pub fn bundled_table_name() -> String {
+    let t = opg_core::query::bundled::minilm();
+    format!("bundled phrase table ({}, {} phrases)", t.model(), t.len())
 }
 
 /// One generated query.
@@ -358,13 +367,26 @@ where
     }
 }
 
-/// E1 over every run (with its graph, `graphs[i]` of `runs[i]`), seeded by `seed`.
+/// E1 over every run (with its graph, `graphs[i]` of `runs[i]`), seeded by `seed`, with the
+/// bundled phrase table.
 pub fn evaluate_query(
     runs: &[SceneRun],
     graphs: &[ObjectPathGraph],
     seed: u64,
 ) -> Result<QueryReport, EvalError> {
     let encoder = VocabularyEncoder::new(opg_core::query::bundled::minilm().clone());
+    evaluate_query_with(runs, graphs, seed, &encoder, &bundled_table_name())
+}
+
+/// [`evaluate_query`] with another text encoder (`encoder_name` goes into the report): the
+/// same queries (they depend on the seed and the ground truth only), encoded by `encoder`.
+pub fn evaluate_query_with(
+    runs: &[SceneRun],
+    graphs: &[ObjectPathGraph],
+    seed: u64,
+    encoder: &dyn TextEncoder,
+    encoder_name: &str,
+) -> Result<QueryReport, EvalError> {
     let mut per_scene = BTreeMap::new();
     let mut paper = BTreeMap::new();
     let mut total = 0;
@@ -373,7 +395,7 @@ pub fn evaluate_query(
         let truth_with_room = run.scene.objects.len();
         let queries = generate(&run.scene, &matched, seed ^ name_seed(&run.name));
         let parser = EnglishParser::with_room_words(graph.scene.rooms.iter().map(|r| &r.label));
-        let index = QueryIndex::new(&graph.scene, &encoder).map_err(|e| EvalError::Simulation {
+        let index = QueryIndex::new(&graph.scene, encoder).map_err(|e| EvalError::Simulation {
             scene: run.name.clone(),
             message: format!("E1: {e}"),
         })?;
@@ -487,6 +509,7 @@ pub fn evaluate_query(
         queries: total,
         per_scene,
         paper_object_only,
+        text_encoder: encoder_name.to_owned(),
     })
 }
 
@@ -495,6 +518,7 @@ pub fn query_text(r: &QueryReport) -> String {
     let mut s = String::from(
         "\nE1 object query (SR: first result is the target; targets the map found, phrases unique\n in the ground truth; templates and synonyms)\n",
     );
+    s.push_str(&format!("text encoder: {}\n", r.text_encoder));
     s.push_str(&format!(
         "{:<24} {:>7} {:>8} {:>9} {:>6} {:>12} {:>9}\n",
         "scene", "object", "relation", "room+rel", "avg", "queries", "unmapped"
@@ -625,8 +649,10 @@ mod tests {
                 covers: Covered::over([]),
                 per_scene: BTreeMap::new(),
             },
+            text_encoder: "a test encoder".into(),
         };
         let text = query_text(&r);
+        assert!(text.contains("text encoder: a test encoder"), "{text}");
         assert!(text.contains("a: relation is null: no query"), "{text}");
         assert!(
             text.contains("the relation mean covers 1 of 2 scenes"),
@@ -636,5 +662,6 @@ mod tests {
         let json = serde_json::to_value(&r).unwrap();
         assert!(json["per_scene"]["a"]["relation"].is_null());
         assert_eq!(json["covers"]["relation"]["scenes"], 1);
+        assert_eq!(json["text_encoder"], "a test encoder");
     }
 }

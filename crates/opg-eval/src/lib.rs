@@ -98,6 +98,26 @@ pub struct EvalOptions {
     /// E2's episodes driven again through another control loop (the command line's DDS one),
     /// this many of them: [`e2_loops`]. Runs E2.
     pub e2_driver: Option<(std::sync::Arc<dyn e2_loops::EpisodeDriver>, usize)>,
+    /// The text encoder E1 encodes with instead of the bundled phrase table (the command
+    /// line's `--text-model DIR`); `None`: the table.
+    pub text_encoder: Option<NamedEncoder>,
+}
+
+/// A text encoder with the name the reports give it.
+#[derive(Clone)]
+pub struct NamedEncoder {
+    /// The encoder.
+    pub encoder: std::sync::Arc<dyn opg_core::query::TextEncoder>,
+    /// Its one-line description (`report.json`'s `E1.text_encoder`).
+    pub name: String,
+}
+
+impl std::fmt::Debug for NamedEncoder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("NamedEncoder")
+            .field("name", &self.name)
+            .finish_non_exhaustive()
+    }
 }
 
 /// An experiment that cannot run yet.
@@ -818,7 +838,12 @@ pub fn run(opts: &EvalOptions) -> Result<EvalReport, EvalError> {
         }
     }
     if wanted("E1") {
-        report.e1 = Some(e1_query::evaluate_query(&runs, &graphs, opts.seed)?);
+        report.e1 = Some(match &opts.text_encoder {
+            None => e1_query::evaluate_query(&runs, &graphs, opts.seed)?,
+            Some(e) => {
+                e1_query::evaluate_query_with(&runs, &graphs, opts.seed, &*e.encoder, &e.name)?
+            }
+        });
         report.ran.push("E1".into());
     }
     if wanted("E2") || wanted("E6") {

@@ -69,8 +69,8 @@ pub fn markdown(r: &EvalReport) -> String {
     if let Some(e) = &r.e1 {
         let _ = writeln!(
             s,
-            "\n## Object query (E1) — the paper's Table I\n\nSuccess rate of the first result, {} queries generated from the ground truth with synonyms and paraphrases.\n",
-            e.queries
+            "\n## Object query (E1) — the paper's Table I\n\nSuccess rate of the first result, {} queries generated from the ground truth with synonyms and paraphrases. Text encoder: {}.\n",
+            e.queries, e.text_encoder
         );
         let _ = writeln!(
             s,
