@@ -39,7 +39,12 @@ fn accuracy(l: &PriorRoomLabeler, scenes: &[Scene], keep: f64) -> (usize, usize)
     accuracy_debug(l, scenes, keep, false)
 }
 
-fn accuracy_debug(l: &PriorRoomLabeler, scenes: &[Scene], keep: f64, debug: bool) -> (usize, usize) {
+fn accuracy_debug(
+    l: &PriorRoomLabeler,
+    scenes: &[Scene],
+    keep: f64,
+    debug: bool,
+) -> (usize, usize) {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let (mut right, mut all) = (0, 0);
     for s in scenes {
@@ -52,12 +57,17 @@ fn accuracy_debug(l: &PriorRoomLabeler, scenes: &[Scene], keep: f64, debug: bool
                 .map(|o| object(o.id, &o.category))
                 .collect();
             let refs: Vec<&SceneObject> = objs.iter().collect();
-            let got = l.label_room(&refs).expect("the bundled labeler never fails");
+            let got = l
+                .label_room(&refs)
+                .expect("the bundled labeler never fails");
             all += 1;
             right += usize::from(got.label == r.room_type);
             if debug && got.label != r.room_type {
                 let cats: Vec<&str> = objs.iter().map(|o| o.label.as_str()).collect();
-                eprintln!("{} {}: {} -> {} {:?}", s.name, r.id, r.room_type, got.label, cats);
+                eprintln!(
+                    "{} {}: {} -> {} {:?}",
+                    s.name, r.id, r.room_type, got.label, cats
+                );
             }
         }
     }

@@ -350,7 +350,8 @@ impl EnglishParser {
             let r: Vec<&str> = r.split(' ').collect();
             words.len() >= r.len()
                 && words[words.len() - r.len()..] == r[..]
-                && (label == RelationLabel::Inside || !OBJECT_ROOM_WORDS.contains(&r.join(" ").as_str()))
+                && (label == RelationLabel::Inside
+                    || !OBJECT_ROOM_WORDS.contains(&r.join(" ").as_str()))
         })
     }
 }
@@ -792,10 +793,7 @@ mod tests {
                 "the bed in the master bedroom",
                 q("bed", None, Some("master bedroom")),
             ),
-            (
-                "the towel in the toilet",
-                q("towel", None, Some("toilet")),
-            ),
+            ("the towel in the toilet", q("towel", None, Some("toilet"))),
             (
                 "the brush next to the toilet",
                 q("brush", Some((NextTo, "next to", "toilet")), None),

@@ -321,9 +321,7 @@ impl PriorRoomLabeler {
         encoder: Arc<dyn TextEncoder>,
     ) -> Result<PriorRoomLabeler, HookError> {
         let mut l = PriorRoomLabeler::new(priors);
-        let encode = |t: &str| -> Result<Option<Vec<f32>>, HookError> {
-            encoder.encode(t)
-        };
+        let encode = |t: &str| -> Result<Option<Vec<f32>>, HookError> { encoder.encode(t) };
         let phrase: Vec<Option<Vec<f32>>> = l
             .phrases
             .iter()
@@ -370,7 +368,8 @@ impl PriorRoomLabeler {
         #[cfg(feature = "bundled-phrases")]
         {
             // The bundled table encoder never fails.
-            if let Ok(l) = PriorRoomLabeler::with_text_encoder(priors.clone(), Arc::new(BundledText))
+            if let Ok(l) =
+                PriorRoomLabeler::with_text_encoder(priors.clone(), Arc::new(BundledText))
             {
                 return l;
             }
@@ -543,7 +542,9 @@ impl RoomLabeler for PriorRoomLabeler {
             evidence = true;
             for (k, s) in score.iter_mut().enumerate() {
                 let borrowed: f64 = weights.iter().map(|&(c, w)| w * like[k][c]).sum();
-                *s += (mu * borrowed + (1.0 - mu) / vf).max(f64::MIN_POSITIVE).ln();
+                *s += (mu * borrowed + (1.0 - mu) / vf)
+                    .max(f64::MIN_POSITIVE)
+                    .ln();
             }
         }
         let max = score.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -658,7 +659,10 @@ mod tests {
         assert!(l.phrases().len() >= 20, "{:?}", l.phrases());
         assert_eq!(label(&l, &["bed", "nightstand", "pillow"]), "bedroom");
         assert_eq!(label(&l, &["fridge", "stove"]), "kitchen");
-        assert_eq!(label(&l, &["toilet", "toilet paper", "bathtub", "towel"]), "bathroom");
+        assert_eq!(
+            label(&l, &["toilet", "toilet paper", "bathtub", "towel"]),
+            "bathroom"
+        );
         assert_eq!(label(&l, &["stairs"]), "staircase");
         assert_eq!(label(&l, &["bicycle", "box", "vacuum cleaner"]), "garage");
         assert_eq!(label(&l, &["washing machine", "basket"]), "laundry room");
@@ -676,7 +680,10 @@ mod tests {
         // A word neither the counts nor the encoder know.
         assert_eq!(label(&l, &["qqxzv"]), UNKNOWN_ROOM);
         // Counts alone cannot read an unknown category.
-        assert_eq!(label(&PriorRoomLabeler::new(tiny()), &["salt shaker"]), UNKNOWN_ROOM);
+        assert_eq!(
+            label(&PriorRoomLabeler::new(tiny()), &["salt shaker"]),
+            UNKNOWN_ROOM
+        );
     }
 
     #[test]
@@ -689,7 +696,10 @@ mod tests {
         assert_eq!(label(&tiny, &["salt shaker", "bed", "pillow"]), "bedroom");
         // The bundled labeler on a ProcTHOR-style kitchen full of categories it never counted.
         assert_eq!(
-            label(&l, &["countertop", "salt shaker", "spatula", "toaster", "egg"]),
+            label(
+                &l,
+                &["countertop", "salt shaker", "spatula", "toaster", "egg"]
+            ),
             "kitchen"
         );
     }
@@ -697,7 +707,11 @@ mod tests {
     #[test]
     fn a_phrase_the_counts_never_saw_is_named_from_the_objects_words() {
         let text = PriorRoomLabeler::with_text_encoder(tiny(), Arc::new(BundledText)).unwrap();
-        assert!(text.phrases().contains(&"staircase"), "{:?}", text.phrases());
+        assert!(
+            text.phrases().contains(&"staircase"),
+            "{:?}",
+            text.phrases()
+        );
         assert_eq!(label(&text, &["stairs"]), "staircase");
         // Without the text side the counts can only say a counted type.
         let counts = PriorRoomLabeler::new(tiny());
