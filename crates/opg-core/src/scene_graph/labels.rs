@@ -4,9 +4,10 @@
 //!
 //! The default, [`PriorRoomLabeler`], answers from the open list [`RoomPriors::phrases`]
 //! (at least [`ROOM_PHRASES`], 39 phrases):
-//! 1. **Counts** (naive Bayes over the phrases the counts have rooms of): `score(t) = ln P(t)
-//!    + Σ_objects ln P(c | t)`, `P(t)` the share of counted rooms (add-½), `P(c | t) = (count(c,
-//!    t) + α) / (objects_t + α·V)` over the V counted categories.
+//! 1. **Counts** (naive Bayes over the phrases the counts have rooms of):
+//!    `score(t) = ln P(t) + Σ_objects ln P(c | t)`, with `P(t)` the share of counted rooms
+//!    (add-½) and `P(c | t) = (count(c, t) + α) / (objects_t + α·V)` over the V counted
+//!    categories.
 //! 2. **A category the counts never saw** ("salt shaker") borrows the likelihoods of its
 //!    [`BORROW_NEIGHBOURS`] nearest counted categories by the text encoder's cosine (softmax
 //!    weights, β), mixed with the uniform `1/V` by how near the nearest is
