@@ -511,7 +511,7 @@ fn merge_without_narrowing(
 /// the centre of their shared boundary; open-plan openings count as doorways too).
 ///
 /// The shared boundary of a room pair is split into its connected pieces (cells within
-/// [`PIECE_GAP`] cells of each other): two rooms joined by two doors, or an open-plan area
+/// `PIECE_GAP` cells of each other): two rooms joined by two doors, or an open-plan area
 /// joined to a corridor at both ends, get one doorway per passage.
 ///
 /// # Arguments

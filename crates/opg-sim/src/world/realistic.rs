@@ -12,14 +12,12 @@
 //!
 //! Same seed and configuration → the same scene, byte for byte (sequential, millimetre rounding).
 //!
-//! Known limits of the pipeline on these worlds (measured 2026-12-23, seeds 1 and 2, `opg world
-//! record` then `opg build`): the simulator's exploration enters every room, but the built
-//! object–path graph splits at the narrowest doors (3 and 4 components; the garage, a bedroom
-//! and the hallway cut off behind 0.70–0.75 m doors): the mapped walls narrow a door by
-//! 0.1–0.2 m, which leaves a 0.2 m robot no navigable cell (built again from the same
-//! recordings with `path_graph.robot_radius_m` 0.15, both graphs are one component). The room
-//! labeller knows only the seven room types of `opg-core/data/room-priors.json`, so a corridor,
-//! staircase or garage gets one of those labels.
+//! These worlds were the test of issue 19: on them (measured 2026-12-23) the object–path graph
+//! split at the narrowest doors (the mapped walls narrow a 0.70–0.75 m door by 0.1–0.2 m) and
+//! the room labeller, knowing seven room types, could not name a corridor, staircase or garage.
+//! The path graph now opens narrow passages (`opg_core::path_graph`, docs/path-graph.md) and
+//! the labeller answers from an open list with priors counted over seeds 1001–1100 of this
+//! generator (never the evaluation seeds 1–8; docs/scene-graph.md).
 //!
 //! The supporter and regular-object tables are copied from [`super::generate`] (private there,
 //! and that file is being changed elsewhere) and extended with the new room types.
