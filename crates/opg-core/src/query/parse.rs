@@ -84,43 +84,16 @@ pub trait QueryParser: Send + Sync {
     fn parse(&self, query: &str) -> Result<ParsedQuery, HookError>;
 }
 
-/// Room types the default grammar knows besides the room labeler's open list
+/// Room words the default grammar knows besides the room labeler's open list
 /// ([`crate::scene_graph::labels::ROOM_PHRASES`], all known too): a phrase ending in one of
 /// them, or in "room", names a room.
 pub const ROOM_WORDS: &[&str] = &[
-    "attic",
-    "balcony",
-    "basement",
-    "bathroom",
-    "bedroom",
-    "classroom",
-    "closet",
-    "corridor",
     "den",
-    "dining room",
-    "entryway",
-    "foyer",
-    "garage",
-    "hall",
-    "hallway",
-    "home office",
-    "kitchen",
-    "kitchenette",
     "laundry",
     "lavatory",
-    "living room",
-    "lobby",
-    "lounge",
-    "nursery",
-    "office",
     "pantry",
     "playroom",
-    "restroom",
-    "staircase",
     "stairwell",
-    "study",
-    "toilet",
-    "washroom",
 ];
 
 /// Room words that also name an object ("the brush next to the toilet"): a room only after
