@@ -307,7 +307,7 @@ impl ObjectPathGraph {
     /// - every float finite; areas, volumes, widths, lengths ≥ 0; scores and confidences in
     ///   [0, 1]; `bbox_min ≤ bbox_max`;
     /// - every feature (objects and snapshot keypoints) has `feature_dim` values;
-    /// - doorways: rooms `a < b`, existing, strictly sorted by room pair (one per pair);
+    /// - doorways: rooms `a < b`, existing, sorted by room pair (one per passage);
     /// - objects: room existing; supporters only on regular objects, each an existing
     ///   supporter-role object other than itself, none twice;
     /// - relations: objects existing and distinct, strictly sorted by (subject, object, label);
@@ -429,13 +429,13 @@ impl ObjectPathGraph {
             }
             if position > 0 {
                 let prev = &g.doorways[position - 1];
-                if prev.rooms >= d.rooms {
+                if prev.rooms > d.rooms {
                     return Err(InvalidGraph::Order {
                         what: "doorway",
                         position,
                         found: format!("rooms ({}, {})", d.rooms[0], d.rooms[1]),
                         previous: format!("rooms ({}, {})", prev.rooms[0], prev.rooms[1]),
-                        rule: "doorways are strictly sorted by room pair, one per pair",
+                        rule: "doorways are sorted by room pair (one per passage, so a pair may have several)",
                     });
                 }
             }

@@ -606,13 +606,6 @@ fn validation_failures_are_named() {
         ),
         (
             invalid(|g| {
-                let d = g.scene.doorways[0].clone();
-                g.scene.doorways.push(d);
-            }),
-            "doorways are strictly sorted by room pair, one per pair",
-        ),
-        (
-            invalid(|g| {
                 g.scene.objects[3].feature.pop();
             }),
             "object 3: feature has 7 values, the graph's feature_dim is 8",
