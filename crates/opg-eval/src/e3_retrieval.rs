@@ -106,6 +106,9 @@ pub struct RetrievalScore {
     pub descriptor_only: Recalls,
     /// The same queries without the structure channel (objects alone, verified).
     pub without_structure: Recalls,
+    /// The same queries with the structure channel but without structure verification
+    /// (`opg_retrieve::scan_match`): the joint descriptor ranks, object verification places.
+    pub without_scan_match: Recalls,
     /// The same queries by the object descriptor alone (no structure, no verification).
     pub descriptor_only_without_structure: Recalls,
     /// Nodes retrievable without the structure channel (those with objects in sight).
@@ -146,6 +149,8 @@ pub struct ObjectCountRecalls {
     pub r1: Option<f64>,
     /// Recall@5 with the structure channel.
     pub r5: Option<f64>,
+    /// Recall@1 with the structure channel but without structure verification.
+    pub r1_without_scan_match: Option<f64>,
     /// Recall@1 without it.
     pub r1_without_structure: Option<f64>,
     /// Recall@5 without it.
@@ -170,6 +175,9 @@ pub struct RetrievalReport {
     /// The same queries without the structure channel (objects alone, verified), mean over
     /// scenes.
     pub without_structure: Recalls,
+    /// The same queries without structure verification (joint descriptor, object
+    /// verification), mean over scenes.
+    pub without_scan_match: Recalls,
     /// The same queries by the object descriptor alone, mean over scenes.
     pub descriptor_only_without_structure: Recalls,
     /// R@1/R@5 by the truth node's object count (`0`, `1-3`, `4+`), pooled over scenes.
@@ -211,6 +219,8 @@ struct Outcome {
     rank_descriptor: Option<usize>,
     /// The same without the structure channel.
     rank_without: Option<usize>,
+    /// The same without structure verification.
+    rank_without_scan: Option<usize>,
     /// The same by the object descriptor alone.
     rank_descriptor_without: Option<usize>,
     /// Objects in the truth node's snapshot.
@@ -305,10 +315,11 @@ fn draw_queries(
     Ok((out, None))
 }
 
-/// The four localisers a query is ranked by: with the structure channel and without, each
-/// verified and by descriptor alone.
+/// The localisers a query is ranked by: with the structure channel and without, each
+/// verified and by descriptor alone, and the structure channel without structure verification.
 struct Localizers {
     joint: GraphLocalizer,
+    joint_without_scan: GraphLocalizer,
     joint_descriptor: GraphLocalizer,
     objects: GraphLocalizer,
     objects_descriptor: GraphLocalizer,
@@ -349,6 +360,7 @@ fn run_queries(
                 rank,
                 rank_descriptor: rank1(&localizers.joint_descriptor),
                 rank_without: rank1(&localizers.objects),
+                rank_without_scan: rank1(&localizers.joint_without_scan),
                 rank_descriptor_without: rank1(&localizers.objects_descriptor),
                 truth_objects: graph
                     .path
@@ -449,6 +461,7 @@ fn by_truth_objects(outcomes: &[Outcome]) -> BTreeMap<String, ObjectCountRecalls
                     queries: o.len(),
                     r1: recall(&o, 1),
                     r5: recall(&o, 5),
+                    r1_without_scan_match: recall_by(&o, 1, |x| x.rank_without_scan),
                     r1_without_structure: recall_by(&o, 1, |x| x.rank_without),
                     r5_without_structure: recall_by(&o, 5, |x| x.rank_without),
                 },
@@ -516,7 +529,12 @@ fn prepare<'a>(
         d
     };
     let objects = joint.clone().without_structure();
+    let mut joint_without_scan = joint.clone();
+    joint_without_scan
+        .set_scan_match(None)
+        .map_err(|e| sim(format!("E3: {e}")))?;
     let localizers = Localizers {
+        joint_without_scan,
         joint_descriptor: descriptor(&joint),
         objects_descriptor: descriptor(&objects),
         joint,
@@ -607,6 +625,7 @@ pub fn evaluate_retrieval(
         );
         let descriptor_only = recalls_descriptor(&out);
         let without_structure = recalls_of(&out, |o| o.rank_without);
+        let without_scan_match = recalls_of(&out, |o| o.rank_without_scan);
         let descriptor_only_without_structure = recalls_of(&out, |o| o.rank_descriptor_without);
         for (k, v) in [
             ("descriptor_only.r1", descriptor_only.r1),
@@ -615,6 +634,9 @@ pub fn evaluate_retrieval(
             ("without_structure.r1", without_structure.r1),
             ("without_structure.r3", without_structure.r3),
             ("without_structure.r5", without_structure.r5),
+            ("without_scan_match.r1", without_scan_match.r1),
+            ("without_scan_match.r3", without_scan_match.r3),
+            ("without_scan_match.r5", without_scan_match.r5),
             (
                 "descriptor_only_without_structure.r1",
                 descriptor_only_without_structure.r1,
@@ -654,6 +676,7 @@ pub fn evaluate_retrieval(
                 nodes_indexed: p.localizers.joint.len(),
                 descriptor_only,
                 without_structure,
+                without_scan_match,
                 descriptor_only_without_structure,
                 nodes_indexed_without_structure: p.localizers.objects.len(),
                 null_reasons,
@@ -749,7 +772,7 @@ pub fn evaluate_retrieval(
         })
         .collect();
     type Figure = fn(&RetrievalScore) -> Option<f64>;
-    let figures: [(&str, Figure); 12] = [
+    let figures: [(&str, Figure); 15] = [
         ("r1", |s| s.r1),
         ("r3", |s| s.r3),
         ("r5", |s| s.r5),
@@ -759,6 +782,9 @@ pub fn evaluate_retrieval(
         ("without_structure.r1", |s| s.without_structure.r1),
         ("without_structure.r3", |s| s.without_structure.r3),
         ("without_structure.r5", |s| s.without_structure.r5),
+        ("without_scan_match.r1", |s| s.without_scan_match.r1),
+        ("without_scan_match.r3", |s| s.without_scan_match.r3),
+        ("without_scan_match.r5", |s| s.without_scan_match.r5),
         ("descriptor_only_without_structure.r1", |s| {
             s.descriptor_only_without_structure.r1
         }),
@@ -789,6 +815,11 @@ pub fn evaluate_retrieval(
             r1: mean("without_structure.r1"),
             r3: mean("without_structure.r3"),
             r5: mean("without_structure.r5"),
+        },
+        without_scan_match: Recalls {
+            r1: mean("without_scan_match.r1"),
+            r3: mean("without_scan_match.r3"),
+            r5: mean("without_scan_match.r5"),
         },
         descriptor_only_without_structure: Recalls {
             r1: mean("descriptor_only_without_structure.r1"),
@@ -903,11 +934,16 @@ pub fn retrieval_text(r: &RetrievalReport) -> String {
         d(&r.without_structure),
         d(&r.descriptor_only_without_structure)
     ));
+    s.push_str(&format!(
+        "E3 without structure verification (joint descriptor, object verification): R@1/3/5 {}\n",
+        d(&r.without_scan_match)
+    ));
     for (bucket, b) in &r.by_truth_objects {
         s.push_str(&format!(
-            "  truth node with {bucket:>3} objects: {:>5} queries, R@1 {} (without structure {}), R@5 {} ({})\n",
+            "  truth node with {bucket:>3} objects: {:>5} queries, R@1 {} (without structure verification {}, without structure {}), R@5 {} ({})\n",
             b.queries,
             f3(b.r1),
+            f3(b.r1_without_scan_match),
             f3(b.r1_without_structure),
             f3(b.r5),
             f3(b.r5_without_structure)
@@ -926,6 +962,7 @@ mod tests {
             rank,
             rank_descriptor: None,
             rank_without: None,
+            rank_without_scan: None,
             rank_descriptor_without: None,
             truth_objects: 0,
             heading_error_rad: None,

@@ -145,7 +145,7 @@ pub fn markdown(r: &EvalReport) -> String {
             s,
             "| method / scene | Obj-1 | Obj-2 | Obj-3 | Obj-4 | Obj-5 | Avg. SPL | success | SPL at node |"
         );
-        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
         for (m, v) in [
             ("VLMaps (paper)", [0.21, 0.26, 0.18, 0.29, 0.23, 0.234]),
             ("HOV-SG (paper)", [0.34, 0.38, 0.31, 0.46, 0.36, 0.37]),
@@ -200,21 +200,23 @@ pub fn markdown(r: &EvalReport) -> String {
     if let Some(e) = &r.e3 {
         let _ = writeln!(
             s,
-            "\n## Node retrieval (E3)\n\nPanoramic observation within 0.5 m of a node, random heading; {} queries. Paper: R@1 0.72–0.88, R@5 0.92–0.97. R@1/3/5 use the structure channel (objects + the walls around the node, every node indexed); *without structure* ranks the same observations by their objects alone.\n",
+            "\n## Node retrieval (E3)\n\nPanoramic observation within 0.5 m of a node, random heading; {} queries. Paper: R@1 0.72–0.88, R@5 0.92–0.97. R@1/3/5 use the structure channel (objects + the walls around the node, every node indexed) and structure verification (the scan aligned to the map around the candidates); *without scan matching* is the structure channel without that verification; *without structure* ranks the same observations by their objects alone.\n",
             e.queries
         );
         let _ = writeln!(
             s,
-            "| scene | R@1 | R@3 | R@5 | R@1 descriptor only | R@1 / R@5 without structure | R@1 descriptor only without structure | indexed (without structure) / nodes | queries |\n|---|---|---|---|---|---|---|---|---|"
+            "| scene | R@1 | R@3 | R@5 | R@1 descriptor only | R@1 / R@5 without scan matching | R@1 / R@5 without structure | R@1 descriptor only without structure | indexed (without structure) / nodes | queries |\n|---|---|---|---|---|---|---|---|---|"
         );
         for (name, x) in &e.per_scene {
             let _ = writeln!(
                 s,
-                "| `{name}` | {} | {} | {} | {} | {} / {} | {} | {} ({}) / {} | {} |",
+                "| `{name}` | {} | {} | {} | {} | {} / {} | {} / {} | {} | {} ({}) / {} | {} |",
                 fo(x.r1),
                 fo(x.r3),
                 fo(x.r5),
                 fo(x.descriptor_only.r1),
+                fo(x.without_scan_match.r1),
+                fo(x.without_scan_match.r5),
                 fo(x.without_structure.r1),
                 fo(x.without_structure.r5),
                 fo(x.descriptor_only_without_structure.r1),
@@ -227,7 +229,7 @@ pub fn markdown(r: &EvalReport) -> String {
         let _ =
             writeln!(
                 s,
-                "| **mean**{} | **{}** | **{}** | **{}** | {} | {} / {} | {} | | {} |",
+                "| **mean**{} | **{}** | **{}** | **{}** | {} | {} / {} | {} / {} | {} | | {} |",
                 e.covers.get("r1").filter(|c| c.scenes != c.of).map_or_else(
                     String::new,
                     |c| format!(" ({} of {} scenes)", c.scenes, c.of)
@@ -236,6 +238,8 @@ pub fn markdown(r: &EvalReport) -> String {
                 fo(e.r3),
                 fo(e.r5),
                 fo(e.descriptor_only.r1),
+                fo(e.without_scan_match.r1),
+                fo(e.without_scan_match.r5),
                 fo(e.without_structure.r1),
                 fo(e.without_structure.r5),
                 fo(e.descriptor_only_without_structure.r1),

@@ -6,6 +6,7 @@
 //! takes milliseconds (`opg bench`), so a stored copy would only add a way for the two to
 //! disagree.
 
+use crate::scan_match::{self, FitField, ScanMatchConfig};
 use crate::structure::{self, StructureConfig, StructureScan};
 use crate::verify::{VerifyConfig, verify};
 use crate::{Descriptor, DescriptorConfig, DescriptorIndex, IndexConfig, Localizer, RetrieveError};
@@ -78,13 +79,16 @@ impl Tables {
 }
 
 /// The structure channel ([`crate::structure`]): the joint (objects + walls) descriptors of
-/// every node that has either, and their nodes.
+/// every node that has either, and their nodes; the map's grid (line of sight) and, when
+/// structure verification is on ([`crate::scan_match`]), its fit field.
 #[derive(Clone, Debug)]
 struct StructureChannel {
     cfg: StructureConfig,
     index: DescriptorIndex,
     tables: Tables,
     skipped: usize,
+    grid: OccupancyGrid,
+    scan_match: Option<(ScanMatchConfig, FitField)>,
 }
 
 /// A [`Localizer`] over the nodes of a navigation graph that have a snapshot; nodes whose
@@ -231,13 +235,45 @@ impl GraphLocalizer {
             let ds: Vec<Descriptor> = kept.iter().map(|(_, d)| d.clone()).collect();
             DescriptorIndex::from_descriptors(&ds, index_config)?
         };
+        let scan_cfg = ScanMatchConfig::default();
+        let field = FitField::new(grid, &scan_cfg);
         self.structure = Some(StructureChannel {
             cfg,
             index,
             tables: Tables::of(kept.iter().map(|(n, _)| *n)),
             skipped: graph.nodes.len() - kept.len(),
+            grid: grid.clone(),
+            scan_match: Some((scan_cfg, field)),
         });
         Ok(self)
+    }
+
+    /// Sets structure verification ([`crate::scan_match`]; on with the default
+    /// [`ScanMatchConfig`] once the structure channel is on) or turns it off (`None`: the
+    /// joint descriptor ranks and object verification places, as before structure
+    /// verification: the measurement "without scan matching"). No effect without the
+    /// structure channel.
+    ///
+    /// # Errors
+    /// An invalid `cfg`.
+    pub fn set_scan_match(&mut self, cfg: Option<ScanMatchConfig>) -> Result<(), RetrieveError> {
+        if let Some(c) = &cfg {
+            c.validate()?;
+        }
+        if let Some(ch) = &mut self.structure {
+            ch.scan_match = cfg.map(|c| {
+                let field = FitField::new(&ch.grid, &c);
+                (c, field)
+            });
+        }
+        Ok(())
+    }
+
+    /// Whether structure verification is on.
+    pub fn has_scan_match(&self) -> bool {
+        self.structure
+            .as_ref()
+            .is_some_and(|c| c.scan_match.is_some())
     }
 
     /// The default localiser with the default structure channel over `graph`'s occupancy grid
@@ -332,7 +368,17 @@ impl GraphLocalizer {
                 return Err(ObservationError::Empty.into());
             };
             let query = Descriptor::from_raw_unnormalised(bins, dim + 1, values);
-            return self.rank(&ch.index, &ch.tables, &query, observation, top_k);
+            let points = ch.scan_match.as_ref().map(|(c, _)| {
+                scan_match::scan_points(scan, ch.cfg.min_range_m, ch.cfg.max_range_m, c.max_points)
+            });
+            return self.rank(
+                &ch.index,
+                &ch.tables,
+                &query,
+                observation,
+                Some((ch, points.as_deref().unwrap_or_default())),
+                top_k,
+            );
         }
         if self.objects.nodes.is_empty() {
             return Err(RetrieveError::NoNodes);
@@ -344,18 +390,21 @@ impl GraphLocalizer {
             &self.objects,
             &query,
             observation,
+            None,
             top_k,
         )
     }
 
     /// Ranks `index` (whose descriptor `i` is node `tables.nodes[i]`) for `query`, then
-    /// verifies (see the type's docs).
+    /// verifies (see the type's docs): by the walls first when `structure` brings the channel
+    /// with structure verification on and the scan's points, else by the objects.
     fn rank(
         &self,
         index: &DescriptorIndex,
         tables: &Tables,
         query: &Descriptor,
         observation: &Observation,
+        structure: Option<(&StructureChannel, &[[f64; 2]])>,
         top_k: usize,
     ) -> Result<Vec<NodeMatch>, RetrieveError> {
         let descriptor_order = |candidates: Vec<crate::Match>| {
@@ -375,6 +424,39 @@ impl GraphLocalizer {
             return Ok(descriptor_order(index.query(query, top_k)?));
         };
         let candidates = index.query(query, top_k.max(VERIFY_CANDIDATES))?;
+        // Structure verification (crate::scan_match): the candidate whose walls the scan fits
+        // best places the robot, when the fit is trusted.
+        if let Some((ch, points)) = structure
+            && let Some((scfg, field)) = &ch.scan_match
+            && points.len() >= 3
+        {
+            let mut best: Option<scan_match::Aligned> = None;
+            for m in &candidates {
+                let Some(a) =
+                    scan_match::align(field, points, tables.positions[m.node], m.heading_rad, scfg)
+                else {
+                    continue;
+                };
+                if best.as_ref().is_none_or(|b| a.score > b.score) {
+                    best = Some(a);
+                }
+            }
+            if let Some(b) = best
+                && b.fit >= scfg.min_fit
+            {
+                let heading = opg_core::geometry::wrap_angle(b.heading_rad);
+                return Ok(self.nearest(
+                    index,
+                    tables,
+                    query,
+                    b.position_xy_m,
+                    Some(&ch.grid),
+                    heading,
+                    None,
+                    top_k,
+                ));
+            }
+        }
         // Verify every candidate; the anchor is the one with the most pairs (ties: descriptor
         // order), and its offset places the robot: p̂ = node + offset.
         let mut anchor: Option<(usize, crate::verify::Verified, f64)> = None;
@@ -423,8 +505,36 @@ impl GraphLocalizer {
             }
         }
         let p = [sx / sw, sy / sw];
-        // The nodes nearest the estimated position (ties: lower index), each with the offset
-        // of the estimate from it and its descriptor score.
+        Ok(self.nearest(
+            index,
+            tables,
+            query,
+            p,
+            None,
+            heading_rad,
+            Some((a, v.inliers)),
+            top_k,
+        ))
+    }
+
+    /// The `top_k` nodes nearest the estimated position `p` (m, map frame; ties: lower index),
+    /// each with the offset of the estimate from it and its descriptor score. With `grid`, the
+    /// nearest node in line of sight of `p` ([`opg_core::route::line_of_sight`], among the
+    /// first `top_k`) comes first: the node a robot standing there is at
+    /// ([`opg_core::route::nearest_node`]'s rule). `anchor` is the verified node and its
+    /// inlier count.
+    #[allow(clippy::too_many_arguments)]
+    fn nearest(
+        &self,
+        index: &DescriptorIndex,
+        tables: &Tables,
+        query: &Descriptor,
+        p: [f64; 2],
+        grid: Option<&OccupancyGrid>,
+        heading_rad: f64,
+        anchor: Option<(usize, usize)>,
+        top_k: usize,
+    ) -> Vec<NodeMatch> {
         let d2 = |q: &[f64; 2]| (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2);
         let mut near: Vec<(f64, usize)> = tables
             .positions
@@ -434,11 +544,19 @@ impl GraphLocalizer {
             .collect();
         let k = top_k.min(near.len());
         if k == 0 {
-            return Ok(Vec::new());
+            return Vec::new();
         }
         near.select_nth_unstable_by(k - 1, |x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
         near.truncate(k);
         near.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        if let Some(g) = grid
+            && let Some(first) = near
+                .iter()
+                .position(|&(_, i)| opg_core::route::line_of_sight(g, p, tables.positions[i]))
+        {
+            let e = near.remove(first);
+            near.insert(0, e);
+        }
         let (bins, dim) = (query.bins(), query.dim());
         let mut shift_scores = vec![0.0f32; bins];
         near.into_iter()
@@ -448,7 +566,7 @@ impl GraphLocalizer {
                 let raw = index.descriptor(i).unwrap_or_default();
                 crate::kernels::shift_scores(query.as_raw(), raw, bins, dim, &mut shift_scores);
                 let (_, score, _) = crate::kernels::best_shift(&shift_scores);
-                Ok(NodeMatch {
+                NodeMatch {
                     node: tables.nodes[i],
                     score,
                     heading_rad,
@@ -456,8 +574,11 @@ impl GraphLocalizer {
                         p[0] - tables.positions[i][0],
                         p[1] - tables.positions[i][1],
                     ]),
-                    inliers: if i == a { v.inliers } else { 0 },
-                })
+                    inliers: match anchor {
+                        Some((a, n)) if a == i => n,
+                        _ => 0,
+                    },
+                }
             })
             .collect()
     }
@@ -774,6 +895,76 @@ mod tests {
             // The score at the best shift is the full joint score (both channels agree).
             assert!(m[0].score > 0.75, "{m:?}");
         }
+    }
+
+    #[test]
+    fn structure_verification_places_the_robot_between_look_alike_nodes() {
+        // A 5 m × 2 m room with a 0.3 m pillar (no symmetry), six nodes 0.5 m apart on a line,
+        // none seeing an object: their wall signatures differ by little.
+        let grid = rooms(&[[0.0, 0.0, 5.0, 2.0], [3.5, 1.4, 3.8, 1.7]]);
+        let nodes: Vec<NavNode> = (0..6)
+            .map(|i| NavNode {
+                id: NavNodeId(i),
+                kind: NavNodeKind::Trajectory,
+                position_xy_m: [0.5 + 0.5 * f64::from(i), 1.0],
+                room: None,
+                snapshot: Vec::new(),
+            })
+            .collect();
+        let g = PathGraph {
+            nodes,
+            edges: Vec::new(),
+            object_goals: Vec::new(),
+        };
+        let loc = GraphLocalizer::new(&g, 16, DescriptorConfig::default(), IndexConfig::default())
+            .unwrap()
+            .with_structure(&g, &grid, StructureConfig::default())
+            .unwrap();
+        assert!(loc.has_scan_match());
+        let empty = Observation {
+            fov_rad: std::f64::consts::TAU,
+            keypoints: Vec::new(),
+        };
+        for (p, yaw) in [
+            ([0.8, 0.75], 0.3),
+            ([1.65, 1.2], -2.0),
+            ([2.2, 0.8], 2.9),
+            ([2.85, 1.15], -0.7),
+        ] {
+            let truth = (0..6)
+                .min_by(|&a, &b| {
+                    let d = |i: usize| (g.nodes[i].position_xy_m[0] - p[0]).hypot(1.0 - p[1]);
+                    d(a).total_cmp(&d(b))
+                })
+                .unwrap();
+            let m = loc
+                .localize_with_structure(&empty, Some(&scan_at(&grid, p, yaw)), 3)
+                .unwrap();
+            assert_eq!(m[0].node, NavNodeId(truth as u32), "at {p:?}: {m:?}");
+            // The aligned position is within a few centimetres of the robot's.
+            let q = g.nodes[truth].position_xy_m;
+            let o = m[0].offset_xy_m.unwrap();
+            let err = (q[0] + o[0] - p[0]).hypot(q[1] + o[1] - p[1]);
+            assert!(err < 0.08, "at {p:?}: position error {err} m");
+            let herr = opg_core::geometry::wrap_angle(m[0].heading_rad - yaw).abs();
+            assert!(herr < 3f64.to_radians(), "at {p:?}: heading error {herr}");
+        }
+        // Turned off, the joint descriptor alone ranks (no offset).
+        let mut plain = loc.clone();
+        plain.set_scan_match(None).unwrap();
+        assert!(!plain.has_scan_match());
+        let m = plain
+            .localize_with_structure(&empty, Some(&scan_at(&grid, [1.65, 1.2], -2.0)), 3)
+            .unwrap();
+        assert!(m.iter().all(|x| x.offset_xy_m.is_none()), "{m:?}");
+        // A bad configuration is named.
+        let e = plain
+            .set_scan_match(Some(crate::ScanMatchConfig {
+                sigma_m: -1.0,
+                ..crate::ScanMatchConfig::default()
+            }))
+            .unwrap_err();
+        assert!(e.to_string().contains("sigma_m"), "{e}");
     }
 
     #[test]

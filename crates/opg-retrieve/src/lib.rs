@@ -45,6 +45,7 @@ pub mod kernels;
 mod localizer;
 mod projection;
 mod report;
+pub mod scan_match;
 pub mod structure;
 pub mod verify;
 
@@ -56,4 +57,5 @@ pub use index::{DescriptorIndex, Match};
 pub use localizer::Localizer;
 pub use projection::Projection;
 pub use report::{LocalizeReport, LocalizedNode};
+pub use scan_match::ScanMatchConfig;
 pub use structure::{StructureConfig, StructureRay, StructureScan};

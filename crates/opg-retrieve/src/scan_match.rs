@@ -1,0 +1,406 @@
+//! Structure verification: the robot's wall scan aligned to the map's occupancy grid around a
+//! retrieved node, with a search over rotation and translation (an extension of paper §III-D.2's
+//! retrieval, design.md §4.4; the structure counterpart of [`crate::verify`]).
+//!
+//! Why: where few objects are in sight, object verification has too few pairs to place the
+//! robot (it needs three ranged detections in common), and the descriptor alone confuses a node
+//! with its neighbours half a metre away, whose wall profiles differ by a few percent. The walls
+//! themselves fix the robot's position to a few centimetres once the scan is aligned to the map:
+//! the node then follows as the one nearest the aligned position, as for object verification.
+//!
+//! **Score.** The scan's returns become points in the base frame, `p_i = r_i (cos b_i, sin b_i)`
+//! (at most [`ScanMatchConfig::max_points`], every k-th ray). A pose `(x, y, θ)` in the map frame
+//! puts them at `(x, y) + R(θ) p_i`; its fit is the mean over the points of
+//! `exp(−d_i² / 2σ²)`, `d_i` the distance from the point to the nearest `Occupied` cell centre of
+//! the grid ([`opg_core::scene_graph::DistanceField`]; a point off the grid scores 0), minus a
+//! small prior `λ · |t|² / s²` on the offset `t` from the node (`s` the search half-width), which
+//! decides between poses the walls do not tell apart (along a corridor) in favour of the node.
+//! The kernel per cell is tabulated once per graph, so a point costs one lookup.
+//!
+//! **Search.** Per candidate node (position `q`, descriptor heading `ψ`): every pose of the
+//! coarse lattice `q + (i, j)·step`, `|i|, |j| ≤ ⌊s/step⌋`, `θ = ψ + k·δθ`, `|k·δθ| ≤ θ_max`; then
+//! coordinate ascent from the best one (steps halved down to an eighth when nothing improves).
+//! Everything is sequential in a fixed order: the result is deterministic.
+
+use opg_core::scene_graph::{Cell, DistanceField, GridSpec, OccupancyGrid};
+use serde::{Deserialize, Serialize};
+
+use crate::RetrieveError;
+use crate::structure::StructureScan;
+
+/// How structure verification searches and when it trusts an alignment (query time: not stored
+/// with a graph).
+///
+/// Defaults, and why (E3, `opg eval --only E3`, docs/eval.md):
+/// - `sigma_m = 0.1`: the fit kernel's width: the map's walls are one to three 5 cm cells thick
+///   and the realistic scan's depth noise is 4 cm at 4 m, so a well-aligned return lies within
+///   0.1 m of an occupied cell centre; a wider kernel blurs the 0.5 m between nodes.
+/// - `search_m = 0.75`, `step_m = 0.15`: a query is within 0.5 m of its node and the candidate
+///   may be a neighbour of it (nodes ~0.5 m apart), so the window must reach past 0.5 m; the
+///   lattice step is below the kernel's reach (1.5σ), so the ascent starts in the right basin.
+/// - `rotation_max_rad = 20°`, `rotation_step_rad = 2.5°`: the descriptor's heading is that of
+///   10° bins and with few objects is often off by more than a bin (E3's median heading error of
+///   correct first matches is 5–20° on the realistic set); at 4 m, 2.5° moves a return 0.17 m,
+///   within the ascent's basin.
+/// - `max_points = 60`: every 6th ray of a 1° scan (6°): enough returns on every wall of a room
+///   to constrain the pose, at 60 lookups per pose.
+/// - `min_fit = 0.5`: the fit below which an alignment is not trusted (then object verification
+///   or the descriptor order decide): a scan aligned at the right place fits ~0.7–0.9 (walls the
+///   map missed, open doors, furniture in front of walls lower it), one at a wrong place rarely
+///   reaches half.
+/// - `prior = 0.02`: the offset prior's weight, small against the fit differences of a real
+///   alignment (0.1 and more) so that it only breaks near-ties.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ScanMatchConfig {
+    /// Width σ of the fit kernel (m).
+    pub sigma_m: f64,
+    /// Half-width of the translation search around a candidate node (m).
+    pub search_m: f64,
+    /// Step of the coarse translation lattice (m).
+    pub step_m: f64,
+    /// Largest rotation from the descriptor's heading searched (rad).
+    pub rotation_max_rad: f64,
+    /// Step of the coarse rotation search (rad).
+    pub rotation_step_rad: f64,
+    /// Most scan returns used.
+    pub max_points: usize,
+    /// Fit below which an alignment is not trusted.
+    pub min_fit: f64,
+    /// Weight `λ` of the offset prior.
+    pub prior: f64,
+}
+
+impl Default for ScanMatchConfig {
+    fn default() -> Self {
+        Self {
+            sigma_m: 0.1,
+            search_m: 0.75,
+            step_m: 0.15,
+            rotation_max_rad: 20f64.to_radians(),
+            rotation_step_rad: 2.5f64.to_radians(),
+            max_points: 60,
+            min_fit: 0.5,
+            prior: 0.02,
+        }
+    }
+}
+
+impl ScanMatchConfig {
+    /// Checks every length and angle finite and > 0 (`rotation_max_rad` ≥ 0, ≤ π),
+    /// `step_m ≤ search_m`, `max_points` in [3, 100 000], `min_fit` in [0, 1], `prior ≥ 0`.
+    pub fn validate(&self) -> Result<(), RetrieveError> {
+        let bad = |field: &'static str, value: String, problem: &'static str| {
+            Err(RetrieveError::Config {
+                field,
+                value,
+                problem,
+            })
+        };
+        for (field, v) in [
+            ("scan_match.sigma_m", self.sigma_m),
+            ("scan_match.search_m", self.search_m),
+            ("scan_match.step_m", self.step_m),
+            ("scan_match.rotation_step_rad", self.rotation_step_rad),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(field, v.to_string(), "must be finite and > 0");
+            }
+        }
+        if self.step_m > self.search_m {
+            return bad(
+                "scan_match.step_m",
+                self.step_m.to_string(),
+                "must be ≤ search_m",
+            );
+        }
+        if !(self.rotation_max_rad.is_finite()
+            && (0.0..=std::f64::consts::PI).contains(&self.rotation_max_rad))
+        {
+            return bad(
+                "scan_match.rotation_max_rad",
+                self.rotation_max_rad.to_string(),
+                "must be in [0, π]",
+            );
+        }
+        if !(3..=100_000).contains(&self.max_points) {
+            return bad(
+                "scan_match.max_points",
+                self.max_points.to_string(),
+                "must be in [3, 100000]",
+            );
+        }
+        if !(0.0..=1.0).contains(&self.min_fit) {
+            return bad(
+                "scan_match.min_fit",
+                self.min_fit.to_string(),
+                "must be in [0, 1]",
+            );
+        }
+        if !(self.prior.is_finite() && self.prior >= 0.0) {
+            return bad(
+                "scan_match.prior",
+                self.prior.to_string(),
+                "must be finite and ≥ 0",
+            );
+        }
+        Ok(())
+    }
+}
+
+/// The fit kernel of a map: `exp(−d² / 2σ²)` per cell, `d` the distance to the nearest
+/// `Occupied` cell centre (0 everywhere when the grid has no wall).
+#[derive(Clone, Debug)]
+pub struct FitField {
+    spec: GridSpec,
+    kernel: Vec<f32>,
+}
+
+impl FitField {
+    /// Tabulates the kernel of `grid` for `cfg.sigma_m`.
+    ///
+    /// # Complexity
+    /// O(cells).
+    pub fn new(grid: &OccupancyGrid, cfg: &ScanMatchConfig) -> FitField {
+        let field = DistanceField::compute(grid, |c| c == Cell::Occupied);
+        let k = 1.0 / (2.0 * cfg.sigma_m * cfg.sigma_m);
+        FitField {
+            spec: grid.spec,
+            kernel: field
+                .distance_m
+                .iter()
+                .map(|&d| {
+                    if d.is_finite() {
+                        (-(f64::from(d).powi(2)) * k).exp() as f32
+                    } else {
+                        0.0
+                    }
+                })
+                .collect(),
+        }
+    }
+
+    /// The kernel at world point `(x, y)`; 0 off the grid.
+    fn at(&self, x: f64, y: f64) -> f32 {
+        let s = &self.spec;
+        let fx = ((x - s.origin_xy_m[0]) / s.resolution_m).floor();
+        let fy = ((y - s.origin_xy_m[1]) / s.resolution_m).floor();
+        if fx >= 0.0 && fy >= 0.0 && fx < s.width as f64 && fy < s.height as f64 {
+            self.kernel[fy as usize * s.width + fx as usize]
+        } else {
+            0.0
+        }
+    }
+
+    /// Mean kernel of `points` (base frame) at pose `(x, y, θ)` given as `(x, y, cos θ, sin θ)`.
+    fn fit(&self, points: &[[f64; 2]], x: f64, y: f64, c: f64, s: f64) -> f64 {
+        let sum: f64 = points
+            .iter()
+            .map(|p| f64::from(self.at(x + c * p[0] - s * p[1], y + s * p[0] + c * p[1])))
+            .sum();
+        sum / points.len() as f64
+    }
+}
+
+/// The base-frame points of `scan`'s returns used for matching: those with a range in
+/// `[min_range_m, max_range_m]`, every k-th (k the smallest that keeps at most `max_points`).
+pub fn scan_points(
+    scan: &StructureScan,
+    min_range_m: f64,
+    max_range_m: f64,
+    max_points: usize,
+) -> Vec<[f64; 2]> {
+    let returns: Vec<[f64; 2]> = scan
+        .rays
+        .iter()
+        .filter_map(|r| {
+            let m = r.range_m?;
+            (r.bearing_rad.is_finite() && m.is_finite() && m >= min_range_m && m <= max_range_m)
+                .then(|| [m * r.bearing_rad.cos(), m * r.bearing_rad.sin()])
+        })
+        .collect();
+    let k = returns.len().div_ceil(max_points.max(1)).max(1);
+    returns.into_iter().step_by(k).collect()
+}
+
+/// An alignment found by [`align`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Aligned {
+    /// The robot's position (m, map frame).
+    pub position_xy_m: [f64; 2],
+    /// The robot's heading (rad, map frame, unwrapped: the descriptor's plus the correction).
+    pub heading_rad: f64,
+    /// The fit (mean kernel, without the prior), in [0, 1].
+    pub fit: f64,
+    /// The fit minus the offset prior: what candidates are compared by.
+    pub score: f64,
+}
+
+/// Aligns `points` (base frame, [`scan_points`]) to the map around the node at `node_xy_m`,
+/// starting from heading `heading_rad` (see the module docs). `None` without points.
+///
+/// # Complexity
+/// O(points · (lattice² · rotations + ascent steps)): with the defaults 11² · 17 poses of 60
+/// points, ~0.12 M lookups per candidate.
+pub fn align(
+    field: &FitField,
+    points: &[[f64; 2]],
+    node_xy_m: [f64; 2],
+    heading_rad: f64,
+    cfg: &ScanMatchConfig,
+) -> Option<Aligned> {
+    if points.is_empty() {
+        return None;
+    }
+    let s2 = cfg.search_m * cfg.search_m;
+    let score = |dx: f64, dy: f64, th: f64| {
+        let (s, c) = th.sin_cos();
+        let fit = field.fit(points, node_xy_m[0] + dx, node_xy_m[1] + dy, c, s);
+        (fit, fit - cfg.prior * (dx * dx + dy * dy) / s2)
+    };
+    let nt = (cfg.search_m / cfg.step_m + 1e-9).floor() as i64;
+    let nr = (cfg.rotation_max_rad / cfg.rotation_step_rad + 1e-9).floor() as i64;
+    // (score, fit, dx, dy, θ); strict improvement keeps the first in lattice order.
+    let mut best = (f64::NEG_INFINITY, 0.0, 0.0, 0.0, heading_rad);
+    for k in -nr..=nr {
+        let th = heading_rad + k as f64 * cfg.rotation_step_rad;
+        for i in -nt..=nt {
+            for j in -nt..=nt {
+                let (dx, dy) = (i as f64 * cfg.step_m, j as f64 * cfg.step_m);
+                let (fit, sc) = score(dx, dy, th);
+                if sc > best.0 {
+                    best = (sc, fit, dx, dy, th);
+                }
+            }
+        }
+    }
+    // Coordinate ascent: the best of the six neighbours while it improves, then halve the steps.
+    let (mut st, mut sr) = (0.5 * cfg.step_m, 0.5 * cfg.rotation_step_rad);
+    for _ in 0..3 {
+        loop {
+            let (_, _, dx, dy, th) = best;
+            let mut next = best;
+            for (ex, ey, er) in [
+                (st, 0.0, 0.0),
+                (-st, 0.0, 0.0),
+                (0.0, st, 0.0),
+                (0.0, -st, 0.0),
+                (0.0, 0.0, sr),
+                (0.0, 0.0, -sr),
+            ] {
+                let (fit, sc) = score(dx + ex, dy + ey, th + er);
+                if sc > next.0 {
+                    next = (sc, fit, dx + ex, dy + ey, th + er);
+                }
+            }
+            if next.0 > best.0 {
+                best = next;
+            } else {
+                break;
+            }
+        }
+        st *= 0.5;
+        sr *= 0.5;
+    }
+    let (score, fit, dx, dy, th) = best;
+    Some(Aligned {
+        position_xy_m: [node_xy_m[0] + dx, node_xy_m[1] + dy],
+        heading_rad: th,
+        fit,
+        score,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::structure::{StructureConfig, grid_scan};
+    use opg_core::scene_graph::GridSpec;
+
+    /// An L-shaped room of walls on a 0.05 m grid (no symmetry): `[0, 6] × [0, 3]` plus
+    /// `[0, 2] × [3, 5]`.
+    fn l_room() -> OccupancyGrid {
+        let res = 0.05;
+        let spec = GridSpec {
+            origin_xy_m: [-0.5, -0.5],
+            resolution_m: res,
+            width: 140,
+            height: 120,
+        };
+        let inside = |x: f64, y: f64| {
+            (0.0..=6.0).contains(&x) && (0.0..=3.0).contains(&y)
+                || (0.0..=2.0).contains(&x) && (0.0..=5.0).contains(&y)
+        };
+        let mut g = OccupancyGrid::unknown(spec);
+        for iy in 0..spec.height {
+            for ix in 0..spec.width {
+                let [x, y] = spec.center_m(ix, iy);
+                let i = spec.index(ix, iy);
+                let near_outside = [(-0.06, 0.0), (0.06, 0.0), (0.0, -0.06), (0.0, 0.06)]
+                    .iter()
+                    .any(|(a, b)| !inside(x + a, y + b));
+                g.cells[i] = if inside(x, y) && near_outside {
+                    Cell::Occupied
+                } else if inside(x, y) {
+                    Cell::Free
+                } else {
+                    Cell::Unknown
+                };
+            }
+        }
+        g
+    }
+
+    /// The scan from `robot` facing `yaw`, in the base frame.
+    fn scan_from(g: &OccupancyGrid, robot: [f64; 2], yaw: f64) -> StructureScan {
+        let mut s = grid_scan(g, robot, &StructureConfig::default());
+        for r in &mut s.rays {
+            r.bearing_rad -= yaw;
+        }
+        s
+    }
+
+    #[test]
+    fn aligns_the_scan_where_the_robot_is() {
+        let g = l_room();
+        let cfg = ScanMatchConfig::default();
+        let field = FitField::new(&g, &cfg);
+        let (robot, yaw) = ([1.3, 1.9], 0.7);
+        let pts = scan_points(&scan_from(&g, robot, yaw), 0.3, 6.0, cfg.max_points);
+        assert!(
+            pts.len() <= cfg.max_points && pts.len() >= 50,
+            "{}",
+            pts.len()
+        );
+        // From a node 0.45 m away, with the heading 12° off.
+        let a = align(&field, &pts, [1.6, 1.55], yaw + 12f64.to_radians(), &cfg).unwrap();
+        let err = (a.position_xy_m[0] - robot[0]).hypot(a.position_xy_m[1] - robot[1]);
+        assert!(err < 0.06, "{a:?}");
+        assert!((a.heading_rad - yaw).abs() < 2f64.to_radians(), "{a:?}");
+        assert!(a.fit > 0.8, "{a:?}");
+        // From a node across the room, the walls do not fit.
+        let far = align(&field, &pts, [4.5, 1.0], yaw, &cfg).unwrap();
+        assert!(far.fit < cfg.min_fit, "{far:?}");
+        assert!(far.score < a.score);
+        // No return: nothing to align.
+        assert_eq!(align(&field, &[], [1.0, 1.0], 0.0, &cfg), None);
+    }
+
+    #[test]
+    fn points_are_subsampled_and_config_errors_name_the_field() {
+        let g = l_room();
+        let pts = scan_points(&scan_from(&g, [1.0, 1.0], 0.0), 0.3, 6.0, 90);
+        assert_eq!(pts.len(), 90);
+        assert!(ScanMatchConfig::default().validate().is_ok());
+        let c = ScanMatchConfig {
+            step_m: 1.0,
+            ..ScanMatchConfig::default()
+        };
+        assert!(c.validate().unwrap_err().to_string().contains("step_m"));
+        let c = ScanMatchConfig {
+            min_fit: 1.5,
+            ..ScanMatchConfig::default()
+        };
+        assert!(c.validate().unwrap_err().to_string().contains("min_fit"));
+    }
+}
