@@ -656,6 +656,7 @@ mod tests {
             nodes_indexed: 0,
             descriptor_only: none,
             without_structure: none,
+            without_scan_match: none,
             descriptor_only_without_structure: none,
             nodes_indexed_without_structure: 0,
             null_reasons: BTreeMap::from([("r1".to_owned(), "the graph has no nodes".to_owned())]),
@@ -686,6 +687,7 @@ mod tests {
                 heading_error_deg_median: None,
                 descriptor_only: none,
                 without_structure: none,
+                without_scan_match: none,
                 descriptor_only_without_structure: none,
                 by_truth_objects: BTreeMap::new(),
                 structure_weight_sweep: vec![],
@@ -710,7 +712,7 @@ mod tests {
         };
         let md = markdown(&r);
         assert!(
-            md.contains("| `bare` | — | — | — | — | — / — | — | 0 (0) / 0 | 0 |"),
+            md.contains("| `bare` | — | — | — | — | — / — | — / — | — | 0 (0) / 0 | 0 |"),
             "{md}"
         );
         assert!(

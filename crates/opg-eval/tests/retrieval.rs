@@ -74,6 +74,15 @@ fn retrieval_on_the_fixture_apartment() {
         r.queries
     );
     assert_eq!(r.structure_weight_sweep.len(), 3);
+    // Structure verification (the scan aligned to the map) is reported beside, and does not
+    // lose to the structure channel without it (fixture, seed 0: 0.945 with it).
+    let ws1 = s.without_scan_match.r1.unwrap();
+    assert!(
+        r1 >= ws1,
+        "with structure verification {r1} vs without {ws1}"
+    );
+    assert!(json["per_scene"]["fixture:apartment"]["without_scan_match"]["r5"].is_number());
+    assert!(text.contains("without structure verification"), "{text}");
     // The heading of correct matches is within a few degrees.
     assert!(s.heading_error_deg_median.unwrap() < 3.0, "{s:?}");
     // More bearing noise costs the descriptor recall.

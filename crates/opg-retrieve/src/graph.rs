@@ -105,6 +105,13 @@ struct StructureChannel {
 /// descriptor was not among the candidates, and not one of its look-alike neighbours a metre
 /// away. When no candidate verifies (no ranges, too few objects in common), the result is the
 /// descriptor order.
+///
+/// With the structure channel, a scan and structure verification on (the default,
+/// [`GraphLocalizer::set_scan_match`]), the walls verify first ([`crate::scan_match`]): the scan
+/// is aligned to the map's occupancy grid around every candidate, and the best alignment, when
+/// its fit is trusted, places the robot (position and heading); the result is then the nodes
+/// nearest that position, the nearest in line of sight first. Otherwise the objects verify, as
+/// above.
 #[derive(Clone, Debug)]
 pub struct GraphLocalizer {
     localizer: Localizer,

@@ -31,25 +31,29 @@ use crate::structure::StructureScan;
 /// How structure verification searches and when it trusts an alignment (query time: not stored
 /// with a graph).
 ///
-/// Defaults, and why (E3, `opg eval --only E3`, docs/eval.md):
+/// Measured as a whole at these defaults (E3, `opg eval --only E3`, seed 0, 200 queries per
+/// scene, verified R@1 with structure verification → without it, same binary and queries;
+/// docs/eval.md): realistic set, realistic condition 0.679 → 0.862; realistic set, standard
+/// condition 0.827 → 0.904; standard set 0.911 → 0.946. The single values were chosen from the
+/// geometry below, not swept one by one (a sweep is future work):
 /// - `sigma_m = 0.1`: the fit kernel's width: the map's walls are one to three 5 cm cells thick
 ///   and the realistic scan's depth noise is 4 cm at 4 m, so a well-aligned return lies within
-///   0.1 m of an occupied cell centre; a wider kernel blurs the 0.5 m between nodes.
+///   about 0.1 m of an occupied cell centre; a wider kernel would blur the 0.5 m between nodes.
 /// - `search_m = 0.75`, `step_m = 0.15`: a query is within 0.5 m of its node and the candidate
 ///   may be a neighbour of it (nodes ~0.5 m apart), so the window must reach past 0.5 m; the
-///   lattice step is below the kernel's reach (1.5σ), so the ascent starts in the right basin.
-/// - `rotation_max_rad = 20°`, `rotation_step_rad = 2.5°`: the descriptor's heading is that of
-///   10° bins and with few objects is often off by more than a bin (E3's median heading error of
-///   correct first matches is 5–20° on the realistic set); at 4 m, 2.5° moves a return 0.17 m,
-///   within the ascent's basin.
-/// - `max_points = 60`: every 6th ray of a 1° scan (6°): enough returns on every wall of a room
-///   to constrain the pose, at 60 lookups per pose.
-/// - `min_fit = 0.5`: the fit below which an alignment is not trusted (then object verification
-///   or the descriptor order decide): a scan aligned at the right place fits ~0.7–0.9 (walls the
-///   map missed, open doors, furniture in front of walls lower it), one at a wrong place rarely
-///   reaches half.
-/// - `prior = 0.02`: the offset prior's weight, small against the fit differences of a real
-///   alignment (0.1 and more) so that it only breaks near-ties.
+///   lattice step is 1.5σ, so the ascent starts within the kernel's reach of the best pose.
+/// - `rotation_max_rad = 20°`, `rotation_step_rad = 2.5°`: the descriptor's heading comes from
+///   10° bins, and a candidate that is not the right node (a neighbour, a look-alike) has the
+///   heading of its own best shift, up to a bin or two off; at 4 m, 2.5° moves a return 0.17 m,
+///   about the kernel's reach. (E3's median heading error of correct first matches on the
+///   realistic set, realistic condition: 1.47° before, 0.63° with structure verification.)
+/// - `max_points = 60`: every 6th ray of a 1° scan (6°): returns on every wall of a room to
+///   constrain the pose, at 60 lookups per pose.
+/// - `min_fit = 0.5`: the fit below which an alignment is not trusted (object verification or
+///   the descriptor order then decide): at least half the returns must lie on the map's walls,
+///   leaving the other half to walls the map missed, open doors and furniture in front of walls.
+/// - `prior = 0.02`: the offset prior's weight, small against the fit (a mean of kernel values in
+///   [0, 1]) so that it only breaks near-ties, such as poses along a corridor.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ScanMatchConfig {
@@ -192,13 +196,20 @@ impl FitField {
         }
     }
 
-    /// Mean kernel of `points` (base frame) at pose `(x, y, θ)` given as `(x, y, cos θ, sin θ)`.
-    fn fit(&self, points: &[[f64; 2]], x: f64, y: f64, c: f64, s: f64) -> f64 {
-        let sum: f64 = points
-            .iter()
-            .map(|p| f64::from(self.at(x + c * p[0] - s * p[1], y + s * p[0] + c * p[1])))
-            .sum();
-        sum / points.len() as f64
+    /// Mean kernel of `points` (base frame) at pose `(x, y, θ)` given as `(x, y, cos θ, sin θ)`;
+    /// `None` as soon as the kernel sum cannot exceed `bound` any more (each remaining point
+    /// adds at most 1; a margin of 1e-9 keeps every pose that could exceed it, so the search's
+    /// result is that of the full sums, only faster).
+    fn fit(&self, points: &[[f64; 2]], x: f64, y: f64, c: f64, s: f64, bound: f64) -> Option<f64> {
+        let n = points.len();
+        let mut sum = 0.0f64;
+        for (i, p) in points.iter().enumerate() {
+            sum += f64::from(self.at(x + c * p[0] - s * p[1], y + s * p[0] + c * p[1]));
+            if sum + ((n - 1 - i) as f64) < bound - 1e-9 {
+                return None;
+            }
+        }
+        Some(sum / n as f64)
     }
 }
 
@@ -253,10 +264,20 @@ pub fn align(
         return None;
     }
     let s2 = cfg.search_m * cfg.search_m;
-    let score = |dx: f64, dy: f64, th: f64| {
+    let n = points.len() as f64;
+    // (fit, score) of a pose, or None when its score cannot exceed `best`.
+    let score = |dx: f64, dy: f64, th: f64, best: f64| {
         let (s, c) = th.sin_cos();
-        let fit = field.fit(points, node_xy_m[0] + dx, node_xy_m[1] + dy, c, s);
-        (fit, fit - cfg.prior * (dx * dx + dy * dy) / s2)
+        let pen = cfg.prior * (dx * dx + dy * dy) / s2;
+        let fit = field.fit(
+            points,
+            node_xy_m[0] + dx,
+            node_xy_m[1] + dy,
+            c,
+            s,
+            (best + pen) * n,
+        )?;
+        Some((fit, fit - pen))
     };
     let nt = (cfg.search_m / cfg.step_m + 1e-9).floor() as i64;
     let nr = (cfg.rotation_max_rad / cfg.rotation_step_rad + 1e-9).floor() as i64;
@@ -267,8 +288,9 @@ pub fn align(
         for i in -nt..=nt {
             for j in -nt..=nt {
                 let (dx, dy) = (i as f64 * cfg.step_m, j as f64 * cfg.step_m);
-                let (fit, sc) = score(dx, dy, th);
-                if sc > best.0 {
+                if let Some((fit, sc)) = score(dx, dy, th, best.0)
+                    && sc > best.0
+                {
                     best = (sc, fit, dx, dy, th);
                 }
             }
@@ -288,8 +310,9 @@ pub fn align(
                 (0.0, 0.0, sr),
                 (0.0, 0.0, -sr),
             ] {
-                let (fit, sc) = score(dx + ex, dy + ey, th + er);
-                if sc > next.0 {
+                if let Some((fit, sc)) = score(dx + ex, dy + ey, th + er, next.0)
+                    && sc > next.0
+                {
                     next = (sc, fit, dx + ex, dy + ey, th + er);
                 }
             }
