@@ -19,6 +19,9 @@
 //!   the map's occupancy grid for nodes and a panoramic scan for the robot), joined to the
 //!   object descriptor so that places with few objects can be told apart
 //!   ([`GraphLocalizer::with_structure`], [`GraphLocalizer::localize_with_structure`]).
+//! - [`scan_match`](mod@scan_match): structure verification, the robot's wall scan aligned to
+//!   the map's occupancy grid around each retrieved candidate, which places the robot between
+//!   look-alike neighbouring nodes ([`GraphLocalizer::set_scan_match`]).
 //! - [`LocalizeReport`]: what `opg localize` prints (JSON or a table).
 //! - [`kernels`]: the shift score, the heading convention and the prefilter bound.
 //! - `bench` (hidden): synthetic workloads and timed figures for `opg bench`.

@@ -27,6 +27,10 @@
 //! channels, and the prefilter bound still holds (it bounds any dot product over shifts). A
 //! side without objects (or without a structure signature) has that channel zero: a node with no
 //! object in sight is still indexed by its walls.
+//!
+//! **Verification.** The signature tells rooms apart, not a node from its neighbour 0.5 m
+//! away; the scan itself, aligned to the map around each candidate ([`crate::scan_match`]),
+//! places the robot between them.
 
 use crate::RetrieveError;
 use opg_core::scene_graph::{Cell, OccupancyGrid};
