@@ -37,6 +37,9 @@ pub enum NavNodeKind {
     /// construction's route-shortening step, at the bends of a free-space path the graph's
     /// route was much longer than).
     Bridge,
+    /// Beside an object no other node saw from within reach (beyond the paper: its goal node,
+    /// where a robot that stops there can reach the object; `PathGraphConfig::approach_radius_m`).
+    Approach,
 }
 
 impl NavNodeKind {
@@ -47,6 +50,7 @@ impl NavNodeKind {
             NavNodeKind::Doorway => "doorway",
             NavNodeKind::FreeSpace => "free_space",
             NavNodeKind::Bridge => "bridge",
+            NavNodeKind::Approach => "approach",
         }
     }
 }

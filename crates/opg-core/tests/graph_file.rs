@@ -179,6 +179,7 @@ fn random_graph(seed: u64) -> ObjectPathGraph {
         NavNodeKind::Doorway,
         NavNodeKind::FreeSpace,
         NavNodeKind::Bridge,
+        NavNodeKind::Approach,
     ];
     let nodes = (0..n_nodes)
         .map(|i| NavNode {

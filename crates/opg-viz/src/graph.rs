@@ -58,6 +58,7 @@ pub fn kind_color(kind: NavNodeKind) -> Rgb {
         NavNodeKind::Doorway => DOOR_COLOR,
         NavNodeKind::FreeSpace => Rgb(44, 160, 44),
         NavNodeKind::Bridge => Rgb(148, 52, 170),
+        NavNodeKind::Approach => Rgb(23, 190, 207),
     }
 }
 
@@ -67,6 +68,7 @@ fn kind_text(kind: NavNodeKind) -> &'static str {
         NavNodeKind::Doorway => "doorway node",
         NavNodeKind::FreeSpace => "free-space node",
         NavNodeKind::Bridge => "bridge node",
+        NavNodeKind::Approach => "approach node",
     }
 }
 
@@ -372,6 +374,7 @@ pub fn graph_canvas(
         NavNodeKind::Doorway,
         NavNodeKind::FreeSpace,
         NavNodeKind::Bridge,
+        NavNodeKind::Approach,
     ] {
         if p.nodes.iter().any(|n| n.kind == kind) {
             legend.push(LegendEntry {

@@ -117,6 +117,7 @@ fn kind_code(k: NavNodeKind) -> u8 {
         NavNodeKind::Doorway => 1,
         NavNodeKind::FreeSpace => 2,
         NavNodeKind::Bridge => 3,
+        NavNodeKind::Approach => 4,
     }
 }
 
@@ -563,11 +564,12 @@ pub(crate) fn decode(payload: &[u8]) -> Result<ObjectPathGraph, GraphError> {
             1 => NavNodeKind::Doorway,
             2 => NavNodeKind::FreeSpace,
             3 => NavNodeKind::Bridge,
+            4 => NavNodeKind::Approach,
             other => {
                 return Err(GraphError::from(DecodeError::at(
                     rec_at + 4,
                     format!(
-                        "nav node at position {i}: kind code {other}; codes are 0 trajectory, 1 doorway, 2 free_space, 3 bridge"
+                        "nav node at position {i}: kind code {other}; codes are 0 trajectory, 1 doorway, 2 free_space, 3 bridge, 4 approach"
                     ),
                 )));
             }

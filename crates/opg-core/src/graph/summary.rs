@@ -116,6 +116,7 @@ pub fn summarize(graph: &ObjectPathGraph, file_version: u32) -> GraphSummary {
         NavNodeKind::Doorway,
         NavNodeKind::FreeSpace,
         NavNodeKind::Bridge,
+        NavNodeKind::Approach,
     ]
     .iter()
     .map(|&k| (k.name().to_string(), 0))

@@ -30,6 +30,12 @@ pub struct PathGraphStats {
     pub bridge_nodes: usize,
     /// Nodes added to shorten routes (kind `Bridge`, step 7 of [`build_path_graph_with_stats`]).
     pub shortcut_nodes: usize,
+    /// Approach nodes (step 4b): beside objects no node saw from within `approach_radius_m`.
+    pub approach_nodes: usize,
+    /// Objects that wanted an approach node but have no navigable cell within
+    /// `approach_radius_m` that sees them (the middle of a large bed, a box on a high shelf
+    /// behind a table).
+    pub approach_unplaced: usize,
     /// Nodes merged into a near neighbour (step 7b), removed from the counts above' total.
     pub merged_nodes: usize,
     /// Edges.
@@ -217,6 +223,11 @@ impl Nodes {
 ///    `group_radius_m`, in clear straight view (connectivity), and of view similarity at least
 ///    `group_similarity_threshold`; each group's mean, moved to the nearest navigable cell, is a
 ///    node. Repeated for `free_space_rounds` rounds over what is still uncovered.
+///
+///    Then **approach nodes** (4b, beyond the paper): an object that no node sees from within
+///    `approach_radius_m` of its centroid gets a node at the nearest navigable cell within that
+///    distance that has `approach_clearance_m` and sees it, so that its goal node is one a
+///    robot can reach it from (the paper's goal-node protocol stops there).
 /// 5. **Edges** ("when the straight-line path is collision-free"): every pair of nodes at most
 ///    `max_edge_length_m` apart whose segment passes [`Traversability::segment_clear`].
 /// 6. **Bridging** ("additional nodes are inserted between neighbouring components"): while the
@@ -229,10 +240,10 @@ impl Nodes {
 ///    `shortcut_rounds` rounds.
 ///
 ///    Then **thinning** (7b): a node closer than `min_node_spacing_m` to a node of higher rank
-///    (doorway > trajectory > free space > bridge, then lower id) is merged into it when each of its
-///    neighbours stays as close to the keeper as through it: by a new collision-free edge of at
-///    most `max_edge_length_m`, or by a path of the graph (avoiding the merged node) at most
-///    2 × `min_node_spacing_m` longer. Nodes are visited lowest rank first, so bends that bridging
+///    (doorway > trajectory > approach > free space > bridge, then lower id) is merged into it
+///    when each of its neighbours stays as close to the keeper as through it: by a new
+///    collision-free edge of at most `max_edge_length_m`, or by a path of the graph (avoiding
+///    the merged node) at most 2 × `min_node_spacing_m` longer. Nodes are visited lowest rank first, so bends that bridging
 ///    and shortcuts left side by side at one corner collapse into one.
 /// 8. **Snapshots, rooms and goals** (design.md §4.3 step 6): each node's distinctive visible
 ///    objects ([`snapshot`]), its room (`scene.room_at_m`), and per object the closest node that
@@ -291,6 +302,7 @@ pub fn build_path_graph_with_stats(
     b.add_doorway_nodes(scene);
     b.add_trajectory_nodes(map);
     let covered = b.add_free_space_nodes();
+    b.add_approach_nodes(scene);
     b.edges = edges_among(&trav, &b.nodes.cell, 0, cfg.max_edge_length_m);
     b.bridge_components();
     b.add_shortcuts();
@@ -533,6 +545,88 @@ impl Builder<'_> {
             mark(&mut covered, &self.nodes.cell[first_new..]);
         }
         covered
+    }
+
+    /// Step 4b (beyond the paper): an approach node beside each object that no node sees from
+    /// within `approach_radius_m`, in object id order; a node added for one object counts for
+    /// every object it sees within the radius.
+    fn add_approach_nodes(&mut self, scene: &SceneGraph) {
+        /// Candidate cells tried per object, nearest first, before it counts as unplaced: a
+        /// bound on the line-of-sight queries (the nearest cells of an object against a wall
+        /// can lie behind it, in the next room).
+        const MAX_TRIES: usize = 24;
+        let (trav, cfg) = (self.trav, self.cfg);
+        let r = cfg.approach_radius_m;
+        if !(r > 0.0) || scene.objects.is_empty() {
+            return;
+        }
+        let centroid = |o: usize| {
+            let c = scene.objects[o].centroid;
+            [c[0], c[1]]
+        };
+        // Per object, the distance (m) from its centroid to the nearest node that sees it.
+        let mut nearest = vec![f64::INFINITY; scene.objects.len()];
+        let see = |nearest: &mut [f64], cell: usize, view: &[usize]| {
+            let p = trav.center_of(cell);
+            for &o in view {
+                let c = centroid(o);
+                nearest[o] = nearest[o].min(norm_xy(c[0] - p[0], c[1] - p[1]));
+            }
+        };
+        for (cell, view) in self.nodes.cell.iter().zip(&self.nodes.view) {
+            see(&mut nearest, *cell, view);
+        }
+        let wanted: Vec<usize> = (0..scene.objects.len())
+            .filter(|&o| nearest[o] > r)
+            .collect();
+        // Per wanted object, the nearest navigable cell within `r` that sees it, and its view
+        // (in parallel; the choice below is sequential, in object order).
+        let found: Vec<Option<(usize, Vec<usize>)>> = wanted
+            .par_iter()
+            .map(|&o| {
+                let c = centroid(o);
+                let spec = &trav.spec;
+                let res = spec.resolution_m;
+                let k = (r / res).ceil() as i64 + 1;
+                let cx = ((c[0] - spec.origin_xy_m[0]) / res).floor() as i64;
+                let cy = ((c[1] - spec.origin_xy_m[1]) / res).floor() as i64;
+                let mut cells: Vec<(f64, usize)> = Vec::new();
+                for iy in (cy - k).max(0)..=(cy + k).min(spec.height as i64 - 1) {
+                    for ix in (cx - k).max(0)..=(cx + k).min(spec.width as i64 - 1) {
+                        let i = spec.index(ix as usize, iy as usize);
+                        if !trav.navigable[i]
+                            || f64::from(trav.clearance_m[i]) < cfg.approach_clearance_m
+                        {
+                            continue;
+                        }
+                        let q = trav.center_of(i);
+                        let d = norm_xy(q[0] - c[0], q[1] - c[1]);
+                        if d <= r {
+                            cells.push((d, i));
+                        }
+                    }
+                }
+                cells.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                cells.iter().take(MAX_TRIES).find_map(|&(_, i)| {
+                    let view = self.view_at(i);
+                    view.contains(&o).then_some((i, view))
+                })
+            })
+            .collect();
+        for (&o, found) in wanted.iter().zip(found) {
+            if nearest[o] <= r {
+                continue; // an approach node added for an earlier object sees it
+            }
+            match found {
+                Some((cell, view)) => {
+                    see(&mut nearest, cell, &view);
+                    if self.nodes.add(NavNodeKind::Approach, cell, view).is_some() {
+                        self.stats.approach_nodes += 1;
+                    }
+                }
+                None => self.stats.approach_unplaced += 1,
+            }
+        }
     }
 
     /// Step 6: while the graph has several components, bridge nodes along the shortest
@@ -820,8 +914,9 @@ fn thin_nodes(
     let rank = |k: NavNodeKind| match k {
         NavNodeKind::Doorway => 0u8,
         NavNodeKind::Trajectory => 1,
-        NavNodeKind::FreeSpace => 2,
-        NavNodeKind::Bridge => 3,
+        NavNodeKind::Approach => 2,
+        NavNodeKind::FreeSpace => 3,
+        NavNodeKind::Bridge => 4,
     };
     let pos: Vec<[f64; 2]> = nodes.cell.iter().map(|&c| trav.center_of(c)).collect();
     let dist = |a: usize, b: usize| norm_xy(pos[a][0] - pos[b][0], pos[a][1] - pos[b][1]);

@@ -94,8 +94,8 @@ pub struct PathGraphConfig {
     pub shortcut_radius_m: f64,
     /// A proposed bend closer than this to an existing node is not added (m). Default 0.3.
     pub shortcut_merge_m: f64,
-    /// Nodes closer than this to a node of higher rank (doorway > trajectory > free space >
-    /// bridge, then lower id) are merged into it when each neighbour of the merged node stays
+    /// Nodes closer than this to a node of higher rank (doorway > trajectory > approach >
+    /// free space > bridge, then lower id) are merged into it when each neighbour of the merged node stays
     /// as close to it (a new clear edge, or a graph path at most 2 × this longer; m; step 7b;
     /// 0 = off). Default 0.5: bridging and shortcut bends around a door came out 0.07–0.2 m
     /// apart (56 of 83 nodes of the graph of `fixtures/apartment.mcap` were bridges, 28 node
@@ -105,6 +105,25 @@ pub struct PathGraphConfig {
     /// descriptor alone 0.619, mean path ratio 1.018); 344 with the graph-path rule (R@1 0.909,
     /// descriptor alone 0.708, path ratio 1.040); coverage unchanged.
     pub min_node_spacing_m: f64,
+    /// An object that no node sees from within this distance of its centroid gets an
+    /// **approach node** (m; beyond the paper, step 4b of the construction; 0 = off): a node at
+    /// the navigable cell nearest the object's centroid, when that cell lies within this
+    /// distance and sees the object. The object's goal node (the closest node that sees it) is
+    /// then one a robot can stop at and reach the object from: E2's success radius is 1.0 m
+    /// from the object's centre, and before this step only 29 % of the realistic set's E2
+    /// targets (37 % of the standard set's) had their goal node within it, which bounds the
+    /// paper's goal-node protocol. Default 0.8: E2's 1.0 m success radius less 0.2 m for the
+    /// mapped centroid's error and the stop error (not swept). Measured on the standard set:
+    /// goal node within 1.0 m for 0.371 → 0.943 of E2's targets, E2 SPL at the goal node
+    /// 0.221 → 0.597; docs/path-graph.md, "Approach nodes".
+    pub approach_radius_m: f64,
+    /// The least clearance (m, to the nearest non-traversable cell) of an approach node's
+    /// cell. Default 0.35 = the 0.2 m robot radius + 0.15 m: the mapped boxes of furniture are
+    /// a few centimetres to a decimetre off their true extent, and a node at exactly the
+    /// robot's clearance from a mapped box can lie where the true furniture stops the robot
+    /// (measured on the fixture recording's E5: with 0.2 m, 0.44 of 27 transitions succeeded,
+    /// most cut short by timeouts; see docs/path-graph.md).
+    pub approach_clearance_m: f64,
     /// A doorway node is placed at the navigable cell nearest the doorway's centre, if one lies
     /// within this distance (m). Default 1.0: half a wide door.
     pub doorway_snap_m: f64,
@@ -137,6 +156,8 @@ impl Default for PathGraphConfig {
             shortcut_radius_m: 6.0,
             shortcut_merge_m: 0.3,
             min_node_spacing_m: 0.5,
+            approach_radius_m: 0.8,
+            approach_clearance_m: 0.35,
             group_radius_m: 1.5,
             group_similarity_threshold: 0.6,
             max_edge_length_m: 5.0,
@@ -178,6 +199,8 @@ impl PathGraphConfig {
             ("trajectory_snap_m", self.trajectory_snap_m),
             ("shortcut_merge_m", self.shortcut_merge_m),
             ("min_node_spacing_m", self.min_node_spacing_m),
+            ("approach_radius_m", self.approach_radius_m),
+            ("approach_clearance_m", self.approach_clearance_m),
             ("passage_clearance_m", self.passage_clearance_m),
         ] {
             if !(v.is_finite() && v >= 0.0) {

@@ -798,3 +798,76 @@ fn a_large_furnished_room_is_covered_behind_its_furniture() {
     }
     assert!(seen as f64 >= 0.95 * free as f64, "{seen} of {free}");
 }
+
+#[test]
+fn an_object_far_from_every_node_gets_an_approach_node_within_reach() {
+    // An 8 m × 2.4 m room driven along its bottom edge (y = 0.4); a picture hangs at the top
+    // wall, 1.9 m from the trajectory. Without approach nodes its goal node is the nearest
+    // node that sees it (0.73 m away, measured); with a 0.5 m approach radius, one beside it.
+    let g = grid(8.0, 2.4, |_, _| Cell::Free);
+    let objects = vec![
+        object(0, "picture", [4.0, 2.3], one_hot(4, 0)),
+        object(1, "lamp", [0.45, 0.1], one_hot(4, 1)),
+    ];
+    let s = scene(g, objects);
+    let m = map(&[[0.4, 0.4], [7.6, 0.4]]);
+    let goal_distance = |g: &PathGraph, o: u32| {
+        let n = g.goal_of(ObjectId(o)).expect("a goal node");
+        let p = g.nodes[n.index()].position_xy_m;
+        let c = s.objects[o as usize].centroid;
+        (p[0] - c[0]).hypot(p[1] - c[1])
+    };
+    let off = PathGraphConfig {
+        approach_radius_m: 0.0,
+        ..Default::default()
+    };
+    let (g0, st0) = build_path_graph_with_stats(&s, &m, &off).unwrap();
+    assert_eq!(st0.approach_nodes, 0);
+    assert!(goal_distance(&g0, 0) > 0.5, "{}", goal_distance(&g0, 0));
+    let cfg = PathGraphConfig {
+        approach_radius_m: 0.5,
+        ..Default::default()
+    };
+    let (g, st) = build_path_graph_with_stats(&s, &m, &cfg).unwrap();
+    assert_eq!(st.approach_nodes, 1, "{st:?}");
+    assert_eq!(st.approach_unplaced, 0);
+    assert!(
+        goal_distance(&g, 0) <= cfg.approach_radius_m,
+        "{}",
+        goal_distance(&g, 0)
+    );
+    let goal = g.goal_of(ObjectId(0)).unwrap();
+    assert_eq!(g.nodes[goal.index()].kind, NavNodeKind::Approach);
+    // The lamp beside the trajectory needed none: its goal is where it was.
+    assert_eq!(
+        g.nodes[g.goal_of(ObjectId(1)).unwrap().index()].kind,
+        NavNodeKind::Trajectory
+    );
+    assert_eq!(g.component_count(), 1);
+    assert_edges_clear(&s, &g, cfg.robot_radius_m);
+}
+
+#[test]
+fn an_approach_node_must_see_its_object() {
+    // Two rooms split by a wall at x ∈ [4, 4.1] with a door at the bottom (y < 1): a picture
+    // hangs on the wall's right face at y = 3. The nearest navigable cells to its centroid lie
+    // on both sides of the wall; the one chosen must be on its own side, in sight of it.
+    let g = grid(8.1, 4.0, |x, y| {
+        if (4.0..4.1).contains(&x) && y > 1.0 {
+            Cell::Occupied
+        } else {
+            Cell::Free
+        }
+    });
+    let s = scene(g, vec![object(0, "picture", [4.12, 3.0], one_hot(4, 0))]);
+    let m = map(&[[0.5, 0.5], [7.5, 0.5]]);
+    let cfg = PathGraphConfig::default();
+    let (g, st) = build_path_graph_with_stats(&s, &m, &cfg).unwrap();
+    let goal = g.goal_of(ObjectId(0)).expect("a goal node");
+    let p = g.nodes[goal.index()].position_xy_m;
+    assert!(p[0] > 4.1, "goal node {p:?} is behind the wall ({st:?})");
+    assert!(
+        (p[0] - 4.12).hypot(p[1] - 3.0) <= cfg.approach_radius_m,
+        "{p:?}"
+    );
+}

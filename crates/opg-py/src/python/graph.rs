@@ -457,8 +457,8 @@ impl Graph {
     }
 
     /// Navigation nodes, in id order, each a dict: ``id``, ``kind`` (``"trajectory"``,
-    /// ``"doorway"``, ``"free_space"`` or ``"bridge"``), ``position_xy_m`` ``[x, y]`` (m, world),
-    /// ``room`` (id or None) and ``snapshot_keypoints`` (objects in its panoramic snapshot).
+    /// ``"doorway"``, ``"free_space"``, ``"bridge"`` or ``"approach"``), ``position_xy_m``
+    /// ``[x, y]`` (m, world), ``room`` (id or None) and ``snapshot_keypoints`` (objects in its panoramic snapshot).
     #[getter]
     fn nodes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let rows: Vec<NodeRow> = self
