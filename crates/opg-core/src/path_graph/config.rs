@@ -114,8 +114,8 @@ pub struct PathGraphConfig {
     /// targets (37 % of the standard set's) had their goal node within it, which bounds the
     /// paper's goal-node protocol. Default 0.8: E2's 1.0 m success radius less 0.2 m for the
     /// mapped centroid's error and the stop error (not swept). Measured on the standard set:
-    /// goal node within 1.0 m for 0.371 → 0.943 of E2's targets, E2 SPL at the goal node
-    /// 0.221 → 0.597; docs/path-graph.md, "Approach nodes".
+    /// goal node within 1.0 m for 0.371 → 0.800 of E2's targets, E2 SPL at the goal node
+    /// 0.221 → 0.497; docs/path-graph.md, "Approach nodes".
     pub approach_radius_m: f64,
     /// The least clearance (m, to the nearest non-traversable cell) of an approach node's
     /// cell. Default 0.35 = the 0.2 m robot radius + 0.15 m: the mapped boxes of furniture are
