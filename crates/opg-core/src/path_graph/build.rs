@@ -557,7 +557,7 @@ impl Builder<'_> {
         const MAX_TRIES: usize = 24;
         let (trav, cfg) = (self.trav, self.cfg);
         let r = cfg.approach_radius_m;
-        if !(r > 0.0) || scene.objects.is_empty() {
+        if r <= 0.0 || scene.objects.is_empty() {
             return;
         }
         let centroid = |o: usize| {
