@@ -55,6 +55,17 @@ const SMOOTH_AGREE_M: f64 = 0.25;
 /// Motion since the last fix (m) within which the estimated pose decides relay passing.
 const POSE_FRESH_M: f64 = 0.5;
 
+/// Distance driven since the last fix (m) within which the dead-reckoned pose stands in for a
+/// missing fix of the current target in passing and arrival (range-aided execution). Without
+/// it, a step with the target's keypoints matched but too few of them ranged (the realistic
+/// condition drops 30 % of the ranges) fell back to the bearing-only relay rule
+/// (`‖e‖ < relay_epsilon_rad`), which is met metres from the node: on `realistic:seed=8` and
+/// `procthor:procthor_746` (realistic condition) 34 of 35 and 45 of 48 relays passed > 0.3 m
+/// from their node had no fix of it, passed at 0.3–3.7 m (crates/opg-eval/examples/e5_debug.rs).
+/// Odometry drifts by about 1 % of the distance, so over 3 m the estimate keeps the error of
+/// its last fix (median 0.16 m there) within a few centimetres more.
+pub const DEAD_RECKONING_DECIDES_M: f64 = 3.0;
+
 /// Time without progress (s) after which a robot within the relay pass radius counts as at
 /// the node.
 const NEAR_STALL_S: f64 = 2.0;
@@ -492,6 +503,13 @@ impl RouteExecutor {
         self.index
     }
 
+    /// The dead-reckoned pose of range-aided execution in the snapshots' (map) frame, when
+    /// there is one: `(xy_m, yaw_rad, m driven since the last fix)`. For diagnostics and
+    /// display; the executor steers by it (module docs).
+    pub fn pose_estimate(&self) -> Option<([f64; 2], f64, f64)> {
+        self.map_pose.map(|p| (p.xy_m, p.yaw_rad, p.since_fix_m))
+    }
+
     /// Time since the executor started (s).
     pub fn elapsed_s(&self) -> f64 {
         self.route_elapsed_s
@@ -826,6 +844,16 @@ impl RouteExecutor {
         // through the estimate is the steadier measure (for steering, passing and arrival): a
         // single frame's fix scatters, and the smallest of scattered distances is biased low.
         let fix = fix.map(|f| self.smoothed(f));
+        // No fix of the target (too few ranged matches, or none at all): the dead-reckoned
+        // estimate, while fresh, is the measure instead ([`DEAD_RECKONING_DECIDES_M`]); the
+        // bearing-only rules are left for a robot with no estimate at all.
+        let fix = fix.or_else(|| {
+            let a = aid?;
+            let fresh = self
+                .map_pose
+                .is_some_and(|p| p.since_fix_m <= DEAD_RECKONING_DECIDES_M);
+            fresh.then(|| self.dead_reckoned(&a)).flatten()
+        });
         if step.is_none() && fix.is_none() {
             // Out of sight: head for where the dead-reckoned pose puts the node (never
             // reached that way: passing and arrival wait for the node's own keypoints).
@@ -897,6 +925,7 @@ impl RouteExecutor {
                 converged
                     || d < a.relay_radius_m
                     || (closest < a.relay_pass_radius_m && d > closest + a.relay_pass_margin_m)
+                    || (d < a.relay_pass_radius_m && self.node_behind(&f))
             }
             _ => converged || step.is_some_and(|s| s.error_rms_rad < self.cfg.relay_epsilon_rad),
         };
@@ -928,6 +957,15 @@ impl RouteExecutor {
             }
             (TargetKind::Relay, RelayMode::PassThrough) => (command(self), err),
         }
+    }
+
+    /// Whether the fixed node lies behind the direction the last command drove in (the robot
+    /// is abreast of it or past it): a relay within the pass radius is then passed at its
+    /// closest instead of once the distance has grown by the pass margin (which the transition
+    /// ends farther from the node).
+    fn node_behind(&self, fix: &RangeFix) -> bool {
+        let (vx, vy) = (self.last_twist.linear_x_m_s, self.last_twist.linear_y_m_s);
+        vx.hypot(vy) > 1e-6 && vx * fix.node_base_xy_m[0] + vy * fix.node_base_xy_m[1] <= 0.0
     }
 
     /// Range-aided command: straight for the fixed node, slowing within `1 / gain` metres
@@ -1332,6 +1370,87 @@ mod tests {
             ]
         );
         assert_eq!(s.twist.linear_x_m_s, 0.0);
+    }
+
+    #[test]
+    fn without_a_fix_the_estimate_not_the_bearing_error_passes_a_relay() {
+        // Far objects: the bearing error is small well before the relay.
+        let objects = [[9.0, 2.0], [-8.0, 3.0], [1.0, -9.0], [-2.0, -8.5]];
+        let (o, a, b) = ([-0.8, 0.0], [0.0, 0.0], [3.0, 0.0]);
+        let t = |p: [f64; 2], kind| RouteTarget {
+            snapshot: Snapshot::new(ranged(p, &objects, &LABELS), &MatchConfig::default()).unwrap(),
+            kind,
+            position_xy_m: Some(p),
+        };
+        // The view without ranges (the realistic condition drops some): no fix.
+        let unranged = |p: [f64; 2]| Observation {
+            fov_rad: TAU,
+            keypoints: ranged(p, &objects, &LABELS)
+                .into_iter()
+                .map(|k| Keypoint { range_m: None, ..k })
+                .collect(),
+        };
+        let cfg = ranged_cfg();
+        let mut ex =
+            RouteExecutor::new(vec![t(a, TargetKind::Relay), t(b, TargetKind::Final)], cfg)
+                .unwrap();
+        ex.set_origin(Some(t(o, TargetKind::Relay)));
+        // At the origin, with ranges: a fix, 0.8 m from the relay.
+        let at_o = Observation {
+            fov_rad: TAU,
+            keypoints: ranged(o, &objects, &LABELS),
+        };
+        let s = ex.step_with_motion(&at_o, 0.1, Some([0.0; 3]));
+        assert_eq!((s.target_index, s.events.len()), (0, 0));
+        // 0.4 m short of the relay the bearing error is below the relay ε (the bearing-only
+        // rule would pass it here), but the dead-reckoned distance is not.
+        let p = [-0.4, 0.0];
+        let e = servo_step(&unranged(p), &t(a, TargetKind::Final).snapshot, &cfg.servo)
+            .error_rms_rad()
+            .unwrap();
+        assert!(e < cfg.relay_epsilon_rad, "{e}");
+        let s = ex.step_with_motion(&unranged(p), 0.1, Some([0.4, 0.0, 0.0]));
+        assert_eq!((s.target_index, s.events.len()), (0, 0), "{s:?}");
+        // At the relay by dead reckoning: passed.
+        let s = ex.step_with_motion(&unranged(a), 0.1, Some([0.4, 0.0, 0.0]));
+        assert_eq!(
+            s.events,
+            vec![ExecutorEvent::ReachedRelay { target_index: 0 }]
+        );
+    }
+
+    #[test]
+    fn a_relay_abreast_within_the_pass_radius_is_passed_there() {
+        let objects = [[1.0, 1.0], [-1.0, 1.2], [0.2, -1.5], [-1.3, -0.8]];
+        let t = |p: [f64; 2], kind| RouteTarget {
+            snapshot: Snapshot::new(ranged(p, &objects, &LABELS), &MatchConfig::default()).unwrap(),
+            kind,
+            position_xy_m: Some(p),
+        };
+        let cfg = ExecutorConfig {
+            drive: Drive::Unicycle,
+            ..ranged_cfg()
+        };
+        let mut ex = RouteExecutor::new(
+            vec![t(A, TargetKind::Relay), t([3.0, 0.0], TargetKind::Final)],
+            cfg,
+        )
+        .unwrap();
+        let view = |p: [f64; 2]| Observation {
+            fov_rad: TAU,
+            keypoints: ranged(p, &objects, &LABELS),
+        };
+        // Heading +x, 0.36 m from the relay and 0.2 m to its side: forward.
+        let s = ex.step_with_motion(&view([-0.3, 0.2]), 0.1, Some([0.0; 3]));
+        assert!(s.twist.linear_x_m_s > 0.0, "{s:?}");
+        assert_eq!(s.target_index, 0);
+        // Abreast of it, 0.2 m off (outside the relay radius, nearer than ever): passed here,
+        // not once the distance has grown by the pass margin.
+        let s = ex.step_with_motion(&view([0.02, 0.2]), 0.1, Some([0.32, 0.0, 0.0]));
+        assert_eq!(
+            s.events,
+            vec![ExecutorEvent::ReachedRelay { target_index: 0 }]
+        );
     }
 
     #[test]

@@ -60,7 +60,7 @@ pub use law::{
 pub use matching::{Match, MatchConfig, Snapshot, distinctive, match_keypoints};
 pub use navigator::{
     GiveUpReason, NavEvent, NavState, NavStep, Navigator, NavigatorConfig, NavigatorError,
-    PreparedGraph, ServoMode, usable_keypoints,
+    PreparedGraph, RELOCALISE_AGREE_M, ServoMode, usable_keypoints,
 };
 pub use position::{RangeAid, RangeFix, range_fix};
 

@@ -56,6 +56,16 @@ use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
 use std::sync::Arc;
 
+/// A re-localisation candidate farther than this (m, map frame) from the executor's
+/// dead-reckoned pose is passed over (range-aided execution; [`Navigator`]'s re-localisation).
+/// In the realistic condition the visual localiser's first answer after lost matches or an
+/// edge timeout was often in another part of the house: on `realistic:seed=8` (E5,
+/// range-aided) re-localisations placed the robot 8–15 m from where it was while its pose
+/// estimate was within 0.1–0.6 m (crates/opg-eval/examples/e5_debug.rs), and the route
+/// planned from there was lost again. 2 m leaves room for the estimate's drift and for the
+/// localiser's node being the one beside the robot's.
+pub const RELOCALISE_AGREE_M: f64 = 2.0;
+
 /// Largest [`NavigatorConfig::localize_top_k`].
 pub const MAX_TOP_K: usize = 100;
 
@@ -878,6 +888,11 @@ impl Navigator {
         })
     }
 
+    /// The route executor of the run under way (none before the first plan).
+    pub fn executor(&self) -> Option<&RouteExecutor> {
+        self.run.as_ref().map(|r| &r.executor)
+    }
+
     /// Re-localisations so far in this run.
     pub fn relocalisations(&self) -> u32 {
         self.relocalisations
@@ -1046,6 +1061,61 @@ impl Navigator {
             .unwrap_or_default()
     }
 
+    /// Re-localisation candidates that agree with the executor's dead-reckoned pose
+    /// (range-aided execution, beyond the paper), when it has one no older than its
+    /// `range_aid.dead_reckoning_m`: those within [`RELOCALISE_AGREE_M`] of it, best first,
+    /// then the `localize_top_k` servoable nodes nearest the estimate (score 0), nearest first.
+    /// Without an estimate, `candidates` as they are.
+    fn agreeing(&self, candidates: Vec<NodeMatch>) -> Vec<NodeMatch> {
+        let Some(run) = &self.run else {
+            return candidates;
+        };
+        let Some(aid) = self.cfg.executor.range_aid else {
+            return candidates;
+        };
+        let Some((xy, yaw, since)) = run.executor.pose_estimate() else {
+            return candidates;
+        };
+        if since > aid.dead_reckoning_m {
+            return candidates;
+        }
+        let dist = |n: NavNodeId| {
+            self.graph
+                .map_position(n)
+                .map_or(f64::INFINITY, |p| (p[0] - xy[0]).hypot(p[1] - xy[1]))
+        };
+        let mut out: Vec<NodeMatch> = candidates
+            .iter()
+            .filter(|m| dist(m.node) <= RELOCALISE_AGREE_M)
+            .copied()
+            .collect();
+        // Then the servoable nodes nearest the estimate, nearest first (ties by id).
+        let mut by_distance: Vec<(f64, NavNodeId)> = self
+            .graph
+            .graph
+            .path
+            .nodes
+            .iter()
+            .map(|n| n.id)
+            .filter(|&n| self.graph.snapshot(n).is_some())
+            .map(|n| (dist(n), n))
+            .filter(|(d, _)| d.is_finite())
+            .collect();
+        by_distance.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        for (_, node) in by_distance.into_iter().take(self.cfg.localize_top_k) {
+            if !out.iter().any(|m| m.node == node) {
+                out.push(NodeMatch {
+                    node,
+                    score: 0.0,
+                    heading_rad: yaw,
+                    offset_xy_m: None,
+                    inliers: 0,
+                });
+            }
+        }
+        if out.is_empty() { candidates } else { out }
+    }
+
     /// The first candidate with a route to `goal` around the avoided edges, and the route.
     fn route_from(
         &self,
@@ -1176,6 +1246,7 @@ impl Navigator {
         events: &mut Vec<NavEvent>,
     ) -> bool {
         let candidates = self.candidates(obs);
+        let candidates = self.agreeing(candidates);
         let Some((fix, route)) = self.route_from(&candidates, goal) else {
             return false;
         };
