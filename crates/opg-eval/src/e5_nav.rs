@@ -10,8 +10,12 @@
 //!   reaches the node. Transitions abandoned for a re-localisation, and those of a route cut
 //!   short by a timeout, count as failures.
 //! - PLR (path length ratio) = driven length / the route's length on the graph, averaged over
-//!   the routes that reached their goal (a route that stopped short has no comparable length;
-//!   their share is reported as `reached`).
+//!   the routes that reached their goal: the navigator arrived *and* the robot ended within
+//!   [`NODE_SUCCESS_RADIUS_M`](opg_sim::nav::NODE_SUCCESS_RADIUS_M) of the goal's true position
+//!   ([`reached_goal`]; a route that stopped short, or "arrived" metres away, has no comparable
+//!   length; their share is reported as `reached`). Counting every arrival the navigator
+//!   claimed gave PLR < 1 for the bearing-only law (`realistic:seed=8` 0.314: its one arrival
+//!   converged 0.74 m short of the goal after 0.22 m of a 0.69 m route).
 //!
 //! Routes: start and goal drawn among the nodes whose snapshots can be servoed to, joined in the
 //! graph, until the scene has at least [`E5Config::min_transitions`] transitions. Each route is
@@ -71,7 +75,7 @@ pub struct E5Mode {
     pub not_reached: usize,
     /// Routes driven.
     pub routes: usize,
-    /// Routes that reached their goal.
+    /// Routes that reached their goal ([`reached_goal`]: arrived, within 0.3 m of it).
     pub reached: usize,
     /// Re-localisations, all routes.
     pub relocalisations: u32,
@@ -204,6 +208,13 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
+/// Whether a route reached its goal: the navigator arrived and the robot ended within
+/// [`NODE_SUCCESS_RADIUS_M`](opg_sim::nav::NODE_SUCCESS_RADIUS_M) of the goal's true position
+/// (module docs).
+pub fn reached_goal(o: &NavOutcome) -> bool {
+    o.reached && o.final_error_m <= opg_sim::nav::NODE_SUCCESS_RADIUS_M
+}
+
 /// The figures of one mode's outcomes.
 pub fn score_mode(outcomes: &[NavOutcome]) -> E5Mode {
     let transitions: usize = outcomes.iter().map(|o| o.transitions.len()).sum();
@@ -220,7 +231,7 @@ pub fn score_mode(outcomes: &[NavOutcome]) -> E5Mode {
     };
     let ratios: Vec<f64> = outcomes
         .iter()
-        .filter(|o| o.reached)
+        .filter(|o| reached_goal(o))
         .filter_map(NavOutcome::path_length_ratio)
         .collect();
     let ends: Vec<f64> = outcomes
@@ -246,7 +257,7 @@ pub fn score_mode(outcomes: &[NavOutcome]) -> E5Mode {
         abandoned: count(&|t| t.end == TransitionEnd::Abandoned),
         not_reached: count(&|t| t.end == TransitionEnd::NotReached),
         routes: outcomes.len(),
-        reached: outcomes.iter().filter(|o| o.reached).count(),
+        reached: outcomes.iter().filter(|o| reached_goal(o)).count(),
         relocalisations: outcomes.iter().map(|o| o.relocalisations).sum(),
         median_end_error_m: median(ends),
         time_s: outcomes.iter().map(|o| o.time_s).sum(),
@@ -458,4 +469,40 @@ pub fn e5_text(r: &E5Report) -> String {
     }
     s.push_str("  targets NSR ≥ 0.97, PLR ≤ 1.10 (paper: 0.91 / 1.23, bearing-only, stopping at every node)\n");
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use opg_sim::nav::NavStop;
+
+    fn outcome(reached: bool, final_error_m: f64, driven_length_m: f64) -> NavOutcome {
+        NavOutcome {
+            route: vec![NavNodeId(0), NavNodeId(1)],
+            reached,
+            stop: NavStop::Arrived,
+            transitions: vec![],
+            skipped_relays: vec![],
+            final_error_m,
+            driven_length_m,
+            graph_path_length_m: 1.0,
+            time_s: 1.0,
+            steps: 10,
+            relocalisations: 0,
+            blocked_steps: 0,
+            path: vec![],
+        }
+    }
+
+    #[test]
+    fn an_arrival_far_from_the_goal_does_not_count_as_reached() {
+        // Arrived 0.74 m short after 0.3 m (the bearing-only law's false convergence), and a
+        // true arrival after 1.2 m: only the latter reached its goal and has a PLR.
+        let m = score_mode(&[outcome(true, 0.74, 0.3), outcome(true, 0.1, 1.2)]);
+        assert_eq!((m.routes, m.reached), (2, 1));
+        assert!((m.plr - 1.2).abs() < 1e-12, "{}", m.plr);
+        let m = score_mode(&[outcome(true, 0.74, 0.3)]);
+        assert_eq!(m.reached, 0);
+        assert!(m.plr.is_nan());
+    }
 }

@@ -48,7 +48,14 @@ pub struct RangeAid {
     /// position is known gives the robot's pose in the map frame, which odometry carries on;
     /// when the current target has no fix (its objects are behind a wall until the robot is
     /// through the door) the robot heads for the target's map position through that pose for
-    /// up to this distance driven since the last fix, instead of rotating in place.
+    /// up to this distance driven since the last fix, instead of rotating in place; a
+    /// re-localisation within it keeps to nodes near the estimate
+    /// ([`RELOCALISE_AGREE_M`](crate::RELOCALISE_AGREE_M)). Default 12 (was 6): in the
+    /// realistic condition long object-poor edges run past 6 m without a fix; on
+    /// `realistic:seed=2` (E5, range-aided) the estimate was still within 0.12–0.62 m of the
+    /// truth when 6 m ran out, and the robot then turned in place until it asked to
+    /// re-localise, and the localiser placed it 7–10 m off
+    /// (crates/opg-eval/examples/e5_debug.rs). Odometry drifts by about 1 % of the distance.
     pub dead_reckoning_m: f64,
 }
 
@@ -63,7 +70,7 @@ impl Default for RangeAid {
             arrival_radius_m: 0.1,
             law_radius_m: 0.0,
             gain_per_s: 1.0,
-            dead_reckoning_m: 6.0,
+            dead_reckoning_m: 12.0,
         }
     }
 }
