@@ -170,10 +170,10 @@ fn main() -> Result<()> {
                                 mp[1] + r * g.bearing_rad.sin(),
                             ];
                             let gw = to_world(gm);
-                            if let Some(ow) = object_xy(id.0) {
-                                if (gw[0] - ow[0]).hypot(gw[1] - ow[1]) > 0.5 {
-                                    wrong += 1;
-                                }
+                            if let Some(ow) = object_xy(id.0)
+                                && (gw[0] - ow[0]).hypot(gw[1] - ow[1]) > 0.5
+                            {
+                                wrong += 1;
                             }
                         }
                         let aid = ncfg.navigator.executor.range_aid.unwrap_or_default();
