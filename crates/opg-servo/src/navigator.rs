@@ -1065,8 +1065,13 @@ impl Navigator {
     /// (range-aided execution, beyond the paper), when it has one no older than its
     /// `range_aid.dead_reckoning_m`: those within [`RELOCALISE_AGREE_M`] of it, best first,
     /// then the `localize_top_k` servoable nodes nearest the estimate (score 0), nearest first.
-    /// Without an estimate, `candidates` as they are.
+    /// Without an estimate, `candidates` as they are; and none when the localiser found none
+    /// (a blank view — a covered camera, a place the map never saw — confirms no estimate, and
+    /// the failed re-localisation counts toward `max_relocalisations`).
     fn agreeing(&self, candidates: Vec<NodeMatch>) -> Vec<NodeMatch> {
+        if candidates.is_empty() {
+            return candidates;
+        }
         let Some(run) = &self.run else {
             return candidates;
         };
