@@ -15,6 +15,9 @@
 //! sight (behind the wall beside a door) is headed for through the estimate, and passing and
 //! arrival go by the steadier estimated distance. A robot that stops getting nearer
 //! ([`ExecutorConfig::stall_timeout_s`]) backs off and sidesteps, then times the edge out.
+//! A relay with too few usable keypoints to servo to (a node in an object-free corridor) is a
+//! *blind relay* there: headed for and passed on the estimate alone, while it is no older than
+//! [`RangeAid::dead_reckoning_m`] ([`RouteExecutor::is_blind`]).
 //!
 //! When a step has too few matches (and nothing to dead-reckon with) the executor rotates in
 //! place to re-acquire the snapshot's keypoints (a limited field of view, or an occluded moment); after
@@ -27,8 +30,9 @@
 //! The executor is a pure state machine: time only advances through the `dt_s` passed to
 //! [`RouteExecutor::step`].
 
-use crate::law::{ServoConfig, ServoOutcome, Twist, servo_step};
+use crate::law::{MIN_MATCHES, ServoConfig, ServoOutcome, Twist, servo_step};
 use crate::matching::Snapshot;
+use crate::navigator::usable_keypoints;
 use crate::position::{RangeAid, RangeFix, range_fix};
 use crate::{ServoError, check_range};
 use opg_core::geometry::wrap_angle;
@@ -364,6 +368,8 @@ pub struct RouteExecutor {
     escapes: u32,
     /// The node the route starts from ([`RouteExecutor::set_origin`]).
     origin: Option<RouteTarget>,
+    /// Per target: whether it is a blind relay ([`RouteExecutor::is_blind`]).
+    blind: Vec<bool>,
 }
 
 /// A pose in the snapshots' frame: position (m) and the angle of the base's x axis (rad).
@@ -411,6 +417,20 @@ impl MapPose {
     }
 }
 
+/// Per target of `route`: whether it is a blind relay under `cfg` ([`RouteExecutor::is_blind`]).
+fn blind_targets(route: &[RouteTarget], cfg: &ExecutorConfig) -> Vec<bool> {
+    let reckons = cfg.range_aid.is_some_and(|a| a.dead_reckoning_m > 0.0);
+    route
+        .iter()
+        .map(|t| {
+            reckons
+                && t.kind == TargetKind::Relay
+                && t.position_xy_m.is_some()
+                && usable_keypoints(&t.snapshot, &cfg.servo) < MIN_MATCHES
+        })
+        .collect()
+}
+
 fn check_route(route: &[RouteTarget]) -> Result<(), ServoError> {
     if route.is_empty() {
         return Err(ServoError::EmptyRoute);
@@ -446,6 +466,7 @@ impl RouteExecutor {
         cfg.validate()?;
         check_route(&route)?;
         Ok(Self {
+            blind: blind_targets(&route, &cfg),
             cfg,
             route,
             index: 0,
@@ -472,6 +493,7 @@ impl RouteExecutor {
     /// still replaced); after an edge timeout it resumes (the caller re-localised).
     pub fn replan(&mut self, route: Vec<RouteTarget>) -> Result<(), ServoError> {
         check_route(&route)?;
+        self.blind = blind_targets(&route, &self.cfg);
         self.route = route;
         self.index = 0;
         self.edge_elapsed_s = 0.0;
@@ -491,6 +513,18 @@ impl RouteExecutor {
             self.state = ExecutorState::Servoing;
         }
         Ok(())
+    }
+
+    /// Whether target `index` is a blind relay: a relay with fewer than [`MIN_MATCHES`]
+    /// usable keypoints (the law cannot servo to it; [`Snapshot::empty`] for none) whose map
+    /// position is known, under range-aided execution with dead reckoning. It is headed for
+    /// and passed on the dead-reckoned pose while that is no older than
+    /// [`RangeAid::dead_reckoning_m`] (the 3 m of [`DEAD_RECKONING_DECIDES_M`] apply to
+    /// targets with keypoints of their own), and the fixes that keep the pose come from the
+    /// nearest targets with keypoints behind and ahead. The paper's navigator has no such
+    /// node: it servos only to nodes it can see (`false` for an index out of range).
+    pub fn is_blind(&self, index: usize) -> bool {
+        self.blind.get(index).copied().unwrap_or(false)
     }
 
     /// The state.
@@ -721,11 +755,20 @@ impl RouteExecutor {
         if current.is_some() {
             return;
         }
-        let behind = (1..=2)
-            .filter_map(|back| self.index.checked_sub(back).map(|i| &self.route[i]))
+        // A blind target has no fix of its own: the next target with keypoints ahead (the
+        // robot drives toward it) is tried first.
+        let ahead = self
+            .is_blind(self.index)
+            .then(|| (self.index + 1..self.route.len()).find(|&i| !self.blind[i]))
+            .flatten();
+        let behind = (0..self.index).rev().filter(|&i| !self.blind[i]).take(2);
+        let anchors = ahead
+            .into_iter()
+            .chain(behind)
+            .map(|i| &self.route[i])
             .chain(self.origin.as_ref());
         let mut measured = None;
-        for t in behind {
+        for t in anchors {
             let Some(p) = t.position_xy_m else { continue };
             if let Some(f) = range_fix(obs, &t.snapshot, &self.cfg.servo.matching, aid) {
                 measured = Some(MapPose::from_fix(&f, p));
@@ -845,19 +888,31 @@ impl RouteExecutor {
         // single frame's fix scatters, and the smallest of scattered distances is biased low.
         let fix = fix.map(|f| self.smoothed(f));
         // No fix of the target (too few ranged matches, or none at all): the dead-reckoned
-        // estimate, while fresh, is the measure instead ([`DEAD_RECKONING_DECIDES_M`]); the
-        // bearing-only rules are left for a robot with no estimate at all.
+        // estimate, while fresh, is the measure instead ([`DEAD_RECKONING_DECIDES_M`]; for a
+        // blind relay, while it lasts); the bearing-only rules are left for a robot with no
+        // estimate at all. A target the estimate puts within reach (a relay's pass radius, the
+        // goal's arrival radius) is reached on it however old it is: the robot is there as
+        // far as it can tell, and waiting there for the node's own fix timed the edge out (a
+        // node mapped with three keypoints of which the robot, standing on it, ranges two).
+        let reckoned = aid.and_then(|a| Some((self.dead_reckoned(&a)?, a)));
+        let decides_m = match aid {
+            Some(a) if self.is_blind(self.index) => a.dead_reckoning_m,
+            _ => DEAD_RECKONING_DECIDES_M,
+        };
+        let relay = self.route[self.index].kind == TargetKind::Relay;
         let fix = fix.or_else(|| {
-            let a = aid?;
-            let fresh = self
-                .map_pose
-                .is_some_and(|p| p.since_fix_m <= DEAD_RECKONING_DECIDES_M);
-            fresh.then(|| self.dead_reckoned(&a)).flatten()
+            let (f, a) = reckoned?;
+            let fresh = self.map_pose.is_some_and(|p| p.since_fix_m <= decides_m);
+            let reach_m = if relay {
+                a.relay_pass_radius_m
+            } else {
+                a.arrival_radius_m
+            };
+            (fresh || f.distance_m < reach_m).then_some(f)
         });
         if step.is_none() && fix.is_none() {
             // Out of sight: head for where the dead-reckoned pose puts the node (never
-            // reached that way: passing and arrival wait for the node's own keypoints).
-            let reckoned = aid.and_then(|a| Some((self.dead_reckoned(&a)?, a)));
+            // reached that way: arrival waits for the node's own keypoints).
             let Some((f, a)) = reckoned else {
                 return (self.lost(dt, events), None);
             };
@@ -1451,6 +1506,115 @@ mod tests {
             s.events,
             vec![ExecutorEvent::ReachedRelay { target_index: 0 }]
         );
+    }
+
+    #[test]
+    fn a_blind_relay_is_headed_for_and_passed_on_the_estimate() {
+        // O and B see the objects; relay A, 6 m down an object-free corridor, has none.
+        let objects = [[-1.0, 1.0], [-1.5, -1.2], [-2.0, 0.8], [-0.5, -1.5]];
+        let far = [[13.0, 1.0], [12.5, -1.2], [14.0, 0.8], [13.5, -1.5]];
+        let (o, a, b) = ([0.0, 0.0], [6.0, 0.0], [12.0, 0.0]);
+        let seen = |p: [f64; 2], objs: &[[f64; 2]], labels: &[&str], kind| RouteTarget {
+            snapshot: Snapshot::new(ranged(p, objs, labels), &MatchConfig::default()).unwrap(),
+            kind,
+            position_xy_m: Some(p),
+        };
+        let blind = RouteTarget {
+            snapshot: Snapshot::empty(),
+            kind: TargetKind::Relay,
+            position_xy_m: Some(a),
+        };
+        let far_labels = ["tv", "chair", "table", "plant"];
+        let route = vec![blind.clone(), seen(b, &far, &far_labels, TargetKind::Final)];
+        let mut ex = RouteExecutor::new(route.clone(), ranged_cfg()).unwrap();
+        assert!(ex.is_blind(0) && !ex.is_blind(1) && !ex.is_blind(2));
+        ex.set_origin(Some(seen(o, &objects, &LABELS, TargetKind::Relay)));
+        let view = |p: [f64; 2]| Observation {
+            fov_rad: TAU,
+            keypoints: ranged(p, &objects, &LABELS),
+        };
+        // At the origin: the fix on it places the robot; A is ahead along +x at full speed
+        // (a relay passed through is not slowed down for).
+        let s = ex.step_with_motion(&view(o), 0.1, Some([0.0; 3]));
+        assert_eq!((s.target_index, s.state), (0, ExecutorState::Servoing));
+        assert!(s.twist.linear_x_m_s > 0.4, "{s:?}");
+        // Drive 5.9 m with nothing in sight (beyond the 3 m of DEAD_RECKONING_DECIDES_M):
+        // still headed for, then passed within its radius on the estimate alone.
+        let nothing = Observation {
+            fov_rad: TAU,
+            keypoints: vec![],
+        };
+        let mut passed = None;
+        for k in 0..59 {
+            let s = ex.step_with_motion(&nothing, 0.1, Some([0.1, 0.0, 0.0]));
+            if s.events == vec![ExecutorEvent::ReachedRelay { target_index: 0 }] {
+                passed = Some(k);
+                break;
+            }
+            assert_eq!(s.events, vec![], "step {k}");
+            assert!(s.twist.linear_x_m_s > 0.4, "step {k}: {s:?}");
+        }
+        // Passed within the relay radius (0.15 m) of A: at 5.9 m driven, not before 5.8.
+        let k = passed.expect("the blind relay was passed");
+        assert!(k >= 57, "passed after {} m", (k + 1) as f64 * 0.1);
+        // Under the paper's bearing-only law the same target is not blind: it cannot be
+        // servoed to, so the robot turns to re-acquire it.
+        let bearing_only = ExecutorConfig {
+            range_aid: None,
+            ..ranged_cfg()
+        };
+        let mut ex = RouteExecutor::new(route, bearing_only).unwrap();
+        assert!(!ex.is_blind(0));
+        let s = ex.step(&view(o), 0.1);
+        assert_eq!(
+            s.events,
+            vec![ExecutorEvent::LostMatches { target_index: 0 }]
+        );
+        assert_eq!(s.twist.linear_x_m_s, 0.0);
+    }
+
+    #[test]
+    fn a_target_the_estimate_puts_within_reach_is_reached_however_old_the_estimate() {
+        // The relay's objects are ranged from the origin; at the relay, 8 m on, only two of
+        // its four keypoints are matched (too few to fix it or to servo to it).
+        let objects = [[7.0, 1.0], [9.0, 1.2], [8.2, -1.5], [6.7, -0.8]];
+        let (o, a, b) = ([0.0, 0.0], [8.0, 0.0], [8.0, 3.0]);
+        let t = |p: [f64; 2], kind| RouteTarget {
+            snapshot: Snapshot::new(ranged(p, &objects, &LABELS), &MatchConfig::default()).unwrap(),
+            kind,
+            position_xy_m: Some(p),
+        };
+        let mut ex = RouteExecutor::new(
+            vec![t(a, TargetKind::Relay), t(b, TargetKind::Final)],
+            ranged_cfg(),
+        )
+        .unwrap();
+        ex.set_origin(Some(t(o, TargetKind::Relay)));
+        let full = |p: [f64; 2]| Observation {
+            fov_rad: TAU,
+            keypoints: ranged(p, &objects, &LABELS),
+        };
+        let two = |p: [f64; 2]| Observation {
+            fov_rad: TAU,
+            keypoints: ranged(p, &objects, &LABELS).into_iter().take(2).collect(),
+        };
+        let s = ex.step_with_motion(&full(o), 0.1, Some([0.0; 3]));
+        assert_eq!(s.target_index, 0);
+        // 7.9 m with two keypoints in view: no fix, so the estimate is 7.9 m old at the end.
+        let mut passed = false;
+        for k in 0..79 {
+            let p = [0.1 * (k + 1) as f64, 0.0];
+            let s = ex.step_with_motion(&two(p), 0.1, Some([0.1, 0.0, 0.0]));
+            if s.events
+                .contains(&ExecutorEvent::ReachedRelay { target_index: 0 })
+            {
+                passed = true;
+                // Not before the estimate put it within the pass radius (0.25 m).
+                assert!(p[0] > 7.75, "passed at {p:?}");
+                break;
+            }
+        }
+        assert!(passed, "the relay was not passed: {:?}", ex.state());
     }
 
     #[test]

@@ -114,6 +114,19 @@ impl Snapshot {
         })
     }
 
+    /// A snapshot with no keypoints: it matches nothing. The target of a route node that
+    /// was mapped with no keypoints at all, passed on the range-aided pose estimate alone
+    /// (a blind relay, [`crate::executor`]); [`Snapshot::new`] refuses an empty list.
+    pub fn empty() -> Self {
+        Self {
+            keypoints: Vec::new(),
+            feature_dim: 0,
+            distinctive: Vec::new(),
+            inv_norms: Vec::new(),
+            by_label: Vec::new(),
+        }
+    }
+
     /// The keypoints, as given.
     pub fn keypoints(&self) -> &[Keypoint] {
         &self.keypoints

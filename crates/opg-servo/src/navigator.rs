@@ -304,7 +304,8 @@ pub struct PreparedGraph {
     graph: Arc<ObjectPathGraph>,
     router: Router,
     localizer: GraphLocalizer,
-    /// Per node: its snapshot when it has at least [`MIN_MATCHES`] usable keypoints.
+    /// Per node: its snapshot (`None` for a node mapped with no keypoints); it can be servoed
+    /// to when it has at least [`MIN_MATCHES`] usable keypoints.
     snapshots: Vec<Option<Snapshot>>,
     /// Per node: usable keypoints.
     usable: Vec<usize>,
@@ -338,7 +339,7 @@ impl PreparedGraph {
             let snap = Snapshot::new(node.snapshot.clone(), &servo.matching).ok();
             let n = snap.as_ref().map_or(0, |s| usable_keypoints(s, servo));
             usable.push(n);
-            snapshots.push(snap.filter(|_| n >= MIN_MATCHES));
+            snapshots.push(snap);
         }
         Ok(PreparedGraph {
             graph,
@@ -378,7 +379,9 @@ impl PreparedGraph {
 
     /// The snapshot of `node` when it can be servoed to.
     pub fn snapshot(&self, node: NavNodeId) -> Option<&Snapshot> {
-        self.snapshots.get(node.index())?.as_ref()
+        (self.usable_keypoints(node) >= MIN_MATCHES)
+            .then(|| self.snapshots.get(node.index())?.as_ref())
+            .flatten()
     }
 
     /// Usable keypoints of `node`'s snapshot ([`usable_keypoints`]).
@@ -449,16 +452,30 @@ impl PreparedGraph {
 
     /// The executor targets of `nodes` (at least one; the first is where the robot stands and
     /// is not a target unless it is the only node): every later node that can be servoed to,
-    /// relays then the last one final; relays without a usable snapshot are returned apart.
-    /// `None` when the last node cannot be servoed to.
-    fn targets_of(&self, nodes: &[NavNodeId]) -> Option<Targets> {
+    /// relays then the last one final. A relay without a usable snapshot is a blind relay when
+    /// `blind_relays` (range-aided execution: passed on the pose estimate,
+    /// [`RouteExecutor::is_blind`]), else it is returned apart, skipped. `None` when the last
+    /// node cannot be servoed to.
+    fn targets_of(&self, nodes: &[NavNodeId], blind_relays: bool) -> Option<Targets> {
         let (&goal, rest) = nodes.split_last()?;
         let rest = rest.get(1..).unwrap_or(&[]);
         let mut t = Targets::default();
         for &n in rest {
-            match self.snapshot(n) {
-                Some(s) => {
-                    t.targets.push(self.target(n, s, TargetKind::Relay));
+            let target = match self.snapshot(n) {
+                Some(s) => Some(self.target(n, s, TargetKind::Relay)),
+                None if blind_relays => {
+                    let s = self.snapshots.get(n.index()).cloned().flatten();
+                    Some(RouteTarget {
+                        snapshot: s.unwrap_or_else(Snapshot::empty),
+                        kind: TargetKind::Relay,
+                        position_xy_m: self.map_position(n),
+                    })
+                }
+                None => None,
+            };
+            match target {
+                Some(target) => {
+                    t.targets.push(target);
                     t.ids.push(n);
                 }
                 None => t.skipped.push(n),
@@ -1025,7 +1042,10 @@ impl Navigator {
         events: &mut Vec<NavEvent>,
     ) -> bool {
         let goal = route.last().copied().unwrap_or(from);
-        let Some(t) = self.graph.targets_of(&plan_nodes(&route, at_start)) else {
+        let Some(t) = self
+            .graph
+            .targets_of(&plan_nodes(&route, at_start), self.blind_relays())
+        else {
             self.give_up(GiveUpReason::NoRoute { from, to: goal }, events);
             return false;
         };
@@ -1051,6 +1071,16 @@ impl Navigator {
             skipped: t.skipped,
         });
         true
+    }
+
+    /// Whether routes get blind relays ([`RouteExecutor::is_blind`]): under range-aided
+    /// execution with dead reckoning. The bearing-only law (the paper's) skips the nodes it
+    /// cannot servo to.
+    fn blind_relays(&self) -> bool {
+        self.cfg
+            .executor
+            .range_aid
+            .is_some_and(|a| a.dead_reckoning_m > 0.0)
     }
 
     /// The localiser's candidates for `obs`, best first (none when it cannot answer).
@@ -1266,7 +1296,10 @@ impl Navigator {
     /// Hands `route` to the executor; its first node is servoed to first (a node
     /// re-localised at, or the target lost).
     fn replan(&mut self, route: Vec<NavNodeId>, events: &mut Vec<NavEvent>) -> bool {
-        let Some(t) = self.graph.targets_of(&plan_nodes(&route, false)) else {
+        let Some(t) = self
+            .graph
+            .targets_of(&plan_nodes(&route, false), self.blind_relays())
+        else {
             return false;
         };
         let Some(run) = self.run.as_mut() else {

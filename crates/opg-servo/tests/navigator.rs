@@ -631,3 +631,58 @@ fn the_bearing_only_law_is_a_navigator_option() {
     );
     assert!(distance(robot.xy_m, node_xy(&g, 4)) < 0.3);
 }
+
+#[test]
+fn a_relay_with_no_keypoints_is_passed_blind_range_aided_and_skipped_bearing_only() {
+    let base = graph();
+    let route = Navigator::new(base.clone(), config(Drive::Holonomic))
+        .unwrap()
+        .graph()
+        .router()
+        .astar(NavNodeId(0), NavNodeId(4))
+        .unwrap()
+        .nodes;
+    assert!(route.len() >= 3, "{route:?}");
+    // The first relay as if mapped in an object-free corridor: no keypoints at all.
+    let blind = route[1];
+    let mut g = (*base).clone();
+    g.path.nodes[blind.index()].snapshot.clear();
+    let g = Arc::new(g);
+    let mut nav = Navigator::new(g.clone(), config(Drive::Holonomic)).unwrap();
+    assert!(nav.graph().snapshot(blind).is_none());
+    nav.start_at(NavNodeId(0)).unwrap();
+    nav.set_goal(Goal::Node(NavNodeId(4))).unwrap();
+    let mut robot = Robot {
+        xy_m: node_xy(&g, 0),
+        yaw_rad: 0.7,
+    };
+    let ev = events(&drive(&mut nav, &mut robot, 2000));
+    assert_eq!(
+        ev.first(),
+        Some(&NavEvent::Planned {
+            route: route.clone(),
+            skipped: vec![],
+        })
+    );
+    assert!(
+        ev.contains(&NavEvent::PassedRelay { node: blind }),
+        "{ev:?}"
+    );
+    assert_eq!(ev.last(), Some(&NavEvent::Arrived { node: NavNodeId(4) }));
+    // The paper's bearing-only law cannot servo to it: the route skips it.
+    let mut nav = Navigator::new(
+        g.clone(),
+        config(Drive::Holonomic).with_servo_mode(ServoMode::BearingOnly),
+    )
+    .unwrap();
+    nav.start_at(NavNodeId(0)).unwrap();
+    nav.set_goal(Goal::Node(NavNodeId(4))).unwrap();
+    let out = nav.step(&robot.sense(&g), None, DT_S);
+    assert_eq!(
+        out.events.first(),
+        Some(&NavEvent::Planned {
+            route,
+            skipped: vec![blind],
+        })
+    );
+}
