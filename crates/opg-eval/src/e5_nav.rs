@@ -8,7 +8,11 @@
 //!   [`NODE_SUCCESS_RADIUS_M`](opg_sim::nav::NODE_SUCCESS_RADIUS_M) of their node's true position
 //!   / transitions. A transition is one servoed edge; it ends when the executor passes or
 //!   reaches the node. Transitions abandoned for a re-localisation, and those of a route cut
-//!   short by a timeout, count as failures.
+//!   short by a timeout, count as failures. Under the range-aided executor a relay with too
+//!   few keypoints to servo to is a blind relay ([`opg_servo::RouteExecutor::is_blind`]),
+//!   passed on the dead-reckoned pose, and its transition counts like any other; the
+//!   bearing-only law skips such relays (`skipped_relays`), and the edge to the next node is
+//!   then one transition.
 //! - PLR (path length ratio) = driven length / the route's length on the graph, averaged over
 //!   the routes that reached their goal: the navigator arrived *and* the robot ended within
 //!   [`NODE_SUCCESS_RADIUS_M`](opg_sim::nav::NODE_SUCCESS_RADIUS_M) of the goal's true position
@@ -93,7 +97,8 @@ pub struct E5Scene {
     pub pass_through: E5Mode,
     /// Stopping at every node (the paper's behaviour).
     pub stop_at_every_node: E5Mode,
-    /// Relay nodes skipped for too few usable snapshot keypoints (pass-through runs).
+    /// Relay nodes skipped for too few usable snapshot keypoints (pass-through runs; 0 under
+    /// the range-aided executor, which passes them blind).
     pub skipped_relays: usize,
     /// Whether node positions were carried into the world by the recording's frames.
     pub aligned: bool,

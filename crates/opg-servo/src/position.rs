@@ -56,6 +56,9 @@ pub struct RangeAid {
     /// truth when 6 m ran out, and the robot then turned in place until it asked to
     /// re-localise, and the localiser placed it 7–10 m off
     /// (crates/opg-eval/examples/e5_debug.rs). Odometry drifts by about 1 % of the distance.
+    /// It is also how long a blind relay (a route node with too few keypoints to servo to,
+    /// [`RouteExecutor::is_blind`](crate::RouteExecutor::is_blind)) can be passed on the
+    /// estimate.
     pub dead_reckoning_m: f64,
 }
 
