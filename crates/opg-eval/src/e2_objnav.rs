@@ -663,7 +663,9 @@ pub fn run_object_nav(
             }
         }
     }
-    let goal_of = |si: usize, obj: u32| graphs[si].path.goal_of(ObjectId(obj));
+    // The navigator's goal node: the closest node that sees the object and can be servoed to
+    // (`PreparedGraph::object_goal`).
+    let goal_of = |si: usize, obj: u32| setups[si].nav.prepared().object_goal(ObjectId(obj));
     let mut keys: BTreeSet<DriveKey> = BTreeSet::new();
     for (&(v, si, ti), a) in &answers {
         let Some(obj) = a.filter(|&o| goal_of(si, o).is_some()) else {

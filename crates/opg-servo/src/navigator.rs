@@ -309,6 +309,8 @@ pub struct PreparedGraph {
     snapshots: Vec<Option<Snapshot>>,
     /// Per node: usable keypoints.
     usable: Vec<usize>,
+    /// Per object: the node a route to it ends at ([`PreparedGraph::object_goal`]).
+    goals: Vec<Option<NavNodeId>>,
     /// What the snapshots were built with.
     matching: MatchConfig,
     min_goal_range_m: f64,
@@ -341,12 +343,14 @@ impl PreparedGraph {
             usable.push(n);
             snapshots.push(snap);
         }
+        let goals = servoable_goals(&graph, &usable);
         Ok(PreparedGraph {
             graph,
             router,
             localizer,
             snapshots,
             usable,
+            goals,
             matching: servo.matching,
             min_goal_range_m: servo.min_goal_range_m,
         })
@@ -419,8 +423,8 @@ impl PreparedGraph {
         }
     }
 
-    /// The node a goal resolves to: the node itself, or the object's goal node (the closest
-    /// node that sees it, paper §III-C).
+    /// The node a goal resolves to: the node itself, or the object's goal node
+    /// ([`PreparedGraph::object_goal`]).
     pub fn goal_node(&self, goal: Goal) -> Result<NavNodeId, NavigatorError> {
         match goal {
             Goal::Node(n) => self.check_node(n),
@@ -429,12 +433,21 @@ impl PreparedGraph {
                 if object.index() >= objects {
                     return Err(NavigatorError::UnknownObject { object, objects });
                 }
-                self.graph
-                    .path
-                    .goal_of(object)
+                self.object_goal(object)
                     .ok_or(NavigatorError::NoGoalNode { object })
             }
         }
+    }
+
+    /// The node a route to `object` ends at: the graph's goal node for it (the closest node
+    /// that sees it, paper §III-C) when that can be servoed to; else the closest node whose
+    /// snapshot holds the object and that can be (a node with fewer than [`MIN_MATCHES`]
+    /// usable keypoints cannot end a route: on the realistic set, realistic condition, 11–41 %
+    /// of a floor plan's objects had such a goal node, and E2 never started for them); else
+    /// the graph's goal node (a route to it is then refused by name). `None` for an object no
+    /// node sees, or one out of range.
+    pub fn object_goal(&self, object: ObjectId) -> Option<NavNodeId> {
+        self.goals.get(object.index()).copied().flatten()
     }
 
     /// `node` when its snapshot can be servoed to (a goal must be).
@@ -494,6 +507,40 @@ impl PreparedGraph {
             position_xy_m: self.map_position(node),
         }
     }
+}
+
+/// Per object of `graph`: [`PreparedGraph::object_goal`], given each node's usable keypoints.
+///
+/// # Complexity
+/// O(objects + nodes · K) for K keypoints per snapshot.
+fn servoable_goals(graph: &ObjectPathGraph, usable: &[usize]) -> Vec<Option<NavNodeId>> {
+    let objects = &graph.scene.objects;
+    let servoable = |n: NavNodeId| usable.get(n.index()).is_some_and(|&u| u >= MIN_MATCHES);
+    // Closest servoable node holding each object: (distance m, node), ties to the lower id.
+    let mut best: Vec<Option<(f64, NavNodeId)>> = vec![None; objects.len()];
+    for node in graph.path.nodes.iter().filter(|n| servoable(n.id)) {
+        for k in &node.snapshot {
+            let Some(o) = k.object else { continue };
+            let Some(obj) = objects.get(o.index()) else {
+                continue;
+            };
+            let d = (obj.centroid[0] - node.position_xy_m[0])
+                .hypot(obj.centroid[1] - node.position_xy_m[1]);
+            let slot = &mut best[o.index()];
+            if slot.is_none_or(|(bd, bn)| d < bd || (d == bd && node.id < bn)) {
+                *slot = Some((d, node.id));
+            }
+        }
+    }
+    (0..objects.len())
+        .map(|i| {
+            let goal = graph.path.goal_of(ObjectId(i as u32))?;
+            if servoable(goal) {
+                return Some(goal);
+            }
+            Some(best[i].map_or(goal, |(_, n)| n))
+        })
+        .collect()
 }
 
 /// The executor targets of a plan.

@@ -686,3 +686,55 @@ fn a_relay_with_no_keypoints_is_passed_blind_range_aided_and_skipped_bearing_onl
         })
     );
 }
+
+#[test]
+fn an_object_whose_goal_node_cannot_be_servoed_to_gets_the_nearest_one_that_can() {
+    let base = graph();
+    // An object whose goal node is not the only node holding it in its snapshot.
+    let holders = |g: &ObjectPathGraph, o: ObjectId| -> Vec<NavNodeId> {
+        g.path
+            .nodes
+            .iter()
+            .filter(|n| n.snapshot.iter().any(|k| k.object == Some(o)))
+            .map(|n| n.id)
+            .collect()
+    };
+    let (object, goal) = (0..base.scene.objects.len() as u32)
+        .map(ObjectId)
+        .find_map(|o| {
+            let goal = base.path.goal_of(o)?;
+            (holders(&base, o).len() >= 2).then_some((o, goal))
+        })
+        .expect("the example graph has an object seen from two nodes");
+    let prepared =
+        PreparedGraph::new(base.clone(), &config(Drive::Holonomic).executor.servo).unwrap();
+    assert_eq!(prepared.object_goal(object), Some(goal));
+    // Its goal node mapped with two keypoints (too few to servo to).
+    let mut g = (*base).clone();
+    g.path.nodes[goal.index()].snapshot.truncate(2);
+    let g = Arc::new(g);
+    let prepared = PreparedGraph::new(g.clone(), &config(Drive::Holonomic).executor.servo).unwrap();
+    assert!(prepared.snapshot(goal).is_none());
+    let c = g.scene.objects[object.index()].centroid;
+    let expected = holders(&g, object)
+        .into_iter()
+        .filter(|&n| n != goal && prepared.snapshot(n).is_some())
+        .min_by(|&a, &b| {
+            let d = |n: NavNodeId| distance(node_xy(&g, n.0), [c[0], c[1]]);
+            d(a).total_cmp(&d(b)).then(a.cmp(&b))
+        })
+        .unwrap();
+    assert_eq!(prepared.object_goal(object), Some(expected));
+    let mut nav = Navigator::new(g.clone(), config(Drive::Holonomic)).unwrap();
+    assert_eq!(nav.set_goal(Goal::Object(object)).unwrap(), expected);
+    // No other node holds it: the graph's goal node, refused by name when routed to.
+    let mut lone = (*g).clone();
+    for n in &mut lone.path.nodes {
+        if n.id != goal {
+            n.snapshot.retain(|k| k.object != Some(object));
+        }
+    }
+    let prepared =
+        PreparedGraph::new(Arc::new(lone), &config(Drive::Holonomic).executor.servo).unwrap();
+    assert_eq!(prepared.object_goal(object), Some(goal));
+}
