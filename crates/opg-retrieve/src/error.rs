@@ -96,3 +96,17 @@ pub enum RetrieveError {
     )]
     NoNodes,
 }
+
+/// `Err` of a [`RetrieveError::Config`]: `field` = `value` `problem` (the configuration
+/// validators' one shape of error).
+pub(crate) fn config_error(
+    field: &'static str,
+    value: String,
+    problem: &'static str,
+) -> Result<(), RetrieveError> {
+    Err(RetrieveError::Config {
+        field,
+        value,
+        problem,
+    })
+}

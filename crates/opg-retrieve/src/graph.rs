@@ -435,7 +435,7 @@ impl GraphLocalizer {
         // best places the robot, when the fit is trusted.
         if let Some((ch, points)) = structure
             && let Some((scfg, field)) = &ch.scan_match
-            && points.len() >= 3
+            && points.len() >= scan_match::MIN_POINTS
         {
             let mut best: Option<scan_match::Aligned> = None;
             for m in &candidates {
@@ -561,8 +561,7 @@ impl GraphLocalizer {
                 .iter()
                 .position(|&(_, i)| opg_core::route::line_of_sight(g, p, tables.positions[i]))
         {
-            let e = near.remove(first);
-            near.insert(0, e);
+            near[..=first].rotate_right(1);
         }
         let (bins, dim) = (query.bins(), query.dim());
         let mut shift_scores = vec![0.0f32; bins];

@@ -28,11 +28,27 @@ use serde::{Deserialize, Serialize};
 use crate::RetrieveError;
 use crate::structure::StructureScan;
 
+/// The fewest scan returns an alignment is tried with: a pose has three degrees of freedom
+/// (`x`, `y`, `θ`), so fewer points cannot pin it down (the lower bound of
+/// [`ScanMatchConfig::max_points`] too).
+pub const MIN_POINTS: usize = 3;
+
+/// Slack (in units of a lattice step) added before the floor of `search_m / step_m` and
+/// `rotation_max_rad / rotation_step_rad`, so that a window that is a whole number of steps in
+/// decimal keeps its outermost step should the quotient round just below the whole number
+/// (the defaults' 0.75 / 0.15 and 20° / 2.5° come out exact, 5 and 8).
+const LATTICE_SLACK: f64 = 1e-9;
+
+/// Margin on the early-exit bound of [`FitField::fit`]: a pose is dropped only when its kernel
+/// sum falls short of the bound by more than this, so rounding in the partial sums can never
+/// drop a pose that the full sum would keep.
+const BOUND_MARGIN: f64 = 1e-9;
+
 /// How structure verification searches and when it trusts an alignment (query time: not stored
 /// with a graph).
 ///
 /// Measured as a whole at these defaults (E3, `opg eval --only E3`, seed 0, 200 queries per
-/// scene, verified R@1 with structure verification → without it, same binary and queries;
+/// scene, verified R@1 without structure verification → with it, same binary and queries;
 /// docs/eval.md): realistic set, realistic condition 0.679 → 0.862; realistic set, standard
 /// condition 0.827 → 0.904; standard set 0.911 → 0.946. The single values were chosen from the
 /// geometry below, not swept one by one (a sweep is future work):
@@ -94,13 +110,7 @@ impl ScanMatchConfig {
     /// Checks every length and angle finite and > 0 (`rotation_max_rad` ≥ 0, ≤ π),
     /// `step_m ≤ search_m`, `max_points` in [3, 100 000], `min_fit` in [0, 1], `prior ≥ 0`.
     pub fn validate(&self) -> Result<(), RetrieveError> {
-        let bad = |field: &'static str, value: String, problem: &'static str| {
-            Err(RetrieveError::Config {
-                field,
-                value,
-                problem,
-            })
-        };
+        let bad = crate::error::config_error;
         for (field, v) in [
             ("scan_match.sigma_m", self.sigma_m),
             ("scan_match.search_m", self.search_m),
@@ -127,7 +137,7 @@ impl ScanMatchConfig {
                 "must be in [0, π]",
             );
         }
-        if !(3..=100_000).contains(&self.max_points) {
+        if !(MIN_POINTS..=100_000).contains(&self.max_points) {
             return bad(
                 "scan_match.max_points",
                 self.max_points.to_string(),
@@ -198,14 +208,14 @@ impl FitField {
 
     /// Mean kernel of `points` (base frame) at pose `(x, y, θ)` given as `(x, y, cos θ, sin θ)`;
     /// `None` as soon as the kernel sum cannot exceed `bound` any more (each remaining point
-    /// adds at most 1; a margin of 1e-9 keeps every pose that could exceed it, so the search's
-    /// result is that of the full sums, only faster).
+    /// adds at most 1; a margin of [`BOUND_MARGIN`] keeps every pose that could exceed it, so
+    /// the search's result is that of the full sums, only faster).
     fn fit(&self, points: &[[f64; 2]], x: f64, y: f64, c: f64, s: f64, bound: f64) -> Option<f64> {
         let n = points.len();
         let mut sum = 0.0f64;
         for (i, p) in points.iter().enumerate() {
             sum += f64::from(self.at(x + c * p[0] - s * p[1], y + s * p[0] + c * p[1]));
-            if sum + ((n - 1 - i) as f64) < bound - 1e-9 {
+            if sum + ((n - 1 - i) as f64) < bound - BOUND_MARGIN {
                 return None;
             }
         }
@@ -265,9 +275,10 @@ pub fn align(
     }
     let s2 = cfg.search_m * cfg.search_m;
     let n = points.len() as f64;
-    // (fit, score) of a pose, or None when its score cannot exceed `best`.
-    let score = |dx: f64, dy: f64, th: f64, best: f64| {
-        let (s, c) = th.sin_cos();
+    // (fit, score) of a pose, its rotation given as `(sin θ, cos θ)` (computed once per θ by
+    // the callers: the lattice shares one per rotation, the ascent one per neighbour
+    // rotation), or None when its score cannot exceed `best`.
+    let score = |dx: f64, dy: f64, (s, c): (f64, f64), best: f64| {
         let pen = cfg.prior * (dx * dx + dy * dy) / s2;
         let fit = field.fit(
             points,
@@ -279,16 +290,17 @@ pub fn align(
         )?;
         Some((fit, fit - pen))
     };
-    let nt = (cfg.search_m / cfg.step_m + 1e-9).floor() as i64;
-    let nr = (cfg.rotation_max_rad / cfg.rotation_step_rad + 1e-9).floor() as i64;
+    let nt = (cfg.search_m / cfg.step_m + LATTICE_SLACK).floor() as i64;
+    let nr = (cfg.rotation_max_rad / cfg.rotation_step_rad + LATTICE_SLACK).floor() as i64;
     // (score, fit, dx, dy, θ); strict improvement keeps the first in lattice order.
     let mut best = (f64::NEG_INFINITY, 0.0, 0.0, 0.0, heading_rad);
     for k in -nr..=nr {
         let th = heading_rad + k as f64 * cfg.rotation_step_rad;
+        let rot = th.sin_cos();
         for i in -nt..=nt {
             for j in -nt..=nt {
                 let (dx, dy) = (i as f64 * cfg.step_m, j as f64 * cfg.step_m);
-                if let Some((fit, sc)) = score(dx, dy, th, best.0)
+                if let Some((fit, sc)) = score(dx, dy, rot, best.0)
                     && sc > best.0
                 {
                     best = (sc, fit, dx, dy, th);
@@ -302,18 +314,21 @@ pub fn align(
         loop {
             let (_, _, dx, dy, th) = best;
             let mut next = best;
-            for (ex, ey, er) in [
-                (st, 0.0, 0.0),
-                (-st, 0.0, 0.0),
-                (0.0, st, 0.0),
-                (0.0, -st, 0.0),
-                (0.0, 0.0, sr),
-                (0.0, 0.0, -sr),
+            // θ is never −0 (a sum with a non-zero step or +0), so `th + 0.0` is `th`.
+            let rot = th.sin_cos();
+            let (up, down) = (th + sr, th - sr);
+            for (ex, ey, th2, rot2) in [
+                (st, 0.0, th, rot),
+                (-st, 0.0, th, rot),
+                (0.0, st, th, rot),
+                (0.0, -st, th, rot),
+                (0.0, 0.0, up, up.sin_cos()),
+                (0.0, 0.0, down, down.sin_cos()),
             ] {
-                if let Some((fit, sc)) = score(dx + ex, dy + ey, th + er, next.0)
+                if let Some((fit, sc)) = score(dx + ex, dy + ey, rot2, next.0)
                     && sc > next.0
                 {
-                    next = (sc, fit, dx + ex, dy + ey, th + er);
+                    next = (sc, fit, dx + ex, dy + ey, th2);
                 }
             }
             if next.0 > best.0 {

@@ -108,13 +108,7 @@ impl StructureConfig {
     /// Checks `weight` in (0, 1), `0 < min_range_m < max_range_m` (finite), `clip_log > 0`,
     /// `grid_rays` in [4, 100 000].
     pub fn validate(&self) -> Result<(), RetrieveError> {
-        let bad = |field: &'static str, value: String, problem: &'static str| {
-            Err(RetrieveError::Config {
-                field,
-                value,
-                problem,
-            })
-        };
+        let bad = crate::error::config_error;
         if !(self.weight > 0.0 && self.weight < 1.0) {
             return bad(
                 "structure.weight",
