@@ -70,6 +70,11 @@ const POSE_FRESH_M: f64 = 0.5;
 /// its last fix (median 0.16 m there) within a few centimetres more.
 pub const DEAD_RECKONING_DECIDES_M: f64 = 3.0;
 
+/// Speed of the last command (m/s) below which it gives no direction of travel (the robot
+/// stood or only turned), so no node counts as behind it ([`RouteExecutor`]'s abreast rule):
+/// a numerical zero, as the abreast test is a sign test of the command's direction.
+const DRIVING_MIN_M_S: f64 = 1e-6;
+
 /// Time without progress (s) after which a robot within the relay pass radius counts as at
 /// the node.
 const NEAR_STALL_S: f64 = 2.0;
@@ -1020,7 +1025,8 @@ impl RouteExecutor {
     /// ends farther from the node).
     fn node_behind(&self, fix: &RangeFix) -> bool {
         let (vx, vy) = (self.last_twist.linear_x_m_s, self.last_twist.linear_y_m_s);
-        vx.hypot(vy) > 1e-6 && vx * fix.node_base_xy_m[0] + vy * fix.node_base_xy_m[1] <= 0.0
+        vx.hypot(vy) > DRIVING_MIN_M_S
+            && vx * fix.node_base_xy_m[0] + vy * fix.node_base_xy_m[1] <= 0.0
     }
 
     /// Range-aided command: straight for the fixed node, slowing within `1 / gain` metres
@@ -1366,6 +1372,24 @@ mod tests {
             .collect()
     }
 
+    /// A target at `node` (world frame = map frame) whose snapshot sees `objects` with ranges.
+    fn ranged_target(node: [f64; 2], objects: &[[f64; 2]], kind: TargetKind) -> RouteTarget {
+        RouteTarget {
+            snapshot: Snapshot::new(ranged(node, objects, &LABELS), &MatchConfig::default())
+                .unwrap(),
+            kind,
+            position_xy_m: Some(node),
+        }
+    }
+
+    /// The panoramic view of `objects` from `pos` (heading 0), with ranges.
+    fn ranged_view(pos: [f64; 2], objects: &[[f64; 2]]) -> Observation {
+        Observation {
+            fov_rad: TAU,
+            keypoints: ranged(pos, objects, &LABELS),
+        }
+    }
+
     fn ranged_cfg() -> ExecutorConfig {
         ExecutorConfig {
             drive: Drive::Holonomic,
@@ -1432,11 +1456,7 @@ mod tests {
         // Far objects: the bearing error is small well before the relay.
         let objects = [[9.0, 2.0], [-8.0, 3.0], [1.0, -9.0], [-2.0, -8.5]];
         let (o, a, b) = ([-0.8, 0.0], [0.0, 0.0], [3.0, 0.0]);
-        let t = |p: [f64; 2], kind| RouteTarget {
-            snapshot: Snapshot::new(ranged(p, &objects, &LABELS), &MatchConfig::default()).unwrap(),
-            kind,
-            position_xy_m: Some(p),
-        };
+        let t = |p: [f64; 2], kind| ranged_target(p, &objects, kind);
         // The view without ranges (the realistic condition drops some): no fix.
         let unranged = |p: [f64; 2]| Observation {
             fov_rad: TAU,
@@ -1451,11 +1471,7 @@ mod tests {
                 .unwrap();
         ex.set_origin(Some(t(o, TargetKind::Relay)));
         // At the origin, with ranges: a fix, 0.8 m from the relay.
-        let at_o = Observation {
-            fov_rad: TAU,
-            keypoints: ranged(o, &objects, &LABELS),
-        };
-        let s = ex.step_with_motion(&at_o, 0.1, Some([0.0; 3]));
+        let s = ex.step_with_motion(&ranged_view(o, &objects), 0.1, Some([0.0; 3]));
         assert_eq!((s.target_index, s.events.len()), (0, 0));
         // 0.4 m short of the relay the bearing error is below the relay ε (the bearing-only
         // rule would pass it here), but the dead-reckoned distance is not.
@@ -1477,11 +1493,7 @@ mod tests {
     #[test]
     fn a_relay_abreast_within_the_pass_radius_is_passed_there() {
         let objects = [[1.0, 1.0], [-1.0, 1.2], [0.2, -1.5], [-1.3, -0.8]];
-        let t = |p: [f64; 2], kind| RouteTarget {
-            snapshot: Snapshot::new(ranged(p, &objects, &LABELS), &MatchConfig::default()).unwrap(),
-            kind,
-            position_xy_m: Some(p),
-        };
+        let t = |p: [f64; 2], kind| ranged_target(p, &objects, kind);
         let cfg = ExecutorConfig {
             drive: Drive::Unicycle,
             ..ranged_cfg()
@@ -1491,10 +1503,7 @@ mod tests {
             cfg,
         )
         .unwrap();
-        let view = |p: [f64; 2]| Observation {
-            fov_rad: TAU,
-            keypoints: ranged(p, &objects, &LABELS),
-        };
+        let view = |p: [f64; 2]| ranged_view(p, &objects);
         // Heading +x, 0.36 m from the relay and 0.2 m to its side: forward.
         let s = ex.step_with_motion(&view([-0.3, 0.2]), 0.1, Some([0.0; 3]));
         assert!(s.twist.linear_x_m_s > 0.0, "{s:?}");
@@ -1579,21 +1588,14 @@ mod tests {
         // its four keypoints are matched (too few to fix it or to servo to it).
         let objects = [[7.0, 1.0], [9.0, 1.2], [8.2, -1.5], [6.7, -0.8]];
         let (o, a, b) = ([0.0, 0.0], [8.0, 0.0], [8.0, 3.0]);
-        let t = |p: [f64; 2], kind| RouteTarget {
-            snapshot: Snapshot::new(ranged(p, &objects, &LABELS), &MatchConfig::default()).unwrap(),
-            kind,
-            position_xy_m: Some(p),
-        };
+        let t = |p: [f64; 2], kind| ranged_target(p, &objects, kind);
         let mut ex = RouteExecutor::new(
             vec![t(a, TargetKind::Relay), t(b, TargetKind::Final)],
             ranged_cfg(),
         )
         .unwrap();
         ex.set_origin(Some(t(o, TargetKind::Relay)));
-        let full = |p: [f64; 2]| Observation {
-            fov_rad: TAU,
-            keypoints: ranged(p, &objects, &LABELS),
-        };
+        let full = |p: [f64; 2]| ranged_view(p, &objects);
         let two = |p: [f64; 2]| Observation {
             fov_rad: TAU,
             keypoints: ranged(p, &objects, &LABELS).into_iter().take(2).collect(),
@@ -1621,20 +1623,12 @@ mod tests {
     fn a_stall_escapes_then_times_out() {
         let objects = [[1.0, 1.0], [-1.0, 1.2], [0.2, -1.5], [-1.3, -0.8]];
         let node = [1.0, 0.0];
-        let target = RouteTarget {
-            snapshot: Snapshot::new(ranged(node, &objects, &LABELS), &MatchConfig::default())
-                .unwrap(),
-            kind: TargetKind::Final,
-            position_xy_m: Some(node),
-        };
+        let target = ranged_target(node, &objects, TargetKind::Final);
         let cfg = ranged_cfg();
         let mut ex = RouteExecutor::new(vec![target], cfg).unwrap();
         // The robot is pressed against something: it sees the same view whatever it commands
         // (and reports that it did not move).
-        let stuck = Observation {
-            fov_rad: TAU,
-            keypoints: ranged(A, &objects, &LABELS),
-        };
+        let stuck = ranged_view(A, &objects);
         let (mut t, mut first_back, mut backs, mut stop) = (0.0, None, 0, None);
         let mut was_back = false;
         while t < cfg.edge_timeout_s && stop.is_none() {

@@ -415,17 +415,11 @@ fn lost_matches_re_localise_and_re_plan_from_the_node_found() {
 fn a_re_localisation_that_disagrees_with_the_pose_estimate_is_passed_over() {
     let g = graph();
     let cfg = config(Drive::Holonomic);
-    let mut nav = Navigator::new(g.clone(), cfg).unwrap();
-    nav.start_at(NavNodeId(0)).unwrap();
-    nav.set_goal(Goal::Node(NavNodeId(5))).unwrap();
     // A few steps in the kitchen, at node 0: the range fixes give a pose estimate there.
     let at_start = Robot {
         xy_m: node_xy(&g, 0),
         yaw_rad: 0.0,
     };
-    for _ in 0..3 {
-        nav.step(&at_start.sense(&g), Some([0.0; 3]), DT_S);
-    }
     // Then the view turns into the living room's beside node 3 (what a wrong localisation
     // sees) while odometry says the robot stays put.
     let other_room = Robot {
@@ -433,52 +427,45 @@ fn a_re_localisation_that_disagrees_with_the_pose_estimate_is_passed_over() {
         yaw_rad: 1.0,
     }
     .sense(&g);
+    // The first re-localisation of a navigator with `cfg` so driven, and every event to it.
+    let first_relocalisation = |cfg: NavigatorConfig| {
+        let mut nav = Navigator::new(g.clone(), cfg).unwrap();
+        nav.start_at(NavNodeId(0)).unwrap();
+        nav.set_goal(Goal::Node(NavNodeId(5))).unwrap();
+        for _ in 0..3 {
+            nav.step(&at_start.sense(&g), Some([0.0; 3]), DT_S);
+        }
+        let mut ev = Vec::new();
+        for _ in 0..2000 {
+            let s = nav.step(&other_room, Some([0.0; 3]), DT_S);
+            ev.extend(s.events);
+            let fix = ev.iter().find_map(|e| match e {
+                NavEvent::Relocalised { fix, .. } => Some(fix.node),
+                _ => None,
+            });
+            if fix.is_some() || nav.is_done() {
+                return (fix, ev);
+            }
+        }
+        (None, ev)
+    };
+    let loc = Navigator::new(g.clone(), cfg).unwrap();
     assert_eq!(
-        nav.graph().localizer().localize(&other_room, 1).unwrap()[0].node,
+        loc.graph().localizer().localize(&other_room, 1).unwrap()[0].node,
         NavNodeId(3)
     );
-    let mut ev = Vec::new();
-    for _ in 0..2000 {
-        let s = nav.step(&other_room, Some([0.0; 3]), DT_S);
-        let done = s
-            .events
-            .iter()
-            .any(|e| matches!(e, NavEvent::Relocalised { .. }));
-        ev.extend(s.events);
-        if done || nav.is_done() {
-            break;
-        }
-    }
-    let Some(NavEvent::Relocalised { fix, .. }) = ev
-        .iter()
-        .find(|e| matches!(e, NavEvent::Relocalised { .. }))
-    else {
-        panic!("{ev:?}")
-    };
+    // The localiser's answer disagrees with the estimate (else the test shows nothing).
+    assert!(distance(node_xy(&g, 3), node_xy(&g, 0)) > opg_servo::RELOCALISE_AGREE_M);
+    let (fix, ev) = first_relocalisation(cfg);
+    let Some(node) = fix else { panic!("{ev:?}") };
     // Not the localiser's node 3 (5 m off the estimate) but a node near the estimate.
     assert!(
-        distance(node_xy(&g, fix.node.0), node_xy(&g, 0)) <= opg_servo::RELOCALISE_AGREE_M,
+        distance(node_xy(&g, node.0), node_xy(&g, 0)) <= opg_servo::RELOCALISE_AGREE_M,
         "{ev:?}"
     );
     // Bearing-only execution has no estimate: the localiser's answer stands.
-    let mut bo = Navigator::new(g.clone(), cfg.with_servo_mode(ServoMode::BearingOnly)).unwrap();
-    bo.start_at(NavNodeId(0)).unwrap();
-    bo.set_goal(Goal::Node(NavNodeId(5))).unwrap();
-    for _ in 0..3 {
-        bo.step(&at_start.sense(&g), Some([0.0; 3]), DT_S);
-    }
-    let mut found = None;
-    for _ in 0..2000 {
-        let s = bo.step(&other_room, Some([0.0; 3]), DT_S);
-        found = s.events.iter().find_map(|e| match e {
-            NavEvent::Relocalised { fix, .. } => Some(fix.node),
-            _ => None,
-        });
-        if found.is_some() || bo.is_done() {
-            break;
-        }
-    }
-    assert_eq!(found, Some(NavNodeId(3)));
+    let (found, ev) = first_relocalisation(cfg.with_servo_mode(ServoMode::BearingOnly));
+    assert_eq!(found, Some(NavNodeId(3)), "{ev:?}");
 }
 
 #[test]
