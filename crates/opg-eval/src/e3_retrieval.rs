@@ -81,6 +81,30 @@ pub struct Recalls {
     pub r5: Option<f64>,
 }
 
+impl Recalls {
+    /// The report keys of [`Recalls::values`].
+    const KEYS: [&'static str; 3] = ["r1", "r3", "r5"];
+
+    /// R@1, R@3 and R@5.
+    fn values(&self) -> [Option<f64>; 3] {
+        [self.r1, self.r3, self.r5]
+    }
+}
+
+/// One of a scene's [`Recalls`].
+type RecallsOf = fn(&RetrievalScore) -> &Recalls;
+
+/// The comparisons reported beside E3's recalls, by their report key (`<key>.r1` …): each a
+/// [`Recalls`] of [`RetrievalScore`] and of [`RetrievalReport`].
+const COMPARISONS: [(&str, RecallsOf); 4] = [
+    ("descriptor_only", |s| &s.descriptor_only),
+    ("without_structure", |s| &s.without_structure),
+    ("without_scan_match", |s| &s.without_scan_match),
+    ("descriptor_only_without_structure", |s| {
+        &s.descriptor_only_without_structure
+    }),
+];
+
 /// E3 figures of one scene; `null` where the scene has no data for one (`null_reasons`).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct RetrievalScore {
@@ -627,31 +651,6 @@ pub fn evaluate_retrieval(
         let without_structure = recalls_of(&out, |o| o.rank_without);
         let without_scan_match = recalls_of(&out, |o| o.rank_without_scan);
         let descriptor_only_without_structure = recalls_of(&out, |o| o.rank_descriptor_without);
-        for (k, v) in [
-            ("descriptor_only.r1", descriptor_only.r1),
-            ("descriptor_only.r3", descriptor_only.r3),
-            ("descriptor_only.r5", descriptor_only.r5),
-            ("without_structure.r1", without_structure.r1),
-            ("without_structure.r3", without_structure.r3),
-            ("without_structure.r5", without_structure.r5),
-            ("without_scan_match.r1", without_scan_match.r1),
-            ("without_scan_match.r3", without_scan_match.r3),
-            ("without_scan_match.r5", without_scan_match.r5),
-            (
-                "descriptor_only_without_structure.r1",
-                descriptor_only_without_structure.r1,
-            ),
-            (
-                "descriptor_only_without_structure.r3",
-                descriptor_only_without_structure.r3,
-            ),
-            (
-                "descriptor_only_without_structure.r5",
-                descriptor_only_without_structure.r5,
-            ),
-        ] {
-            noted(k, v, no_query);
-        }
         let detections: Vec<f64> = out.iter().map(|o| o.detections as f64).collect();
         let mean_detections = noted("mean_detections", mean_of(&detections), no_query);
         let no_heading = if out.is_empty() {
@@ -662,26 +661,29 @@ pub fn evaluate_retrieval(
         let heading_error_deg_mean = noted("heading_error_deg_mean", mean_of(&errors), no_heading);
         let heading_error_deg_median =
             noted("heading_error_deg_median", median(errors), no_heading);
-        per_scene.insert(
-            run.name.clone(),
-            RetrievalScore {
-                r1,
-                r3,
-                r5,
-                queries: out.len(),
-                heading_error_deg_median,
-                heading_error_deg_mean,
-                mean_detections,
-                nodes: graph.path.nodes.len(),
-                nodes_indexed: p.localizers.joint.len(),
-                descriptor_only,
-                without_structure,
-                without_scan_match,
-                descriptor_only_without_structure,
-                nodes_indexed_without_structure: p.localizers.objects.len(),
-                null_reasons,
-            },
-        );
+        let mut score = RetrievalScore {
+            r1,
+            r3,
+            r5,
+            queries: out.len(),
+            heading_error_deg_median,
+            heading_error_deg_mean,
+            mean_detections,
+            nodes: graph.path.nodes.len(),
+            nodes_indexed: p.localizers.joint.len(),
+            descriptor_only,
+            without_structure,
+            without_scan_match,
+            descriptor_only_without_structure,
+            nodes_indexed_without_structure: p.localizers.objects.len(),
+            null_reasons,
+        };
+        for (name, of) in COMPARISONS {
+            for (k, v) in Recalls::KEYS.iter().zip(of(&score).values()) {
+                note(&mut score.null_reasons, &format!("{name}.{k}"), v, no_query);
+            }
+        }
+        per_scene.insert(run.name.clone(), score);
     }
     let mut points: Vec<(f64, f64)> = SWEEP_BEARING_SIGMA_DEG
         .iter()
@@ -772,60 +774,32 @@ pub fn evaluate_retrieval(
         })
         .collect();
     type Figure = fn(&RetrievalScore) -> Option<f64>;
-    let figures: [(&str, Figure); 15] = [
-        ("r1", |s| s.r1),
-        ("r3", |s| s.r3),
-        ("r5", |s| s.r5),
-        ("descriptor_only.r1", |s| s.descriptor_only.r1),
-        ("descriptor_only.r3", |s| s.descriptor_only.r3),
-        ("descriptor_only.r5", |s| s.descriptor_only.r5),
-        ("without_structure.r1", |s| s.without_structure.r1),
-        ("without_structure.r3", |s| s.without_structure.r3),
-        ("without_structure.r5", |s| s.without_structure.r5),
-        ("without_scan_match.r1", |s| s.without_scan_match.r1),
-        ("without_scan_match.r3", |s| s.without_scan_match.r3),
-        ("without_scan_match.r5", |s| s.without_scan_match.r5),
-        ("descriptor_only_without_structure.r1", |s| {
-            s.descriptor_only_without_structure.r1
-        }),
-        ("descriptor_only_without_structure.r3", |s| {
-            s.descriptor_only_without_structure.r3
-        }),
-        ("descriptor_only_without_structure.r5", |s| {
-            s.descriptor_only_without_structure.r5
-        }),
-    ];
-    let covers: BTreeMap<String, Covered> = figures
+    let main: [(&str, Figure); 3] = [("r1", |s| s.r1), ("r3", |s| s.r3), ("r5", |s| s.r5)];
+    let mut covers: BTreeMap<String, Covered> = main
         .iter()
         .map(|(k, f)| ((*k).to_owned(), Covered::over(per_scene.values().map(f))))
         .collect();
+    for (name, of) in COMPARISONS {
+        for (i, k) in Recalls::KEYS.iter().enumerate() {
+            let values = per_scene.values().map(|s| of(s).values()[i]);
+            covers.insert(format!("{name}.{k}"), Covered::over(values));
+        }
+    }
     let mean = |k: &str| covers[k].mean;
+    let mean_recalls = |name: &str| {
+        let [r1, r3, r5] = Recalls::KEYS.map(|k| mean(&format!("{name}.{k}")));
+        Recalls { r1, r3, r5 }
+    };
     Ok(RetrievalReport {
         r1: mean("r1"),
         r3: mean("r3"),
         r5: mean("r5"),
         queries,
         heading_error_deg_median: median(all_errors),
-        descriptor_only: Recalls {
-            r1: mean("descriptor_only.r1"),
-            r3: mean("descriptor_only.r3"),
-            r5: mean("descriptor_only.r5"),
-        },
-        without_structure: Recalls {
-            r1: mean("without_structure.r1"),
-            r3: mean("without_structure.r3"),
-            r5: mean("without_structure.r5"),
-        },
-        without_scan_match: Recalls {
-            r1: mean("without_scan_match.r1"),
-            r3: mean("without_scan_match.r3"),
-            r5: mean("without_scan_match.r5"),
-        },
-        descriptor_only_without_structure: Recalls {
-            r1: mean("descriptor_only_without_structure.r1"),
-            r3: mean("descriptor_only_without_structure.r3"),
-            r5: mean("descriptor_only_without_structure.r5"),
-        },
+        descriptor_only: mean_recalls("descriptor_only"),
+        without_structure: mean_recalls("without_structure"),
+        without_scan_match: mean_recalls("without_scan_match"),
+        descriptor_only_without_structure: mean_recalls("descriptor_only_without_structure"),
         by_truth_objects: by_truth_objects(&all_outcomes),
         covers,
         per_scene,
