@@ -13,13 +13,24 @@
 use anyhow::{Result, bail};
 use opg_core::NavNodeId;
 use opg_core::geometry::{Pose2, odometry_increment};
-use opg_eval::e5_nav::{E5Config, routes_of};
+use opg_eval::e5_nav::{E5Config, episode_seed, routes_of};
 use opg_servo::{NavEvent, RelayMode, ServoMode, match_keypoints, range_fix};
 use opg_sim::frames::FrameAlignment;
-use opg_sim::nav::{NavGraph, NavWorld, mix_seed};
+use opg_sim::nav::{
+    NODE_SUCCESS_RADIUS_M, NavGraph, NavWorld, ODOMETRY_STREAM, SENSE_STREAM, mix_seed, route_start,
+};
 use opg_sim::robot::SimRobot;
-use rand::{RngExt, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+
+/// A match is a wrong correspondence when the snapshot keypoint's place (node + its range
+/// along its bearing, world frame) is farther than this (m) from the observed object (the
+/// module docs' rule; a diagnostic threshold, not tuned).
+const WRONG_MATCH_M: f64 = 0.5;
+
+/// Steps at most per route: a guard above the executor's default route timeout (600 s, 6 000
+/// steps at 10 Hz), which ends a drive first.
+const MAX_STEPS: usize = 20_000;
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -81,18 +92,16 @@ fn main() -> Result<()> {
         let mut ncfg = cfg.nav.clone();
         ncfg.navigator.set_servo_mode(law);
         ncfg.navigator.executor.relay_mode = mode;
-        let episode_seed = mix_seed(mix_seed(seed, 0xE5 + s as u64), k as u64);
+        // As `opg_sim::nav::drive_route` starts and seeds E5's drives.
+        let episode_seed = episode_seed(seed, s, k);
         let mut navigator = nav.navigator(&ncfg)?;
         navigator.follow_route(route)?;
-        let mut heading_rng = ChaCha8Rng::seed_from_u64(mix_seed(episode_seed, 3));
-        let yaw = heading_rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
-        let xy = world.free_near(nav.true_position(route[0]).unwrap_or([0.0, 0.0]));
         let mut robot = SimRobot::new(
-            Pose2::new(xy[0], xy[1], yaw),
+            route_start(&world, &nav, route, episode_seed),
             ncfg.robot.clone(),
-            mix_seed(episode_seed, 2),
+            mix_seed(episode_seed, ODOMETRY_STREAM),
         )?;
-        let mut sense_rng = ChaCha8Rng::seed_from_u64(mix_seed(episode_seed, 1));
+        let mut sense_rng = ChaCha8Rng::seed_from_u64(mix_seed(episode_seed, SENSE_STREAM));
         let dt = robot.dt_s();
         let mut motion = [0.0; 3];
         let mut t0 = 0.0;
@@ -104,7 +113,7 @@ fn main() -> Result<()> {
         );
         let mut done = false;
         let mut steps = 0;
-        while !done && steps < 20000 {
+        while !done && steps < MAX_STEPS {
             steps += 1;
             let pose = robot.truth();
             let obs = world.sense(pose, &mut sense_rng);
@@ -171,7 +180,7 @@ fn main() -> Result<()> {
                             ];
                             let gw = to_world(gm);
                             if let Some(ow) = object_xy(id.0)
-                                && (gw[0] - ow[0]).hypot(gw[1] - ow[1]) > 0.5
+                                && (gw[0] - ow[0]).hypot(gw[1] - ow[1]) > WRONG_MATCH_M
                             {
                                 wrong += 1;
                             }
@@ -188,7 +197,7 @@ fn main() -> Result<()> {
                     None => (0, 0, f64::NAN, f64::NAN),
                 };
                 let class = match how {
-                    "pass" | "arrive" if err <= 0.3 => {
+                    "pass" | "arrive" if err <= NODE_SUCCESS_RADIUS_M => {
                         ok += 1;
                         "ok"
                     }

@@ -213,6 +213,13 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
+/// The seed E5 drives route `route` of scene `scene` (its index in the run) with. The law
+/// and the relay mode are not in it: both laws, each way of passing relays, meet the same
+/// noise streams.
+pub fn episode_seed(seed: u64, scene: usize, route: usize) -> u64 {
+    mix_seed(mix_seed(seed, 0xE5 + scene as u64), route as u64)
+}
+
 /// Whether a route reached its goal: the navigator arrived and the robot ended within
 /// [`NODE_SUCCESS_RADIUS_M`](opg_sim::nav::NODE_SUCCESS_RADIUS_M) of the goal's true position
 /// (module docs).
@@ -392,10 +399,14 @@ pub fn evaluate_e5(
             let mut nav_cfg = cfg.nav.clone();
             nav_cfg.navigator.set_servo_mode(LAWS[l]);
             nav_cfg.navigator.executor.relay_mode = mode;
-            // The law is not in the seed: both laws meet the same noise streams.
-            let episode_seed = mix_seed(mix_seed(seed, 0xE5 + s as u64), k as u64);
-            drive_route(&worlds[s], &navs[s], &routes[s][k], &nav_cfg, episode_seed)
-                .map_err(|e| sim(&runs[s].name, &e))
+            drive_route(
+                &worlds[s],
+                &navs[s],
+                &routes[s][k],
+                &nav_cfg,
+                episode_seed(seed, s, k),
+            )
+            .map_err(|e| sim(&runs[s].name, &e))
         })
         .collect();
     let mut by_law: Vec<Vec<[Vec<NavOutcome>; 2]>> = (0..LAWS.len())

@@ -400,6 +400,13 @@ impl NavOutcome {
     }
 }
 
+/// The stream ([`mix_seed`]) of an episode seed that draws the sensor noise.
+pub const SENSE_STREAM: u64 = 1;
+/// The stream of an episode seed that draws the simulated robot's odometry errors.
+pub const ODOMETRY_STREAM: u64 = 2;
+/// The stream of an episode seed that draws [`drive_route`]'s start heading.
+pub const HEADING_STREAM: u64 = 3;
+
 /// SplitMix64 of a seed and a stream: independent generators from one seed.
 pub fn mix_seed(seed: u64, stream: u64) -> u64 {
     let mut z = seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15);
@@ -446,18 +453,19 @@ pub fn drive_route(
 ) -> Result<NavOutcome, NavError> {
     let mut navigator = nav.navigator(cfg)?;
     navigator.follow_route(route)?;
+    let start = route_start(world, nav, route, seed);
+    drive_navigator(world, nav, navigator, start, &cfg.robot, seed)
+}
+
+/// Where [`drive_route`] starts the robot on `route` (true pose, world frame): the first
+/// node's true position, or the nearest free cell if that is in an obstacle's clearance, with a
+/// heading drawn from `seed`'s [`HEADING_STREAM`].
+pub fn route_start(world: &NavWorld<'_>, nav: &NavGraph, route: &[NavNodeId], seed: u64) -> Pose2 {
     let start_node = route.first().copied().unwrap_or(NavNodeId(0));
-    let mut heading_rng = ChaCha8Rng::seed_from_u64(mix_seed(seed, 3));
+    let mut heading_rng = ChaCha8Rng::seed_from_u64(mix_seed(seed, HEADING_STREAM));
     let yaw = heading_rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
     let xy = world.free_near(nav.true_position(start_node).unwrap_or([0.0, 0.0]));
-    drive_navigator(
-        world,
-        nav,
-        navigator,
-        Pose2::new(xy[0], xy[1], yaw),
-        &cfg.robot,
-        seed,
-    )
+    Pose2::new(xy[0], xy[1], yaw)
 }
 
 /// Drives to `goal` from the true pose `start` (world frame), the robot's node unknown (E2,
@@ -507,8 +515,8 @@ pub fn drive_navigator(
     seed: u64,
 ) -> Result<NavOutcome, NavError> {
     let goal = navigator.goal();
-    let mut robot = SimRobot::new(start, robot_cfg.clone(), mix_seed(seed, 2))?;
-    let mut sense_rng = ChaCha8Rng::seed_from_u64(mix_seed(seed, 1));
+    let mut robot = SimRobot::new(start, robot_cfg.clone(), mix_seed(seed, ODOMETRY_STREAM))?;
+    let mut sense_rng = ChaCha8Rng::seed_from_u64(mix_seed(seed, SENSE_STREAM));
     let dt = robot.dt_s();
     let error_to = |pose: Pose2, node: NavNodeId| {
         nav.true_position(node)
@@ -676,8 +684,8 @@ pub fn servo_to(
         }],
         exec_cfg,
     )?;
-    let mut robot = SimRobot::new(start, cfg.robot.clone(), mix_seed(seed, 2))?;
-    let mut rng = ChaCha8Rng::seed_from_u64(mix_seed(seed, 1));
+    let mut robot = SimRobot::new(start, cfg.robot.clone(), mix_seed(seed, ODOMETRY_STREAM))?;
+    let mut rng = ChaCha8Rng::seed_from_u64(mix_seed(seed, SENSE_STREAM));
     let dt = robot.dt_s();
     let max_steps = ((exec_cfg.edge_timeout_s.min(exec_cfg.route_timeout_s) / dt).ceil() as usize)
         .saturating_add(10);

@@ -4,7 +4,7 @@
 //! sight of it. The decisions are [`opg_servo::FinalApproach`]'s, the state machine a robot's node
 //! runs, too; this module senses, steps the [`SimRobot`] and feeds its blocked flag back.
 
-use crate::nav::{NavError, NavWorld, mix_seed};
+use crate::nav::{NavError, NavWorld, ODOMETRY_STREAM, SENSE_STREAM, mix_seed};
 use crate::robot::{Kinematics, RobotConfig, SimRobot};
 use opg_core::geometry::Pose2;
 use opg_core::scene_graph::SceneObject;
@@ -67,8 +67,8 @@ pub fn approach_object(
         Kinematics::Unicycle => Drive::Unicycle,
     };
     cfg.validate()?;
-    let mut sim = SimRobot::new(start, robot.clone(), mix_seed(seed, 2))?;
-    let mut rng = ChaCha8Rng::seed_from_u64(mix_seed(seed, 1));
+    let mut sim = SimRobot::new(start, robot.clone(), mix_seed(seed, ODOMETRY_STREAM))?;
+    let mut rng = ChaCha8Rng::seed_from_u64(mix_seed(seed, SENSE_STREAM));
     let dt = sim.dt_s();
     let mut fa = FinalApproach::new(target.clone(), &cfg, dt)?;
     // The blocked feedback of the last move, as a bumper reports it; a wait's is not asked.
