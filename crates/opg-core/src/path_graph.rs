@@ -43,6 +43,16 @@ pub enum NavNodeKind {
 }
 
 impl NavNodeKind {
+    /// Every kind, in the order of the graph file's kind codes (0 trajectory … 4 approach;
+    /// docs/graph-format.md): for tables and legends that list each kind.
+    pub const ALL: [NavNodeKind; 5] = [
+        NavNodeKind::Trajectory,
+        NavNodeKind::Doorway,
+        NavNodeKind::FreeSpace,
+        NavNodeKind::Bridge,
+        NavNodeKind::Approach,
+    ];
+
     /// The snake_case name (as in JSON and the exports).
     pub fn name(self) -> &'static str {
         match self {

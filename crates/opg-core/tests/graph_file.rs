@@ -174,17 +174,11 @@ fn random_graph(seed: u64) -> ObjectPathGraph {
             }
         }
     }
-    let node_kinds = [
-        NavNodeKind::Trajectory,
-        NavNodeKind::Doorway,
-        NavNodeKind::FreeSpace,
-        NavNodeKind::Bridge,
-        NavNodeKind::Approach,
-    ];
+    let node_kinds = NavNodeKind::ALL;
     let nodes = (0..n_nodes)
         .map(|i| NavNode {
             id: NavNodeId(i as u32),
-            kind: node_kinds[rng.random_range(0..4)],
+            kind: node_kinds[rng.random_range(0..node_kinds.len())],
             position_xy_m: [f64v(&mut rng), f64v(&mut rng)],
             room: room(&mut rng),
             snapshot: (0..rng.random_range(0..4))
@@ -607,6 +601,18 @@ fn validation_failures_are_named() {
         ),
         (
             invalid(|g| {
+                // A third room, and a doorway to it listed before the (0, 1) one.
+                let mut r = g.scene.rooms[1].clone();
+                r.id = RoomId(2);
+                g.scene.rooms.push(r);
+                let mut d = g.scene.doorways[0].clone();
+                d.rooms = [RoomId(0), RoomId(2)];
+                g.scene.doorways.insert(0, d);
+            }),
+            "doorway at position 1 is rooms (0, 1), not after rooms (0, 2): doorways are sorted by room pair",
+        ),
+        (
+            invalid(|g| {
                 g.scene.objects[3].feature.pop();
             }),
             "object 3: feature has 7 values, the graph's feature_dim is 8",
@@ -700,6 +706,18 @@ fn validation_failures_are_named() {
     for (e, expected) in cases {
         assert!(e.to_string().contains(expected), "{e} ≠ {expected}");
     }
+}
+
+#[test]
+fn two_doorways_between_the_same_rooms_are_valid_and_round_trip() {
+    // One doorway per passage: two doors between the same rooms are two doorways.
+    let mut g = small();
+    let mut d = g.scene.doorways[0].clone();
+    d.center_xy_m[0] += 1.0;
+    g.scene.doorways.push(d);
+    g.validate().unwrap();
+    let bytes = g.to_bytes().unwrap();
+    assert_eq!(ObjectPathGraph::from_bytes(&bytes).unwrap(), g);
 }
 
 #[test]

@@ -369,13 +369,7 @@ pub fn graph_canvas(
         },
         label: "object".into(),
     });
-    for kind in [
-        NavNodeKind::Trajectory,
-        NavNodeKind::Doorway,
-        NavNodeKind::FreeSpace,
-        NavNodeKind::Bridge,
-        NavNodeKind::Approach,
-    ] {
+    for kind in NavNodeKind::ALL {
         if p.nodes.iter().any(|n| n.kind == kind) {
             legend.push(LegendEntry {
                 swatch: Swatch::Dot {

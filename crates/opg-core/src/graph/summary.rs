@@ -111,16 +111,10 @@ pub fn summarize(graph: &ObjectPathGraph, file_version: u32) -> GraphSummary {
             .entry(r.label.phrase().into())
             .or_insert(0) += 1;
     }
-    let mut nav_nodes_by_kind: BTreeMap<String, usize> = [
-        NavNodeKind::Trajectory,
-        NavNodeKind::Doorway,
-        NavNodeKind::FreeSpace,
-        NavNodeKind::Bridge,
-        NavNodeKind::Approach,
-    ]
-    .iter()
-    .map(|&k| (k.name().to_string(), 0))
-    .collect();
+    let mut nav_nodes_by_kind: BTreeMap<String, usize> = NavNodeKind::ALL
+        .iter()
+        .map(|&k| (k.name().to_string(), 0))
+        .collect();
     for n in &p.nodes {
         *nav_nodes_by_kind.entry(n.kind.name().into()).or_insert(0) += 1;
     }
