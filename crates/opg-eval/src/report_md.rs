@@ -145,7 +145,7 @@ pub fn markdown(r: &EvalReport) -> String {
             s,
             "| method / scene | Obj-1 | Obj-2 | Obj-3 | Obj-4 | Obj-5 | Avg. SPL | success | SPL at node |"
         );
-        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
         for (m, v) in [
             ("VLMaps (paper)", [0.21, 0.26, 0.18, 0.29, 0.23, 0.234]),
             ("HOV-SG (paper)", [0.34, 0.38, 0.31, 0.46, 0.36, 0.37]),
@@ -205,7 +205,7 @@ pub fn markdown(r: &EvalReport) -> String {
         );
         let _ = writeln!(
             s,
-            "| scene | R@1 | R@3 | R@5 | R@1 descriptor only | R@1 / R@5 without scan matching | R@1 / R@5 without structure | R@1 descriptor only without structure | indexed (without structure) / nodes | queries |\n|---|---|---|---|---|---|---|---|---|"
+            "| scene | R@1 | R@3 | R@5 | R@1 descriptor only | R@1 / R@5 without scan matching | R@1 / R@5 without structure | R@1 descriptor only without structure | indexed (without structure) / nodes | queries |\n|---|---|---|---|---|---|---|---|---|---|"
         );
         for (name, x) in &e.per_scene {
             let _ = writeln!(
@@ -733,6 +733,27 @@ mod tests {
             "{md}"
         );
         assert!(!md.contains("NaN"), "{md}");
+        assert_tables_well_formed(&md);
+    }
+
+    /// Every table's delimiter row has as many cells as its header (a Markdown renderer shows
+    /// a table whose two differ as text).
+    fn assert_tables_well_formed(md: &str) {
+        let lines: Vec<&str> = md.lines().collect();
+        let cells = |l: &str| l.trim().trim_matches('|').split('|').count();
+        let mut tables = 0;
+        for (i, l) in lines.iter().enumerate().skip(1) {
+            if l.starts_with("|---") {
+                tables += 1;
+                assert_eq!(
+                    cells(lines[i - 1]),
+                    cells(l),
+                    "header {:?} vs delimiter {l:?}",
+                    lines[i - 1]
+                );
+            }
+        }
+        assert!(tables > 0, "{md}");
     }
 
     #[test]
