@@ -899,7 +899,11 @@ impl RouteExecutor {
         // goal's arrival radius) is reached on it however old it is: the robot is there as
         // far as it can tell, and waiting there for the node's own fix timed the edge out (a
         // node mapped with three keypoints of which the robot, standing on it, ranges two).
-        let reckoned = aid.and_then(|a| Some((self.dead_reckoned(&a)?, a)));
+        // The dead-reckoned target is computed only without a fix: both its uses below are.
+        let reckoned = fix
+            .is_none()
+            .then(|| aid.and_then(|a| Some((self.dead_reckoned(&a)?, a))))
+            .flatten();
         let decides_m = match aid {
             Some(a) if self.is_blind(self.index) => a.dead_reckoning_m,
             _ => DEAD_RECKONING_DECIDES_M,
@@ -1538,10 +1542,7 @@ mod tests {
         let mut ex = RouteExecutor::new(route.clone(), ranged_cfg()).unwrap();
         assert!(ex.is_blind(0) && !ex.is_blind(1) && !ex.is_blind(2));
         ex.set_origin(Some(seen(o, &objects, &LABELS, TargetKind::Relay)));
-        let view = |p: [f64; 2]| Observation {
-            fov_rad: TAU,
-            keypoints: ranged(p, &objects, &LABELS),
-        };
+        let view = |p: [f64; 2]| ranged_view(p, &objects);
         // At the origin: the fix on it places the robot; A is ahead along +x at full speed
         // (a relay passed through is not slowed down for).
         let s = ex.step_with_motion(&view(o), 0.1, Some([0.0; 3]));
