@@ -30,9 +30,8 @@
 //! The executor is a pure state machine: time only advances through the `dt_s` passed to
 //! [`RouteExecutor::step`].
 
-use crate::law::{MIN_MATCHES, ServoConfig, ServoOutcome, Twist, servo_step};
+use crate::law::{MIN_MATCHES, ServoConfig, ServoOutcome, Twist, servo_step, usable_keypoints};
 use crate::matching::Snapshot;
-use crate::navigator::usable_keypoints;
 use crate::position::{RangeAid, RangeFix, range_fix};
 use crate::{ServoError, check_range};
 use opg_core::geometry::wrap_angle;
@@ -65,7 +64,7 @@ const POSE_FRESH_M: f64 = 0.5;
 /// condition drops 30 % of the ranges) fell back to the bearing-only relay rule
 /// (`‖e‖ < relay_epsilon_rad`), which is met metres from the node: on `realistic:seed=8` and
 /// `procthor:procthor_746` (realistic condition) 34 of 35 and 45 of 48 relays passed > 0.3 m
-/// from their node had no fix of it, passed at 0.3–3.7 m (crates/opg-eval/examples/e5_debug.rs).
+/// from their node had no fix of it, passed at 0.34–4.2 m (crates/opg-eval/examples/e5_debug.rs).
 /// Odometry drifts by about 1 % of the distance, so over 3 m the estimate keeps the error of
 /// its last fix (median 0.16 m there) within a few centimetres more.
 pub const DEAD_RECKONING_DECIDES_M: f64 = 3.0;

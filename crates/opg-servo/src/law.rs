@@ -39,6 +39,19 @@ use std::f64::consts::{PI, TAU};
 /// keypoints, and two independent angles are what fixes a position in the plane.
 pub const MIN_MATCHES: usize = 3;
 
+/// Keypoints of `snapshot` the servo law uses: distinctive ones not nearer the node than
+/// `cfg.min_goal_range_m` (the law drops those).
+pub fn usable_keypoints(snapshot: &Snapshot, cfg: &ServoConfig) -> usize {
+    snapshot
+        .keypoints()
+        .iter()
+        .enumerate()
+        .filter(|(i, k)| {
+            snapshot.is_distinctive(*i) && k.range_m.is_none_or(|r| r >= cfg.min_goal_range_m)
+        })
+        .count()
+}
+
 /// Settings of the servo law; `Default` is what the simulated experiments use.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

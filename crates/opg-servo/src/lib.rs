@@ -55,12 +55,12 @@ pub use executor::{
 };
 pub use law::{
     BearingPair, MIN_MATCHES, ServoConfig, ServoOutcome, ServoStep, Twist, servo_from_bearings,
-    servo_step,
+    servo_step, usable_keypoints,
 };
 pub use matching::{Match, MatchConfig, Snapshot, distinctive, match_keypoints};
 pub use navigator::{
     GiveUpReason, NavEvent, NavState, NavStep, Navigator, NavigatorConfig, NavigatorError,
-    PreparedGraph, RELOCALISE_AGREE_M, ServoMode, usable_keypoints,
+    PreparedGraph, RELOCALISE_AGREE_M, ServoMode,
 };
 pub use position::{RangeAid, RangeFix, range_fix};
 

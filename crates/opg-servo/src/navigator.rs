@@ -41,7 +41,7 @@ use crate::executor::{
     ExecutorConfig, ExecutorEvent, ExecutorState, RouteExecutor, RouteTarget, StopReason,
     TargetKind,
 };
-use crate::law::{MIN_MATCHES, ServoConfig, Twist};
+use crate::law::{MIN_MATCHES, ServoConfig, Twist, usable_keypoints};
 use crate::matching::{MatchConfig, Snapshot};
 use crate::position::RangeAid;
 use opg_core::graph::ObjectPathGraph;
@@ -280,19 +280,6 @@ impl NavigatorConfig {
         }
         Ok(())
     }
-}
-
-/// Keypoints of `snapshot` the servo law uses: distinctive ones not nearer the node than
-/// `cfg.min_goal_range_m` (the law drops those).
-pub fn usable_keypoints(snapshot: &Snapshot, cfg: &ServoConfig) -> usize {
-    snapshot
-        .keypoints()
-        .iter()
-        .enumerate()
-        .filter(|(i, k)| {
-            snapshot.is_distinctive(*i) && k.range_m.is_none_or(|r| r >= cfg.min_goal_range_m)
-        })
-        .count()
 }
 
 /// A graph prepared for navigating: its router, its verified localiser

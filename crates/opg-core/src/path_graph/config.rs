@@ -110,7 +110,7 @@ pub struct PathGraphConfig {
     /// the navigable cell nearest the object's centroid, when that cell lies within this
     /// distance and sees the object. The object's goal node (the closest node that sees it) is
     /// then one a robot can stop at and reach the object from: E2's success radius is 1.0 m
-    /// from the object's centre, and before this step only 29 % of the realistic set's E2
+    /// from the object's centre, and before this step only 32 % of the realistic set's E2
     /// targets (37 % of the standard set's) had their goal node within it, which bounds the
     /// paper's goal-node protocol. Default 0.8: E2's 1.0 m success radius less 0.2 m for the
     /// mapped centroid's error and the stop error (not swept). Measured on the standard set:
