@@ -804,6 +804,34 @@ impl RouteExecutor {
         p.since_fix_m = 0.0;
     }
 
+    /// Places the robot in the snapshots' (map) frame from outside the executor — the verified
+    /// localiser's placement at a (re-)localisation: `xy_m` (m) and the base's heading `yaw_rad`
+    /// (rad) — when range-aided execution has no estimate to dead-reckon on (none yet, or
+    /// older than [`RangeAid::dead_reckoning_m`]). A view with too few ranged matches to fix
+    /// any route node gives none otherwise, and the robot could only turn in place until it
+    /// asked to re-localise again. It counts as a fix just taken; the next fix of a route node
+    /// is blended in or replaces it as any fix does. Ignored without range aid, with a fresh
+    /// estimate, and for a non-finite pose.
+    pub fn seed_pose(&mut self, xy_m: [f64; 2], yaw_rad: f64) {
+        let Some(aid) = self.cfg.range_aid else {
+            return;
+        };
+        if !(xy_m.iter().all(|v| v.is_finite()) && yaw_rad.is_finite()) {
+            return;
+        }
+        if self
+            .map_pose
+            .is_some_and(|p| p.since_fix_m <= aid.dead_reckoning_m)
+        {
+            return;
+        }
+        self.map_pose = Some(MapPose {
+            xy_m,
+            yaw_rad: wrap_angle(yaw_rad),
+            since_fix_m: 0.0,
+        });
+    }
+
     /// The node the route starts from (the robot stands at or near it): its fixes anchor the
     /// dead-reckoned pose until the first target is in sight. `None` (the default) for none.
     pub fn set_origin(&mut self, origin: Option<RouteTarget>) {
@@ -1617,6 +1645,47 @@ mod tests {
             }
         }
         assert!(passed, "the relay was not passed: {:?}", ex.state());
+    }
+
+    #[test]
+    fn a_seeded_pose_heads_for_an_unseen_target_and_a_fresh_estimate_is_kept() {
+        // The goal's objects are out of sight (behind a wall): with no estimate the robot can
+        // only turn; seeded at (0, 0) heading +y, it heads for the goal 3 m along +x, which is
+        // to its right.
+        let far = [[5.0, 1.0], [3.0, 1.2], [4.2, -1.5], [5.5, -0.8]];
+        let goal = ranged_target([3.0, 0.0], &far, TargetKind::Final);
+        let nothing = Observation {
+            fov_rad: TAU,
+            keypoints: vec![],
+        };
+        let mut ex = RouteExecutor::new(vec![goal.clone()], ranged_cfg()).unwrap();
+        let s = ex.step_with_motion(&nothing, 0.1, Some([0.0; 3]));
+        assert_eq!(
+            s.events,
+            vec![ExecutorEvent::LostMatches { target_index: 0 }]
+        );
+        let mut ex = RouteExecutor::new(vec![goal.clone()], ranged_cfg()).unwrap();
+        ex.seed_pose([0.0, 0.0], std::f64::consts::FRAC_PI_2);
+        assert_eq!(
+            ex.pose_estimate(),
+            Some(([0.0, 0.0], std::f64::consts::FRAC_PI_2, 0.0))
+        );
+        let s = ex.step_with_motion(&nothing, 0.1, Some([0.0; 3]));
+        assert_eq!((s.events.len(), s.state), (0, ExecutorState::Servoing));
+        assert!(s.twist.linear_y_m_s < -0.3, "{s:?}");
+        assert!(s.twist.linear_x_m_s.abs() < 0.02, "{s:?}");
+        // A fresh estimate is not replaced by a seed; a bad seed is ignored.
+        ex.seed_pose([9.0, 9.0], 0.0);
+        ex.seed_pose([f64::NAN, 0.0], 0.0);
+        assert_eq!(ex.pose_estimate().map(|p| p.0), Some([0.0, 0.0]));
+        // The paper's bearing-only executor keeps no pose: a seed is ignored.
+        let bearing_only = ExecutorConfig {
+            range_aid: None,
+            ..ranged_cfg()
+        };
+        let mut ex = RouteExecutor::new(vec![goal], bearing_only).unwrap();
+        ex.seed_pose([0.0, 0.0], 0.0);
+        assert_eq!(ex.pose_estimate(), None);
     }
 
     #[test]

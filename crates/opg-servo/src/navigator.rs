@@ -1049,7 +1049,11 @@ impl Navigator {
                 };
                 self.current = Some(fix.node);
                 events.push(NavEvent::Localised { fix });
-                return self.launch(fix.node, route, false, events);
+                let launched = self.launch(fix.node, route, false, events);
+                if launched {
+                    self.seed_pose(&fix);
+                }
+                return launched;
             }
         };
         self.current = Some(from);
@@ -1324,7 +1328,28 @@ impl Navigator {
             fix,
             relocalisations: self.relocalisations,
         });
-        self.replan(route, events)
+        let replanned = self.replan(route, events);
+        if replanned {
+            self.seed_pose(&fix);
+        }
+        replanned
+    }
+
+    /// Hands a verified localisation's placement of the robot (node position + offset, and
+    /// heading; map frame) to the executor as its pose estimate when it has none
+    /// ([`RouteExecutor::seed_pose`]; range-aided execution, beyond the paper). A
+    /// descriptor-only match (no offset) places nothing.
+    fn seed_pose(&mut self, fix: &NodeMatch) {
+        let (Some(offset), Some(node_xy)) = (fix.offset_xy_m, self.graph.map_position(fix.node))
+        else {
+            return;
+        };
+        if let Some(run) = self.run.as_mut() {
+            run.executor.seed_pose(
+                [node_xy[0] + offset[0], node_xy[1] + offset[1]],
+                fix.heading_rad,
+            );
+        }
     }
 
     /// Hands `route` to the executor; its first node is servoed to first (a node
