@@ -221,6 +221,12 @@ impl Default for ExecutorConfig {
 }
 
 impl ExecutorConfig {
+    /// Whether execution keeps a dead-reckoned pose: range-aided with
+    /// [`RangeAid::dead_reckoning_m`] > 0 (what blind relays need).
+    pub fn dead_reckons(&self) -> bool {
+        self.range_aid.is_some_and(|a| a.dead_reckoning_m > 0.0)
+    }
+
     /// Checks every value against its range; the error names the field.
     pub fn validate(&self) -> Result<(), ServoError> {
         self.servo.validate()?;
@@ -423,7 +429,7 @@ impl MapPose {
 
 /// Per target of `route`: whether it is a blind relay under `cfg` ([`RouteExecutor::is_blind`]).
 fn blind_targets(route: &[RouteTarget], cfg: &ExecutorConfig) -> Vec<bool> {
-    let reckons = cfg.range_aid.is_some_and(|a| a.dead_reckoning_m > 0.0);
+    let reckons = cfg.dead_reckons();
     route
         .iter()
         .map(|t| {

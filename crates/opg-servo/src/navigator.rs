@@ -370,9 +370,10 @@ impl PreparedGraph {
 
     /// The snapshot of `node` when it can be servoed to.
     pub fn snapshot(&self, node: NavNodeId) -> Option<&Snapshot> {
-        (self.usable_keypoints(node) >= MIN_MATCHES)
-            .then(|| self.snapshots.get(node.index())?.as_ref())
-            .flatten()
+        self.snapshots
+            .get(node.index())?
+            .as_ref()
+            .filter(|_| self.usable_keypoints(node) >= MIN_MATCHES)
     }
 
     /// Usable keypoints of `node`'s snapshot ([`usable_keypoints`]).
@@ -460,19 +461,16 @@ impl PreparedGraph {
         let (&goal, rest) = nodes.split_last()?;
         let rest = rest.get(1..).unwrap_or(&[]);
         let mut t = Targets::default();
+        let empty = Snapshot::empty();
         for &n in rest {
-            let target = match self.snapshot(n) {
-                Some(s) => Some(self.target(n, s, TargetKind::Relay)),
-                None if blind_relays => {
-                    let s = self.snapshots.get(n.index()).cloned().flatten();
-                    Some(RouteTarget {
-                        snapshot: s.unwrap_or_else(Snapshot::empty),
-                        kind: TargetKind::Relay,
-                        position_xy_m: self.map_position(n),
-                    })
-                }
+            // A blind relay keeps the keypoints it has ([`Snapshot::empty`] for none).
+            let blind = || self.snapshots.get(n.index())?.as_ref().or(Some(&empty));
+            let snapshot = match self.snapshot(n) {
+                Some(s) => Some(s),
+                None if blind_relays => blind(),
                 None => None,
             };
+            let target = snapshot.map(|s| self.target(n, s, TargetKind::Relay));
             match target {
                 Some(target) => {
                     t.targets.push(target);
@@ -1115,10 +1113,7 @@ impl Navigator {
     /// execution with dead reckoning. The bearing-only law (the paper's) skips the nodes it
     /// cannot servo to.
     fn blind_relays(&self) -> bool {
-        self.cfg
-            .executor
-            .range_aid
-            .is_some_and(|a| a.dead_reckoning_m > 0.0)
+        self.cfg.executor.dead_reckons()
     }
 
     /// The localiser's candidates for `obs`, best first (none when it cannot answer).
