@@ -816,10 +816,11 @@ impl RouteExecutor {
     /// older than [`RangeAid::dead_reckoning_m`]). A view with too few ranged matches to fix
     /// any route node gives none otherwise, and the robot could only turn in place until it
     /// asked to re-localise again. It counts as a fix just taken; the next fix of a route node
-    /// is blended in or replaces it as any fix does. Ignored without range aid, with a fresh
+    /// is blended in or replaces it as any fix does. Ignored without dead reckoning (no range
+    /// aid, or `dead_reckoning_m` = 0: fixes never keep a pose there either), with a fresh
     /// estimate, and for a non-finite pose.
     pub fn seed_pose(&mut self, xy_m: [f64; 2], yaw_rad: f64) {
-        let Some(aid) = self.cfg.range_aid else {
+        let Some(aid) = self.cfg.range_aid.filter(|_| self.cfg.dead_reckons()) else {
             return;
         };
         if !(xy_m.iter().all(|v| v.is_finite()) && yaw_rad.is_finite()) {
@@ -1689,7 +1690,18 @@ mod tests {
             range_aid: None,
             ..ranged_cfg()
         };
-        let mut ex = RouteExecutor::new(vec![goal], bearing_only).unwrap();
+        let mut ex = RouteExecutor::new(vec![goal.clone()], bearing_only).unwrap();
+        ex.seed_pose([0.0, 0.0], 0.0);
+        assert_eq!(ex.pose_estimate(), None);
+        // Nor does a range-aided one with dead reckoning off.
+        let no_reckoning = ExecutorConfig {
+            range_aid: Some(RangeAid {
+                dead_reckoning_m: 0.0,
+                ..RangeAid::default()
+            }),
+            ..ranged_cfg()
+        };
+        let mut ex = RouteExecutor::new(vec![goal], no_reckoning).unwrap();
         ex.seed_pose([0.0, 0.0], 0.0);
         assert_eq!(ex.pose_estimate(), None);
     }
