@@ -359,8 +359,10 @@ class Navigator:
         observation: Union[dict[str, Any], str],
         odom_delta: Optional[Tuple[float, float, float]] = None,
         dt: float = 0.1,
+        scan: Optional[Sequence[Tuple[float, Optional[float]]]] = None,
     ) -> dict[str, Any]:
-        """One control step: twist, state, current node, route, events."""
+        """One control step: twist, state, current node, route, events; ``scan``: a wall
+        scan's ``(bearing_rad, range_m or None)`` pairs (base frame)."""
     @property
     def goal(self) -> Optional[int]:
         """The goal node."""

@@ -278,6 +278,26 @@ def test_navigator_errors_name_the_bad_input(graph: Any) -> None:
         nav.step({"keypoints": [{"bearing_rad": 0.0}]})
 
 
+def test_the_navigator_takes_a_wall_scan_and_names_a_bad_ray(graph: Any) -> None:
+    obs = json.loads(OBSERVATION.read_text(encoding="utf-8"))
+    best = graph.localize(obs, top=1)[0]["node"]
+    runs = []
+    for scan in (None, [(0.1 * i, None) for i in range(60)]):
+        nav = opg.Navigator(graph)
+        servoable_goal(nav, graph, best)
+        runs.append([nav.step(obs, (0.0, 0.0, 0.0), 0.1, scan=scan) for _ in range(3)])
+    # A scan without a single return fits no wall and places nothing: the objects decide alone.
+    assert runs[0] == runs[1]
+    assert [e["event"] for e in runs[1][0]["events"]][:2] == ["localised", "planned"]
+    nav = opg.Navigator(graph)
+    with pytest.raises(opg.InputError, match="scan: ray 1: bearing_rad nan"):
+        nav.step(obs, scan=[(0.0, 1.0), (float("nan"), 1.0)])
+    with pytest.raises(opg.InputError, match="scan: ray 0: range_m -1"):
+        nav.step(obs, scan=[(0.0, -1.0)])
+    with pytest.raises(opg.InputError, match="range_m inf"):
+        nav.step(obs, scan=[(0.0, 2.0), (0.5, float("inf"))])
+
+
 def test_the_navigator_arrives_when_it_sees_the_goal_nodes_snapshot(graph: Any) -> None:
     # Standing at the goal node facing +x (base frame = world frame), the robot sees exactly
     # that node's snapshot (the node-link export carries it).

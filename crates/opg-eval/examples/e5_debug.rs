@@ -8,7 +8,8 @@
 //! ```text
 //! cargo run --release -p opg-eval --example e5_debug -- SET CONDITION SCENE [ra|bo] [pass|stop] [ROUTES]
 //! ```
-//! Then a summary of the far / lost / cut transitions.
+//! Then a summary of the far / lost / cut transitions. `E5_DEBUG_NO_TRACKING=1` turns the
+//! navigator's structure tracking off (the drive without wall scans' corrections).
 
 use anyhow::{Result, bail};
 use opg_core::NavNodeId;
@@ -17,7 +18,8 @@ use opg_eval::e5_nav::{E5Config, episode_seed, routes_of};
 use opg_servo::{NavEvent, RelayMode, ServoMode, match_keypoints, range_fix};
 use opg_sim::frames::FrameAlignment;
 use opg_sim::nav::{
-    NODE_SUCCESS_RADIUS_M, NavGraph, NavWorld, ODOMETRY_STREAM, SENSE_STREAM, mix_seed, route_start,
+    NODE_SUCCESS_RADIUS_M, NavGraph, NavWorld, ODOMETRY_STREAM, SCAN_STREAM, SENSE_STREAM,
+    mix_seed, route_start,
 };
 use opg_sim::robot::SimRobot;
 use rand::SeedableRng;
@@ -92,6 +94,9 @@ fn main() -> Result<()> {
         let mut ncfg = cfg.nav.clone();
         ncfg.navigator.set_servo_mode(law);
         ncfg.navigator.executor.relay_mode = mode;
+        if std::env::var_os("E5_DEBUG_NO_TRACKING").is_some() {
+            ncfg.navigator.structure_tracking = None;
+        }
         // As `opg_sim::nav::drive_route` starts and seeds E5's drives.
         let episode_seed = episode_seed(seed, s, k);
         let mut navigator = nav.navigator(&ncfg)?;
@@ -102,6 +107,7 @@ fn main() -> Result<()> {
             mix_seed(episode_seed, ODOMETRY_STREAM),
         )?;
         let mut sense_rng = ChaCha8Rng::seed_from_u64(mix_seed(episode_seed, SENSE_STREAM));
+        let mut scan_rng = ChaCha8Rng::seed_from_u64(mix_seed(episode_seed, SCAN_STREAM));
         let dt = robot.dt_s();
         let mut motion = [0.0; 3];
         let mut t0 = 0.0;
@@ -120,7 +126,8 @@ fn main() -> Result<()> {
             // Before the step: what the target's fix says.
             let target: Option<NavNodeId> =
                 navigator.targets().get(navigator.target_index()).copied();
-            let out = navigator.step(&obs, Some(motion), dt);
+            let scan = world.scan(pose, &mut scan_rng);
+            let out = navigator.step_with_scan(&obs, scan.as_ref(), Some(motion), dt);
             let now = navigator.elapsed_s();
             for ev in &out.events {
                 let (node, how) = match ev {
@@ -244,10 +251,11 @@ fn main() -> Result<()> {
             motion = odometry_increment(before, robot.odometry());
         }
         println!(
-            "  end: driven {:.2} m, reached {}, t {:.1}",
+            "  end: driven {:.2} m, reached {}, t {:.1}, structure fixes {}",
             robot.driven_length_m(),
             navigator.state() == opg_servo::NavState::Arrived,
-            navigator.elapsed_s()
+            navigator.elapsed_s(),
+            navigator.structure_fixes()
         );
     }
     far_pose_err.sort_by(f64::total_cmp);

@@ -505,6 +505,7 @@ mod tests {
             time_s: 1.0,
             steps: 10,
             relocalisations: 0,
+            structure_fixes: 0,
             blocked_steps: 0,
             path: vec![],
         }

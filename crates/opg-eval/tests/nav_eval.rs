@@ -56,9 +56,21 @@ fn fixture() -> &'static Fixture {
 const RECORDING_SEED: u64 = 0;
 
 fn drive(from: u32, to: u32, mode: RelayMode, seed: u64) -> opg_sim::nav::NavOutcome {
+    drive_scanning(from, to, mode, seed, opg_sim::nav::NAV_SCAN_RAYS)
+}
+
+/// [`drive`] with wall scans of `scan_rays` rays (0: none).
+fn drive_scanning(
+    from: u32,
+    to: u32,
+    mode: RelayMode,
+    seed: u64,
+    scan_rays: usize,
+) -> opg_sim::nav::NavOutcome {
     let f = fixture();
     let sensors = opg_sim::record::RecordConfig::default().sensors;
-    let world = NavWorld::new(&f.run.scene, &sensors, RECORDING_SEED).unwrap();
+    let mut world = NavWorld::new(&f.run.scene, &sensors, RECORDING_SEED).unwrap();
+    world.scan_rays = scan_rays;
     let alignment = FrameAlignment::new(&f.run.frames);
     let mut cfg = NavConfig::default();
     cfg.navigator.executor.relay_mode = mode;
@@ -108,6 +120,31 @@ fn a_short_route_reaches_its_goal_within_the_node_radius() {
 }
 
 #[test]
+fn wall_scans_keep_the_pose_estimate_on_the_map_while_driving() {
+    let o = drive_scanning(
+        11,
+        13,
+        RelayMode::PassThrough,
+        0,
+        opg_sim::nav::NAV_SCAN_RAYS,
+    );
+    show(&o);
+    assert!(o.reached, "{:?}", o.stop);
+    // In a furnished apartment the walls are in sight all the way: most steps' scans fit the
+    // map near the estimate and correct it.
+    assert!(
+        o.structure_fixes as usize > o.steps / 2,
+        "{} of {} steps",
+        o.structure_fixes,
+        o.steps
+    );
+    // Without scans there is nothing to track on, and the route is still driven.
+    let blind = drive_scanning(11, 13, RelayMode::PassThrough, 0, 0);
+    assert_eq!(blind.structure_fixes, 0);
+    assert!(blind.reached, "{:?}", blind.stop);
+}
+
+#[test]
 fn stopping_at_every_node_takes_longer_than_passing_through() {
     let pass = drive(11, 13, RelayMode::PassThrough, 1);
     let stop = drive(11, 13, RelayMode::StopAtEveryNode, 1);
@@ -130,6 +167,51 @@ fn stopping_at_every_node_takes_longer_than_passing_through() {
         v.iter().sum::<f64>() / v.len() as f64
     };
     assert!(mean_relay(&stop) < mean_relay(&pass));
+}
+
+#[test]
+fn walls_localise_a_view_whose_objects_cannot() {
+    let f = fixture();
+    let sensors = opg_sim::record::RecordConfig::default().sensors;
+    let world = NavWorld::new(&f.run.scene, &sensors, RECORDING_SEED).unwrap();
+    let alignment = FrameAlignment::new(&f.run.frames);
+    let cfg = NavConfig::default();
+    let nav = NavGraph::new(&f.graph, alignment.as_ref(), &cfg.navigator.executor.servo).unwrap();
+    // At node 11 (living room) with the camera covered: no detection, only the wall scan.
+    let p = nav.true_position(NavNodeId(11)).unwrap();
+    let pose = Pose2::new(p[0], p[1], 0.7);
+    let scan = world
+        .scan(pose, &mut rand::SeedableRng::seed_from_u64(3))
+        .unwrap();
+    let blank = opg_core::observation::Observation {
+        fov_rad: std::f64::consts::TAU,
+        keypoints: vec![],
+    };
+    let first_event = |structure_localisation: bool| {
+        let mut ncfg = cfg.clone();
+        ncfg.navigator.structure_localisation = structure_localisation;
+        let mut navigator = nav.navigator(&ncfg).unwrap();
+        navigator.set_goal(Goal::Node(NavNodeId(13))).unwrap();
+        let out = navigator.step_with_scan(&blank, Some(&scan), Some([0.0; 3]), 0.1);
+        out.events.into_iter().next()
+    };
+    match first_event(true) {
+        Some(opg_servo::NavEvent::Localised { fix }) => {
+            let q = nav.true_position(fix.node).unwrap();
+            let d = (q[0] - p[0]).hypot(q[1] - p[1]);
+            assert!(d < 1.0, "localised at node {} {d:.2} m away", fix.node.0);
+            assert!(fix.offset_xy_m.is_some(), "{fix:?}");
+        }
+        other => panic!("the walls did not localise: {other:?}"),
+    }
+    // By objects alone (the paper's localisation) a blank view places nothing.
+    assert!(
+        !matches!(
+            first_event(false),
+            Some(opg_servo::NavEvent::Localised { .. })
+        ),
+        "a blank view was localised without the walls"
+    );
 }
 
 #[test]

@@ -839,6 +839,39 @@ impl RouteExecutor {
         });
     }
 
+    /// Corrects the dead-reckoned pose by a measurement from outside the executor taken at
+    /// this step's pose — the wall scan aligned to the map around the estimate (the
+    /// navigator's structure tracking, beyond the paper): `xy_m` (m, map frame) and the
+    /// base's heading `yaw_rad` (rad) are blended in with weight `weight` ∈ (0, 1], and the
+    /// estimate counts as freshly fixed. Ignored without a current estimate (one no older than
+    /// [`RangeAid::dead_reckoning_m`]: a correction searched around a stale estimate could
+    /// lock onto the wrong room), without dead reckoning, for a non-finite pose or a weight
+    /// outside (0, 1]. Returns whether the correction was taken.
+    pub fn correct_pose(&mut self, xy_m: [f64; 2], yaw_rad: f64, weight: f64) -> bool {
+        let Some(aid) = self.cfg.range_aid.filter(|_| self.cfg.dead_reckons()) else {
+            return false;
+        };
+        let usable = xy_m.iter().all(|v| v.is_finite())
+            && yaw_rad.is_finite()
+            && weight > 0.0
+            && weight <= 1.0;
+        if !usable {
+            return false;
+        }
+        let Some(p) = self
+            .map_pose
+            .as_mut()
+            .filter(|p| p.since_fix_m <= aid.dead_reckoning_m)
+        else {
+            return false;
+        };
+        p.xy_m[0] += weight * (xy_m[0] - p.xy_m[0]);
+        p.xy_m[1] += weight * (xy_m[1] - p.xy_m[1]);
+        p.yaw_rad = wrap_angle(p.yaw_rad + weight * wrap_angle(yaw_rad - p.yaw_rad));
+        p.since_fix_m = 0.0;
+        true
+    }
+
     /// The node the route starts from (the robot stands at or near it): its fixes anchor the
     /// dead-reckoned pose until the first target is in sight. `None` (the default) for none.
     pub fn set_origin(&mut self, origin: Option<RouteTarget>) {
@@ -1704,6 +1737,60 @@ mod tests {
         let mut ex = RouteExecutor::new(vec![goal], no_reckoning).unwrap();
         ex.seed_pose([0.0, 0.0], 0.0);
         assert_eq!(ex.pose_estimate(), None);
+    }
+
+    #[test]
+    fn a_correction_is_blended_into_a_current_estimate_only() {
+        let far = [[5.0, 1.0], [3.0, 1.2], [4.2, -1.5], [5.5, -0.8]];
+        let goal = ranged_target([3.0, 0.0], &far, TargetKind::Final);
+        let nothing = Observation {
+            fov_rad: TAU,
+            keypoints: vec![],
+        };
+        let mut ex = RouteExecutor::new(vec![goal.clone()], ranged_cfg()).unwrap();
+        // No estimate to correct: a correction cannot place the robot.
+        assert!(!ex.correct_pose([1.0, 0.0], 0.0, 0.5));
+        assert_eq!(ex.pose_estimate(), None);
+        ex.seed_pose([0.0, 0.0], 0.0);
+        // 2 m driven on odometry alone.
+        for _ in 0..20 {
+            ex.step_with_motion(&nothing, 0.1, Some([0.1, 0.0, 0.0]));
+        }
+        let (xy, _, since) = ex.pose_estimate().unwrap();
+        assert!((xy[0] - 2.0).abs() < 1e-9 && since > 1.99, "{xy:?} {since}");
+        // Half way to the measurement, and freshly fixed.
+        assert!(ex.correct_pose([2.0, 0.2], 0.1, 0.5));
+        let (xy, yaw, since) = ex.pose_estimate().unwrap();
+        assert!(
+            (xy[1] - 0.1).abs() < 1e-9 && (yaw - 0.05).abs() < 1e-9,
+            "{xy:?} {yaw}"
+        );
+        assert_eq!(since, 0.0);
+        // Bad measurements and weights are refused and change nothing.
+        for (p, yaw, w) in [
+            ([f64::NAN, 0.0], 0.0, 0.5),
+            ([2.0, 0.0], f64::INFINITY, 0.5),
+            ([2.0, 0.0], 0.0, 0.0),
+            ([2.0, 0.0], 0.0, 1.5),
+        ] {
+            assert!(!ex.correct_pose(p, yaw, w));
+        }
+        assert_eq!(ex.pose_estimate().unwrap().0, xy);
+        // An estimate older than dead reckoning allows is not corrected (a correction searched
+        // around it could lock onto the wrong place).
+        let short = ExecutorConfig {
+            range_aid: Some(RangeAid {
+                dead_reckoning_m: 1.0,
+                ..RangeAid::default()
+            }),
+            ..ranged_cfg()
+        };
+        let mut ex = RouteExecutor::new(vec![goal], short).unwrap();
+        ex.seed_pose([0.0, 0.0], 0.0);
+        for _ in 0..15 {
+            ex.step_with_motion(&nothing, 0.1, Some([0.1, 0.0, 0.0]));
+        }
+        assert!(!ex.correct_pose([1.5, 0.0], 0.0, 0.5));
     }
 
     #[test]

@@ -44,6 +44,7 @@ pub mod law;
 pub mod matching;
 pub mod navigator;
 pub mod position;
+pub mod tracking;
 
 pub use approach::{
     ApproachAction, ApproachConfig, ApproachEnd, ApproachStep, ApproachTarget, FinalApproach,
@@ -63,6 +64,7 @@ pub use navigator::{
     PreparedGraph, RELOCALISE_AGREE_M, ServoMode,
 };
 pub use position::{RangeAid, RangeFix, range_fix};
+pub use tracking::StructureTracking;
 
 /// What is wrong with a snapshot, a configuration or a route.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -21,7 +21,10 @@
 //! 3. Give a goal: [`Navigator::set_goal`] with a node or an object (its goal node), or
 //!    [`Navigator::set_goal_text`] through the query layer; or a whole route with
 //!    [`Navigator::follow_route`].
-//! 4. Call [`Navigator::step`] at the control rate until [`Navigator::is_done`].
+//! 4. Call [`Navigator::step`] at the control rate until [`Navigator::is_done`]; or
+//!    [`Navigator::step_with_scan`] with a panoramic wall scan of the same moment, which
+//!    corrects the range-aided pose estimate on the map's walls and helps (re-)localisation
+//!    where objects are few (beyond the paper).
 //!
 //! ## Frames and units
 //! Observations are in the robot's base frame (REP-103; bearings counter-clockwise, rad;
@@ -44,6 +47,7 @@ use crate::executor::{
 use crate::law::{MIN_MATCHES, ServoConfig, Twist, usable_keypoints};
 use crate::matching::{MatchConfig, Snapshot};
 use crate::position::RangeAid;
+use crate::tracking::{StructureTracking, tracking_field};
 use opg_core::graph::ObjectPathGraph;
 use opg_core::observation::Observation;
 use opg_core::query::{
@@ -51,6 +55,8 @@ use opg_core::query::{
 };
 use opg_core::route::{Goal, RouteError, Router};
 use opg_core::{NavNodeId, ObjectId};
+use opg_retrieve::scan_match::FitField;
+use opg_retrieve::structure::StructureScan;
 use opg_retrieve::{GraphLocalizer, NodeMatch, RetrieveError};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
@@ -226,6 +232,27 @@ pub struct NavigatorConfig {
     /// in 99.7 % of E3's queries, and a candidate in another connected component (no route)
     /// then gives way to the next instead of ending the run.
     pub localize_top_k: usize,
+    /// Structure tracking ([`crate::tracking`], beyond the paper): each step that brings a
+    /// wall scan ([`Navigator::step_with_scan`]) aligns it to the map around the executor's
+    /// dead-reckoned pose and corrects that pose. `None` turns it off (the measurement
+    /// "without structure"); no effect without range-aided dead reckoning or without scans.
+    /// Measured (seed 0, structure localisation off, so tracking alone): E5 NSR / PLR,
+    /// realistic set and condition, 0.775 / 1.064 without it → 0.883 / 1.036 with it; E2 SPL
+    /// 0.311 → 0.326 (at the goal node 0.240 → 0.251); standard set E5 0.981 → 0.975, E2
+    /// 0.608 → 0.611 (0.496 → 0.502).
+    pub structure_tracking: Option<StructureTracking>,
+    /// Whether (re-)localisation falls back on the step's wall scan (node retrieval's
+    /// structure channel and structure verification,
+    /// [`GraphLocalizer::localize_with_structure`]; beyond the paper) when the objects'
+    /// verification does not place the robot. Objects first: where they place it they are
+    /// right more often than the walls of look-alike rectangular rooms. Default on (for the
+    /// range-aided method, [`NavigatorConfig::set_servo_mode`]). Measured with E2
+    /// (`opg eval --only E2`, seed 0, structure tracking on; SPL with the final approach / at
+    /// the goal node): realistic set and condition 0.326 / 0.251 without it, 0.380 / 0.285 with
+    /// the walls always ranking, 0.390 / 0.295 objects first; standard set 0.611 / 0.502
+    /// without, 0.569 / 0.465 always, 0.604 / 0.496 objects first. Off, or on a step without a
+    /// scan, the objects alone localise, as `opg localize` does.
+    pub structure_localisation: bool,
 }
 
 impl Default for NavigatorConfig {
@@ -239,6 +266,8 @@ impl Default for NavigatorConfig {
             },
             max_relocalisations: 4,
             localize_top_k: 3,
+            structure_tracking: Some(StructureTracking::default()),
+            structure_localisation: true,
         }
     }
 }
@@ -253,13 +282,18 @@ impl NavigatorConfig {
         }
     }
 
-    /// Selects the servo law: bearing-only clears `executor.range_aid`; range-aided sets it
-    /// to [`RangeAid::default`] unless it is set already.
+    /// Selects the method: bearing-only is the paper's — `executor.range_aid` cleared and
+    /// `structure_localisation` off (the paper localises by objects alone); range-aided is
+    /// ours — `range_aid` set to [`RangeAid::default`] unless it is set already, and
+    /// `structure_localisation` on. (Structure tracking needs range-aided dead reckoning: it
+    /// has no effect on the bearing-only law.) Set a field again after this call to measure
+    /// one law with the other's localisation.
     pub fn set_servo_mode(&mut self, mode: ServoMode) {
         self.executor.range_aid = match mode {
             ServoMode::BearingOnly => None,
             ServoMode::RangeAided => Some(self.executor.range_aid.unwrap_or_default()),
         };
+        self.structure_localisation = mode == ServoMode::RangeAided;
     }
 
     /// This configuration with `mode` ([`NavigatorConfig::set_servo_mode`]).
@@ -278,12 +312,16 @@ impl NavigatorConfig {
                 message: "must be in 1..=100",
             });
         }
+        if let Some(t) = &self.structure_tracking {
+            t.validate()?;
+        }
         Ok(())
     }
 }
 
 /// A graph prepared for navigating: its router, its verified localiser
-/// ([`GraphLocalizer::with_defaults`], the one `opg localize` and E3 use) and each node's
+/// ([`GraphLocalizer::with_defaults_and_structure`], the one E3 uses; without a scan it answers
+/// by the objects alone, as `opg localize` does) and each node's
 /// snapshot when it can be servoed to. Built once and shared ([`Arc`]) by any number of
 /// navigators with the same snapshot matching.
 #[derive(Clone, Debug)]
@@ -298,6 +336,8 @@ pub struct PreparedGraph {
     usable: Vec<usize>,
     /// Per object: the node a route to it ends at ([`PreparedGraph::object_goal`]).
     goals: Vec<Option<NavNodeId>>,
+    /// The map's walls for structure tracking ([`crate::tracking::tracking_field`]).
+    walls: FitField,
     /// What the snapshots were built with.
     matching: MatchConfig,
     min_goal_range_m: f64,
@@ -313,7 +353,8 @@ impl PreparedGraph {
     ///
     /// # Complexity
     /// O(nodes · K · D · d) for K keypoints per snapshot (the descriptors), plus O(nodes · K²)
-    /// (distinctiveness).
+    /// (distinctiveness), O(nodes · grid_rays · max_range / resolution) (the structure
+    /// channel's wall profiles) and O(cells) (the walls' fit field for structure tracking).
     pub fn new(
         graph: Arc<ObjectPathGraph>,
         servo: &ServoConfig,
@@ -321,7 +362,7 @@ impl PreparedGraph {
         servo.validate()?;
         let router = Router::new(&graph.path)?;
         let localizer =
-            GraphLocalizer::with_defaults(&graph.path, graph.scene.feature_dim as usize)?;
+            GraphLocalizer::with_defaults_and_structure(&graph, graph.scene.feature_dim as usize)?;
         let mut snapshots = Vec::with_capacity(graph.path.nodes.len());
         let mut usable = Vec::with_capacity(graph.path.nodes.len());
         for node in &graph.path.nodes {
@@ -331,7 +372,9 @@ impl PreparedGraph {
             snapshots.push(snap);
         }
         let goals = servoable_goals(&graph, &usable);
+        let walls = tracking_field(&graph.scene.grid);
         Ok(PreparedGraph {
+            walls,
             graph,
             router,
             localizer,
@@ -728,6 +771,8 @@ pub struct Navigator {
     gave_up: Option<GiveUpReason>,
     arrived: bool,
     elapsed_s: f64,
+    /// Steps whose wall scan corrected the pose ([`Navigator::structure_fixes`]).
+    structure_fixes: u64,
 }
 
 impl Navigator {
@@ -777,6 +822,7 @@ impl Navigator {
             gave_up: None,
             arrived: false,
             elapsed_s: 0.0,
+            structure_fixes: 0,
         })
     }
 
@@ -947,6 +993,12 @@ impl Navigator {
         self.relocalisations
     }
 
+    /// Steps so far whose wall scan corrected the executor's pose
+    /// ([`Navigator::step_with_scan`]).
+    pub fn structure_fixes(&self) -> u64 {
+        self.structure_fixes
+    }
+
     /// Time stepped through since the run began (s).
     pub fn elapsed_s(&self) -> f64 {
         self.elapsed_s
@@ -997,25 +1049,56 @@ impl Navigator {
     /// verification of [`opg_retrieve::VERIFY_CANDIDATES`] candidates) and a route search
     /// (A*) when the run starts or re-localises.
     pub fn step(&mut self, obs: &Observation, odom_delta: Option<[f64; 3]>, dt_s: f64) -> NavStep {
+        self.step_with_scan(obs, None, odom_delta, dt_s)
+    }
+
+    /// One control step with, when given, a panoramic wall scan of the same moment (base
+    /// frame: bearings rad, ranges m; what a 2D scanner or a turned depth camera gives): as
+    /// [`Navigator::step`], and the scan then corrects the executor's dead-reckoned pose
+    /// ([`NavigatorConfig::structure_tracking`]; beyond the paper). Rays that are not finite
+    /// are left out; a scan with too few returns, or one that does not fit the map's walls
+    /// near the estimate, changes nothing.
+    ///
+    /// # Complexity
+    /// As [`Navigator::step`], plus one alignment ([`StructureTracking::align`]).
+    pub fn step_with_scan(
+        &mut self,
+        obs: &Observation,
+        scan: Option<&StructureScan>,
+        odom_delta: Option<[f64; 3]>,
+        dt_s: f64,
+    ) -> NavStep {
         let dt = if dt_s.is_finite() { dt_s.max(0.0) } else { 0.0 };
         let mut events = Vec::new();
         let Some(goal) = self.goal.filter(|_| !self.is_done()) else {
             return self.output(Twist::ZERO, None, events);
         };
         self.elapsed_s += dt;
-        if self.run.is_none() && !self.begin(obs, goal, &mut events) {
+        if self.run.is_none() && !self.begin(obs, scan, goal, &mut events) {
             return self.output(Twist::ZERO, None, events);
         }
         let Some(run) = self.run.as_mut() else {
             return self.output(Twist::ZERO, None, events);
         };
         let out = run.executor.step_with_motion(obs, dt, odom_delta);
+        // The executor's pose is now that of this step's view and scan (it advanced by the
+        // motion first), so the scan's correction applies to it as it stands.
+        if let (Some(scan), Some(tracking)) = (scan, self.cfg.structure_tracking)
+            && self.cfg.executor.dead_reckons()
+            && let Some((xy, yaw, _)) = run.executor.pose_estimate()
+            && let Some(a) = tracking.align(&self.graph.walls, scan, xy, yaw)
+            && run
+                .executor
+                .correct_pose(a.position_xy_m, a.heading_rad, tracking.weight)
+        {
+            self.structure_fixes += 1;
+        }
         let mut twist = out.twist;
         for ev in out.events {
             if self.is_done() {
                 break;
             }
-            self.handle(ev, obs, goal, &mut events);
+            self.handle(ev, obs, scan, goal, &mut events);
         }
         if self.is_done() {
             twist = Twist::ZERO;
@@ -1025,11 +1108,17 @@ impl Navigator {
 
     /// Starts the run: localises (unknown start) and plans. Returns whether a route was
     /// handed to a new executor.
-    fn begin(&mut self, obs: &Observation, goal: NavNodeId, events: &mut Vec<NavEvent>) -> bool {
+    fn begin(
+        &mut self,
+        obs: &Observation,
+        scan: Option<&StructureScan>,
+        goal: NavNodeId,
+        events: &mut Vec<NavEvent>,
+    ) -> bool {
         let (from, at_start) = match self.start {
             Start::At(n) => (n, true),
             Start::Unknown => {
-                let candidates = self.candidates(obs);
+                let candidates = self.candidates(obs, scan);
                 if candidates.is_empty() {
                     // Held still; the next observation is tried, within the limit.
                     self.localisation_attempts += 1;
@@ -1116,12 +1205,26 @@ impl Navigator {
         self.cfg.executor.dead_reckons()
     }
 
-    /// The localiser's candidates for `obs`, best first (none when it cannot answer).
-    fn candidates(&self, obs: &Observation) -> Vec<NodeMatch> {
-        self.graph
+    /// The localiser's candidates for `obs`, best first (none when it cannot answer): by its
+    /// objects when their verification places the robot, else, with
+    /// [`NavigatorConfig::structure_localisation`] and a scan, by the objects and the walls.
+    fn candidates(&self, obs: &Observation, scan: Option<&StructureScan>) -> Vec<NodeMatch> {
+        let k = self.cfg.localize_top_k;
+        let by_objects = self.graph.localizer.localize(obs, k).unwrap_or_default();
+        let Some(scan) = scan.filter(|_| self.cfg.structure_localisation) else {
+            return by_objects;
+        };
+        if by_objects.first().is_some_and(|m| m.offset_xy_m.is_some()) {
+            return by_objects;
+        }
+        match self
+            .graph
             .localizer
-            .localize(obs, self.cfg.localize_top_k)
-            .unwrap_or_default()
+            .localize_with_structure(obs, Some(scan), k)
+        {
+            Ok(with_walls) if !with_walls.is_empty() => with_walls,
+            _ => by_objects,
+        }
     }
 
     /// Re-localisation candidates that agree with the executor's dead-reckoned pose
@@ -1210,6 +1313,7 @@ impl Navigator {
         &mut self,
         ev: ExecutorEvent,
         obs: &Observation,
+        scan: Option<&StructureScan>,
         goal: NavNodeId,
         events: &mut Vec<NavEvent>,
     ) {
@@ -1252,7 +1356,7 @@ impl Navigator {
                 }
                 // Re-localise on this view and re-plan to the goal; without an answer (or a
                 // route), try the rest of the current route again.
-                if !self.relocalise(obs, goal, events) {
+                if !self.relocalise(obs, scan, goal, events) {
                     self.replan(rest, events);
                 }
             }
@@ -1273,7 +1377,7 @@ impl Navigator {
                 if let Some(from) = self.current.filter(|&f| f != node) {
                     self.avoid.insert((from.min(node), from.max(node)));
                 }
-                if !self.relocalise(obs, goal, events) {
+                if !self.relocalise(obs, scan, goal, events) {
                     self.give_up(GiveUpReason::Timeout { detail: reason }, events);
                 }
             }
@@ -1310,10 +1414,11 @@ impl Navigator {
     fn relocalise(
         &mut self,
         obs: &Observation,
+        scan: Option<&StructureScan>,
         goal: NavNodeId,
         events: &mut Vec<NavEvent>,
     ) -> bool {
-        let candidates = self.candidates(obs);
+        let candidates = self.candidates(obs, scan);
         let candidates = self.agreeing(candidates);
         let Some((fix, route)) = self.route_from(&candidates, goal) else {
             return false;

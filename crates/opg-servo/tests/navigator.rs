@@ -574,8 +574,12 @@ fn the_bearing_only_law_is_a_navigator_option() {
     assert_eq!(cfg.servo_mode(), ServoMode::RangeAided);
     let bo = cfg.with_servo_mode(ServoMode::BearingOnly);
     assert_eq!(
-        (bo.servo_mode(), bo.executor.range_aid),
-        (ServoMode::BearingOnly, None)
+        (
+            bo.servo_mode(),
+            bo.executor.range_aid,
+            bo.structure_localisation
+        ),
+        (ServoMode::BearingOnly, None, false)
     );
     assert_eq!(bo.with_servo_mode(ServoMode::RangeAided), cfg);
     assert_eq!(

@@ -18,7 +18,10 @@ pub use setup::{SimNav, SimNavError, SimNavRun};
 
 use crate::frames::FrameAlignment;
 use crate::robot::{Kinematics, RobotConfig, RobotError, SimRobot, sense};
-use crate::sensors::{DetectionConfig, FeatureModel, Occluders, SensorConfig, SensorError};
+use crate::sensors::{
+    DetectionConfig, FeatureModel, Occluders, SensorConfig, SensorError, StructureConfig,
+    structure_scan,
+};
 use crate::trajectory::FreeGrid;
 use crate::world::Scene;
 use opg_core::NavNodeId;
@@ -26,6 +29,7 @@ use opg_core::geometry::{Pose2, odometry_increment};
 use opg_core::graph::ObjectPathGraph;
 use opg_core::route::{Goal, Router};
 use opg_retrieve::GraphLocalizer;
+use opg_retrieve::structure::{StructureRay, StructureScan};
 use opg_servo::{
     Drive, ExecutorConfig, ExecutorEvent, GiveUpReason, NavEvent, Navigator, NavigatorConfig,
     NavigatorError, PreparedGraph, RouteExecutor, RouteTarget, ServoConfig, ServoError, Snapshot,
@@ -37,6 +41,12 @@ use serde::Serialize;
 use std::sync::Arc;
 
 pub use opg_servo::usable_keypoints;
+
+/// Rays of the navigating robot's wall scan ([`NavWorld::scan`]): every 3°, twice the
+/// returns structure tracking uses ([`opg_servo::StructureTracking::max_points`] = 60), so
+/// that some are left where rays find no wall within reach. Node retrieval's E3 scans 360
+/// (1°); the tracker thins any scan to 60 returns, and 120 rays cost a third as much to cast.
+pub const NAV_SCAN_RAYS: usize = 120;
 
 /// Radius of the simulated base (m): the clearance of the free-space grid it collides with,
 /// the path graph's default traversability clearance.
@@ -77,6 +87,12 @@ pub struct NavWorld<'a> {
     /// The detection model the robot senses with (standard noise by default; E4 narrows its
     /// field of view).
     pub detection: DetectionConfig,
+    /// The wall scanner's reach and depth noise ([`NavWorld::scan`]; the sensors' structure
+    /// settings).
+    pub structure: StructureConfig,
+    /// Rays of a wall scan ([`NavWorld::scan`]; default [`NAV_SCAN_RAYS`]); 0 senses none,
+    /// and the navigator then steers without structure tracking.
+    pub scan_rays: usize,
 }
 
 impl<'a> NavWorld<'a> {
@@ -98,6 +114,8 @@ impl<'a> NavWorld<'a> {
             features: sensed.features().clone(),
             grid: FreeGrid::from_scene(scene, ROBOT_RADIUS_M, COLLISION_GRID_M),
             detection: sensors.detection.clone(),
+            structure: sensors.structure,
+            scan_rays: NAV_SCAN_RAYS,
         })
     }
 
@@ -127,6 +145,20 @@ impl<'a> NavWorld<'a> {
         self.grid
             .nearest_free(p)
             .map_or(p, |(c, r)| self.grid.center(c, r))
+    }
+
+    /// The panoramic wall scan from `pose` (base frame; [`structure_scan`] with this world's
+    /// structure noise and [`NavWorld::scan_rays`] rays), or `None` without rays.
+    pub fn scan(&self, pose: Pose2, rng: &mut ChaCha8Rng) -> Option<StructureScan> {
+        (self.scan_rays > 0).then(|| StructureScan {
+            rays: structure_scan(self.scene, pose, self.scan_rays, &self.structure, rng)
+                .into_iter()
+                .map(|(bearing_rad, range_m)| StructureRay {
+                    bearing_rad,
+                    range_m,
+                })
+                .collect(),
+        })
     }
 
     /// What the robot sees from `pose` (base frame), with this world's detection model.
@@ -386,6 +418,9 @@ pub struct NavOutcome {
     pub steps: usize,
     /// Re-localisations (each followed by a re-plan).
     pub relocalisations: u32,
+    /// Steps whose wall scan corrected the navigator's pose estimate (structure tracking;
+    /// 0 without scans, [`NavWorld::scan_rays`] = 0).
+    pub structure_fixes: u64,
     /// Steps whose commanded translation was blocked by an obstacle.
     pub blocked_steps: usize,
     /// The true poses, start first.
@@ -406,6 +441,8 @@ pub const SENSE_STREAM: u64 = 1;
 pub const ODOMETRY_STREAM: u64 = 2;
 /// The stream of an episode seed that draws [`drive_route`]'s start heading.
 pub const HEADING_STREAM: u64 = 3;
+/// The stream of an episode seed that draws the wall scan's depth noise ([`NavWorld::scan`]).
+pub const SCAN_STREAM: u64 = 4;
 
 /// SplitMix64 of a seed and a stream: independent generators from one seed.
 pub fn mix_seed(seed: u64, stream: u64) -> u64 {
@@ -517,6 +554,7 @@ pub fn drive_navigator(
     let goal = navigator.goal();
     let mut robot = SimRobot::new(start, robot_cfg.clone(), mix_seed(seed, ODOMETRY_STREAM))?;
     let mut sense_rng = ChaCha8Rng::seed_from_u64(mix_seed(seed, SENSE_STREAM));
+    let mut scan_rng = ChaCha8Rng::seed_from_u64(mix_seed(seed, SCAN_STREAM));
     let dt = robot.dt_s();
     let error_to = |pose: Pose2, node: NavNodeId| {
         nav.true_position(node)
@@ -540,7 +578,8 @@ pub fn drive_navigator(
     while stop.is_none() && steps < max_steps {
         let pose = robot.truth();
         let obs = world.sense(pose, &mut sense_rng);
-        let out = navigator.step(&obs, Some(motion), dt);
+        let scan = world.scan(pose, &mut scan_rng);
+        let out = navigator.step_with_scan(&obs, scan.as_ref(), Some(motion), dt);
         let now = navigator.elapsed_s();
         for ev in out.events {
             // Ends a transition to `node` at this pose.
@@ -639,6 +678,7 @@ pub fn drive_navigator(
         time_s: navigator.elapsed_s(),
         steps,
         relocalisations: navigator.relocalisations(),
+        structure_fixes: navigator.structure_fixes(),
         blocked_steps,
         path: robot.path().to_vec(),
     })

@@ -4,6 +4,7 @@
 use super::convert::{config_from, to_python};
 use super::errors::{Error, OrRaise, input};
 use super::graph::{Graph, id_of, observation_from};
+use opg::retrieve::structure::{StructureRay, StructureScan};
 use opg::servo::{Navigator as Inner, NavigatorConfig};
 use opg_core::route::Goal;
 use opg_core::{NavNodeId, ObjectId};
@@ -105,6 +106,12 @@ impl Navigator {
     ///     odom_delta: the motion since the previous step ``(dx, dy, dyaw)`` (m, m, rad, in
     ///         the previous base frame), or None.
     ///     dt: seconds since the previous step.
+    ///     scan: a panoramic wall scan of the same moment, or None: a sequence of
+    ///         ``(bearing_rad, range_m)`` pairs in the base frame, ``range_m`` None where the
+    ///         ray found no wall within reach (a 2D scanner's ranges, or a depth camera turned
+    ///         about). It corrects the range-aided pose estimate on the map's walls
+    ///         (``config["structure_tracking"]``) and helps (re-)localisation where objects
+    ///         are few (``config["structure_localisation"]``); beyond the paper.
     ///
     /// Returns:
     ///     A dict: ``twist`` (``linear_x_m_s``, ``linear_y_m_s``, ``angular_z_rad_s``: unicycle
@@ -117,14 +124,16 @@ impl Navigator {
     ///
     /// Raises:
     ///     InputError: an observation that does not parse or has a feature of another
-    ///     dimension, a non-finite ``odom_delta`` or ``dt``.
-    #[pyo3(signature = (observation, odom_delta=None, dt=0.1))]
+    ///     dimension, a non-finite ``odom_delta`` or ``dt``, a scan ray whose bearing is not
+    ///     finite or whose range is not finite and ≥ 0 (named by index).
+    #[pyo3(signature = (observation, odom_delta=None, dt=0.1, scan=None))]
     fn step<'py>(
         &mut self,
         py: Python<'py>,
         observation: &Bound<'py, PyAny>,
         odom_delta: Option<(f64, f64, f64)>,
         dt: f64,
+        scan: Option<Vec<(f64, Option<f64>)>>,
     ) -> PyResult<Bound<'py, PyAny>> {
         if !dt.is_finite() || dt < 0.0 {
             return Err(input(format!("dt: {dt} is not a finite, non-negative time (s)")).into());
@@ -135,12 +144,13 @@ impl Navigator {
         {
             return Err(input(format!("odom_delta: {o:?} is not finite")).into());
         }
+        let scan = scan.map(scan_from).transpose()?;
         let text = observation_from(py, observation)?;
         let dim = self.feature_dim;
         let inner = &mut self.inner;
         let out = py.detach(|| -> Result<_, Error> {
             let obs = parse(&text, dim)?;
-            Ok(inner.step(&obs, odom, dt))
+            Ok(inner.step_with_scan(&obs, scan.as_ref(), odom, dt))
         })?;
         to_python(py, &out)
     }
@@ -206,4 +216,30 @@ fn parse(text: &str, dim: usize) -> Result<opg_core::observation::Observation, E
             .map_err(|e| input(format!("observation: {e}")))?;
     }
     Ok(obs)
+}
+
+/// A wall scan from ``(bearing_rad, range_m)`` pairs; the error names the first bad ray.
+fn scan_from(rays: Vec<(f64, Option<f64>)>) -> Result<StructureScan, Error> {
+    rays.into_iter()
+        .enumerate()
+        .map(|(i, (bearing_rad, range_m))| {
+            if !bearing_rad.is_finite() {
+                return Err(input(format!(
+                    "scan: ray {i}: bearing_rad {bearing_rad} is not finite"
+                )));
+            }
+            if let Some(r) = range_m
+                && !(r.is_finite() && r >= 0.0)
+            {
+                return Err(input(format!(
+                    "scan: ray {i}: range_m {r} is not a finite range ≥ 0 (m; None for no return)"
+                )));
+            }
+            Ok(StructureRay {
+                bearing_rad,
+                range_m,
+            })
+        })
+        .collect::<Result<Vec<_>, _>>()
+        .map(|rays| StructureScan { rays })
 }
