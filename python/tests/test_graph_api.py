@@ -290,7 +290,7 @@ def test_the_navigator_takes_a_wall_scan_and_names_a_bad_ray(graph: Any) -> None
     assert runs[0] == runs[1]
     assert [e["event"] for e in runs[1][0]["events"]][:2] == ["localised", "planned"]
     nav = opg.Navigator(graph)
-    with pytest.raises(opg.InputError, match="scan: ray 1: bearing_rad nan"):
+    with pytest.raises(opg.InputError, match="scan: ray 1: bearing_rad NaN"):
         nav.step(obs, scan=[(0.0, 1.0), (float("nan"), 1.0)])
     with pytest.raises(opg.InputError, match="scan: ray 0: range_m -1"):
         nav.step(obs, scan=[(0.0, -1.0)])

@@ -52,6 +52,18 @@ fn fixture() -> &'static Fixture {
     })
 }
 
+/// The fixture's world (the recording's sensors and features) and navigation graph, with the
+/// default navigation settings.
+fn fixture_world() -> (NavWorld<'static>, NavGraph, NavConfig) {
+    let f = fixture();
+    let sensors = opg_sim::record::RecordConfig::default().sensors;
+    let world = NavWorld::new(&f.run.scene, &sensors, RECORDING_SEED).unwrap();
+    let alignment = FrameAlignment::new(&f.run.frames);
+    let cfg = NavConfig::default();
+    let nav = NavGraph::new(&f.graph, alignment.as_ref(), &cfg.navigator.executor.servo).unwrap();
+    (world, nav, cfg)
+}
+
 /// The fixture recording was made with seed 0 (scripts/regen-fixtures).
 const RECORDING_SEED: u64 = 0;
 
@@ -171,12 +183,7 @@ fn stopping_at_every_node_takes_longer_than_passing_through() {
 
 #[test]
 fn walls_localise_a_view_whose_objects_cannot() {
-    let f = fixture();
-    let sensors = opg_sim::record::RecordConfig::default().sensors;
-    let world = NavWorld::new(&f.run.scene, &sensors, RECORDING_SEED).unwrap();
-    let alignment = FrameAlignment::new(&f.run.frames);
-    let cfg = NavConfig::default();
-    let nav = NavGraph::new(&f.graph, alignment.as_ref(), &cfg.navigator.executor.servo).unwrap();
+    let (world, nav, cfg) = fixture_world();
     // At node 11 (living room) with the camera covered: no detection, only the wall scan.
     let p = nav.true_position(NavNodeId(11)).unwrap();
     let pose = Pose2::new(p[0], p[1], 0.7);
@@ -216,12 +223,7 @@ fn walls_localise_a_view_whose_objects_cannot() {
 
 #[test]
 fn a_robot_started_anywhere_is_localised_by_the_navigator_and_reaches_the_goal() {
-    let f = fixture();
-    let sensors = opg_sim::record::RecordConfig::default().sensors;
-    let world = NavWorld::new(&f.run.scene, &sensors, RECORDING_SEED).unwrap();
-    let alignment = FrameAlignment::new(&f.run.frames);
-    let cfg = NavConfig::default();
-    let nav = NavGraph::new(&f.graph, alignment.as_ref(), &cfg.navigator.executor.servo).unwrap();
+    let (world, nav, cfg) = fixture_world();
     // Half a metre off node 11 (living room), facing anywhere; the goal is node 13 (kitchen).
     let p = nav.true_position(NavNodeId(11)).unwrap();
     let xy = world.free_near([p[0] + 0.3, p[1] - 0.4]);

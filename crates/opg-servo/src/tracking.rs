@@ -30,6 +30,15 @@ pub const TRACKING_SIGMA_M: f64 = 0.1;
 
 /// How the navigator tracks its pose on the walls.
 ///
+/// Measured as a whole at these defaults (E5, `opg eval --only E5,E2`, realistic set and
+/// condition, seed 0, structure localisation off): NSR / PLR 0.775 / 1.064 without tracking,
+/// 0.883 / 1.036 with it; standard set 0.981 → 0.975. One value at a time around them (E5
+/// only, structure localisation on; pass-through NSR / PLR, then stopping at every node; the
+/// defaults give 0.902 / 1.040, 0.927): `weight` 0.25 0.897 / 1.048, 0.936; `min_fit` 0.5
+/// 0.904 / 1.048, 0.934, and 0.7 0.900 / 1.037, 0.942; `search_m` 0.5 with `step_m` 0.125
+/// 0.902 / 1.035, 0.938. All within half a point of each other: the defaults stand on the
+/// reasons below, not on the sweep.
+///
 /// Defaults, and why:
 /// - `search_m = 0.3`, `step_m = 0.1`: the estimate is corrected every step, so it is off by
 ///   what its last position fix was off by (E5, realistic set and condition: the estimate of
