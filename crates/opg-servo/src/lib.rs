@@ -60,8 +60,8 @@ pub use law::{
 };
 pub use matching::{Match, MatchConfig, Snapshot, distinctive, match_keypoints};
 pub use navigator::{
-    GiveUpReason, NavEvent, NavState, NavStep, Navigator, NavigatorConfig, NavigatorError,
-    PreparedGraph, RELOCALISE_AGREE_M, ServoMode,
+    GiveUpReason, LOCALISE_MIN_FIT, NavEvent, NavState, NavStep, Navigator, NavigatorConfig,
+    NavigatorError, PreparedGraph, RELOCALISE_AGREE_M, ServoMode,
 };
 pub use position::{RangeAid, RangeFix, range_fix};
 pub use tracking::StructureTracking;

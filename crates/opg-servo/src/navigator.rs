@@ -57,7 +57,7 @@ use opg_core::route::{Goal, RouteError, Router};
 use opg_core::{NavNodeId, ObjectId};
 use opg_retrieve::scan_match::FitField;
 use opg_retrieve::structure::StructureScan;
-use opg_retrieve::{GraphLocalizer, NodeMatch, RetrieveError};
+use opg_retrieve::{GraphLocalizer, NodeMatch, RetrieveError, ScanMatchConfig};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeSet;
 use std::sync::Arc;
@@ -71,6 +71,18 @@ use std::sync::Arc;
 /// planned from there was lost again. 2 m leaves room for the estimate's drift and for the
 /// localiser's node being the one beside the robot's.
 pub const RELOCALISE_AGREE_M: f64 = 2.0;
+
+/// The fit (mean kernel of the scan's returns on the map's walls, in [0, 1]) below which the
+/// navigator's structure localisation does not trust a wall alignment to place the robot
+/// ([`NavigatorConfig::structure_localisation`]; node retrieval's own default is 0.5,
+/// [`ScanMatchConfig::min_fit`]). A drive's start is anywhere in the house, farther from its
+/// nodes than E3's queries, and a wrong placement there derails the whole drive: on
+/// `realistic:seed=2` every one of the 22 E2 drives that did not arrive had started from a
+/// placement by the walls 2.9–14.2 m off (crates/opg-eval/examples/e2_debug.rs). Measured with
+/// `opg eval --only E2` (seed 0; SPL with the final approach / at the goal node): realistic
+/// set and condition 0.390 / 0.295 at 0.5, 0.394 / 0.299 at 0.7, 0.396 / 0.300 at 0.8;
+/// standard set 0.604 / 0.496 at 0.5, 0.605 / 0.498 at 0.8; E5 unchanged on both.
+pub const LOCALISE_MIN_FIT: f64 = 0.8;
 
 /// Largest [`NavigatorConfig::localize_top_k`].
 pub const MAX_TOP_K: usize = 100;
@@ -320,8 +332,9 @@ impl NavigatorConfig {
 }
 
 /// A graph prepared for navigating: its router, its verified localiser
-/// ([`GraphLocalizer::with_defaults_and_structure`], the one E3 uses; without a scan it answers
-/// by the objects alone, as `opg localize` does) and each node's
+/// ([`GraphLocalizer::with_defaults_and_structure`], the one E3 uses, with structure
+/// verification trusting fits from [`LOCALISE_MIN_FIT`]; without a scan it answers by the
+/// objects alone, as `opg localize` does) and each node's
 /// snapshot when it can be servoed to. Built once and shared ([`Arc`]) by any number of
 /// navigators with the same snapshot matching.
 #[derive(Clone, Debug)]
@@ -361,8 +374,12 @@ impl PreparedGraph {
     ) -> Result<PreparedGraph, NavigatorError> {
         servo.validate()?;
         let router = Router::new(&graph.path)?;
-        let localizer =
+        let mut localizer =
             GraphLocalizer::with_defaults_and_structure(&graph, graph.scene.feature_dim as usize)?;
+        localizer.set_scan_match(Some(ScanMatchConfig {
+            min_fit: LOCALISE_MIN_FIT,
+            ..ScanMatchConfig::default()
+        }))?;
         let mut snapshots = Vec::with_capacity(graph.path.nodes.len());
         let mut usable = Vec::with_capacity(graph.path.nodes.len());
         for node in &graph.path.nodes {
