@@ -1010,6 +1010,15 @@ impl Navigator {
         self.relocalisations
     }
 
+    /// Whether a wall scan can change what [`Navigator::step_with_scan`] does under this
+    /// configuration: structure tracking with range-aided dead reckoning, or structure
+    /// localisation. A caller whose scans cost something (the simulator casts them) can skip
+    /// them otherwise — the bearing-only law, the paper's method, uses neither.
+    pub fn uses_scans(&self) -> bool {
+        (self.cfg.structure_tracking.is_some() && self.cfg.executor.dead_reckons())
+            || self.cfg.structure_localisation
+    }
+
     /// Steps so far whose wall scan corrected the executor's pose
     /// ([`Navigator::step_with_scan`]).
     pub fn structure_fixes(&self) -> u64 {

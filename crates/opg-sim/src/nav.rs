@@ -578,7 +578,12 @@ pub fn drive_navigator(
     while stop.is_none() && steps < max_steps {
         let pose = robot.truth();
         let obs = world.sense(pose, &mut sense_rng);
-        let scan = world.scan(pose, &mut scan_rng);
+        // Cast only for a navigator that uses them (the scan stream is the scan's alone, so
+        // skipping it changes no other draw).
+        let scan = navigator
+            .uses_scans()
+            .then(|| world.scan(pose, &mut scan_rng))
+            .flatten();
         let out = navigator.step_with_scan(&obs, scan.as_ref(), Some(motion), dt);
         let now = navigator.elapsed_s();
         for ev in out.events {
