@@ -229,3 +229,66 @@ fn synonyms_find_their_objects() {
     // than "trash can" (0.326), so it is not asserted; print what it gives.
     eprintln!("\"the bin\": model → {:?}", first(&living, m, "the bin"));
 }
+
+/// Why the no-match gate stays at 0.65 with the real model (docs/query.md): every synonym
+/// below it is dominated by a target that is absent from the scene — the absent one's best
+/// label similarity and its margin over the second best are both at least as high — so any
+/// gate on similarity and margin that let the synonym through would answer the absent target
+/// with a wrong object too ("the piano" → the desk, "the kettle" → the stove).
+#[test]
+fn no_gate_separates_weak_synonyms_from_absent_objects() {
+    let Some(m) = model("no_gate_separates_weak_synonyms_from_absent_objects") else {
+        return;
+    };
+    let labels = [
+        "sofa",
+        "trash can",
+        "dining table",
+        "bed",
+        "armchair",
+        "fridge",
+        "tv",
+        "stove",
+        "bookshelf",
+        "lamp",
+        "desk",
+        "chair",
+    ];
+    let label_vectors: Vec<Vec<f32>> = labels.iter().map(|l| m.embed(l).unwrap()).collect();
+    // (best label, its cosine, margin over the second best label).
+    let best = |word: &str| {
+        let e = m.embed(word).unwrap();
+        let mut s: Vec<(f32, &str)> = label_vectors
+            .iter()
+            .zip(labels)
+            .map(|(v, l)| (cosine(&e, v), l))
+            .collect();
+        s.sort_by(|a, b| b.0.total_cmp(&a.0));
+        (s[0].1, s[0].0, s[0].0 - s[1].0)
+    };
+    let synonyms = [
+        ("settee", "sofa"),
+        ("loveseat", "sofa"),
+        ("chesterfield", "sofa"),
+        ("icebox", "fridge"),
+        ("wastebasket", "trash can"),
+        ("bunk", "bed"),
+    ];
+    let absent = ["toaster", "piano", "kettle", "microwave", "dresser", "rug", "mirror"];
+    let absent: Vec<(&str, (&str, f32, f32))> = absent.iter().map(|a| (*a, best(a))).collect();
+    for (word, want) in synonyms {
+        let (got, sim, margin) = best(word);
+        assert_eq!(got, want, "{word:?}");
+        assert!(sim < 0.65, "{word:?} passes the gate now ({sim:.3}): update docs/query.md");
+        let dominating = absent
+            .iter()
+            .find(|(_, (_, s, g))| *s >= sim && *g >= margin)
+            .unwrap_or_else(|| {
+                panic!("{word:?} ({sim:.3}, margin {margin:.3}) is dominated by no absent target")
+            });
+        eprintln!(
+            "{word:?} → {got} ({sim:.2}, margin {margin:.2}); absent {:?} → {} ({:.2}, margin {:.2})",
+            dominating.0, dominating.1.0, dominating.1.1, dominating.1.2
+        );
+    }
+}
