@@ -274,12 +274,23 @@ fn no_gate_separates_weak_synonyms_from_absent_objects() {
         ("wastebasket", "trash can"),
         ("bunk", "bed"),
     ];
-    let absent = ["toaster", "piano", "kettle", "microwave", "dresser", "rug", "mirror"];
+    let absent = [
+        "toaster",
+        "piano",
+        "kettle",
+        "microwave",
+        "dresser",
+        "rug",
+        "mirror",
+    ];
     let absent: Vec<(&str, (&str, f32, f32))> = absent.iter().map(|a| (*a, best(a))).collect();
     for (word, want) in synonyms {
         let (got, sim, margin) = best(word);
         assert_eq!(got, want, "{word:?}");
-        assert!(sim < 0.65, "{word:?} passes the gate now ({sim:.3}): update docs/query.md");
+        assert!(
+            sim < 0.65,
+            "{word:?} passes the gate now ({sim:.3}): update docs/query.md"
+        );
         let dominating = absent
             .iter()
             .find(|(_, (_, s, g))| *s >= sim && *g >= margin)

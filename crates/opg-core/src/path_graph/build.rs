@@ -5,13 +5,14 @@ use super::traversability::{FloorBox, Passages, Traversability, norm_xy};
 use super::visibility::{ObjectIndex, snapshot, view_similarity};
 use super::{NavEdge, NavNode, NavNodeKind, PathGraph};
 use crate::NavNodeId;
+use crate::ObjectId;
 use crate::mapping::MapResult;
-use crate::scene_graph::SceneGraph;
+use crate::scene_graph::{SceneGraph, SceneObject};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 /// What the construction did (counts per step, and what it could not do).
 #[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -66,7 +67,13 @@ pub fn build_path_graph(
     build_path_graph_with_stats(scene, map, cfg).map(|(g, _)| g)
 }
 
-/// The floor-standing objects' footprints that block traversal (`cfg.furniture_blocks`).
+/// The footprints of the mapped objects that block traversal (`cfg.furniture_blocks`), in
+/// object order: each floor-standing object (box bottom within `cfg.furniture_base_height_m`
+/// of the floor), and each object it carries whose box bottom lies less than
+/// `cfg.obstacle_height_m` above the floor (a regular object with a floor-standing object
+/// among its supporters). The carried things mark their furniture where its own box came out
+/// partial: a depth camera sees a table's top and front edge, a bed's near side, a counter in
+/// pieces, and the mug, toaster or pillow on it stands over the rest.
 pub fn blocking_boxes(scene: &SceneGraph, map: &MapResult, cfg: &PathGraphConfig) -> Vec<FloorBox> {
     if !cfg.furniture_blocks {
         return Vec::new();
@@ -79,10 +86,21 @@ pub fn blocking_boxes(scene: &SceneGraph, map: &MapResult, cfg: &PathGraphConfig
             .filter(|z| z.is_finite())
             .fold(0.0, f64::min)
     });
+    let base = |o: &SceneObject| o.bbox_min[2] - floor_z;
+    let floor_standing: BTreeSet<ObjectId> = scene
+        .objects
+        .iter()
+        .filter(|o| base(o) <= cfg.furniture_base_height_m)
+        .map(|o| o.id)
+        .collect();
+    let carried = |o: &SceneObject| {
+        base(o) < cfg.obstacle_height_m
+            && o.supporters.iter().any(|(s, _)| floor_standing.contains(s))
+    };
     scene
         .objects
         .iter()
-        .filter(|o| o.bbox_min[2] - floor_z <= cfg.furniture_base_height_m)
+        .filter(|o| floor_standing.contains(&o.id) || carried(o))
         .map(|o| FloorBox {
             min_xy_m: [o.bbox_min[0], o.bbox_min[1]],
             max_xy_m: [o.bbox_max[0], o.bbox_max[1]],
@@ -205,7 +223,7 @@ impl Nodes {
 ///
 /// Steps, each citing the paper:
 /// 1. **Traversability** ([`Traversability`]): free cells of the scene graph's grid minus
-///    floor-standing objects, with the robot radius as clearance, connected to the trajectory.
+///    furniture and the things it carries ([`blocking_boxes`]), with the robot radius as clearance, connected to the trajectory.
 /// 2. **Doorway nodes** ("doorway regions between rooms are explicitly inserted"): one per
 ///    doorway of `scene`, at the navigable cell nearest its centre.
 /// 3. **Trajectory nodes** ("obtained from the recorded robot poses; a new node is added when

@@ -52,13 +52,38 @@ pub struct PathGraphConfig {
     /// a node's snapshot can tell apart; not tuned); smaller pockets are left out of the
     /// navigable floor. `inf` joins only the regions the robot drove in.
     pub passage_min_region_m2: f64,
-    /// Floor-standing objects (box bottom within `furniture_base_height_m` of the floor) block
-    /// traversal, except where the robot drove. Default true: the occupancy grid holds only
-    /// walls (objects do not stop structure rays), but the robot cannot drive through a sofa.
+    /// Floor-standing objects (box bottom within `furniture_base_height_m` of the floor), and
+    /// the things they carry below `obstacle_height_m`, block traversal, except where the robot
+    /// drove. Default true: the occupancy grid holds only walls (objects do not stop structure
+    /// rays), but the robot cannot drive through a sofa.
     pub furniture_blocks: bool,
     /// Height above the floor below which an object's box bottom counts as standing on the floor
     /// (m). Default 0.3: the simulator's free-space rule (`opg_sim::trajectory::FreeGrid`).
     pub furniture_base_height_m: f64,
+    /// A regular object carried by a floor-standing one (one of its `supporters`) blocks its
+    /// own footprint too when its box bottom lies less than this above the floor (m; 0 = off;
+    /// [`super::build::blocking_boxes`]). The carried things mark their furniture where its box came
+    /// out partial: a depth camera sees a table's top and front edge, a bed's near side, a
+    /// counter in pieces. Default 1.2: the simulated robot's camera height
+    /// (`opg_sim::sensors::CameraMount::height_m`), so the body reaches at least that high.
+    /// Measured with `opg eval --only path_graph,E5,E2` (realistic set and condition, seeds 0
+    /// and 1; the standard set, seed 0), against off:
+    /// - realistic, seed 0: E2 SPL 0.396 → 0.437, at the goal node 0.300 → 0.312, E5 NSR
+    ///   0.902 → 0.904; seed 1: E2 0.363 → 0.388, at the goal node 0.193 → 0.218, E5 0.874 →
+    ///   0.876;
+    /// - nodes whose true position lies more than 0.1 m inside true furniture
+    ///   (`nodes_in_furniture` example), realistic set 26 → 15; the committed fixture
+    ///   recording's graph 4 → 6 (it maps no bed, and its pillows split the bed's floor);
+    /// - the standard set: E2 SPL 0.605 → 0.599, at the goal node 0.498 → 0.487, E5 0.975 →
+    ///   0.981; one component per scene on both sets, coverage 1.000, worst path ratio 1.107
+    ///   (realistic) and 1.098.
+    ///
+    /// Tried beside it: every object below 1.2 m blocking, carried or not (realistic seed 0:
+    /// E2 0.435 / 0.327, seed 1: 0.408 / 0.242; but the fixture's graph got 9 nodes in its
+    /// unmapped bed, and the fixture's E5 fell from 1.00 to 0.68 over 22 transitions, routes
+    /// ending in that bed); growing each supporter's box to cover what it carries (seed 0:
+    /// E2 0.431 / 0.290, E5 0.883; the union of boxes over-blocks around L-shaped counters).
+    pub obstacle_height_m: f64,
     /// A free cell counts as covered when a node within this distance has line of sight to it
     /// (m). Default 3.0: the coverage target of issue 5 (evaluation of `path_graph.coverage`).
     pub coverage_radius_m: f64,
@@ -147,6 +172,7 @@ impl Default for PathGraphConfig {
             distinct_cosine: 0.9,
             furniture_blocks: true,
             furniture_base_height_m: 0.3,
+            obstacle_height_m: 1.2,
             coverage_radius_m: 3.0,
             free_space_samples_per_m2: 4.0,
             max_free_space_samples: 20_000,
@@ -194,6 +220,7 @@ impl PathGraphConfig {
             ("revisit_radius_m", self.revisit_radius_m),
             ("sight_tolerance_m", self.sight_tolerance_m),
             ("furniture_base_height_m", self.furniture_base_height_m),
+            ("obstacle_height_m", self.obstacle_height_m),
             ("free_space_samples_per_m2", self.free_space_samples_per_m2),
             ("doorway_snap_m", self.doorway_snap_m),
             ("trajectory_snap_m", self.trajectory_snap_m),

@@ -4,7 +4,7 @@ use super::*;
 use crate::mapping::{FrameVisibility, MapResult, MapStats};
 use crate::recording::Pose3;
 use crate::scene_graph::{
-    Cell, Doorway, GridSpec, ObjectRole, OccupancyGrid, SceneGraph, SceneObject,
+    Cell, Doorway, GridSpec, ObjectRole, OccupancyGrid, SceneGraph, SceneObject, SupportKind,
 };
 
 const RES: f64 = 0.05;
@@ -436,6 +436,46 @@ fn furniture_blocks_unless_driven_through() {
     let m = map(&[[0.5, 1.5], [3.5, 1.5]]);
     let t = build::traversability(&s, &m, &cfg).unwrap();
     assert!(t.navigable[t.spec.index(40, 30)]);
+}
+
+#[test]
+fn things_on_furniture_block_where_its_box_is_partial() {
+    // A table mapped only along its front edge (y 1.0–1.2), with a mug on it beyond that
+    // edge (y 1.6–1.8) and, beside the mug, a lamp hanging above the robot's body.
+    let g = grid(4.0, 3.0, |_, _| Cell::Free);
+    let mut s = scene(g, vec![]);
+    let mut table = object(0, "table", [2.0, 1.1], one_hot(4, 0));
+    table.bbox_min = [1.5, 1.0, 0.0];
+    table.bbox_max = [2.5, 1.2, 0.75];
+    table.role = ObjectRole::Supporter;
+    let mut mug = object(1, "mug", [2.0, 1.7], one_hot(4, 1));
+    mug.bbox_min = [1.9, 1.6, 0.75];
+    mug.bbox_max = [2.1, 1.8, 0.85];
+    mug.supporters = vec![(ObjectId(0), SupportKind::On)];
+    let mut lamp = object(2, "lamp", [2.8, 1.7], one_hot(4, 2));
+    lamp.bbox_min = [2.7, 1.6, 1.3];
+    lamp.bbox_max = [2.9, 1.8, 1.5];
+    lamp.supporters = vec![(ObjectId(0), SupportKind::On)];
+    s.objects.extend([table, mug, lamp]);
+    let m = map(&[[0.5, 0.5], [3.5, 0.5]]);
+    let cfg = PathGraphConfig::default();
+    let boxes = build::blocking_boxes(&s, &m, &cfg);
+    assert_eq!(boxes.len(), 2, "{boxes:?}");
+    let t = build::traversability(&s, &m, &cfg).unwrap();
+    // The line past the mug is blocked; past the lamp (above the body) it is not.
+    assert!(!t.segment_clear([2.0, 2.6], [2.0, 1.6]), "through the mug");
+    assert!(t.segment_clear([3.4, 2.6], [3.4, 1.7]));
+    // Off, the mug stands over nothing that blocks.
+    let off = PathGraphConfig {
+        obstacle_height_m: 0.0,
+        ..Default::default()
+    };
+    assert_eq!(build::blocking_boxes(&s, &m, &off).len(), 1);
+    let t = build::traversability(&s, &m, &off).unwrap();
+    assert!(t.segment_clear([2.0, 2.6], [2.0, 1.6]));
+    // A mug whose supporter was never mapped marks nothing.
+    s.objects.remove(0);
+    assert!(build::blocking_boxes(&s, &m, &cfg).is_empty());
 }
 
 #[test]

@@ -25,7 +25,7 @@ const NEIGHBOURS: [(i64, i64); 8] = [
 /// The traversability layers of one grid.
 ///
 /// Definitions (all on the scene graph's own grid):
-/// - **traversable**: the cell is `Free` (or a non-occupied cell of a room) and not under the box of a floor-standing object
+/// - **traversable**: the cell is `Free` (or a non-occupied cell of a room) and not under the box of a floor-standing object or of a thing it carries
 ///   (unless the robot's footprint covered it on the trajectory).
 /// - **clearance**: the Euclidean distance from the cell's centre to the nearest
 ///   non-traversable cell's centre (exact EDT; cells outside the grid count as non-traversable
@@ -110,7 +110,8 @@ impl Traversability {
     ///
     /// # Arguments
     /// - `scene`: its grid (`Free` / `Occupied` / `Unknown`).
-    /// - `blocking_boxes`: footprints of floor-standing objects.
+    /// - `blocking_boxes`: footprints of floor-standing objects and of what they carry
+    ///   ([`super::build::blocking_boxes`]).
     /// - `trajectory_xy_m`: the robot's positions: their footprint (`robot_radius_m`) is never
     ///   blocked by a box (the robot drove there), and they seed the navigable region.
     /// - `robot_radius_m`: the clearance.
