@@ -159,26 +159,29 @@ fn first(scene: &SceneGraph, encoder: &dyn TextEncoder, text: &str) -> (String, 
     }
 }
 
+/// The categories of the synonym tests' one-room scene.
+const LIVING_ROOM: [&str; 12] = [
+    "sofa",
+    "trash can",
+    "dining table",
+    "bed",
+    "armchair",
+    "fridge",
+    "tv",
+    "stove",
+    "bookshelf",
+    "lamp",
+    "desk",
+    "chair",
+];
+
 #[test]
 fn synonyms_find_their_objects() {
     let Some(m) = model("synonyms_find_their_objects") else {
         return;
     };
     let table = opg_core::query::bundled::minilm_encoder();
-    let living = scene(&[
-        "sofa",
-        "trash can",
-        "dining table",
-        "bed",
-        "armchair",
-        "fridge",
-        "tv",
-        "stove",
-        "bookshelf",
-        "lamp",
-        "desk",
-        "chair",
-    ]);
+    let living = scene(&LIVING_ROOM);
     // Synonyms: phrases of the table ("settee", "wastebasket", "loveseat") and phrases it
     // lacks (the rest; printed below).
     let cases = [
@@ -240,20 +243,7 @@ fn no_gate_separates_weak_synonyms_from_absent_objects() {
     let Some(m) = model("no_gate_separates_weak_synonyms_from_absent_objects") else {
         return;
     };
-    let labels = [
-        "sofa",
-        "trash can",
-        "dining table",
-        "bed",
-        "armchair",
-        "fridge",
-        "tv",
-        "stove",
-        "bookshelf",
-        "lamp",
-        "desk",
-        "chair",
-    ];
+    let labels = LIVING_ROOM;
     let label_vectors: Vec<Vec<f32>> = labels.iter().map(|l| m.embed(l).unwrap()).collect();
     // (best label, its cosine, margin over the second best label).
     let best = |word: &str| {
