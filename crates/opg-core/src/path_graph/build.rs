@@ -223,7 +223,8 @@ impl Nodes {
 ///
 /// Steps, each citing the paper:
 /// 1. **Traversability** ([`Traversability`]): free cells of the scene graph's grid minus
-///    furniture and the things it carries ([`blocking_boxes`]), with the robot radius as clearance, connected to the trajectory.
+///    furniture and the things it carries ([`blocking_boxes`]), with the robot radius as
+///    clearance, connected to the trajectory.
 /// 2. **Doorway nodes** ("doorway regions between rooms are explicitly inserted"): one per
 ///    doorway of `scene`, at the navigable cell nearest its centre.
 /// 3. **Trajectory nodes** ("obtained from the recorded robot poses; a new node is added when

@@ -62,9 +62,9 @@ pub struct PathGraphConfig {
     pub furniture_base_height_m: f64,
     /// A regular object carried by a floor-standing one (one of its `supporters`) blocks its
     /// own footprint too when its box bottom lies less than this above the floor (m; 0 = off;
-    /// [`super::build::blocking_boxes`]). The carried things mark their furniture where its box came
-    /// out partial: a depth camera sees a table's top and front edge, a bed's near side, a
-    /// counter in pieces. Default 1.2: the simulated robot's camera height
+    /// [`super::build::blocking_boxes`]). The carried things mark their furniture where its
+    /// box came out partial: a depth camera sees a table's top and front edge, a bed's near
+    /// side, a counter in pieces. Default 1.2: the simulated robot's camera height
     /// (`opg_sim::sensors::CameraMount::height_m`), so the body reaches at least that high.
     /// Measured with `opg eval --only path_graph,E5,E2` (realistic set and condition, seeds 0
     /// and 1; the standard set, seed 0), against off:
@@ -72,7 +72,7 @@ pub struct PathGraphConfig {
     ///   0.902 → 0.904; seed 1: E2 0.363 → 0.388, at the goal node 0.193 → 0.218, E5 0.874 →
     ///   0.876;
     /// - nodes whose true position lies more than 0.1 m inside true furniture
-    ///   (`nodes_in_furniture` example), realistic set 26 → 15; the committed fixture
+    ///   (`nodes_in_furniture` example), realistic set 25 → 15; the committed fixture
     ///   recording's graph 4 → 6 (it maps no bed, and its pillows split the bed's floor);
     /// - the standard set: E2 SPL 0.605 → 0.599, at the goal node 0.498 → 0.487, E5 0.975 →
     ///   0.981; one component per scene on both sets, coverage 1.000, worst path ratio 1.107

@@ -462,9 +462,9 @@ fn things_on_furniture_block_where_its_box_is_partial() {
     let boxes = build::blocking_boxes(&s, &m, &cfg);
     assert_eq!(boxes.len(), 2, "{boxes:?}");
     let t = build::traversability(&s, &m, &cfg).unwrap();
-    // The line past the mug is blocked; past the lamp (above the body) it is not.
+    // The line through the mug is blocked; through the lamp (above the body) it is not.
     assert!(!t.segment_clear([2.0, 2.6], [2.0, 1.6]), "through the mug");
-    assert!(t.segment_clear([3.4, 2.6], [3.4, 1.7]));
+    assert!(t.segment_clear([2.8, 2.6], [2.8, 1.7]), "under the lamp");
     // Off, the mug stands over nothing that blocks.
     let off = PathGraphConfig {
         obstacle_height_m: 0.0,

@@ -25,8 +25,9 @@ const NEIGHBOURS: [(i64, i64); 8] = [
 /// The traversability layers of one grid.
 ///
 /// Definitions (all on the scene graph's own grid):
-/// - **traversable**: the cell is `Free` (or a non-occupied cell of a room) and not under the box of a floor-standing object or of a thing it carries
-///   (unless the robot's footprint covered it on the trajectory).
+/// - **traversable**: the cell is `Free` (or a non-occupied cell of a room) and not under the
+///   box of a floor-standing object or of a thing it carries (unless the robot's footprint
+///   covered it on the trajectory).
 /// - **clearance**: the Euclidean distance from the cell's centre to the nearest
 ///   non-traversable cell's centre (exact EDT; cells outside the grid count as non-traversable
 ///   through the grid's unknown margin).
